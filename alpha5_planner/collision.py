@@ -1,0 +1,221 @@
+"""Collision queries of the arm against itself and a scene, on Coal through Pinocchio.
+
+A :class:`CollisionModel` owns a copy of the arm's Pinocchio ``GeometryModel`` with the scene's
+obstacles added on the world (joint 0), the active pairs, and its own ``GeometryData``: one per
+user, nothing shared. Pairs are:
+
+- every arm shape against every obstacle;
+- the self pairs of :meth:`Robot.self_collision_pairs` (non-adjacent bodies that can meet).
+
+The arm shape is always the *first* of a pair, so ``point_arm`` is on the arm and ``point_other``
+on the obstacle (or on the other link, for a self pair).
+
+Signed distances: Coal returns a negative distance for shapes in contact (penetration depth),
+with the witness points of that contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+from .scene import Scene
+
+
+@dataclass(frozen=True)
+class Pair:
+    """One active pair. ``arm`` and ``other`` index the collision model's geometry objects."""
+
+    arm: int
+    other: int
+    kind: str  # "obstacle" | "self"
+    arm_name: str
+    other_name: str  # the obstacle's name, or the other arm shape's name
+    arm_joint: int  # Pinocchio joint carrying the arm shape
+    other_joint: int  # 0 for an obstacle
+
+
+@dataclass(frozen=True)
+class Distances:
+    """Distances of every active pair at one configuration.
+
+    Attributes:
+        distance: (P,) signed distance [m], negative in contact.
+        point_arm: (P, 3) nearest point on the arm shape, world [m].
+        point_other: (P, 3) nearest point on the obstacle or other link, world [m].
+        pairs: the :class:`Pair` of each row.
+    """
+
+    distance: np.ndarray
+    point_arm: np.ndarray
+    point_other: np.ndarray
+    pairs: tuple[Pair, ...]
+
+    @property
+    def min_distance(self) -> float:
+        return float(self.distance.min()) if len(self.distance) else float("inf")
+
+    def closest(self) -> Pair | None:
+        return self.pairs[int(np.argmin(self.distance))] if len(self.distance) else None
+
+
+class CollisionModel:
+    """The arm (optionally a custom arm geometry) against itself and a :class:`Scene`.
+
+    Args:
+        robot: the loaded robot.
+        scene: the obstacles; moved obstacles are picked up at the next query.
+        self_collision: include the self pairs.
+        arm_geometry: replace the arm's shapes (e.g. the thesis's segments between DH origins);
+            no self pairs are built for a custom arm geometry.
+        obstacle_kinds: if given, only obstacles of these kinds take part.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        scene: Scene | None = None,
+        *,
+        self_collision: bool = True,
+        arm_geometry: pin.GeometryModel | None = None,
+    ):
+        self.robot = robot
+        self.model = robot.model
+        self.scene = scene if scene is not None else Scene()
+        custom = arm_geometry is not None
+        gm = (arm_geometry if custom else robot.collision_model).copy()
+        self.n_arm = gm.ngeoms
+        self._obstacle_geom: dict[str, int] = {}
+        for o in self.scene:
+            p, R = self.scene.pose(o.name)
+            go = pin.GeometryObject(f"obstacle:{o.name}", 0, 0, pin.SE3(R, p), o.geometry)
+            self._obstacle_geom[o.name] = gm.addGeometryObject(go)
+        pairs: list[Pair] = []
+        objs = gm.geometryObjects
+        for i in range(self.n_arm):
+            for name, j in self._obstacle_geom.items():
+                pairs.append(Pair(i, j, "obstacle", objs[i].name, name, objs[i].parentJoint, 0))
+        if self_collision and not custom:
+            for i, j in robot.self_collision_pairs():
+                pairs.append(Pair(i, j, "self", objs[i].name, objs[j].name, objs[i].parentJoint, objs[j].parentJoint))
+        for p in pairs:
+            gm.addCollisionPair(pin.CollisionPair(p.arm, p.other))
+        self.geom_model = gm
+        self.pairs: tuple[Pair, ...] = tuple(pairs)
+        self.data = self.model.createData()
+        self.geom_data = pin.GeometryData(gm)
+        for req in self.geom_data.distanceRequests:
+            req.enable_signed_distance = True
+        self._results = list(self.geom_data.distanceResults)
+        self._scene_version = self.scene.version
+        self._scene_names = self.scene.names
+        self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
+
+    # -- scene sync ------------------------------------------------------------------------
+    def sync(self) -> None:
+        """Push the scene's current obstacle poses into the geometry (cheap if nothing moved)."""
+        if self.scene.version == self._scene_version:
+            return
+        if self.scene.names != self._scene_names:
+            raise RuntimeError(
+                "obstacles were added to or removed from the scene after this CollisionModel was built; "
+                "build a new CollisionModel (moving obstacles needs no rebuild)"
+            )
+        objs = self.geom_model.geometryObjects
+        for name, j in self._obstacle_geom.items():
+            p, R = self.scene._poses[name]
+            objs[j].placement = pin.SE3(R, p)
+        self._scene_version = self.scene.version
+
+    # -- queries ---------------------------------------------------------------------------
+    def update(self, q) -> None:
+        """Place every shape at configuration ``q`` (forward kinematics included)."""
+        self.sync()
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+
+    def distances(self, q) -> Distances:
+        """Signed distance and nearest points of every active pair at ``q``."""
+        self.sync()
+        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        n = len(self.pairs)
+        d = np.empty(n)
+        p1 = np.empty((n, 3))
+        p2 = np.empty((n, 3))
+        for k, r in enumerate(self._results):
+            d[k] = r.min_distance
+            p1[k] = r.getNearestPoint1()
+            p2[k] = r.getNearestPoint2()
+        return Distances(d, p1, p2, self.pairs)
+
+    def distance_values(self, q) -> np.ndarray:
+        """Signed distances only (no nearest points copied out): the cheap query."""
+        self.sync()
+        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        return np.fromiter((r.min_distance for r in self._results), float, len(self._results))
+
+    def min_distance(self, q) -> float:
+        """Smallest signed distance over every active pair [m] (inf with no pairs)."""
+        d = self.distance_values(q)
+        return float(d.min()) if len(d) else float("inf")
+
+    def in_collision(self, q, margin: float = 0.0) -> bool:
+        """True if any active pair is closer than ``margin`` [m] (0: touching or penetrating)."""
+        return self.min_distance(q) <= margin
+
+    def is_valid(self, q, margin: float = 0.0) -> bool:
+        """Inside the joint limits and collision-free with ``margin``."""
+        return self.robot.within_limits(q) and not self.in_collision(q, margin)
+
+    # -- paths -----------------------------------------------------------------------------
+    def check_path(self, path, resolution: float = 0.002, margin: float = 0.0) -> "PathCheck":
+        """Dense check of a piecewise-linear joint path.
+
+        Each segment is subdivided so that no point of the arm moves more than ``resolution``
+        [m] between checks (bound: joint step times :data:`REACH_BOUND`). Returns the smallest
+        distance found and the first colliding configuration, if any.
+        """
+        path = np.atleast_2d(np.asarray(path, dtype=float))
+        worst = float("inf")
+        first_bad = None
+        checked = 0
+        for q in densify(path, resolution):
+            checked += 1
+            if not self.robot.within_limits(q):
+                return PathCheck(False, worst, q, checked, "outside joint limits")
+            d = self.min_distance(q)
+            worst = min(worst, d)
+            if d <= margin and first_bad is None:
+                first_bad = q
+                return PathCheck(False, worst, first_bad, checked, "collision")
+        return PathCheck(True, worst, None, checked, "")
+
+
+#: An upper bound on the distance of any point of the arm from any joint axis [m]: a joint step
+#: of dq moves no point of the arm more than sum(|dq|) * REACH_BOUND.
+REACH_BOUND = 0.46
+
+
+def densify(path: np.ndarray, resolution: float = 0.002) -> np.ndarray:
+    """Configurations along a piecewise-linear path, spaced so no arm point moves > resolution."""
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(np.ceil(np.abs(b - a).sum() * REACH_BOUND / resolution)))
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        out.append(a + s * (b - a))
+    return np.vstack(out)
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """Outcome of :meth:`CollisionModel.check_path`."""
+
+    ok: bool
+    min_distance: float  # [m] smallest distance seen (up to the first failure)
+    first_invalid: np.ndarray | None
+    checked: int  # configurations checked
+    reason: str

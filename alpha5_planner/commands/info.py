@@ -1,0 +1,44 @@
+"""``alpha5 info``: the arm's frames and limits, and a configuration's clearances."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
+
+
+def add_arguments(parser) -> None:
+    add_q_argument(parser, "--q", "a configuration to check (default: the thesis's start 5 90 125 0 deg)", required=False)
+    parser.add_argument("--scene", help="a scene TOML file to check the configuration against")
+    add_deg_flag(parser)
+
+
+def run(args) -> int:
+    from .. import params as P
+    from ..collision import CollisionModel
+    from ..kinematics import Kinematics
+    from ..robot import load_robot
+    from ..scene import Scene, thesis_scene
+
+    robot = load_robot()
+    print(f"Reach Alpha 5 from {robot.urdf}")
+    print("joints (base, shoulder, elbow, wrist):")
+    for i, name in enumerate(P.JOINT_NAMES):
+        print(
+            f"  {name:9s} device 0x{P.DEVICE_IDS[i]:02X}  limits [{np.degrees(robot.q_min[i]):5.0f}, "
+            f"{np.degrees(robot.q_max[i]):5.0f}] deg  rated {np.degrees(robot.v_max[i]):4.0f} deg/s"
+        )
+    q = q_from_args(args.q, args.deg) if args.q is not None else np.radians([5.0, 90.0, 125.0, 0.0])
+    q = robot.check_q(q)
+    kin = Kinematics(robot).update(q)
+    print(f"frames at q = {fmt_q(q, True)}:")
+    for f in ("dh1", "dh2", "dh3", "dh4", "ee", "jaw_tip"):
+        print(f"  {f:8s} " + " ".join(f"{v:+.4f}" for v in kin.frame_position(f)) + " m")
+    scene = Scene.from_toml(args.scene) if args.scene else thesis_scene()
+    D = CollisionModel(robot, scene).distances(q)
+    k = int(np.argmin(D.distance))
+    p = D.pairs[k]
+    print(f"scene {scene.name!r}: {len(scene)} obstacle(s), {len(D.pairs)} pairs checked")
+    print(f"  closest pair {p.arm_name} - {p.other_name} ({p.kind}): {D.distance[k] * 1000:.1f} mm")
+    print("  in collision" if D.min_distance <= 0 else "  collision-free")
+    return 0

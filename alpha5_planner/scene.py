@@ -1,0 +1,388 @@
+"""Scenes: the obstacles around the arm, as Coal shapes with poses (and velocities).
+
+World frame = the arm's base frame (datasheet frame 0); metres and radians. A scene loads from
+TOML::
+
+    [[obstacles]]
+    name = "dead_fish"
+    type = "sphere"            # point | sphere | box | cylinder | capsule | halfspace | mesh
+    position = [0.0, -0.02, 0.293]
+    radius = 0.03              # sphere, cylinder, capsule
+    # size = [x, y, z]         # box, full extents
+    # length = 0.2             # cylinder, capsule: full length along the local z axis
+    # rpy = [0.0, 0.0, 0.0]    # optional orientation
+    # normal = [0, 0, 1]       # halfspace: the solid is normal . x <= offset
+    # offset = -0.25
+    # file = "tank.stl"        # mesh, relative to the scene file
+    # scale = 1.0              # mesh: metres per file unit (e.g. 0.001 for a file in mm)
+    # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
+    # until = 4.0              # optional: stops moving after this time [s]
+
+A :class:`Scene` can move an obstacle without rebuilding anything: collision models that use the
+scene see the new pose at their next query (they compare the scene's ``version``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import coal
+import numpy as np
+
+from .exceptions import ObstacleNotFoundError, SceneError
+
+try:  # Python 3.11+
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+#: Obstacle types and the fields each needs (beyond name, type and position).
+REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
+    "point": (),
+    "sphere": ("radius",),
+    "box": ("size",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "halfspace": ("normal", "offset"),
+    "mesh": ("file",),
+}
+OPTIONAL_FIELDS = ("rpy", "velocity", "until", "scale")
+OBSTACLE_TYPES = tuple(REQUIRED_FIELDS)
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """``Rz(yaw) Ry(pitch) Rx(roll)`` (the URDF convention)."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _vec(name: str, fieldname: str, value, n: int = 3) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be {n} numbers, got {value!r}") from e
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be {n} finite numbers, got {value!r}")
+    return arr
+
+
+def _positive(name: str, fieldname: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as e:
+        raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be a number, got {value!r}") from e
+    if not (math.isfinite(v) and v > 0):
+        raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be a positive number of metres, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """One obstacle: a Coal shape with a pose, optionally moving in a straight line.
+
+    Build with the class methods (:meth:`sphere`, :meth:`box`, ...) or :meth:`from_dict`.
+
+    Attributes:
+        name: unique within a scene.
+        kind: one of :data:`OBSTACLE_TYPES`.
+        geometry: the Coal collision shape (in the obstacle's local frame).
+        position: [m] at t = 0.
+        rotation: 3x3, local -> world.
+        velocity: [m/s], constant, or zero.
+        until: [s] time after which a moving obstacle stays where it is (None: never stops).
+        spec: the fields it was built from (for writing TOML back and for the viewer).
+    """
+
+    name: str
+    kind: str
+    geometry: Any
+    position: np.ndarray
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    until: float | None = None
+    spec: dict = field(default_factory=dict)
+
+    # -- construction --------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, d: dict, base_dir: Path | None = None) -> "Obstacle":
+        """An obstacle from a TOML table (see the module docstring for the fields)."""
+        if not isinstance(d, dict):
+            raise SceneError(f"an obstacle must be a table of fields, got {d!r}")
+        name = d.get("name")
+        if not isinstance(name, str) or not name:
+            raise SceneError(f"an obstacle has no 'name' (a non-empty string); its fields are {sorted(d)}")
+        kind = d.get("type")
+        if kind is None:
+            raise SceneError(f"obstacle {name!r}: missing field 'type' (one of {', '.join(OBSTACLE_TYPES)})")
+        if kind not in REQUIRED_FIELDS:
+            raise SceneError(f"obstacle {name!r}: unknown type {kind!r}; types are: {', '.join(OBSTACLE_TYPES)}")
+        needs_position = kind != "halfspace"
+        missing = [f for f in (("position",) if needs_position else ()) + REQUIRED_FIELDS[kind] if f not in d]
+        if missing:
+            raise SceneError(f"obstacle {name!r} ({kind}): missing field {missing[0]!r}; a {kind} needs {', '.join((('position',) if needs_position else ()) + REQUIRED_FIELDS[kind])}")
+        allowed = {"name", "type", "position", *REQUIRED_FIELDS[kind], *OPTIONAL_FIELDS}
+        unknown = sorted(set(d) - allowed)
+        if unknown:
+            raise SceneError(f"obstacle {name!r} ({kind}): unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+        position = _vec(name, "position", d.get("position", (0.0, 0.0, 0.0)))
+        rotation = rpy_matrix(_vec(name, "rpy", d["rpy"])) if "rpy" in d else np.eye(3)
+        velocity = _vec(name, "velocity", d["velocity"]) if "velocity" in d else np.zeros(3)
+        until = None
+        if "until" in d:
+            until = float(d["until"])
+            if not (math.isfinite(until) and until >= 0):
+                raise SceneError(f"obstacle {name!r}: field 'until' must be a time >= 0 s, got {d['until']!r}")
+        spec = dict(d)
+        if kind == "point":
+            geometry = coal.Sphere(0.0)
+        elif kind == "sphere":
+            geometry = coal.Sphere(_positive(name, "radius", d["radius"]))
+        elif kind == "box":
+            size = _vec(name, "size", d["size"])
+            if np.any(size <= 0):
+                raise SceneError(f"obstacle {name!r}: field 'size' must be 3 positive extents in metres, got {d['size']!r}")
+            geometry = coal.Box(*size)
+        elif kind == "cylinder":
+            geometry = coal.Cylinder(_positive(name, "radius", d["radius"]), _positive(name, "length", d["length"]))
+        elif kind == "capsule":
+            geometry = coal.Capsule(_positive(name, "radius", d["radius"]), _positive(name, "length", d["length"]))
+        elif kind == "halfspace":
+            normal = _vec(name, "normal", d["normal"])
+            norm = np.linalg.norm(normal)
+            if norm == 0:
+                raise SceneError(f"obstacle {name!r}: field 'normal' must be a non-zero vector")
+            try:
+                offset = float(d["offset"])
+            except (TypeError, ValueError) as e:
+                raise SceneError(f"obstacle {name!r}: field 'offset' must be a number of metres, got {d['offset']!r}") from e
+            normal = normal / norm
+            geometry = coal.Halfspace(normal, offset)
+            spec["normal"], spec["offset"] = normal.tolist(), offset
+        else:  # mesh
+            path = Path(d["file"])
+            if not path.is_absolute() and base_dir is not None:
+                path = base_dir / path
+            if not path.is_file():
+                raise SceneError(f"obstacle {name!r}: mesh file {str(path)!r} does not exist")
+            scale = float(d.get("scale", 1.0))
+            try:
+                geometry = coal.MeshLoader().load(str(path), np.full(3, scale))
+            except Exception as e:  # Coal raises a bare RuntimeError for unreadable files
+                raise SceneError(f"obstacle {name!r}: cannot read mesh file {str(path)!r}: {e}") from e
+            spec["file"] = str(path)
+        return cls(name, kind, geometry, position, rotation, velocity, until, spec)
+
+    @classmethod
+    def point(cls, name: str, position) -> "Obstacle":
+        return cls.from_dict({"name": name, "type": "point", "position": list(position)})
+
+    @classmethod
+    def sphere(cls, name: str, position, radius: float, **extra) -> "Obstacle":
+        return cls.from_dict({"name": name, "type": "sphere", "position": list(position), "radius": radius, **extra})
+
+    @classmethod
+    def box(cls, name: str, position, size, rpy=None, **extra) -> "Obstacle":
+        d = {"name": name, "type": "box", "position": list(position), "size": list(size), **extra}
+        if rpy is not None:
+            d["rpy"] = list(rpy)
+        return cls.from_dict(d)
+
+    @classmethod
+    def cylinder(cls, name: str, position, radius: float, length: float, rpy=None, **extra) -> "Obstacle":
+        d = {"name": name, "type": "cylinder", "position": list(position), "radius": radius, "length": length, **extra}
+        if rpy is not None:
+            d["rpy"] = list(rpy)
+        return cls.from_dict(d)
+
+    @classmethod
+    def capsule(cls, name: str, position, radius: float, length: float, rpy=None, **extra) -> "Obstacle":
+        d = {"name": name, "type": "capsule", "position": list(position), "radius": radius, "length": length, **extra}
+        if rpy is not None:
+            d["rpy"] = list(rpy)
+        return cls.from_dict(d)
+
+    @classmethod
+    def halfspace(cls, name: str, normal, offset: float) -> "Obstacle":
+        return cls.from_dict({"name": name, "type": "halfspace", "normal": list(normal), "offset": offset})
+
+    @classmethod
+    def floor(cls, z: float, name: str = "floor") -> "Obstacle":
+        """The floor as a half-space: everything below height ``z`` [m] is solid."""
+        return cls.halfspace(name, (0.0, 0.0, 1.0), z)
+
+    # -- motion ----------------------------------------------------------------------------
+    @property
+    def moving(self) -> bool:
+        return bool(np.any(self.velocity != 0.0))
+
+    def position_at(self, t: float) -> np.ndarray:
+        """Position at time ``t`` [s] along its straight-line motion."""
+        if not self.moving:
+            return self.position.copy()
+        tt = max(0.0, t if self.until is None else min(t, self.until))
+        return self.position + tt * self.velocity
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        if self.until is not None and t >= self.until:
+            return np.zeros(3)
+        return self.velocity.copy()
+
+    def to_dict(self) -> dict:
+        d = dict(self.spec)
+        if self.kind != "halfspace":
+            d["position"] = [float(v) for v in self.position]
+        return d
+
+
+class Scene:
+    """The obstacles around the arm. Obstacles move with :meth:`move`; nothing is rebuilt."""
+
+    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene"):
+        self.name = name
+        self._obstacles: dict[str, Obstacle] = {}
+        self._poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.version = 0
+        self.time = 0.0
+        self._listeners: list[Callable[["Scene"], None]] = []
+        for o in obstacles:
+            self.add(o)
+
+    # -- contents --------------------------------------------------------------------------
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        return tuple(self._obstacles.values())
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self._obstacles)
+
+    def __len__(self) -> int:
+        return len(self._obstacles)
+
+    def __iter__(self):
+        return iter(self._obstacles.values())
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._obstacles
+
+    def obstacle(self, name: str) -> Obstacle:
+        try:
+            return self._obstacles[name]
+        except KeyError:
+            raise ObstacleNotFoundError(
+                f"no obstacle named {name!r} in scene {self.name!r}; obstacles are: {', '.join(self._obstacles) or '(none)'}"
+            ) from None
+
+    def add(self, obstacle: Obstacle) -> Obstacle:
+        if obstacle.name in self._obstacles:
+            raise SceneError(f"scene {self.name!r} already has an obstacle named {obstacle.name!r}")
+        self._obstacles[obstacle.name] = obstacle
+        self._poses[obstacle.name] = (obstacle.position_at(self.time), obstacle.rotation.copy())
+        self.version += 1
+        return obstacle
+
+    def remove(self, name: str) -> None:
+        self.obstacle(name)
+        del self._obstacles[name], self._poses[name]
+        self.version += 1
+
+    # -- poses -----------------------------------------------------------------------------
+    def pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Current (position, rotation) of an obstacle (copies)."""
+        self.obstacle(name)
+        p, R = self._poses[name]
+        return p.copy(), R.copy()
+
+    def move(self, name: str, position, rpy=None) -> None:
+        """Place an obstacle at ``position`` [m] (and orientation ``rpy`` [rad]) now."""
+        o = self.obstacle(name)
+        if o.kind == "halfspace":
+            raise SceneError(f"obstacle {name!r} is a half-space; it has no position to move")
+        p = _vec(name, "position", position)
+        R = rpy_matrix(_vec(name, "rpy", rpy)) if rpy is not None else self._poses[name][1]
+        self._poses[name] = (p, R)
+        self.version += 1
+
+    def set_time(self, t: float) -> None:
+        """Put every moving obstacle where its velocity has taken it at time ``t`` [s]."""
+        self.time = float(t)
+        changed = False
+        for o in self._obstacles.values():
+            if o.moving:
+                self._poses[o.name] = (o.position_at(t), self._poses[o.name][1])
+                changed = True
+        if changed:
+            self.version += 1
+
+    @property
+    def has_moving(self) -> bool:
+        return any(o.moving for o in self._obstacles.values())
+
+    def copy(self) -> "Scene":
+        s = Scene(self._obstacles.values(), name=self.name)
+        s._poses = {k: (p.copy(), R.copy()) for k, (p, R) in self._poses.items()}
+        s.time = self.time
+        return s
+
+    # -- files -----------------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict, base_dir: Path | None = None, name: str = "scene") -> "Scene":
+        if not isinstance(data, dict):
+            raise SceneError("a scene must be a table with an [[obstacles]] array")
+        unknown = sorted(set(data) - {"obstacles", "name"})
+        if unknown:
+            raise SceneError(f"scene {name!r}: unknown top-level key {unknown[0]!r}; allowed: 'name', 'obstacles'")
+        obstacles = data.get("obstacles", [])
+        if not isinstance(obstacles, list):
+            raise SceneError(f"scene {name!r}: 'obstacles' must be an array of tables ([[obstacles]])")
+        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)))
+
+    @classmethod
+    def from_toml(cls, path) -> "Scene":
+        """Load a scene file (format in the module docstring). Mesh files are relative to it."""
+        path = Path(path)
+        if not path.is_file():
+            raise SceneError(f"scene file {str(path)!r} does not exist")
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as e:
+            raise SceneError(f"scene file {str(path)!r} is not valid TOML: {e}") from e
+        return cls.from_dict(data, base_dir=path.parent, name=path.stem)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
+
+    def to_toml(self, path) -> None:
+        """Write the scene (initial poses) as TOML that :meth:`from_toml` reads back."""
+
+        def val(v):
+            if isinstance(v, str):
+                return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            if isinstance(v, (list, tuple, np.ndarray)):
+                return "[" + ", ".join(val(x) for x in v) + "]"
+            return repr(float(v)) if isinstance(v, (float, np.floating)) else str(v)
+
+        lines = [f"name = {val(self.name)}", ""]
+        for o in self._obstacles.values():
+            lines.append("[[obstacles]]")
+            lines += [f"{k} = {val(v)}" for k, v in o.to_dict().items()]
+            lines.append("")
+        Path(path).write_text("\n".join(lines))
+
+    def __repr__(self) -> str:
+        return f"Scene({self.name!r}, obstacles=[{', '.join(f'{o.name}:{o.kind}' for o in self)}])"
+
+
+def thesis_scene(position=(0.0, -0.02, 0.293), name: str = "obstacle") -> Scene:
+    """The thesis's test 4.4: one point obstacle, by default at (0, -0.02, 0.293) m."""
+    return Scene([Obstacle.point(name, position)], name="thesis-4.4")
