@@ -1,0 +1,1 @@
+"""The serial bridge to the arm (see docs/bridge.md)."""
