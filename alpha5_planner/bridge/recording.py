@@ -1,0 +1,168 @@
+"""Recordings of a replay: time-stamped commanded and measured joints, and what they show.
+
+The recording is a CSV written as the arm moves, one flushed line per sample, so an interrupted
+run keeps every sample already measured::
+
+    t,cmd_base,cmd_shoulder,cmd_elbow,cmd_wrist,meas_base,meas_shoulder,meas_elbow,meas_wrist
+
+``t`` is seconds since streaming began; ``cmd_*`` is the trajectory's reference position at
+``t`` and ``meas_*`` the position the arm answered to the request sent at ``t`` (radians).
+:func:`save_npz` and :func:`save_mat` export it for NumPy and MATLAB; :func:`tracking_error`
+and :func:`plot_tracking` give the numbers and the figure of the thesis's arm test.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import params as P
+from ..exceptions import BridgeError
+
+COLUMNS: tuple[str, ...] = (
+    "t",
+    *(f"cmd_{n}" for n in P.JOINT_NAMES),
+    *(f"meas_{n}" for n in P.JOINT_NAMES),
+)
+
+
+class CsvRecorder:
+    """Appends samples to a recording CSV, flushing every line. A context manager."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            self._f = open(self.path, "w", newline="")
+        except OSError as e:
+            raise BridgeError(f"cannot write the recording {self.path}: {e}") from e
+        self._w = csv.writer(self._f)
+        self._w.writerow(COLUMNS)
+        self._f.flush()
+        self.samples = 0
+
+    def append(self, t: float, cmd, meas) -> None:
+        """One sample: time [s], commanded and measured joints (4 each) [rad]."""
+        self._w.writerow([f"{t:.6f}", *(f"{v:.9g}" for v in cmd), *(f"{v:.9g}" for v in meas)])
+        self._f.flush()
+        self.samples += 1
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+    def __enter__(self) -> CsvRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recording read back.
+
+    Attributes:
+        t: sample times, shape (N,) [s].
+        cmd: commanded (reference) joints, shape (N, 4) [rad].
+        meas: measured joints, shape (N, 4) [rad].
+    """
+
+    t: np.ndarray
+    cmd: np.ndarray
+    meas: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+def load_recording(path: str | Path) -> Recording:
+    """Read a recording CSV; a last line cut short by an interruption is skipped."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+    except OSError as e:
+        raise BridgeError(f"cannot read the recording {path}: {e}") from e
+    if not rows or [c.strip() for c in rows[0]] != list(COLUMNS):
+        raise BridgeError(f"{path} is not a recording: its header must be {','.join(COLUMNS)}")
+    data = []
+    for r in rows[1:]:
+        try:
+            vals = [float(c) for c in r]
+        except ValueError:
+            continue
+        if len(vals) == len(COLUMNS):
+            data.append(vals)
+    a = np.array(data, dtype=float).reshape(-1, len(COLUMNS))
+    return Recording(t=a[:, 0], cmd=a[:, 1:5], meas=a[:, 5:9])
+
+
+def save_npz(rec: Recording, path: str | Path) -> None:
+    """NumPy archive with arrays ``t`` (N,), ``cmd`` (N, 4), ``meas`` (N, 4) and ``joint_names``."""
+    np.savez(path, t=rec.t, cmd=rec.cmd, meas=rec.meas, joint_names=np.array(P.JOINT_NAMES))
+
+
+def save_mat(rec: Recording, path: str | Path) -> None:
+    """MATLAB .mat file with variables ``t`` (N x 1), ``cmd``, ``meas`` (N x 4) and ``joint_names``."""
+    from scipy.io import savemat
+
+    savemat(str(path), {"t": rec.t[:, None], "cmd": rec.cmd, "meas": rec.meas,
+                        "joint_names": np.array(P.JOINT_NAMES, dtype=object)})
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """How closely the arm followed, per joint (base, shoulder, elbow, wrist).
+
+    Attributes:
+        max_abs: largest |measured - commanded| over the recording [rad].
+        rms: root mean square of measured - commanded [rad].
+        final: measured - goal at the last sample [rad].
+    """
+
+    max_abs: np.ndarray
+    rms: np.ndarray
+    final: np.ndarray
+
+
+def tracking_error(rec: Recording, goal=None) -> TrackingError:
+    """Tracking error of a recording; ``goal`` [rad] defaults to the last commanded joints."""
+    if len(rec) == 0:
+        raise BridgeError("the recording has no samples")
+    e = rec.meas - rec.cmd
+    goal = rec.cmd[-1] if goal is None else np.asarray(goal, dtype=float)
+    return TrackingError(max_abs=np.max(np.abs(e), axis=0), rms=np.sqrt(np.mean(e * e, axis=0)),
+                         final=rec.meas[-1] - goal)
+
+
+def format_tracking(err: TrackingError, deg: bool = False) -> str:
+    """A small table of the tracking error, in radians (or degrees)."""
+    conv, unit = (np.degrees, "deg") if deg else ((lambda x: x), "rad")
+    lines = [f"tracking error [{unit}]   " + "  ".join(f"{n:>9}" for n in P.JOINT_NAMES)]
+    for label, v in (("max |meas - cmd|", err.max_abs), ("rms  (meas - cmd)", err.rms), ("final (meas - goal)", err.final)):
+        lines.append(f"{label:<24}" + "  ".join(f"{x:9.4f}" for x in conv(v)))
+    return "\n".join(lines)
+
+
+def plot_tracking(rec: Recording, path: str | Path, title: str | None = None) -> None:
+    """Commanded against measured, per joint, in degrees: the figure of the thesis's arm test."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(P.NQ, 1, figsize=(8, 9), sharex=True)
+    for j, ax in enumerate(axes):
+        ax.plot(rec.t, np.degrees(rec.cmd[:, j]), label="commanded", lw=1.5)
+        ax.plot(rec.t, np.degrees(rec.meas[:, j]), "--", label="measured", lw=1.2)
+        ax.set_ylabel(f"{P.JOINT_NAMES[j]} [deg]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title or "Replay: commanded and measured joints")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
