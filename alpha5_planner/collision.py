@@ -88,6 +88,7 @@ class CollisionModel:
         self.scene = scene if scene is not None else Scene()
         custom = arm_geometry is not None
         gm = (arm_geometry if custom else robot.collision_model).copy()
+        self.geom_model_arm = arm_geometry if custom else robot.collision_model
         self.n_arm = gm.ngeoms
         self._obstacle_geom: dict[str, int] = {}
         for o in self.scene:

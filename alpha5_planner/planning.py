@@ -241,14 +241,16 @@ def plan(
     elapsed = time.perf_counter() - t0
     # -- the independent check ----------------------------------------------------------------
     t1 = time.perf_counter()
-    checker = result.extras.pop("_checker", None) or CollisionModel(robot, scene)
+    extras_in = dict(result.extras)
+    checker = extras_in.pop("_checker", None) or CollisionModel(robot, scene)
+    margin = float(extras_in.pop("_check_margin", 0.0))
     path = np.atleast_2d(np.asarray(result.path, dtype=float))
     status, message = result.status, result.message
     if path.shape[1:] != (4,) or len(path) == 0 or not np.allclose(path[0], q_start, atol=1e-9):
         status, message = Status.INVALID_PATH, "the planner's path does not start at q_start"
         check_ok, min_clear = False, float("nan")
     else:
-        pc = checker.check_path(path, resolution=check_resolution)
+        pc = checker.check_path(path, resolution=check_resolution, margin=margin)
         check_ok, min_clear = pc.ok, pc.min_distance
         if not pc.ok and status is Status.SUCCESS:
             status = Status.INVALID_PATH
@@ -256,7 +258,7 @@ def plan(
     if status is Status.SUCCESS and np.linalg.norm(path[-1] - q_goal) >= GOAL_TOLERANCE + 1e-12:
         status = Status.INVALID_PATH
         message = f"the planner reported success but ends {np.degrees(np.linalg.norm(path[-1] - q_goal)):.2f} deg from the goal"
-    extras = dict(result.extras)
+    extras = extras_in
     extras.setdefault("q_goal", q_goal)
     extras["path_check_ok"] = check_ok
     timings = dict(result.timings)

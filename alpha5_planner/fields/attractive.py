@@ -1,0 +1,89 @@
+"""Attractive terms: control points pulled to their goal positions, and the joints to the goal.
+
+The thesis's field (eq. 3.1-3.2), per control point ``i`` with ``e = o_i(q) - o_i(q_goal)``::
+
+    U_i = 1/2 gamma_i |e|^2                  if |e| <= d
+    U_i = d gamma_i |e| - 1/2 gamma_i d^2    if |e| >  d      (conic: the pull is bounded)
+
+which is C1 at ``|e| = d``. :class:`JointAttraction` is the same shape in joint space,
+``e = W (q - q_goal)``: it sees every joint (the wrist moves no DH origin) and has no local
+minimum in free space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import FieldState, FieldTerm
+
+
+def quadratic_conic(norm: np.ndarray, gain: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """Value and ``dU/d|e|`` of the quadratic-within-d, conic-beyond profile (vectorised)."""
+    quad = norm <= d
+    value = np.where(quad, 0.5 * gain * norm**2, d * gain * norm - 0.5 * gain * d * d)
+    slope = np.where(quad, gain * norm, d * gain)
+    return value, slope
+
+
+@dataclass(frozen=True, eq=False)
+class PointAttraction(FieldTerm):
+    """Control points (frames) pulled towards where they are at the goal configuration.
+
+    Attributes:
+        frame_ids: Pinocchio frame ids of the control points.
+        joints: the joint carrying each frame.
+        targets: (k, 3) their positions at the goal [m].
+        gains: (k,) gamma_i [U] / [m^2] in the quadratic region.
+        d: the quadratic-to-conic switch distance [m].
+    """
+
+    frame_ids: tuple[int, ...]
+    joints: np.ndarray
+    targets: np.ndarray
+    gains: np.ndarray
+    d: float
+    name: str = "attractive"
+
+    def positions(self, state: FieldState) -> np.ndarray:
+        return np.array([state.data.oMf[f].translation for f in self.frame_ids])
+
+    def evaluate(self, state: FieldState, gradient: bool = True) -> float:
+        x = self.positions(state)
+        e = x - self.targets
+        norm = np.sqrt((e * e).sum(axis=1))
+        value, slope = quadratic_conic(norm, self.gains, self.d)
+        if gradient:
+            unit = e / np.where(norm > 0, norm, 1.0)[:, None]
+            state.add_point_gradients(self.joints, x, slope[:, None] * unit)
+        return float(value.sum())
+
+
+@dataclass(frozen=True, eq=False)
+class JointAttraction(FieldTerm):
+    """The joints pulled to the goal: quadratic-conic in ``|W (q - q_goal)|``.
+
+    Attributes:
+        q_goal: (4,) [rad].
+        weights: (4,) W, per-joint weights [-].
+        gain: [U] / [rad^2] in the quadratic region.
+        d: the quadratic-to-conic switch [rad].
+    """
+
+    q_goal: np.ndarray
+    weights: np.ndarray
+    gain: float
+    d: float
+    name: str = "joint_attractive"
+
+    def evaluate(self, state: FieldState, gradient: bool = True) -> float:
+        e = self.weights * (state.q - self.q_goal)
+        norm = float(np.sqrt(e @ e))
+        if norm <= self.d:
+            value, slope = 0.5 * self.gain * norm * norm, self.gain * norm
+        else:
+            value, slope = self.d * self.gain * norm - 0.5 * self.gain * self.d**2, self.d * self.gain
+        if gradient and norm > 0:
+            state.add_joint_gradient(slope * self.weights * e / norm)
+        return value

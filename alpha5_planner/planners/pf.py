@@ -1,0 +1,148 @@
+"""``pf``: the thesis's method with its defects removed, on the real link geometry.
+
+What changes against the thesis (and why):
+
+- **Every joint observable, no free-space minima.** The attraction is in joint space,
+  ``U = quadratic-conic(|W (q - q_goal)|)``: it pulls every joint, the wrist included (the wrist
+  moves no DH origin, so origin attraction cannot drive it), and it is convex, so free space has no
+  local minimum. The thesis's 180-degree base error is the other inverse-kinematics branch: origin
+  attraction cannot tell ``(theta0, theta1, theta2)`` from its over-arm twin
+  ``(theta0 + pi, ...)`` except through frame 1's 20 mm offset, and the descent settles in
+  whichever twin's base angle is nearer the start. Workspace attraction of control points is still
+  available (``point_gains``), off by default.
+- **Real geometry.** Repulsion acts between Coal's nearest points of the real link shapes
+  (capsules of radius 20 mm and the jaw boxes) and every obstacle type, and between non-adjacent
+  links (self), with gains scaled so that attraction and repulsion balance at about half the
+  cutoff instead of repulsion dominating by four orders of magnitude.
+- **Steps.** The step comes from a strong-Wolfe line search along the normalised direction, capped
+  at ``alpha_max`` so that consecutive configurations stay close; each step's segment is certified
+  collision-free (clearance bound, else a dense check).
+- **Limits.** The direction is projected on the joint-limit box: no path leaves the limits.
+- **Stuck is a status.** A progress monitor (no new best U and no travel over a window) stops the
+  descent with ``local minimum``; ``auto`` then escapes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..fields.potential import pf_field
+from ..planning import PlanResult, Problem, Status, resolve_options
+from ..search.descent import DescentSettings, descend
+
+
+@dataclass(frozen=True)
+class PFOptions:
+    """Options of the ``pf`` planner. Units in brackets; U is the (unitless) potential.
+
+    Attributes:
+        joint_gain: attraction gain in the quadratic region [U / rad^2].
+        joint_weights: per-joint weights W of the joint-space error [-] (base, shoulder, elbow, wrist).
+        joint_d: quadratic-to-conic switch of the joint attraction [rad].
+        point_frames, point_gains: optional workspace attraction of frames [U / m^2]; 0 = off.
+        point_d: quadratic-to-conic switch of the workspace attraction [m].
+        delta: arm-obstacle repulsive gain [U m^2]; d0: its cutoff [m].
+        delta_self: link-link repulsive gain [U m^2]; d0_self: its cutoff [m] (> 0).
+        alpha_max: largest step [rad]; alpha0: first trial step of the line search [rad].
+        max_iterations: descent iterations.
+        tolerance: success when |q - q_goal| < tolerance [rad] (the thesis's 2 deg).
+        progress_window: iterations without progress before the descent is declared stuck.
+        progress_min_travel: travel over the window below which it is stuck [rad].
+    """
+
+    joint_gain: float = 1.0
+    joint_weights: tuple = (1.0, 1.0, 1.0, 1.0)
+    joint_d: float = 0.5
+    point_frames: tuple = ("dh2", "ee", "jaw_tip")
+    point_gains: tuple = (0.0, 0.0, 0.0)
+    point_d: float = 0.1
+    delta: float = 1e-4
+    d0: float = 0.05
+    delta_self: float = 1e-6
+    d0_self: float = 0.01
+    alpha_max: float = 0.05
+    alpha0: float = 0.05
+    c1: float = 1e-4
+    c2: float = 0.9
+    max_iterations: int = 2000
+    tolerance: float = float(np.radians(2.0))
+    progress_window: int = 30
+    progress_min_travel: float = 0.03
+
+    def __post_init__(self):
+        checks = {
+            "joint_gain": self.joint_gain > 0,
+            "joint_d": self.joint_d > 0,
+            "delta": self.delta >= 0,
+            "d0": self.d0 > 0,
+            "delta_self": self.delta_self >= 0,
+            "d0_self": self.d0_self > 0,
+            "alpha_max": self.alpha_max > 0,
+            "alpha0": self.alpha0 > 0,
+            "max_iterations": self.max_iterations > 0,
+            "tolerance": self.tolerance > 0,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"PFOptions: {bad[0]} = {getattr(self, bad[0])!r} is out of range (see the PFOptions docstring)")
+        if len(self.joint_weights) != 4 or min(self.joint_weights) <= 0:
+            raise ValueError(f"PFOptions: joint_weights must be 4 positive numbers, got {self.joint_weights!r}")
+        if len(self.point_gains) != len(self.point_frames):
+            raise ValueError("PFOptions: point_gains needs one gain per frame in point_frames")
+
+
+_STATUS = {"success": Status.SUCCESS, "local minimum": Status.LOCAL_MINIMUM, "iteration limit": Status.ITERATION_LIMIT,
+           "blocked": Status.LOCAL_MINIMUM}
+
+
+def descent_settings(o: PFOptions) -> DescentSettings:
+    return DescentSettings(
+        step_rule="wolfe",
+        alpha0=o.alpha0,
+        alpha_max=o.alpha_max,
+        c1=o.c1,
+        c2=o.c2,
+        max_iterations=o.max_iterations,
+        tolerance=o.tolerance,
+        limits="project",
+        stop_on_minimum=True,
+        certify_segments=True,
+        finish_at_goal=True,
+        progress_window=o.progress_window,
+        progress_min_travel=o.progress_min_travel,
+    )
+
+
+def run_pf(problem: Problem, o: PFOptions, rng, q_start=None):
+    """The descent itself (``auto`` calls it from intermediate configurations)."""
+    field = pf_field(problem.robot, problem.scene, problem.q_goal, o)
+    q0 = problem.q_start if q_start is None else q_start
+    out = descend(field, q0, problem.q_goal, problem.robot.q_min, problem.robot.q_max, descent_settings(o), rng,
+                  segment_checker=field.collision)
+    return field, out
+
+
+def plan_pf(problem: Problem, options, rng) -> PlanResult:
+    o = resolve_options(PFOptions, options)
+    field, out = run_pf(problem, o, rng)
+    status = _STATUS[out.status]
+    err = np.degrees(np.linalg.norm(out.path[-1] - problem.q_goal))
+    msg = {
+        Status.SUCCESS: f"reached the goal in {out.iterations} steps",
+        Status.LOCAL_MINIMUM: f"stuck in a local minimum {err:.1f} deg from the goal after {out.iterations} steps",
+        Status.ITERATION_LIMIT: f"iteration limit ({o.max_iterations}) reached {err:.1f} deg from the goal",
+    }[status]
+    return PlanResult(
+        status=status,
+        path=out.path,
+        iterations=out.iterations,
+        time_s=out.time_s,
+        method="pf",
+        potential=out.potential,
+        message=msg,
+        timings={"descent": out.time_s},
+        extras={"alphas": out.alphas, "first_minimum": out.first_minimum, "wolfe_converged": out.wolfe_converged,
+                "evaluations": out.evaluations},
+    )

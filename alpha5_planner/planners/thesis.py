@@ -1,0 +1,132 @@
+"""The thesis's planner, reproduced faithfully (chapters 2.3 and 3 of the thesis).
+
+Model: control points at the origins of DH frames 1-4, links as segments between those origins,
+point obstacles, the floating repelled point, all gains 1, ``d0 = 0.08 m``. Search: normalised
+gradient descent with constant ``alpha = 0.01 rad``, success at ``|q - q_goal| < 2 deg``, 1000
+iterations (3000 with obstacles). The faithful runs go to the iteration cap, as the thesis's did;
+a run that ends stuck reports ``local minimum`` (the iteration at which this project's progress
+monitor first saw it stuck is in ``extras["first_minimum"]``).
+
+- ``thesis``: the baseline.
+- ``thesis-walk``: the random walk of s = 4 steps of +-q_v per joint when U has risen three times
+  (ignores obstacles, as the thesis's did).
+- ``thesis-wolfe``: step sizes from a line search that satisfies the strong Wolfe conditions,
+  done correctly (Nocedal and Wright, algorithms 3.5-3.6), from alpha0 = 1.
+
+Joint limits: the thesis did not check them; here the descent clips to them, so no path leaves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..fields.potential import thesis_field
+from ..params import LINK_RADIUS
+from ..planning import PlanResult, Problem, Status, resolve_options
+from ..search.descent import DescentSettings, descend
+
+
+@dataclass(frozen=True)
+class ThesisOptions:
+    """Options of the thesis presets (defaults are the thesis's values).
+
+    Attributes:
+        gains: gamma_i of the control points at DH origins 1..4 [U]/[m^2].
+        d: switch from quadratic to conic attraction [m] (not stated in the thesis; 0.1 m).
+        delta: repulsive gain [U m^2].
+        d0: repulsive cutoff [m].
+        alpha: constant step [rad].
+        max_iterations: None = 1000, or 3000 when the scene has obstacles.
+        walk_step: q_v of the random walk [rad] (thesis-walk), s = walk_steps steps.
+        alpha0: first Wolfe trial step [rad] (thesis-wolfe); c1, c2: the Wolfe constants.
+        tolerance: success threshold on |q - q_goal| [rad].
+    """
+
+    gains: tuple = (1.0, 1.0, 1.0, 1.0)
+    d: float = 0.1
+    delta: float = 1.0
+    d0: float = 0.08
+    alpha: float = 0.01
+    max_iterations: int | None = None
+    walk_step: float = float(np.radians(1.0))
+    walk_steps: int = 4
+    alpha0: float = 1.0
+    c1: float = 1e-4
+    c2: float = 0.9
+    tolerance: float = float(np.radians(2.0))
+
+    def __post_init__(self):
+        if len(self.gains) != 4 or any(not np.isfinite(g) or g < 0 for g in self.gains):
+            raise ValueError(f"gains must be 4 non-negative numbers (DH origins 1..4), got {self.gains!r}")
+        if not (self.alpha > 0 and self.d > 0 and self.d0 > 0 and self.delta >= 0):
+            raise ValueError("alpha, d and d0 must be > 0 and delta >= 0")
+
+
+_STATUS = {"success": Status.SUCCESS, "local minimum": Status.LOCAL_MINIMUM, "iteration limit": Status.ITERATION_LIMIT,
+           "blocked": Status.LOCAL_MINIMUM}
+
+
+def _run(problem: Problem, options, rng, variant: str) -> PlanResult:
+    o = resolve_options(ThesisOptions, options)
+    field = thesis_field(problem.robot, problem.scene, problem.q_goal, o.gains, o.d, o.delta, o.d0)
+    max_it = o.max_iterations or (3000 if len(problem.scene) else 1000)
+    settings = DescentSettings(
+        step_rule="wolfe" if variant == "wolfe" else "constant",
+        alpha=o.alpha,
+        alpha0=o.alpha0,
+        c1=o.c1,
+        c2=o.c2,
+        max_iterations=max_it,
+        tolerance=o.tolerance,
+        limits="clip",
+        walk_step=o.walk_step if variant == "walk" else None,
+        walk_steps=o.walk_steps,
+        walk_trigger="rises",
+    )
+    out = descend(field, problem.q_start, problem.q_goal, problem.robot.q_min, problem.robot.q_max, settings, rng)
+    status = _STATUS[out.status]
+    err = np.degrees(np.linalg.norm(out.path[-1] - problem.q_goal))
+    msg = {
+        Status.SUCCESS: f"reached the goal in {out.iterations} steps",
+        Status.LOCAL_MINIMUM: f"stuck in a local minimum {err:.1f} deg from the goal after {out.iterations} steps"
+        + (f" (first stuck at step {out.first_minimum})" if out.first_minimum else ""),
+        Status.ITERATION_LIMIT: f"iteration limit ({max_it}) reached {err:.1f} deg from the goal",
+    }[status]
+    return PlanResult(
+        status=status,
+        path=out.path,
+        iterations=out.iterations,
+        time_s=out.time_s,
+        method="thesis",
+        potential=out.potential,
+        message=msg,
+        timings={"descent": out.time_s},
+        extras={
+            "alphas": out.alphas,
+            "first_minimum": out.first_minimum,
+            "walks": out.walks,
+            "wolfe_converged": out.wolfe_converged,
+            "evaluations": out.evaluations,
+            # the thesis's own world model (segments and points) is what its paths are checked on,
+            # with its links' 20 mm tube radius as the margin (a zero-radius segment never touches)
+            "_checker": field.collision.__class__(
+                problem.robot, problem.scene, self_collision=False, arm_geometry=field.collision.geom_model_arm
+            ),
+            "_check_margin": LINK_RADIUS,
+        },
+    )
+
+
+def plan_thesis(problem: Problem, options, rng) -> PlanResult:
+    return _run(problem, options, rng, "baseline")
+
+
+def plan_thesis_walk(problem: Problem, options, rng) -> PlanResult:
+    return _run(problem, options, rng, "walk")
+
+
+def plan_thesis_wolfe(problem: Problem, options, rng) -> PlanResult:
+    return _run(problem, options, rng, "wolfe")

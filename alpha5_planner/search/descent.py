@@ -1,0 +1,191 @@
+"""Normalised gradient descent on a potential field, as in the thesis (section 2.3.1.4)::
+
+    q_{k+1} = q_k + alpha_k tau_k / |tau_k|,     tau = -grad U
+
+with a constant ``alpha`` (the thesis's baseline) or ``alpha_k`` from a strong-Wolfe line search;
+optional random walks when a detector says the descent is stuck; joint limits never left
+(clipping, or projecting the direction onto the feasible box); optional certification that every
+step's segment is collision-free.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..collision import REACH_BOUND, CollisionModel
+from ..fields.potential import PotentialField
+from .linesearch import wolfe_line_search
+from .minima import ProgressMonitor, RiseCounter
+from .walk import random_walk
+
+
+@dataclass(frozen=True)
+class DescentSettings:
+    """How the descent steps. Units: radians in joint space."""
+
+    step_rule: str = "constant"  # "constant" | "wolfe"
+    alpha: float = 0.01  # [rad] constant step
+    alpha0: float = 1.0  # [rad] first trial step of the line search
+    alpha_max: float = np.inf  # [rad] largest step of the line search
+    c1: float = 1e-4
+    c2: float = 0.9
+    max_iterations: int = 1000
+    tolerance: float = float(np.radians(2.0))  # [rad] success when |q - q_goal| < tolerance
+    limits: str = "clip"  # "clip" (thesis) | "project" (the direction is projected on the box)
+    walk_step: float | None = None  # [rad] q_v of the thesis's random walk (None: no walk)
+    walk_steps: int = 4  # s
+    walk_trigger: str = "rises"  # "rises" (the thesis's U rose 3 times) | "progress"
+    stop_on_minimum: bool = False  # stop (status local minimum) when the progress monitor fires
+    certify_segments: bool = False  # check each step's segment against the collision model
+    finish_at_goal: bool = False  # once within tolerance, step exactly onto the goal if free
+    progress_window: int = 40
+    progress_min_travel: float = 0.02  # [rad]
+
+
+@dataclass
+class DescentOutcome:
+    path: np.ndarray
+    potential: np.ndarray
+    alphas: np.ndarray
+    status: str  # "success" | "local minimum" | "iteration limit" | "blocked"
+    iterations: int
+    first_minimum: int | None  # iteration at which the progress monitor first fired
+    walks: list = field(default_factory=list)  # iterations at which a walk was taken
+    wolfe_converged: int = 0
+    evaluations: int = 0
+    time_s: float = 0.0
+
+
+def _max_step_in_box(q, p, lo, hi) -> float:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_hi = np.where(p > 0, (hi - q) / p, np.inf)
+        t_lo = np.where(p < 0, (lo - q) / p, np.inf)
+    return float(max(0.0, min(t_hi.min(), t_lo.min())))
+
+
+def descend(
+    field: PotentialField,
+    q_start: np.ndarray,
+    q_goal: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    settings: DescentSettings,
+    rng: np.random.Generator,
+    segment_checker: CollisionModel | None = None,
+) -> DescentOutcome:
+    t0 = time.perf_counter()
+    s = settings
+    q = np.array(q_start, dtype=float)
+    U, g = field.evaluate(q)
+    path, pot, alphas = [q.copy()], [U], []
+    monitor = ProgressMonitor(window=s.progress_window, min_travel=s.progress_min_travel)
+    rises = RiseCounter(3)
+    first_minimum = None
+    walks: list[int] = []
+    wolfe_ok = 0
+    status = "iteration limit"
+    it = 0
+    clearance = field.clearance()
+    for it in range(1, s.max_iterations + 1):
+        if np.linalg.norm(q - q_goal) < s.tolerance:
+            status = "success"
+            it -= 1
+            break
+        d = -g
+        if s.limits == "project" or s.step_rule == "wolfe":  # a line search needs a feasible direction
+            d = np.where(((q <= q_min + 1e-12) & (d < 0)) | ((q >= q_max - 1e-12) & (d > 0)), 0.0, d)
+        norm = float(np.linalg.norm(d))
+        if norm == 0.0:
+            status = "local minimum"
+            first_minimum = first_minimum or it
+            break
+        p = d / norm
+        if s.step_rule == "constant":
+            a = s.alpha
+            q_new = np.clip(q + a * p, q_min, q_max)
+            U_new, g_new = field.evaluate(q_new)
+        else:
+            a_cap = min(s.alpha_max, _max_step_in_box(q, p, q_min, q_max))
+            if a_cap <= 1e-12:
+                status = "local minimum"
+                first_minimum = first_minimum or it
+                break
+
+            def phi(a, q=q, p=p):
+                u, gr = field.evaluate(np.clip(q + a * p, q_min, q_max))
+                return u, float(gr @ p)
+
+            ls = wolfe_line_search(phi, U, float(g @ p), alpha0=min(s.alpha0, a_cap), alpha_max=a_cap, c1=s.c1, c2=s.c2)
+            wolfe_ok += ls.converged
+            a = ls.alpha
+            if a <= 0.0:
+                status = "local minimum"
+                first_minimum = first_minimum or it
+                break
+            q_new = np.clip(q + a * p, q_min, q_max)
+            U_new, g_new = field.evaluate(q_new)
+        if segment_checker is not None and s.certify_segments:
+            new_clearance = field.clearance()
+            travel = float(np.abs(q_new - q).sum())
+            if clearance + new_clearance <= 2.0 * REACH_BOUND * travel:
+                # not certified by the clearance bound: check densely, shrink the step if needed
+                for _ in range(6):
+                    if segment_checker.check_path(np.array([q, q_new])).ok:
+                        break
+                    a *= 0.5
+                    q_new = np.clip(q + a * p, q_min, q_max)
+                else:
+                    status = "blocked"
+                    break
+                U_new, g_new = field.evaluate(q_new)
+                new_clearance = field.clearance()
+            clearance = new_clearance
+        q, U, g = q_new, U_new, g_new
+        path.append(q.copy())
+        pot.append(U)
+        alphas.append(a)
+        stuck = monitor.update(U, q)
+        if stuck and first_minimum is None:
+            first_minimum = it
+        if s.walk_step is not None:
+            fire = rises.update(U) if s.walk_trigger == "rises" else stuck
+            if fire:
+                for qw in random_walk(q, s.walk_step, s.walk_steps, rng, q_min, q_max):
+                    path.append(qw)
+                    U, g = field.evaluate(qw)
+                    pot.append(U)
+                    alphas.append(float(np.linalg.norm(qw - path[-2])))
+                q = path[-1].copy()
+                walks.append(it)
+                rises.reset()
+                monitor.reset()
+                clearance = field.clearance()
+        elif stuck and s.stop_on_minimum:
+            status = "local minimum"
+            break
+    else:
+        if np.linalg.norm(q - q_goal) < s.tolerance:
+            status = "success"
+        elif first_minimum is not None:
+            status = "local minimum"
+    if status == "success" and s.finish_at_goal and np.any(q != q_goal):
+        if segment_checker is None or segment_checker.check_path(np.array([q, q_goal])).ok:
+            path.append(np.array(q_goal, dtype=float))
+            pot.append(field.value(q_goal))
+            alphas.append(float(np.linalg.norm(q_goal - q)))
+    return DescentOutcome(
+        path=np.array(path),
+        potential=np.array(pot),
+        alphas=np.array(alphas),
+        status=status,
+        iterations=it,
+        first_minimum=first_minimum,
+        walks=walks,
+        wolfe_converged=wolfe_ok,
+        evaluations=field.evaluations,
+        time_s=time.perf_counter() - t0,
+    )
