@@ -1,0 +1,105 @@
+"""``alpha5 view``: the arm, a scene and a plan in meshcat, or a standalone HTML page of them."""
+
+from __future__ import annotations
+
+import time
+
+from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--scene", metavar="FILE.toml", help="a scene TOML file whose obstacles are drawn (default: no obstacles)")
+    motion = parser.add_mutually_exclusive_group()
+    motion.add_argument("--path", metavar="PLAN.json", help="a plan file (alpha5 plan --out) whose path is animated, with the end-effector trace")
+    motion.add_argument(
+        "--trajectory", metavar="TRAJ.csv", help="a trajectory CSV (t,base,...,v_wrist; seconds, radians) animated in real time"
+    )
+    motion.add_argument(
+        "--recording", metavar="RUN.csv",
+        help="a recorded run (t,cmd_base,...,meas_base,...): the measured arm, the commanded arm translucent, "
+        "obstacles moving as the scene's velocities say",
+    )
+    parser.add_argument("--html", metavar="OUT.html", help="write a standalone HTML page (no server) and exit, instead of opening the viewer")
+    add_q_argument(parser, "--q", "the configuration shown (default: the start of the motion, else 5 90 125 0 deg)", required=False)
+    add_deg_flag(parser)
+    parser.add_argument(
+        "--distances", action="store_true",
+        help="draw the witness points and nearest-point segments between the arm and the obstacles at the shown configuration",
+    )
+    parser.add_argument(
+        "--max-distance", type=float, default=None, metavar="M",
+        help="with --distances: only pairs closer than this many metres (default: every pair)",
+    )
+    parser.add_argument("--duration", type=float, default=None, metavar="S", help="stretch the animation to this many seconds (default: the motion's own timing)")
+    parser.add_argument("--fps", type=float, default=30.0, help="animation frames per second (default 30)")
+    parser.add_argument("--no-trace", action="store_true", help="do not draw the end-effector trace of the animation")
+    parser.add_argument("--open", action="store_true", help="open the live viewer in the default web browser")
+    parser.add_argument(
+        "--hold", type=float, default=None, metavar="S",
+        help="keep the live viewer's server running this many seconds, then exit (default: until Ctrl-C)",
+    )
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..robot import load_robot
+    from ..scene import Scene
+    from ..viewer import Viewer, ViewerError, load_plan_path
+
+    if args.fps <= 0 or not np.isfinite(args.fps):
+        raise ViewerError(f"--fps must be a positive number, got {args.fps}")
+    if args.duration is not None and not (args.duration > 0):
+        raise ViewerError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.hold is not None and args.hold < 0:
+        raise ViewerError(f"--hold must be a number of seconds >= 0, got {args.hold}")
+    if args.max_distance is not None and not args.distances:
+        raise ViewerError("--max-distance needs --distances")
+    robot = load_robot()
+    scene = Scene.from_toml(args.scene) if args.scene else Scene(name="no obstacles")
+    motion = None
+    if args.path:
+        motion = load_plan_path(args.path)
+    elif args.trajectory:
+        from ..trajectory import Trajectory
+
+        motion = Trajectory.from_csv(args.trajectory)
+    q = q_from_args(args.q, args.deg)
+    if q is not None:
+        robot.check_q(q)
+    viewer = Viewer(robot, scene, server=args.html is None)
+    try:
+        trace = None if args.no_trace else "ee"
+        anim = None
+        if args.recording:
+            anim = viewer.animate_recording(args.recording, fps=args.fps, duration=args.duration, trace=trace)
+        elif motion is not None:
+            anim = viewer.animate(motion, fps=args.fps, duration=args.duration, trace=trace)
+        if q is not None:
+            viewer.set_configuration(q)
+        if args.distances:
+            D = viewer.show_distances(viewer.q, max_distance=args.max_distance)
+            rows = [k for k, p in enumerate(D.pairs) if p.kind == "obstacle"]
+            if rows:
+                k = min(rows, key=lambda i: D.distance[i])
+                print(f"closest obstacle pair at {fmt_q(viewer.q, args.deg)}: {D.pairs[k].arm_name} - "
+                      f"{D.pairs[k].other_name} {D.distance[k] * 1000:.1f} mm")
+        shown = f"{len(scene)} obstacle(s)"
+        if anim is not None:
+            shown += f", an animation of {anim.duration:.1f} s ({len(anim.times)} frames)"
+        if args.html:
+            out = viewer.save_html(args.html)
+            print(f"wrote {out} ({shown}); open it in a browser")
+            return 0
+        print(f"showing the arm, {shown}")
+        if args.open:
+            viewer.open()
+        if args.hold is not None:
+            time.sleep(args.hold)
+        else:
+            print("press Ctrl-C to stop the viewer")
+            while True:
+                time.sleep(1.0)
+    finally:
+        viewer.close()
+    return 0
