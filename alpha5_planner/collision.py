@@ -116,6 +116,46 @@ class CollisionModel:
         self._scene_names = self.scene.names
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
 
+    # -- motion bounds -----------------------------------------------------------------------
+    def lever_bounds(self) -> np.ndarray:
+        """(P, nq) Lipschitz constants of the pair distances [m/rad].
+
+        ``|d_k(q') - d_k(q)| <= sum_j L[k, j] |q'_j - q_j|``: a joint-j rotation moves a point of a
+        shape on body b (b >= j) by at most its distance from joint j's axis, which is at most the
+        sum of the (rigid, constant) distances between consecutive joint origins from j to b plus
+        the shape's extent around body b's origin. A self pair adds both shapes' bounds.
+        """
+        model = self.model
+        data = model.createData()
+        pin.forwardKinematics(model, data, (self.robot.q_min + self.robot.q_max) / 2)
+        nq = model.nq
+        hop = [0.0] * (model.njoints + 1)  # hop[i] = |o_{i+1} - o_i| (i >= 1)
+        for i in range(1, model.njoints - 1):
+            hop[i] = float(np.linalg.norm(data.oMi[i + 1].translation - data.oMi[i].translation))
+        objs = self.geom_model.geometryObjects
+
+        def shape_levers(g) -> np.ndarray:
+            b = g.parentJoint
+            out = np.zeros(nq)
+            if b == 0:
+                return out
+            c = np.linalg.norm(g.placement.translation)
+            shape = g.geometry
+            if isinstance(shape, coal.Capsule):
+                ext = c + shape.halfLength + shape.radius
+            elif isinstance(shape, coal.Box):
+                ext = c + float(np.linalg.norm(shape.halfSide))
+            elif isinstance(shape, coal.Sphere):
+                ext = c + shape.radius
+            else:  # a conservative fallback: the whole arm's reach
+                ext = REACH_BOUND
+            for j in range(1, b + 1):
+                out[j - 1] = sum(hop[j:b]) + ext
+            return out
+
+        levers = [shape_levers(g) for g in objs]
+        return np.array([levers[p.arm] + levers[p.other] for p in self.pairs]).reshape(len(self.pairs), nq)
+
     # -- scene sync ------------------------------------------------------------------------
     def sync(self) -> None:
         """Push the scene's current obstacle poses into the geometry (cheap if nothing moved)."""

@@ -12,6 +12,7 @@ minimum in free space.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,11 +80,11 @@ class JointAttraction(FieldTerm):
 
     def evaluate(self, state: FieldState, gradient: bool = True) -> float:
         e = self.weights * (state.q - self.q_goal)
-        norm = float(np.sqrt(e @ e))
+        norm = math.sqrt(float(e @ e))
         if norm <= self.d:
             value, slope = 0.5 * self.gain * norm * norm, self.gain * norm
         else:
             value, slope = self.d * self.gain * norm - 0.5 * self.gain * self.d**2, self.d * self.gain
         if gradient and norm > 0:
-            state.add_joint_gradient(slope * self.weights * e / norm)
+            state.add_joint_gradient((slope / norm) * self.weights * e)
         return value

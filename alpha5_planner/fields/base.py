@@ -46,7 +46,9 @@ class FieldState:
         self.n_pairs = len(pairs)
         self.cutoffs = np.asarray(cutoffs, dtype=float)
         self.exact = exact
-        self._lipschitz = np.array([REACH_BOUND * (2.0 if p.kind == "self" else 1.0) for p in pairs])
+        self._lever = collision.lever_bounds()  # (P, nq) [m/rad]
+        self._lever_max = self._lever.max(axis=0) if self.n_pairs else np.zeros(self.nq)
+        self._lever_norm = np.maximum(self._lever.sum(axis=1), 1e-12)
         self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
         self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
         self._results = collision._results
@@ -54,6 +56,12 @@ class FieldState:
         self._bound = np.full(self.n_pairs, -np.inf)  # lower bounds on the distances
         self._q_bound = None
         self._scene_version = None
+        self._budget = 0.0
+        self._n_active = 0
+        self._all = np.arange(self.n_pairs)
+        self._empty_i = np.zeros(0, dtype=int)
+        self._empty_f = np.zeros(0)
+        self._empty_p = np.zeros((0, 3))
         self.q = None
         # per-update outputs
         self.active = np.zeros(0, dtype=int)  # pairs inside their cutoff
@@ -64,65 +72,92 @@ class FieldState:
         # wrench accumulator: one row per joint (row 0 = the world)
         self._wrench = np.zeros((self.model.njoints, 6))
         self._grad_q = np.zeros(self.nq)
+        self._has_wrench = False
 
     # -- update --------------------------------------------------------------------------------
+    needs_frames = True  # set False by a field whose terms read no frame placements
+
     def update(self, q: np.ndarray) -> "FieldState":
         q = np.asarray(q, dtype=float)
         model, data = self.model, self.data
         col = self.collision
         col.sync()
         pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        if self.n_pairs:
-            pin.updateGeometryPlacements(model, data, self.geom_model, self.geom_data)
-            if self.exact or self._q_bound is None or self._scene_version != col._scene_version:
-                candidates = np.arange(self.n_pairs)
-            else:
-                travel = float(np.abs(q - self._q_bound).sum())
-                candidates = np.flatnonzero(self._bound - self._lipschitz * travel <= self.cutoffs)
-            n = len(candidates)
-            d = np.empty(n)
-            p1 = np.empty((n, 3))
-            p2 = np.empty((n, 3))
-            compute, gm, gd, results = self._compute, self.geom_model, self.geom_data, self._results
-            for i, k in enumerate(candidates):
-                compute(gm, gd, int(k))
-                r = results[k]
-                d[i] = r.min_distance
-                p1[i] = r.getNearestPoint1()
-                p2[i] = r.getNearestPoint2()
-            if n == self.n_pairs or self._q_bound is None or self._scene_version != col._scene_version:
-                # fresh bounds for every pair
-                self._bound = np.full(self.n_pairs, np.inf)
-                self._bound[candidates] = d
-                self._q_bound = q.copy()
-                self._scene_version = col._scene_version
-            else:
-                # shift the bounds of the pairs not recomputed to the new reference configuration
-                travel = float(np.abs(q - self._q_bound).sum())
-                self._bound -= self._lipschitz * travel
-                self._bound[candidates] = d
-                self._q_bound = q.copy()
-            inside = d <= self.cutoffs[candidates]
-            self.active = candidates[inside]
-            self.distance = d[inside]
-            self.point_arm = p1[inside]
-            self.point_other = p2[inside]
-            self.computed = n
-            self._all_d = (candidates, d)
-        self.q = q.copy()
+        if self.needs_frames:
+            pin.updateFramePlacements(model, data)
+        self.q = q
+        if not self.n_pairs:
+            return self
+        fresh = self.exact or self._q_bound is None or self._scene_version != col._scene_version
+        if not fresh:
+            dq = np.abs(q - self._q_bound)
+            if float(self._lever_max @ dq) < self._budget:
+                # no pair can have come within its cutoff since the bounds were set: nothing to compute
+                if self._n_active:
+                    self._clear_active()
+                self.computed = 0
+                return self
+            shift = self._lever @ dq
+            candidates = np.flatnonzero(self._bound - shift <= self.cutoffs)
+        else:
+            candidates = self._all
+        pin.updateGeometryPlacements(model, data, self.geom_model, self.geom_data)
+        n = len(candidates)
+        d = np.empty(n)
+        p1 = np.empty((n, 3))
+        p2 = np.empty((n, 3))
+        compute, gm, gd, results = self._compute, self.geom_model, self.geom_data, self._results
+        for i, k in enumerate(candidates.tolist()):
+            compute(gm, gd, k)
+            r = results[k]
+            d[i] = r.min_distance
+            p1[i] = r.getNearestPoint1()
+            p2[i] = r.getNearestPoint2()
+        if fresh:
+            self._bound = np.full(self.n_pairs, np.inf)
+            self._scene_version = col._scene_version
+        else:  # shift the bounds of the pairs not recomputed to the new reference configuration
+            self._bound = self._bound - shift
+        self._bound[candidates] = d
+        self._q_bound = q.copy()
+        # margin left before any pair could come within its cutoff (or touch, if it has none)
+        self._budget = float(np.maximum(self._bound - np.maximum(self.cutoffs, 0.0), 0.0).min())
+        inside = d <= self.cutoffs[candidates]
+        self.active = candidates[inside]
+        self.distance = d[inside]
+        self.point_arm = p1[inside]
+        self.point_other = p2[inside]
+        self._n_active = len(self.active)
+        self.computed = n
         return self
 
-    @property
-    def min_distance_lower_bound(self) -> float:
-        """A lower bound on the smallest distance of every pair at ``q`` (exact where computed)."""
-        return float(self._bound.min()) if self.n_pairs else float("inf")
+    def _clear_active(self) -> None:
+        self.active = self._empty_i
+        self.distance = self._empty_f
+        self.point_arm = self._empty_p
+        self.point_other = self._empty_p
+        self._n_active = 0
+
+    def bounds(self) -> np.ndarray:
+        """(P,) lower bounds on every pair's distance at the last updated q (exact where computed)."""
+        if self._q_bound is None:
+            return np.full(self.n_pairs, -np.inf)
+        return self._bound - self._lever @ np.abs(self.q - self._q_bound)
 
     def min_distance(self) -> float:
-        """The smallest distance over the pairs computed at the last update (others are farther)."""
+        """A lower bound on the smallest pair distance at the last updated q [m]."""
+        return float(self.bounds().min()) if self.n_pairs else float("inf")
+
+    def segment_certified(self, bounds_a: np.ndarray, q_a: np.ndarray, bounds_b: np.ndarray, q_b: np.ndarray) -> bool:
+        """Whether the straight segment q_a -> q_b is collision-free, from pair bounds at its ends.
+
+        A point at fraction s of the segment has pair distance >= bounds_a - s L|dq| and
+        >= bounds_b - (1 - s) L|dq|; both positive for every s iff bounds_a + bounds_b > L|dq|.
+        """
         if not self.n_pairs:
-            return float("inf")
-        return float(self._bound.min())
+            return True
+        need = self._lever @ np.abs(q_b - q_a)
+        return bool(np.all((bounds_a > 0) & (bounds_b > 0) & (bounds_a + bounds_b > need)))
 
     # -- accessors --------------------------------------------------------------------------
     def frame_position(self, frame_id: int) -> np.ndarray:
@@ -133,21 +168,31 @@ class FieldState:
 
     # -- gradient assembly -----------------------------------------------------------------
     def reset_gradient(self) -> None:
-        self._wrench[:] = 0.0
-        self._grad_q[:] = 0.0
+        if self._has_wrench:
+            self._wrench[:] = 0.0
+            self._has_wrench = False
+        self._grad_q = np.zeros(self.nq)
 
     def add_point_gradients(self, joints: np.ndarray, points: np.ndarray, grads: np.ndarray) -> None:
         """Add ``dU/dx`` (rows of ``grads``) at world ``points`` fixed on the bodies of ``joints``."""
         if len(joints) == 0:
             return
-        moments = np.cross(points, grads)
-        np.add.at(self._wrench, joints, np.hstack([grads, moments]))
+        px, py, pz = points[:, 0], points[:, 1], points[:, 2]
+        gx, gy, gz = grads[:, 0], grads[:, 1], grads[:, 2]
+        w = np.column_stack((gx, gy, gz, py * gz - pz * gy, pz * gx - px * gz, px * gy - py * gx))
+        if len(joints) == 1:
+            self._wrench[joints[0]] += w[0]
+        else:
+            np.add.at(self._wrench, joints, w)
+        self._has_wrench = True
 
     def add_joint_gradient(self, g: np.ndarray) -> None:
-        self._grad_q += g
+        self._grad_q = self._grad_q + g
 
     def joint_gradient(self) -> np.ndarray:
         """The assembled ``dU/dq`` (4,)."""
+        if not self._has_wrench:
+            return self._grad_q
         # column i of J moves every body from joint i+1 on: sum the wrenches of those bodies
         S = np.cumsum(self._wrench[::-1], axis=0)[::-1]  # S[j] = sum of wrenches of joints >= j
         J = self.data.J  # 6 x nv, WORLD convention

@@ -49,6 +49,7 @@ class PotentialField:
             if c is not None:
                 cutoffs = np.maximum(cutoffs, c)
         self.state = FieldState(collision, cutoffs, exact=exact)
+        self.state.needs_frames = any(isinstance(t, PointAttraction) for t in self.terms)
         self.evaluations = 0
 
     def evaluate(self, q, gradient: bool = True) -> tuple[float, np.ndarray | None]:
@@ -80,6 +81,10 @@ class PotentialField:
     def clearance(self) -> float:
         """A lower bound on the smallest pair distance at the last evaluated q [m]."""
         return self.state.min_distance()
+
+    def pair_bounds(self) -> np.ndarray:
+        """(P,) lower bounds on every pair's distance at the last evaluated q [m]."""
+        return self.state.bounds()
 
 
 # -- the thesis's model --------------------------------------------------------------------------

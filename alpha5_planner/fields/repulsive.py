@@ -49,10 +49,16 @@ class Repulsion(FieldTerm):
         k = state.active
         if len(k) == 0:
             return 0.0
-        is_self = state._other_joint[k] != 0
-        d0 = np.where(is_self, self.d0_self, self.d0_obstacle)
-        delta = np.where(is_self, self.delta_self, self.delta_obstacle)
-        rho = np.maximum(state.distance, self.rho_min)
+        other = state._other_joint[k]
+        is_self = other != 0
+        any_self = bool(is_self.any())
+        if any_self:
+            d0 = np.where(is_self, self.d0_self, self.d0_obstacle)
+            delta = np.where(is_self, self.delta_self, self.delta_obstacle)
+        else:
+            d0, delta = self.d0_obstacle, self.delta_obstacle
+        dist = state.distance
+        rho = np.maximum(dist, self.rho_min)
         inv = 1.0 / rho - 1.0 / d0
         value = float((0.5 * delta * inv * inv).sum())
         if gradient:
@@ -60,14 +66,14 @@ class Repulsion(FieldTerm):
             norm = np.sqrt((diff * diff).sum(axis=1))
             n = diff / np.where(norm > 0, norm, 1.0)[:, None]
             # touching or penetrating: the witness points say nothing; use Coal's normal
-            contact = state.distance <= 1e-9
+            contact = dist <= 1e-9
             if contact.any():
                 n[contact] = [_normal(state, int(i)) for i in k[contact]]
             coef = -delta * inv / (rho * rho)  # dU / d rho
             g = coef[:, None] * n
             state.add_point_gradients(state._arm_joint[k], state.point_arm, g)
-            if is_self.any():
-                state.add_point_gradients(state._other_joint[k][is_self], state.point_other[is_self], -g[is_self])
+            if any_self:
+                state.add_point_gradients(other[is_self], state.point_other[is_self], -g[is_self])
         return value
 
 

@@ -89,7 +89,7 @@ def descend(
     wolfe_ok = 0
     status = "iteration limit"
     it = 0
-    clearance = field.clearance()
+    bounds = field.pair_bounds()
     for it in range(1, s.max_iterations + 1):
         if np.linalg.norm(q - q_goal) < s.tolerance:
             status = "success"
@@ -129,10 +129,9 @@ def descend(
             q_new = np.clip(q + a * p, q_min, q_max)
             U_new, g_new = field.evaluate(q_new)
         if segment_checker is not None and s.certify_segments:
-            new_clearance = field.clearance()
-            travel = float(np.abs(q_new - q).sum())
-            if clearance + new_clearance <= 2.0 * REACH_BOUND * travel:
-                # not certified by the clearance bound: check densely, shrink the step if needed
+            new_bounds = field.pair_bounds()
+            if not field.state.segment_certified(bounds, q, new_bounds, q_new):
+                # not certified by the distance bounds: check densely, shrink the step if needed
                 for _ in range(6):
                     if segment_checker.check_path(np.array([q, q_new])).ok:
                         break
@@ -142,8 +141,8 @@ def descend(
                     status = "blocked"
                     break
                 U_new, g_new = field.evaluate(q_new)
-                new_clearance = field.clearance()
-            clearance = new_clearance
+                new_bounds = field.pair_bounds()
+            bounds = new_bounds
         q, U, g = q_new, U_new, g_new
         path.append(q.copy())
         pot.append(U)
@@ -163,7 +162,7 @@ def descend(
                 walks.append(it)
                 rises.reset()
                 monitor.reset()
-                clearance = field.clearance()
+                bounds = field.pair_bounds()
         elif stuck and s.stop_on_minimum:
             status = "local minimum"
             break

@@ -1,0 +1,159 @@
+"""Every field term's gradient against central finite differences, at random configurations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from alpha5_planner.collision import CollisionModel
+from alpha5_planner.fields import JointAttraction, PotentialField, Repulsion, pf_field, thesis_field
+from alpha5_planner.fields.potential import point_attraction
+from alpha5_planner.planners.pf import PFOptions
+from alpha5_planner.scene import Obstacle, Scene
+
+Q_GOAL = np.radians([200.0, 150.0, 60.0, 30.0])
+
+
+def _tight(field: PotentialField) -> PotentialField:
+    for req in field.collision.geom_data.distanceRequests:  # GJK to 1e-12 so finite differences mean something
+        req.gjk_tolerance = 1e-12
+        req.epa_tolerance = 1e-12
+    return field
+
+
+def _check(field: PotentialField, q, eps=1e-6, rtol=1e-4, atol=1e-7):
+    """Central differences; ``atol`` is relative to the largest gradient component."""
+    U, g = field.evaluate(q)
+    fd = np.array([(field.value(q + eps * e) - field.value(q - eps * e)) / (2 * eps) for e in np.eye(4)])
+    scale = max(1.0, float(np.abs(fd).max()))
+    np.testing.assert_allclose(g, fd, rtol=rtol, atol=atol * scale)
+    return U, g
+
+
+@pytest.mark.parametrize("d, regime", [(10.0, "quadratic"), (0.01, "conic")])
+def test_point_attraction_gradient(robot, rng, d, regime):
+    term = point_attraction(robot, ("dh1", "dh2", "dh3", "dh4", "jaw_tip"), (1.0, 2.0, 0.5, 1.5, 3.0), Q_GOAL, d)
+    field = PotentialField(CollisionModel(robot, Scene(), self_collision=False), [term], exact=True)
+    for q in robot.random_q(rng, 10):
+        field.evaluate(q)
+        e = np.linalg.norm(term.positions(field.state) - term.targets, axis=1)
+        assert np.all(e <= d) if regime == "quadratic" else np.sum(e > d) >= 3
+        _check(field, q)
+
+
+@pytest.mark.parametrize("d", [100.0, 0.05])
+def test_joint_attraction_gradient(robot, rng, d):
+    term = JointAttraction(q_goal=Q_GOAL, weights=np.array([1.0, 2.0, 0.5, 0.3]), gain=1.5, d=d)
+    field = PotentialField(CollisionModel(robot, Scene(), self_collision=False), [term], exact=True)
+    for q in robot.random_q(rng, 10):
+        _check(field, q)
+
+
+OBSTACLES = {
+    "point": lambda c: Obstacle.point("o", c),
+    "sphere": lambda c: Obstacle.sphere("o", c, 0.03),
+    "box": lambda c: Obstacle.box("o", c, (0.06, 0.04, 0.08), rpy=(0.3, -0.2, 0.5)),
+    "cylinder": lambda c: Obstacle.cylinder("o", c, 0.02, 0.12, rpy=(0.5, 0.1, 0.0)),
+    "capsule": lambda c: Obstacle.capsule("o", c, 0.02, 0.1, rpy=(0.0, 0.7, 0.2)),
+}
+
+
+def _near_configurations(robot, rng, scene_for, d0, n=6):
+    """Configurations with at least one arm-obstacle pair inside d0 and none in contact."""
+    from alpha5_planner.kinematics import Kinematics
+
+    kin = Kinematics(robot)
+    out = []
+    while len(out) < n:
+        q = robot.random_q(rng)
+        tip = kin.update(q).frame_position("jaw_tip")
+        centre = tip + rng.normal(size=3) * 0.01 + np.array([0.0, 0.0, 0.06])
+        scene = scene_for(centre)
+        cm = CollisionModel(robot, scene, self_collision=False)
+        d = cm.distances(q).distance
+        if 0.005 < d.min() < d0 * 0.8:
+            out.append((q, scene))
+    return out
+
+
+@pytest.mark.parametrize("kind", list(OBSTACLES))
+def test_repulsive_gradient_every_obstacle_type(robot, rng, kind):
+    for q, scene in _near_configurations(robot, rng, lambda c: Scene([OBSTACLES[kind](c)]), 0.08):
+        field = _tight(PotentialField(CollisionModel(robot, scene, self_collision=False), [Repulsion(1e-4, 0.08)], exact=True))
+        # GJK/EPA shapes (box, cylinder) give witness points to ~1e-5 of the gradient's scale
+        U, g = _check(field, q, eps=1e-7, rtol=2e-3, atol=1e-4)
+        assert U > 0 and np.abs(g).max() > 0
+
+
+def test_repulsive_gradient_floor_and_walls(robot, rng):
+    scene = Scene([Obstacle.floor(-0.05), Obstacle.halfspace("wall", (-1.0, -0.3, 0.0), -0.25)])
+    checked = 0
+    for q in robot.random_q(rng, 200):
+        field = _tight(PotentialField(CollisionModel(robot, scene, self_collision=False), [Repulsion(1e-4, 0.1)], exact=True))
+        field.evaluate(q)
+        d = field.state.distance
+        if len(d) and d.min() > 0.005:
+            _check(field, q, rtol=1e-4)
+            checked += 1
+        if checked == 6:
+            break
+    assert checked == 6
+
+
+def test_repulsive_gradient_self_pairs(robot, rng):
+    checked = 0
+    for q in robot.random_q(rng, 400):
+        cm = CollisionModel(robot, Scene())
+        field = _tight(PotentialField(cm, [Repulsion(delta_self=1e-4, d0_self=0.06)], exact=True))
+        field.evaluate(q)
+        if len(field.state.distance) and field.state.distance.min() > 0.004:
+            assert all(cm.pairs[k].kind == "self" for k in field.state.active)
+            _check(field, q, eps=1e-7, rtol=2e-3)
+            checked += 1
+        if checked == 6:
+            break
+    assert checked == 6
+
+
+def test_whole_fields_gradients(robot, rng):
+    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.floor(-0.1)])
+    opts = PFOptions(point_gains=(0.5, 1.0, 1.0), d0=0.1, d0_self=0.03)
+    n = 0
+    for q in robot.random_q(rng, 60):
+        if CollisionModel(robot, scene).min_distance(q) < 0.004:
+            continue
+        _check(_tight(pf_field(robot, scene, Q_GOAL, opts, exact=True)), q, eps=1e-7, rtol=2e-3)
+        _check(_tight(thesis_field(robot, scene, Q_GOAL, exact=True)), q, eps=1e-7, rtol=2e-3)
+        n += 1
+        if n == 5:
+            break
+    assert n == 5
+
+
+def test_pruned_field_equals_exact_field(robot, rng):
+    """Skipping pairs by the distance bound changes nothing: same value and gradient along a path."""
+    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
+    exact = pf_field(robot, scene, Q_GOAL, PFOptions(), exact=True)
+    pruned = pf_field(robot, scene, Q_GOAL, PFOptions())
+    a, b = robot.random_q(rng, 2)
+    skipped = 0
+    for s in np.linspace(0, 1, 300):
+        q = a + s * (b - a)
+        Ue, ge = exact.evaluate(q)
+        Up, gp = pruned.evaluate(q)
+        skipped += pruned.state.computed < len(pruned.collision.pairs)
+        assert Up == pytest.approx(Ue, rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(gp, ge, rtol=1e-9, atol=1e-12)
+        assert pruned.clearance() <= exact.collision.min_distance(q) + 1e-9  # a true lower bound
+    assert skipped > 100
+
+
+def test_term_values_add_up(robot):
+    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04)])
+    field = pf_field(robot, scene, Q_GOAL, PFOptions(point_gains=(1.0, 1.0, 1.0)), exact=True)
+    q = np.radians([190, 140, 70, 20])
+    terms = field.term_values(q)
+    assert set(terms) == {"joint_attractive", "attractive", "repulsive"}
+    U, g = field.evaluate(q)
+    assert sum(t.value for t in terms.values()) == pytest.approx(U)
+    np.testing.assert_allclose(sum(t.gradient for t in terms.values()), g, atol=1e-12)
