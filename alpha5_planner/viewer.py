@@ -27,6 +27,7 @@ Scene tree (paths under meshcat's root)::
     alpha5/trace                  the end-effector trace of the last animation (a line)
     alpha5/distances/...          witness points on the arm and on the other shape, and segments
     alpha5/targets/<name>         attractive targets (markers)
+    alpha5/frames/<frame>         frame axes (x red, y green, z blue)
     alpha5/goal/<shape>           a translucent "ghost" arm at the goal configuration
     alpha5/commanded/<shape>      the commanded arm of a recorded run (translucent)
 
@@ -72,6 +73,7 @@ OBSTACLES = f"{ROOT}/obstacles"
 TRACE = f"{ROOT}/trace"
 DISTANCES = f"{ROOT}/distances"
 TARGETS = f"{ROOT}/targets"
+FRAMES = f"{ROOT}/frames"
 GOAL = f"{ROOT}/goal"
 COMMANDED = f"{ROOT}/commanded"
 
@@ -101,7 +103,8 @@ class DrawnObject:
 
     Attributes:
         path: scene-tree path (e.g. ``"alpha5/obstacles/fish"``).
-        shape: ``"box" | "sphere" | "cylinder" | "mesh" | "line" | "segments"``.
+        shape: ``"box" | "sphere" | "cylinder" | "capsule" | "mesh" | "line" | "segments" |
+            "triad"``.
         params: the shape's sizes [m]: ``size`` (box, full extents), ``radius``, ``length``
             (cylinder, along its local z), ``n_vertices``/``n_faces`` (mesh), ``points`` (N, 3)
             (line, segments), plus what it stands for (``kind`` of an obstacle, ``pair``...).
@@ -717,6 +720,22 @@ class Viewer:
         self.delete(TARGETS)
         for n, p in zip(names, pts):
             self._draw_shape(f"{TARGETS}/{_safe(n)}", coal.Sphere(radius), _homogeneous(np.eye(3), p), c, 0.9, {"target": n})
+        return self
+
+    def show_frames(self, frames: Iterable[str] = ("dh1", "dh2", "dh3", "dh4", "ee", "jaw_tip"), *, q=None, scale: float = 0.04) -> "Viewer":
+        """Draw the axes of robot frames (x red, y green, z blue; ``scale`` [m] long) at ``q``
+        [rad] (default: the shown configuration). Unknown frames raise FrameNotFoundError."""
+        q = self.q if q is None else self.robot.check_q(q, within_limits=False)
+        kin = Kinematics(self.robot).update(q)
+        frames = list(frames)
+        poses = {f: kin.frame_pose(f).homogeneous for f in frames}  # unknown names raise here
+        g = self._mc.geometry
+        self.delete(FRAMES)
+        for f, T in poses.items():
+            path = f"{FRAMES}/{_safe(f)}"
+            self._set_object(path, g.triad(scale).geometry, g.LineBasicMaterial(vertexColors=True), obj_cls=g.LineSegments)
+            self.objects[path] = DrawnObject(path, "triad", {"frame": f, "scale": float(scale)}, 0xFFFFFF)
+            self._place(path, T)
         return self
 
     def show_goal(self, q_goal, *, frames: Iterable[str] = ("dh1", "dh2", "dh3", "ee"), ghost: bool = True, opacity: float = 0.25) -> "Viewer":

@@ -487,3 +487,15 @@ def test_headless_chromium_shows_the_arm(robot, tmp_path):
     # the arm stands in the middle of the picture, not at an edge
     rows, cols = np.nonzero(changed)
     assert 100 < rows.mean() < 500 and 150 < cols.mean() < 650
+
+
+def test_frames_are_drawn_at_their_kinematic_poses(robot, viewer):
+    viewer.set_configuration(Q_GOAL)
+    viewer.show_frames(("dh2", "ee"))
+    kin = Kinematics(robot).update(Q_GOAL)
+    np.testing.assert_allclose(viewer.objects["alpha5/frames/ee"].transform, kin.frame_pose("ee").homogeneous)
+    assert viewer.objects["alpha5/frames/dh2"].shape == "triad"
+    cmds = {c["path"]: c for c in decode_static_commands(viewer.static_html()) if c["type"] == "set_object"}
+    assert cmds["/meshcat/alpha5/frames/ee"]["object"]["object"]["type"] == "LineSegments"
+    with pytest.raises(FrameNotFoundError, match="frames are"):
+        viewer.show_frames(("elbow_tip",))

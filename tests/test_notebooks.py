@@ -1,0 +1,78 @@
+"""Every notebook in notebooks/ runs from a clean kernel without error, and is committed clean.
+
+The kernel is this interpreter (the venv's python with its ipykernel): the test writes a kernel
+spec pointing at ``sys.executable`` into a temporary JUPYTER_PATH, so nothing needs to be
+installed in the user's Jupyter directories and a fresh machine that ran ``make test`` is enough.
+Each notebook runs in a temporary working directory (whatever it writes lands there).
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+nbclient = pytest.importorskip("nbclient")
+
+NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
+KERNEL = "alpha5-tests"
+TIMEOUT = 300  # [s] per cell: a hang fails, slowness does not
+
+
+def test_there_are_notebooks():
+    assert NOTEBOOKS, f"no notebooks in {NOTEBOOK_DIR}"
+    assert NOTEBOOKS[0].name.startswith("01_")
+
+
+@pytest.fixture(scope="module")
+def kernel(tmp_path_factory):
+    root = tmp_path_factory.mktemp("jupyter")
+    spec = root / "data" / "kernels" / KERNEL
+    spec.mkdir(parents=True)
+    (spec / "kernel.json").write_text(json.dumps({
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "alpha5_planner (tests)",
+        "language": "python",
+    }))
+    mp = pytest.MonkeyPatch()
+    mp.setenv("JUPYTER_PATH", str(root / "data"))
+    mp.setenv("JUPYTER_RUNTIME_DIR", str(root / "runtime"))
+    mp.setenv("IPYTHONDIR", str(root / "ipython"))
+    mp.setenv("MPLBACKEND", "agg")
+    yield KERNEL
+    mp.undo()
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_is_committed_clean_and_thin(path):
+    nb = nbformat.read(path, as_version=4)
+    nbformat.validate(nb)
+    assert nb.cells and nb.cells[0].cell_type == "markdown" and nb.cells[0].source.startswith("# ")
+    for cell in nb.cells:
+        if cell.cell_type != "code":
+            continue
+        assert cell.outputs == [] and cell.execution_count is None, f"{path.name}: outputs committed; strip them"
+        tree = ast.parse(cell.source)
+        defs = [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))]
+        assert not defs, f"{path.name}: a notebook calls into the package, it defines nothing ({defs[0].name})"
+    assert sum(c.cell_type == "markdown" for c in nb.cells) >= 3, f"{path.name}: tell the story in markdown"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_runs_from_a_clean_kernel(path, kernel, tmp_path):
+    nb = nbformat.read(path, as_version=4)
+    client = nbclient.NotebookClient(
+        nb, kernel_name=kernel, timeout=TIMEOUT, resources={"metadata": {"path": str(tmp_path)}}
+    )
+    t0 = time.perf_counter()
+    client.execute()  # raises CellExecutionError with the cell and the traceback on any error
+    elapsed = time.perf_counter() - t0
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
+    assert not errors
+    print(f"{path.name}: {elapsed:.1f} s")
