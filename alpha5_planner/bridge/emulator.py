@@ -10,9 +10,9 @@ protocol documents say the arm does:
   INTERNAL_TEMPERATURE, VOLTAGE, HEARTBEAT_SET and HEARTBEAT_FREQUENCY;
 - POSITION and VELOCITY setpoints switch the device into that mode and are followed with
   speed-limited dynamics: in position mode a proportional loop (``position_gain`` [1/s]) whose
-  speed is capped at the rated speed and whose acceleration is capped at ``accel`` [rad/s^2],
-  braking so as not to overshoot; in velocity mode the demand is clamped to the rated speed and
-  the joint stops at its travel limits;
+  speed is capped at the rated speed and whose acceleration is capped at ``position_gain`` times
+  the rated speed (full speed in one time constant, the least that never overshoots); in velocity
+  mode the demand is clamped to the rated speed and the joint stops at its travel limits;
 - an out-of-limit POSITION setpoint is ignored (the mode does not change either);
 - MODE: STANDBY and DISABLE stop the joint (it decelerates and holds); POSITION holds where it
   is; VELOCITY starts at zero demand. In DISABLE every control packet is ignored until a MODE;
@@ -115,8 +115,11 @@ class DeviceState:
     next_heartbeat: float = math.inf
 
 
-def default_devices(initial_q=None, jaw_mm: float = 0.0, accel_factor: float = 2.0) -> dict[int, DeviceState]:
-    """The five devices at ``initial_q`` [rad] (default mid-travel) and the jaws at ``jaw_mm``."""
+def default_devices(initial_q=None, jaw_mm: float = 0.0, position_gain: float = 10.0) -> dict[int, DeviceState]:
+    """The five devices at ``initial_q`` [rad] (default mid-travel) and the jaws at ``jaw_mm``.
+
+    Each device's acceleration limit is ``position_gain * v_max`` (see the module docstring).
+    """
     q = (P.Q_MIN + P.Q_MAX) / 2 if initial_q is None else np.asarray(initial_q, dtype=float)
     if q.shape != (P.NQ,) or not np.all(np.isfinite(q)):
         raise BridgeError(f"the emulator's initial q must be {P.NQ} finite joint angles [rad], got {q!r}")
@@ -128,10 +131,10 @@ def default_devices(initial_q=None, jaw_mm: float = 0.0, accel_factor: float = 2
     devs = {}
     for j, dev in enumerate(P.DEVICE_IDS):
         devs[dev] = DeviceState(dev, float(q[j]), float(P.Q_MIN[j]), float(P.Q_MAX[j]), float(P.V_MAX[j]),
-                                float(accel_factor * P.A_MAX[j]), target_position=float(q[j]))
+                                float(position_gain * P.V_MAX[j]), target_position=float(q[j]))
     jv = P.JAW_V_MAX / P.MM
     devs[P.JAW_DEVICE_ID] = DeviceState(P.JAW_DEVICE_ID, float(jaw_mm), P.JAW_MIN / P.MM, P.JAW_MAX / P.MM, jv,
-                                        4 * jv, target_position=float(jaw_mm))
+                                        position_gain * jv, target_position=float(jaw_mm))
     return dict(sorted(devs.items()))
 
 
@@ -162,7 +165,9 @@ class ArmModel:
     def _step(self, d: DeviceState, dt: float) -> None:
         if d.mode == Mode.POSITION:
             err = d.target_position - d.position
-            v_des = math.copysign(min(self.position_gain * abs(err), math.sqrt(2 * d.accel * abs(err)), d.v_max), err)
+            # with accel >= gain * v_max the proportional part's deceleration (gain * v) is always
+            # feasible, so the joint never overshoots
+            v_des = math.copysign(min(self.position_gain * abs(err), d.v_max), err)
         elif d.mode == Mode.VELOCITY:
             v_des = max(-d.v_max, min(d.v_max, d.target_velocity))
             if (d.position <= d.pos_min and v_des < 0) or (d.position >= d.pos_max and v_des > 0):
@@ -390,7 +395,6 @@ class Emulator:
             ``{"t": s, "event": "rx", "device": id, "packet": name, "data": [...]}``, plus
             ``{"event": "muted"}`` when it stops answering; flushed line by line.
         position_gain: the emulated position loop's gain [1/s].
-        accel_factor: the emulated acceleration limit, as a multiple of ``params.A_MAX``.
     """
 
     def __init__(
@@ -400,11 +404,12 @@ class Emulator:
         faults: Faults | None = None,
         log_path: str | Path | None = None,
         position_gain: float = 10.0,
-        accel_factor: float = 2.0,
     ) -> None:
         self.faults = faults or Faults()
         self._t0 = time.monotonic()
-        self.model = ArmModel(default_devices(initial_q, accel_factor=accel_factor),
+        if not (math.isfinite(position_gain) and position_gain > 0):
+            raise BridgeError(f"position_gain must be a positive number [1/s], got {position_gain!r}")
+        self.model = ArmModel(default_devices(initial_q, position_gain=position_gain),
                               position_gain=position_gain, now=self._t0)
         self._rng = np.random.default_rng(self.faults.seed)
         self._reader = PacketReader()
@@ -555,3 +560,59 @@ def read_log(path: str | Path) -> list[dict]:
         except json.JSONDecodeError:
             continue
     return out
+
+
+class EmulatorProcess:
+    """``alpha5 emulate`` as a separate process (what the end-to-end tests and scripts use).
+
+    ::
+
+        with EmulatorProcess(["--pty", "--initial-q", "5", "90", "125", "0", "--deg"]) as emu:
+            emu.path   # the pty path (or socket:// URL) it printed
+
+    The process runs this interpreter with the package importable; leaving the block stops it.
+    """
+
+    def __init__(self, args=("--pty",), *, startup_timeout: float = 20.0) -> None:
+        import subprocess
+        import sys
+
+        import alpha5_planner
+
+        env = dict(os.environ)
+        root = str(Path(alpha5_planner.__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "alpha5_planner", "emulate", *args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        )
+        r, _, _ = select.select([self.proc.stdout], [], [], startup_timeout)
+        line = self.proc.stdout.readline() if r else ""
+        prefix = "alpha5 emulate: listening on "
+        if not line.startswith(prefix):
+            self.stop()
+            err = self.proc.stderr.read() if self.proc.stderr else ""
+            raise BridgeError(f"the emulator process did not start (said {line!r}; stderr {err.strip()!r})")
+        self.path = line[len(prefix):].strip()
+
+    def stop(self) -> int:
+        """Stop the process (SIGTERM, then SIGKILL) and return its exit status."""
+        import subprocess
+
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
+
+    def __enter__(self) -> EmulatorProcess:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+        for f in (self.proc.stdout, self.proc.stderr):
+            if f:
+                f.close()

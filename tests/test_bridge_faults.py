@@ -1,0 +1,169 @@
+"""Faults: the arm stops answering, Ctrl-C, and trajectories that must not be sent at all.
+
+The emulator runs as its own process on a real pseudo-terminal and logs every packet it receives,
+so the tests see what the bridge sent after the fault.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import alpha5_planner
+from alpha5_planner import params as P
+from alpha5_planner.bridge.emulator import EmulatorProcess, read_log
+from alpha5_planner.bridge.recording import load_recording
+from alpha5_planner.cli import main
+from alpha5_planner.trajectory import Trajectory, time_parameterize
+
+START = np.radians([100.0, 100.0, 100.0, 100.0])
+RATE = 50.0
+
+
+def long_trajectory_csv(path: Path) -> Path:
+    # about 4 s: 90 deg on the base at 0.8 of 30 deg/s, a little on the others
+    goal = START + np.radians([90.0, 20.0, -20.0, 60.0])
+    time_parameterize([START, goal], v_max=P.V_MAX * 0.8).to_csv(path)
+    return path
+
+
+def emulator_args(*extra):
+    return ["--pty", "--initial-q", *map(str, START), *extra]
+
+
+def stop_commands_after(events, t_from):
+    """Times at which every joint had received VELOCITY 0 and then MODE STANDBY, after t_from."""
+    later = [e for e in events if e.get("event") == "rx" and e["t"] >= t_from]
+    hold = {e["device"]: e["t"] for e in later if e["packet"] == "VELOCITY" and e["data"] == [0.0]}
+    standby = {e["device"]: e["t"] for e in later if e["packet"] == "MODE" and e["data"] == [0]}
+    return hold, standby
+
+
+def assert_every_sample_kept(rec, events, t_until=None):
+    """The recording has one row per answered tick, at the fixed rate, none missing."""
+    assert len(rec) > 0
+    dt = np.diff(rec.t)
+    assert np.all(dt > 0) and np.all(dt < 3.0 / RATE)  # no gap: a row every tick
+    requests = [e for e in events if e.get("event") == "rx" and e["packet"] == "REQUEST"
+                and (t_until is None or e["t"] < t_until)]
+    answered_ticks = len(requests) // len(P.DEVICE_IDS) - 1  # minus the start-up reads
+    assert answered_ticks - 1 <= len(rec) <= answered_ticks  # the last may be cut by the fault
+
+
+def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
+    traj = long_trajectory_csv(tmp_path / "traj.csv")
+    log = tmp_path / "emu.jsonl"
+    rec_file = tmp_path / "rec.csv"
+    timeout = 0.3
+    with EmulatorProcess(emulator_args("--stop-answering-after", "1.0", "--log", str(log))) as emu:
+        t0 = time.monotonic()
+        rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file),
+                   "--feedback-timeout", str(timeout)])
+        elapsed = time.monotonic() - t0
+        time.sleep(0.2)  # let the emulator log the last packets
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert "no position feedback" in err and "timeout 0.30 s" in err
+    assert "the arm was commanded to hold still and then standby, and the port closed" in err
+    assert elapsed < 1.0 + timeout + 1.5  # well before the 4 s trajectory would have ended
+
+    events = read_log(log)
+    (muted,) = [e["t"] for e in events if e.get("event") == "muted"]
+    hold, standby = stop_commands_after(events, muted)
+    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    # within the feedback timeout (plus a tick and scheduling slack on a shared machine)
+    assert max(standby.values()) - muted <= timeout + 0.3
+    assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
+    # never left mid-command: nothing but the stop after the last STANDBY
+    last_standby = max(standby.values())
+    assert not [e for e in events if e.get("event") == "rx" and e["t"] > last_standby and e["packet"] == "POSITION"]
+
+    rec = load_recording(rec_file)
+    assert_every_sample_kept(rec, events, t_until=muted)
+    assert rec.t[-1] == pytest.approx(1.0, abs=0.15)  # samples right up to the fault
+    assert f"{len(rec)} samples kept in {rec_file}" in err
+
+
+def test_sigint_during_a_replay_holds_and_stands_by(tmp_path):
+    traj = long_trajectory_csv(tmp_path / "traj.csv")
+    log = tmp_path / "emu.jsonl"
+    rec_file = tmp_path / "rec.csv"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(Path(alpha5_planner.__file__).resolve().parent.parent)
+    with EmulatorProcess(emulator_args("--log", str(log))) as emu:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "alpha5_planner", "replay", str(traj), "--port", emu.path,
+             "--record", str(rec_file), "--no-plot"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        )
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:  # wait for half a second of streaming
+                if rec_file.exists() and len(rec_file.read_text().splitlines()) > 26:
+                    break
+                time.sleep(0.02)
+            t_sig = time.monotonic()
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=10)
+            t_exit = time.monotonic()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        time.sleep(0.2)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "hold still and then standby" in err
+    assert t_exit - t_sig < 2.0
+
+    events = read_log(log)
+    last_setpoint = max(e["t"] for e in events if e["packet"] == "POSITION")
+    hold, standby = stop_commands_after(events, last_setpoint)
+    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    rec = load_recording(rec_file)
+    assert len(rec) > 25
+    assert_every_sample_kept(rec, events)
+    # every line of the file is a whole sample
+    lines = rec_file.read_text().splitlines()
+    assert len(lines) == len(rec) + 1 and all(len(line.split(",")) == 9 for line in lines)
+
+
+def test_trajectory_outside_the_limits_is_refused_before_a_byte_is_sent(tmp_path, capsys):
+    master, slave = os.openpty()
+    try:
+        port = os.ttyname(slave)
+        # elbow beyond 200 deg
+        q = np.tile(START, (3, 1))
+        q[1:, 2] = np.radians(203.0)
+        bad = tmp_path / "bad.csv"
+        Trajectory(t=[0.0, 5.0, 6.0], q=q, qd=np.zeros((3, 4))).to_csv(bad)
+        # too fast: the wrist at 70 deg/s
+        fast = tmp_path / "fast.csv"
+        t = np.linspace(0, 1, 11)
+        qf = START + np.outer(t, np.radians([0, 0, 0, 70.0]))
+        Trajectory(t=t, q=qf, qd=np.tile(np.radians([0, 0, 0, 70.0]), (11, 1))).to_csv(fast)
+        failed = tmp_path / "failed.json"
+        failed.write_text(json.dumps({"status": "stuck", "success": False, "path": [START.tolist()] * 2}))
+        outside = tmp_path / "outside.json"
+        outside.write_text(json.dumps({"status": "reached", "success": True,
+                                       "path": [START.tolist(), (START + [0, 0, 0, 5.0]).tolist()]}))
+        cases = [(bad, "joint 'elbow' position"), (fast, "joint 'wrist' speed"),
+                 (failed, "the plan did not succeed"), (outside, "joint 'wrist' position")]
+        for f, why in cases:
+            rc = main(["replay", str(f), "--port", port, "--record", str(tmp_path / "r.csv")])
+            err = capsys.readouterr().err
+            assert rc == 2, err
+            assert "refused, nothing was sent" in err and why in err
+        assert not (tmp_path / "r.csv").exists()  # not even the recording was started
+        r, _, _ = select.select([master], [], [], 0.3)
+        assert r == []  # not a byte on the line
+    finally:
+        os.close(master)
+        os.close(slave)
