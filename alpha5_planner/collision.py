@@ -112,6 +112,7 @@ class CollisionModel:
         for req in self.geom_data.distanceRequests:
             req.enable_signed_distance = True
         self._results = list(self.geom_data.distanceResults)
+        self._margin = None
         self._scene_version = self.scene.version
         self._scene_names = self.scene.names
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
@@ -204,34 +205,50 @@ class CollisionModel:
         return float(d.min()) if len(d) else float("inf")
 
     def in_collision(self, q, margin: float = 0.0) -> bool:
-        """True if any active pair is closer than ``margin`` [m] (0: touching or penetrating)."""
-        return self.min_distance(q) <= margin
+        """True if any active pair is closer than ``margin`` [m] (0: touching or penetrating).
+
+        A boolean Coal query with ``security_margin = margin`` that stops at the first contact:
+        about 3x cheaper than :meth:`min_distance` (same verdict, checked by the tests).
+        """
+        if not len(self.pairs):
+            return False
+        self.sync()
+        if margin != self._margin:
+            for req in self.geom_data.collisionRequests:
+                req.security_margin = margin
+            self._margin = margin
+        return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), True))
 
     def is_valid(self, q, margin: float = 0.0) -> bool:
         """Inside the joint limits and collision-free with ``margin``."""
         return self.robot.within_limits(q) and not self.in_collision(q, margin)
 
     # -- paths -----------------------------------------------------------------------------
-    def check_path(self, path, resolution: float = 0.002, margin: float = 0.0) -> "PathCheck":
+    def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":
         """Dense check of a piecewise-linear joint path.
 
         Each segment is subdivided so that no point of the arm moves more than ``resolution``
-        [m] between checks (bound: joint step times :data:`REACH_BOUND`). Returns the smallest
-        distance found and the first colliding configuration, if any.
+        [m] between checks (bound: joint step times :data:`REACH_BOUND`). Returns whether every
+        configuration is inside the limits and farther than ``margin`` [m] from contact, and the
+        first one that is not. With ``distances=True`` (implied by ``margin = -inf``) the smallest
+        distance found is reported too (slower: a distance query per configuration).
         """
         path = np.atleast_2d(np.asarray(path, dtype=float))
-        worst = float("inf")
-        first_bad = None
+        distances = distances or not np.isfinite(margin)
+        worst = float("inf") if distances else float("nan")
         checked = 0
         for q in densify(path, resolution):
             checked += 1
             if not self.robot.within_limits(q):
                 return PathCheck(False, worst, q, checked, "outside joint limits")
-            d = self.min_distance(q)
-            worst = min(worst, d)
-            if d <= margin and first_bad is None:
-                first_bad = q
-                return PathCheck(False, worst, first_bad, checked, "collision")
+            if distances:
+                d = self.min_distance(q)
+                worst = min(worst, d)
+                bad = d <= margin
+            else:
+                bad = self.in_collision(q, margin)
+            if bad:
+                return PathCheck(False, worst, q, checked, "collision")
         return PathCheck(True, worst, None, checked, "")
 
 
@@ -256,7 +273,7 @@ class PathCheck:
     """Outcome of :meth:`CollisionModel.check_path`."""
 
     ok: bool
-    min_distance: float  # [m] smallest distance seen (up to the first failure)
+    min_distance: float  # [m] smallest distance seen (up to the first failure); nan unless asked
     first_invalid: np.ndarray | None
     checked: int  # configurations checked
     reason: str

@@ -250,7 +250,7 @@ def plan(
         status, message = Status.INVALID_PATH, "the planner's path does not start at q_start"
         check_ok, min_clear = False, float("nan")
     else:
-        pc = checker.check_path(path, resolution=check_resolution, margin=margin)
+        pc = checker.check_path(path, resolution=check_resolution, margin=margin, distances=True)
         check_ok, min_clear = pc.ok, pc.min_distance
         if not pc.ok and status is Status.SUCCESS:
             status = Status.INVALID_PATH

@@ -156,3 +156,11 @@ def test_check_path_finds_a_collision(robot):
     res = cm.check_path([a, b])
     assert not res.ok and res.reason == "collision" and cm.in_collision(res.first_invalid)
     assert not cm.check_path([a, np.radians([150, 150, 60, 340])]).ok  # leaves the wrist limit
+
+
+def test_boolean_collision_query_agrees_with_distances(robot, rng):
+    scene = Scene([Obstacle.sphere("s", (0.25, 0, 0.25), 0.03), Obstacle.box("b", (0.1, 0.25, 0.1), (0.05, 0.05, 0.05))])
+    cm = CollisionModel(robot, scene)
+    for margin in (0.0, 0.004):
+        for q in robot.random_q(rng, 400):
+            assert cm.in_collision(q, margin) == (cm.min_distance(q) <= margin)

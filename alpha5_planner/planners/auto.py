@@ -1,0 +1,119 @@
+"""``auto``: the default planner. Potential-field descent first; a bridge when it is stuck; smoothing.
+
+1. **Descend** with ``pf`` (joint-space attraction, repulsion on the real geometry, strong-Wolfe
+   steps). In free space and around most obstacles this alone reaches the goal, on a short path
+   that keeps its distance from obstacles.
+2. **Escape** when the descent reports a local minimum: bridge the stuck configuration to the goal
+   with OMPL's RRT-Connect on this project's collision model (the escape respects obstacles, unlike
+   the thesis's random walk). If the stuck configuration sits in a pocket that RRT-Connect cannot
+   leave within its budget, bridge from the start instead.
+3. **Shorten and smooth** the whole path: greedy vertex reduction, random shortcuts and corner
+   rounding, every change checked densely against the collision model with a margin.
+
+Completeness: RRT-Connect is probabilistically complete, so on a feasible query ``auto`` finds a
+path given time; a query it cannot solve within ``time_limit`` returns ``no path found`` (or
+``time limit``) with a message, never a colliding path (``plan`` checks every path independently).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..planning import PlanResult, Problem, Status, resolve_options
+from .pf import PFOptions, run_pf
+
+
+@dataclass(frozen=True)
+class AutoOptions:
+    """Options of ``auto``.
+
+    Attributes:
+        pf: options of the descent (see :class:`~alpha5_planner.planners.pf.PFOptions`).
+        time_limit: total budget of the escapes [s].
+        margin: clearance every bridge and smoothing change keeps [m].
+        resolution: arm-point motion between collision checks of bridges and shortcuts [m].
+        smooth: shorten and smooth the path.
+        shortcut_iterations: random shortcut attempts.
+        corner_rounds: rounds of Chaikin corner rounding (0: none).
+    """
+
+    pf: PFOptions = field(default_factory=PFOptions)
+    time_limit: float = 10.0
+    margin: float = 0.001
+    resolution: float = 0.004
+    smooth: bool = True
+    shortcut_iterations: int = 60
+    corner_rounds: int = 2
+
+    def __post_init__(self):
+        if isinstance(self.pf, dict):
+            object.__setattr__(self, "pf", PFOptions(**self.pf))
+        if not (self.time_limit > 0 and self.margin >= 0 and self.resolution > 0):
+            raise ValueError("AutoOptions: time_limit and resolution must be > 0, margin >= 0")
+
+
+def plan_auto(problem: Problem, options, rng) -> PlanResult:
+    from .ompl_rrt import connect_result
+    from .smoothing import smooth
+
+    o = resolve_options(AutoOptions, options)
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    field_, out = run_pf(problem, o.pf, rng)
+    timings["descent"] = time.perf_counter() - t0
+    path = out.path
+    escapes: list[dict] = []
+    collision = problem.collision
+    if out.status != "success":
+        deadline = t0 + o.time_limit
+        t1 = time.perf_counter()
+        bridge = None
+        for origin, q_from in (("stuck", path[-1]), ("start", problem.q_start)):
+            budget = deadline - time.perf_counter()
+            if budget <= 0:
+                break
+            res = connect_result(collision, q_from, problem.q_goal, budget if origin == "start" else budget / 2, rng,
+                                 margin=o.margin, resolution=o.resolution)
+            escapes.append({"from": origin, "status": str(res.status), "message": res.message})
+            if res.path is not None:
+                bridge = res.path
+                path = np.vstack([path, bridge[1:]]) if origin == "stuck" else bridge
+                break
+        timings["escape"] = time.perf_counter() - t1
+        if bridge is None:
+            status = Status.TIME_LIMIT if time.perf_counter() >= deadline else Status.NO_PATH
+            return PlanResult(
+                status=status,
+                path=out.path,
+                iterations=out.iterations,
+                time_s=time.perf_counter() - t0,
+                method="auto",
+                potential=out.potential,
+                message=f"no path to the goal within {o.time_limit:.1f} s: the descent was stuck "
+                f"{np.degrees(np.linalg.norm(out.path[-1] - problem.q_goal)):.1f} deg away and RRT-Connect found no bridge "
+                "(the goal may be unreachable from the start)",
+                timings=timings,
+                extras={"escapes": escapes, "descent_status": out.status},
+            )
+    raw_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    if o.smooth and len(path) > 2:
+        t2 = time.perf_counter()
+        path = smooth(path, collision, rng, shortcut_iterations=o.shortcut_iterations, corner_rounds=o.corner_rounds,
+                      resolution=o.resolution, margin=o.margin)
+        timings["smoothing"] = time.perf_counter() - t2
+    potential = np.array([field_.value(q) for q in path])
+    return PlanResult(
+        status=Status.SUCCESS,
+        path=path,
+        iterations=out.iterations,
+        time_s=time.perf_counter() - t0,
+        method="auto",
+        potential=potential,
+        message=("reached the goal by descent" if not escapes else f"descent stuck after {out.iterations} steps; bridged from the {escapes[-1]['from']} by RRT-Connect")
+        + (f"; smoothed {raw_length:.2f} -> {float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()):.2f} rad" if o.smooth else ""),
+        timings=timings,
+        extras={"escapes": escapes, "descent_status": out.status, "raw_length": raw_length},
+    )
