@@ -66,12 +66,18 @@ def test_notebook_is_committed_clean_and_thin(path):
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_from_a_clean_kernel(path, kernel, tmp_path):
+    from jupyter_client.manager import KernelManager
+
     nb = nbformat.read(path, as_version=4)
-    client = nbclient.NotebookClient(
-        nb, kernel_name=kernel, timeout=TIMEOUT, resources={"metadata": {"path": str(tmp_path)}}
-    )
+    # IPC sockets in the temporary runtime directory: no TCP ports to race other test runs for
+    km = KernelManager(kernel_name=kernel, transport="ipc", ip=str(tmp_path / "kernel"))
+    client = nbclient.NotebookClient(nb, km=km, timeout=TIMEOUT, resources={"metadata": {"path": str(tmp_path)}})
     t0 = time.perf_counter()
-    client.execute()  # raises CellExecutionError with the cell and the traceback on any error
+    try:
+        client.execute()  # raises CellExecutionError with the cell and the traceback on any error
+    finally:
+        if km.has_kernel:  # a kernel we started is ours to stop (nbclient leaves a given km running)
+            km.shutdown_kernel(now=False)
     elapsed = time.perf_counter() - t0
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
