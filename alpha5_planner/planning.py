@@ -275,3 +275,32 @@ def straight_line_collides(collision: CollisionModel, q_a, q_b, resolution: floa
 
 
 __all__ = ["plan", "PlanResult", "Problem", "Status", "PLANNERS", "GOAL_TOLERANCE", "ConfigurationError"]
+
+
+def timed_trajectory(robot: Robot, scene: Scene | None, path, *, rate_hz: float = 50.0, margin: float = 0.0,
+                     resolution: float = 0.002):
+    """A timed trajectory through ``path`` within the rated speeds, that is collision-free itself.
+
+    toppra's spline passes through the waypoints but may cut corners between them. The sampled
+    trajectory is checked densely (``resolution`` [m] of arm-point motion, ``margin`` [m]); if it
+    touches anything, the path is first densified (0.05 rad between waypoints, so the spline hugs
+    it) and parameterised again, and as a last resort the exact straight segments are timed with
+    trapezoidal profiles (stopping at each waypoint). Returns ``(trajectory, method_used)``.
+    """
+    from .trajectory import time_parameterize
+
+    collision = CollisionModel(robot, scene if scene is not None else Scene())
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+
+    def densified(p, step=0.05):
+        out = [p[:1]]
+        for a, b in zip(p[:-1], p[1:]):
+            n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+            out.append(a + np.linspace(0, 1, n + 1)[1:, None] * (b - a))
+        return np.vstack(out)
+
+    for label, pts, method in (("toppra", path, "toppra"), ("toppra-dense", densified(path), "toppra"), ("trapezoid", path, "trapezoid")):
+        traj = time_parameterize(pts, robot.v_max, robot.a_max, method=method, rate_hz=rate_hz)
+        if len(traj.t) < 2 or collision.check_path(traj.q, resolution=resolution, margin=margin).ok:
+            return traj, label
+    return traj, "trapezoid"

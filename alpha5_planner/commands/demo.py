@@ -1,18 +1,49 @@
-"""``alpha5 demo``: the main job. Until the planner lands: load the arm and check the thesis case."""
+"""``alpha5 demo``: the main job. The thesis's obstacle case (test 4.4), planned three ways.
+
+The point obstacle at (0, -0.02, 0.293) m between 5,90,125,0 and 5,195,66,0 deg: the thesis's
+planner avoided it and got stuck; ``pf`` (real link volume) gets stuck too; ``auto`` solves it.
+Writes ``out/demo.png`` (the three end-effector traces), ``out/demo_auto.png`` (the thesis's
+figures of the auto plan), ``out/plan.json`` and ``out/trajectory.csv`` (50 Hz, rated speeds).
+"""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--out", default="out", help="folder for the demo's outputs (default: out/)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
 
 
 def run(args) -> int:
-    from . import info
+    from ..planning import plan, timed_trajectory
+    from ..plots import plot_plan, plot_traces
+    from ..robot import load_robot
+    from ..scene import thesis_scene
 
-    class A:
-        q = None
-        scene = None
-        deg = False
-
-    return info.run(A())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = load_robot()
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    q_start, q_goal = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([5.0, 195.0, 66.0, 0.0])
+    print("The thesis's test 4.4: point obstacle at (0, -0.02, 0.293) m, 5,90,125,0 -> 5,195,66,0 deg")
+    results = {}
+    for method in ("thesis", "pf", "auto"):
+        r = plan(robot, scene, q_start, q_goal, method=method, seed=args.seed)
+        results[method] = r
+        clear = "" if np.isnan(r.min_clearance) else f", clearance {r.min_clearance * 1000:.1f} mm"
+        print(f"  {method:7s} {r.status.value:15s} {r.iterations:5d} it {r.time_s * 1000:8.1f} ms{clear}  {r.message}")
+    auto = results["auto"]
+    print(f"wrote {plot_traces(robot, results, scene, out / 'demo.png', 'test 4.4: end-effector traces')}")
+    print(f"wrote {plot_plan(robot, auto, scene, out / 'demo_auto.png')}")
+    (out / "plan.json").write_text(json.dumps(auto.to_json(), indent=1))
+    print(f"wrote {out / 'plan.json'}")
+    if auto.success:
+        traj, how = timed_trajectory(robot, scene, auto.path, rate_hz=50.0)
+        traj.sample(50.0).to_csv(out / "trajectory.csv")
+        print(f"wrote {out / 'trajectory.csv'}: {traj.duration:.2f} s at 50 Hz within the rated speeds ({how})")
+    return 0 if auto.success else 1

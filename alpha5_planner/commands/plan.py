@@ -1,0 +1,74 @@
+"""``alpha5 plan``: plan a path between two configurations and write it (and a trajectory)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
+
+
+def add_arguments(parser) -> None:
+    add_q_argument(parser, "--start", "start configuration (base shoulder elbow wrist), radians or --deg")
+    add_q_argument(parser, "--goal", "goal configuration (base shoulder elbow wrist), radians or --deg")
+    add_deg_flag(parser)
+    parser.add_argument("--scene", help="scene TOML file of obstacles (default: free space)")
+    parser.add_argument("--method", default="auto",
+                        help="planner: auto (default), pf, thesis, thesis-walk, thesis-wolfe, ompl-rrtconnect")
+    parser.add_argument("--gains", nargs=4, type=float, metavar=("G1", "G2", "G3", "G4"),
+                        help="attractive gains: thesis methods, gamma of DH origins 1..4; pf and auto, joint weights")
+    parser.add_argument("--max-iterations", type=int, help="descent iteration cap (thesis: 1000, 3000 with obstacles; pf: 2000)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same path; default 0)")
+    parser.add_argument("--out", help="write the plan as JSON (status, success, path in radians, iterations, time_s)")
+    parser.add_argument("--trajectory-out", help="write a timed trajectory CSV (t, joints, velocities; SI) within the rated speeds")
+    parser.add_argument("--rate", type=float, default=50.0, help="sample rate of --trajectory-out [Hz] (default 50)")
+    parser.add_argument("--plot", help="write the thesis's figures of the path as a PNG")
+
+
+def _options(args) -> dict | None:
+    opts: dict = {}
+    thesis = args.method.startswith("thesis")
+    if args.gains is not None:
+        if thesis:
+            opts["gains"] = tuple(args.gains)
+        elif args.method in ("pf", "auto"):
+            opts["joint_weights"] = tuple(args.gains)
+    if args.max_iterations is not None:
+        opts["max_iterations"] = args.max_iterations
+    if args.method == "auto" and opts:
+        return {"pf": opts}
+    return opts or None
+
+
+def run(args) -> int:
+    from ..planning import plan, timed_trajectory
+    from ..robot import load_robot
+    from ..scene import Scene
+
+    robot = load_robot()
+    scene = Scene.from_toml(args.scene) if args.scene else Scene()
+    q_start = q_from_args(args.start, args.deg)
+    q_goal = q_from_args(args.goal, args.deg)
+    result = plan(robot, scene, q_start, q_goal, method=args.method, options=_options(args), seed=args.seed)
+    print(f"{result.method}: {result.status.value} - {result.message}")
+    print(f"  {len(result.path)} waypoints, {result.iterations} iterations, {result.time_s * 1000:.1f} ms, "
+          f"path length {result.path_length():.3f} rad, min clearance {result.min_clearance * 1000:.1f} mm")
+    print(f"  end {fmt_q(result.path[-1], args.deg)}; goal {fmt_q(q_goal, args.deg)}")
+    if args.out:
+        Path(args.out).write_text(json.dumps(result.to_json(), indent=1))
+        print(f"  wrote {args.out}")
+    if args.trajectory_out:
+        if not result.success:
+            print("  no trajectory written: the plan did not reach the goal")
+        else:
+            traj, how = timed_trajectory(robot, scene, result.path, rate_hz=args.rate)
+            traj.sample(args.rate).to_csv(args.trajectory_out)
+            print(f"  wrote {args.trajectory_out}: {traj.duration:.2f} s at {args.rate:g} Hz ({how})")
+    if args.plot:
+        from ..plots import plot_plan
+
+        plot_plan(robot, result, scene, args.plot)
+        print(f"  wrote {args.plot}")
+    return 0 if result.success else 1
