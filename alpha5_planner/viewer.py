@@ -25,6 +25,7 @@ Scene tree (paths under meshcat's root)::
     alpha5/obstacles/<name>       one node per obstacle (a point is drawn as a small sphere,
                                   a half-space as a thin slab on its boundary plane)
     alpha5/trace                  the end-effector trace of the last animation (a line)
+    alpha5/traces/<name>          end-effector traces of other motions (:meth:`Viewer.show_trace`)
     alpha5/distances/...          witness points on the arm and on the other shape, and segments
     alpha5/targets/<name>         attractive targets (markers)
     alpha5/frames/<frame>         frame axes (x red, y green, z blue)
@@ -71,6 +72,7 @@ ROOT = "alpha5"
 ARM = f"{ROOT}/arm"
 OBSTACLES = f"{ROOT}/obstacles"
 TRACE = f"{ROOT}/trace"
+TRACES = f"{ROOT}/traces"
 DISTANCES = f"{ROOT}/distances"
 TARGETS = f"{ROOT}/targets"
 FRAMES = f"{ROOT}/frames"
@@ -90,6 +92,8 @@ COLORS = {
     "goal": 0x2CA02C,
     "commanded": 0x1F77B4,
 }
+#: Colours of :meth:`Viewer.show_trace` lines, in turn.
+TRACE_PALETTE = (0xD62728, 0x1F77B4, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF)
 
 #: Recording CSV columns (the reactive controller's format): ``t``, then ``cmd_<joint>`` and
 #: ``meas_<joint>`` for each joint of ``q = (base, shoulder, elbow, wrist)``, radians.
@@ -750,6 +754,32 @@ class Viewer:
             for path, T in zip(self._arm_paths(GOAL), self._arm_placements(q_goal)):
                 self._place(path, T)
         return self
+
+    def show_trace(self, motion, name: str = "trace", *, frame: str = "ee", color=None, step: float = 0.02) -> np.ndarray:
+        """Draw the path of a robot ``frame`` along a motion as a line ``alpha5/traces/<name>``.
+
+        ``motion`` is a PlanResult, an (N, 4) path or a Trajectory; a path is followed along its
+        straight joint-space segments, subdivided every ``step`` [rad]. Returns the points
+        (M, 3) [m]. Colours come from :data:`TRACE_PALETTE` in turn unless given.
+        """
+        self.robot.frame_id(frame)
+        _, q, _ = self._motion(motion, None)
+        if not (step > 0):
+            raise ViewerError(f"step must be a positive number of radians, got {step!r}")
+        dense = [q[:1]]
+        for a, b in zip(q[:-1], q[1:]):
+            n = max(1, int(math.ceil(np.abs(b - a).max() / step)))
+            dense.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
+        pts = np.array([self._kin.update(qq, check=False).frame_position(frame) for qq in np.vstack(dense)])
+        path = f"{TRACES}/{_safe(name)}"
+        if color is None:
+            used = sum(1 for p in self.objects if p.startswith(TRACES + "/") and p != path)
+            c = TRACE_PALETTE[used % len(TRACE_PALETTE)]
+        else:
+            c = _rgb_int(color)
+        self.delete(path)
+        self._draw_line(path, pts, c, info={"frame": frame, "name": name})
+        return pts
 
     # -- animation ---------------------------------------------------------------------------------
     def _motion(self, motion, times) -> tuple[np.ndarray, np.ndarray, Any]:

@@ -499,3 +499,17 @@ def test_frames_are_drawn_at_their_kinematic_poses(robot, viewer):
     assert cmds["/meshcat/alpha5/frames/ee"]["object"]["object"]["type"] == "LineSegments"
     with pytest.raises(FrameNotFoundError, match="frames are"):
         viewer.show_frames(("elbow_tip",))
+
+
+def test_show_trace_follows_the_frame_along_the_path(robot, viewer):
+    path = np.array([Q_START, Q_GOAL])
+    pts = viewer.show_trace(path, "straight")
+    kin = Kinematics(robot)
+    np.testing.assert_allclose(pts[0], kin.update(Q_START).frame_position("ee"))
+    np.testing.assert_allclose(pts[-1], kin.update(Q_GOAL).frame_position("ee"))
+    assert len(pts) == int(np.ceil(np.abs(Q_GOAL - Q_START).max() / 0.02)) + 1
+    mid = kin.update((Q_START + Q_GOAL) / 2).frame_position("ee")
+    assert np.min(np.linalg.norm(pts - mid, axis=1)) < 0.01  # it passes the joint-space midpoint
+    other = viewer.show_trace(path[::-1], "back", frame="jaw_tip")
+    a, b = viewer.objects["alpha5/traces/straight"], viewer.objects["alpha5/traces/back"]
+    assert a.color != b.color and b.params["frame"] == "jaw_tip" and len(other) == len(pts)
