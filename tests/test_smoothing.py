@@ -1,0 +1,118 @@
+"""Shortcutting and smoothing: never longer, endpoints kept, collision-free under a dense check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from alpha5_planner.benchmarks import load_queries, load_scene
+from alpha5_planner.collision import CollisionModel, densify
+from alpha5_planner.exceptions import PlanningError
+from alpha5_planner.planners import smoothing as S
+
+pytest.importorskip("ompl")
+from alpha5_planner.planners.ompl_rrt import connect  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def clutter_case(robot):
+    """A raw (unsimplified) RRT-Connect path through the clutter scene, collision-free."""
+    scene = load_scene("clutter")
+    cm = CollisionModel(robot, scene)
+    qs = [q for q in load_queries(scenes=["clutter"]) if q.straight_line_collides][:2]
+    paths = [connect(cm, q.start, q.goal, 5.0, np.random.default_rng(k), simplify=False) for k, q in enumerate(qs)]
+    assert all(p is not None for p in paths)
+    return scene, paths
+
+
+def _dense_ok(robot, scene, path) -> bool:
+    return CollisionModel(robot, scene).check_path(path, resolution=0.001).ok
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_shortcut_never_lengthens_keeps_endpoints_and_stays_free(robot, clutter_case, seed):
+    scene, paths = clutter_case
+    cm = CollisionModel(robot, scene)
+    for p in paths:
+        out = S.shortcut(p, cm, np.random.default_rng(seed), iterations=40)
+        assert np.array_equal(out[0], p[0]) and np.array_equal(out[-1], p[-1])
+        assert S.path_length(out) <= S.path_length(p) + 1e-12
+        assert S.path_length(out) < S.path_length(p)  # raw RRT paths always have slack
+        assert _dense_ok(robot, scene, out)
+
+
+def test_smooth_is_shorter_smoother_and_free(robot, clutter_case):
+    scene, paths = clutter_case
+    cm = CollisionModel(robot, scene)
+    for p in paths:
+        out = S.smooth(p, cm, np.random.default_rng(0), shortcut_iterations=40)
+        assert np.array_equal(out[0], p[0]) and np.array_equal(out[-1], p[-1])
+        assert S.path_length(out) <= S.path_length(p)
+        assert S.smoothness(out) < S.smoothness(p)
+        assert _dense_ok(robot, scene, out)
+        assert S.min_clearance(out, cm) > 0.0
+
+
+def test_shortcut_is_seeded(robot, clutter_case):
+    scene, paths = clutter_case
+    cm = CollisionModel(robot, scene)
+    a = S.shortcut(paths[0], cm, np.random.default_rng(5), iterations=30)
+    b = S.shortcut(paths[0], cm, np.random.default_rng(5), iterations=30)
+    assert np.array_equal(a, b)
+
+
+def test_round_corners_in_free_space_never_lengthens(robot):
+    cm = CollisionModel(robot, None)
+    zig = np.radians([[100, 100, 100, 0], [140, 120, 90, 40], [180, 100, 110, 0], [220, 120, 90, 40]])
+    assert cm.check_path(zig).ok
+    out = S.round_corners(zig, cm, rounds=3)
+    assert np.array_equal(out[0], zig[0]) and np.array_equal(out[-1], zig[-1])
+    assert S.path_length(out) < S.path_length(zig)
+    assert S.smoothness(out) < S.smoothness(zig)
+    assert cm.check_path(out, resolution=0.001).ok
+
+
+def test_shortcut_rejects_a_cut_through_an_obstacle(robot):
+    """Around the thesis's point obstacle the straight line collides: every cut must be refused
+    that crosses it, so the shortened path stays free."""
+    from alpha5_planner.scene import thesis_scene
+
+    scene = thesis_scene()
+    cm = CollisionModel(robot, scene)
+    a, b = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([5.0, 195.0, 66.0, 0.0])
+    assert not cm.check_path(np.array([a, b])).ok
+    p = connect(cm, a, b, 5.0, np.random.default_rng(0), simplify=False)
+    out = S.smooth(p, cm, np.random.default_rng(1))
+    assert len(out) > 2  # it cannot collapse to the colliding straight line
+    assert _dense_ok(robot, scene, out)
+
+
+def test_metrics():
+    p = np.array([[0.0, 0, 0, 0], [1.0, 0, 0, 0], [1.0, 1.0, 0, 0]])
+    assert S.path_length(p) == pytest.approx(2.0)
+    assert S.smoothness(np.array([[0.0, 0, 0, 0], [2.0, 0, 0, 0]])) == 0.0
+    # one right-angle corner costs (pi/2)^2 / step
+    assert S.smoothness(p, step=0.1) == pytest.approx((math.pi / 2) ** 2 / 0.1, rel=1e-6)
+    # collinear vertices change nothing
+    p2 = np.array([[0.0, 0, 0, 0], [0.5, 0, 0, 0], [1.0, 0, 0, 0], [1.0, 1.0, 0, 0]])
+    assert S.smoothness(p2, step=0.1) == pytest.approx(S.smoothness(p, step=0.1))
+    assert len(S.drop_collinear(p2)) == 3
+
+
+def test_min_clearance_is_the_dense_minimum(robot):
+    from alpha5_planner.scene import thesis_scene
+
+    cm = CollisionModel(robot, thesis_scene())
+    p = np.radians([[5.0, 90.0, 125.0, 0.0], [5.0, 120.0, 110.0, 0.0]])
+    expected = min(cm.min_distance(q) for q in densify(p, 0.002))
+    assert S.min_clearance(p, cm) == pytest.approx(expected)
+
+
+def test_bad_paths_raise(robot):
+    cm = CollisionModel(robot, None)
+    with pytest.raises(PlanningError, match=r"\(N, 4\)"):
+        S.shortcut(np.zeros((3, 3)), cm, np.random.default_rng(0))
+    with pytest.raises(PlanningError, match="cut"):
+        S.round_corners(np.zeros((3, 4)), cm, cut=0.7)
