@@ -15,9 +15,10 @@ Q_GOAL = np.radians([200.0, 150.0, 60.0, 30.0])
 
 
 def _tight(field: PotentialField) -> PotentialField:
-    for req in field.collision.geom_data.distanceRequests:  # GJK to 1e-12 so finite differences mean something
-        req.gjk_tolerance = 1e-12
-        req.epa_tolerance = 1e-12
+    for gd in (field.collision.geom_data, field.state.geom_data):  # GJK to 1e-12 so finite differences mean something
+        for req in gd.distanceRequests:
+            req.gjk_tolerance = 1e-12
+            req.epa_tolerance = 1e-12
     return field
 
 

@@ -40,7 +40,10 @@ class FieldState:
         self.model = collision.model
         self.data = collision.data
         self.geom_model = collision.geom_model
-        self.geom_data = collision.geom_data
+        # an own GeometryData: this state switches pairs on and off, the collision model never sees it
+        self.geom_data = pin.GeometryData(collision.geom_model)
+        for req in self.geom_data.distanceRequests:
+            req.enable_signed_distance = True
         self.nq = self.model.nq
         pairs = collision.pairs
         self.n_pairs = len(pairs)
@@ -51,14 +54,16 @@ class FieldState:
         self._lever_norm = np.maximum(self._lever.sum(axis=1), 1e-12)
         self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
         self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
-        self._results = collision._results
+        self._results = list(self.geom_data.distanceResults)
         self._compute = pin.computeDistance
         self._bound = np.full(self.n_pairs, -np.inf)  # lower bounds on the distances
         self._q_bound = None
         self._scene_version = None
         self._budget = 0.0
         self._n_active = 0
-        self._all = np.arange(self.n_pairs)
+        self._all_true = np.ones(self.n_pairs, dtype=bool)
+        self._flags = np.ones(self.n_pairs, dtype=bool)  # GeometryData starts with every pair active
+        self._cut0 = np.maximum(self.cutoffs, 0.0)
         self._empty_i = np.zeros(0, dtype=int)
         self._empty_f = np.zeros(0)
         self._empty_p = np.zeros((0, 3))
@@ -89,7 +94,10 @@ class FieldState:
         if not self.n_pairs:
             return self
         fresh = self.exact or self._q_bound is None or self._scene_version != col._scene_version
-        if not fresh:
+        if fresh:
+            mask = self._all_true
+            shift = 0.0
+        else:
             dq = np.abs(q - self._q_bound)
             if float(self._lever_max @ dq) < self._budget:
                 # no pair can have come within its cutoff since the bounds were set: nothing to compute
@@ -98,21 +106,21 @@ class FieldState:
                 self.computed = 0
                 return self
             shift = self._lever @ dq
-            candidates = np.flatnonzero(self._bound - shift <= self.cutoffs)
-        else:
-            candidates = self._all
-        pin.updateGeometryPlacements(model, data, self.geom_model, self.geom_data)
-        n = len(candidates)
-        d = np.empty(n)
-        p1 = np.empty((n, 3))
-        p2 = np.empty((n, 3))
-        compute, gm, gd, results = self._compute, self.geom_model, self.geom_data, self._results
-        for i, k in enumerate(candidates.tolist()):
-            compute(gm, gd, k)
-            r = results[k]
-            d[i] = r.min_distance
-            p1[i] = r.getNearestPoint1()
-            p2[i] = r.getNearestPoint2()
+            mask = self._bound - shift <= self.cutoffs
+        # only the candidate pairs are active in this state's own GeometryData
+        gd = self.geom_data
+        changed = np.flatnonzero(mask != self._flags).tolist()
+        if changed:
+            on, off = gd.activateCollisionPair, gd.deactivateCollisionPair
+            for k in changed:
+                (on if mask[k] else off)(k)
+            self._flags = mask
+        pin.updateGeometryPlacements(model, data, self.geom_model, gd)
+        pin.computeDistances(self.geom_model, gd)
+        candidates = np.flatnonzero(mask)
+        results = self._results
+        cl = candidates.tolist()
+        d = np.array([results[k].min_distance for k in cl])
         if fresh:
             self._bound = np.full(self.n_pairs, np.inf)
             self._scene_version = col._scene_version
@@ -121,14 +129,20 @@ class FieldState:
         self._bound[candidates] = d
         self._q_bound = q.copy()
         # margin left before any pair could come within its cutoff (or touch, if it has none)
-        self._budget = float(np.maximum(self._bound - np.maximum(self.cutoffs, 0.0), 0.0).min())
+        slack = float((self._bound - self._cut0).min())
+        self._budget = slack if slack > 0.0 else 0.0
         inside = d <= self.cutoffs[candidates]
-        self.active = candidates[inside]
+        active = candidates[inside]
+        self.active = active
         self.distance = d[inside]
-        self.point_arm = p1[inside]
-        self.point_other = p2[inside]
-        self._n_active = len(self.active)
-        self.computed = n
+        if len(active):
+            al = active.tolist()
+            self.point_arm = np.array([results[k].getNearestPoint1() for k in al])
+            self.point_other = np.array([results[k].getNearestPoint2() for k in al])
+        else:
+            self.point_arm = self.point_other = self._empty_p
+        self._n_active = len(active)
+        self.computed = len(cl)
         return self
 
     def _clear_active(self) -> None:
