@@ -1,0 +1,350 @@
+"""The benchmark: every planner on the same fixed queries, side by side.
+
+:func:`run_benchmark` plans each query of :mod:`alpha5_planner.benchmarks` with each method
+through :func:`alpha5_planner.planning.plan` (``on_invalid="status"``, so the same independent
+dense check judges every planner) and summarises, per method:
+
+- ``success_rate`` (a path that fails the dense check is a failure, whatever the planner says),
+- ``plan_time_ms_p50`` / ``plan_time_ms_p95`` over all queries (a failure counts at the time it
+  took to give up), the planner's own wall time without ``plan()``'s check,
+- ``path_length_p50`` [rad, joint space], ``min_clearance_p50`` and ``min_clearance_min`` [m, dense
+  2 mm check], ``smoothness_p50`` (bending energy, [1/rad], see
+  :func:`alpha5_planner.planners.smoothing.smoothness`), over the successful queries,
+- and paired ratios against ``ompl-rrtconnect`` on the queries both solved.
+
+At the top of the report: ``pf_iteration_us_p50`` and ``floor_iteration_us_p50``, from
+``alpha5_planner.fields.benchmark_iteration()`` when the fields package provides it (else null,
+with a note), measured in the same run.
+
+Methods that are not importable here (not written yet, or an optional dependency missing) are
+skipped with a printed note. :func:`write_docs` turns a report into ``benchmark.md`` with a
+Markdown table and PNG plots.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .batch import SerialExecutor, Task, run_batch
+from .benchmarks import SCENE_NAMES, BenchmarkQuery, load_queries, query_stats
+from .exceptions import PlanningError
+
+#: Methods in the order the report lists them.
+DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect", "pyroboplan-rrtconnect")
+#: The peer every other method is compared with.
+REFERENCE = "ompl-rrtconnect"
+
+
+def available_methods(methods: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """(methods that can run here, {method: why not} for the others)."""
+    from .planning import PLANNERS, get_planner
+
+    ok, skipped = [], {}
+    for m in methods:
+        if m not in PLANNERS:
+            raise PlanningError(f"unknown method {m!r}; methods are: {', '.join(PLANNERS)}")
+        try:
+            get_planner(m)
+        except (PlanningError, ImportError, AttributeError) as e:
+            skipped[m] = str(e)
+        else:
+            ok.append(m)
+    return ok, skipped
+
+
+def iteration_microbenchmark() -> tuple[dict, str]:
+    """``pf_iteration_us_p50`` and ``floor_iteration_us_p50`` from the fields package, if it has
+    ``benchmark_iteration()`` (returning a dict with those keys); else nulls and why."""
+    none = {"pf_iteration_us_p50": None, "floor_iteration_us_p50": None}
+    try:
+        from . import fields
+    except ImportError as e:
+        return none, f"alpha5_planner.fields is not importable ({e})"
+    fn = getattr(fields, "benchmark_iteration", None)
+    if fn is None:
+        return none, "alpha5_planner.fields has no benchmark_iteration() yet"
+    out = fn()
+    if not isinstance(out, dict) or not all(k in out for k in none):
+        raise PlanningError(f"fields.benchmark_iteration() must return a dict with {sorted(none)}, got {out!r}")
+    extra = {k: v for k, v in out.items() if k not in none}
+    return {**{k: (None if out[k] is None else float(out[k])) for k in none}, **({"iteration_details": extra} if extra else {})}, ""
+
+
+def _pct(values, q) -> float | None:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return float(np.percentile(v, q)) if v else None
+
+
+def summarise(records: list[dict]) -> dict:
+    """The per-method metrics of a list of result records of one method."""
+    ok = [r for r in records if r["success"]]
+    statuses: dict[str, int] = {}
+    for r in records:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    times = [1000.0 * r["timing"]["plan_s"] for r in records]
+    return {
+        "n": len(records),
+        "n_success": len(ok),
+        "success_rate": len(ok) / len(records) if records else None,
+        "plan_time_ms_p50": _pct(times, 50),
+        "plan_time_ms_p95": _pct(times, 95),
+        "plan_time_ms_p50_success": _pct([1000.0 * r["timing"]["plan_s"] for r in ok], 50),
+        "path_length_p50": _pct([r["path_length"] for r in ok], 50),
+        "path_length_mean": float(np.mean([r["path_length"] for r in ok])) if ok else None,
+        "min_clearance_p50": _pct([r["min_clearance"] for r in ok], 50),
+        "min_clearance_min": min((r["min_clearance"] for r in ok if r["min_clearance"] is not None), default=None),
+        "smoothness_p50": _pct([r["smoothness"] for r in ok], 50),
+        "statuses": statuses,
+    }
+
+
+def _paired(by_method: dict[str, dict[str, dict]], method: str, ref: str) -> dict | None:
+    a, b = by_method.get(method), by_method.get(ref)
+    if a is None or b is None or method == ref:
+        return None
+    both = [q for q in a if a[q]["success"] and q in b and b[q]["success"]]
+    if not both:
+        return {"n_both_solved": 0}
+    lr = [a[q]["path_length"] / b[q]["path_length"] for q in both if b[q]["path_length"] > 0]
+    tr = [a[q]["timing"]["plan_s"] / b[q]["timing"]["plan_s"] for q in both if b[q]["timing"]["plan_s"] > 0]
+    ta = np.median([1000.0 * r["timing"]["plan_s"] for r in a.values()])
+    tb = np.median([1000.0 * r["timing"]["plan_s"] for r in b.values()])
+    return {
+        "n_both_solved": len(both),
+        "path_length_ratio_p50": _pct(lr, 50),
+        "path_length_ratio_max": float(max(lr)) if lr else None,
+        "not_longer_fraction": float(np.mean([x <= 1.0 + 1e-9 for x in lr])) if lr else None,
+        "plan_time_ratio_p50": _pct(tr, 50),
+        "plan_time_p50_ratio": float(ta / tb) if tb > 0 else None,
+    }
+
+
+def run_benchmark(
+    queries: Sequence[BenchmarkQuery] | None = None,
+    methods: Sequence[str] = DEFAULT_METHODS,
+    *,
+    quick: bool = False,
+    workers: int = 1,
+    executor=None,
+    records_path=None,
+    options: dict[str, dict] | None = None,
+    progress: bool = True,
+    micro: bool = True,
+    log: Callable[[str], None] = print,
+) -> tuple[dict, list[dict]]:
+    """Run the benchmark; returns (report, records).
+
+    Args:
+        queries: default the shipped set (``quick``: its first 10 per scene).
+        methods: method names; unavailable ones are skipped with a note through ``log``.
+        workers: 1 runs in this process (cleanest timings); more uses a process pool (timings
+            then share the machine's cores). ``executor`` overrides both.
+        records_path: per-task JSON lines (resumable, see :func:`alpha5_planner.batch.run_batch`).
+        options: per-method option overrides, ``{method: {option: value}}``.
+        micro: run the PF iteration micro-benchmark.
+    """
+    queries = list(queries if queries is not None else load_queries(quick=quick))
+    if not queries:
+        raise PlanningError("the benchmark needs at least one query")
+    run, skipped = available_methods(methods)
+    for m, why in skipped.items():
+        log(f"bench: skipping {m}: {why}")
+    if not run:
+        raise PlanningError(f"none of the methods {list(methods)} can run here")
+    options = options or {}
+    tasks = [
+        Task.make(q.start, q.goal, q.scene, m, options.get(m), tags={"query": q.id})
+        for m in run for q in queries
+    ]
+    if executor is None:
+        executor = SerialExecutor() if workers <= 1 else None
+    t0 = time.perf_counter()
+    records = run_batch(tasks, records_path, executor, progress=progress, workers=workers, desc="bench")
+    wall = time.perf_counter() - t0
+    by_method: dict[str, dict[str, dict]] = {m: {} for m in run}
+    for t, r in zip(tasks, records):
+        by_method[t.method][t.tags_dict["query"]] = r
+    report: dict = {}
+    micro_out, micro_note = iteration_microbenchmark() if micro else ({"pf_iteration_us_p50": None, "floor_iteration_us_p50": None}, "not run")
+    if micro_note:
+        log(f"bench: PF iteration micro-benchmark: {micro_note}")
+    report.update(micro_out)
+    report.update({
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count()},
+        "quick": bool(quick),
+        "workers": int(workers),
+        "wall_time_s": wall,
+        "queries": query_stats(queries),
+        "methods": run,
+        "skipped": skipped,
+        "micro_note": micro_note or None,
+    })
+    for m in run:
+        recs = list(by_method[m].values())
+        s = summarise(recs)
+        s["per_scene"] = {
+            sc: summarise([by_method[m][q.id] for q in queries if q.scene == sc])
+            for sc in SCENE_NAMES if any(q.scene == sc for q in queries)
+        }
+        s["vs_" + REFERENCE] = _paired(by_method, m, REFERENCE)
+        report[m] = s
+    return report, records
+
+
+def print_table(report: dict, log: Callable[[str], None] = print) -> None:
+    log(markdown_table(report))
+
+
+def _f(v, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def markdown_table(report: dict) -> str:
+    rows = [
+        "| method | success | plan time p50 [ms] | p95 [ms] | path length p50 [rad] | min clearance p50 / min [mm] | smoothness p50 [1/rad] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for m in report["methods"]:
+        s = report[m]
+        mc = "-" if s["min_clearance_p50"] is None else f"{s['min_clearance_p50'] * 1000:.1f} / {s['min_clearance_min'] * 1000:.1f}"
+        rows.append(
+            f"| {m} | {s['n_success']}/{s['n']} ({100 * s['success_rate']:.0f} %) | {_f(s['plan_time_ms_p50'], '.1f')} | "
+            f"{_f(s['plan_time_ms_p95'], '.1f')} | {_f(s['path_length_p50'], '.2f')} | {mc} | {_f(s['smoothness_p50'], '.1f')} |"
+        )
+    return "\n".join(rows)
+
+
+def write_json(report: dict, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report, indent=1, allow_nan=False, default=lambda o: None) + "\n")
+    return path
+
+
+def write_plots(report: dict, records: list[dict], out_dir) -> list[Path]:
+    """PNG plots: plan time and path length per method (box plots), success per scene."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    methods = report["methods"]
+    by_m = {m: [r for r in records if r["task"]["method"] == m] for m in methods}
+    paths = []
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.boxplot([[1000 * r["timing"]["plan_s"] for r in by_m[m]] for m in methods], whis=(5, 95))
+    ax.set_xticks(np.arange(1, len(methods) + 1), methods)
+    ax.set_yscale("log")
+    ax.set_ylabel("plan time [ms] (all queries)")
+    ax.set_title("Plan time per method (box: quartiles, whiskers: 5th-95th percentile)")
+    ax.tick_params(axis="x", rotation=20)
+    fig.tight_layout()
+    p = out_dir / "benchmark_plan_time.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.boxplot([[r["path_length"] for r in by_m[m] if r["success"]] or [np.nan] for m in methods], whis=(5, 95))
+    ax.set_xticks(np.arange(1, len(methods) + 1), methods)
+    ax.set_ylabel("path length [rad] (successes)")
+    ax.set_title("Joint-space path length per method")
+    ax.tick_params(axis="x", rotation=20)
+    fig.tight_layout()
+    p = out_dir / "benchmark_path_length.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+
+    scenes = [s for s in SCENE_NAMES if s in report["queries"]["per_scene"]]
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    w = 0.8 / max(1, len(methods))
+    for i, m in enumerate(methods):
+        vals = [100 * (report[m]["per_scene"].get(s, {}).get("success_rate") or 0.0) for s in scenes]
+        ax.bar(np.arange(len(scenes)) + i * w - 0.4 + w / 2, vals, w, label=m)
+    ax.set_xticks(np.arange(len(scenes)), scenes)
+    ax.set_ylabel("success [%]")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7, ncol=3, loc="lower right")
+    ax.set_title("Success per scene")
+    fig.tight_layout()
+    p = out_dir / "benchmark_success.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alpha5 bench") -> Path:
+    """``benchmark.md`` (table, targets, plots) and the PNGs into ``docs_dir``."""
+    docs_dir = Path(docs_dir)
+    plots = write_plots(report, records, docs_dir)
+    q = report["queries"]
+    lines = [
+        "# Benchmark",
+        "",
+        f"Written by `{command}` on {report['created']} ({report['machine']['platform']}, "
+        f"{report['machine']['cpus']} CPUs, Python {report['machine']['python']}; {report['workers']} worker(s)).",
+        "",
+        f"{q['n']} fixed feasible queries (`alpha5_planner/scenes/queries.json`, made by "
+        "`scripts/make_benchmark_queries.py`) over the scenes "
+        + ", ".join(f"`{s}` ({v['n']})" for s, v in q["per_scene"].items())
+        + f"; the straight joint-space line from start to goal collides for {100 * q['straight_line_collides']:.0f} % of them. "
+        "Every path is judged by the same independent dense collision check in `plan()` (2 mm of arm-point motion); "
+        "plan time is the planner's own wall time; path length, clearance and smoothness are over successful queries.",
+        "",
+        markdown_table(report),
+        "",
+    ]
+    if report.get("skipped"):
+        lines += ["Not run here: " + "; ".join(f"`{m}` ({why})" for m, why in report["skipped"].items()), ""]
+    ref = report.get(REFERENCE)
+    lines += ["## Targets", ""]
+    pf, fl = report.get("pf_iteration_us_p50"), report.get("floor_iteration_us_p50")
+    lines.append(
+        f"- One PF iteration: {_f(pf, '.1f')} us p50 against a floor of {_f(fl, '.1f')} us "
+        f"(target: at most 15 us and 3x the floor)" + (f"; {report['micro_note']}" if report.get("micro_note") else "") + "."
+    )
+    if "auto" in report and ref is not None:
+        a, pr = report["auto"], report["auto"].get("vs_" + REFERENCE) or {}
+        lines += [
+            f"- `auto` success: {100 * a['success_rate']:.1f} % (target 100 %).",
+            f"- `auto` p50 plan time / OMPL's: {_f(pr.get('plan_time_p50_ratio'), '.2f')} (target at most 1.5).",
+            f"- `auto` path length / OMPL's simplified, paired p50: {_f(pr.get('path_length_ratio_p50'), '.2f')}, "
+            f"not longer on {_f(None if pr.get('not_longer_fraction') is None else 100 * pr['not_longer_fraction'], '.0f')} % (target: no longer).",
+        ]
+    else:
+        lines.append("- `auto` was not run here, so its targets are not reported.")
+    lines += ["", "## Per scene", ""]
+    for m in report["methods"]:
+        per = report[m]["per_scene"]
+        lines.append(f"- `{m}`: " + ", ".join(
+            f"{s} {v['n_success']}/{v['n']}, p50 {_f(v['plan_time_ms_p50'], '.0f')} ms, length {_f(v['path_length_p50'], '.2f')} rad"
+            for s, v in per.items()))
+    lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots] + [""]
+    lines += [
+        "## How the peers are set up",
+        "",
+        "- `ompl-rrtconnect`: OMPL 2 RRT-Connect on `RealVectorStateSpace(4)` with the joint limits, the project's "
+        "collision model as validity checker (margin 3 mm), motion checks every 4 mm of arm-point motion "
+        "(`setStateValidityCheckingResolution` = 4 mm / (2 x 0.46 m x 9.74 rad)), then `PathSimplifier.simplifyMax`; "
+        "5 s budget. See `alpha5_planner/planners/ompl_rrt.py`.",
+        "- Seeds: every task's seed is derived from its content (`alpha5_planner.batch.Task.seed`), so reruns plan the same paths.",
+        "",
+    ]
+    path = docs_dir / "benchmark.md"
+    path.write_text("\n".join(lines))
+    return path

@@ -1,0 +1,85 @@
+"""The benchmark: its fixed query set, and a tiny run that writes the JSON and the docs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from alpha5_planner.benchmarks import SCENE_NAMES, load_queries, load_scene, query_stats
+from alpha5_planner.collision import CollisionModel
+from alpha5_planner.exceptions import SceneError
+
+pytest.importorskip("ompl")
+
+
+def test_query_set_is_large_feasible_looking_and_mostly_colliding(robot):
+    qs = load_queries()
+    assert len(qs) >= 200
+    assert {q.scene for q in qs} == set(SCENE_NAMES)
+    assert len({q.id for q in qs}) == len(qs)
+    stats = query_stats(qs)
+    assert stats["straight_line_collides"] > 0.5
+    quick = load_queries(quick=True)
+    assert 20 <= len(quick) <= 40 and {q.scene for q in quick} == set(SCENE_NAMES)
+    for name in SCENE_NAMES:
+        cm = CollisionModel(robot, load_scene(name))
+        mine = [q for q in qs if q.scene == name]
+        for q in mine:  # every endpoint inside the limits with >= 5 mm clearance
+            assert robot.within_limits(q.start) and robot.within_limits(q.goal)
+            assert cm.min_distance(q.start) >= 0.005 - 1e-9 and cm.min_distance(q.goal) >= 0.005 - 1e-9
+        for q in mine[:5]:  # the recorded straight-line verdict is right
+            assert (not cm.check_path(np.array([q.start, q.goal]), resolution=0.002).ok) == q.straight_line_collides
+
+
+def test_scenes_have_the_promised_obstacles():
+    kinds = {n: sorted({o.kind for o in load_scene(n)}) for n in SCENE_NAMES}
+    assert kinds["free"] == []
+    assert kinds["tank_corner"] == ["halfspace"] and len(load_scene("tank_corner")) == 3
+    assert kinds["clutter"] == ["box", "cylinder", "sphere"]
+    with pytest.raises(SceneError, match="scenes are"):
+        load_scene("ocean")
+
+
+def test_quick_bench_writes_json_with_the_required_keys(tmp_path, capsys):
+    from alpha5_planner.cli import main
+
+    out = tmp_path / "bench.json"
+    rc = main(["bench", "--quick", "--limit", "3", "--methods", "ompl-rrtconnect", "pyroboplan-rrtconnect",
+               "--out", str(out), "--docs", str(tmp_path / "docs"), "--no-progress", "--no-micro"])
+    assert rc == 0
+    rep = json.loads(out.read_text())
+    assert "pf_iteration_us_p50" in rep and "floor_iteration_us_p50" in rep
+    s = rep["ompl-rrtconnect"]
+    for k in ("success_rate", "plan_time_ms_p50", "plan_time_ms_p95", "path_length_p50", "min_clearance_p50", "smoothness_p50"):
+        assert k in s
+    assert s["n"] == 3 and 0.0 <= s["success_rate"] <= 1.0 and s["success_rate"] == 1.0
+    assert 0.0 < s["plan_time_ms_p50"] <= s["plan_time_ms_p95"]
+    assert s["path_length_p50"] > 0.0 and s["min_clearance_min"] > 0.0
+    assert rep["queries"]["n"] == 3
+    text = capsys.readouterr().out
+    if "pyroboplan-rrtconnect" in rep["skipped"]:
+        assert "skipping pyroboplan-rrtconnect" in text
+    md = (tmp_path / "docs" / "benchmark.md").read_text()
+    assert "| ompl-rrtconnect | 3/3" in md
+    for png in ("benchmark_plan_time.png", "benchmark_path_length.png", "benchmark_success.png"):
+        assert (tmp_path / "docs" / png).stat().st_size > 1000
+
+
+def test_bench_help_explains_the_options(capsys):
+    from alpha5_planner.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["bench", "--help"])
+    text = capsys.readouterr().out
+    for opt in ("--quick", "--out", "--methods", "--workers", "--docs", "--records"):
+        assert opt in text
+
+
+def test_unknown_method_is_refused():
+    from alpha5_planner.bench import run_benchmark
+    from alpha5_planner.exceptions import PlanningError
+
+    with pytest.raises(PlanningError, match="unknown method"):
+        run_benchmark(load_queries(quick=True)[:1], ["rrt-star-please"], progress=False, micro=False)
