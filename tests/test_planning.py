@@ -37,7 +37,7 @@ def assert_valid_path(robot, scene, result, q_start, q_goal, *, reached=True, ma
 
 def test_thesis_free_path_in_about_215_steps(robot):
     r = plan(robot, None, *FREE_44, method="thesis")
-    assert r.success and 200 <= r.iterations <= 260  # thesis: 215
+    assert r.success and 200 <= r.iterations <= 230  # thesis: 215 (here 212)
     np.testing.assert_allclose(np.diff(r.path, axis=0).__abs__().sum(axis=1).max() > 0, True)
     steps = np.linalg.norm(np.diff(r.path, axis=0), axis=1)
     np.testing.assert_allclose(steps, 0.01, atol=1e-9)  # constant normalised step alpha = 0.01
@@ -51,7 +51,7 @@ def test_thesis_obstacle_avoided_but_stuck(robot):
 
 def test_thesis_moved_obstacle_reached(robot):
     r = plan(robot, thesis_scene(OBSTACLE_MOVED), *FREE_44, method="thesis")
-    assert r.success and 600 <= r.iterations <= 900  # thesis: 681
+    assert r.success and 640 <= r.iterations <= 720  # thesis: 681 (here 671)
 
 
 @pytest.mark.parametrize("query", [PATH_A, PATH_B], ids=["path A", "path B"])

@@ -131,7 +131,7 @@ def thesis_field(
     scene: Scene | None,
     q_goal,
     gains=(1.0, 1.0, 1.0, 1.0),  # gamma_i [U]/[m^2], control points at DH origins 1..4
-    d: float = 0.1,  # [m] quadratic-to-conic switch of the attractive field
+    d: float = 1.0,  # [m] quadratic-to-conic switch of the attractive field (see ThesisOptions)
     delta: float = 1.0,  # [U m^2] repulsive gain
     d0: float = 0.08,  # [m] repulsive cutoff
     *,

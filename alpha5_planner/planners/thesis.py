@@ -35,7 +35,9 @@ class ThesisOptions:
 
     Attributes:
         gains: gamma_i of the control points at DH origins 1..4 [U]/[m^2].
-        d: switch from quadratic to conic attraction [m] (not stated in the thesis; 0.1 m).
+        d: switch from quadratic to conic attraction [m]. The thesis does not state it; 1 m (beyond
+            any control point's travel, so the field is quadratic throughout) reproduces its step
+            counts: 212 steps for the free path (thesis 215), 671 around the moved obstacle (681).
         delta: repulsive gain [U m^2].
         d0: repulsive cutoff [m].
         alpha: constant step [rad].
@@ -46,7 +48,7 @@ class ThesisOptions:
     """
 
     gains: tuple = (1.0, 1.0, 1.0, 1.0)
-    d: float = 0.1
+    d: float = 1.0
     delta: float = 1.0
     d0: float = 0.08
     alpha: float = 0.01

@@ -1,0 +1,168 @@
+#!/usr/bin/env python3
+"""Run every experiment of the thesis's chapter 4 with the thesis preset and with pf.
+
+Writes a results table (case, method, outcome, iterations, final error, clearance, time) next to
+what the thesis reported, as Markdown, CSV and JSON, and the thesis's figures as PNG (joint values
+against the goal, distance of each frame to its target, 3D end-effector trace with the obstacle).
+
+Usage: python scripts/thesis_experiments.py [--out DIR] [--seeds N] [--no-figures] [--quick]
+
+  --out DIR      where the table and figures go (default docs/thesis-reproduction/)
+  --seeds N      repeats (seeds 0..N-1) of the random-walk experiments (default 5)
+  --no-figures   skip the PNGs
+  --quick        one seed, no 10000-step runs (for a smoke test)
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from alpha5_planner.collision import CollisionModel  # noqa: E402
+from alpha5_planner.planning import plan  # noqa: E402
+from alpha5_planner.robot import load_robot  # noqa: E402
+from alpha5_planner.scene import Scene, thesis_scene  # noqa: E402
+
+D = np.radians
+PATH_A = ((60, 100, 60, 0), (220, 110, 115, 0))
+PATH_B = ((150, 90, 80, 0), (10, 190, 100, 0))
+PATH_44 = ((5, 90, 125, 0), (5, 195, 66, 0))
+OBSTACLE = (0.0, -0.02, 0.293)
+OBSTACLE_MOVED = (-0.23, -0.02, 0.293)
+GAIN_SETS = ((1, 1, 1, 1), (10, 1, 1, 1), (1, 10, 1, 1), (1, 1, 10, 1), (1, 1, 1, 10))
+
+
+@dataclass(frozen=True)
+class Case:
+    test: str
+    name: str
+    method: str
+    query: tuple
+    obstacle: tuple | None
+    options: dict | None
+    thesis: str  # what the thesis reported
+    seed: int = 0
+
+
+def cases(seeds: int, quick: bool) -> list[Case]:
+    out: list[Case] = []
+    for label, query, reported in (("A", PATH_A, "not reached, stuck before step 400, base 180 deg off"),
+                                   ("B", PATH_B, None)):
+        for g in GAIN_SETS:
+            gs = "".join(str(x) for x in g) if max(g) < 10 else ",".join(str(x) for x in g)
+            rep = reported
+            if label == "B":
+                rep = {(1, 10, 1, 1): "reached in 373 steps", (1, 1, 10, 1): "reached in 411 steps"}.get(g, "not reached (local minimum)")
+            out.append(Case("4.1", f"path {label}, gains {gs}", "thesis", query, None, {"gains": tuple(map(float, g))}, rep))
+            out.append(Case("4.1", f"path {label}, gains {gs}", "pf", query, None, {"joint_weights": tuple(map(float, g))}, rep))
+    walk_seeds = range(1 if quick else seeds)
+    for label, query in (("A", PATH_A), ("B", PATH_B)):
+        for s in walk_seeds:
+            out.append(Case("4.2", f"path {label}, walk 1 deg, seed {s}", "thesis-walk", query, None,
+                            {"walk_step": float(D(1.0))}, "not reached", s))
+        if not quick:
+            for s in walk_seeds:
+                out.append(Case("4.2", f"path {label}, walk 4 deg, 10000 steps, seed {s}", "thesis-walk", query, None,
+                                {"walk_step": float(D(4.0)), "max_iterations": 10000}, "1 success in several repeats", s))
+        out.append(Case("4.2", f"path {label}", "pf", query, None, None, "(walk not needed)"))
+    out.append(Case("4.3", "constant step 0.01", "thesis", PATH_44, None, None, "reached in 215 steps"))
+    for a0 in (1.0, 0.1):
+        out.append(Case("4.3", f"Wolfe, alpha0 = {a0}", "thesis-wolfe", PATH_44, None, {"alpha0": a0},
+                        "broken: alpha never changed from alpha0"))
+    out.append(Case("4.3", "Wolfe (capped)", "pf", PATH_44, None, None, "-"))
+    for method in ("thesis", "pf"):
+        out.append(Case("4.4", "no obstacle", method, PATH_44, None, None, "reached in 215 steps"))
+    for obstacle, where, reported in ((OBSTACLE, "(0, -0.02, 0.293)", "avoided, stuck in a local minimum"),
+                                      (OBSTACLE_MOVED, "(-0.23, -0.02, 0.293)", "reached in 681 steps")):
+        out.append(Case("4.4", f"obstacle {where}", "thesis", PATH_44, obstacle, None, reported))
+        if obstacle == OBSTACLE:
+            for s in walk_seeds:
+                out.append(Case("4.4", f"obstacle {where}, walk 1 deg, seed {s}", "thesis-walk", PATH_44, obstacle,
+                                {"walk_step": float(D(1.0))}, "avoided, stuck (walk did not help)", s))
+        out.append(Case("4.4", f"obstacle {where}", "pf", PATH_44, obstacle, None, reported))
+        out.append(Case("4.4", f"obstacle {where}", "auto", PATH_44, obstacle, None, reported))
+    return out
+
+
+def run_case(robot, case: Case) -> tuple[dict, object, Scene]:
+    scene = thesis_scene(case.obstacle) if case.obstacle else Scene()
+    q0, q1 = D(case.query[0]), D(case.query[1])
+    r = plan(robot, scene, q0, q1, method=case.method, options=case.options, seed=case.seed)
+    real = CollisionModel(robot, scene).check_path(r.path, resolution=0.002, margin=-np.inf)
+    alphas = r.extras.get("alphas")
+    row = {
+        "test": case.test,
+        "case": case.name,
+        "method": case.method,
+        "status": r.status.value,
+        "success": r.success,
+        "iterations": int(r.iterations),
+        "final_error_deg": float(np.degrees(np.linalg.norm(r.path[-1] - q1))),
+        "base_error_deg": float(np.degrees(abs(r.path[-1][0] - q1[0]))),
+        "clearance_real_mm": float(real.min_distance * 1000),
+        "walks": len(r.extras.get("walks", []) or []),
+        "distinct_steps": int(len(set(np.round(alphas, 6)))) if alphas is not None and len(alphas) else 0,
+        "time_s": float(r.time_s),
+        "thesis": case.thesis,
+        "seed": case.seed,
+    }
+    return row, r, scene
+
+
+def markdown(rows: list[dict]) -> str:
+    head = "| test | case | method | outcome | iterations | final error [deg] | base error [deg] | clearance, real arm [mm] | time [ms] | the thesis reported |\n"
+    head += "|---|---|---|---|---:|---:|---:|---:|---:|---|\n"
+    lines = []
+    for r in rows:
+        outcome = r["status"] + (f" ({r['walks']} walks)" if r["walks"] else "")
+        lines.append(
+            f"| {r['test']} | {r['case']} | {r['method']} | {outcome} | {r['iterations']} | {r['final_error_deg']:.1f} | "
+            f"{r['base_error_deg']:.1f} | {r['clearance_real_mm']:.1f} | {r['time_s'] * 1000:.0f} | {r['thesis']} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=ROOT / "docs" / "thesis-reproduction", help="output folder")
+    p.add_argument("--seeds", type=int, default=5, help="repeats of the random-walk experiments (default 5)")
+    p.add_argument("--no-figures", action="store_true", help="do not write PNG figures")
+    p.add_argument("--quick", action="store_true", help="one seed and no 10000-step runs")
+    args = p.parse_args(argv)
+    robot = load_robot()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    figures = []
+    all_cases = cases(args.seeds, args.quick)
+    for case in tqdm(all_cases, desc="thesis experiments", unit="case"):
+        row, result, scene = run_case(robot, case)
+        rows.append(row)
+        if not args.no_figures and case.seed == 0 and "walk 4" not in case.name:
+            from alpha5_planner.plots import plot_plan
+
+            slug = f"{case.test}-{case.method}-{case.name}".replace(" ", "_").replace(",", "").replace("(", "").replace(")", "").replace("=", "").replace(".", "_")
+            png = plot_plan(robot, result, scene, args.out / f"{slug}.png", title=f"test {case.test}, {case.name}: {case.method}, {result.status.value}")
+            figures.append(png.name)
+    (args.out / "results.md").write_text(markdown(rows))
+    (args.out / "results.json").write_text(json.dumps(rows, indent=1))
+    with open(args.out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(markdown(rows))
+    print(f"wrote {args.out / 'results.md'}, results.csv, results.json and {len(figures)} figures")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
