@@ -126,3 +126,23 @@ def test_killed_subprocess_resumes(tasks, tmp_path):
     ref = run_batch(tasks, tmp_path / "ref.jsonl", SerialExecutor(), progress=False)
     run_batch(tasks, out, SerialExecutor(), progress=False)
     assert canonical(read_results(out)) == canonical(ref)
+
+
+def test_sweep_script_writes_results_and_a_heat_map(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("sweep", Path(__file__).parents[1] / "scripts" / "sweep.py")
+    sweep = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sweep)
+    out = tmp_path / "s.jsonl"
+    argv = ["--method", "ompl-rrtconnect", "--param", "simplify", "--values", "[false, true]",
+            "--obstacle-x=-0.2,0.0", "--out", str(out), "--workers", "1", "--no-progress"]
+    assert sweep.main(argv) == 0
+    recs = read_results(out)
+    assert len(recs) == 4 and all(r["success"] for r in recs)
+    assert {r["task"]["tags"]["obstacle_x"] for r in recs} == {-0.2, 0.0}
+    assert out.with_suffix(".png").stat().st_size > 1000
+    before = out.read_text()
+    assert sweep.main(argv) == 0
+    assert out.read_text() == before  # resumed: nothing ran again
