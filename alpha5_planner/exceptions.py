@@ -71,3 +71,7 @@ class BridgeTimeoutError(BridgeError, TimeoutError):
 
 class FeedbackLostError(BridgeError):
     """Position feedback stopped for longer than the streaming timeout; the arm was stopped."""
+
+
+class ViewerError(Alpha5Error, ValueError):
+    """Bad input to the viewer (a malformed plan or recording file, a bad option)."""
