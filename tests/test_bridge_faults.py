@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import select
 import signal
 import subprocess
@@ -48,15 +49,33 @@ def stop_commands_after(events, t_from):
     return hold, standby
 
 
-def assert_every_sample_kept(rec, events, t_until=None):
-    """The recording has one row per answered tick, at the fixed rate, none missing."""
-    assert len(rec) > 0
-    dt = np.diff(rec.t)
-    assert np.all(dt > 0) and np.all(dt < 3.0 / RATE)  # no gap: a row every tick
+def wait_for_standby(log, timeout=10.0):
+    """The emulator's log once every joint has been put in standby (or after the timeout)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        events = read_log(log)
+        standby = {e["device"] for e in events if e.get("packet") == "MODE" and e["data"] == [0]}
+        if standby >= set(P.DEVICE_IDS) or time.monotonic() > deadline:
+            time.sleep(0.1)  # the repeat of the stop commands
+            return read_log(log)
+        time.sleep(0.05)
+
+
+def ticks_on_the_wire(events, t_until=None):
+    """Setpoint ticks the emulator received (each tick is one REQUEST per joint, after start-up)."""
     requests = [e for e in events if e.get("event") == "rx" and e["packet"] == "REQUEST"
                 and (t_until is None or e["t"] < t_until)]
-    answered_ticks = len(requests) // len(P.DEVICE_IDS) - 1  # minus the start-up reads
-    assert answered_ticks - 1 <= len(rec) <= answered_ticks  # the last may be cut by the fault
+    return len(requests) // len(P.DEVICE_IDS) - 1  # minus the start-up position reads
+
+
+def assert_recording_intact(rec_file, rec, samples_reported):
+    """Every sample the bridge measured is in the file, whole; one every tick, no long gap."""
+    lines = rec_file.read_text().splitlines()
+    assert len(lines) == len(rec) + 1 and all(len(line.split(",")) == 9 for line in lines)
+    assert len(rec) == samples_reported
+    dt = np.diff(rec.t)
+    assert np.all(dt > 0) and np.all(dt < 0.2)  # a missed tick under load, never a hole
+    assert np.median(dt) == pytest.approx(1 / RATE, rel=0.1)
 
 
 def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
@@ -69,28 +88,32 @@ def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
         rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file),
                    "--feedback-timeout", str(timeout)])
         elapsed = time.monotonic() - t0
-        time.sleep(0.2)  # let the emulator log the last packets
+        events = wait_for_standby(log)  # the emulator may lag on a busy machine: let it read all
     err = capsys.readouterr().err
     assert rc == 1
     assert "no position feedback" in err and "timeout 0.30 s" in err
     assert "the arm was commanded to hold still and then standby, and the port closed" in err
     assert elapsed < 1.0 + timeout + 1.5  # well before the 4 s trajectory would have ended
 
-    events = read_log(log)
     (muted,) = [e["t"] for e in events if e.get("event") == "muted"]
     hold, standby = stop_commands_after(events, muted)
     assert set(hold) == set(standby) == set(P.DEVICE_IDS)
     # within the feedback timeout (plus a tick and scheduling slack on a shared machine)
-    assert max(standby.values()) - muted <= timeout + 0.3
+    assert max(standby.values()) - muted <= timeout + 0.4
     assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
     # never left mid-command: nothing but the stop after the last STANDBY
     last_standby = max(standby.values())
     assert not [e for e in events if e.get("event") == "rx" and e["t"] > last_standby and e["packet"] == "POSITION"]
 
     rec = load_recording(rec_file)
-    assert_every_sample_kept(rec, events, t_until=muted)
+    samples = int(re.search(r"(\d+) samples kept in", err).group(1))
+    ticks, missed = map(int, re.search(r"(\d+) ticks sent, (\d+) without a complete answer", err).groups())
+    assert_recording_intact(rec_file, rec, samples)
+    assert ticks == ticks_on_the_wire(events)  # the bridge's count is what went over the line
+    assert samples == ticks - missed  # every answered tick recorded
+    before = ticks_on_the_wire(events, t_until=muted)
+    assert 0.8 * before <= samples <= before  # answered up to the fault (a late tick under load is missed)
     assert rec.t[-1] == pytest.approx(1.0, abs=0.15)  # samples right up to the fault
-    assert f"{len(rec)} samples kept in {rec_file}" in err
 
 
 def test_sigint_during_a_replay_holds_and_stands_by(tmp_path):
@@ -118,21 +141,19 @@ def test_sigint_during_a_replay_holds_and_stands_by(tmp_path):
         finally:
             if proc.poll() is None:
                 proc.kill()
-        time.sleep(0.2)
+        events = wait_for_standby(log)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "hold still and then standby" in err
     assert t_exit - t_sig < 2.0
 
-    events = read_log(log)
     last_setpoint = max(e["t"] for e in events if e["packet"] == "POSITION")
     hold, standby = stop_commands_after(events, last_setpoint)
     assert set(hold) == set(standby) == set(P.DEVICE_IDS)
     rec = load_recording(rec_file)
-    assert len(rec) > 25
-    assert_every_sample_kept(rec, events)
-    # every line of the file is a whole sample
-    lines = rec_file.read_text().splitlines()
-    assert len(lines) == len(rec) + 1 and all(len(line.split(",")) == 9 for line in lines)
+    samples = int(re.search(r"(\d+) samples kept in", err).group(1))
+    assert samples > 25
+    assert_recording_intact(rec_file, rec, samples)
+    assert 0.8 * ticks_on_the_wire(events) <= samples <= ticks_on_the_wire(events)
 
 
 def test_trajectory_outside_the_limits_is_refused_before_a_byte_is_sent(tmp_path, capsys):

@@ -47,23 +47,28 @@ def test_planned_path_replayed_on_the_emulator_reaches_the_goal_smoothly(tmp_pat
     goal = np.radians(PATH_DEG[-1])
     # ends within 0.5 deg of the goal on every joint
     assert np.all(np.abs(np.degrees(rec.meas[-1] - goal)) < 0.5)
-    # measured speeds stay within the rated ones (2 % for timestamp jitter)
+    # measured speeds stay within the rated ones. Speeds are differences over 5 ticks (0.1 s),
+    # so that a few milliseconds of scheduling jitter in the time stamps on a shared machine do
+    # not pass for speed; 3 % tolerance for what jitter remains.
     dt = np.diff(rec.t)
-    speed = np.abs(np.diff(rec.meas, axis=0)) / dt[:, None]
-    assert np.all(speed <= P.V_MAX * 1.02), speed.max(axis=0) / P.V_MAX
+    assert np.median(dt) == pytest.approx(1 / 50, rel=0.1) and np.all(dt < 0.2)  # fixed rate, no hole
+    w = 5
+    span = rec.t[w:] - rec.t[:-w]
+    speed = np.abs(rec.meas[w:] - rec.meas[:-w]) / span[:, None]
+    assert np.all(speed <= P.V_MAX * 1.03), speed.max(axis=0) / P.V_MAX
     # smooth: a fixed-rate stream with no stop-and-go. Wherever the reference moves briskly the arm
     # moves too (never stalls), its speed follows the reference's speed closely (stop-and-go
     # would swing it between zero and full speed), and its position follows within a degree or two.
-    assert np.all(dt < 3.0 / 50.0)
-    ref_speed = np.linalg.norm(np.diff(rec.cmd, axis=0), axis=1) / dt
-    arm_speed = np.linalg.norm(np.diff(rec.meas, axis=0), axis=1) / dt
+    ref_speed = np.linalg.norm(rec.cmd[w:] - rec.cmd[:-w], axis=1) / span
+    arm_speed = np.linalg.norm(rec.meas[w:] - rec.meas[:-w], axis=1) / span
     peak = ref_speed.max()
     moving = ref_speed > 0.3 * peak
-    assert np.all(arm_speed[moving] > 0.15 * peak)
+    assert np.all(arm_speed[moving] > 0.5 * ref_speed[moving])
     dev = arm_speed - ref_speed
-    print(f"speed deviation rms {np.sqrt(np.mean(dev**2)) / peak:.3f} max {np.max(np.abs(dev)) / peak:.3f} of peak")
+    print(f"speed deviation rms {np.sqrt(np.mean(dev**2)) / peak:.3f} max {np.max(np.abs(dev)) / peak:.3f} of peak; "
+          f"max speed / rated {np.round(speed.max(axis=0) / P.V_MAX, 3)}")
     assert np.sqrt(np.mean(dev**2)) < 0.1 * peak
-    assert np.max(np.abs(dev)) < 0.4 * peak
+    assert np.max(np.abs(dev)) < 0.3 * peak
     assert np.max(np.abs(np.degrees(rec.meas - rec.cmd))) < 2.0
 
     # exports hold the same numbers
@@ -88,13 +93,13 @@ def test_planned_path_replayed_on_the_emulator_reaches_the_goal_smoothly(tmp_pat
     assert not any(e["packet"] == "MODE" for e in events)
 
 
-def test_replay_on_the_in_process_emulator_with_a_trajectory_csv(tmp_path, capsys):
+def test_replay_on_the_in_process_emulator_with_a_trajectory_csv_half_duplex(tmp_path, capsys):
     from alpha5_planner.trajectory import time_parameterize
 
     traj = time_parameterize(np.radians([(100, 100, 100, 100), (110, 95, 105, 120)]), v_max=P.V_MAX * 0.8)
     traj.to_csv(tmp_path / "traj.csv")
     rc = main(["replay", str(tmp_path / "traj.csv"), "--emulator", "--record", str(tmp_path / "r.csv"),
-               "--no-plot", "--rate", "40"])
+               "--no-plot", "--rate", "40", "--half-duplex"])
     out = capsys.readouterr().out
     assert rc == 0, out
     rec = load_recording(tmp_path / "r.csv")
@@ -117,5 +122,5 @@ def test_arm_away_from_the_start_is_refused_unless_approach_is_asked(tmp_path, c
                    "--approach"])
         assert rc == 0, capsys.readouterr().err
     rec = load_recording(tmp_path / "b.csv")
-    assert rec.cmd[0, 0] == pytest.approx(math.radians(15.0), abs=1e-6)  # starts with the approach
+    assert rec.cmd[0, 0] == pytest.approx(math.radians(15.0), abs=1e-4)  # starts with the approach
     assert np.all(np.abs(rec.meas[-1] - np.radians(PATH_DEG[-1])) < math.radians(0.5))

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -69,3 +73,16 @@ def test_bad_port_and_closed_port_raise_bridge_errors():
     tr.close()  # idempotent
     with pytest.raises(BridgeError, match="closed"):
         tr.send(position_packet(0x05, 1.0))
+
+
+def test_the_planning_core_never_imports_the_bridge():
+    code = (
+        "import importlib, importlib.util, sys\n"
+        "for m in ('alpha5_planner.params', 'alpha5_planner.trajectory', 'alpha5_planner.planning'):\n"
+        "    if importlib.util.find_spec(m): importlib.import_module(m)\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('serial', 'cobs', 'crcmod', 'alpha5_planner.bridge'))))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

@@ -1,1 +1,43 @@
-"""The serial bridge to the arm (see docs/bridge.md)."""
+"""The serial bridge to the arm: Reach protocol, transport, emulator, streaming, safety, recording.
+
+Layers, each usable alone (see ``docs/bridge.md``)::
+
+    protocol   packets <-> bytes, the stream reader (pure, no I/O)
+    transport  pyserial's serial_for_url, a reader thread, request/response, half duplex
+    emulator   the arm on a pseudo-terminal or TCP port, with fault injection
+    streamer   a timed trajectory at a fixed rate with velocity feed-forward
+    safety     refuse before sending; hold and standby when anything goes wrong
+    recording  the CSV written as it goes, .npz/.mat exports, tracking error and plot
+
+The planning core never imports this package; names here load on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "Packet": "protocol", "PacketID": "protocol", "Mode": "protocol", "PacketReader": "protocol",
+    "encode_packet": "protocol", "decode_packet": "protocol",
+    "Transport": "transport",
+    "Emulator": "emulator", "EmulatorProcess": "emulator", "Faults": "emulator",
+    "stream": "streamer", "StreamConfig": "streamer", "StreamResult": "streamer",
+    "SafetyGuard": "safety", "hold_and_standby": "safety", "refuse_unsafe": "safety",
+    "CsvRecorder": "recording", "Recording": "recording", "load_recording": "recording",
+    "tracking_error": "recording", "plot_tracking": "recording", "save_npz": "recording", "save_mat": "recording",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'alpha5_planner.bridge' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(__all__)

@@ -5,8 +5,9 @@ run keeps every sample already measured::
 
     t,cmd_base,cmd_shoulder,cmd_elbow,cmd_wrist,meas_base,meas_shoulder,meas_elbow,meas_wrist
 
-``t`` is seconds since streaming began; ``cmd_*`` is the trajectory's reference position at
-``t`` and ``meas_*`` the position the arm answered to the request sent at ``t`` (radians).
+``t`` is seconds since streaming began, when the answers of one tick arrived (their mean arrival
+time, i.e. when the arm measured); ``meas_*`` is what the arm answered and ``cmd_*`` the
+trajectory's reference position at that same ``t`` (radians).
 :func:`save_npz` and :func:`save_mat` export it for NumPy and MATLAB; :func:`tracking_error`
 and :func:`plot_tracking` give the numbers and the figure of the thesis's arm test.
 """

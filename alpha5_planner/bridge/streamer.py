@@ -13,7 +13,8 @@ and is asked for its POSITION in the same burst. Position mode rather than veloc
 purpose: if the link dies, a joint in position mode stops at its last setpoint, at most one tick
 ahead, whereas one in velocity mode would run on.
 
-Each tick whose answers all arrive is recorded (see :mod:`.recording`). When no complete answer
+Each tick whose answers all arrive is recorded (see :mod:`.recording`), stamped with the mean
+arrival time of its answers and paired with the reference at that time. When no complete answer
 has come for ``feedback_timeout`` seconds, the run stops with FeedbackLostError; on that, on
 Ctrl-C or on any exception the :class:`~.safety.SafetyGuard` commands hold and standby. After
 the trajectory the goal setpoint stays on until every joint is within ``settle_tolerance`` of
@@ -135,7 +136,6 @@ def stream(
     device_ids=P.DEVICE_IDS,
     approach: bool = False,
     guard: SafetyGuard | None = None,
-    clock=time.monotonic,
 ) -> StreamResult:
     """Move the arm along ``traj`` and record it; see the module docstring.
 
@@ -171,41 +171,45 @@ def stream(
     meas = q_now
     settled = False
     with guard or SafetyGuard(transport, device_ids):
-        t0 = clock()
+        t0 = time.monotonic()
         last_feedback = t0
         k = 0
         while True:
             deadline = t0 + k * period
-            now = clock()
+            now = time.monotonic()
             if now < deadline:
                 time.sleep(deadline - now)
-                now = clock()
+                now = time.monotonic()
             elif now - deadline > period:  # fell behind (a stalled host): skip the missed ticks
                 k = int((now - t0) / period)
             te = now - t0
             q_ref, qd_ref = traj.evaluate(te)
             setpoint = np.clip(q_ref + cfg.lead * qd_ref, lim.q_min, lim.q_max)
-            answers = transport.request_many(
-                queries, timeout=reply_timeout, extra=[position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)]
+            answers, arrived = transport.request_many(
+                queries, timeout=reply_timeout, return_times=True,
+                extra=[position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)],
             )
             ticks += 1
             got = [a.get(PacketID.POSITION) for a in answers]
             if all(g is not None for g in got):
                 meas = np.array([g.floats()[0] for g in got])
-                last_feedback = clock()
+                last_feedback = time.monotonic()
                 if recorder is not None:
-                    recorder.append(te, q_ref, meas)
+                    # stamped when the answers came (the measurement), with the reference then
+                    tm = max(float(np.mean(arrived)) - t0, te)  # the transport stamps with time.monotonic
+                    recorder.append(tm, traj.evaluate(tm)[0], meas)
                 if te >= traj.duration and np.all(np.abs(meas - goal) <= cfg.settle_tolerance):
                     settled = True
                     break
             else:
                 missed += 1
-                silent = clock() - last_feedback
+                silent = time.monotonic() - last_feedback
                 if silent > cfg.feedback_timeout:
                     quiet = [f"0x{d:02X}" for d, g in zip(device_ids, got) if g is None]
                     raise FeedbackLostError(
                         f"no position feedback from device(s) {', '.join(quiet)} for {silent:.2f} s "
-                        f"(timeout {cfg.feedback_timeout:.2f} s) at t = {te:.2f} s of {traj.duration:.2f} s"
+                        f"(timeout {cfg.feedback_timeout:.2f} s) at t = {te:.2f} s of {traj.duration:.2f} s; "
+                        f"{ticks} ticks sent, {missed} without a complete answer"
                     )
             if te >= traj.duration + cfg.settle_timeout:
                 break
@@ -214,7 +218,7 @@ def stream(
         samples=getattr(recorder, "samples", 0),
         ticks=ticks,
         missed=missed,
-        duration=clock() - t0,
+        duration=time.monotonic() - t0,
         settled=settled,
         final_measured=meas,
         final_error=meas - goal,

@@ -16,6 +16,7 @@ Everything pyserial raises is re-raised as :class:`~alpha5_planner.exceptions.Br
 from __future__ import annotations
 
 import collections
+import math
 import threading
 import time
 from collections.abc import Iterable, Sequence
@@ -41,13 +42,14 @@ class TransportStats:
 
 
 class _Waiter:
-    __slots__ = ("device_id", "needed", "got", "event")
+    __slots__ = ("device_id", "needed", "got", "event", "done_at")
 
     def __init__(self, device_id: int, packet_ids: Iterable[int]) -> None:
         self.device_id = device_id
         self.needed = set(int(p) for p in packet_ids)
         self.got: dict[int, Packet] = {}
         self.event = threading.Event()
+        self.done_at = math.nan  # time.monotonic() when the last answer arrived
 
 
 class Transport:
@@ -175,6 +177,7 @@ class Transport:
                 w.got[p.packet_id] = p
                 w.needed.discard(p.packet_id)
                 if not w.needed:
+                    w.done_at = now
                     w.event.set()
 
     def _wake_all(self) -> None:
@@ -249,14 +252,21 @@ class Transport:
         )
 
     def request_many(
-        self, queries: Sequence[tuple[int, Sequence[int]]], *, timeout: float | None = None, extra: Sequence[Packet] = ()
-    ) -> list[dict[int, Packet]]:
+        self,
+        queries: Sequence[tuple[int, Sequence[int]]],
+        *,
+        timeout: float | None = None,
+        extra: Sequence[Packet] = (),
+        return_times: bool = False,
+    ):
         """Ask several devices at once and wait up to ``timeout`` [s] for the answers; no retries.
 
         ``queries`` is ``[(device_id, packet_ids), ...]``; returns one ``{packet_id: Packet}``
         per query, possibly incomplete. ``extra`` packets (setpoints) are written in the same
         burst, before the requests. Full duplex: every request goes out in one burst and the
         answers are awaited together. Half duplex: the extras first, then one device at a time.
+        With ``return_times``, returns ``(answers, times)``: for each query the
+        ``time.monotonic()`` at which its last answer arrived (NaN if incomplete).
         """
         self._check_alive()
         timeout = self.timeout if timeout is None else timeout
@@ -287,4 +297,5 @@ class Transport:
             with self._lock:
                 for w in waiters:
                     self._waiters.remove(w)
-        return [dict(w.got) for w in waiters]
+        answers = [dict(w.got) for w in waiters]
+        return (answers, [w.done_at for w in waiters]) if return_times else answers
