@@ -78,13 +78,21 @@ class JointAttraction(FieldTerm):
     d: float
     name: str = "joint_attractive"
 
+    def __post_init__(self):
+        object.__setattr__(self, "_w", [float(x) for x in self.weights])
+        object.__setattr__(self, "_g", [float(x) for x in self.q_goal])
+
     def evaluate(self, state: FieldState, gradient: bool = True) -> float:
-        e = self.weights * (state.q - self.q_goal)
-        norm = math.sqrt(float(e @ e))
+        # four numbers: plain floats are several times faster than numpy here
+        w, g = self._w, self._g
+        q = state.q.tolist()
+        e = [w[i] * (q[i] - g[i]) for i in range(len(g))]
+        norm = math.sqrt(sum(x * x for x in e))
         if norm <= self.d:
             value, slope = 0.5 * self.gain * norm * norm, self.gain * norm
         else:
             value, slope = self.d * self.gain * norm - 0.5 * self.gain * self.d**2, self.d * self.gain
         if gradient and norm > 0:
-            state.add_joint_gradient((slope / norm) * self.weights * e)
+            c = slope / norm
+            state.add_joint_gradient(np.array([c * w[i] * e[i] for i in range(len(e))]))
         return value

@@ -76,7 +76,7 @@ def benchmark_iteration(robot: Robot | None = None, *, queries: int = 8, repeats
                 t0 = time.perf_counter_ns()
                 U, g = field.evaluate(q)
                 n = np.linalg.norm(g)
-                q_next = np.clip(q - 0.01 * g / n, q_min, q_max) if n > 0 else q
+                q_next = np.minimum(np.maximum(q - (0.01 / n) * g, q_min), q_max) if n > 0 else q
                 t1 = time.perf_counter_ns()
                 it_times.append(t1 - t0)
                 computed.append(field.state.computed)

@@ -106,7 +106,7 @@ def descend(
         p = d / norm
         if s.step_rule == "constant":
             a = s.alpha
-            q_new = np.clip(q + a * p, q_min, q_max)
+            q_new = np.minimum(np.maximum(q + a * p, q_min), q_max)
             U_new, g_new = field.evaluate(q_new)
         else:
             a_cap = min(s.alpha_max, _max_step_in_box(q, p, q_min, q_max))
@@ -116,7 +116,7 @@ def descend(
                 break
 
             def phi(a, q=q, p=p):
-                u, gr = field.evaluate(np.clip(q + a * p, q_min, q_max))
+                u, gr = field.evaluate(np.minimum(np.maximum(q + a * p, q_min), q_max))
                 return u, float(gr @ p)
 
             ls = wolfe_line_search(phi, U, float(g @ p), alpha0=min(s.alpha0, a_cap), alpha_max=a_cap, c1=s.c1, c2=s.c2)
@@ -126,7 +126,7 @@ def descend(
                 status = "local minimum"
                 first_minimum = first_minimum or it
                 break
-            q_new = np.clip(q + a * p, q_min, q_max)
+            q_new = np.minimum(np.maximum(q + a * p, q_min), q_max)
             U_new, g_new = field.evaluate(q_new)
         if segment_checker is not None and s.certify_segments:
             new_bounds = field.pair_bounds()
@@ -136,7 +136,7 @@ def descend(
                     if segment_checker.check_path(np.array([q, q_new])).ok:
                         break
                     a *= 0.5
-                    q_new = np.clip(q + a * p, q_min, q_max)
+                    q_new = np.minimum(np.maximum(q + a * p, q_min), q_max)
                 else:
                     status = "blocked"
                     break
