@@ -131,3 +131,16 @@ def test_bad_files_and_names(tmp_path):
         scene.add(Obstacle.point("fish", (0, 0, 0)))
     with pytest.raises(SceneError, match="half-space"):
         Scene([Obstacle.floor(-0.2)]).move("floor", (0, 0, 0))
+
+
+def test_example_scenes_load_and_leave_the_thesis_endpoints_free(robot):
+    from pathlib import Path
+
+    examples = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.toml"))
+    assert examples
+    for path in examples:
+        scene = Scene.from_toml(path)
+        assert len(scene) > 0
+        cm = CollisionModel(robot, scene)
+        for q in (np.radians([5, 90, 125, 0]), np.radians([5, 195, 66, 0])):
+            assert not cm.in_collision(q), (path.name, q)
