@@ -188,3 +188,20 @@ def test_trajectory_outside_the_limits_is_refused_before_a_byte_is_sent(tmp_path
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_the_link_vanishing_mid_stream_is_reported_and_the_recording_kept(tmp_path, capsys):
+    import threading
+
+    traj = long_trajectory_csv(tmp_path / "traj.csv")
+    rec_file = tmp_path / "rec.csv"
+    with EmulatorProcess(emulator_args()) as emu:
+        threading.Timer(0.8, emu.proc.kill).start()  # the cable is pulled
+        rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file), "--no-plot"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert "failed" in err and "the hold and standby commands could not all be sent" in err
+    rec = load_recording(rec_file)
+    samples = int(re.search(r"(\d+) samples kept in", err).group(1))
+    assert samples > 20
+    assert_recording_intact(rec_file, rec, samples)

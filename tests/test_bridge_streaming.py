@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 
@@ -124,3 +125,18 @@ def test_arm_away_from_the_start_is_refused_unless_approach_is_asked(tmp_path, c
     rec = load_recording(tmp_path / "b.csv")
     assert rec.cmd[0, 0] == pytest.approx(math.radians(15.0), abs=1e-4)  # starts with the approach
     assert np.all(np.abs(rec.meas[-1] - np.radians(PATH_DEG[-1])) < math.radians(0.5))
+
+
+def test_a_path_from_alpha5_plan_is_replayed_to_its_goal(tmp_path, capsys):
+    # The whole chain: `alpha5 plan --out` (the planners), then `alpha5 replay` over a pty.
+    if importlib.util.find_spec("alpha5_planner.commands.plan") is None:
+        pytest.skip("alpha5 plan is not available")
+    start, goal = (5.0, 90.0, 125.0, 0.0), (20.0, 140.0, 100.0, 30.0)
+    plan = tmp_path / "plan.json"
+    rc = main(["plan", "--start", *map(str, start), "--goal", *map(str, goal), "--deg", "--out", str(plan)])
+    assert rc == 0 and json.loads(plan.read_text())["success"], capsys.readouterr()
+    with EmulatorProcess(emulator_args(start)) as emu:
+        rc = main(["replay", str(plan), "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot"])
+    assert rc == 0, capsys.readouterr().err
+    rec = load_recording(tmp_path / "r.csv")
+    assert np.all(np.abs(np.degrees(rec.meas[-1]) - goal) < 0.5)

@@ -41,7 +41,8 @@ def hold_and_standby(transport, device_ids: Sequence[int] = P.DEVICE_IDS, *, rep
             try:
                 transport.send(*(make(d) for d in device_ids))
             except Exception as e:  # the link may be what failed; try everything anyway
-                problems.append(f"{step}: {e}")
+                if f"{step}: {e}" not in problems:
+                    problems.append(f"{step}: {e}")
         time.sleep(HOLD_SETTLE)
     return problems
 

@@ -199,8 +199,9 @@ class Transport:
     # --- writing ------------------------------------------------------------------------------
 
     def send(self, *packets: Packet) -> None:
-        """Write the packets in one burst."""
-        self._check_alive()
+        """Write the packets in one burst (tried even if reading failed: a stop may still get out)."""
+        if self._closing.is_set():
+            raise BridgeError(f"serial port {self.url!r} is closed")
         if not packets:
             return
         wire = b"".join(p.encode() for p in packets)
