@@ -70,6 +70,9 @@ class CollisionModel:
         robot: the loaded robot.
         scene: the obstacles; moved obstacles are picked up at the next query.
         self_collision: include the self pairs.
+        self_margin_cap: if given, the margin asked of self pairs is at most this [m] (a margin
+            is a clearance kept from obstacles; the links' clearance to each other is fixed by the
+            arm's shape, e.g. 6 mm between the upper arm and the mounting tube when folded).
         arm_geometry: replace the arm's shapes (e.g. the thesis's segments between DH origins);
             no self pairs are built for a custom arm geometry.
         obstacle_kinds: if given, only obstacles of these kinds take part.
@@ -82,6 +85,7 @@ class CollisionModel:
         *,
         self_collision: bool = True,
         arm_geometry: pin.GeometryModel | None = None,
+        self_margin_cap: float | None = None,
     ):
         self.robot = robot
         self.model = robot.model
@@ -113,6 +117,8 @@ class CollisionModel:
             req.enable_signed_distance = True
         self._results = list(self.geom_data.distanceResults)
         self._margin = None
+        self.self_margin_cap = self_margin_cap
+        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._scene_version = self.scene.version
         self._scene_names = self.scene.names
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
@@ -214,10 +220,18 @@ class CollisionModel:
             return False
         self.sync()
         if margin != self._margin:
-            for req in self.geom_data.collisionRequests:
-                req.security_margin = margin
+            margins = self.pair_margins(margin)
+            for req, m in zip(self.geom_data.collisionRequests, margins.tolist()):
+                req.security_margin = m
             self._margin = margin
         return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), True))
+
+    def pair_margins(self, margin: float) -> np.ndarray:
+        """(P,) the margin each pair must keep: ``margin``, capped for self pairs if asked."""
+        m = np.full(len(self.pairs), float(margin))
+        if self.self_margin_cap is not None:
+            m[self._is_self] = np.minimum(m[self._is_self], self.self_margin_cap)
+        return m
 
     def is_valid(self, q, margin: float = 0.0) -> bool:
         """Inside the joint limits and collision-free with ``margin``."""
@@ -242,9 +256,9 @@ class CollisionModel:
             if not self.robot.within_limits(q):
                 return PathCheck(False, worst, q, checked, "outside joint limits")
             if distances:
-                d = self.min_distance(q)
-                worst = min(worst, d)
-                bad = d <= margin
+                dv = self.distance_values(q)
+                worst = min(worst, float(dv.min()) if len(dv) else worst)
+                bad = bool(np.any(dv <= self.pair_margins(margin))) if len(dv) else False
             else:
                 bad = self.in_collision(q, margin)
             if bad:

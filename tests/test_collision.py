@@ -164,3 +164,20 @@ def test_boolean_collision_query_agrees_with_distances(robot, rng):
     for margin in (0.0, 0.004):
         for q in robot.random_q(rng, 400):
             assert cm.in_collision(q, margin) == (cm.min_distance(q) <= margin)
+
+
+def test_self_margin_cap_applies_to_self_pairs_only(robot):
+    q = np.radians([5, 90, 125, 0])  # upper arm folded over the mounting tube: 6.3 mm self clearance
+    plain = CollisionModel(robot, Scene())
+    capped = CollisionModel(robot, Scene(), self_margin_cap=0.002)
+    assert plain.in_collision(q, 0.01) and not capped.in_collision(q, 0.01)
+    assert not capped.check_path([q, q], margin=0.01).ok is False
+    fish = Scene([Obstacle.point("fish", Kinematics(robot).update(q).frame_position("jaw_tip") + [0, 0, 0.03])])
+    capped = CollisionModel(robot, fish, self_margin_cap=0.002)
+    D = capped.distances(q)
+    d_fish = D.distance[[i for i, p in enumerate(D.pairs) if p.kind == "obstacle"]].min()
+    assert 0.007 < d_fish < 0.05
+    # obstacles keep the full margin; the 6.3 mm self clearance is held to the 2 mm cap only
+    assert capped.in_collision(q, d_fish + 0.001) and not capped.in_collision(q, d_fish - 0.001)
+    for margin in (0.0, d_fish - 0.001, d_fish + 0.001):
+        assert capped.check_path([q, q], margin=margin, distances=True).ok == (not capped.in_collision(q, margin))
