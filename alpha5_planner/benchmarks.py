@@ -157,21 +157,30 @@ def _sample_free(collision, rng: np.random.Generator, clearance: float, tries: i
 
 
 def _colliding_pair(collision, rng, clearance, min_separation, line_resolution, tries: int = 2000):
-    """A free start and goal on either side of a colliding configuration (so the line collides)."""
+    """A free start and a free goal beyond a collision on the straight line from it.
+
+    Casts a ray from a free start along a random joint direction (steps of 0.02 rad) and takes
+    the goal among the free configurations (clearance >= ``clearance``) found after the ray has
+    crossed a collision, at least ``min_separation`` from the start.
+    """
     robot = collision.robot
     for _ in range(tries):
-        qm = robot.random_q(rng)
-        if collision.min_distance(qm) > 0.0:
-            continue
+        qa, da = _sample_free(collision, rng, clearance)
         u = rng.normal(size=4)
         u /= np.linalg.norm(u)
-        h = rng.uniform(0.5 * min_separation, 1.5 * min_separation)
-        qa, qb = qm + h * u, qm - h * u
-        if not (robot.within_limits(qa) and robot.within_limits(qb)):
+        crossed, beyond = False, []
+        for t in np.arange(0.02, 7.0, 0.02):
+            q = qa + t * u
+            if not robot.within_limits(q):
+                break
+            d = collision.min_distance(q)
+            if d <= 0.0:
+                crossed = True
+            elif crossed and d >= clearance and t >= min_separation:
+                beyond.append((q, d))
+        if not beyond:
             continue
-        da, db = collision.min_distance(qa), collision.min_distance(qb)
-        if da < clearance or db < clearance:
-            continue
+        qb, db = beyond[int(rng.integers(len(beyond)))]
         if not collision.check_path(np.array([qa, qb]), resolution=line_resolution).ok:
             return qa, float(da), qb, float(db)
     return None
@@ -191,11 +200,10 @@ def generate_queries(
 ) -> tuple[list[BenchmarkQuery], dict]:
     """Draw feasible queries, ``n_per_scene`` per scene, seeded by ``(seed, scene index)``.
 
-    For a share ``colliding_fraction`` of the queries, start and goal are drawn on either side of
-    a colliding configuration (``qm +- h u``, u a random direction, h in [0.5, 1.5] x
-    ``min_separation``), both free, and kept if the straight line between them collides (in free
-    space random pairs almost never collide on the line, so drawing goals until it does would not
-    end); the others are two independent free configurations. A query is
+    For a share ``colliding_fraction`` of the queries the goal is found by casting a ray from a
+    free start until it has crossed a collision (:func:`_colliding_pair`; in free space two random
+    free configurations almost never collide on the line, so drawing goals until one does would
+    not end); the others are two independent free configurations. A query is
     kept only if OMPL RRT-Connect (margin 3 mm) connects it within ``time_limit`` [s]. Returns the
     queries and a summary (queries rejected as infeasible, draws that found no colliding pair in
     2000 tries, the colliding fraction).
@@ -216,10 +224,14 @@ def generate_queries(
         k, rej, no_pair = 0, 0, 0
         while k < n_per_scene:
             if rng.uniform() < colliding_fraction:
-                pair = _colliding_pair(cm, rng, clearance, min_separation, line_resolution)
-                if pair is None:
+                pair = None
+                for _ in range(5):  # keep to the drawn kind: re-rolling would bias to easy lines
+                    pair = _colliding_pair(cm, rng, clearance, min_separation, line_resolution)
+                    if pair is not None:
+                        break
                     no_pair += 1
-                    continue
+                if pair is None:
+                    raise PlanningError(f"scene {name!r}: no start/goal pair with a colliding straight line found")
                 qa, da, qb, db = pair
                 collides = True
             else:
