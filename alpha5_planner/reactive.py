@@ -1,0 +1,1162 @@
+"""Reactive mode: the potential field as a real-time controller around moving obstacles.
+
+Every tick (100 Hz by default) :class:`ReactiveController` reads the arm's measured joints and the
+obstacles' current poses and returns a joint-velocity command:
+
+1. **Obstacles now.** Obstacles with a ``velocity`` in the scene are put where their straight-line
+   motion has taken them (:meth:`Scene.set_time`); an :class:`ObstacleSource` (a callable
+   ``(t) -> {name: position}``: :class:`ScriptedSource` for scripted motion, :class:`PoseStream`
+   for poses pushed by a perception thread) moves the others with :meth:`Scene.move`. Each
+   obstacle's velocity comes from the scene, from the source (``velocities(t)``) or, failing
+   both, from the difference of its last two positions.
+2. **The field's wish.** ``qd_des = -gain * grad U(q)`` of the ``pf`` field (joint attraction to
+   the goal + repulsion on the real link shapes), scaled uniformly into the rated speeds.
+   While following a replanned path the joint attraction is replaced by a pull towards a carrot
+   point ``carrot_lead`` rad ahead along the path; the repulsion stays.
+3. **The safety filter.** For every pair (link-obstacle and link-link) at distance ``d`` with unit
+   normal ``n`` (from the other shape's nearest point to the arm's), the arm point's Jacobian
+   ``J_p`` (minus the other link point's, for a self pair) and the obstacle's velocity ``v_o``,
+   the clearance predicted a ``horizon`` ahead must stay above the margin::
+
+       d + horizon * (n . J_p qd  -  n . v_o)  >=  margin
+
+   These are linear in ``qd``; together with the speed box (rated speeds), the acceleration box
+   (``a_max`` over one period) and a joint-limit damper they bound ``qd``. The command is the
+   ``qd`` nearest to ``qd_des`` inside them (a least-distance problem solved exactly through
+   non-negative least squares, Lawson & Hanson's LDP). If that is infeasible the acceleration box
+   is dropped (the arm brakes as hard as it can); if even the best ``qd`` at full speed cannot keep
+   every prediction above the margin (an obstacle closes in faster than the arm can retreat, or
+   drives into the fixed base), the command is **zero velocity: the arm holds, and the run ends
+   with status "held"**. So every non-zero command satisfies the prediction check; a hold adds
+   no motion of its own towards anything.
+4. **Stuck -> replan.** A :class:`~alpha5_planner.search.minima.ProgressMonitor` over
+   ``stuck_window`` seconds of ticks (reset whenever the safety filter is what slows the arm, so
+   yielding to a passing obstacle is not "stuck") fires when the field has stopped making progress.
+   The complete planner (``plan(..., method="auto")``) is then asked for a path from the measured
+   ``q`` with the obstacles frozen where they are; the arm follows it (carrot) while the repulsion
+   and the filter keep watching the obstacles as they move. On a real-time clock the planner runs
+   in a worker thread and the loop keeps going meanwhile; on the simulated clock it runs inline
+   and costs no simulated time (so simulated runs are deterministic).
+
+:func:`run` is the fixed-rate loop around an *arm* (:class:`SimulatedArm`: the emulator's
+:class:`~alpha5_planner.bridge.emulator.ArmModel` in-process on a :class:`SimClock`;
+:class:`BridgeArm`: the serial bridge to the emulator or the arm on a :class:`RealClock`). It
+records the bridge's CSV (``t,cmd_*,meas_*``) plus two side files (see :func:`sidecar_paths`),
+times every tick, and leaves the arm safe: holding the goal when reached, otherwise VELOCITY 0
+then STANDBY (also on Ctrl-C or any error), with the recording kept.
+
+Commands to the arm: ``command="position"`` (default) sends POSITION ``q + lead * qd`` (the
+arm's position loop of gain ``1/lead`` turns it into the velocity ``qd``; if the link dies the arm
+stops at most ``lead * qd`` further on), ``command="velocity"`` sends VELOCITY ``qd``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import enum
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from . import params as P
+from .collision import CollisionModel
+from .exceptions import Alpha5Error, BridgeError, ConfigurationError, FeedbackLostError, SceneError
+from .kinematics import Kinematics
+from .planners.pf import PFOptions
+from .robot import Robot
+from .scene import Scene
+from .search.minima import ProgressMonitor
+
+
+#: Replanned paths keep this much more than the filter's margin [m], so the filter never blocks them.
+PLAN_EXTRA_MARGIN = 0.005
+
+
+class ReactiveError(Alpha5Error, ValueError):
+    """Reactive-mode settings or inputs that cannot be used (the message says what is allowed)."""
+
+
+class Outcome(str, enum.Enum):
+    """How a reactive run ended."""
+
+    REACHED = "reached"
+    HELD = "held"
+    TIMEOUT = "stopped by timeout"
+    INTERRUPTED = "interrupted"
+    FAULT = "fault"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+#: Exit status of ``alpha5 react`` per outcome (2 is bad input, refused before anything moved).
+EXIT_CODES = {Outcome.REACHED: 0, Outcome.FAULT: 1, Outcome.HELD: 3, Outcome.TIMEOUT: 4, Outcome.INTERRUPTED: 130}
+
+
+@dataclass(frozen=True)
+class ReactiveOptions:
+    """Settings of the reactive controller. Units in brackets.
+
+    Attributes:
+        rate_hz: control rate [Hz]; the loop's budget is one period.
+        gain: field gain, ``qd_des = -gain * grad U`` [1/s] (U is unitless per rad of joint error).
+        speed_fraction: fraction of the rated speeds the command may use [-].
+        a_max: joint acceleration limits [rad/s^2] (None: ``params.A_MAX``).
+        margin: clearance to every obstacle the predictions must keep [m].
+        self_margin: clearance between non-adjacent links the predictions must keep [m].
+        horizon: prediction horizon of the clearance constraints [s].
+        limit_horizon: joint-limit damper: ``q + limit_horizon * qd`` stays inside the limits [s].
+        goal_tolerance: reached when ``|q - q_goal| <`` this [rad] (the thesis's 2 deg).
+        stuck_window: time without progress of the field before it counts as stuck [s].
+        stuck_travel: ... "without progress" = moved less than this over the window [rad].
+        replan: ask the complete planner for a path when stuck.
+        max_replans: at most this many replans in a run.
+        replan_time_limit: budget of each replan [s].
+        carrot_lead: how far ahead along a replanned path the carrot is [rad].
+        path_repulsion: weight of the repulsion while following a replanned path [-] (the path is
+            already clear of the obstacles it was planned around; the filter still guards every tick).
+        goal_fade: within this distance of the goal the repulsion fades linearly to zero [rad], so
+            a goal near an obstacle is reached exactly (the filter keeps the margin); 0: no fade.
+        timeout: the run stops (arm held, status "stopped by timeout") after this long [s].
+        hold_linger: after a hold, keep recording (commanding zero) this long before standby [s].
+        command: "position" (POSITION q + lead qd) or "velocity" (VELOCITY qd).
+        lead: position command: setpoint lead along qd [s] (1 / the arm's position-loop gain).
+        pf: the field's options (see :class:`~alpha5_planner.planners.pf.PFOptions`).
+        seed: seed of the replanner's generator.
+    """
+
+    rate_hz: float = 100.0
+    gain: float = 2.0
+    speed_fraction: float = 0.9
+    a_max: tuple | None = None
+    margin: float = 0.01
+    self_margin: float = 0.002
+    horizon: float = 0.3
+    limit_horizon: float = 0.2
+    goal_tolerance: float = math.radians(2.0)
+    stuck_window: float = 1.0
+    stuck_travel: float = 0.02
+    replan: bool = True
+    max_replans: int = 3
+    replan_time_limit: float = 5.0
+    carrot_lead: float = 0.3
+    path_repulsion: float = 0.1
+    goal_fade: float = 0.2
+    timeout: float = 30.0
+    hold_linger: float = 0.5
+    command: str = "position"
+    lead: float = 0.1
+    pf: PFOptions = field(default_factory=PFOptions)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.pf, dict):
+            object.__setattr__(self, "pf", PFOptions(**self.pf))
+        checks = [
+            ("rate_hz", 0 < self.rate_hz <= 1000, "in (0, 1000] Hz"),
+            ("gain", self.gain > 0, "positive [1/s]"),
+            ("speed_fraction", 0 < self.speed_fraction <= 1, "in (0, 1]"),
+            ("margin", self.margin >= 0, "0 or more metres"),
+            ("self_margin", self.self_margin >= 0, "0 or more metres"),
+            ("horizon", self.horizon > 0, "positive seconds"),
+            ("limit_horizon", self.limit_horizon > 0, "positive seconds"),
+            ("goal_tolerance", self.goal_tolerance > 0, "positive radians"),
+            ("stuck_window", self.stuck_window > 0, "positive seconds"),
+            ("stuck_travel", self.stuck_travel > 0, "positive radians"),
+            ("max_replans", self.max_replans >= 0, "0 or more"),
+            ("replan_time_limit", self.replan_time_limit > 0, "positive seconds"),
+            ("carrot_lead", self.carrot_lead > 0, "positive radians"),
+            ("path_repulsion", self.path_repulsion >= 0, "0 or more"),
+            ("goal_fade", self.goal_fade >= 0, "0 or more radians"),
+            ("timeout", self.timeout > 0, "positive seconds"),
+            ("hold_linger", self.hold_linger >= 0, "0 or more seconds"),
+            ("command", self.command in ("position", "velocity"), "'position' or 'velocity'"),
+            ("lead", 0 < self.lead <= 1, "in (0, 1] s"),
+        ]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise ReactiveError(f"reactive option {name} = {getattr(self, name)!r} is not allowed; it must be {allowed}")
+        if self.a_max is not None:
+            a = np.asarray(self.a_max, dtype=float)
+            if a.shape != (P.NQ,) or not np.all(a > 0):
+                raise ReactiveError(f"reactive option a_max must be 4 positive accelerations [rad/s^2], got {self.a_max!r}")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+# ---------------------------------------------------------------------------------------------
+# Obstacle sources: callbacks and pose streams
+
+
+@runtime_checkable
+class ObstacleSource(Protocol):
+    """Anything called once per tick with the run's time [s] that returns ``{name: position [m]}``.
+
+    The named obstacles are moved there (:meth:`Scene.move`) before the field and the filter look
+    at them. A source may also have ``velocities(t) -> {name: velocity [m/s]}``; otherwise the
+    controller differentiates the positions it is given.
+    """
+
+    def __call__(self, t: float) -> Mapping[str, object]: ...
+
+
+class ScriptedSource:
+    """Obstacles moved along scripted piecewise-linear tracks (for tests and demos).
+
+    Args:
+        tracks: ``{name: (times [s], positions (k, 3) [m])}``; before the first time an obstacle is
+            at its first position, after the last at its last.
+    """
+
+    def __init__(self, tracks: Mapping[str, tuple]) -> None:
+        self.tracks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for name, (times, positions) in tracks.items():
+            t = np.asarray(times, dtype=float)
+            p = np.asarray(positions, dtype=float)
+            if t.ndim != 1 or p.shape != (t.size, 3) or t.size == 0 or np.any(np.diff(t) <= 0) or not np.all(np.isfinite(p)):
+                raise SceneError(f"scripted track {name!r}: needs increasing times (k,) [s] and finite positions (k, 3) [m], "
+                                 f"got shapes {t.shape} and {p.shape}")
+            self.tracks[name] = (t, p)
+
+    def __call__(self, t: float) -> dict[str, np.ndarray]:
+        return {n: np.array([np.interp(t, ts, ps[:, i]) for i in range(3)]) for n, (ts, ps) in self.tracks.items()}
+
+    def velocities(self, t: float) -> dict[str, np.ndarray]:
+        out = {}
+        for n, (ts, ps) in self.tracks.items():
+            k = int(np.searchsorted(ts, t, side="right"))
+            if k == 0 or k >= ts.size:
+                out[n] = np.zeros(3)
+            else:
+                out[n] = (ps[k] - ps[k - 1]) / (ts[k] - ts[k - 1])
+        return out
+
+
+class PoseStream:
+    """The latest obstacle poses pushed from another thread (a perception system, a ROS bridge).
+
+    ``push(name, position, stamp)`` stores a measurement; the controller calls the stream each tick
+    and gets the latest position of every obstacle pushed so far. Velocities are estimated from
+    each obstacle's last two stamped measurements [m/s].
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._last: dict[str, tuple[float, np.ndarray]] = {}
+        self._velocity: dict[str, np.ndarray] = {}
+
+    def push(self, name: str, position, stamp: float | None = None) -> None:
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise SceneError(f"pose stream: obstacle {name!r} needs a finite position (3,) [m], got {position!r}")
+        stamp = time.monotonic() if stamp is None else float(stamp)
+        with self._lock:
+            prev = self._last.get(name)
+            if prev is not None and stamp > prev[0]:
+                self._velocity[name] = (p - prev[1]) / (stamp - prev[0])
+            self._last[name] = (stamp, p)
+
+    def __call__(self, t: float) -> dict[str, np.ndarray]:
+        with self._lock:
+            return {n: p.copy() for n, (_, p) in self._last.items()}
+
+    def velocities(self, t: float) -> dict[str, np.ndarray]:
+        with self._lock:
+            return {n: self._velocity.get(n, np.zeros(3)).copy() for n in self._last}
+
+
+# ---------------------------------------------------------------------------------------------
+# The safety filter
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """The linear constraints of one tick: ``G qd >= h`` (clearance rows first) and the boxes.
+
+    Attributes:
+        G: (m, 4) clearance rows, ``horizon * n . J_p`` [m s/rad].
+        h: (m,) right-hand sides, ``margin - d + horizon * n . v_o`` [m].
+        pairs: (m,) index of each row's pair in the collision model.
+        distance: (m,) the pairs' distances [m].
+        lo, hi: (4,) the speed/limit box [rad/s]; acc_lo, acc_hi: (4,) the acceleration box [rad/s].
+    """
+
+    G: np.ndarray
+    h: np.ndarray
+    pairs: np.ndarray
+    distance: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    acc_lo: np.ndarray
+    acc_hi: np.ndarray
+
+    def predicted(self, qd) -> np.ndarray:
+        """Predicted clearance minus the margin per row [m] (>= 0: the row holds)."""
+        return self.G @ np.asarray(qd, dtype=float) - self.h
+
+
+def least_distance(qd_des: np.ndarray, G: np.ndarray, h: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
+    """The point nearest ``qd_des`` with ``G qd >= h``, or None if there is none.
+
+    Lawson & Hanson's least-distance programming through NNLS: exact, no iterations to tune.
+    """
+    from scipy.optimize import nnls
+
+    rhs = h - G @ qd_des  # constraints on z = qd - qd_des: G z >= rhs
+    norms = np.linalg.norm(G, axis=1)
+    zero = norms < 1e-12
+    if np.any(rhs[zero] > tol):
+        return None
+    G, rhs, norms = G[~zero], rhs[~zero], norms[~zero]
+    if not len(rhs) or np.all(rhs <= 0):
+        return qd_des.copy()
+    G, rhs = G / norms[:, None], rhs / norms
+    n = G.shape[1]
+    E = np.vstack([G.T, rhs[None, :]])
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    u, _ = nnls(E, f, maxiter=50 * E.shape[1])
+    r = E @ u - f
+    if np.linalg.norm(r) < 1e-10 or r[n] > -1e-12:
+        return None
+    z = -r[:n] / r[n]
+    if np.any(G @ z < rhs - 1e-7):
+        return None
+    return qd_des + z
+
+
+@dataclass(frozen=True)
+class FilterResult:
+    """The safety filter's decision.
+
+    Attributes:
+        qd: the command [rad/s] (zeros when holding).
+        hold: no feasible command keeps every prediction above the margin.
+        relaxed: feasible only without the acceleration box.
+        limited: a clearance row is active (the filter, not the field, set the command).
+        predicted_min: smallest predicted clearance minus margin under ``qd`` [m] (inf: no rows).
+    """
+
+    qd: np.ndarray
+    hold: bool
+    relaxed: bool
+    limited: bool
+    predicted_min: float
+
+
+def safety_filter(qd_des: np.ndarray, c: Constraints) -> FilterResult:
+    """Nearest command to ``qd_des`` inside the constraints; hold if there is none (module docstring)."""
+    eye = np.eye(P.NQ)
+    for relaxed, (lo, hi) in ((False, (np.maximum(c.lo, c.acc_lo), np.minimum(c.hi, c.acc_hi))), (True, (c.lo, c.hi))):
+        if np.any(lo > hi + 1e-12):
+            continue
+        G = np.vstack([c.G, eye, -eye])
+        h = np.concatenate([c.h, lo, -hi])
+        qd = least_distance(np.clip(qd_des, lo, hi), G, h)
+        if qd is not None:
+            qd = np.clip(qd, lo, hi)
+            pred = c.predicted(qd)
+            limited = bool(len(pred) and pred.min() < 1e-6 and np.linalg.norm(qd - np.clip(qd_des, lo, hi)) > 1e-6)
+            return FilterResult(qd, False, relaxed, limited, float(pred.min()) if len(pred) else math.inf)
+    pred = c.predicted(np.zeros(P.NQ))
+    return FilterResult(np.zeros(P.NQ), True, True, True, float(pred.min()) if len(pred) else math.inf)
+
+
+# ---------------------------------------------------------------------------------------------
+# The controller
+
+
+@dataclass(frozen=True)
+class Command:
+    """One tick's output.
+
+    Attributes:
+        qd: joint velocity command [rad/s].
+        qd_des: what the field asked for [rad/s].
+        hold: the filter holds the arm (run ends "held").
+        reached: within the goal tolerance.
+        mode: "field", "path" (following a replanned path) or "hold".
+        clearance: smallest arm-obstacle distance at the measured q [m] (inf: no obstacles).
+        predicted_min: see :class:`FilterResult` [m].
+        limited, relaxed: see :class:`FilterResult`.
+        replanned: a new path was adopted at this tick.
+    """
+
+    qd: np.ndarray
+    qd_des: np.ndarray
+    hold: bool
+    reached: bool
+    mode: str
+    clearance: float
+    predicted_min: float
+    limited: bool
+    relaxed: bool
+    replanned: bool = False
+
+
+class ReactiveController:
+    """The field as a controller with its safety filter; one :meth:`step` per tick (no I/O).
+
+    Args:
+        robot: the arm.
+        scene: the obstacles; moved in place each tick (give the controller its own scene).
+        q_goal: (4,) [rad].
+        options: :class:`ReactiveOptions` (None: defaults).
+        source: an :class:`ObstacleSource` for obstacles moved by a callback or a pose stream.
+        blocking_replan: run the planner inline (simulated clock) instead of in a worker thread.
+    """
+
+    def __init__(self, robot: Robot, scene: Scene, q_goal, options: ReactiveOptions | None = None, *,
+                 source: ObstacleSource | Callable | None = None, blocking_replan: bool = True) -> None:
+        import scipy.optimize  # noqa: F401  (the filter's NNLS; imported here, not in the first tick)
+
+        from .fields.potential import pf_field
+
+        self.robot = robot
+        self.scene = scene
+        self.options = o = options or ReactiveOptions()
+        self.q_goal = robot.check_q(q_goal, name="q_goal")
+        if source is not None and not callable(source):
+            raise ReactiveError(f"an obstacle source must be callable as source(t) -> {{name: position}}, got {source!r}")
+        if source is not None:
+            for name in getattr(source, "tracks", {}):
+                scene.obstacle(name)  # raises ObstacleNotFoundError naming the obstacles there are
+        self.source = source
+        self.blocking_replan = blocking_replan
+        self.field = pf_field(robot, scene, self.q_goal, o.pf)
+        self.collision = CollisionModel(robot, scene, self_collision=True)
+        self.kin = Kinematics(robot)
+        self.v_lim = robot.v_max * o.speed_fraction
+        self.a_lim = np.asarray(o.a_max, dtype=float) if o.a_max is not None else robot.a_max.copy()
+        pairs = self.collision.pairs
+        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
+        self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
+        self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
+        self._other_name = [p.other_name for p in pairs]
+        self._margins = np.where(self._is_self, o.self_margin, o.margin)
+        self.monitor = ProgressMonitor(window=max(2, int(round(o.stuck_window * o.rate_hz))), tolerance=1e-3,
+                                       min_travel=o.stuck_travel)
+        self.monitor_long = ProgressMonitor(window=max(2, int(round(3 * o.stuck_window * o.rate_hz))), tolerance=1e-3,
+                                            min_travel=o.stuck_travel)
+        self.qd_prev = np.zeros(P.NQ)
+        self.path: np.ndarray | None = None
+        self._s = 0.0
+        self.replans = 0
+        self.replan_log: list[dict] = []
+        self._future: concurrent.futures.Future | None = None
+        self._executor: concurrent.futures.ThreadPoolExecutor | None = None
+        self._prev_pos: dict[str, tuple[float, np.ndarray]] = {}
+        self.velocities: dict[str, np.ndarray] = {}
+        self.held = False
+
+    # -- obstacles -------------------------------------------------------------------------------
+    def update_obstacles(self, t: float) -> None:
+        """Put every obstacle where it is at ``t`` [s] and work out its velocity [m/s]."""
+        scene = self.scene
+        if scene.has_moving:
+            scene.set_time(t)
+        vel = {o.name: o.velocity_at(t) for o in scene if o.kind != "halfspace"}
+        if self.source is not None:
+            given = getattr(self.source, "velocities", None)
+            given = given(t) if given is not None else {}
+            for name, p in self.source(t).items():
+                p = np.asarray(p, dtype=float)
+                scene.move(name, p)
+                if name in given:
+                    vel[name] = np.asarray(given[name], dtype=float)
+                else:
+                    prev = self._prev_pos.get(name)
+                    vel[name] = (p - prev[1]) / (t - prev[0]) if prev is not None and t > prev[0] else np.zeros(3)
+                self._prev_pos[name] = (t, p)
+        self.velocities = vel
+
+    # -- constraints -----------------------------------------------------------------------------
+    def constraints(self, q: np.ndarray) -> tuple[Constraints, float]:
+        """The filter's constraints at the measured ``q`` (obstacles as updated), and the clearance."""
+        o = self.options
+        D = self.collision.distances(q)
+        kin = self.kin.update(q, check=False)
+        d = D.distance
+        diff = D.point_arm - D.point_other
+        norm = np.linalg.norm(diff, axis=1)
+        n = diff / np.where(norm > 1e-9, norm, 1.0)[:, None]
+        results = self.collision._results
+        for k in np.flatnonzero(norm <= 1e-9):  # touching: the witness points give no direction
+            n[k] = -np.asarray(results[k].normal, dtype=float)
+        G = np.zeros((len(d), P.NQ))
+        h = np.empty(len(d))
+        for k in range(len(d)):
+            J = kin.point_jacobian(int(self._arm_joint[k]), D.point_arm[k]) if self._arm_joint[k] else np.zeros((3, P.NQ))
+            vo = 0.0
+            if self._is_self[k]:
+                J = J - kin.point_jacobian(int(self._other_joint[k]), D.point_other[k])
+            else:
+                v = self.velocities.get(self._other_name[k])
+                vo = float(n[k] @ v) if v is not None else 0.0
+            G[k] = o.horizon * (n[k] @ J)
+            h[k] = self._margins[k] - d[k] + o.horizon * vo
+        lo = np.maximum(-self.v_lim, (self.robot.q_min - q) / o.limit_horizon)
+        hi = np.minimum(self.v_lim, (self.robot.q_max - q) / o.limit_horizon)
+        lo = np.minimum(lo, hi)
+        da = self.a_lim * o.period
+        c = Constraints(G, h, np.arange(len(d)), d, lo, hi, self.qd_prev - da, self.qd_prev + da)
+        d_obs = d[~self._is_self]
+        return c, float(d_obs.min()) if len(d_obs) else math.inf
+
+    # -- the field's wish ------------------------------------------------------------------------
+    def desired(self, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """``qd_des`` [rad/s] and U: the field (or the carrot of a replanned path, plus repulsion)."""
+        o = self.options
+        terms = self.field.term_values(q)
+        U = sum(t.value for t in terms.values())
+        grad = sum(t.gradient for t in terms.values())
+        attr = terms["joint_attractive"].gradient
+        rep = grad - attr
+        fade = min(1.0, float(np.linalg.norm(q - self.q_goal)) / o.goal_fade) if o.goal_fade > 0 else 1.0
+        if self.path is not None:
+            qd = o.gain * (self._carrot(q) - q) - o.gain * o.path_repulsion * fade * rep
+        else:
+            qd = -o.gain * (attr + fade * rep)
+        s = float(np.max(np.abs(qd) / self.v_lim))
+        return (qd / s if s > 1 else qd), U
+
+    def _carrot(self, q: np.ndarray) -> np.ndarray:
+        path, cum = self.path, self._cum
+        # nearest point of the path to q, searched from the last progress on (never far back)
+        best, best_s = math.inf, self._s
+        for i in range(len(path) - 1):
+            if cum[i + 1] < self._s - 0.05 or cum[i] > self._s + 0.5:
+                continue
+            a, b = path[i], path[i + 1]
+            ab = b - a
+            L2 = float(ab @ ab)
+            u = 0.0 if L2 == 0 else min(1.0, max(0.0, float((q - a) @ ab) / L2))
+            dist = float(np.linalg.norm(a + u * ab - q))
+            if dist < best:
+                best, best_s = dist, cum[i] + u * (cum[i + 1] - cum[i])
+        self._s = max(self._s, best_s)
+        s = min(self._s + self.options.carrot_lead, cum[-1])
+        i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(path) - 2)
+        seg = cum[i + 1] - cum[i]
+        u = 0.0 if seg == 0 else (s - cum[i]) / seg
+        return path[i] + u * (path[i + 1] - path[i])
+
+    # -- replanning ------------------------------------------------------------------------------
+    def _plan(self, q: np.ndarray, frozen: Scene):
+        from .planners.auto import AutoOptions
+        from .planning import plan
+
+        o = self.options
+        q = self.robot.clip(q)
+        return plan(self.robot, frozen, q, self.q_goal, method="auto",
+                    options=AutoOptions(pf=o.pf, time_limit=o.replan_time_limit, margin=o.margin + PLAN_EXTRA_MARGIN),
+                    seed=o.seed + self.replans, on_invalid="status")
+
+    def _start_replan(self, t: float, q: np.ndarray) -> bool:
+        self.replans += 1
+        frozen = self.scene.copy()
+        for ob in list(frozen):  # frozen where they are now: no further motion while planning
+            if ob.moving:
+                p, _ = frozen.pose(ob.name)
+                frozen.remove(ob.name)
+                frozen.add(replace(ob, position=p, velocity=np.zeros(3), until=None))
+        entry = {"t": t, "q": q.tolist()}
+        self.replan_log.append(entry)
+        if self.blocking_replan:
+            return self._adopt(self._plan(q, frozen), entry)
+        else:
+            if self._executor is None:
+                self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="alpha5-replan")
+            self._future = self._executor.submit(self._plan, q.copy(), frozen)
+            self._future_entry = entry
+        return False
+
+    def _adopt(self, res, entry: dict) -> bool:
+        entry.update(status=str(res.status), message=res.message)
+        if not res.success or len(res.path) < 2:
+            return False
+        self.path = np.asarray(res.path, dtype=float)
+        self._cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.path, axis=0), axis=1))])
+        self._s = 0.0
+        self.monitor.reset()
+        self.monitor_long.reset()
+        return True
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = None
+
+    # -- one tick --------------------------------------------------------------------------------
+    def step(self, t: float, q_meas) -> Command:
+        """The command for the measured joints ``q_meas`` [rad] at time ``t`` [s]."""
+        o = self.options
+        q = np.asarray(q_meas, dtype=float)
+        self.update_obstacles(t)
+        replanned = False
+        if self._future is not None and self._future.done():
+            try:
+                replanned = self._adopt(self._future.result(), self._future_entry)
+            except Alpha5Error as e:
+                self._future_entry.update(status="error", message=str(e))
+            self._future = None
+        c, clearance = self.constraints(q)
+        qd_des, U = self.desired(q)
+        fr = safety_filter(qd_des, c)
+        reached = bool(np.linalg.norm(q - self.q_goal) < o.goal_tolerance)
+        if fr.hold:
+            self.held = True
+            self.qd_prev = np.zeros(P.NQ)
+            return Command(fr.qd, qd_des, True, reached, "hold", clearance, fr.predicted_min, True, True)
+        self.qd_prev = fr.qd
+        # stuck detection: the field's own lack of progress over stuck_window; while the filter is
+        # what slows the arm (yielding to an obstacle), only a lack of progress over 3 windows
+        progress = U if self.path is None else -self._s
+        if self._future is not None:
+            self.monitor.reset()
+            self.monitor_long.reset()
+        else:
+            long_stuck = self.monitor_long.update(progress, q)
+            if fr.limited:
+                self.monitor.reset()
+                stuck = long_stuck
+            else:
+                stuck = self.monitor.update(progress, q) or long_stuck
+            if stuck and not reached:
+                if o.replan and self.replans < o.max_replans:
+                    replanned = self._start_replan(t, q) or replanned
+                self.monitor.reset()
+                self.monitor_long.reset()
+        return Command(fr.qd, qd_des, False, reached, "path" if self.path is not None else "field", clearance,
+                       fr.predicted_min, fr.limited, fr.relaxed, replanned)
+
+
+# ---------------------------------------------------------------------------------------------
+# Clocks and arms
+
+
+class RealClock:
+    """Wall time (``time.monotonic``); ``sleep_until`` sleeps."""
+
+    simulated = False
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, t: float) -> None:
+        dt = t - time.monotonic()
+        if dt > 0:
+            time.sleep(dt)
+
+
+class SimClock:
+    """Simulated time: ``sleep_until`` jumps there. Runs as fast as the computer allows."""
+
+    simulated = True
+
+    def __init__(self, t0: float = 0.0) -> None:
+        self._t = float(t0)
+
+    def now(self) -> float:
+        return self._t
+
+    def sleep_until(self, t: float) -> None:
+        self._t = max(self._t, float(t))
+
+
+class SimulatedArm:
+    """The emulator's arm dynamics (:class:`~alpha5_planner.bridge.emulator.ArmModel`) in-process.
+
+    Same speed/acceleration limits, position loop and velocity mode as the emulator on a pty, with
+    the clock passed in. ``read()`` returns the joints now [rad]; ``send(packets)`` applies packets.
+    """
+
+    def __init__(self, q0, clock, *, position_gain: float = 10.0) -> None:
+        from .bridge.emulator import ArmModel, default_devices
+
+        self.clock = clock
+        self.model = ArmModel(default_devices(q0, position_gain=position_gain), position_gain=position_gain,
+                              now=clock.now())
+
+    def read(self) -> np.ndarray:
+        self.model.advance(self.clock.now())
+        return np.array([self.model.devices[d].position for d in P.DEVICE_IDS])
+
+    def send(self, packets) -> None:
+        now = self.clock.now()
+        for p in packets:
+            self.model.handle(p, now)
+
+    def stop(self) -> None:
+        from .bridge.protocol import Mode, mode_packet, velocity_packet
+
+        self.send([velocity_packet(d, 0.0) for d in P.DEVICE_IDS])
+        self.send([mode_packet(d, Mode.STANDBY) for d in P.DEVICE_IDS])
+
+
+class BridgeArm:
+    """The arm (or the emulator) through the serial bridge's :class:`~alpha5_planner.bridge.transport.Transport`.
+
+    ``read()`` asks every joint for its POSITION (one burst, up to ``reply_timeout`` [s]); a tick
+    without a complete answer reuses the last positions, and after ``feedback_timeout`` [s] without
+    one it raises :class:`FeedbackLostError`. ``stop()`` is the bridge's hold and standby.
+    """
+
+    def __init__(self, transport, *, reply_timeout: float = 0.006, feedback_timeout: float = 0.3) -> None:
+        from .bridge.protocol import PacketID
+        from .bridge.safety import SafetyGuard
+        from .bridge.streamer import read_positions
+
+        self.transport = transport
+        self.guard = SafetyGuard(transport)
+        self.reply_timeout = reply_timeout
+        self.feedback_timeout = feedback_timeout
+        self._pid = PacketID.POSITION
+        self._queries = [(d, (PacketID.POSITION,)) for d in P.DEVICE_IDS]
+        self.last = read_positions(transport)
+        self._last_time = time.monotonic()
+        self.missed = 0
+
+    def read(self) -> np.ndarray:
+        answers = self.transport.request_many(self._queries, timeout=self.reply_timeout)
+        got = [a.get(self._pid) for a in answers]
+        now = time.monotonic()
+        if all(g is not None for g in got):
+            self.last = np.array([g.floats()[0] for g in got])
+            self._last_time = now
+        else:
+            self.missed += 1
+            if now - self._last_time > self.feedback_timeout:
+                quiet = [f"0x{d:02X}" for d, g in zip(P.DEVICE_IDS, got) if g is None]
+                raise FeedbackLostError(f"no position feedback from device(s) {', '.join(quiet)} for "
+                                        f"{now - self._last_time:.2f} s (timeout {self.feedback_timeout:.2f} s)")
+        return self.last.copy()
+
+    def send(self, packets) -> None:
+        self.transport.send(*packets)
+
+    def stop(self) -> None:
+        self.guard.stop()
+
+
+# ---------------------------------------------------------------------------------------------
+# Results and recording
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """Per-tick timing of a run [s]: compute (field + filter) and the actual period, vs the budget."""
+
+    budget: float
+    compute_p50: float
+    compute_p99: float
+    compute_max: float
+    period_p50: float
+    period_p99: float
+    period_max: float
+    overruns: int  # ticks whose compute exceeded the budget
+
+    @classmethod
+    def of(cls, compute: np.ndarray, period: np.ndarray, budget: float) -> "LoopTiming":
+        def pct(a, p):
+            return float(np.percentile(a, p)) if len(a) else math.nan
+
+        return cls(budget, pct(compute, 50), pct(compute, 99), float(compute.max()) if len(compute) else math.nan,
+                   pct(period, 50), pct(period, 99), float(period.max()) if len(period) else math.nan,
+                   int(np.sum(compute > budget)))
+
+    def summary(self) -> str:
+        ms = 1e3
+        return (f"compute p50 {self.compute_p50 * ms:.2f} / p99 {self.compute_p99 * ms:.2f} / max {self.compute_max * ms:.2f} ms; "
+                f"period p50 {self.period_p50 * ms:.2f} / p99 {self.period_p99 * ms:.2f} / max {self.period_max * ms:.2f} ms; "
+                f"budget {self.budget * ms:.1f} ms ({self.overruns} overruns)")
+
+
+#: Columns of the per-tick side file ``REC.ticks.csv``.
+TICK_COLUMNS = ("t", "period", "compute", "mode", "clearance", "predicted_min", "limited", "relaxed",
+                *(f"qd_des_{n}" for n in P.JOINT_NAMES), *(f"qd_{n}" for n in P.JOINT_NAMES))
+
+
+@dataclass(frozen=True)
+class TickLog:
+    """Per-tick arrays of a run (N ticks). Angles [rad], speeds [rad/s], distances [m], times [s]."""
+
+    t: np.ndarray
+    q: np.ndarray  # measured
+    qd: np.ndarray  # commanded
+    qd_des: np.ndarray
+    clearance: np.ndarray
+    predicted_min: np.ndarray
+    hold: np.ndarray
+    limited: np.ndarray
+    mode: tuple
+    compute: np.ndarray
+    period: np.ndarray
+    obstacles: dict  # name -> (N, 3) positions [m]
+
+
+@dataclass(frozen=True)
+class ReactiveResult:
+    """What a reactive run did.
+
+    Attributes:
+        outcome: :class:`Outcome`.
+        message: one line saying why it ended.
+        duration: run time [s] (simulated or real).
+        ticks: control ticks.
+        replans: replans asked for; replan_log: each one's time, q and planner status.
+        min_clearance: smallest arm-obstacle distance the controller measured [m].
+        final_q: last measured joints [rad].
+        timing: :class:`LoopTiming`.
+        log: :class:`TickLog`.
+    """
+
+    outcome: Outcome
+    message: str
+    duration: float
+    ticks: int
+    replans: int
+    replan_log: tuple
+    min_clearance: float
+    final_q: np.ndarray
+    timing: LoopTiming
+    log: TickLog
+
+    @property
+    def reached(self) -> bool:
+        return self.outcome is Outcome.REACHED
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.outcome]
+
+
+def sidecar_paths(record: str | Path) -> tuple[Path, Path]:
+    """``(REC.obstacles.csv, REC.ticks.csv)`` beside a recording ``REC.csv``.
+
+    ``REC.obstacles.csv``: ``t,<name>_x,<name>_y,<name>_z,...`` for every obstacle that has a
+    position (half-spaces have none), one row per tick, world frame [m], same ``t`` as REC.csv.
+    ``REC.ticks.csv``: :data:`TICK_COLUMNS`.
+    """
+    record = Path(record)
+    stem = record.with_suffix("")
+    return stem.with_name(stem.name + ".obstacles.csv"), stem.with_name(stem.name + ".ticks.csv")
+
+
+def load_obstacle_log(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Read ``REC.obstacles.csv``: ``(t (N,), {name: (N, 3)})``."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or rows[0][0] != "t":
+        raise BridgeError(f"{path} is not an obstacle log: its header must start with t,<name>_x,...")
+    names = [c[:-2] for c in rows[0][1::3]]
+    data = np.array([[float(v) for v in r] for r in rows[1:] if len(r) == len(rows[0])], dtype=float).reshape(-1, len(rows[0]))
+    return data[:, 0], {n: data[:, 1 + 3 * i: 4 + 3 * i] for i, n in enumerate(names)}
+
+
+def read_trailer(path: str | Path) -> dict[str, str]:
+    """The ``# key: value`` lines at the end of a reactive recording (status, message, timing)."""
+    out = {}
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("# ") and ": " in line:
+            k, v = line[2:].split(": ", 1)
+            out[k] = v
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The loop
+
+
+def _packets(options: ReactiveOptions, q: np.ndarray, qd: np.ndarray, robot: Robot):
+    from .bridge.protocol import position_packet, velocity_packet
+
+    if options.command == "velocity":
+        return [velocity_packet(d, float(v)) for d, v in zip(P.DEVICE_IDS, qd)], q + options.lead * qd
+    sp = np.clip(q + options.lead * qd, robot.q_min, robot.q_max)
+    return [position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, sp)], sp
+
+
+def run(controller: ReactiveController, arm, clock, *, record: str | Path | None = None,
+        progress: Callable[[float, Command], None] | None = None) -> ReactiveResult:
+    """Run the controller against ``arm`` at its rate on ``clock`` until reached, held or timed out.
+
+    ``record``: write REC.csv (the bridge's columns, a ``# status`` trailer) and its side files
+    (:func:`sidecar_paths`), flushed tick by tick. Leaves the arm holding the goal if reached, else
+    holding still and in standby; on an exception (Ctrl-C included) the arm is stopped first, the
+    recording keeps every tick so far, and the exception goes on (``KeyboardInterrupt`` too).
+    """
+    from .bridge.protocol import position_packet
+
+    o = controller.options
+    robot = controller.robot
+    period = o.period
+    names = [ob.name for ob in controller.scene if ob.kind != "halfspace"]
+    rec = obs_f = tick_f = None
+    if record is not None:
+        from .bridge.recording import CsvRecorder
+
+        rec = CsvRecorder(record)
+        obs_path, tick_path = sidecar_paths(record)
+        obs_f, tick_f = open(obs_path, "w", newline=""), open(tick_path, "w", newline="")
+        obs_w, tick_w = csv.writer(obs_f), csv.writer(tick_f)
+        obs_w.writerow(["t", *(f"{n}_{a}" for n in names for a in "xyz")])
+        tick_w.writerow(TICK_COLUMNS)
+    L: dict[str, list] = {k: [] for k in ("t", "q", "qd", "qd_des", "clearance", "pred", "hold", "limited", "mode",
+                                          "compute", "period")}
+    obs_log: dict[str, list] = {n: [] for n in names}
+    outcome, message = Outcome.FAULT, "did not start"
+    q = None
+    hold_until = None
+    t0 = clock.now()
+    last_start = None
+    k = 0
+    try:
+        while True:
+            clock.sleep_until(t0 + k * period)
+            start = clock.now()
+            te = start - t0
+            q = arm.read()
+            w0 = time.perf_counter()
+            if hold_until is None:
+                cmd = controller.step(te, q)
+            else:  # holding: keep watching and recording, command nothing
+                controller.update_obstacles(te)
+                c, clr = controller.constraints(q)
+                pz = c.predicted(np.zeros(P.NQ))
+                cmd = Command(np.zeros(P.NQ), np.zeros(P.NQ), True, False, "hold", clr,
+                              float(pz.min()) if len(pz) else math.inf, True, True)
+            packets, cmd_pos = _packets(o, q, cmd.qd, robot)
+            if cmd.hold:
+                from .bridge.protocol import velocity_packet
+
+                packets = [velocity_packet(d, 0.0) for d in P.DEVICE_IDS]
+                cmd_pos = q
+            compute = time.perf_counter() - w0
+            arm.send(packets)
+            per = (start - last_start) if last_start is not None else period
+            last_start = start
+            for key, v in (("t", te), ("q", q), ("qd", cmd.qd), ("qd_des", cmd.qd_des), ("clearance", cmd.clearance),
+                           ("pred", cmd.predicted_min), ("hold", cmd.hold), ("limited", cmd.limited), ("mode", cmd.mode),
+                           ("compute", compute), ("period", per)):
+                L[key].append(v)
+            poses = [controller.scene.pose(n)[0] for n in names]
+            for n, p in zip(names, poses):
+                obs_log[n].append(p)
+            if rec is not None:
+                rec.append(te, cmd_pos, q)
+                obs_w.writerow([f"{te:.6f}", *(f"{v:.6g}" for p in poses for v in p)])
+                tick_w.writerow([f"{te:.6f}", f"{per:.6f}", f"{compute:.6f}", cmd.mode, f"{cmd.clearance:.6g}",
+                                 f"{cmd.predicted_min:.6g}", int(cmd.limited), int(cmd.relaxed),
+                                 *(f"{v:.6g}" for v in cmd.qd_des), *(f"{v:.6g}" for v in cmd.qd)])
+                obs_f.flush()
+                tick_f.flush()
+            if progress is not None:
+                progress(te, cmd)
+            if hold_until is not None:
+                if te >= hold_until:
+                    break
+            elif cmd.hold:
+                worst = int(np.argmin(controller.constraints(q)[0].predicted(np.zeros(P.NQ))))
+                pair = controller.collision.pairs[worst]
+                outcome = Outcome.HELD
+                message = (f"held at t = {te:.2f} s: {pair.other_name} closes in on {pair.arm_name} faster than the arm "
+                           f"can retreat (clearance {cmd.clearance * 1000:.1f} mm, margin {o.margin * 1000:.0f} mm)")
+                hold_until = te + o.hold_linger
+                if o.hold_linger <= 0:
+                    break
+            elif cmd.reached:
+                outcome, message = Outcome.REACHED, f"reached the goal at t = {te:.2f} s"
+                break
+            elif te >= o.timeout:
+                outcome = Outcome.TIMEOUT
+                message = (f"stopped by timeout after {te:.2f} s, {np.degrees(np.linalg.norm(q - controller.q_goal)):.1f} "
+                           f"deg from the goal ({controller.replans} replans)")
+                break
+            nxt = k + 1
+            if not clock.simulated and clock.now() - (t0 + nxt * period) > period:  # fell behind: skip ticks
+                nxt = int((clock.now() - t0) / period) + 1
+            k = nxt
+        if outcome is Outcome.REACHED:
+            arm.send([position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, robot.clip(controller.q_goal))])
+        else:
+            arm.stop()
+    except BaseException as e:
+        arm.stop()
+        outcome = Outcome.INTERRUPTED if isinstance(e, KeyboardInterrupt) else Outcome.FAULT
+        message = "interrupted" if isinstance(e, KeyboardInterrupt) else f"{type(e).__name__}: {e}"
+        _close(rec, obs_f, tick_f, record, outcome, message, None)
+        controller.close()
+        raise
+    finally:
+        controller.close()
+    arr = {k2: np.array(v, dtype=float) for k2, v in L.items() if k2 != "mode"}
+    timing = LoopTiming.of(arr["compute"], arr["period"][1:] if len(arr["period"]) > 1 else arr["period"], period)
+    log = TickLog(arr["t"], arr["q"].reshape(-1, P.NQ), arr["qd"].reshape(-1, P.NQ), arr["qd_des"].reshape(-1, P.NQ),
+                  arr["clearance"], arr["pred"], arr["hold"].astype(bool), arr["limited"].astype(bool), tuple(L["mode"]),
+                  arr["compute"], arr["period"], {n: np.array(v).reshape(-1, 3) for n, v in obs_log.items()})
+    result = ReactiveResult(outcome, message, float(arr["t"][-1]) if len(arr["t"]) else 0.0, len(arr["t"]),
+                            controller.replans, tuple(controller.replan_log),
+                            float(arr["clearance"].min()) if len(arr["clearance"]) else math.inf,
+                            q if q is not None else np.full(P.NQ, np.nan), timing, log)
+    _close(rec, obs_f, tick_f, record, outcome, message, result)
+    return result
+
+
+def _close(rec, obs_f, tick_f, record, outcome, message, result) -> None:
+    for f in (obs_f, tick_f):
+        if f is not None and not f.closed:
+            f.close()
+    if rec is None:
+        return
+    rec.close()
+    with open(record, "a") as f:
+        f.write(f"# status: {outcome}\n# message: {message}\n")
+        if result is not None:
+            f.write(f"# timing: {result.timing.summary()}\n# replans: {result.replans}\n"
+                    f"# min_clearance: {result.min_clearance:.6f}\n")
+
+
+def simulate(robot: Robot, scene: Scene, q_start, q_goal, options: ReactiveOptions | None = None, *,
+             source=None, record=None, progress=None) -> ReactiveResult:
+    """A reactive run against the in-process simulated arm on the simulated clock."""
+    q_start = robot.check_q(q_start, name="q_start")
+    clock = SimClock()
+    arm = SimulatedArm(q_start, clock)
+    ctrl = ReactiveController(robot, scene, q_goal, options, source=source, blocking_replan=True)
+    _check_start(ctrl, q_start)
+    return run(ctrl, arm, clock, record=record, progress=progress)
+
+
+def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveOptions | None = None, *,
+               q_start=None, start_tolerance: float = math.radians(2.0), source=None, record=None,
+               progress=None) -> ReactiveResult:
+    """A reactive run through the serial bridge (emulator or arm) in real time.
+
+    Refuses (BridgeError, nothing sent) if the arm is further than ``start_tolerance`` [rad] from
+    ``q_start`` on any joint, or if its measured start is in collision.
+    """
+    arm = BridgeArm(transport)
+    q_now = arm.last
+    if q_start is not None:
+        q_start = robot.check_q(q_start, name="q_start")
+        off = np.abs(q_now - q_start)
+        if np.any(off > start_tolerance):
+            raise BridgeError(f"the arm is at {np.degrees(q_now).round(2).tolist()} deg, {np.degrees(off.max()):.2f} deg "
+                              f"from --start (allowed {np.degrees(start_tolerance):.2f} deg); nothing was sent")
+    ctrl = ReactiveController(robot, scene, q_goal, options, source=source, blocking_replan=False)
+    _check_start(ctrl, q_now)
+    return run(ctrl, arm, RealClock(), record=record, progress=progress)
+
+
+def _check_start(ctrl: ReactiveController, q) -> None:
+    ctrl.update_obstacles(0.0)
+    D = ctrl.collision.distances(q)
+    if D.min_distance <= 0:
+        p = D.closest()
+        raise ConfigurationError(f"the start configuration is in collision: {p.arm_name} touches {p.other_name} "
+                                 f"({D.min_distance * 1000:.1f} mm)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Random dynamic episodes (the batch script and the tests)
+
+
+@dataclass(frozen=True)
+class Episode:
+    """A random dynamic episode: a query and spheres that cross the arm's straight joint path."""
+
+    scene: Scene
+    q_start: np.ndarray
+    q_goal: np.ndarray
+    seed: int
+
+
+def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 2),
+                   speed: tuple[float, float] = (0.03, 0.15), radius: tuple[float, float] = (0.02, 0.05),
+                   clearance: float = 0.03) -> Episode:
+    """A seeded random episode.
+
+    Start and goal are uniform in the joint limits (links 5 mm apart at least); each
+    sphere (radius in ``radius`` [m], speed in ``speed`` [m/s], random direction) is timed to pass
+    through an arm point (jaw tip, wrist or elbow) where the straight joint path would put it
+    when the arm gets there at its rated speed, and stops 0.3 m further on, where it leaves the
+    goal (and the start) clear by ``clearance``.
+    """
+    from .scene import Obstacle
+
+    rng = np.random.default_rng(seed)
+    empty = CollisionModel(robot, Scene())
+    kin = Kinematics(robot)
+
+    def free(q, cm):
+        return cm.min_distance(q) > clearance
+
+    def self_free(q):
+        return empty.min_distance(q) > 0.005
+
+    for _ in range(1000):
+        qs, qg = robot.random_q(rng), robot.random_q(rng)
+        if np.linalg.norm(qg - qs) < 0.5 or not (self_free(qs) and self_free(qg)):
+            continue
+        T = float(np.max(np.abs(qg - qs) / (robot.v_max * 0.9)))
+        spheres = []
+        k = int(rng.integers(n_spheres[0], n_spheres[1] + 1))
+        for i in range(k):
+            s = float(rng.uniform(0.25, 0.75))
+            kin.update(qs + s * (qg - qs))
+            p = kin.frame_position(str(rng.choice(["jaw_tip", "dh4", "dh3"])))
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            v = float(rng.uniform(*speed))
+            tc = s * T
+            spheres.append(Obstacle.sphere(f"sphere{i}", p - u * v * tc, float(rng.uniform(*radius)),
+                                           velocity=(u * v).tolist(), until=tc + 0.3 / v))
+        scene = Scene(spheres, name=f"episode-{seed}")
+        cm = CollisionModel(robot, scene, self_collision=False)
+        ok = free(qs, cm)
+        scene.set_time(1e9)
+        ok = ok and free(qg, cm) and free(qs, cm)
+        scene.set_time(0.0)
+        if ok:
+            return Episode(scene, qs, qg, seed)
+    raise ReactiveError(f"no valid random episode found for seed {seed}")  # pragma: no cover
+
+
+def recording_clearance(robot: Robot, scene: Scene, t, q, obstacle_log: tuple | None = None,
+                        resolution: float = 0.002) -> float:
+    """Smallest distance [m] (negative: contact) of the arm to anything along a recorded run.
+
+    Between consecutive samples (times ``t`` (N,), joints ``q`` (N, 4)) the joints are interpolated
+    so that no arm point moves more than ``resolution`` [m], and every obstacle is placed where it
+    was at that instant: by the scene's straight-line motion, or from ``obstacle_log``
+    (``(t, {name: (N, 3)})``, as :func:`load_obstacle_log` returns) for obstacles moved otherwise.
+    """
+    from .collision import REACH_BOUND
+
+    scene = scene.copy()
+    cm = CollisionModel(robot, scene)
+    worst = math.inf
+    for i in range(len(t)):
+        if i == 0:
+            steps = [(t[0], q[0])]
+        else:
+            n = max(1, int(math.ceil(np.abs(q[i] - q[i - 1]).sum() * REACH_BOUND / resolution)))
+            steps = [(t[i - 1] + f * (t[i] - t[i - 1]), q[i - 1] + f * (q[i] - q[i - 1])) for f in np.arange(1, n + 1) / n]
+        for tt, qq in steps:
+            scene.set_time(tt)
+            if obstacle_log is not None:
+                lt, pos = obstacle_log
+                for name, P3 in pos.items():
+                    scene.move(name, [np.interp(tt, lt, P3[:, j]) for j in range(3)])
+            worst = min(worst, cm.min_distance(qq))
+    return worst
