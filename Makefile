@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.alpha5-installed
-PYTEST_ARGS ?= -m "not slow"
+PYTEST_ARGS ?=
 
 .PHONY: demo test test-all install clean urdf bench
 
@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(PY) -m pytest -m ""
+	$(PY) -m pytest -m "slow or not slow"
 
 urdf: $(STAMP)
 	$(PY) scripts/generate_urdf.py
