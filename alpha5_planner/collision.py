@@ -118,6 +118,7 @@ class CollisionModel:
         self._results = list(self.geom_data.distanceResults)
         self._margin = None
         self.self_margin_cap = self_margin_cap
+        self._levers = None
         self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._scene_version = self.scene.version
         self._scene_names = self.scene.names
@@ -238,31 +239,72 @@ class CollisionModel:
         return self.robot.within_limits(q) and not self.in_collision(q, margin)
 
     # -- paths -----------------------------------------------------------------------------
-    def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":
-        """Dense check of a piecewise-linear joint path.
+    def segment_clear(self, q_a, q_b, margin: float = 0.0, min_step: float = 5e-4) -> tuple[bool, np.ndarray | None]:
+        """Whether the straight joint segment q_a -> q_b keeps every pair farther than its margin.
 
-        Each segment is subdivided so that no point of the arm moves more than ``resolution``
-        [m] between checks (bound: joint step times :data:`REACH_BOUND`). Returns whether every
-        configuration is inside the limits and farther than ``margin`` [m] from contact, and the
-        first one that is not. With ``distances=True`` (implied by ``margin = -inf``) the smallest
-        distance found is reported too (slower: a distance query per configuration).
+        Conservative advancement: at each evaluated configuration, every pair's distance can
+        shrink by at most ``L_k . |dq|`` per unit of the segment parameter (the pair's lever bounds,
+        :meth:`lever_bounds`), so the next evaluation is placed where the first pair *could* reach
+        its margin. Between evaluations the clearance is certified, not sampled. ``min_step`` [m]
+        of arm-point motion is the smallest advance (where a pair is within a hair of its margin
+        the check degrades to sampling at that step). Returns ``(ok, first_bad_configuration)``.
+        """
+        q_a = np.asarray(q_a, dtype=float)
+        dq = np.asarray(q_b, dtype=float) - q_a
+        if not len(self.pairs):
+            return True, None
+        if self._levers is None:
+            self._levers = self.lever_bounds()
+        rate = self._levers @ np.abs(dq)  # [m] per unit of s
+        margins = self.pair_margins(margin)
+        travel = float(np.abs(dq).sum()) * REACH_BOUND
+        ds_min = min_step / travel if travel > 0 else 1.0
+        s = 0.0
+        while True:
+            q = q_a + s * dq
+            slack = self.distance_values(q) - margins
+            if slack.min() <= 0.0:
+                return False, q
+            if s >= 1.0:
+                return True, None
+            with np.errstate(divide="ignore"):
+                ds = float(np.min(np.where(rate > 0, slack / rate, np.inf)))
+            s = min(1.0, s + max(ds, ds_min))
+
+    def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":
+        """Check a piecewise-linear joint path: limits, and every pair farther than ``margin`` [m].
+
+        By default each segment is checked by conservative advancement (:meth:`segment_clear`):
+        certified between its evaluations, and cheap where the arm is clear. With
+        ``distances=True`` (implied by ``margin = -inf``) each segment is instead sampled densely so
+        that no point of the arm moves more than ``resolution`` [m] between samples, and the
+        smallest distance found is reported: an independent check of a planner's own bookkeeping.
         """
         path = np.atleast_2d(np.asarray(path, dtype=float))
         distances = distances or not np.isfinite(margin)
-        worst = float("inf") if distances else float("nan")
+        for q in path:
+            if not self.robot.within_limits(q):  # the box is convex: vertices inside keep segments inside
+                return PathCheck(False, float("nan"), q, 0, "outside joint limits")
+        if not distances:
+            checked = 0
+            if len(path) == 1:
+                ok = not self.in_collision(path[0], margin)
+                return PathCheck(ok, float("nan"), None if ok else path[0], 1, "" if ok else "collision")
+            for a, b in zip(path[:-1], path[1:]):
+                ok, bad = self.segment_clear(a, b, margin)
+                checked += 1
+                if not ok:
+                    return PathCheck(False, float("nan"), bad, checked, "collision")
+            return PathCheck(True, float("nan"), None, checked, "")
+        worst = float("inf")
         checked = 0
         for q in densify(path, resolution):
             checked += 1
-            if not self.robot.within_limits(q):
-                return PathCheck(False, worst, q, checked, "outside joint limits")
-            if distances:
-                dv = self.distance_values(q)
-                worst = min(worst, float(dv.min()) if len(dv) else worst)
-                bad = bool(np.any(dv <= self.pair_margins(margin))) if len(dv) else False
-            else:
-                bad = self.in_collision(q, margin)
-            if bad:
-                return PathCheck(False, worst, q, checked, "collision")
+            dv = self.distance_values(q)
+            if len(dv):
+                worst = min(worst, float(dv.min()))
+                if np.any(dv <= self.pair_margins(margin)):
+                    return PathCheck(False, worst, q, checked, "collision")
         return PathCheck(True, worst, None, checked, "")
 
 
