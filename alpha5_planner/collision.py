@@ -208,8 +208,12 @@ class CollisionModel:
 
     def min_distance(self, q) -> float:
         """Smallest signed distance over every active pair [m] (inf with no pairs)."""
-        d = self.distance_values(q)
-        return float(d.min()) if len(d) else float("inf")
+        if not len(self.pairs):
+            return float("inf")
+        self.sync()
+        # computeDistances returns the index of the pair with the smallest distance
+        k = pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        return float(self._results[k].min_distance)
 
     def in_collision(self, q, margin: float = 0.0) -> bool:
         """True if any active pair is closer than ``margin`` [m] (0: touching or penetrating).
@@ -298,13 +302,19 @@ class CollisionModel:
             return PathCheck(True, float("nan"), None, checked, "")
         worst = float("inf")
         checked = 0
+        uniform = self.self_margin_cap is None or margin <= self.self_margin_cap
         for q in densify(path, resolution):
             checked += 1
-            dv = self.distance_values(q)
-            if len(dv):
-                worst = min(worst, float(dv.min()))
-                if np.any(dv <= self.pair_margins(margin)):
-                    return PathCheck(False, worst, q, checked, "collision")
+            if uniform:  # one margin for every pair: the smallest distance decides
+                d = self.min_distance(q)
+                worst = min(worst, d)
+                bad = d <= margin
+            else:
+                dv = self.distance_values(q)
+                worst = min(worst, float(dv.min()) if len(dv) else worst)
+                bad = bool(len(dv)) and bool(np.any(dv <= self.pair_margins(margin)))
+            if bad:
+                return PathCheck(False, worst, q, checked, "collision")
         return PathCheck(True, worst, None, checked, "")
 
 
