@@ -31,22 +31,24 @@ class AutoOptions:
     """Options of ``auto``.
 
     Attributes:
-        pf: options of the descent (see :class:`~alpha5_planner.planners.pf.PFOptions`).
+        pf: options of the descent (see :class:`~alpha5_planner.planners.pf.PFOptions`); ``auto``
+            declares the descent stuck sooner than ``pf`` alone (15 iterations without progress),
+            since it has an escape.
         time_limit: total budget of the escapes [s].
-        margin: clearance every bridge and smoothing change keeps [m].
+        margin: clearance every bridge and smoothing change keeps [m] (3 mm, as the OMPL peer).
         resolution: arm-point motion between collision checks of bridges and shortcuts [m].
         smooth: shorten and smooth the path.
         shortcut_iterations: random shortcut attempts.
         corner_rounds: rounds of Chaikin corner rounding (0: none).
     """
 
-    pf: PFOptions = field(default_factory=PFOptions)
+    pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=15))
     time_limit: float = 10.0
-    margin: float = 0.001
+    margin: float = 0.003
     resolution: float = 0.004
     smooth: bool = True
-    shortcut_iterations: int = 60
-    corner_rounds: int = 2
+    shortcut_iterations: int = 30
+    corner_rounds: int = 1
 
     def __post_init__(self):
         if isinstance(self.pf, dict):

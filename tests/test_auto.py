@@ -1,0 +1,85 @@
+"""auto, the default planner: every chapter-4 case and a seeded sample of the benchmark, each path
+checked densely by a fresh collision model (not the planner's own bookkeeping)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from alpha5_planner import benchmarks
+from alpha5_planner.collision import CollisionModel, densify
+from alpha5_planner.planning import Status, plan
+from alpha5_planner.scene import Scene, thesis_scene
+
+D = np.radians
+PATH_44 = (D([5, 90, 125, 0]), D([5, 195, 66, 0]))
+CHAPTER_4 = [
+    ("4.1/4.2 path A", None, (D([60, 100, 60, 0]), D([220, 110, 115, 0]))),
+    ("4.1/4.2 path B", None, (D([150, 90, 80, 0]), D([10, 190, 100, 0]))),
+    ("4.3/4.4 free", None, PATH_44),
+    ("4.4 obstacle (0, -0.02, 0.293)", (0.0, -0.02, 0.293), PATH_44),
+    ("4.4 obstacle (-0.23, -0.02, 0.293)", (-0.23, -0.02, 0.293), PATH_44),
+    ("path A with the 4.4 obstacle", (0.0, -0.02, 0.293), (D([60, 100, 60, 0]), D([220, 110, 115, 0]))),
+]
+
+
+def independent_check(robot, scene, path, q_start, q_goal):
+    """A fresh collision model, every configuration 1 mm of arm motion apart."""
+    np.testing.assert_allclose(path[0], q_start, atol=1e-12)
+    np.testing.assert_allclose(path[-1], q_goal, atol=1e-9)
+    assert np.all(path >= robot.q_min - 1e-12) and np.all(path <= robot.q_max + 1e-12)
+    cm = CollisionModel(robot, scene)
+    d = np.array([cm.min_distance(q) for q in densify(path, 0.001)])
+    assert d.min() > 0.0
+    return d.min()
+
+
+@pytest.mark.parametrize("name, obstacle, query", CHAPTER_4, ids=[c[0] for c in CHAPTER_4])
+def test_auto_solves_every_chapter_4_case(robot, name, obstacle, query):
+    scene = thesis_scene(obstacle) if obstacle else Scene()
+    r = plan(robot, scene, *query, method="auto", seed=0)
+    assert r.success, r.message
+    independent_check(robot, scene, r.path, *query)
+
+
+def test_auto_on_a_seeded_sample_of_the_benchmark(robot):
+    queries = benchmarks.load_queries()
+    rng = np.random.default_rng(2024)
+    sample = [queries[i] for i in sorted(rng.choice(len(queries), size=15, replace=False))]
+    assert {q.scene for q in sample} == {"free", "tank_corner", "clutter"}
+    scenes = {}
+    colliding_lines = 0
+    for i, q in enumerate(sample):
+        scene = scenes.setdefault(q.scene, benchmarks.load_scene(q.scene))
+        r = plan(robot, scene, q.start, q.goal, method="auto", seed=i)
+        assert r.success, (q.scene, r.message)
+        independent_check(robot, scene, r.path, q.start, q.goal)
+        colliding_lines += not CollisionModel(robot, scene).check_path([q.start, q.goal], distances=True).ok
+    assert colliding_lines >= 10  # most straight lines collide: the planner had work to do
+
+
+def test_auto_keeps_its_margin_and_beats_the_straight_descent(robot):
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    pf = plan(robot, scene, *PATH_44, method="pf")
+    auto = plan(robot, scene, *PATH_44, method="auto", seed=0)
+    assert pf.status is Status.LOCAL_MINIMUM and auto.success
+    assert auto.extras["escapes"] and auto.extras["escapes"][-1]["status"] == "success"
+    cm = CollisionModel(robot, scene)
+    obstacle_pairs = [i for i, p in enumerate(cm.pairs) if p.kind == "obstacle"]
+    d_obstacle = min(cm.distances(q).distance[obstacle_pairs].min() for q in densify(auto.path, 0.002))
+    assert d_obstacle >= 0.003 - 1e-4  # 3 mm from the obstacle (GJK tolerance)
+
+
+def test_an_exhausted_budget_is_a_status_with_a_reason(robot):
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    r = plan(robot, scene, *PATH_44, method="auto", options={"time_limit": 1e-3}, seed=0)
+    assert not r.success and r.status in (Status.TIME_LIMIT, Status.NO_PATH)
+    assert "no path to the goal within" in r.message
+    assert CollisionModel(robot, scene).check_path(r.path, distances=True).ok  # what it returns is still free
+
+
+def test_auto_same_seed_same_path(robot):
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    a = plan(robot, scene, *PATH_44, method="auto", seed=5)
+    b = plan(robot, scene, *PATH_44, method="auto", seed=5)
+    np.testing.assert_array_equal(a.path, b.path)
