@@ -39,7 +39,7 @@ from .benchmarks import SCENE_NAMES, BenchmarkQuery, load_queries, query_stats
 from .exceptions import PlanningError
 
 #: Methods in the order the report lists them.
-DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect", "pyroboplan-rrtconnect")
+DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect")
 #: The peer every other method is compared with.
 REFERENCE = "ompl-rrtconnect"
 

@@ -137,8 +137,9 @@ PLANNERS: dict[str, str] = {
     "pf": "alpha5_planner.planners.pf:plan_pf",
     "auto": "alpha5_planner.planners.auto:plan_auto",
     "ompl-rrtconnect": "alpha5_planner.planners.ompl_rrt:plan_ompl_rrtconnect",
-    "pyroboplan-rrtconnect": "alpha5_planner.planners.pyroboplan_rrt:plan_pyroboplan_rrtconnect",
 }
+# pyroboplan's RRT-Connect is not a peer here: pyroboplan 1.3.1 pins pin==4.0.0, matplotlib==3.10.9
+# and toppra==0.6.3 (it would downgrade this project's Pinocchio) and pulls in drake and Mosek.
 
 
 def available_methods() -> list[str]:
