@@ -46,7 +46,10 @@ def test_quick_bench_writes_json_with_the_required_keys(tmp_path, capsys):
     from alpha5_planner.cli import main
 
     out = tmp_path / "bench.json"
-    rc = main(["bench", "--quick", "--limit", "3", "--methods", "ompl-rrtconnect", "pyroboplan-rrtconnect",
+    assert main(["bench", "--quick", "--limit", "3", "--methods", "ompl-rrtconnect", "rrt-star", "--no-progress",
+                 "--no-micro", "--no-docs"]) == 2  # an unknown method is an error, not a silent skip
+    assert "unknown method 'rrt-star'" in capsys.readouterr().err
+    rc = main(["bench", "--quick", "--limit", "3", "--methods", "ompl-rrtconnect",
                "--out", str(out), "--docs", str(tmp_path / "docs"), "--no-progress", "--no-micro"])
     assert rc == 0
     rep = json.loads(out.read_text())
@@ -58,9 +61,6 @@ def test_quick_bench_writes_json_with_the_required_keys(tmp_path, capsys):
     assert 0.0 < s["plan_time_ms_p50"] <= s["plan_time_ms_p95"]
     assert s["path_length_p50"] > 0.0 and s["min_clearance_min"] > 0.0
     assert rep["queries"]["n"] == 3
-    text = capsys.readouterr().out
-    if "pyroboplan-rrtconnect" in rep["skipped"]:
-        assert "skipping pyroboplan-rrtconnect" in text
     md = (tmp_path / "docs" / "benchmark.md").read_text()
     assert "| ompl-rrtconnect | 3/3" in md
     for png in ("benchmark_plan_time.png", "benchmark_path_length.png", "benchmark_success.png"):
