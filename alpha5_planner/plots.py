@@ -46,6 +46,12 @@ def _draw_scene(ax, scene: Scene | None) -> None:
         ax.scatter(*p, color="tab:red", s=size, marker="o", label=f"obstacle {o.name}")
 
 
+def _label_3d(ax) -> None:
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+
+
 def _draw_arm(ax, robot: Robot, q, **kw) -> None:
     traces = frame_traces(robot, [q], ("dh1", "dh2", "dh3", "dh4", "jaw_tip"))
     pts = np.vstack([np.zeros(3), *[traces[f][0] for f in traces]])
@@ -81,9 +87,7 @@ def plot_plan(robot: Robot, result, scene: Scene | None, out: str | Path, title:
     _draw_arm(ax, robot, path[0], color="0.6", label="start")
     _draw_arm(ax, robot, path[-1], color="0.2", label="end")
     _draw_scene(ax, scene)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
+    _label_3d(ax)
     ax.set_title("3D trace")
     ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(title or f"{result.method}: {result.status.value} ({result.iterations} iterations)")
@@ -107,9 +111,7 @@ def plot_traces(robot: Robot, results: dict, scene: Scene | None, out: str | Pat
     _draw_arm(ax, robot, first.path[0], color="0.6")
     _draw_arm(ax, robot, first.extras.get("q_goal", first.path[-1]), color="0.2")
     _draw_scene(ax, scene)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
+    _label_3d(ax)
     ax.legend(fontsize=8)
     ax.set_title(title)
     fig.tight_layout()

@@ -29,8 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fields.potential import pf_field
-from ..planning import PlanResult, Problem, Status, resolve_options
+from ..planning import PlanResult, Problem, resolve_options
 from ..search.descent import DescentSettings, descend
+from ._descent import descent_result
 
 
 @dataclass(frozen=True)
@@ -93,10 +94,6 @@ class PFOptions:
             raise ValueError("PFOptions: point_gains needs one gain per frame in point_frames")
 
 
-_STATUS = {"success": Status.SUCCESS, "local minimum": Status.LOCAL_MINIMUM, "iteration limit": Status.ITERATION_LIMIT,
-           "blocked": Status.LOCAL_MINIMUM}
-
-
 def descent_settings(o: PFOptions) -> DescentSettings:
     return DescentSettings(
         step_rule="wolfe",
@@ -126,23 +123,5 @@ def run_pf(problem: Problem, o: PFOptions, rng, q_start=None):
 
 def plan_pf(problem: Problem, options, rng) -> PlanResult:
     o = resolve_options(PFOptions, options)
-    field, out = run_pf(problem, o, rng)
-    status = _STATUS[out.status]
-    err = np.degrees(np.linalg.norm(out.path[-1] - problem.q_goal))
-    msg = {
-        Status.SUCCESS: f"reached the goal in {out.iterations} steps",
-        Status.LOCAL_MINIMUM: f"stuck in a local minimum {err:.1f} deg from the goal after {out.iterations} steps",
-        Status.ITERATION_LIMIT: f"iteration limit ({o.max_iterations}) reached {err:.1f} deg from the goal",
-    }[status]
-    return PlanResult(
-        status=status,
-        path=out.path,
-        iterations=out.iterations,
-        time_s=out.time_s,
-        method="pf",
-        potential=out.potential,
-        message=msg,
-        timings={"descent": out.time_s},
-        extras={"alphas": out.alphas, "first_minimum": out.first_minimum, "wolfe_converged": out.wolfe_converged,
-                "evaluations": out.evaluations},
-    )
+    _, out = run_pf(problem, o, rng)
+    return descent_result(out, problem.q_goal, "pf", o.max_iterations)

@@ -25,8 +25,9 @@ import numpy as np
 
 from ..fields.potential import thesis_field
 from ..params import LINK_RADIUS
-from ..planning import PlanResult, Problem, Status, resolve_options
+from ..planning import PlanResult, Problem, resolve_options
 from ..search.descent import DescentSettings, descend
+from ._descent import descent_result
 
 
 @dataclass(frozen=True)
@@ -67,10 +68,6 @@ class ThesisOptions:
             raise ValueError("alpha, d and d0 must be > 0 and delta >= 0")
 
 
-_STATUS = {"success": Status.SUCCESS, "local minimum": Status.LOCAL_MINIMUM, "iteration limit": Status.ITERATION_LIMIT,
-           "blocked": Status.LOCAL_MINIMUM}
-
-
 def _run(problem: Problem, options, rng, variant: str) -> PlanResult:
     o = resolve_options(ThesisOptions, options)
     field = thesis_field(problem.robot, problem.scene, problem.q_goal, o.gains, o.d, o.delta, o.d0)
@@ -89,36 +86,14 @@ def _run(problem: Problem, options, rng, variant: str) -> PlanResult:
         walk_trigger="rises",
     )
     out = descend(field, problem.q_start, problem.q_goal, problem.robot.q_min, problem.robot.q_max, settings, rng)
-    status = _STATUS[out.status]
-    err = np.degrees(np.linalg.norm(out.path[-1] - problem.q_goal))
-    msg = {
-        Status.SUCCESS: f"reached the goal in {out.iterations} steps",
-        Status.LOCAL_MINIMUM: f"stuck in a local minimum {err:.1f} deg from the goal after {out.iterations} steps"
-        + (f" (first stuck at step {out.first_minimum})" if out.first_minimum else ""),
-        Status.ITERATION_LIMIT: f"iteration limit ({max_it}) reached {err:.1f} deg from the goal",
-    }[status]
-    return PlanResult(
-        status=status,
-        path=out.path,
-        iterations=out.iterations,
-        time_s=out.time_s,
-        method="thesis",
-        potential=out.potential,
-        message=msg,
-        timings={"descent": out.time_s},
-        extras={
-            "alphas": out.alphas,
-            "first_minimum": out.first_minimum,
-            "walks": out.walks,
-            "wolfe_converged": out.wolfe_converged,
-            "evaluations": out.evaluations,
-            # the thesis's own world model (segments and points) is what its paths are checked on,
-            # with its links' 20 mm tube radius as the margin (a zero-radius segment never touches)
-            "_checker": field.collision.__class__(
-                problem.robot, problem.scene, self_collision=False, arm_geometry=field.collision.geom_model_arm
-            ),
-            "_check_margin": LINK_RADIUS,
-        },
+    return descent_result(
+        out, problem.q_goal, "thesis", max_it,
+        # the thesis's own world model (segments and points) is what its paths are checked on,
+        # with its links' 20 mm tube radius as the margin (a zero-radius segment never touches)
+        _checker=field.collision.__class__(
+            problem.robot, problem.scene, self_collision=False, arm_geometry=field.collision.geom_model_arm
+        ),
+        _check_margin=LINK_RADIUS,
     )
 
 
