@@ -20,15 +20,26 @@ obstacles' current poses and returns a joint-velocity command:
 
        d + horizon * (n . J_p qd  -  n . v_o)  >=  margin
 
-   These are linear in ``qd``; together with the speed box (rated speeds), the acceleration box
-   (``a_max`` over one period) and a joint-limit damper they bound ``qd``. The command is the
-   ``qd`` nearest to ``qd_des`` inside them (a least-distance problem solved exactly through
-   non-negative least squares, Lawson & Hanson's LDP). If that is infeasible the acceleration box
-   is dropped (the arm brakes as hard as it can); if even the best ``qd`` at full speed cannot keep
-   every prediction above the margin (an obstacle closes in faster than the arm can retreat, or
-   drives into the fixed base), the command is **zero velocity: the arm holds, and the run ends
-   with status "held"**. So every non-zero command satisfies the prediction check; a hold adds
-   no motion of its own towards anything.
+   These are linear in ``qd`` (the *hard* rows); together with the speed box (rated speeds), the
+   acceleration box (``a_max`` over one period) and a joint-limit damper they bound ``qd``.
+   **Anticipation** adds *soft* rows: each moving obstacle's swept volume over ``lookahead``
+   seconds (a capsule of its bounding radius from where it is to where it will be, stopping at its
+   ``until``) must be left, ``d_s + tau n_s . J_p qd >= margin``, with ``n_s`` pointing sideways
+   out of the path and ``tau`` the obstacle's time to get there; so the arm steps out of an
+   obstacle's path seconds ahead, while that is still feasible, instead of braking when it arrives.
+   Each soft row has a slack, weighted by ``soft_weight``. The command is the ``qd`` nearest to
+   ``qd_des`` inside them (a least-distance problem solved exactly through non-negative least
+   squares, Lawson & Hanson's LDP). If that is infeasible the acceleration box is dropped and the
+   command is the one nearest the present velocity (the arm brakes or swerves as hard as it can);
+   if even that cannot keep every hard prediction above the margin (an obstacle closes in faster
+   than the arm can retreat, or drives into the fixed base), the command is **zero velocity: the arm
+   holds**. Holding is not terminal: every tick the filter is tried again and the arm resumes as
+   soon as a safe motion exists (the obstacle has passed); the run ends **"held"** only if the
+   hold lasts ``hold_timeout``, or the measured clearance drops below the margin while holding.
+   Every non-zero command satisfies the hard prediction check; a hold adds no motion of its own.
+   At the goal the controller keeps guarding (``wait_clear``) until no moving obstacle closes in on
+   the arm any more (per convex link shape and straight-line obstacle motion, a distance that has
+   stopped decreasing never decreases again), then ends "reached".
 4. **Stuck -> replan.** A :class:`~alpha5_planner.search.minima.ProgressMonitor` over
    ``stuck_window`` seconds of ticks (reset whenever the safety filter is what slows the arm, so
    yielding to a passing obstacle is not "stuck") fires when the field has stopped making progress.
@@ -71,12 +82,43 @@ from .exceptions import Alpha5Error, BridgeError, ConfigurationError, FeedbackLo
 from .kinematics import Kinematics
 from .planners.pf import PFOptions
 from .robot import Robot
-from .scene import Scene
+from .scene import Obstacle, Scene
 from .search.minima import ProgressMonitor
 
 
 #: Replanned paths keep this much more than the filter's margin [m], so the filter never blocks them.
 PLAN_EXTRA_MARGIN = 0.005
+#: Swept volumes further than this beyond the margin give no soft row [m].
+SOFT_RANGE = 0.15
+#: A pair's obstacle approaching faster than this counts as closing in [m/s].
+CLOSING_SPEED = 1e-4
+#: Where the swept volumes of obstacles that do not move are parked (far from everything) [m].
+_PARKED = 1e3
+
+
+def _bounding_radius(ob) -> float:
+    """Radius of a sphere about the obstacle's origin that holds its shape [m] (its swept capsule's radius)."""
+    g = ob.geometry
+    if ob.kind == "sphere":
+        return float(g.radius)
+    if ob.kind == "point":
+        return 1e-3
+    g.computeLocalAABB()
+    return float(g.aabb_radius)
+
+
+def _point_jacobians(kin, joints: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(m, 3, 4) linear-velocity Jacobians of world points fixed on the bodies of ``joints``."""
+    import pinocchio as pin
+
+    out = np.empty((len(joints), 3, P.NQ))
+    for j in np.unique(joints):
+        J = pin.getJointJacobian(kin.model, kin.data, int(j), pin.LOCAL_WORLD_ALIGNED)
+        sel = joints == j
+        r = points[sel] - kin.data.oMi[int(j)].translation
+        # v_p = v_o + w x r, column by column: J_v - r x J_w
+        out[sel] = J[None, :3, :] - np.cross(r[:, None, :], J[3:].T[None, :, :]).transpose(0, 2, 1)
+    return out
 
 
 class ReactiveError(Alpha5Error, ValueError):
@@ -111,7 +153,12 @@ class ReactiveOptions:
         a_max: joint acceleration limits [rad/s^2] (None: ``params.A_MAX``).
         margin: clearance to every obstacle the predictions must keep [m].
         self_margin: clearance between non-adjacent links the predictions must keep [m].
-        horizon: prediction horizon of the clearance constraints [s].
+        horizon: prediction horizon of the clearance constraints [s] (the hard rows).
+        lookahead: anticipation: each moving obstacle's swept volume over this far ahead [s] (a
+            capsule from where it is to where it will be) gives the filter soft rows, so the arm
+            leaves the obstacle's path sideways while that is still feasible; 0: off.
+        soft_weight: cost of violating the soft rows against departing from the field's wish
+            [(rad/s)^2 / m^2]; large: anticipation first.
         limit_horizon: joint-limit damper: ``q + limit_horizon * qd`` stays inside the limits [s].
         goal_tolerance: reached when ``|q - q_goal| <`` this [rad] (the thesis's 2 deg).
         stuck_window: time without progress of the field before it counts as stuck [s].
@@ -125,7 +172,11 @@ class ReactiveOptions:
         goal_fade: within this distance of the goal the repulsion fades linearly to zero [rad], so
             a goal near an obstacle is reached exactly (the filter keeps the margin); 0: no fade.
         timeout: the run stops (arm held, status "stopped by timeout") after this long [s].
-        hold_linger: after a hold, keep recording (commanding zero) this long before standby [s].
+        hold_timeout: a hold that lasts this long ends the run "held" [s]; a shorter one resumes as
+            soon as a safe motion exists again (the filter is feasible).
+        wait_clear: at the goal, keep guarding (field + filter) until no moving obstacle closes in
+            on the arm any more before ending "reached".
+        hold_linger: after a final hold, keep recording (commanding zero) this long before standby [s].
         command: "position" (POSITION q + lead qd) or "velocity" (VELOCITY qd).
         lead: position command: setpoint lead along qd [s] (1 / the arm's position-loop gain).
         pf: the field's options (see :class:`~alpha5_planner.planners.pf.PFOptions`).
@@ -139,6 +190,8 @@ class ReactiveOptions:
     margin: float = 0.01
     self_margin: float = 0.002
     horizon: float = 0.3
+    lookahead: float = 3.0
+    soft_weight: float = 1e6
     limit_horizon: float = 0.2
     goal_tolerance: float = math.radians(2.0)
     stuck_window: float = 1.0
@@ -150,6 +203,8 @@ class ReactiveOptions:
     path_repulsion: float = 0.1
     goal_fade: float = 0.2
     timeout: float = 30.0
+    hold_timeout: float = 2.0
+    wait_clear: bool = True
     hold_linger: float = 0.5
     command: str = "position"
     lead: float = 0.1
@@ -166,6 +221,8 @@ class ReactiveOptions:
             ("margin", self.margin >= 0, "0 or more metres"),
             ("self_margin", self.self_margin >= 0, "0 or more metres"),
             ("horizon", self.horizon > 0, "positive seconds"),
+            ("lookahead", self.lookahead == 0 or self.lookahead > self.horizon, "0 (off) or more than horizon [s]"),
+            ("soft_weight", self.soft_weight > 0, "positive [(rad/s)^2 / m^2]"),
             ("limit_horizon", self.limit_horizon > 0, "positive seconds"),
             ("goal_tolerance", self.goal_tolerance > 0, "positive radians"),
             ("stuck_window", self.stuck_window > 0, "positive seconds"),
@@ -176,6 +233,7 @@ class ReactiveOptions:
             ("path_repulsion", self.path_repulsion >= 0, "0 or more"),
             ("goal_fade", self.goal_fade >= 0, "0 or more radians"),
             ("timeout", self.timeout > 0, "positive seconds"),
+            ("hold_timeout", self.hold_timeout >= 0, "0 or more seconds"),
             ("hold_linger", self.hold_linger >= 0, "0 or more seconds"),
             ("command", self.command in ("position", "velocity"), "'position' or 'velocity'"),
             ("lead", 0 < self.lead <= 1, "in (0, 1] s"),
@@ -280,14 +338,18 @@ class PoseStream:
 
 @dataclass(frozen=True)
 class Constraints:
-    """The linear constraints of one tick: ``G qd >= h`` (clearance rows first) and the boxes.
+    """The linear constraints of one tick: ``G qd >= h`` (hard clearance rows), the soft rows and the boxes.
 
     Attributes:
-        G: (m, 4) clearance rows, ``horizon * n . J_p`` [m s/rad].
+        G: (m, 4) hard clearance rows, ``horizon * n . J_p`` [m s/rad].
         h: (m,) right-hand sides, ``margin - d + horizon * n . v_o`` [m].
         pairs: (m,) index of each row's pair in the collision model.
         distance: (m,) the pairs' distances [m].
         lo, hi: (4,) the speed/limit box [rad/s]; acc_lo, acc_hi: (4,) the acceleration box [rad/s].
+        G_soft: (s, 4) anticipation rows, ``tau * n_s . J_p`` for an obstacle's swept volume
+            (its path over the lookahead), ``tau`` = when it gets there [m s/rad].
+        h_soft: (s,) their right-hand sides, ``margin - d_s`` [m] (``d_s``: distance to the sweep).
+        tau_soft: (s,) each soft row's time to arrival [s].
     """
 
     G: np.ndarray
@@ -298,10 +360,17 @@ class Constraints:
     hi: np.ndarray
     acc_lo: np.ndarray
     acc_hi: np.ndarray
+    G_soft: np.ndarray = field(default_factory=lambda: np.zeros((0, P.NQ)))
+    h_soft: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tau_soft: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def predicted(self, qd) -> np.ndarray:
-        """Predicted clearance minus the margin per row [m] (>= 0: the row holds)."""
+        """Predicted clearance minus the margin per hard row [m] (>= 0: the row holds)."""
         return self.G @ np.asarray(qd, dtype=float) - self.h
+
+    def predicted_soft(self, qd) -> np.ndarray:
+        """Predicted clearance to the swept volumes minus the margin per soft row [m]."""
+        return self.G_soft @ np.asarray(qd, dtype=float) - self.h_soft
 
 
 def least_distance(qd_des: np.ndarray, G: np.ndarray, h: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
@@ -340,10 +409,11 @@ class FilterResult:
 
     Attributes:
         qd: the command [rad/s] (zeros when holding).
-        hold: no feasible command keeps every prediction above the margin.
+        hold: no feasible command keeps every hard prediction above the margin.
         relaxed: feasible only without the acceleration box.
-        limited: a clearance row is active (the filter, not the field, set the command).
-        predicted_min: smallest predicted clearance minus margin under ``qd`` [m] (inf: no rows).
+        limited: a clearance row (hard or soft) is active (the filter, not the field, set the command).
+        predicted_min: smallest hard predicted clearance minus margin under ``qd`` [m] (inf: no rows).
+        soft_violation: how far the soft rows (anticipation) are violated under ``qd`` [m] (0: all hold).
     """
 
     qd: np.ndarray
@@ -351,24 +421,49 @@ class FilterResult:
     relaxed: bool
     limited: bool
     predicted_min: float
+    soft_violation: float = 0.0
 
 
-def safety_filter(qd_des: np.ndarray, c: Constraints) -> FilterResult:
-    """Nearest command to ``qd_des`` inside the constraints; hold if there is none (module docstring)."""
-    eye = np.eye(P.NQ)
+def safety_filter(qd_des: np.ndarray, c: Constraints, soft_weight: float = 1e6) -> FilterResult:
+    """Nearest command to ``qd_des`` inside the constraints; hold if there is none (module docstring).
+
+    Each soft row has its own slack ``s_i >= 0`` [m] (``G_soft qd + s >= h_soft``) and the objective
+    is ``|qd - qd_des|^2 + soft_weight |s|^2``: still one least-distance problem (in
+    ``(qd, sqrt(w) s)``), always feasible when the hard rows are, so anticipation never causes a
+    hold, and a row the arm cannot satisfy (a point it cannot move sideways) does not release the
+    others.
+    """
+    n = P.NQ
+    ns = len(c.h_soft)
+    dim = n + ns
+    eye = np.eye(n, dim)
+    rw = 1.0 / math.sqrt(soft_weight)
+    hard = np.hstack([c.G, np.zeros((len(c.h), ns))])
+    rows = [hard]
+    rhs = [c.h]
+    if ns:
+        rows += [np.hstack([c.G_soft, rw * np.eye(ns)]), np.hstack([np.zeros((ns, n)), np.eye(ns)])]
+        rhs += [c.h_soft, np.zeros(ns)]
     for relaxed, (lo, hi) in ((False, (np.maximum(c.lo, c.acc_lo), np.minimum(c.hi, c.acc_hi))), (True, (c.lo, c.hi))):
         if np.any(lo > hi + 1e-12):
             continue
-        G = np.vstack([c.G, eye, -eye])
-        h = np.concatenate([c.h, lo, -hi])
-        qd = least_distance(np.clip(qd_des, lo, hi), G, h)
-        if qd is not None:
-            qd = np.clip(qd, lo, hi)
+        G = np.vstack([*rows, eye, -eye])
+        h = np.concatenate([*rhs, lo, -hi])
+        # relaxed: the arm cannot follow the field's wish inside its acceleration any more; the
+        # command nearest to its present velocity (the middle of the acceleration box) changes least
+        target = (c.acc_lo + c.acc_hi) / 2 if relaxed else qd_des
+        x0 = np.concatenate([np.clip(target, lo, hi), np.zeros(dim - n)])
+        x = least_distance(x0, G, h)
+        if x is not None:
+            qd = np.clip(x[:n], lo, hi)
             pred = c.predicted(qd)
-            limited = bool(len(pred) and pred.min() < 1e-6 and np.linalg.norm(qd - np.clip(qd_des, lo, hi)) > 1e-6)
-            return FilterResult(qd, False, relaxed, limited, float(pred.min()) if len(pred) else math.inf)
-    pred = c.predicted(np.zeros(P.NQ))
-    return FilterResult(np.zeros(P.NQ), True, True, True, float(pred.min()) if len(pred) else math.inf)
+            soft = c.predicted_soft(qd)
+            viol = float(max(0.0, -soft.min())) if ns else 0.0
+            active = (len(pred) and pred.min() < 1e-6) or (ns and soft.min() < 1e-6)
+            limited = bool(active and np.linalg.norm(qd - np.clip(qd_des, lo, hi)) > 1e-6)
+            return FilterResult(qd, False, relaxed, limited, float(pred.min()) if len(pred) else math.inf, viol)
+    pred = c.predicted(np.zeros(n))
+    return FilterResult(np.zeros(n), True, True, True, float(pred.min()) if len(pred) else math.inf)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -382,13 +477,16 @@ class Command:
     Attributes:
         qd: joint velocity command [rad/s].
         qd_des: what the field asked for [rad/s].
-        hold: the filter holds the arm (run ends "held").
+        hold: the filter holds the arm (zero velocity; the run resumes when a safe motion exists
+            again, and ends "held" after ``hold_timeout``).
         reached: within the goal tolerance.
         mode: "field", "path" (following a replanned path) or "hold".
         clearance: smallest arm-obstacle distance at the measured q [m] (inf: no obstacles).
         predicted_min: see :class:`FilterResult` [m].
         limited, relaxed: see :class:`FilterResult`.
         replanned: a new path was adopted at this tick.
+        closing: some moving obstacle is closing in on the arm (a pair's distance decreases).
+        soft_violation: see :class:`FilterResult` [m].
     """
 
     qd: np.ndarray
@@ -401,6 +499,8 @@ class Command:
     limited: bool
     relaxed: bool
     replanned: bool = False
+    closing: bool = False
+    soft_violation: float = 0.0
 
 
 class ReactiveController:
@@ -457,6 +557,17 @@ class ReactiveController:
         self._prev_pos: dict[str, tuple[float, np.ndarray]] = {}
         self.velocities: dict[str, np.ndarray] = {}
         self.held = False
+        self._closing = False
+        # anticipation: each obstacle's swept volume over the lookahead, a capsule of its bounding radius
+        solid = [ob for ob in scene if ob.kind != "halfspace"] if o.lookahead > 0 else []
+        self.sweep_scene = Scene([Obstacle.capsule(f"{ob.name}@sweep", np.full(3, _PARKED), _bounding_radius(ob), 1e-3)
+                                  for ob in solid], name=f"{scene.name}-sweeps")
+        self._sweeps = {ob.name: self.sweep_scene.obstacle(f"{ob.name}@sweep").geometry for ob in solid}
+        self._sweep_line: dict[str, tuple] = {}  # name -> (p [m], unit direction, speed [m/s], length [m])
+        self.sweep_collision = CollisionModel(robot, self.sweep_scene, self_collision=False) if solid else None
+        if self.sweep_collision is not None:
+            self._sweep_pair_joint = np.array([p.arm_joint for p in self.sweep_collision.pairs], dtype=int)
+            self._sweep_pair_of = [p.other_name.rsplit("@", 1)[0] for p in self.sweep_collision.pairs]
 
     # -- obstacles -------------------------------------------------------------------------------
     def update_obstacles(self, t: float) -> None:
@@ -478,6 +589,28 @@ class ReactiveController:
                     vel[name] = (p - prev[1]) / (t - prev[0]) if prev is not None and t > prev[0] else np.zeros(3)
                 self._prev_pos[name] = (t, p)
         self.velocities = vel
+        from_source = set(self._prev_pos)
+        self._sweep_line = {}
+        for name, geom in self._sweeps.items():
+            v = vel.get(name)
+            p = scene.pose(name)[0]
+            ob = scene.obstacle(name)
+            if v is None or not np.any(v != 0.0):
+                end = p
+            elif ob.moving and name not in from_source:
+                end = ob.position_at(t + self.options.lookahead)  # the scene's own motion: stops at `until`
+            else:
+                end = p + self.options.lookahead * v
+            seg = end - p
+            length = float(np.linalg.norm(seg))
+            if length < 1e-4:  # not moving: nothing to anticipate (the hard rows see it)
+                self.sweep_scene.move(f"{name}@sweep", np.full(3, _PARKED))
+                continue
+            u = seg / length
+            geom.halfLength = length / 2
+            self.sweep_scene.move(f"{name}@sweep", (p + end) / 2,
+                                  (0.0, math.acos(max(-1.0, min(1.0, u[2]))), math.atan2(u[1], u[0])))
+            self._sweep_line[name] = (p, u, float(np.linalg.norm(v)), length)
 
     # -- constraints -----------------------------------------------------------------------------
     def constraints(self, q: np.ndarray) -> tuple[Constraints, float]:
@@ -494,6 +627,7 @@ class ReactiveController:
             n[k] = -np.asarray(results[k].normal, dtype=float)
         G = np.zeros((len(d), P.NQ))
         h = np.empty(len(d))
+        closing = False
         for k in range(len(d)):
             J = kin.point_jacobian(int(self._arm_joint[k]), D.point_arm[k]) if self._arm_joint[k] else np.zeros((3, P.NQ))
             vo = 0.0
@@ -502,15 +636,61 @@ class ReactiveController:
             else:
                 v = self.velocities.get(self._other_name[k])
                 vo = float(n[k] @ v) if v is not None else 0.0
+                closing = closing or vo > CLOSING_SPEED
             G[k] = o.horizon * (n[k] @ J)
             h[k] = self._margins[k] - d[k] + o.horizon * vo
+        self._closing = closing
+        Gs, hs, ts = self._soft_rows(q, kin)
         lo = np.maximum(-self.v_lim, (self.robot.q_min - q) / o.limit_horizon)
         hi = np.minimum(self.v_lim, (self.robot.q_max - q) / o.limit_horizon)
         lo = np.minimum(lo, hi)
         da = self.a_lim * o.period
-        c = Constraints(G, h, np.arange(len(d)), d, lo, hi, self.qd_prev - da, self.qd_prev + da)
+        c = Constraints(G, h, np.arange(len(d)), d, lo, hi, self.qd_prev - da, self.qd_prev + da, Gs, hs, ts)
         d_obs = d[~self._is_self]
         return c, float(d_obs.min()) if len(d_obs) else math.inf
+
+    def _soft_rows(self, q: np.ndarray, kin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Anticipation rows: ``d_s + tau n_s . J_p qd >= margin`` for every swept volume near enough.
+
+        ``d_s``, ``n_s``: distance and normal to the obstacle's swept capsule (its path over the
+        lookahead): outside the path the normal points sideways, away from the axis, so the rows
+        ask the arm to leave the path, not to run ahead of the obstacle. ``tau``: when the obstacle
+        gets to the capsule's nearest point (in [horizon, lookahead]): the arm point, moved on at
+        ``qd`` until then, keeps the margin. Pairs further than ``SOFT_RANGE`` give no row.
+        """
+        empty = np.zeros((0, P.NQ)), np.zeros(0), np.zeros(0)
+        if self.sweep_collision is None or not self._sweep_line:
+            return empty
+        o = self.options
+        D = self.sweep_collision.distances(q)
+        live = np.array([n in self._sweep_line for n in self._sweep_pair_of], dtype=bool)
+        keep = np.flatnonzero(live & (D.distance < o.margin + SOFT_RANGE) & (self._sweep_pair_joint > 0))
+        if not len(keep):
+            return empty
+        diff = D.point_arm[keep] - D.point_other[keep]
+        norm = np.linalg.norm(diff, axis=1)
+        n = diff / np.where(norm > 1e-9, norm, 1.0)[:, None]
+        results = self.sweep_collision._results
+        for i in np.flatnonzero(norm <= 1e-9):
+            n[i] = -np.asarray(results[keep[i]].normal, dtype=float)
+        tau = np.empty(len(keep))
+        d = D.distance[keep].copy()
+        for i, k in enumerate(keep):
+            name = self._sweep_pair_of[k]
+            p0, u, speed, length = self._sweep_line[name]
+            rel = D.point_arm[k] - p0
+            along = float(rel @ u)
+            radial = rel - along * u
+            rho = float(np.linalg.norm(radial))
+            if 0.0 < along < length and rho > 1e-6:
+                # beside the path: the way out is sideways (Coal's normal of a penetrating point may
+                # point out of the end cap, which moves on with the obstacle: no way out)
+                n[i] = radial / rho
+                d[i] = min(d[i], rho - float(self._sweeps[name].radius))
+            tau[i] = min(o.lookahead, max(o.horizon, max(0.0, min(along, length)) / speed))
+        J = _point_jacobians(kin, self._sweep_pair_joint[keep], D.point_arm[keep])
+        G = tau[:, None] * np.einsum("mi,mij->mj", n, J)
+        return G, o.margin - d, tau
 
     # -- the field's wish ------------------------------------------------------------------------
     def desired(self, q: np.ndarray) -> tuple[np.ndarray, float]:
@@ -611,12 +791,14 @@ class ReactiveController:
             self._future = None
         c, clearance = self.constraints(q)
         qd_des, U = self.desired(q)
-        fr = safety_filter(qd_des, c)
+        fr = safety_filter(qd_des, c, o.soft_weight)
         reached = bool(np.linalg.norm(q - self.q_goal) < o.goal_tolerance)
         if fr.hold:
             self.held = True
             self.qd_prev = np.zeros(P.NQ)
-            return Command(fr.qd, qd_des, True, reached, "hold", clearance, fr.predicted_min, True, True)
+            return Command(fr.qd, qd_des, True, reached, "hold", clearance, fr.predicted_min, True, True,
+                           closing=self._closing)
+        self.held = False
         self.qd_prev = fr.qd
         # stuck detection: the field's own lack of progress over stuck_window; while the filter is
         # what slows the arm (yielding to an obstacle), only a lack of progress over 3 windows
@@ -637,7 +819,7 @@ class ReactiveController:
                 self.monitor.reset()
                 self.monitor_long.reset()
         return Command(fr.qd, qd_des, False, reached, "path" if self.path is not None else "field", clearance,
-                       fr.predicted_min, fr.limited, fr.relaxed, replanned)
+                       fr.predicted_min, fr.limited, fr.relaxed, replanned, self._closing, fr.soft_violation)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -818,6 +1000,7 @@ class ReactiveResult:
         final_q: last measured joints [rad].
         timing: :class:`LoopTiming`.
         log: :class:`TickLog`.
+        holds: ``(start, end)`` of every hold [s]; all but a final one were resumed.
     """
 
     outcome: Outcome
@@ -830,6 +1013,12 @@ class ReactiveResult:
     final_q: np.ndarray
     timing: LoopTiming
     log: TickLog
+    holds: tuple = ()
+
+    @property
+    def resumed(self) -> int:
+        """Holds the run came out of (a safe motion existed again)."""
+        return len(self.holds) - (1 if self.outcome is Outcome.HELD and self.holds else 0)
 
     @property
     def reached(self) -> bool:
@@ -916,7 +1105,10 @@ def run(controller: ReactiveController, arm, clock, *, record: str | Path | None
     obs_log: dict[str, list] = {n: [] for n in names}
     outcome, message = Outcome.FAULT, "did not start"
     q = None
-    hold_until = None
+    hold_until = None  # set once the run ends "held": keep recording until then
+    hold_start = None  # start of the current hold [s] (None: moving)
+    hold_message = ""
+    holds: list[list[float]] = []  # [start, end] of every hold [s]
     t0 = clock.now()
     last_start = None
     k = 0
@@ -929,12 +1121,12 @@ def run(controller: ReactiveController, arm, clock, *, record: str | Path | None
             w0 = time.perf_counter()
             if hold_until is None:
                 cmd = controller.step(te, q)
-            else:  # holding: keep watching and recording, command nothing
+            else:  # the run ended held: keep watching and recording, command nothing
                 controller.update_obstacles(te)
                 c, clr = controller.constraints(q)
                 pz = c.predicted(np.zeros(P.NQ))
                 cmd = Command(np.zeros(P.NQ), np.zeros(P.NQ), True, False, "hold", clr,
-                              float(pz.min()) if len(pz) else math.inf, True, True)
+                              float(pz.min()) if len(pz) else math.inf, True, True, closing=controller._closing)
             packets, cmd_pos = _packets(o, q, cmd.qd, robot)
             if cmd.hold:
                 from .bridge.protocol import velocity_packet
@@ -962,20 +1154,34 @@ def run(controller: ReactiveController, arm, clock, *, record: str | Path | None
                 tick_f.flush()
             if progress is not None:
                 progress(te, cmd)
+            if not cmd.hold and hold_until is None:
+                hold_start = None  # a safe motion exists again: resumed
             if hold_until is not None:
                 if te >= hold_until:
                     break
             elif cmd.hold:
-                worst = int(np.argmin(controller.constraints(q)[0].predicted(np.zeros(P.NQ))))
-                pair = controller.collision.pairs[worst]
-                outcome = Outcome.HELD
-                message = (f"held at t = {te:.2f} s: {pair.other_name} closes in on {pair.arm_name} faster than the arm "
-                           f"can retreat (clearance {cmd.clearance * 1000:.1f} mm, margin {o.margin * 1000:.0f} mm)")
-                hold_until = te + o.hold_linger
-                if o.hold_linger <= 0:
-                    break
-            elif cmd.reached:
+                if hold_start is None:  # a new hold: say why
+                    hold_start = te
+                    holds.append([te, te])
+                    worst = int(np.argmin(controller.constraints(q)[0].predicted(np.zeros(P.NQ))))
+                    pair = controller.collision.pairs[worst]
+                    hold_message = (f"held at t = {te:.2f} s: {pair.other_name} closes in on {pair.arm_name} faster than "
+                                    f"the arm can retreat (clearance {cmd.clearance * 1000:.1f} mm, margin "
+                                    f"{o.margin * 1000:.0f} mm)")
+                holds[-1][1] = te
+                broken = cmd.clearance < o.margin
+                if broken or te - hold_start >= o.hold_timeout or te >= o.timeout:
+                    outcome = Outcome.HELD
+                    why = (f"the margin was broken while holding ({cmd.clearance * 1000:.1f} mm at t = {te:.2f} s)"
+                           if broken else f"no safe motion for {te - hold_start:.2f} s")
+                    message = f"{hold_message}; {why}"
+                    hold_until = te + o.hold_linger
+                    if o.hold_linger <= 0:
+                        break
+            elif cmd.reached and not (o.wait_clear and cmd.closing):
                 outcome, message = Outcome.REACHED, f"reached the goal at t = {te:.2f} s"
+                if holds:
+                    message += f" (after {len(holds)} hold(s), {sum(b - a for a, b in holds):.2f} s held, resumed)"
                 break
             elif te >= o.timeout:
                 outcome = Outcome.TIMEOUT
@@ -1007,7 +1213,8 @@ def run(controller: ReactiveController, arm, clock, *, record: str | Path | None
     result = ReactiveResult(outcome, message, float(arr["t"][-1]) if len(arr["t"]) else 0.0, len(arr["t"]),
                             controller.replans, tuple(controller.replan_log),
                             float(arr["clearance"].min()) if len(arr["clearance"]) else math.inf,
-                            q if q is not None else np.full(P.NQ, np.nan), timing, log)
+                            q if q is not None else np.full(P.NQ, np.nan), timing, log,
+                            tuple((a, b) for a, b in holds))
     _close(rec, obs_f, tick_f, record, outcome, message, result)
     return result
 
@@ -1080,29 +1287,59 @@ class Episode:
     q_goal: np.ndarray
     seed: int
 
+    @property
+    def end(self) -> float:
+        """When the last sphere stops [s]: the episode is over once the arm has stopped too."""
+        return motion_end(self.scene)
+
+
+#: Arm shapes the arm cannot move out of a sphere's way: the mounting tube (fixed) and the turret
+#: and shoulder housing (on the base axis; the base joint only spins them).
+FIXED_SHAPES = ("mount_tube", "turret", "shoulder_housing")
+
 
 def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 2),
-                   speed: tuple[float, float] = (0.03, 0.15), radius: tuple[float, float] = (0.02, 0.05),
-                   clearance: float = 0.03) -> Episode:
-    """A seeded random episode.
+                   speed: tuple[float, float] = (0.02, 0.08), radius: tuple[float, float] = (0.02, 0.05),
+                   clearance: float = 0.03, base_clearance: float = 0.04, travel: float = 0.3) -> Episode:
+    """A seeded random episode (a fixed rule of the seed; nothing is selected by how a run goes).
 
-    Start and goal are uniform in the joint limits (links 5 mm apart at least); each
-    sphere (radius in ``radius`` [m], speed in ``speed`` [m/s], random direction) is timed to pass
-    through an arm point (jaw tip, wrist or elbow) where the straight joint path would put it
-    when the arm gets there at its rated speed, and stops 0.3 m further on, where it leaves the
-    goal (and the start) clear by ``clearance``.
+    Start and goal are uniform in the joint limits (links 5 mm apart at least, at least 0.5 rad
+    apart). Each sphere (radius in ``radius`` [m], speed in ``speed`` [m/s], uniform random
+    direction) is timed to pass through an arm point (jaw tip, wrist or elbow, at random) where the
+    straight joint path would put it when the arm gets there at 0.9 of its rated speed, and stops
+    ``travel`` [m] further on. Rules, all geometric: the sphere leaves the start (at t = 0) and the
+    goal (where it stops) clear by ``clearance`` [m], and its whole track keeps ``base_clearance``
+    [m] from the shapes the arm cannot move away (:data:`FIXED_SHAPES`, at the start's and the
+    goal's base angle): a sphere driven into the mounting tube hits it whatever the arm does.
+    A sphere breaking a rule is drawn again (up to 50 times), then the whole query.
+
+    The default speeds (2-8 cm/s) are ones the arm can get away from: at 0.9 of the rated joint
+    speeds (30 deg/s) the elbow, the slowest aimed point, moves at a median 6-8 cm/s in its two
+    mobile directions and the jaw tip at 9-19 cm/s (median singular values of the point Jacobians
+    over random configurations, see docs/reactive.md).
     """
-    from .scene import Obstacle
 
     rng = np.random.default_rng(seed)
     empty = CollisionModel(robot, Scene())
     kin = Kinematics(robot)
+    probe_scene = Scene([Obstacle.sphere("probe", np.zeros(3), 0.01)])
+    probe = CollisionModel(robot, probe_scene, self_collision=False)
+    fixed = np.array([p.arm_name in FIXED_SHAPES for p in probe.pairs], dtype=bool)
 
     def free(q, cm):
         return cm.min_distance(q) > clearance
 
     def self_free(q):
         return empty.min_distance(q) > 0.005
+
+    def track_clear_of_base(a, b, r, qs, qg):
+        n = max(2, int(math.ceil(np.linalg.norm(b - a) / 0.005)) + 1)
+        for q in (qs, qg):
+            for f in np.linspace(0.0, 1.0, n):
+                probe_scene.move("probe", a + f * (b - a))
+                if probe.distance_values(q)[fixed].min() + 0.01 - r <= base_clearance:  # probe radius 10 mm
+                    return False
+        return True
 
     for _ in range(1000):
         qs, qg = robot.random_q(rng), robot.random_q(rng)
@@ -1112,15 +1349,21 @@ def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 
         spheres = []
         k = int(rng.integers(n_spheres[0], n_spheres[1] + 1))
         for i in range(k):
-            s = float(rng.uniform(0.25, 0.75))
-            kin.update(qs + s * (qg - qs))
-            p = kin.frame_position(str(rng.choice(["jaw_tip", "dh4", "dh3"])))
-            u = rng.normal(size=3)
-            u /= np.linalg.norm(u)
-            v = float(rng.uniform(*speed))
-            tc = s * T
-            spheres.append(Obstacle.sphere(f"sphere{i}", p - u * v * tc, float(rng.uniform(*radius)),
-                                           velocity=(u * v).tolist(), until=tc + 0.3 / v))
+            for _try in range(50):
+                s = float(rng.uniform(0.25, 0.75))
+                kin.update(qs + s * (qg - qs))
+                p = kin.frame_position(str(rng.choice(["jaw_tip", "dh4", "dh3"])))
+                u = rng.normal(size=3)
+                u /= np.linalg.norm(u)
+                v = float(rng.uniform(*speed))
+                r = float(rng.uniform(*radius))
+                tc = s * T
+                start, stop = p - u * v * tc, p + u * travel
+                if track_clear_of_base(start, stop, r, qs, qg):
+                    spheres.append(Obstacle.sphere(f"sphere{i}", start, r, velocity=(u * v).tolist(), until=tc + travel / v))
+                    break
+        if len(spheres) < k:
+            continue
         scene = Scene(spheres, name=f"episode-{seed}")
         cm = CollisionModel(robot, scene, self_collision=False)
         ok = free(qs, cm)
@@ -1160,3 +1403,32 @@ def recording_clearance(robot: Robot, scene: Scene, t, q, obstacle_log: tuple | 
                     scene.move(name, [np.interp(tt, lt, P3[:, j]) for j in range(3)])
             worst = min(worst, cm.min_distance(qq))
     return worst
+
+
+def motion_end(scene: Scene) -> float:
+    """When the last of the scene's moving obstacles stops [s] (0: none moves; inf: one never stops)."""
+    ends = [math.inf if ob.until is None else float(ob.until) for ob in scene if ob.moving]
+    return max(ends, default=0.0)
+
+
+def episode_clearance(robot: Robot, scene: Scene, result: ReactiveResult, end: float | None = None,
+                      resolution: float = 0.002) -> float:
+    """Smallest distance [m] (negative: contact) over a whole episode, not only while the controller ran.
+
+    The recorded run (:func:`recording_clearance`), then the arm standing where the run left it
+    while the obstacles go on along their straight lines, until ``end`` [s] (default: when the
+    last one stops, :func:`motion_end`), sampled every control tick of the run.
+    """
+    end = motion_end(scene) if end is None else float(end)
+    if not math.isfinite(end):
+        raise ReactiveError("the episode has an obstacle that never stops (no `until`); give end = the episode's duration [s]")
+    t, q = result.log.t, result.log.q
+    if len(t) == 0:
+        raise ReactiveError("the run recorded no tick; there is nothing to check")
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
+    if end > t[-1]:
+        tail = np.arange(t[-1] + dt, end + dt, dt)
+        t = np.concatenate([t, tail])
+        q = np.vstack([q, np.repeat(q[-1:], len(tail), axis=0)])
+    return recording_clearance(robot, scene, t, q, resolution=resolution)
+

@@ -2,10 +2,10 @@
 
 Each episode (``alpha5_planner.reactive.random_episode``): a random start and goal inside the
 joint limits, 1-2 spheres (radius 2-5 cm, 0.03-0.15 m/s) timed to cross the arm's straight joint
-path where the arm would be. The run is checked independently afterwards: the recorded joints are
-densified to 2 mm of arm-point motion with every sphere where it was at that instant. Contacts are
-counted up to the end of the controller's motion (for a held run: up to the hold), and separately
-after a hold (a sphere driven on into the stopped arm). Prints a table for docs/reactive.md and
+path where the arm would be. The run is checked independently afterwards over the WHOLE episode
+(``reactive.episode_clearance``): the recorded joints densified to 2 mm of arm-point motion with
+every sphere where it was at that instant, then the arm standing where the run left it (at the goal,
+or held) while the spheres go on until the last one stops. Prints a table for docs/reactive.md and
 optionally writes one JSON line per episode.
 
     python scripts/reactive_batch.py --episodes 100 --seed 0 --out out/reactive_batch.jsonl
@@ -46,12 +46,10 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         res = R.simulate(robot, ep.scene, ep.q_start, ep.q_goal, R.ReactiveOptions(timeout=args.timeout))
         wall = time.perf_counter() - t0
-        held = res.outcome is R.Outcome.HELD
-        n = int(np.argmax(res.log.hold)) + 1 if held else res.ticks
-        clr = R.recording_clearance(robot, ep.scene, res.log.t[:n], res.log.q[:n])
-        after = R.recording_clearance(robot, ep.scene, res.log.t[n - 1:], res.log.q[n - 1:]) if held and n < res.ticks else np.inf
-        row = {"seed": seed, "outcome": str(res.outcome), "duration": res.duration, "replans": res.replans,
-               "clearance": clr, "clearance_after_hold": after, "contact": bool(clr <= 0), "wall_s": wall,
+        clr = R.episode_clearance(robot, ep.scene, res)  # the whole episode: until every sphere has stopped
+        row = {"seed": seed, "outcome": str(res.outcome), "duration": res.duration, "episode_end": max(res.duration, ep.end),
+               "replans": res.replans, "holds": len(res.holds), "resumed": res.resumed,
+               "held_s": sum(b - a for a, b in res.holds), "clearance": clr, "contact": bool(clr <= 0), "wall_s": wall,
                "compute_p50": res.timing.compute_p50, "compute_p99": res.timing.compute_p99,
                "compute_max": res.timing.compute_max, "message": res.message}
         rows.append(row)
@@ -72,15 +70,19 @@ def main(argv=None) -> int:
     N = len(rows)
     outcomes = [r["outcome"] for r in rows]
     contacts = sum(r["contact"] for r in rows)
-    after = sum(r["clearance_after_hold"] <= 0 for r in rows)
     comp = np.array([[r["compute_p50"], r["compute_p99"], r["compute_max"]] for r in rows]) * 1e3
-    print(f"| episodes | contacts (controller moving) | reached | held | stopped by timeout | replans | min clearance |")
-    print(f"|---|---|---|---|---|---|---|")
+    with_holds = [r for r in rows if r["holds"]]
+    print("| episodes | contacts (whole episode) | reached | held (final) | stopped by timeout | runs with a hold "
+          "(resumed) | replans | min clearance |")
+    print("|---|---|---|---|---|---|---|---|")
     print(f"| {N} (seeds {args.seed}..{args.seed + N - 1}) | {contacts} | {outcomes.count('reached') / N:.0%} "
           f"| {outcomes.count('held') / N:.0%} | {outcomes.count('stopped by timeout') / N:.0%} "
-          f"| {sum(r['replans'] for r in rows)} in {sum(r['replans'] > 0 for r in rows)} episodes "
+          f"| {len(with_holds)} ({sum(r['resumed'] > 0 for r in with_holds)} resumed, {sum(r['resumed'] for r in rows)} "
+          f"resumes) | {sum(r['replans'] for r in rows)} in {sum(r['replans'] > 0 for r in rows)} episodes "
           f"| {min(r['clearance'] for r in rows) * 1000:.1f} mm |")
-    print(f"\nheld runs where a sphere went on into the stopped arm: {after} of {outcomes.count('held')}")
+    if contacts:
+        print("contacts in seeds: " + ", ".join(f"{r['seed']} ({r['outcome']}, {r['clearance'] * 1000:.1f} mm)"
+                                                for r in rows if r["contact"]))
     print(f"per-episode compute [ms]: median p50 {np.median(comp[:, 0]):.2f}, median p99 {np.median(comp[:, 1]):.2f}, "
           f"worst max {comp[:, 2].max():.2f} (budget 10.0 ms at 100 Hz)")
     print(f"wall time {time.perf_counter() - t_start:.0f} s")

@@ -7,7 +7,9 @@ an ``alpha5 emulate``) there. The recording (``--record REC.csv``) has the bridg
 ``t,cmd_*,meas_*`` and ends with ``# status: ...`` lines; ``REC.obstacles.csv`` holds every
 obstacle's position per tick and ``REC.ticks.csv`` the controller's per-tick numbers.
 
-Exit status: 0 reached; 3 held (an obstacle closed in faster than the arm can retreat); 4 stopped
+Exit status: 0 reached (and no moving obstacle still closing in); 3 held (an obstacle closed in faster
+than the arm can retreat, and no safe motion came back within --hold-timeout, or the margin broke
+while holding); 4 stopped
 by timeout; 1 a fault (feedback lost, port error); 2 bad input, refused before anything moved;
 130 interrupted (Ctrl-C or SIGTERM). Unless reached, the arm is left holding still in standby.
 """
@@ -41,6 +43,12 @@ def add_arguments(parser) -> None:
                         help="clearance to obstacles the safety filter keeps in its predictions [m] (default 0.01)")
     parser.add_argument("--horizon", type=float, default=0.3, metavar="S",
                         help="prediction horizon of the safety filter [s] (default 0.3)")
+    parser.add_argument("--lookahead", type=float, default=3.0, metavar="S",
+                        help="anticipation: the filter keeps the arm out of every moving obstacle's path over the "
+                        "next S seconds where it can (soft rows; 0 = off; default 3)")
+    parser.add_argument("--hold-timeout", type=float, default=2.0, metavar="S",
+                        help="a hold (no safe motion) that lasts S seconds ends the run held; a shorter one resumes "
+                        "(default 2)")
     parser.add_argument("--speed-fraction", type=float, default=0.9, metavar="F",
                         help="fraction of the rated joint speeds the controller may use (default 0.9)")
     parser.add_argument("--timeout", type=float, default=30.0, metavar="S",
@@ -78,6 +86,7 @@ def run(args) -> int:
         q_goal = robot.check_q(q_from_args(args.goal, args.deg), name="--goal")
         scene = Scene.from_toml(args.scene)
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,
+                                    lookahead=args.lookahead, hold_timeout=args.hold_timeout,
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,
                                     stuck_window=args.stuck_window, replan=not args.no_replan,
                                     command=args.command, lead=args.lead, seed=args.seed)
