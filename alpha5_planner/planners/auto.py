@@ -39,6 +39,8 @@ class AutoOptions:
         resolution: arm-point motion between collision checks of bridges and shortcuts [m].
         smooth: shorten and smooth the path.
         shortcut_iterations: random shortcut attempts.
+        partial_iterations: random one-joint shortcut attempts on a bridged path (see
+            :func:`partial_shortcut`).
         corner_rounds: rounds of Chaikin corner rounding (0: none).
     """
 
@@ -49,12 +51,50 @@ class AutoOptions:
     smooth: bool = True
     shortcut_iterations: int = 30
     corner_rounds: int = 1
+    partial_iterations: int = 20
 
     def __post_init__(self):
         if isinstance(self.pf, dict):
             object.__setattr__(self, "pf", PFOptions(**self.pf))
         if not (self.time_limit > 0 and self.margin >= 0 and self.resolution > 0):
             raise ValueError("AutoOptions: time_limit and resolution must be > 0, margin >= 0")
+
+
+def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margin: float) -> np.ndarray:
+    """Straighten one joint at a time (Geraerts and Overmars' partial shortcuts).
+
+    A sampling planner's path wanders in joints that need not move (the wrist, here): a whole-path
+    shortcut cannot remove that where the other joints must still bend round an obstacle. Each try
+    replaces one joint's values over a stretch of the path by a straight interpolation between the
+    stretch's ends (the other joints unchanged) and keeps it if the new path is collision-free
+    (``margin`` [m]) and shorter. First every joint over the whole path, then random stretches.
+    """
+    p = np.array(path, dtype=float)
+    if len(p) < 3:
+        return p
+
+    def length(x):
+        return float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum())
+
+    def attempt(p, j, i1, i2):
+        seg = np.linalg.norm(np.diff(p[i1 : i2 + 1], axis=0), axis=1)
+        total = seg.sum()
+        if total <= 0:
+            return p
+        s = np.r_[0.0, np.cumsum(seg)] / total
+        cand = p.copy()
+        cand[i1 : i2 + 1, j] = p[i1, j] + s * (p[i2, j] - p[i1, j])
+        if length(cand) < length(p) - 1e-6 and collision.check_path(cand[max(i1 - 1, 0) : i2 + 2], margin=margin).ok:
+            return cand
+        return p
+
+    for j in range(p.shape[1]):
+        p = attempt(p, j, 0, len(p) - 1)
+    for _ in range(iterations):
+        i1, i2 = sorted(rng.choice(len(p), size=2, replace=False))
+        if i2 - i1 >= 2:
+            p = attempt(p, int(rng.integers(p.shape[1])), int(i1), int(i2))
+    return p
 
 
 def plan_auto(problem: Problem, options, rng) -> PlanResult:
@@ -103,6 +143,8 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
     raw_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     if o.smooth and len(path) > 2:
         t2 = time.perf_counter()
+        if escapes:  # a bridged path: first take out the joints that wander
+            path = partial_shortcut(path, collision, rng, iterations=o.partial_iterations, margin=o.margin)
         path = smooth(path, collision, rng, shortcut_iterations=o.shortcut_iterations, corner_rounds=o.corner_rounds,
                       resolution=o.resolution, margin=o.margin)
         timings["smoothing"] = time.perf_counter() - t2
