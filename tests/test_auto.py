@@ -88,18 +88,18 @@ def test_auto_same_seed_same_path(robot):
 def test_partial_shortcut_removes_a_wandering_joint_and_never_collides(robot, rng):
     from alpha5_planner.planners.auto import partial_shortcut
 
-    cm = CollisionModel(robot, thesis_scene((0.0, -0.02, 0.293)))
-    r = plan(robot, thesis_scene((0.0, -0.02, 0.293)), *PATH_44, method="auto", seed=0)
-    # the same path with a wrist detour to 150 deg and back: the arm's other joints unchanged
-    wander = r.path.copy()
-    n = len(wander)
-    wander[:, 3] = np.radians(150.0) * np.sin(np.linspace(0, np.pi, n))
+    cm = CollisionModel(robot, Scene())
+    # the free 4.4 path with a wrist detour to 150 deg and back, the other joints unchanged
+    wander = np.linspace(*PATH_44, 25)
+    wander[:, 3] = np.radians(150.0) * np.sin(np.linspace(0, np.pi, len(wander)))
     assert cm.check_path(wander, margin=0.003).ok
     out = partial_shortcut(wander, cm, rng, iterations=20, margin=0.003)
     np.testing.assert_allclose(out[[0, -1]], wander[[0, -1]])
     assert np.abs(out[:, 3]).max() < 1e-9  # the wrist no longer moves
     assert np.linalg.norm(np.diff(out, axis=0), axis=1).sum() < np.linalg.norm(np.diff(wander, axis=0), axis=1).sum()
     assert cm.check_path(out, margin=0.003, distances=True).ok
-    # a joint whose straightening would collide is left alone
-    blocked = partial_shortcut(r.path, cm, rng, iterations=0, margin=0.003)
-    assert cm.check_path(blocked, margin=0.003, distances=True).ok
+    # around the 4.4 obstacle, what it returns is still collision-free
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    r = plan(robot, scene, *PATH_44, method="auto", seed=0)
+    cm = CollisionModel(robot, scene)
+    assert cm.check_path(partial_shortcut(r.path, cm, rng, iterations=20, margin=0.003), margin=0.003, distances=True).ok
