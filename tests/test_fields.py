@@ -158,3 +158,24 @@ def test_term_values_add_up(robot):
     U, g = field.evaluate(q)
     assert sum(t.value for t in terms.values()) == pytest.approx(U)
     np.testing.assert_allclose(sum(t.gradient for t in terms.values()), g, atol=1e-12)
+
+
+def test_compiled_bookkeeping_equals_the_numpy_path(robot, rng):
+    """With numba present the pair bookkeeping is compiled; both paths give the same field."""
+    from alpha5_planner.fields import _kernels
+
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed (pip install alpha5_planner[fast])")
+    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
+    compiled = pf_field(robot, scene, Q_GOAL, PFOptions())
+    plain = pf_field(robot, scene, Q_GOAL, PFOptions())
+    plain.state.compiled = False
+    assert compiled.state.compiled
+    a, b = robot.random_q(rng, 2)
+    for s in np.linspace(0, 1, 400):
+        q = a + s * (b - a)
+        Uc, gc = compiled.evaluate(q)
+        Up, gp = plain.evaluate(q)
+        assert Uc == Up and np.array_equal(gc, gp)
+        assert compiled.state.computed == plain.state.computed
+        np.testing.assert_allclose(compiled.pair_bounds(), plain.pair_bounds(), rtol=0, atol=1e-15)  # summation order

@@ -84,15 +84,17 @@ class JointAttraction(FieldTerm):
 
     def evaluate(self, state: FieldState, gradient: bool = True) -> float:
         # four numbers: plain floats are several times faster than numpy here
-        w, g = self._w, self._g
-        q = state.q.tolist()
-        e = [w[i] * (q[i] - g[i]) for i in range(len(g))]
-        norm = math.sqrt(sum(x * x for x in e))
-        if norm <= self.d:
-            value, slope = 0.5 * self.gain * norm * norm, self.gain * norm
+        w0, w1, w2, w3 = self._w
+        g0, g1, g2, g3 = self._g
+        q0, q1, q2, q3 = state.q.tolist()
+        e0, e1, e2, e3 = w0 * (q0 - g0), w1 * (q1 - g1), w2 * (q2 - g2), w3 * (q3 - g3)
+        norm = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3)
+        gain, d = self.gain, self.d
+        if norm <= d:
+            value, slope = 0.5 * gain * norm * norm, gain * norm
         else:
-            value, slope = self.d * self.gain * norm - 0.5 * self.gain * self.d**2, self.d * self.gain
+            value, slope = d * gain * norm - 0.5 * gain * d * d, d * gain
         if gradient and norm > 0:
             c = slope / norm
-            state.add_joint_gradient(np.array([c * w[i] * e[i] for i in range(len(e))]))
+            state.add_joint_gradient(np.array((c * w0 * e0, c * w1 * e1, c * w2 * e2, c * w3 * e3)))
         return value

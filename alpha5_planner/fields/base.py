@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..collision import REACH_BOUND, CollisionModel
+from . import _kernels
 
 
 class FieldState:
@@ -62,6 +63,10 @@ class FieldState:
         self._budget = 0.0
         self._n_active = 0
         self._all_true = np.ones(self.n_pairs, dtype=bool)
+        self.compiled = _kernels.AVAILABLE and not exact
+        self._cand_buf = np.zeros(self.n_pairs, dtype=np.int64)
+        self._toggle_buf = np.zeros(self.n_pairs, dtype=np.int64)
+        self._inside_buf = np.zeros(self.n_pairs, dtype=np.int64)
         self._flags = np.ones(self.n_pairs, dtype=bool)  # GeometryData starts with every pair active
         self._cut0 = np.maximum(self.cutoffs, 0.0)
         self._empty_i = np.zeros(0, dtype=int)
@@ -94,6 +99,8 @@ class FieldState:
         if not self.n_pairs:
             return self
         fresh = self.exact or self._q_bound is None or self._scene_version != col._scene_version
+        if self.compiled and not fresh:
+            return self._update_compiled(q)
         if fresh:
             mask = self._all_true
             shift = 0.0
@@ -114,7 +121,7 @@ class FieldState:
             on, off = gd.activateCollisionPair, gd.deactivateCollisionPair
             for k in changed:
                 (on if mask[k] else off)(k)
-            self._flags = mask
+            self._flags = mask.copy()  # the compiled path flips flags in place
         pin.updateGeometryPlacements(model, data, self.geom_model, gd)
         pin.computeDistances(self.geom_model, gd)
         candidates = np.flatnonzero(mask)
@@ -143,6 +150,45 @@ class FieldState:
             self.point_arm = self.point_other = self._empty_p
         self._n_active = len(active)
         self.computed = len(cl)
+        return self
+
+    def _update_compiled(self, q: np.ndarray) -> "FieldState":
+        """The same update as the numpy path, its bookkeeping in two compiled loops."""
+        n, t = _kernels.candidates(q, self._q_bound, self._lever, self._lever_max, self._bound, self.cutoffs,
+                                   self._budget, self._flags, self._cand_buf, self._toggle_buf)
+        if n < 0:
+            if self._n_active:
+                self._clear_active()
+            self.computed = 0
+            return self
+        gd, results = self.geom_data, self._results
+        if t:
+            flags = self._flags
+            for k in self._toggle_buf[:t].tolist():
+                if flags[k]:
+                    gd.activateCollisionPair(k)
+                else:
+                    gd.deactivateCollisionPair(k)
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, gd)
+        pin.computeDistances(self.geom_model, gd)
+        cand = self._cand_buf[:n]
+        cl = cand.tolist()
+        d = np.array([results[k].min_distance for k in cl])
+        budget, m = _kernels.settle(q, self._q_bound, self._lever, self._bound, self._cut0, self.cutoffs,
+                                    self._cand_buf, n, d, self._inside_buf)
+        self._budget = budget
+        if m:
+            inside = self._inside_buf[:m]
+            active = cand[inside]
+            self.active = active
+            self.distance = d[inside]
+            al = active.tolist()
+            self.point_arm = np.array([results[k].getNearestPoint1() for k in al])
+            self.point_other = np.array([results[k].getNearestPoint2() for k in al])
+        elif self._n_active:
+            self._clear_active()
+        self._n_active = m
+        self.computed = n
         return self
 
     def _clear_active(self) -> None:

@@ -11,6 +11,7 @@ computed (``floor_active``). Configurations come from real descents around three
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -75,7 +76,7 @@ def benchmark_iteration(robot: Robot | None = None, *, queries: int = 8, repeats
             for q in path:
                 t0 = time.perf_counter_ns()
                 U, g = field.evaluate(q)
-                n = np.linalg.norm(g)
+                n = math.sqrt(float(g @ g))
                 q_next = np.minimum(np.maximum(q - (0.01 / n) * g, q_min), q_max) if n > 0 else q
                 t1 = time.perf_counter_ns()
                 it_times.append(t1 - t0)

@@ -10,6 +10,7 @@ step's segment is collision-free.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -98,7 +99,7 @@ def descend(
         d = -g
         if s.limits == "project" or s.step_rule == "wolfe":  # a line search needs a feasible direction
             d = np.where(((q <= q_min + 1e-12) & (d < 0)) | ((q >= q_max - 1e-12) & (d > 0)), 0.0, d)
-        norm = float(np.linalg.norm(d))
+        norm = math.sqrt(float(d @ d))
         if norm == 0.0:
             status = "local minimum"
             first_minimum = first_minimum or it
