@@ -87,13 +87,19 @@ from .search.minima import ProgressMonitor
 
 
 #: Replanned paths keep this much more than the filter's margin [m], so the filter never blocks them.
-PLAN_EXTRA_MARGIN = 0.005
+PLAN_EXTRA_MARGIN = 0.015
 #: Swept volumes further than this beyond the margin give no soft row [m].
 SOFT_RANGE = 0.15
 #: A pair's obstacle approaching faster than this counts as closing in [m/s].
 CLOSING_SPEED = 1e-4
 #: Where the swept volumes of obstacles that do not move are parked (far from everything) [m].
 _PARKED = 1e3
+#: Escape check: look-ahead instants of the candidate rollouts [s].
+ESCAPE_TIMES = (0.1, 0.2, 0.35, 0.5, 0.7, 0.9, 1.2, 1.5, 1.9, 2.4, 3.0)
+#: Escape check: a rollout keeping this much beyond the margin is safe enough [m].
+ESCAPE_BUFFER = 0.015
+#: Escape check: only while a moving obstacle is this close to the arm [m].
+ESCAPE_RANGE = 0.3
 
 
 def _bounding_radius(ob) -> float:
@@ -169,6 +175,8 @@ class ReactiveOptions:
         carrot_lead: how far ahead along a replanned path the carrot is [rad].
         path_repulsion: weight of the repulsion while following a replanned path [-] (the path is
             already clear of the obstacles it was planned around; the filter still guards every tick).
+            Its component against the carrot's direction is dropped: it can push the arm off the
+            path sideways, never stall it on a path that passes close to an obstacle.
         goal_fade: within this distance of the goal the repulsion fades linearly to zero [rad], so
             a goal near an obstacle is reached exactly (the filter keeps the margin); 0: no fade.
         timeout: the run stops (arm held, status "stopped by timeout") after this long [s].
@@ -177,6 +185,12 @@ class ReactiveOptions:
         wait_clear: at the goal, keep guarding (field + filter) until no moving obstacle closes in
             on the arm any more before ending "reached".
         hold_linger: after a final hold, keep recording (commanding zero) this long before standby [s].
+        escape: escape check: while a moving obstacle is near, roll the filtered command and a
+            fixed set of candidate velocities (stay, each joint at its rated speed either way, the
+            16 corners, the field's wish) forward over ``ESCAPE_TIMES`` with the arm's
+            acceleration limits and the obstacles' straight-line motion; if the command's rollout
+            comes within ``margin + ESCAPE_BUFFER`` of an obstacle, the candidate with the best
+            rollout clearance becomes the wish (soft rows set aside; the hard rows still filter it).
         command: "position" (POSITION q + lead qd) or "velocity" (VELOCITY qd).
         lead: position command: setpoint lead along qd [s] (1 / the arm's position-loop gain).
         pf: the field's options (see :class:`~alpha5_planner.planners.pf.PFOptions`).
@@ -206,6 +220,7 @@ class ReactiveOptions:
     hold_timeout: float = 2.0
     wait_clear: bool = True
     hold_linger: float = 0.5
+    escape: bool = True
     command: str = "position"
     lead: float = 0.1
     pf: PFOptions = field(default_factory=PFOptions)
@@ -565,6 +580,23 @@ class ReactiveController:
         self._sweeps = {ob.name: self.sweep_scene.obstacle(f"{ob.name}@sweep").geometry for ob in solid}
         self._sweep_line: dict[str, tuple] = {}  # name -> (p [m], unit direction, speed [m/s], length [m])
         self.sweep_collision = CollisionModel(robot, self.sweep_scene, self_collision=False) if solid else None
+        # escape check: the obstacles at future instants, in their own scene
+        movers = [ob.name for ob in scene if ob.kind != "halfspace"]
+        self._pred_names = movers
+        self._pred_scene = scene.copy() if (o.escape and movers) else None
+        self._pred_cm = CollisionModel(robot, self._pred_scene, self_collision=False) if self._pred_scene is not None else None
+        self._escape: np.ndarray | None = None
+        self.escapes = 0
+        v = self.v_lim
+        base = [np.zeros(P.NQ)]
+        for j in range(P.NQ):
+            for sgn in (1.0, -1.0):
+                e = np.zeros(P.NQ)
+                e[j] = sgn * v[j]
+                base.append(e)
+        for corner in np.ndindex(*(2,) * P.NQ):
+            base.append((2 * np.array(corner) - 1.0) * v)
+        self._escape_base = np.array(base)
         if self.sweep_collision is not None:
             self._sweep_pair_joint = np.array([p.arm_joint for p in self.sweep_collision.pairs], dtype=int)
             self._sweep_pair_of = [p.other_name.rsplit("@", 1)[0] for p in self.sweep_collision.pairs]
@@ -692,6 +724,74 @@ class ReactiveController:
         G = tau[:, None] * np.einsum("mi,mij->mj", n, J)
         return G, o.margin - d, tau
 
+    # -- escape check ----------------------------------------------------------------------------
+    def rollout_clearance(self, t: float, q: np.ndarray, cands: np.ndarray) -> np.ndarray:
+        """Smallest obstacle clearance [m] of each candidate velocity (C, 4) held from now on.
+
+        The arm ramps from its present command to the candidate at its acceleration limits, then
+        holds it (joints clipped at their limits); every obstacle follows its straight line (a
+        scene's motion stops at its ``until``). Sampled at :data:`ESCAPE_TIMES`.
+        """
+        cm, sc = self._pred_cm, self._pred_scene
+        v0 = self.qd_prev
+        dv = cands - v0
+        a = self.a_lim
+        tr = np.abs(dv) / a
+        from_source = set(self._prev_pos)
+        now = {n: self.scene.pose(n)[0] for n in self._pred_names}
+        worst = np.full(len(cands), math.inf)
+        for tau in ESCAPE_TIMES:
+            for n in self._pred_names:
+                ob = self.scene.obstacle(n)
+                v = self.velocities.get(n)
+                if ob.moving and n not in from_source:
+                    p = ob.position_at(t + tau)
+                elif v is not None:
+                    p = now[n] + tau * v
+                else:
+                    p = now[n]
+                sc.move(n, p)
+            tt = np.minimum(tau, tr)
+            Q = np.clip(q + cands * tau - dv * tt + 0.5 * np.sign(dv) * a * tt * tt, self.robot.q_min, self.robot.q_max)
+            for i in range(len(cands)):
+                worst[i] = min(worst[i], cm.min_distance(Q[i]))
+        return worst
+
+    def _escape_step(self, t: float, q: np.ndarray, qd_des: np.ndarray, c: Constraints, fr: FilterResult,
+                     clearance: float) -> FilterResult:
+        """The escape check (see :class:`ReactiveOptions` ``escape``): the filter's result or a better escape."""
+        o = self.options
+        if self._pred_cm is None or not self._sweep_line or clearance > ESCAPE_RANGE:
+            self._escape = None
+            return fr
+        target = o.margin + ESCAPE_BUFFER
+        extra = [fr.qd, np.clip(qd_des, -self.v_lim, self.v_lim)]
+        if self._escape is not None:
+            extra.append(self._escape)
+        cands = np.vstack([np.array(extra), self._escape_base])
+        w = self.rollout_clearance(t, q, cands)
+        if w[0] >= target:
+            self._escape = None
+            return fr
+        score = np.minimum(w, target)
+        if self._escape is not None:
+            score[2] += 0.002  # keep to an escape once chosen (no chattering between near-equal ones)
+        best = int(np.argmax(score))
+        ok = np.flatnonzero(score >= target)
+        if len(ok):  # several are safe enough: the one nearest the field's wish
+            best = int(ok[np.argmin(np.linalg.norm(cands[ok] - qd_des, axis=1))])
+        if best == 0 or score[best] <= score[0] + 1e-3:
+            self._escape = None
+            return fr
+        hard = replace(c, G_soft=np.zeros((0, P.NQ)), h_soft=np.zeros(0), tau_soft=np.zeros(0))
+        fr2 = safety_filter(cands[best], hard, o.soft_weight)
+        if fr2.hold:
+            self._escape = None
+            return fr
+        self._escape = cands[best].copy()
+        self.escapes += 1
+        return replace(fr2, limited=True)
+
     # -- the field's wish ------------------------------------------------------------------------
     def desired(self, q: np.ndarray) -> tuple[np.ndarray, float]:
         """``qd_des`` [rad/s] and U: the field (or the carrot of a replanned path, plus repulsion)."""
@@ -703,7 +803,14 @@ class ReactiveController:
         rep = grad - attr
         fade = min(1.0, float(np.linalg.norm(q - self.q_goal)) / o.goal_fade) if o.goal_fade > 0 else 1.0
         if self.path is not None:
-            qd = o.gain * (self._carrot(q) - q) - o.gain * o.path_repulsion * fade * rep
+            pull = self._carrot(q) - q
+            push = -rep
+            L = float(np.linalg.norm(pull))
+            if L > 1e-9:  # the path is clear: repulsion may push the arm off it sideways, never hold it back
+                back = float(push @ pull) / L
+                if back < 0:
+                    push = push - back * pull / L
+            qd = o.gain * pull + o.gain * o.path_repulsion * fade * push
         else:
             qd = -o.gain * (attr + fade * rep)
         s = float(np.max(np.abs(qd) / self.v_lim))
@@ -792,6 +899,8 @@ class ReactiveController:
         c, clearance = self.constraints(q)
         qd_des, U = self.desired(q)
         fr = safety_filter(qd_des, c, o.soft_weight)
+        if o.escape and not fr.hold:
+            fr = self._escape_step(t, q, qd_des, c, fr, clearance)
         reached = bool(np.linalg.norm(q - self.q_goal) < o.goal_tolerance)
         if fr.hold:
             self.held = True
