@@ -1402,6 +1402,14 @@ class Episode:
         return motion_end(self.scene)
 
 
+#: Episode rule: a sphere is no faster than this fraction of the sideways speed the arm can give
+#: the point its track passes closest to (deepest into the arm's straight path) [-].
+DODGE_RATIO = 0.8
+
+#: Episode rule: the arm, left standing at its start, is not reached (within the start clearance)
+#: by any sphere in this long [s]: it starts at rest and needs time to get going.
+REACTION_TIME = 1.0
+
 #: Arm shapes the arm cannot move out of a sphere's way: the mounting tube (fixed) and the turret
 #: and shoulder housing (on the base axis; the base joint only spins them).
 FIXED_SHAPES = ("mount_tube", "turret", "shoulder_housing")
@@ -1416,11 +1424,16 @@ def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 
     apart). Each sphere (radius in ``radius`` [m], speed in ``speed`` [m/s], uniform random
     direction) is timed to pass through an arm point (jaw tip, wrist or elbow, at random) where the
     straight joint path would put it when the arm gets there at 0.9 of its rated speed, and stops
-    ``travel`` [m] further on. Rules, all geometric: the sphere leaves the start (at t = 0) and the
-    goal (where it stops) clear by ``clearance`` [m], and its whole track keeps ``base_clearance``
+    ``travel`` [m] further on. Rules, all geometric: the sphere leaves the start clear by
+    ``clearance`` [m] for the first :data:`REACTION_TIME` (1 s: the arm standing at its start is
+    not reached within a second) and the goal (where it stops) clear by ``clearance``, and its whole track keeps ``base_clearance``
     [m] from the shapes the arm cannot move away (:data:`FIXED_SHAPES`, at the start's and the
     goal's base angle): a sphere driven into the mounting tube hits it whatever the arm does.
-    A sphere breaking a rule is drawn again (up to 50 times), then the whole query.
+    And a sphere is no faster than :data:`DODGE_RATIO` (0.8) of the arm's achievable escape
+    speed where its track passes closest to the straight path (deepest penetration over 11
+    configurations of the path and the track at 1 cm): the largest speed, perpendicular to the
+    sphere's direction, that the arm point there gets from the 16 corners of 0.9 of the rated
+    joint speeds. A sphere breaking a rule is drawn again (up to 50 times), then the whole query.
 
     The default speeds (2-8 cm/s) are ones the arm can get away from: at 0.9 of the rated joint
     speeds (30 deg/s) the elbow, the slowest aimed point, moves at a median 6-8 cm/s in its two
@@ -1450,6 +1463,31 @@ def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 
                     return False
         return True
 
+    corners = np.array(list(np.ndindex(*(2,) * P.NQ)), dtype=float) * 2.0 - 1.0
+    corners = corners * (robot.v_max * 0.9)
+
+    def dodgeable(a, b, speed, u, qs, qg):
+        # where the track passes closest to the arm's straight path (deepest), the arm point there
+        # must be able to move sideways to the track at least speed / DODGE_RATIO at 0.9 of the rated speeds
+        best = (math.inf, None, None, None)
+        n = max(2, int(math.ceil(np.linalg.norm(b - a) / 0.01)) + 1)
+        for s_ in np.linspace(0.0, 1.0, 11):
+            q = qs + s_ * (qg - qs)
+            for f in np.linspace(0.0, 1.0, n):
+                probe_scene.move("probe", a + f * (b - a))
+                D = probe.distances(q)
+                k = int(np.argmin(D.distance))
+                if D.distance[k] < best[0]:
+                    best = (D.distance[k], q, D.pairs[k], D.point_arm[k])
+        _, q, pair, pt = best
+        if not pair.arm_joint:
+            return False
+        kin.update(q)
+        J = kin.point_jacobian(pair.arm_joint, pt)
+        side = (np.eye(3) - np.outer(u, u)) @ J
+        escape = float(np.max(np.linalg.norm(corners @ side.T, axis=1)))
+        return speed <= DODGE_RATIO * escape
+
     for _ in range(1000):
         qs, qg = robot.random_q(rng), robot.random_q(rng)
         if np.linalg.norm(qg - qs) < 0.5 or not (self_free(qs) and self_free(qg)):
@@ -1468,14 +1506,17 @@ def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 
                 r = float(rng.uniform(*radius))
                 tc = s * T
                 start, stop = p - u * v * tc, p + u * travel
-                if track_clear_of_base(start, stop, r, qs, qg):
+                if track_clear_of_base(start, stop, r, qs, qg) and dodgeable(start, stop, v, u, qs, qg):
                     spheres.append(Obstacle.sphere(f"sphere{i}", start, r, velocity=(u * v).tolist(), until=tc + travel / v))
                     break
         if len(spheres) < k:
             continue
         scene = Scene(spheres, name=f"episode-{seed}")
         cm = CollisionModel(robot, scene, self_collision=False)
-        ok = free(qs, cm)
+        ok = True
+        for tt in np.arange(0.0, REACTION_TIME + 1e-9, 0.05):  # the arm at rest at its start: untouched for a while
+            scene.set_time(float(tt))
+            ok = ok and free(qs, cm)
         scene.set_time(1e9)
         ok = ok and free(qg, cm) and free(qs, cm)
         scene.set_time(0.0)
