@@ -27,7 +27,12 @@ obstacles' current poses and returns a joint-velocity command:
    ``until``) must be left, ``d_s + tau n_s . J_p qd >= margin``, with ``n_s`` pointing sideways
    out of the path and ``tau`` the obstacle's time to get there; so the arm steps out of an
    obstacle's path seconds ahead, while that is still feasible, instead of braking when it arrives.
-   Each soft row has a slack, weighted by ``soft_weight``. The command is the ``qd`` nearest to
+   Each soft row has a slack, weighted by ``soft_weight``. **Escape check** (``escape``): while a
+   moving obstacle is near, the filtered command and a fixed set of candidate velocities are rolled
+   forward (acceleration-limited ramp, then held; obstacles on their straight lines) over
+   :data:`ESCAPE_TIMES`; if the command's rollout comes within ``margin + ESCAPE_BUFFER``, the
+   candidate with the best rollout clearance is filtered (hard rows) instead: the side the arm can
+   actually get out on, not the one the soft rows' linearisation asks for. The command is the ``qd`` nearest to
    ``qd_des`` inside them (a least-distance problem solved exactly through non-negative least
    squares, Lawson & Hanson's LDP). If that is infeasible the acceleration box is dropped and the
    command is the one nearest the present velocity (the arm brakes or swerves as hard as it can);

@@ -1,8 +1,10 @@
 """Seeded batch of random dynamic episodes for the reactive controller (simulated arm and clock).
 
 Each episode (``alpha5_planner.reactive.random_episode``): a random start and goal inside the
-joint limits, 1-2 spheres (radius 2-5 cm, 0.03-0.15 m/s) timed to cross the arm's straight joint
-path where the arm would be. The run is checked independently afterwards over the WHOLE episode
+joint limits, 1-2 spheres (radius 2-5 cm, 2-8 cm/s) timed to cross the arm's straight joint
+path where the arm would be, under the episode rules stated in ``random_episode`` and
+docs/reactive.md (geometric clearances, no faster than 0.8 x the arm's sideways escape speed where
+the track passes closest, the arm at its start not reached within 1 s). The run is checked independently afterwards over the WHOLE episode
 (``reactive.episode_clearance``): the recorded joints densified to 2 mm of arm-point motion with
 every sphere where it was at that instant, then the arm standing where the run left it (at the goal,
 or held) while the spheres go on until the last one stops. Prints a table for docs/reactive.md and
