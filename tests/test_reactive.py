@@ -240,16 +240,17 @@ def test_random_dynamic_episodes_have_no_contact_over_the_whole_episode(robot):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the issue's target, not met yet: 6 of seeds 0..99 end held and are hit "
-                   "(13, 39, 55, 86, 95, 98; docs/reactive.md); strict, so it reports when they are fixed")
 def test_batch_of_100_random_dynamic_episodes_has_no_contact(robot):
-    contacts = []
+    # the target: no contact in any of 100 seeded episodes, over the whole episode
+    contacts, reached = [], 0
     for seed in range(100):
         ep = R.random_episode(robot, seed)
         res = R.simulate(robot, ep.scene, ep.q_start, ep.q_goal, R.ReactiveOptions(timeout=20.0))
+        reached += res.reached
         if R.episode_clearance(robot, ep.scene, res) <= 0.0:
             contacts.append((seed, res.message))
     assert contacts == []
+    assert reached >= 95  # seeded and deterministic: 99 reach, 1 stops by timeout (docs/reactive.md)
 
 
 # -- the command line, simulated and through the emulator on a pty --------------------------------
