@@ -91,7 +91,8 @@ class FieldState:
         q = np.asarray(q, dtype=float)
         model, data = self.model, self.data
         col = self.collision
-        col.sync()
+        if col.scene.version != col._scene_version:
+            col.sync()
         pin.computeJointJacobians(model, data, q)
         if self.needs_frames:
             pin.updateFramePlacements(model, data)
@@ -171,15 +172,14 @@ class FieldState:
                     gd.deactivateCollisionPair(k)
         pin.updateGeometryPlacements(self.model, self.data, self.geom_model, gd)
         pin.computeDistances(self.geom_model, gd)
-        cand = self._cand_buf[:n]
-        cl = cand.tolist()
+        cl = self._cand_buf[:n].tolist()
         d = np.array([results[k].min_distance for k in cl])
         budget, m = _kernels.settle(q, self._q_bound, self._lever, self._bound, self._cut0, self.cutoffs,
                                     self._cand_buf, n, d, self._inside_buf)
         self._budget = budget
         if m:
             inside = self._inside_buf[:m]
-            active = cand[inside]
+            active = self._cand_buf[:n][inside]
             self.active = active
             self.distance = d[inside]
             al = active.tolist()
@@ -231,7 +231,7 @@ class FieldState:
         if self._has_wrench:
             self._wrench[:] = 0.0
             self._has_wrench = False
-        self._grad_q = np.zeros(self.nq)
+        self._grad_q = None
 
     def add_point_gradients(self, joints: np.ndarray, points: np.ndarray, grads: np.ndarray) -> None:
         """Add ``dU/dx`` (rows of ``grads``) at world ``points`` fixed on the bodies of ``joints``."""
@@ -247,16 +247,17 @@ class FieldState:
         self._has_wrench = True
 
     def add_joint_gradient(self, g: np.ndarray) -> None:
-        self._grad_q = self._grad_q + g
+        self._grad_q = g if self._grad_q is None else self._grad_q + g
 
     def joint_gradient(self) -> np.ndarray:
         """The assembled ``dU/dq`` (4,)."""
+        grad_q = self._grad_q if self._grad_q is not None else np.zeros(self.nq)
         if not self._has_wrench:
-            return self._grad_q
+            return grad_q
         # column i of J moves every body from joint i+1 on: sum the wrenches of those bodies
         S = np.cumsum(self._wrench[::-1], axis=0)[::-1]  # S[j] = sum of wrenches of joints >= j
         J = self.data.J  # 6 x nv, WORLD convention
-        return self._grad_q + np.einsum("ri,ir->i", J, S[1 : self.nq + 1])
+        return grad_q + np.einsum("ri,ir->i", J, S[1 : self.nq + 1])
 
 
 class FieldTerm:
