@@ -43,7 +43,7 @@ def _draw_scene(ax, scene: Scene | None) -> None:
             continue
         p, _ = scene.pose(o.name)
         size = 30 if o.kind == "point" else 200
-        ax.scatter(*p, color="tab:red", s=size, marker="o", label=f"obstacle {o.name}")
+        ax.scatter(*p, color="tab:red", s=size, marker="o", label=f"{o.kind} {o.name!r}")
 
 
 def _label_3d(ax) -> None:
