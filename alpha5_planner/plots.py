@@ -46,6 +46,15 @@ def _draw_scene(ax, scene: Scene | None) -> None:
         ax.scatter(*p, color="tab:red", s=size, marker="o", label=f"{o.kind} {o.name!r}")
 
 
+def _save(plt, fig, out) -> Path:
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def _label_3d(ax) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -91,12 +100,7 @@ def plot_plan(robot: Robot, result, scene: Scene | None, out: str | Path, title:
     ax.set_title("3D trace")
     ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(title or f"{result.method}: {result.status.value} ({result.iterations} iterations)")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, out)
 
 
 def plot_traces(robot: Robot, results: dict, scene: Scene | None, out: str | Path, title: str = "") -> Path:
@@ -114,9 +118,4 @@ def plot_traces(robot: Robot, results: dict, scene: Scene | None, out: str | Pat
     _label_3d(ax)
     ax.legend(fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, out)
