@@ -280,6 +280,19 @@ def read_recording(csv_path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]
     return t, meas, cmd
 
 
+def read_obstacle_log(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``REC.obstacles.csv`` (``t,<name>_x,<name>_y,<name>_z,...``) as ``{name: (t, positions)}``."""
+    import csv
+
+    with open(path, newline="") as f:
+        rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    head = rows[0] if rows else []
+    if not head or head[0] != "t" or (len(head) - 1) % 3:
+        raise ViewerError(f"{path} is not an obstacle log: its header must be t,<name>_x,<name>_y,<name>_z,...")
+    data = np.array([[float(v) for v in r] for r in rows[1:] if len(r) == len(head)], dtype=float).reshape(-1, len(head))
+    return {head[1 + 3 * i][:-2]: (data[:, 0], data[:, 1 + 3 * i : 4 + 3 * i]) for i in range((len(head) - 1) // 3)}
+
+
 def load_plan_path(plan_file) -> np.ndarray:
     """The (N, 4) joint path [rad] of a plan file (``PlanResult.to_json()`` format)."""
     import json
@@ -815,6 +828,7 @@ class Viewer:
         repetitions: int = 1,
         time_offset: float = 0.0,  # [s] scene time at the start (for moving obstacles)
         commanded=None,
+        obstacle_tracks: dict | None = None,
     ) -> AnimationRecord:
         """Animate the arm along a path or a timed trajectory, with the end-effector trace.
 
@@ -825,6 +839,9 @@ class Viewer:
         ``time_offset`` + clip time). ``trace`` names the frame whose path is drawn as a line
         (None: no trace). ``commanded`` is an optional second (F, 4) configuration series at the
         same frames, shown as a translucent arm (see :meth:`animate_recording`).
+        ``obstacle_tracks`` maps obstacle names to ``(times (M,) [s], positions (M, 3) [m])``
+        (scene time): those obstacles follow the track, interpolated at each frame, instead of
+        their scene velocity (e.g. obstacles a perception callback moved during a reactive run).
         """
         if not (np.isfinite(fps) and fps > 0):
             raise ViewerError(f"fps must be a positive number of frames per second, got {fps!r}")
@@ -855,8 +872,17 @@ class Viewer:
         root = self._mc.path.Path(("meshcat",))
         arm_paths = self._arm_paths(ARM)
         tracks = list(arm_paths)
-        moving = [o for o in self.scene if o.moving and o.kind != "halfspace"]
-        obstacle_positions = {o.name: np.array([o.position_at(time_offset + tt) for tt in ft]) for o in moving}
+        tracked = {}
+        for name, (tt, pp) in (obstacle_tracks or {}).items():
+            o = self.scene.obstacle(name)  # a clear error for an unknown name
+            tt, pp = np.asarray(tt, dtype=float), np.asarray(pp, dtype=float)
+            if o.kind != "halfspace" and len(tt):
+                tracked[name] = np.column_stack([np.interp(time_offset + ft, tt, pp[:, j]) for j in range(3)])
+        moving = [o for o in self.scene if (o.moving or o.name in tracked) and o.kind != "halfspace"]
+        obstacle_positions = {
+            o.name: tracked[o.name] if o.name in tracked else np.array([o.position_at(time_offset + tt) for tt in ft])
+            for o in moving
+        }
         if cmd is not None:
             if COMMANDED not in {p.rsplit("/", 1)[0] for p in self.objects}:
                 self._draw_arm(COMMANDED, color=COLORS["commanded"], opacity=0.3)
@@ -898,6 +924,10 @@ class Viewer:
         t, meas, cmd = read_recording(csv_path)
         if scene is not None:
             self.draw_scene(scene)
+        log = Path(csv_path).with_suffix("")
+        log = log.with_name(log.name + ".obstacles.csv")
+        if log.is_file() and "obstacle_tracks" not in kwargs:
+            kwargs["obstacle_tracks"] = {k: v for k, v in read_obstacle_log(log).items() if k in self.scene}
         commanded = None
         if show_commanded and cmd is not None:
             n = max(2, int(math.ceil((t[-1] - t[0]) * fps - 1e-9)) + 1)

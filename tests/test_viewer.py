@@ -347,6 +347,24 @@ def test_animate_a_recorded_run_with_moving_obstacles(robot, tmp_path):
     assert f"{OBSTACLES}/fish" in v.objects  # the recording's scene is drawn
 
 
+def test_a_recorded_run_replays_obstacles_from_its_obstacle_log(robot, tmp_path):
+    """Obstacles moved by a callback during a reactive run follow REC.obstacles.csv, not a velocity."""
+    t, q, meas = _write_recording(tmp_path / "run.csv")
+    track = np.column_stack([0.2 + 0.0 * t, 0.1 + 0.2 * t, 0.25 + 0.05 * np.sin(t)])  # not a straight line
+    lines = ["t,fish_x,fish_y,fish_z"] + [",".join(f"{x:.9f}" for x in (t[i], *track[i])) for i in range(len(t))]
+    (tmp_path / "run.obstacles.csv").write_text("\n".join(lines) + "\n")
+    scene = Scene([Obstacle.sphere("fish", (0.2, 0.1, 0.25), 0.03)])  # static in the scene file
+    v = Viewer(robot, server=False)
+    rec = v.animate_recording(tmp_path / "run.csv", scene, fps=20)
+    assert f"{OBSTACLES}/fish" in rec.tracks
+    for k in (0, len(rec.times) // 2, -1):
+        expected = [np.interp(rec.times[k], t, track[:, j]) for j in range(3)]
+        np.testing.assert_allclose(rec.obstacle_positions["fish"][k], expected, atol=1e-9)
+    (tmp_path / "run.obstacles.csv").write_text("time,fish\n0,1\n")
+    with pytest.raises(ViewerError, match="not an obstacle log"):
+        v.animate_recording(tmp_path / "run.csv", scene, fps=20)
+
+
 def test_bad_recording_says_which_columns_it_needs(robot, tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,base,shoulder\n0,1,2\n")
