@@ -29,7 +29,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .collision import CollisionModel
-from .exceptions import ConfigurationError, PlanningError
+from .exceptions import PlanningError
 from .robot import Robot
 from .scene import Scene
 
@@ -270,12 +270,7 @@ def plan(
     )
 
 
-def straight_line_collides(collision: CollisionModel, q_a, q_b, resolution: float = 0.005) -> bool:
-    """Whether the straight joint-space segment from q_a to q_b leaves free space."""
-    return not collision.check_path(np.array([q_a, q_b]), resolution=resolution).ok
-
-
-__all__ = ["plan", "PlanResult", "Problem", "Status", "PLANNERS", "GOAL_TOLERANCE", "ConfigurationError"]
+__all__ = ["plan", "PlanResult", "Problem", "Status", "PLANNERS", "GOAL_TOLERANCE", "available_methods", "timed_trajectory"]
 
 
 def timed_trajectory(robot: Robot, scene: Scene | None, path, *, rate_hz: float = 50.0, margin: float = 0.0,

@@ -25,7 +25,7 @@ scene see the new pose at their next query (they compare the scene's ``version``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
 

@@ -8,7 +8,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from alpha5_planner.cli import COMMANDS, _available
 from alpha5_planner.collision import CollisionModel

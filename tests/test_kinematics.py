@@ -6,7 +6,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from alpha5_planner import params as P
 from alpha5_planner.exceptions import ConfigurationError, FrameNotFoundError, IKError
 from alpha5_planner.kinematics import Kinematics, datasheet_ik, solve_ik
 

@@ -9,7 +9,7 @@ from alpha5_planner import planning
 from alpha5_planner.collision import CollisionModel, densify
 from alpha5_planner.exceptions import ConfigurationError, PlanningError
 from alpha5_planner.planning import PlanResult, Status, plan
-from alpha5_planner.scene import Obstacle, Scene, thesis_scene
+from alpha5_planner.scene import Scene, thesis_scene
 
 D = np.radians
 FREE_44 = (D([5, 90, 125, 0]), D([5, 195, 66, 0]))

@@ -343,7 +343,7 @@ def test_animate_a_recorded_run_with_moving_obstacles(robot, tmp_path):
     np.testing.assert_allclose(rec.q[-1], meas[-1], atol=1e-8)
     assert rec.duration == pytest.approx(1.5)
     np.testing.assert_allclose(rec.obstacle_positions["fish"][-1], [0.35, 0.1, 0.25], atol=1e-9)
-    assert f"alpha5/commanded/forearm" in rec.tracks and v.objects["alpha5/commanded/forearm"].opacity < 1
+    assert "alpha5/commanded/forearm" in rec.tracks and v.objects["alpha5/commanded/forearm"].opacity < 1
     assert f"{OBSTACLES}/fish" in v.objects  # the recording's scene is drawn
 
 

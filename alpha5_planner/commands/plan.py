@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 
 from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
 

@@ -18,11 +18,11 @@ Joint limits: the thesis did not check them; here the descent clips to them, so 
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..collision import CollisionModel
 from ..fields.potential import thesis_field
 from ..params import LINK_RADIUS
 from ..planning import PlanResult, Problem, resolve_options
@@ -90,9 +90,7 @@ def _run(problem: Problem, options, rng, variant: str) -> PlanResult:
         out, problem.q_goal, "thesis", max_it,
         # the thesis's own world model (segments and points) is what its paths are checked on,
         # with its links' 20 mm tube radius as the margin (a zero-radius segment never touches)
-        _checker=field.collision.__class__(
-            problem.robot, problem.scene, self_collision=False, arm_geometry=field.collision.geom_model_arm
-        ),
+        _checker=CollisionModel(problem.robot, problem.scene, self_collision=False, arm_geometry=field.collision.geom_model_arm),
         _check_margin=LINK_RADIUS,
     )
 

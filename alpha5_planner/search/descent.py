@@ -13,11 +13,10 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
-from ..collision import REACH_BOUND, CollisionModel
+from ..collision import CollisionModel
 from ..fields.potential import PotentialField
 from .linesearch import wolfe_line_search
 from .minima import ProgressMonitor, RiseCounter
