@@ -1,0 +1,146 @@
+"""Mutation testing of the modules that keep the arm safe or the answers right (mutmut 3).
+
+Each module is mutated on its own, in its own scratch copy of the repository under
+``out/mutate/<module>/``, and each mutant runs only that module's fast tests (``MODULES`` below:
+the per-module test selection). mutmut narrows further to the tests that execute the mutated
+function. The score of each module is printed and written to ``out/mutate/scores.json``;
+surviving mutants are listed (``mutmut show NAME`` inside the module's folder shows the diff).
+
+    python scripts/mutate.py                      # every module (slow: tens of minutes)
+    python scripts/mutate.py protocol linesearch  # some modules, by key
+    python scripts/mutate.py --list               # the modules and their tests
+
+Run it under ``nice`` on a shared machine (``make mutate`` does). Not part of CI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "out" / "mutate"
+
+#: key -> (module file, the fast test files that guard it)
+MODULES: dict[str, tuple[str, list[str]]] = {
+    "protocol": ("alpha5_planner/bridge/protocol.py", ["tests/test_protocol.py"]),
+    "linesearch": ("alpha5_planner/search/linesearch.py", ["tests/test_search.py", "tests/test_closed_forms.py"]),
+    "repulsive": ("alpha5_planner/fields/repulsive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
+    "attractive": ("alpha5_planner/fields/attractive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
+    "scene": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py"]),
+    "safety": ("alpha5_planner/bridge/safety.py", ["tests/test_bridge_faults.py", "tests/test_bridge_streaming.py", "tests/test_wire.py"]),
+    "streamer": ("alpha5_planner/bridge/streamer.py", ["tests/test_bridge_streaming.py", "tests/test_bridge_faults.py", "tests/test_wire.py"]),
+    "collision": ("alpha5_planner/collision.py", ["tests/test_collision.py", "tests/test_closed_forms.py"]),
+}
+
+
+def _tracked_files() -> list[str]:
+    out = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    return [f for f in out.splitlines() if not f.startswith(("notebooks/", "docs/")) or f.endswith(".md")]
+
+
+def _prepare(key: str) -> Path:
+    module, tests = MODULES[key]
+    work = OUT / key
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True)
+    for f in _tracked_files():
+        src = ROOT / f
+        if src.is_file():
+            dst = work / f
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst)
+    for f in ("urdf/alpha5.urdf",):  # generated files the package needs, if untracked
+        if (ROOT / f).exists() and not (work / f).exists():
+            shutil.copy2(ROOT / f, work / f)
+    text = (work / "pyproject.toml").read_text()
+    text = re.sub(r"\n\[tool\.mutmut\][^\[]*", "\n", text)
+    # drop the repository's own addopts (-m "not slow" stays: slow tests are never selected)
+    text += (
+        "\n[tool.mutmut]\n"
+        'source_paths = ["alpha5_planner"]\n'
+        f'only_mutate = ["{module}"]\n'
+        f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
+        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-x", "-q"]\n'
+        "use_git_change_detection = false\n"
+    )
+    (work / "pyproject.toml").write_text(text)
+    return work
+
+
+def _results(work: Path, env) -> dict[str, list[str]]:
+    out = subprocess.run([sys.executable, "-m", "mutmut", "results", "--all", "true"], cwd=work, env=env, capture_output=True, text=True)
+    by: dict[str, list[str]] = {}
+    for line in out.stdout.splitlines():
+        m = re.match(r"\s*(\S+):\s*(.+?)\s*$", line)
+        if m:
+            by.setdefault(m.group(2), []).append(m.group(1))
+    return by
+
+
+def run(key: str, max_children: int) -> dict:
+    work = _prepare(key)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = str(work)
+    env.setdefault("MPLBACKEND", "Agg")
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(max_children)], cwd=work, env=env, capture_output=True, text=True)
+    (work / "mutmut-run.log").write_text(proc.stdout + proc.stderr)
+    by = _results(work, env)
+    killed = len(by.get("killed", [])) + len(by.get("timeout", []))
+    survived = by.get("survived", [])
+    counted = killed + len(survived)
+    res = {
+        "module": MODULES[key][0],
+        "tests": MODULES[key][1],
+        "mutants": sum(len(v) for v in by.values()),
+        "killed": killed,
+        "survived": len(survived),
+        "other": {k: len(v) for k, v in by.items() if k not in ("killed", "timeout", "survived")},
+        "score": killed / counted if counted else float("nan"),
+        "survivors": survived,
+        "seconds": round(time.monotonic() - t0, 1),
+        "returncode": proc.returncode,
+    }
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("modules", nargs="*", help=f"module keys (default: all): {', '.join(MODULES)}")
+    ap.add_argument("--list", action="store_true", help="print the modules and their tests, then exit")
+    ap.add_argument("--max-children", type=int, default=1, help="parallel mutant runs (default 1: a shared machine)")
+    a = ap.parse_args(argv)
+    if a.list:
+        for k, (m, t) in MODULES.items():
+            print(f"{k:12s} {m:45s} {' '.join(t)}")
+        return 0
+    keys = a.modules or list(MODULES)
+    bad = [k for k in keys if k not in MODULES]
+    if bad:
+        print(f"unknown module key(s) {bad}; allowed: {', '.join(MODULES)}", file=sys.stderr)
+        return 2
+    OUT.mkdir(parents=True, exist_ok=True)
+    scores_file = OUT / "scores.json"
+    scores = json.loads(scores_file.read_text()) if scores_file.exists() else {}
+    for k in keys:
+        print(f"[mutate] {k}: {MODULES[k][0]} against {' '.join(MODULES[k][1])}", flush=True)
+        r = run(k, a.max_children)
+        scores[k] = r
+        scores_file.write_text(json.dumps(scores, indent=1))
+        print(f"[mutate] {k}: {r['killed']}/{r['killed'] + r['survived']} killed ({100 * r['score']:.1f} %), other {r['other']}, {r['seconds']} s", flush=True)
+        for s in r["survivors"]:
+            print(f"    survived: {s}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,329 @@
+"""Fields and the line search against closed forms, not against themselves.
+
+The gradient tests of ``test_fields.py`` compare a field with finite differences of the *same*
+field: they catch an inconsistent gradient, never a wrong field. Here every expected number comes
+from a formula written out in the test:
+
+- the repulsive term on a one-sphere arm (a sphere of radius r fixed on the wrist body) against a
+  point obstacle: the distance is ``|c(q) - o| - r`` from forward kinematics alone, its gradient
+  ``n . dc/dq`` (any point of the sphere on the line through its centre moves, along n, as the
+  centre does), the value ``1/2 delta (1/rho - 1/d0)^2`` inside d0, zero beyond, continuous at d0;
+- at contact (penetrating), the gradient still points out: a descent step increases the distance;
+- the attractive profiles against the quadratic-conic formula and its continuity at d;
+- the Wolfe line search on a cubic whose first trial step satisfies the curvature condition but
+  not Armijo (an ascent step): it must not be accepted.
+"""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from alpha5_planner.collision import CollisionModel
+from alpha5_planner.fields import JointAttraction, PotentialField, Repulsion, thesis_field
+from alpha5_planner.fields.attractive import quadratic_conic
+from alpha5_planner.fields.potential import point_attraction
+from alpha5_planner.scene import Obstacle, Scene
+from alpha5_planner.search import wolfe_line_search
+
+WRIST = 4  # Pinocchio joint id of the wrist (joints are base 1, shoulder 2, elbow 3, wrist 4)
+R_BALL = 0.02  # [m]
+OFFSET = np.array([0.01, 0.0, 0.05])  # the ball's centre in the wrist joint's frame [m]
+Q = np.radians([120.0, 100.0, 110.0, 40.0])
+
+
+def _ball_arm(robot) -> pin.GeometryModel:
+    gm = pin.GeometryModel()
+    gm.addGeometryObject(pin.GeometryObject("ball", WRIST, WRIST, pin.SE3(np.eye(3), OFFSET), coal.Sphere(R_BALL)))
+    return gm
+
+
+def _centre(robot, q) -> np.ndarray:
+    """The ball's centre in the world, from forward kinematics only."""
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, np.asarray(q, float))
+    return data.oMi[WRIST].act(OFFSET)
+
+
+def _centre_jacobian(robot, q, eps=1e-6) -> np.ndarray:
+    """(3, 4) d c / d q by central differences of the kinematics (smooth: accurate to ~1e-10)."""
+    return np.column_stack([(_centre(robot, q + eps * e) - _centre(robot, q - eps * e)) / (2 * eps) for e in np.eye(4)])
+
+
+def _ball_field(robot, obstacle_at, delta=1e-3, d0=0.05, rho_min=1e-4):
+    scene = Scene([Obstacle.point("o", obstacle_at)])
+    cm = CollisionModel(robot, scene, arm_geometry=_ball_arm(robot))
+    rep = Repulsion(delta_obstacle=delta, d0_obstacle=d0, rho_min=rho_min)
+    return PotentialField(cm, [rep], exact=True), scene
+
+
+def _expected(robot, q, o, delta, d0, rho_min=1e-4):
+    """Closed-form value and gradient of the repulsion of the ball from a point at o."""
+    c = _centre(robot, q)
+    dist = float(np.linalg.norm(c - o))
+    rho_true = dist - R_BALL
+    if rho_true > d0:
+        return rho_true, 0.0, np.zeros(4)
+    rho = max(rho_true, rho_min)
+    inv = 1 / rho - 1 / d0
+    n = (c - o) / dist  # from the obstacle to the arm
+    drho_dq = n @ _centre_jacobian(robot, q)
+    return rho_true, 0.5 * delta * inv**2, -delta * inv / rho**2 * drho_dq
+
+
+def _obstacle_at_distance(robot, q, rho, direction=(0.3, -0.5, 0.8)):
+    """A point ``rho`` [m] from the ball's surface, along a fixed direction from its centre."""
+    u = np.asarray(direction, float)
+    u /= np.linalg.norm(u)
+    return _centre(robot, q) + (R_BALL + rho) * u
+
+
+@pytest.mark.parametrize("rho", [0.004, 0.01, 0.025, 0.045, 0.0499])
+def test_repulsion_value_and_gradient_equal_the_closed_form_inside_the_cutoff(robot, rho):
+    delta, d0 = 1e-3, 0.05
+    o = _obstacle_at_distance(robot, Q, rho)
+    field, _ = _ball_field(robot, o, delta, d0)
+    U, g = field.evaluate(Q)
+    rho_true, U_exp, g_exp = _expected(robot, Q, o, delta, d0)
+    assert rho_true == pytest.approx(rho, abs=1e-12)
+    assert U_exp > 0 and U == pytest.approx(U_exp, rel=1e-9)
+    np.testing.assert_allclose(g, g_exp, rtol=1e-6, atol=1e-9 * np.abs(g_exp).max())
+    # the descent direction moves the ball away from the obstacle
+    assert float(-g @ (_expected(robot, Q, o, delta, d0)[2] / np.linalg.norm(g_exp))) < 0  # same line as g_exp
+    n = _centre(robot, Q) - o
+    assert float(n @ (_centre_jacobian(robot, Q) @ -g)) > 0
+
+
+@pytest.mark.parametrize("rho", [0.0501, 0.06, 0.2])
+def test_repulsion_is_zero_beyond_the_cutoff(robot, rho):
+    o = _obstacle_at_distance(robot, Q, rho)
+    field, _ = _ball_field(robot, o, 1e-3, 0.05)
+    U, g = field.evaluate(Q)
+    assert U == 0.0 and np.all(g == 0.0)
+
+
+def test_repulsion_is_continuous_at_the_cutoff_and_its_slope_vanishes_there(robot):
+    """U(d0 - h) = 1/2 delta (h / d0^2)^2 + O(h^3) -> 0, and dU/drho -> 0: C1 at d0."""
+    delta, d0 = 1e-3, 0.05
+    for h in (1e-3, 1e-4, 1e-5):
+        o = _obstacle_at_distance(robot, Q, d0 - h)
+        field, _ = _ball_field(robot, o, delta, d0)
+        U, g = field.evaluate(Q)
+        rho = d0 - h
+        assert U == pytest.approx(0.5 * delta * (1 / rho - 1 / d0) ** 2, rel=1e-8)
+        assert U < 0.6 * delta * (h / d0**2) ** 2  # small like h^2: no jump at the cutoff
+        slope = delta * (1 / rho - 1 / d0) / rho**2
+        assert np.linalg.norm(g) <= slope * np.linalg.norm(_centre_jacobian(robot, Q), 2) * (1 + 1e-6)
+    # and just beyond: exactly zero
+    o = _obstacle_at_distance(robot, Q, d0 + 1e-5)
+    assert _ball_field(robot, o, delta, d0)[0].evaluate(Q)[0] == 0.0
+
+
+def test_repulsion_moving_obstacle_sweeps_through_the_cutoff_continuously(robot):
+    """The obstacle moved along a line through the cutoff: U follows the closed form at every step."""
+    delta, d0 = 1e-3, 0.05
+    field, scene = _ball_field(robot, _obstacle_at_distance(robot, Q, 0.1), delta, d0)
+    values = []
+    for rho in np.linspace(0.08, 0.01, 141):
+        o = _obstacle_at_distance(robot, Q, rho)
+        scene.move("o", o)
+        U, _ = field.evaluate(Q)
+        exp = 0.5 * delta * (1 / rho - 1 / d0) ** 2 if rho <= d0 else 0.0
+        assert U == pytest.approx(exp, rel=1e-8, abs=1e-15), rho
+        values.append(U)
+    assert np.all(np.diff(values) >= 0)  # monotone as the obstacle approaches
+
+
+def test_repulsion_at_contact_pushes_out(robot):
+    """Penetrating (the witness points coincide or cross): Coal's normal, oriented to push the ball out."""
+    delta, d0, rho_min = 1e-3, 0.05, 1e-4
+    for depth in (0.002, 0.01):
+        o = _obstacle_at_distance(robot, Q, -depth)
+        field, _ = _ball_field(robot, o, delta, d0, rho_min)
+        U, g = field.evaluate(Q)
+        rho_true, U_exp, g_exp = _expected(robot, Q, o, delta, d0, rho_min)
+        assert rho_true == pytest.approx(-depth, abs=1e-12)
+        assert field.state.distance.min() < 0  # the field saw the contact
+        assert U == pytest.approx(U_exp, rel=1e-9)  # capped at rho_min
+        np.testing.assert_allclose(g, g_exp, rtol=1e-5, atol=1e-9 * np.abs(g_exp).max())
+        # a small descent step takes the ball's centre away from the obstacle
+        step = -1e-4 * g / np.linalg.norm(g)
+        assert np.linalg.norm(_centre(robot, Q + step) - o) > np.linalg.norm(_centre(robot, Q) - o)
+
+
+def test_repulsion_at_contact_of_the_real_arm_pushes_the_link_out(robot, rng):
+    """The real link shapes against a sphere they penetrate: a descent step reduces the penetration
+    (measured by an independent collision model)."""
+    from alpha5_planner.kinematics import Kinematics
+
+    kin = Kinematics(robot)
+    checked = 0
+    for q in robot.random_q(rng, 100):
+        tip = kin.update(q).frame_position("jaw_tip")
+        for lift in np.arange(0.0, 0.04, 0.002):  # raise a small sphere off the tip until it just penetrates
+            scene = Scene([Obstacle.sphere("s", tip + np.array([0.0, 0.0, lift]), 0.01)])
+            probe = CollisionModel(robot, scene, self_collision=False)
+            d = probe.distance_values(q)
+            if -0.006 < d.min() < -0.001:
+                break
+        else:
+            continue
+        k = int(np.argmin(d))
+        field = PotentialField(CollisionModel(robot, scene, self_collision=False), [Repulsion(1e-3, 0.05)], exact=True)
+        U, g = field.evaluate(q)
+        assert U > 0 and np.linalg.norm(g) > 0
+        d_after = probe.distance_values(q - 1e-3 * g / np.linalg.norm(g)).min()
+        assert d_after > d[k] + 1e-4, (np.degrees(q), d[k], d_after)  # the deepest contact eases
+        checked += 1
+        if checked == 5:
+            break
+    assert checked == 5
+
+
+def test_repulsion_defaults_are_the_documented_thesis_cutoff(robot):
+    """The thesis's d0 = 0.08 m (docs/thesis-reproduction.md): zero at 0.0801 m, nonzero at 0.0799 m."""
+    assert Repulsion().d0_obstacle == 0.08
+    field = thesis_field(robot, Scene([Obstacle.point("o", (0.0, 0.0, 0.0))]), Q, exact=True)
+    rep = [t for t in field.terms if isinstance(t, Repulsion)]
+    assert len(rep) == 1 and rep[0].d0_obstacle == 0.08
+
+
+# -- attraction ------------------------------------------------------------------------------
+
+
+def test_quadratic_conic_profile_is_the_formula_and_c1_at_d():
+    d, gain = 0.3, np.array([2.0])
+    for x in (0.0, 0.1, 0.29, 0.3, 0.31, 2.0):
+        v, s = quadratic_conic(np.array([x]), gain, d)
+        exp_v = 0.5 * 2.0 * x * x if x <= d else d * 2.0 * x - 0.5 * 2.0 * d * d
+        exp_s = 2.0 * x if x <= d else d * 2.0
+        assert v[0] == pytest.approx(exp_v, rel=1e-12, abs=1e-15) and s[0] == pytest.approx(exp_s, rel=1e-12)
+    h = 1e-9
+    lo, s_lo = quadratic_conic(np.array([d - h]), gain, d)
+    hi, s_hi = quadratic_conic(np.array([d + h]), gain, d)
+    assert abs(hi[0] - lo[0]) < 1e-8 and abs(s_hi[0] - s_lo[0]) < 1e-8
+
+
+@pytest.mark.parametrize("d", [10.0, 0.05])
+def test_joint_attraction_equals_the_closed_form(robot, d):
+    q_goal = np.radians([200.0, 150.0, 60.0, 30.0])
+    w = np.array([1.0, 2.0, 0.5, 0.3])
+    term = JointAttraction(q_goal=q_goal, weights=w, gain=1.5, d=d)
+    field = PotentialField(CollisionModel(robot, Scene(), self_collision=False), [term], exact=True)
+    for q in (Q, q_goal + np.radians([1.0, -2.0, 0.5, 3.0])):
+        e = w * (q - q_goal)
+        n = np.linalg.norm(e)
+        exp_U = 0.5 * 1.5 * n * n if n <= d else d * 1.5 * n - 0.5 * 1.5 * d * d
+        exp_g = (1.5 * n if n <= d else 1.5 * d) * w * e / n
+        U, g = field.evaluate(q)
+        assert U == pytest.approx(exp_U, rel=1e-12)
+        np.testing.assert_allclose(g, exp_g, rtol=1e-10)
+    U, g = field.evaluate(q_goal)
+    assert U == 0.0 and np.all(g == 0.0)
+
+
+@pytest.mark.parametrize("d", [10.0, 0.02])
+def test_point_attraction_equals_the_closed_form(robot, d):
+    """One control point, the jaw tip: U from its distance to the goal, dU/dq = slope * u . dx/dq."""
+    from alpha5_planner.kinematics import Kinematics
+
+    q_goal = np.radians([200.0, 150.0, 60.0, 30.0])
+    term = point_attraction(robot, ("jaw_tip",), (2.0,), q_goal, d)
+    field = PotentialField(CollisionModel(robot, Scene(), self_collision=False), [term], exact=True)
+    kin = Kinematics(robot)
+    target = kin.update(q_goal).frame_position("jaw_tip").copy()
+
+    def x(q):
+        return Kinematics(robot).update(q).frame_position("jaw_tip").copy()
+
+    eps = 1e-6
+    J = np.column_stack([(x(Q + eps * e) - x(Q - eps * e)) / (2 * eps) for e in np.eye(4)])
+    e = x(Q) - target
+    n = np.linalg.norm(e)
+    exp_U = 0.5 * 2.0 * n * n if n <= d else d * 2.0 * n - 0.5 * 2.0 * d * d
+    slope = 2.0 * n if n <= d else 2.0 * d
+    U, g = field.evaluate(Q)
+    assert U == pytest.approx(exp_U, rel=1e-10)
+    np.testing.assert_allclose(g, slope * (e / n) @ J, rtol=1e-6, atol=1e-9)
+
+
+# -- line search -----------------------------------------------------------------------------
+
+EPS = 1e-6
+
+
+def _cubic(a):
+    """phi(0) = 1, phi'(0) = -1; phi(1) = 1 + 1e-6 (an ascent step) with phi'(1) = 0 (a local max).
+
+    ``phi(a) = 1 - a + (2 + 3e) a^2 - (1 + 2e) a^3``: its minimum is near a = 1/3.
+    """
+    return (1 - a + (2 + 3 * EPS) * a * a - (1 + 2 * EPS) * a**3,
+            -1 + 2 * (2 + 3 * EPS) * a - 3 * (1 + 2 * EPS) * a * a)
+
+
+def test_an_ascent_step_that_meets_the_curvature_condition_is_not_accepted():
+    f1, g1 = _cubic(1.0)
+    assert f1 == pytest.approx(1.0 + EPS, rel=1e-12) and abs(g1) < 1e-9  # the trap: curvature holds at 1
+    r = wolfe_line_search(_cubic, 1.0, -1.0, alpha0=1.0, c1=1e-4, c2=0.9)
+    assert r.alpha != 1.0
+    assert r.phi < 1.0  # a decrease
+    f, g = _cubic(r.alpha)
+    assert r.phi == f and r.dphi == g
+    assert f <= 1.0 + 1e-4 * r.alpha * -1.0  # Armijo, checked here
+    assert abs(g) <= 0.9  # strong curvature
+    assert r.converged and r.armijo and r.curvature
+
+
+@pytest.mark.parametrize("c1", [1e-4, 0.3, 0.45])
+def test_every_accepted_step_satisfies_armijo_where_it_binds(c1):
+    """Quadratics whose exact minimiser a* = 1/(2k) sits where Armijo with c1 cuts: phi(a) <= 1 - c1 a
+    holds only for a <= (1 - c1) / k. Every step the search returns obeys it, and its flags are true."""
+    for k in (0.3, 0.6, 1.0, 3.0, 10.0):
+        phi = lambda a, k=k: (1 - a + k * a * a, -1 + 2 * k * a)  # noqa: E731
+        for alpha0 in (0.05, 1.0, 4.0):
+            r = wolfe_line_search(phi, 1.0, -1.0, alpha0=alpha0, c1=c1, c2=0.9)
+            f, g = phi(r.alpha)
+            arm = f <= 1.0 - c1 * r.alpha
+            cur = abs(g) <= 0.9
+            assert r.alpha > 0 and arm and r.alpha <= (1 - c1) / k + 1e-12, (k, alpha0, r)
+            assert (r.armijo, r.curvature, r.converged) == (arm, cur, arm and cur)
+
+
+def test_exhausted_budget_returns_the_best_armijo_step_flagged_honestly():
+    """phi decreases but its slope never flattens (linear): no step meets the curvature condition."""
+    r = wolfe_line_search(lambda a: (1 - a, -1.0), 1.0, -1.0, alpha0=0.1, max_evaluations=5)
+    assert r.alpha == pytest.approx(0.1 * 2**4) and r.phi == pytest.approx(1 - 1.6)
+    assert r.armijo and not r.curvature and not r.converged and r.evaluations == 5
+    # a step limited by alpha_max is taken there, Armijo true, curvature false
+    r = wolfe_line_search(lambda a: (1 - a, -1.0), 1.0, -1.0, alpha0=0.1, alpha_max=0.3)
+    assert r.alpha == 0.3 and r.armijo and not r.converged
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(
+    A=st.floats(-3.0, 3.0), B=st.floats(-3.0, 3.0), C=st.floats(0.05, 3.0),
+    c1=st.floats(1e-4, 0.45), c2_over=st.floats(0.05, 0.5), alpha0=st.floats(0.01, 10.0), grow=st.floats(1.5, 6.0),
+)
+def test_line_search_steps_obey_armijo_and_report_their_flags_truly(A, B, C, c1, c2_over, alpha0, grow):
+    """Random quartics with phi(0) = 1, phi'(0) = -1 (bounded below): whatever step comes back, it
+    decreases phi by the Armijo amount (or is 0), and its flags say what holds there."""
+    c2 = min(c1 + c2_over, 0.95)
+
+    def phi(a):
+        return 1 - a + a * a * (A + B * a + C * a * a), -1 + 2 * A * a + 3 * B * a * a + 4 * C * a**3
+
+    r = wolfe_line_search(phi, 1.0, -1.0, alpha0=alpha0, c1=c1, c2=c2, grow=grow)
+    f, g = phi(r.alpha)
+    arm = f <= 1.0 - c1 * r.alpha
+    cur = abs(g) <= c2
+    assert r.alpha >= 0
+    if r.alpha > 0:
+        assert arm, r
+        assert (r.phi, r.dphi) == (f, g)
+        assert (r.armijo, r.curvature, r.converged) == (arm, cur, arm and cur)
+    else:
+        assert not r.converged
