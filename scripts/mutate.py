@@ -67,6 +67,7 @@ def _prepare(key: str) -> Path:
     text += (
         "\n[tool.mutmut]\n"
         'source_paths = ["alpha5_planner"]\n'
+        'also_copy = ["urdf/", "scripts/", "examples/", "docs/", "README.md", "Makefile"]\n'
         f'only_mutate = ["{module}"]\n'
         f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
         'pytest_add_cli_args = ["-p", "no:cacheprovider", "-x", "-q"]\n'
@@ -96,7 +97,7 @@ def run(key: str, max_children: int) -> dict:
     (work / "mutmut-run.log").write_text(proc.stdout + proc.stderr)
     by = _results(work, env)
     killed = len(by.get("killed", [])) + len(by.get("timeout", []))
-    survived = by.get("survived", [])
+    survived = by.get("survived", []) + by.get("no tests", [])  # a mutant no test runs is not killed
     counted = killed + len(survived)
     res = {
         "module": MODULES[key][0],
@@ -104,7 +105,8 @@ def run(key: str, max_children: int) -> dict:
         "mutants": sum(len(v) for v in by.values()),
         "killed": killed,
         "survived": len(survived),
-        "other": {k: len(v) for k, v in by.items() if k not in ("killed", "timeout", "survived")},
+        "no_tests": len(by.get("no tests", [])),
+        "other": {k: len(v) for k, v in by.items() if k not in ("killed", "timeout", "survived", "no tests")},
         "score": killed / counted if counted else float("nan"),
         "survivors": survived,
         "seconds": round(time.monotonic() - t0, 1),
@@ -136,7 +138,7 @@ def main(argv=None) -> int:
         r = run(k, a.max_children)
         scores[k] = r
         scores_file.write_text(json.dumps(scores, indent=1))
-        print(f"[mutate] {k}: {r['killed']}/{r['killed'] + r['survived']} killed ({100 * r['score']:.1f} %), other {r['other']}, {r['seconds']} s", flush=True)
+        print(f"[mutate] {k}: {r['killed']}/{r['killed'] + r['survived']} killed ({100 * r['score']:.1f} %; {r['no_tests']} run by no test), other {r['other']}, {r['seconds']} s", flush=True)
         for s in r["survivors"]:
             print(f"    survived: {s}")
     return 0
