@@ -16,7 +16,7 @@ from alpha5_planner.benchmarks import load_queries
 from alpha5_planner.exceptions import PlanningError
 from alpha5_planner.scene import thesis_scene
 
-pytest.importorskip("ompl")
+import ompl  # noqa: E402,F401  (the dev extra installs it: a missing OMPL fails, never skips)
 
 OPTS = {"time_limit": 5.0, "simplify": False}
 
@@ -55,7 +55,7 @@ def test_bad_tasks_raise():
 
 
 def test_process_pool_and_dask_local_cluster_give_the_same_results(tasks, tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # the dev extra installs it: missing, the test fails
     with ProcessPoolExecutor(max_workers=2) as pool:
         a = run_batch(tasks, tmp_path / "pool.jsonl", pool, progress=False)
     assert all(r["success"] for r in a), [r["message"] for r in a]

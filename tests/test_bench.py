@@ -10,8 +10,9 @@ import pytest
 from alpha5_planner.benchmarks import SCENE_NAMES, load_queries, load_scene, query_stats
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import SceneError
+from independent import path_clearance
 
-pytest.importorskip("ompl")
+import ompl  # noqa: E402,F401  (the dev extra installs it: a missing OMPL fails, never skips)
 
 
 def test_query_set_is_large_feasible_looking_and_mostly_colliding(robot):
@@ -30,7 +31,7 @@ def test_query_set_is_large_feasible_looking_and_mostly_colliding(robot):
             assert robot.within_limits(q.start) and robot.within_limits(q.goal)
             assert cm.min_distance(q.start) >= 0.005 - 1e-9 and cm.min_distance(q.goal) >= 0.005 - 1e-9
         for q in mine[:5]:  # the recorded straight-line verdict is right
-            assert (not cm.check_path(np.array([q.start, q.goal]), resolution=0.002).ok) == q.straight_line_collides
+            assert (path_clearance(robot, load_scene(name), [q.start, q.goal], 0.002) <= 0) == q.straight_line_collides
 
 
 def test_scenes_have_the_promised_obstacles():

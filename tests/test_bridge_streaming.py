@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 
@@ -129,8 +128,6 @@ def test_arm_away_from_the_start_is_refused_unless_approach_is_asked(tmp_path, c
 
 def test_a_path_from_alpha5_plan_is_replayed_to_its_goal(tmp_path, capsys):
     # The whole chain: `alpha5 plan --out` (the planners), then `alpha5 replay` over a pty.
-    if importlib.util.find_spec("alpha5_planner.commands.plan") is None:
-        pytest.skip("alpha5 plan is not available")
     start, goal = (5.0, 90.0, 125.0, 0.0), (20.0, 140.0, 100.0, 30.0)
     plan = tmp_path / "plan.json"
     rc = main(["plan", "--start", *map(str, start), "--goal", *map(str, goal), "--deg", "--out", str(plan)])

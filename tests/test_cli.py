@@ -10,19 +10,25 @@ import sys
 import numpy as np
 
 from alpha5_planner.cli import COMMANDS, _available
-from alpha5_planner.collision import CollisionModel
 from alpha5_planner.planning import plan, timed_trajectory
 from alpha5_planner.scene import thesis_scene
+from independent import path_is_free
 
 
 def alpha5(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "alpha5_planner", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
+#: The commands the project ships: a command that disappears must fail this test, not shrink it.
+EXPECTED_COMMANDS = {"info", "demo", "plan", "bench", "emulate", "replay", "view", "react"}
+
+
 def test_help_lists_and_explains_every_command():
+    assert EXPECTED_COMMANDS <= set(COMMANDS)
+    assert set(_available()) == set(COMMANDS)  # every registered command's module is there
     r = alpha5("--help")
     assert r.returncode == 0
-    for name in _available():
+    for name in sorted(COMMANDS):
         assert name in r.stdout
         sub = alpha5(name, "--help")
         assert sub.returncode == 0 and "usage: alpha5 " + name in sub.stdout
@@ -86,7 +92,7 @@ def test_timed_trajectory_is_collision_free_and_within_limits(robot):
     r = plan(robot, scene, np.radians([5, 90, 125, 0]), np.radians([5, 195, 66, 0]), method="auto", seed=0)
     traj, how = timed_trajectory(robot, scene, r.path, rate_hz=50.0)
     assert how in ("toppra", "toppra-dense", "trapezoid")
-    assert CollisionModel(robot, scene).check_path(traj.q, resolution=0.002).ok
+    assert path_is_free(robot, scene, traj.q, resolution=0.002)  # tests/independent.py
     assert np.all(np.abs(traj.qd) <= robot.v_max * 1.001)
     np.testing.assert_allclose(traj.q[0], r.path[0], atol=1e-9)
     np.testing.assert_allclose(traj.q[-1], r.path[-1], atol=1e-6)

@@ -164,8 +164,9 @@ def test_compiled_bookkeeping_equals_the_numpy_path(robot, rng):
     """With numba present the pair bookkeeping is compiled; both paths give the same field."""
     from alpha5_planner.fields import _kernels
 
-    if not _kernels.AVAILABLE:
-        pytest.skip("numba is not installed (pip install alpha5_planner[fast])")
+    # numba is in the dev extra: without it this test fails rather than skip, so losing the
+    # compiled path cannot pass unnoticed (a user without [fast] runs the numpy path)
+    assert _kernels.AVAILABLE, "numba is not installed (pip install alpha5_planner[fast] or [dev])"
     scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
     compiled = pf_field(robot, scene, Q_GOAL, PFOptions())
     plain = pf_field(robot, scene, Q_GOAL, PFOptions())

@@ -56,7 +56,7 @@ def test_inertias_are_the_datasheet(robot):
 
 
 def test_yourdfpy_loads_the_same_geometry():
-    yourdfpy = pytest.importorskip("yourdfpy")
+    import yourdfpy  # a dependency: missing, the test fails
     u = yourdfpy.URDF.load(str(urdf_path()), build_scene_graph=True, load_meshes=False)
     assert u.actuated_joint_names == [*P.JOINT_NAMES, "jaws"]
     q = np.radians([40.0, 120.0, 70.0, 30.0])
@@ -83,7 +83,7 @@ def test_geometry_follows_the_real_arm_not_dh_chords():
 
 def test_urdf_ships_inside_the_wheel(tmp_path):
     """A built wheel carries alpha5_planner/urdf/alpha5.urdf, identical to the committed file."""
-    pytest.importorskip("hatchling")
+    import hatchling  # noqa: F401  (the dev extra installs it)
     r = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path), str(ROOT)],
         capture_output=True,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("ompl")
+import ompl  # noqa: E402,F401  (the dev extra installs it: a missing OMPL fails, never skips)
 
 from alpha5_planner.benchmarks import load_queries, load_scene  # noqa: E402
 from alpha5_planner.collision import CollisionModel  # noqa: E402
@@ -14,17 +14,18 @@ from alpha5_planner.kinematics import Kinematics  # noqa: E402
 from alpha5_planner.planners.ompl_rrt import (  # noqa: E402
     OmplOptions, connect, connect_result, validity_fraction,
 )
-from alpha5_planner.planners.smoothing import min_clearance  # noqa: E402
 from alpha5_planner.planning import Status, plan  # noqa: E402
 from alpha5_planner.scene import thesis_scene  # noqa: E402
+from independent import path_clearance, path_is_free  # noqa: E402
 
 START = np.radians([5.0, 90.0, 125.0, 0.0])
 GOAL = np.radians([5.0, 195.0, 66.0, 0.0])
 
 
 def _independent_check(robot, scene, path, resolution=0.001):
-    """A fresh collision model, a finer resolution than plan()'s and OMPL's, margin 0."""
-    return CollisionModel(robot, scene).check_path(path, resolution=resolution)
+    """A fresh collision model, a finer resolution than plan()'s and OMPL's, every pair's distance
+    at every sample (tests/independent.py), margin 0."""
+    return path_is_free(robot, scene, path, resolution)
 
 
 def test_thesis_obstacle_case_is_solved_with_a_valid_path(robot):
@@ -32,8 +33,8 @@ def test_thesis_obstacle_case_is_solved_with_a_valid_path(robot):
     res = plan(robot, scene, START, GOAL, method="ompl-rrtconnect", seed=3)
     assert res.success, res.message
     assert np.array_equal(res.path[0], START) and np.array_equal(res.path[-1], GOAL)
-    assert _independent_check(robot, scene, res.path).ok
-    assert min_clearance(res.path, CollisionModel(robot, scene), resolution=0.001) > 0.0
+    assert _independent_check(robot, scene, res.path)
+    assert path_clearance(robot, scene, res.path) > 0.0
     assert res.extras["raw_length"] >= res.path_length() - 1e-9  # simplification never lengthens
 
 
@@ -42,7 +43,7 @@ def test_benchmark_query_in_clutter_is_valid(robot):
     scene = load_scene("clutter")
     res = plan(robot, scene, q.start, q.goal, method="ompl-rrtconnect", seed=0)
     assert res.success, res.message
-    assert _independent_check(robot, scene, res.path).ok
+    assert _independent_check(robot, scene, res.path)
 
 
 def test_same_seed_same_path_other_seed_other_path(robot):
@@ -70,7 +71,7 @@ def test_connect_bridges_and_refuses_a_colliding_endpoint(robot, rng):
     path = connect(cm, START, GOAL, 5.0, rng)
     assert path is not None
     assert np.array_equal(path[0], START) and np.array_equal(path[-1], GOAL)
-    assert cm.check_path(path, resolution=0.001).ok
+    assert path_is_free(robot, thesis_scene(), path)
     # a goal in collision: the point obstacle sits inside the arm at this configuration
     bad = next(q for q in robot.random_q(np.random.default_rng(1), 500) if cm.in_collision(q))
     res = connect_result(cm, START, bad, 1.0, rng)

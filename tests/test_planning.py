@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from alpha5_planner import planning
-from alpha5_planner.collision import CollisionModel, densify
+from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import ConfigurationError, PlanningError
 from alpha5_planner.planning import PlanResult, Status, plan
 from alpha5_planner.scene import Scene, thesis_scene
+from independent import dense_samples
 
 D = np.radians
 FREE_44 = (D([5, 90, 125, 0]), D([5, 195, 66, 0]))
@@ -27,7 +28,7 @@ def assert_valid_path(robot, scene, result, q_start, q_goal, *, reached=True, ma
         assert np.linalg.norm(path[-1] - q_goal) < D(2.0)
     assert np.all(path >= robot.q_min - 1e-12) and np.all(path <= robot.q_max + 1e-12)
     cm = CollisionModel(robot, scene)
-    dense = densify(path, 0.002)
+    dense = dense_samples(path, 0.002)  # tests/independent.py, not the module's densify
     d = np.array([cm.min_distance(q) for q in dense])
     assert d.min() > margin, f"contact at {np.degrees(dense[np.argmin(d)])}"
 

@@ -11,8 +11,9 @@ from alpha5_planner.benchmarks import load_queries, load_scene
 from alpha5_planner.collision import CollisionModel, densify
 from alpha5_planner.exceptions import PlanningError
 from alpha5_planner.planners import smoothing as S
+from independent import path_is_free
 
-pytest.importorskip("ompl")
+import ompl  # noqa: E402,F401  (the dev extra installs it: a missing OMPL fails, never skips)
 from alpha5_planner.planners.ompl_rrt import connect  # noqa: E402
 
 
@@ -28,7 +29,7 @@ def clutter_case(robot):
 
 
 def _dense_ok(robot, scene, path) -> bool:
-    return CollisionModel(robot, scene).check_path(path, resolution=0.001).ok
+    return path_is_free(robot, scene, path)  # tests/independent.py: not the code under test
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -71,7 +72,7 @@ def test_round_corners_in_free_space_never_lengthens(robot):
     assert np.array_equal(out[0], zig[0]) and np.array_equal(out[-1], zig[-1])
     assert S.path_length(out) < S.path_length(zig)
     assert S.smoothness(out) < S.smoothness(zig)
-    assert cm.check_path(out, resolution=0.001).ok
+    assert path_is_free(robot, None, out)
 
 
 def test_shortcut_rejects_a_cut_through_an_obstacle(robot):
