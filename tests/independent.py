@@ -49,3 +49,18 @@ def within_limits(robot, path) -> bool:
 def path_is_free(robot, scene, path, resolution: float = 0.001, margin: float = 0.0) -> bool:
     """Inside the joint limits and every pair farther than ``margin`` [m] at every dense sample."""
     return within_limits(robot, path) and path_clearance(robot, scene, path, resolution) > margin
+
+
+def run_clearance(robot, scene, t, q, resolution: float = 0.002) -> float:
+    """Smallest signed distance along a *recorded* run [m]: the measured joints ``q`` at times ``t``
+    densified, each sample checked with the scene's moving obstacles where they were then."""
+    scene = scene.copy()
+    cm = CollisionModel(robot, scene)
+    worst = math.inf
+    for i in range(1, len(t)):
+        n = max(1, math.ceil(float(np.abs(q[i] - q[i - 1]).sum()) * REACH / resolution))
+        for k in range(0 if i == 1 else 1, n + 1):
+            f = k / n
+            scene.set_time(t[i - 1] + f * (t[i] - t[i - 1]))
+            worst = min(worst, float(cm.distances(q[i - 1] + f * (q[i] - q[i - 1])).distance.min()))
+    return worst
