@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.alpha5-installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-all install clean urdf bench
+.PHONY: demo test test-all install clean urdf bench coverage mutate
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,17 @@ test: $(STAMP)
 
 test-all: $(STAMP)
 	$(PY) -m pytest -m "slow or not slow"
+
+# Line and branch coverage of the default suite; the safety modules' numbers are in docs/testing.md.
+coverage: $(STAMP)
+	$(PY) -m pytest --cov=alpha5_planner --cov-branch --cov-report=term-missing:skip-covered \
+		--cov-report=json:out/coverage.json $(PYTEST_ARGS)
+	$(PY) scripts/coverage_table.py out/coverage.json
+
+# Mutation testing of the safety modules (opt-in, slow, not CI): MODULES="protocol linesearch" for some.
+MUTATE_NICE ?= nice -n 15
+mutate: $(STAMP)
+	$(MUTATE_NICE) $(PY) scripts/mutate.py $(MODULES)
 
 urdf: $(STAMP)
 	$(PY) scripts/generate_urdf.py
