@@ -301,29 +301,138 @@ def test_exhausted_budget_returns_the_best_armijo_step_flagged_honestly():
     # a step limited by alpha_max is taken there, Armijo true, curvature false
     r = wolfe_line_search(lambda a: (1 - a, -1.0), 1.0, -1.0, alpha0=0.1, alpha_max=0.3)
     assert r.alpha == 0.3 and r.armijo and not r.converged
+    assert (r.phi, r.dphi, r.phi0, r.dphi0, r.evaluations) == (0.7, -1.0, 1.0, -1.0, 3)
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)
 @given(
-    A=st.floats(-3.0, 3.0), B=st.floats(-3.0, 3.0), C=st.floats(0.05, 3.0),
+    A=st.floats(-3.0, 3.0), B=st.floats(-3.0, 3.0), C=st.floats(0.05, 3.0), scale=st.sampled_from([0.5, 1.0, 3.0]),
     c1=st.floats(1e-4, 0.45), c2_over=st.floats(0.05, 0.5), alpha0=st.floats(0.01, 10.0), grow=st.floats(1.5, 6.0),
 )
-def test_line_search_steps_obey_armijo_and_report_their_flags_truly(A, B, C, c1, c2_over, alpha0, grow):
-    """Random quartics with phi(0) = 1, phi'(0) = -1 (bounded below): whatever step comes back, it
-    decreases phi by the Armijo amount (or is 0), and its flags say what holds there."""
+def test_line_search_steps_obey_armijo_and_report_their_flags_truly(A, B, C, scale, c1, c2_over, alpha0, grow):
+    """Random quartics with phi(0) = s, phi'(0) = -s (bounded below): whatever step comes back, it
+    decreases phi by the Armijo amount (or is 0), its flags say what holds there, and its count of
+    evaluations is the number of calls."""
     c2 = min(c1 + c2_over, 0.95)
+    calls = []
 
     def phi(a):
-        return 1 - a + a * a * (A + B * a + C * a * a), -1 + 2 * A * a + 3 * B * a * a + 4 * C * a**3
+        calls.append(a)
+        return (scale * (1 - a + a * a * (A + B * a + C * a * a)),
+                scale * (-1 + 2 * A * a + 3 * B * a * a + 4 * C * a**3))
 
-    r = wolfe_line_search(phi, 1.0, -1.0, alpha0=alpha0, c1=c1, c2=c2, grow=grow)
-    f, g = phi(r.alpha)
-    arm = f <= 1.0 - c1 * r.alpha
-    cur = abs(g) <= c2
+    r = wolfe_line_search(phi, scale, -scale, alpha0=alpha0, c1=c1, c2=c2, grow=grow)
+    assert r.evaluations == len(calls) <= 30
+    assert (r.phi0, r.dphi0) == (scale, -scale)
+    f, g = phi(r.alpha) if r.alpha > 0 else (scale, -scale)
+    arm = f <= scale - c1 * r.alpha * scale
+    cur = abs(g) <= c2 * scale
     assert r.alpha >= 0
     if r.alpha > 0:
         assert arm, r
         assert (r.phi, r.dphi) == (f, g)
         assert (r.armijo, r.curvature, r.converged) == (arm, cur, arm and cur)
     else:
-        assert not r.converged
+        assert (r.phi, r.dphi, r.armijo, r.curvature, r.converged) == (scale, -scale, False, False, False)
+
+
+# -- the line search's exact behaviour: interpolation, bracketing, fallbacks -------------------
+
+
+def _cubic_poly(c3, c2, c1, c0):
+    return (lambda x: ((c3 * x + c2) * x + c1) * x + c0), (lambda x: (3 * c3 * x + 2 * c2) * x + c1)
+
+
+@pytest.mark.parametrize("coef", [(1.0, -3.0, 0.0, 2.0), (0.5, 1.0, -4.0, 0.0), (-1.0, 2.0, 1.0, 0.0), (0.0, 2.0, -1.0, 1.0)])
+@pytest.mark.parametrize("ends", [(-0.5, 3.0), (3.0, -0.5), (0.1, 2.5)])
+def test_cubic_interpolation_is_exact_on_a_cubic(coef, ends):
+    """N&W eq. 3.59 interpolates f and f' at both ends by a cubic: on a cubic it *is* the function,
+    so its minimiser is the cubic's local minimum (where f' = 0 and f'' > 0), from either end."""
+    from alpha5_planner.search.linesearch import _cubic_min
+
+    f, g = _cubic_poly(*coef)
+    c3, c2, c1, _ = coef
+    if c3 == 0:
+        x_min = -c1 / (2 * c2)
+    else:
+        roots = np.roots([3 * c3, 2 * c2, c1]).real
+        x_min = float([x for x in roots if 6 * c3 * x + 2 * c2 > 0][0])
+    a, b = ends
+    x = _cubic_min(a, f(a), g(a), b, f(b), g(b))
+    assert x == pytest.approx(x_min, abs=1e-9)
+
+
+def test_cubic_interpolation_without_a_minimum_gives_none_and_a_double_root_its_point():
+    from alpha5_planner.search.linesearch import _cubic_min
+
+    f, g = _cubic_poly(1.0, 0.0, 1.0, 0.0)  # f' = 3x^2 + 1 > 0: no stationary point
+    assert _cubic_min(-1.0, f(-1.0), g(-1.0), 2.0, f(2.0), g(2.0)) is None
+    f, g = _cubic_poly(1.0, 0.0, 0.0, 0.0)  # x^3: one double root of f' at 0 (discriminant 0)
+    assert _cubic_min(-1.0, f(-1.0), g(-1.0), 2.0, f(2.0), g(2.0)) == pytest.approx(0.0, abs=1e-12)
+
+
+def _quadratic(k, s=1.0):
+    calls = []
+
+    def phi(a):
+        calls.append(a)
+        return s * (1 - a + k * a * a), s * (-1 + 2 * k * a)
+
+    return phi, calls
+
+
+@pytest.mark.parametrize("k, alpha0, s, evals, trials", [
+    (1.0, 1.0, 1.0, 2, [1.0, 0.5]),  # Armijo fails at 1: one exact interpolation
+    (1.0, 16.0, 2.0, 4, [16.0, 8.0, 4.0, 0.5]),  # interpolation too close to an end: bisect, bisect, then exact
+    (1.0, 0.97, 1.0, 2, [0.97, 0.5]),  # Armijo holds, slope positive and too steep: zoom back
+    (1.0, 0.01, 3.0, 4, [0.01, 0.02, 0.04, 0.08]),  # growing by 2 until the slope is flat enough
+    (4.0, 0.1, 0.5, 3, [0.1, 0.2, 0.125]),  # short (slope -0.2, c2 = 0.1), doubled past the minimum, zoom back
+])
+def test_line_search_takes_exactly_the_textbook_trial_steps_on_a_quadratic(k, alpha0, s, evals, trials):
+    phi, calls = _quadratic(k, s)
+    c2 = 0.9 if k != 4.0 else 0.1
+    r = wolfe_line_search(phi, s, -s, alpha0=alpha0, c2=c2)
+    np.testing.assert_allclose(calls, trials, rtol=1e-12)
+    assert r.evaluations == evals and r.alpha == pytest.approx(trials[-1], rel=1e-12)
+    assert r.converged and r.phi0 == s and r.dphi0 == -s
+
+
+def test_line_search_defaults_are_nocedal_and_wrights():
+    import inspect
+
+    p = inspect.signature(wolfe_line_search).parameters
+    assert (p["alpha0"].default, p["c1"].default, p["c2"].default, p["max_evaluations"].default, p["grow"].default) == (
+        1.0, 1e-4, 0.9, 30, 2.0)
+    calls = []
+    r = wolfe_line_search(lambda a: (calls.append(a), (1 - a, -1.0))[1], 1.0, -1.0)  # never flat: the budget runs out
+    assert len(calls) == r.evaluations == 30 and calls[:3] == [1.0, 2.0, 4.0] and r.alpha == 2.0**29
+
+
+@pytest.mark.parametrize("c1, c2", [(0.0, 0.5), (0.5, 0.5), (0.1, 1.0), (0.1, 1.5), (-0.1, 0.5)])
+def test_wolfe_constants_outside_0_c1_c2_1_are_refused(c1, c2):
+    with pytest.raises(ValueError, match="0 < c1 < c2 < 1"):
+        wolfe_line_search(lambda a: (1 - a, -1.0), 1.0, -1.0, c1=c1, c2=c2)
+
+
+def _exact_zero(r, phi0, dphi0, evals):
+    assert r.alpha == 0.0 and r.phi == phi0 and r.dphi == dphi0 and r.phi0 == phi0 and r.dphi0 == dphi0
+    assert r.evaluations == evals
+    assert r.converged is False and r.armijo is False and r.curvature is False
+
+
+def test_line_search_fallbacks_return_the_start_exactly():
+    # not a descent direction: nothing evaluated
+    _exact_zero(wolfe_line_search(lambda a: (a, 1.0), 2.0, 0.5), 2.0, 0.5, 0)
+    _exact_zero(wolfe_line_search(lambda a: (a, 1.0), 2.0, 0.0), 2.0, 0.0, 0)
+    # no budget at all
+    _exact_zero(wolfe_line_search(lambda a: (1 - a, -1.0), 1.0, -1.0, max_evaluations=0), 1.0, -1.0, 0)
+    # phi'(0) < 0 claimed, but phi rises at once (a kink): no step decreases it; the bracket
+    # shrinks to nothing before the budget ends, and the start comes back
+    calls = []
+    r = wolfe_line_search(lambda a: (calls.append(a), (2.0 + a, 1.0))[1], 2.0, -0.5, max_evaluations=200)
+    _exact_zero(r, 2.0, -0.5, len(calls))
+    assert len(calls) < 200 and max(calls[1:]) < calls[0]
+    # the same within the default budget
+    calls = []
+    r = wolfe_line_search(lambda a: (calls.append(a), (2.0 + a, 1.0))[1], 2.0, -0.5)
+    _exact_zero(r, 2.0, -0.5, 30)
