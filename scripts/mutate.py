@@ -30,7 +30,7 @@ OUT = ROOT / "out" / "mutate"
 
 #: key -> (module file, the fast test files that guard it)
 MODULES: dict[str, tuple[str, list[str]]] = {
-    "protocol": ("alpha5_planner/bridge/protocol.py", ["tests/test_protocol.py"]),
+    "protocol": ("alpha5_planner/bridge/protocol.py", ["tests/test_protocol.py", "tests/test_protocol_edges.py"]),
     "linesearch": ("alpha5_planner/search/linesearch.py", ["tests/test_search.py", "tests/test_closed_forms.py"]),
     "repulsive": ("alpha5_planner/fields/repulsive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "attractive": ("alpha5_planner/fields/attractive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
