@@ -13,6 +13,7 @@ import tempfile
 from pathlib import Path
 
 import coal
+import pytest
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -138,3 +139,101 @@ def test_until_stops_a_moving_obstacle_after_the_round_trip(tmp_path):
     np.testing.assert_allclose(o.position_at(10.0), [0.1, -0.3 + 0.15, 0.2])
     assert np.all(o.velocity_at(3.5) == 0) and o.velocity_at(2.0)[1] == 0.05
     assert math.isclose(o.position_at(1.0)[1], -0.25)
+
+
+# -- what a table means, against closed forms (the round trip alone compares the code with itself) --
+
+
+def _rot(axis: int, a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(rpy=vec3)
+def test_rpy_is_rz_ry_rx_like_urdf(rpy):
+    import pinocchio as pin
+
+    from alpha5_planner.scene import rpy_matrix
+
+    R = rpy_matrix(rpy)
+    np.testing.assert_allclose(R, _rot(2, rpy[2]) @ _rot(1, rpy[1]) @ _rot(0, rpy[0]), atol=1e-12)
+    np.testing.assert_allclose(R, pin.rpy.rpyToMatrix(*rpy), atol=1e-12)  # and Pinocchio agrees
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_each_table_builds_the_shape_pose_and_motion_it_describes(data):
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "rock.stl").write_text(CUBE_STL)
+        kind = data.draw(st.sampled_from(OBSTACLE_TYPES))
+        d = data.draw(obstacle_table(kind, "o", str(Path(tmp) / "rock.stl")))
+        o = Obstacle.from_dict(d)
+        rpy = d.get("rpy", [0.0, 0.0, 0.0])
+        np.testing.assert_allclose(o.rotation, _rot(2, rpy[2]) @ _rot(1, rpy[1]) @ _rot(0, rpy[0]), atol=1e-12)
+        np.testing.assert_array_equal(o.position, d.get("position", [0.0, 0.0, 0.0]))
+        g = o.geometry
+        if kind == "point":
+            assert isinstance(g, coal.Sphere) and g.radius == 0.0
+        elif kind == "sphere":
+            assert isinstance(g, coal.Sphere) and g.radius == d["radius"]
+        elif kind == "box":
+            assert isinstance(g, coal.Box)
+            np.testing.assert_allclose(np.asarray(g.halfSide), np.asarray(d["size"]) / 2, rtol=1e-15)
+        elif kind in ("cylinder", "capsule"):
+            assert isinstance(g, coal.Cylinder if kind == "cylinder" else coal.Capsule)
+            assert g.radius == d["radius"] and g.halfLength == pytest.approx(d["length"] / 2, rel=1e-15)
+        elif kind == "halfspace":
+            n = np.asarray(d["normal"]) / np.linalg.norm(d["normal"])
+            np.testing.assert_allclose(np.asarray(g.n), n, atol=1e-12)
+            assert g.d == pytest.approx(d["offset"], abs=1e-12) and np.all(o.position == 0)
+        else:  # the STL is the unit cube: its box scales with the file's unit
+            g.computeLocalAABB()
+            s = d.get("scale", 1.0)
+            np.testing.assert_allclose(np.asarray(g.aabb_local.min_), [0, 0, 0], atol=1e-12)
+            np.testing.assert_allclose(np.asarray(g.aabb_local.max_), [s, s, s], rtol=1e-6)
+        v = np.asarray(d.get("velocity", [0.0, 0.0, 0.0]))
+        until = d.get("until")
+        for t in (0.0, 0.3, 0.9, 2.5, 40.0, 150.0):
+            moved = min(t, until) if until is not None else t
+            np.testing.assert_allclose(o.position_at(t), np.asarray(o.position) + moved * v, rtol=1e-12, atol=1e-12)
+            vt = o.velocity_at(t)
+            assert vt.shape == (3,)
+            np.testing.assert_array_equal(vt, np.zeros(3) if until is not None and t >= until else v)  # at rest from until on
+
+
+def test_integer_values_and_defaults_survive_the_round_trip(tmp_path):
+    s = Scene.from_dict({"obstacles": [{"name": "b", "type": "sphere", "position": [0, 0, 1], "radius": 1}]}, name="ints")
+    assert s.name == "ints" and s.to_dict() == {"name": "ints", "obstacles": [
+        {"name": "b", "type": "sphere", "position": [0.0, 0.0, 1.0], "radius": 1}]}
+    s.to_toml(tmp_path / "ints.toml")
+    back = Scene.from_toml(tmp_path / "ints.toml")
+    assert back.name == "ints" and back.obstacle("b").geometry.radius == 1.0
+    (tmp_path / "noname.toml").write_text('[[obstacles]]\nname = "p"\ntype = "point"\nposition = [0.0, 0.0, 0.0]\n')
+    assert Scene.from_toml(tmp_path / "noname.toml").name == "noname"  # the file's stem
+    assert len(Scene.from_dict({"name": "empty"})) == 0  # no [[obstacles]]: an empty scene
+
+
+@pytest.mark.parametrize("table, field_named", [
+    ({"type": "sphere", "position": [0, 0, 0], "radius": 0.0}, "radius"),
+    ({"type": "cylinder", "position": [0, 0, 0], "radius": 0.1, "length": 0.0}, "length"),
+    ({"type": "capsule", "position": [0, 0, 0], "radius": -0.1, "length": 0.2}, "radius"),
+    ({"type": "box", "position": [0, 0, 0], "size": [0.1, 0.0, 0.1]}, "size"),
+    ({"type": "sphere", "position": [0, 0, 0], "radius": 0.1, "velocity": [0, 0, 1], "until": -1.0}, "until"),
+    ({"type": "sphere", "position": [0, 0, 0], "radius": 0.1, "velocity": [0, 0, 1], "until": math.inf}, "until"),
+    ({"type": "sphere", "position": [0, 0, 0], "radius": 0.1, "rpy": [0, 0]}, "rpy"),
+    ({"type": "sphere", "position": [0, 0, 0], "radius": 0.1, "velocity": "fast"}, "velocity"),
+    ({"type": "halfspace", "normal": [0, 0, 1], "offset": "low"}, "offset"),
+    ({"type": "halfspace", "normal": [0, 0, 1]}, "offset"),
+    ({"type": "cylinder", "position": [0, 0, 0], "radius": 0.1}, "length"),
+    ({"type": "sphere", "radius": 0.1}, "position"),
+    ({"type": "sphere", "position": [0, 0, 0], "radius": 0.1, "colour": "red"}, "colour"),
+])
+def test_a_bad_table_is_refused_naming_the_field(table, field_named):
+    from alpha5_planner.exceptions import SceneError
+
+    with pytest.raises(SceneError, match=f"obstacle 'o'.*{field_named}"):
+        Obstacle.from_dict({"name": "o", **table})
