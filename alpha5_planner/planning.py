@@ -134,6 +134,7 @@ PLANNERS: dict[str, str] = {
     "thesis": "alpha5_planner.planners.thesis:plan_thesis",
     "thesis-walk": "alpha5_planner.planners.thesis:plan_thesis_walk",
     "thesis-wolfe": "alpha5_planner.planners.thesis:plan_thesis_wolfe",
+    "thesis-wolfe-as-published": "alpha5_planner.planners.thesis:plan_thesis_wolfe_as_published",
     "pf": "alpha5_planner.planners.pf:plan_pf",
     "auto": "alpha5_planner.planners.auto:plan_auto",
     "ompl-rrtconnect": "alpha5_planner.planners.ompl_rrt:plan_ompl_rrtconnect",

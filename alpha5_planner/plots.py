@@ -43,7 +43,8 @@ def _draw_scene(ax, scene: Scene | None) -> None:
             continue
         p, _ = scene.pose(o.name)
         size = 30 if o.kind == "point" else 200
-        ax.scatter(*p, color="tab:red", s=size, marker="o", label=f"{o.kind} {o.name!r}")
+        generic = o.name.lower() in ("obstacle", o.kind) or o.name.lower().startswith("obstacle")
+        ax.scatter(*p, color="tab:red", s=size, marker="o", label=f"{o.kind} obstacle" + ("" if generic else f" {o.name!r}"))
 
 
 def _save(plt, fig, out) -> Path:

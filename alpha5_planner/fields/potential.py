@@ -93,11 +93,16 @@ THESIS_FRAMES = ("dh1", "dh2", "dh3", "dh4")
 
 
 def thesis_arm_geometry(robot: Robot) -> pin.GeometryModel:
-    """The thesis's links: segments (zero-radius capsules) between the origins of DH frames 1-4."""
+    """The thesis's links: segments (zero-radius capsules) between the origins of DH frames 0-4.
+
+    Frame 0 is the datasheet's base frame (the world origin, ``base_link``); its segment to frame 1
+    (46.2 mm up, 20 mm off the base axis) is the thesis's first link of eq. 3.7 (o_0 to o_1).
+    """
     kin = Kinematics(robot).update((robot.q_min + robot.q_max) / 2)
     gm = pin.GeometryModel()
     # each segment is rigid on the body of the joint that moves its far end
-    for a, b in zip(THESIS_FRAMES[:-1], THESIS_FRAMES[1:]):
+    chain = ("base_link", *THESIS_FRAMES)
+    for a, b in zip(chain[:-1], chain[1:]):
         fb = robot.frame_id(b)
         joint = robot.model.frames[fb].parentJoint
         M = kin.joint_placement(joint)

@@ -20,6 +20,7 @@ from ..collision import CollisionModel
 from ..fields.potential import PotentialField
 from .linesearch import wolfe_line_search
 from .minima import ProgressMonitor, RiseCounter
+from .published import published_line_search
 from .walk import random_walk
 
 
@@ -27,7 +28,7 @@ from .walk import random_walk
 class DescentSettings:
     """How the descent steps. Units: radians in joint space."""
 
-    step_rule: str = "constant"  # "constant" | "wolfe"
+    step_rule: str = "constant"  # "constant" | "wolfe" | "wolfe-published" (the thesis's loop as printed)
     alpha: float = 0.01  # [rad] constant step
     alpha0: float = 1.0  # [rad] first trial step of the line search
     alpha_max: float = np.inf  # [rad] largest step of the line search
@@ -35,7 +36,9 @@ class DescentSettings:
     c2: float = 0.9
     max_iterations: int = 1000
     tolerance: float = float(np.radians(2.0))  # [rad] success when |q - q_goal| < tolerance
-    limits: str = "clip"  # "clip" (thesis) | "project" (the direction is projected on the box)
+    limits: str = "clip"  # "clip" | "project" (the direction is projected on the box) | "none" (the thesis: unchecked)
+    published_cycles: int = 100  # cycle cap of the as-published Wolfe loop (the thesis's 100)
+    published_vector: str = "all"  # how the as-published loop reduces a vector inequality ("all" | "any")
     walk_step: float | None = None  # [rad] q_v of the thesis's random walk (None: no walk)
     walk_steps: int = 4  # s
     walk_trigger: str = "rises"  # "rises" (the thesis's U rose 3 times) | "progress"
@@ -58,6 +61,7 @@ class DescentOutcome:
     wolfe_converged: int = 0
     evaluations: int = 0
     time_s: float = 0.0
+    cycles: np.ndarray | None = None  # as-published Wolfe loop: cycles per iteration
 
 
 def _max_step_in_box(q, p, lo, hi) -> float:
@@ -79,6 +83,11 @@ def descend(
 ) -> DescentOutcome:
     t0 = time.perf_counter()
     s = settings
+    if s.limits not in ("clip", "project", "none"):
+        raise ValueError(f"limits must be 'clip', 'project' or 'none', got {s.limits!r}")
+    if s.limits == "none":  # the thesis never looked at the joint limits
+        q_min = np.full(len(q_start), -np.inf)
+        q_max = np.full(len(q_start), np.inf)
     q = np.array(q_start, dtype=float)
     U, g = field.evaluate(q)
     path, pot, alphas = [q.copy()], [U], []
@@ -87,6 +96,7 @@ def descend(
     first_minimum = None
     walks: list[int] = []
     wolfe_ok = 0
+    cycles: list[int] = []
     status = "iteration limit"
     it = 0
     bounds = field.pair_bounds()
@@ -107,6 +117,16 @@ def descend(
         if s.step_rule == "constant":
             a = s.alpha
             q_new = np.minimum(np.maximum(q + a * p, q_min), q_max)
+            U_new, g_new = field.evaluate(q_new)
+        elif s.step_rule == "wolfe-published":
+            a0 = s.alpha0  # "said loop will initialize with an initial value for alpha0" (3.4)
+            clip = (lambda x: np.minimum(np.maximum(x, q_min), q_max))
+            ls = published_line_search(field.evaluate, q, U, g, alpha=a0, c1=s.c1, c2=s.c2,
+                                       max_cycles=s.published_cycles, vector=s.published_vector, step=clip)
+            cycles.append(ls.cycles)
+            wolfe_ok += ls.suitable
+            a = ls.alpha
+            q_new = clip(q + a * p)
             U_new, g_new = field.evaluate(q_new)
         else:
             a_cap = min(s.alpha_max, _max_step_in_box(q, p, q_min, q_max))
@@ -153,7 +173,8 @@ def descend(
         if s.walk_step is not None:
             fire = rises.update(U) if s.walk_trigger == "rises" else stuck
             if fire:
-                for qw in random_walk(q, s.walk_step, s.walk_steps, rng, q_min, q_max):
+                finite = s.limits != "none"
+                for qw in random_walk(q, s.walk_step, s.walk_steps, rng, q_min if finite else None, q_max if finite else None):
                     path.append(qw)
                     U, g = field.evaluate(qw)
                     pot.append(U)
@@ -187,4 +208,5 @@ def descend(
         wolfe_converged=wolfe_ok,
         evaluations=field.evaluations,
         time_s=time.perf_counter() - t0,
+        cycles=np.array(cycles, dtype=int) if cycles else None,
     )
