@@ -107,7 +107,7 @@ def plot_arm_run(runs: dict, out, goal=None, joint_names=("base", "shoulder", "e
             ax.plot(t, qr[:, j], ":", color=line.get_color(), lw=0.8)
             if goal is not None:
                 ax.axhline(np.degrees(goal[j]), color=line.get_color(), ls="--", lw=0.6)
-        ax.set_title(f"{name}: measured (solid), reference sent (dotted), goal (dashed)", fontsize=9)
+        ax.set_title(name, fontsize=9)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("joint [deg]")
         ax.legend(fontsize=7)
@@ -118,5 +118,5 @@ def plot_arm_run(runs: dict, out, goal=None, joint_names=("base", "shoulder", "e
         ax.set_xlabel("t [s]")
         ax.set_ylabel("|qdot| measured [deg/s]")
         ax.set_title(f"{name}: joint speed ({r.get('stops', '?')} stop-and-go)", fontsize=9)
-    fig.suptitle(title)
+    fig.suptitle((title + "\n" if title else "") + "joints measured (solid), reference in force (dotted), goal (dashed)", fontsize=10)
     return _save(plt, fig, out)

@@ -1,0 +1,178 @@
+#!/usr/bin/env python3
+"""The thesis's chapter 5.5 on the emulated arm: its way of driving the arm against the project's.
+
+For the thesis's two paths that reached the goal (the free path of 4.3/4.4, 212 set points here,
+215 in the thesis; the moved-obstacle path of 4.4, 671 here, 681 in the thesis) it starts the
+emulator (``alpha5_planner.bridge.emulator``) on a real pseudo-terminal with the arm at the path's
+start, and moves the arm along the path
+
+- the thesis's way (:func:`alpha5_planner.thesis_drive.threshold_drive`): each set point sent as
+  a POSITION reference, switched when the measured joints are within a threshold of it, for
+  several thresholds (the thesis does not give its own) and loop rates;
+- the project's way (:func:`alpha5_planner.bridge.streamer.stream`): the timed trajectory
+  (``planning.timed_trajectory``) streamed at 50 Hz with velocity feed-forward;
+
+and reports the final error (when the thesis's loop ended, and after holding), the time taken and
+the stop-and-go count, with figures like the thesis's 5.48-5.51. It also runs the joint-reference
+test of section 3.1. Writes docs/thesis-reproduction/arm/results.{md,json} and PNGs.
+
+Usage: python scripts/thesis_arm.py [--out DIR] [--thresholds DEG ...] [--rates HZ ...] [--quick]
+
+  --out DIR          output folder (default docs/thesis-reproduction/arm)
+  --thresholds DEG   switching thresholds to try, degrees (default 0.5 2 5)
+  --rates HZ         loop rates of the threshold drive (default 50 10)
+  --quick            the free path only, one threshold, one rate
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from alpha5_planner.bridge.emulator import Emulator  # noqa: E402
+from alpha5_planner.bridge.streamer import StreamConfig, stream  # noqa: E402
+from alpha5_planner.bridge.transport import Transport  # noqa: E402
+from alpha5_planner.planning import plan, timed_trajectory  # noqa: E402
+from alpha5_planner.robot import load_robot  # noqa: E402
+from alpha5_planner.scene import Scene, thesis_scene  # noqa: E402
+from alpha5_planner.thesis_drive import joint_reference_test, stop_and_go, threshold_drive  # noqa: E402
+
+D = np.radians
+PATH_44 = ((5, 90, 125, 0), (5, 195, 66, 0))
+OBSTACLE_MOVED = (-0.23, -0.02, 0.293)
+
+
+class ListRecorder:
+    """Keeps the streamer's samples in memory (``append(t, cmd, meas)``)."""
+
+    def __init__(self):
+        self.t, self.cmd, self.meas = [], [], []
+
+    @property
+    def samples(self) -> int:
+        return len(self.t)
+
+    def append(self, t, cmd, meas):
+        self.t.append(float(t))
+        self.cmd.append(np.array(cmd, dtype=float))
+        self.meas.append(np.array(meas, dtype=float))
+
+
+def run_threshold(path, threshold, rate, hold=2.0):
+    with Emulator(initial_q=path[0]) as emu:
+        url = emu.start_pty()
+        with Transport(url) as tr:
+            r = threshold_drive(tr, path, threshold, rate_hz=rate, hold=hold, timeout=180.0)
+    # the motion up to the thesis's end of recording (last set point within the threshold)
+    upto = r.t <= (r.t_end if r.reached_end else r.t[-1])
+    return r, {
+        "t": r.t, "q_meas": r.q_meas, "q_ref": r.q_ref,
+        "stops": stop_and_go(r.t[upto], r.q_meas[upto]),
+        "samples": int(upto.sum()),
+        "time_s": float(r.t_end if r.reached_end else float("nan")),
+        "error_at_end_deg": float(np.degrees(np.linalg.norm(r.error_at_end))),
+        "error_at_end_joints_deg": np.degrees(r.error_at_end).round(3).tolist(),
+        "final_error_deg": float(np.degrees(np.linalg.norm(r.final_error))),
+        "missed": r.missed,
+    }
+
+
+def run_stream(robot, scene, path):
+    traj, how = timed_trajectory(robot, scene, path)
+    rec = ListRecorder()
+    with Emulator(initial_q=path[0]) as emu:
+        url = emu.start_pty()
+        with Transport(url) as tr:
+            res = stream(tr, traj, config=StreamConfig(), recorder=rec)
+    t, qm, qc = np.array(rec.t), np.array(rec.meas), np.array(rec.cmd)
+    return res, {
+        "t": t, "q_meas": qm, "q_ref": qc,
+        "stops": stop_and_go(t, qm),
+        "samples": len(t),
+        "time_s": float(res.duration),
+        "trajectory_s": float(traj.duration),
+        "error_at_end_deg": float(np.degrees(np.linalg.norm(res.final_error))),
+        "error_at_end_joints_deg": np.degrees(res.final_error).round(3).tolist(),
+        "final_error_deg": float(np.degrees(np.linalg.norm(res.final_error))),
+        "missed": res.missed,
+        "timing": how,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "thesis-reproduction" / "arm", help="output folder")
+    ap.add_argument("--thresholds", type=float, nargs="+", default=[0.5, 2.0, 5.0], help="switching thresholds [deg]")
+    ap.add_argument("--rates", type=float, nargs="+", default=[50.0, 10.0], help="threshold-drive loop rates [Hz]")
+    ap.add_argument("--quick", action="store_true", help="free path only, first threshold and rate")
+    args = ap.parse_args(argv)
+    robot = load_robot()
+    args.out.mkdir(parents=True, exist_ok=True)
+    from alpha5_planner.thesis_plots import plot_arm_run
+
+    paths = {"path 1 (free, figure 5.41)": (Scene(), "free"), "path 2 (moved obstacle, figure 5.46)": (thesis_scene(OBSTACLE_MOVED), "moved")}
+    if args.quick:
+        paths = dict(list(paths.items())[:1])
+        args.thresholds, args.rates = args.thresholds[:1], args.rates[:1]
+    rows = []
+    jobs = [(name, th, rate) for name in paths for rate in args.rates for th in args.thresholds] + [(name, None, None) for name in paths]
+    planned = {}
+    for name, (scene, slug) in paths.items():
+        r = plan(robot, scene, D(PATH_44[0]), D(PATH_44[1]), method="thesis", options={"limits": "none"})
+        assert r.success, r.message
+        planned[name] = r.path
+    runs: dict[str, dict] = {n: {} for n in paths}
+    for name, th, rate in tqdm(jobs, desc="arm runs", unit="run"):
+        scene, slug = paths[name]
+        path = planned[name]
+        if th is None:
+            _, row = run_stream(robot, scene, path)
+            label = "project: streamed timed trajectory, 50 Hz"
+        else:
+            _, row = run_threshold(path, D(th), rate)
+            label = f"thesis: threshold {th:g} deg, {rate:g} Hz"
+        runs[name][label] = row
+        rows.append({"path": name, "set_points": len(path), "driver": label,
+                     **{k: v for k, v in row.items() if k not in ("t", "q_meas", "q_ref")}})
+    for name, (scene, slug) in paths.items():
+        goal = planned[name][-1]
+        chosen = {k: v for k, v in runs[name].items() if "10 Hz" not in k}
+        plot_arm_run(chosen, args.out / f"{slug}-50hz.png", goal=goal, title=f"{name}: {len(planned[name])} set points, 50 Hz loops")
+        slow = {k: v for k, v in runs[name].items() if "10 Hz" in k}
+        if slow:
+            plot_arm_run(slow, args.out / f"{slug}-10hz.png", goal=goal, title=f"{name}: threshold drive at 10 Hz")
+    # the joint-reference test of section 3.1
+    with Emulator(initial_q=np.full(4, math.pi / 2)) as emu:
+        with Transport(emu.start_pty()) as tr:
+            jt = joint_reference_test(tr)
+    plot_arm_run({"section 3.1 joint references": {"t": jt.t, "q_meas": jt.q_meas, "q_ref": jt.q_ref,
+                                                  "stops": stop_and_go(jt.t, jt.q_meas)}},
+                 args.out / "joint-reference-test.png", goal=np.full(4, math.pi), title="section 3.1: one joint at a time from pi/2 to pi")
+    joint_test = {"reached": bool(jt.reached_end), "time_s": float(jt.t_end),
+                  "final_error_deg": np.degrees(jt.final_error).round(4).tolist()}
+    lines = ["| path | set points | driver | time to the last set point [s] | error when the loop ended [deg] (per joint) | error after holding 2 s [deg] | stop-and-go | samples |",
+             "|---|---:|---|---:|---|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['path']} | {r['set_points']} | {r['driver']} | {r['time_s']:.2f} | {r['error_at_end_deg']:.2f} "
+                     f"({', '.join(f'{x:.2f}' for x in r['error_at_end_joints_deg'])}) | {r['final_error_deg']:.3f} | {r['stops']} | {r['samples']} |")
+    lines.append("")
+    lines.append(f"Section 3.1 joint-reference test: reached {joint_test['reached']}, {joint_test['time_s']:.2f} s, "
+                 f"final error {joint_test['final_error_deg']} deg.")
+    md = "\n".join(lines) + "\n"
+    (args.out / "results.md").write_text(md)
+    (args.out / "results.json").write_text(json.dumps({"runs": rows, "joint_reference_test": joint_test}, indent=1))
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
