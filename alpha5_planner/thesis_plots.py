@@ -67,7 +67,7 @@ def plot_front_view(robot, result, scene, out, title: str = "") -> Path:
     ax.set_ylabel("z [m]")
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
-    ax.set_title(title or "front view")
+    ax.set_title(title or "front view", fontsize=8)
     return _save(plt, fig, out)
 
 

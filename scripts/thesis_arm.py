@@ -10,7 +10,9 @@ start, and moves the arm along the path
   a POSITION reference, switched when the measured joints are within a threshold of it, for
   several thresholds (the thesis does not give its own) and loop rates;
 - the project's way (:func:`alpha5_planner.bridge.streamer.stream`): the timed trajectory
-  (``planning.timed_trajectory``) streamed at 50 Hz with velocity feed-forward;
+  (``planning.timed_trajectory``) streamed at 50 Hz with velocity feed-forward, of the thesis's
+  path as it is, and of the same path after the project's smoothing
+  (``planners.smoothing.smooth``, seed 0, on the real arm's collision model);
 
 and reports the final error (when the thesis's loop ended, and after holding), the time taken and
 the stop-and-go count, with figures like the thesis's 5.48-5.51. It also runs the joint-reference
@@ -41,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 from alpha5_planner.bridge.emulator import Emulator  # noqa: E402
 from alpha5_planner.bridge.streamer import StreamConfig, stream  # noqa: E402
 from alpha5_planner.bridge.transport import Transport  # noqa: E402
+from alpha5_planner.exceptions import FeedbackLostError  # noqa: E402
 from alpha5_planner.planning import plan, timed_trajectory  # noqa: E402
 from alpha5_planner.robot import load_robot  # noqa: E402
 from alpha5_planner.scene import Scene, thesis_scene  # noqa: E402
@@ -108,6 +111,26 @@ def run_stream(robot, scene, path):
     }
 
 
+def one_run(robot, scene, path, th, rate):
+    """One run on a fresh emulator: the threshold drive, or the streamer ("smooth": of the smoothed path)."""
+    if th is None:
+        _, row = run_stream(robot, scene, path)
+        label = "project: the path timed and streamed, 50 Hz"
+    elif th == "smooth":
+        from alpha5_planner.collision import CollisionModel
+        from alpha5_planner.planners.smoothing import smooth
+
+        smoothed = smooth(path, CollisionModel(robot, scene), np.random.default_rng(0))
+        smoothed = getattr(smoothed, "path", smoothed)
+        _, row = run_stream(robot, scene, np.asarray(smoothed))
+        row["smoothed_points"] = int(len(smoothed))
+        label = "project: the path smoothed, timed and streamed, 50 Hz"
+    else:
+        _, row = run_threshold(path, D(th), rate)
+        label = f"thesis: threshold {th:g} deg, {rate:g} Hz"
+    return label, row
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "thesis-reproduction" / "arm", help="output folder")
@@ -124,7 +147,8 @@ def main(argv=None) -> int:
         paths = dict(list(paths.items())[:1])
         args.thresholds, args.rates = args.thresholds[:1], args.rates[:1]
     rows = []
-    jobs = [(name, th, rate) for name in paths for rate in args.rates for th in args.thresholds] + [(name, None, None) for name in paths]
+    jobs = ([(name, th, rate) for name in paths for rate in args.rates for th in args.thresholds]
+            + [(name, None, None) for name in paths] + [(name, "smooth", None) for name in paths])
     planned = {}
     for name, (scene, slug) in paths.items():
         r = plan(robot, scene, D(PATH_44[0]), D(PATH_44[1]), method="thesis", options={"limits": "none"})
@@ -132,16 +156,17 @@ def main(argv=None) -> int:
         planned[name] = r.path
     runs: dict[str, dict] = {n: {} for n in paths}
     for name, th, rate in tqdm(jobs, desc="arm runs", unit="run"):
-        scene, slug = paths[name]
-        path = planned[name]
-        if th is None:
-            _, row = run_stream(robot, scene, path)
-            label = "project: streamed timed trajectory, 50 Hz"
+        for attempt in range(3):  # a loaded host can starve the link (FeedbackLostError): run again
+            try:
+                label, row = one_run(robot, paths[name][0], planned[name], th, rate)
+                break
+            except FeedbackLostError as e:
+                tqdm.write(f"{name}, {th}, {rate}: {e} (attempt {attempt + 1} of 3)")
         else:
-            _, row = run_threshold(path, D(th), rate)
-            label = f"thesis: threshold {th:g} deg, {rate:g} Hz"
+            raise SystemExit(f"{name}: feedback lost three times; the machine is too loaded for real-time runs")
+        row["attempts"] = attempt + 1
         runs[name][label] = row
-        rows.append({"path": name, "set_points": len(path), "driver": label,
+        rows.append({"path": name, "set_points": len(planned[name]), "driver": label,
                      **{k: v for k, v in row.items() if k not in ("t", "q_meas", "q_ref")}})
     for name, (scene, slug) in paths.items():
         goal = planned[name][-1]

@@ -116,6 +116,47 @@ def basin(robot, label, result, limits, out: Path):
                       title=f"path {label}, limits {limits}: U over base and shoulder, elbow {np.degrees(end[2]):.1f} deg (its end value)")
 
 
+def walk_reach(robot, label, limits="none", q_v_deg=1.0, steps=4, seed=0):
+    """End-effector displacement of the thesis's random walk on path ``label``: measured per walk in
+    the run, the spread of the trace once walking, and over every outcome of one walk at the run's
+    first walk configuration (net +-2k q_v per joint, binomial probabilities)."""
+    import itertools
+    from math import comb
+
+    from alpha5_planner.plots import frame_traces
+
+    qs, qg = D(PATHS[label][0]), D(PATHS[label][1])
+    q_v = D(q_v_deg)
+    r = plan(robot, None, qs, qg, method="thesis-walk", options={"limits": limits, "walk_step": float(q_v)}, seed=seed)
+    path = r.path
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    walk_idx = np.flatnonzero(np.isclose(step, 2 * q_v, rtol=1e-6))
+    if len(walk_idx) == 0:
+        return {"path": label, "limits": limits, "walks": 0}
+    starts = [i for i in walk_idx if i - 1 not in walk_idx]
+    ee = frame_traces(robot, path, ("ee",))["ee"]
+    per_walk = [float(np.linalg.norm(ee[i + steps] - ee[i])) for i in starts if i + steps < len(ee)]
+    cloud = ee[starts[0]:]
+    spread = float(max(np.linalg.norm(cloud - c, axis=1).max() for c in cloud[:: max(1, len(cloud) // 400)]))
+    q0 = path[starts[0]]
+    e0 = frame_traces(robot, [q0], ("ee",))["ee"][0]
+    nets = range(-steps, steps + 1, 2)
+    prob = {n: comb(steps, (n + steps) // 2) / 2 ** steps for n in nets}
+    disp, w = [], []
+    for combo in itertools.product(nets, repeat=3):  # the wrist does not move the end point
+        q = q0 + np.array([*combo, 0]) * q_v
+        disp.append(np.linalg.norm(frame_traces(robot, [q], ("ee",))["ee"][0] - e0))
+        w.append(np.prod([prob[n] for n in combo]))
+    disp, w = np.array(disp), np.array(w)
+    order = np.argsort(disp)
+    cdf = np.cumsum(w[order])
+    return {"path": label, "limits": limits, "q_v_deg": q_v_deg, "walks": len(starts),
+            "per_walk_mm": {"median": 1000 * float(np.median(per_walk)), "max": 1000 * float(np.max(per_walk))},
+            "trace_spread_mm": 1000 * spread,
+            "one_walk_mm": {"mean": 1000 * float(disp @ w), "p95": 1000 * float(disp[order][np.searchsorted(cdf, 0.95)]),
+                            "max": 1000 * float(disp.max())}}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "thesis-reproduction", help="output folder")
@@ -144,10 +185,19 @@ def main(argv=None) -> int:
         for t in ts:
             fe = ", ".join(f"{k} {v:.0f}" for k, v in t["frame_error_mm"].items())
             lines.append(f"- path {label}: twin at {t['q_deg'][:3]} deg: frame errors {fe} mm; U = {t['U']:.4f}, |grad U| = {t['grad_norm']:.3f}")
+    lines += ["", "The random walk's end-effector displacement (q_v = 1 deg, s = 4, limits none, seed 0):", ""]
+    walks = [walk_reach(robot, label) for label in PATHS]
+    for w in walks:
+        if not w["walks"]:
+            continue
+        lines.append(f"- path {w['path']}: {w['walks']} walks; per walk median {w['per_walk_mm']['median']:.1f} mm, max "
+                     f"{w['per_walk_mm']['max']:.1f} mm; over all 5^3 outcomes of one walk: mean {w['one_walk_mm']['mean']:.1f} mm, "
+                     f"95 % below {w['one_walk_mm']['p95']:.1f} mm, at most {w['one_walk_mm']['max']:.1f} mm; the whole trace once "
+                     f"walking spans {w['trace_spread_mm']:.1f} mm")
     md = "\n".join(lines) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "base-error.md").write_text(md)
-    (args.out / "base-error.json").write_text(json.dumps({"runs": rows, "twins": twins}, indent=1))
+    (args.out / "base-error.json").write_text(json.dumps({"runs": rows, "twins": twins, "walks": walks}, indent=1))
     print(md)
     return 0
 

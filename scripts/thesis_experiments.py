@@ -98,6 +98,9 @@ def cases(seeds: int, quick: bool) -> list[Case]:
         out.append(Case("4.3", f"Wolfe as published, alpha0 = {a0}, 100 iterations", "thesis-wolfe-as-published", PATH_44, None,
                         {"alpha0": a0, "max_iterations": 100},
                         "alpha stays at alpha0, loop spins to its 100-cycle cap, large jumps, not reached"))
+        out.append(Case("4.3", f"Wolfe as published, alpha0 = {a0}, 100 iterations, alpha not written back", "thesis-wolfe-as-published",
+                        PATH_44, None, {"alpha0": a0, "max_iterations": 100, "published_write_back": False},
+                        "alpha stays at alpha0, loop spins to its 100-cycle cap, large jumps, not reached"))
     out.append(Case("4.3", "Wolfe (capped)", "pf", PATH_44, None, None, "-"))
     for method in ("thesis", "pf"):
         out.append(Case("4.4", "no obstacle", method, PATH_44, None, None, "reached in 215 steps"))
@@ -239,11 +242,11 @@ def main(argv=None) -> int:
             what = f"test {case.test}, {case.name}: {case.method}" + (f", limits {row['limits']}" if row["limits"] != "-" else "")
             png = plot_plan(robot, result, scene, args.out / f"{slug}.png", title=f"{what}, {result.status.value}")
             figures.append(png.name)
-            if case.method in THESIS_METHODS:
+            if case.method in THESIS_METHODS and row["limits"] == "none":  # the thesis's own setting
                 png = plot_descent(result, args.out / "descent" / f"{slug}.png", title=f"{what}: U, Delta U, alpha",
                                    first_stuck=row["first_stuck"])
                 figures.append(png.name)
-            if case.test == "4.4" and case.obstacle is not None and case.method in ("thesis", "pf", "auto"):
+            if case.test == "4.4" and case.obstacle is not None and case.method in ("thesis", "pf", "auto") and row["limits"] != "clip":
                 png = plot_front_view(robot, result, scene, args.out / "front" / f"{slug}.png", title=f"{what} (front view, figure 5.43)")
                 figures.append(png.name)
     (args.out / "results.md").write_text(markdown(rows))

@@ -127,6 +127,15 @@ def test_as_published_planner_spins_to_the_cap_and_keeps_alpha0(robot):
     assert w.extras["alphas"][0] != 1.0
 
 
+def test_as_published_without_write_back_is_the_thesis_figure_5_37(robot):
+    for a0 in (1.0, 0.1):
+        r = plan(robot, None, *FREE_44, method="thesis-wolfe-as-published",
+                 options={"limits": "none", "alpha0": a0, "max_iterations": 100, "published_write_back": False})
+        assert np.all(r.extras["alphas"] == a0) and np.all(r.extras["cycles"] == 100)
+        assert r.status is not Status.SUCCESS and r.iterations == 100  # never within 2 deg: it jumps about the goal
+        assert np.linalg.norm(r.path - FREE_44[1], axis=1).min() > D(2.0)
+
+
 # -- the base segment and the 180-degree account ------------------------------------------------------
 
 

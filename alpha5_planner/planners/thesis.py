@@ -57,6 +57,8 @@ class ThesisOptions:
         published_cycles: cycle cap of the as-published Wolfe loop (thesis-wolfe-as-published).
         published_vector: "all" (MATLAB's if on a vector, default) or "any": how that loop turns its
             vector inequalities into one truth value.
+        published_write_back: False = the loop's alpha updates never reach the step taken (a
+            reading beyond the printed text that gives the thesis's figures 5.37/5.40 exactly).
     """
 
     gains: tuple = (1.0, 1.0, 1.0, 1.0)
@@ -74,6 +76,7 @@ class ThesisOptions:
     limits: str = "clip"
     published_cycles: int = 100
     published_vector: str = "all"
+    published_write_back: bool = True
 
     def __post_init__(self):
         if self.limits not in ("clip", "none"):
@@ -103,6 +106,7 @@ def _run(problem: Problem, options, rng, variant: str) -> PlanResult:
         limits=o.limits,
         published_cycles=o.published_cycles,
         published_vector=o.published_vector,
+        published_write_back=o.published_write_back,
         walk_step=o.walk_step if variant == "walk" else None,
         walk_steps=o.walk_steps,
         walk_trigger="rises",

@@ -39,6 +39,7 @@ class DescentSettings:
     limits: str = "clip"  # "clip" | "project" (the direction is projected on the box) | "none" (the thesis: unchecked)
     published_cycles: int = 100  # cycle cap of the as-published Wolfe loop (the thesis's 100)
     published_vector: str = "all"  # how the as-published loop reduces a vector inequality ("all" | "any")
+    published_write_back: bool = True  # False: the loop's alpha updates never reach the step (see search.published)
     walk_step: float | None = None  # [rad] q_v of the thesis's random walk (None: no walk)
     walk_steps: int = 4  # s
     walk_trigger: str = "rises"  # "rises" (the thesis's U rose 3 times) | "progress"
@@ -122,7 +123,8 @@ def descend(
             a0 = s.alpha0  # "said loop will initialize with an initial value for alpha0" (3.4)
             clip = (lambda x: np.minimum(np.maximum(x, q_min), q_max))
             ls = published_line_search(field.evaluate, q, U, g, alpha=a0, c1=s.c1, c2=s.c2,
-                                       max_cycles=s.published_cycles, vector=s.published_vector, step=clip)
+                                       max_cycles=s.published_cycles, vector=s.published_vector, step=clip,
+                                       write_back=s.published_write_back)
             cycles.append(ls.cycles)
             wolfe_ok += ls.suitable
             a = ls.alpha

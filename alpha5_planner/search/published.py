@@ -35,6 +35,11 @@ its inequality points the wrong way).
 
 ``vector`` selects how a vector inequality becomes one truth value: ``"all"`` (MATLAB's ``if``
 on a vector, the default) or ``"any"``.
+
+``write_back=False`` is a reading beyond the printed text: the loop's updates of alpha never reach
+the step that is taken (alpha^i is used, a copy is halved or grown), so every step is alpha0 and
+the loop spins to its cap whenever the first trial is "unsuitable". That is what the thesis's
+figures 5.37 and 5.40 show (alpha constant at alpha0 for the whole run).
 """
 
 from __future__ import annotations
@@ -94,6 +99,7 @@ def published_line_search(
     max_cycles: int = 100,
     vector: str = "all",
     step: Callable[[np.ndarray], np.ndarray] | None = None,
+    write_back: bool = True,
 ) -> PublishedStep:
     """Run the printed loop from ``alpha`` at ``q`` (``evaluate(q) -> (U, grad U)``).
 
@@ -114,9 +120,10 @@ def published_line_search(
     suitable = False
     cycles = 0
     U1, tau1 = U0, tau0
+    alpha_in = float(alpha)
     while cycles < max_cycles:
         cycles += 1
-        qn = q + alpha * p
+        qn = q + (alpha if write_back else alpha_in) * p
         if step is not None:
             qn = step(qn)
         U1, g1 = evaluate(qn)
@@ -133,5 +140,7 @@ def published_line_search(
             growths += 1
         else:  # mixed components: no branch fires, alpha unchanged
             idle += 1
+    if not write_back:
+        alpha = alpha_in
     a_ok, c_ok = correct_conditions(U0, tau0, U1, tau1, alpha, c1, c2)
     return PublishedStep(float(alpha), cycles, suitable, halvings, growths, idle, bool(a_ok), bool(c_ok))
