@@ -32,7 +32,8 @@ import numpy as np
 from .. import params as P
 from ..exceptions import BridgeError, FeedbackLostError
 from ..trajectory import Trajectory, time_parameterize
-from .protocol import PacketID, position_packet
+from .arm import BridgeArm, read_positions  # noqa: F401  (read_positions: kept importable here)
+from .protocol import position_packet
 from .safety import SafetyGuard, refuse_unsafe
 
 
@@ -105,15 +106,6 @@ class StreamResult:
     final_error: np.ndarray
 
 
-def read_positions(transport, device_ids=P.DEVICE_IDS, *, timeout: float = 0.1, retries: int = 3) -> np.ndarray:
-    """The joints' positions now [rad], asking each device (with retries)."""
-    out = []
-    for d in device_ids:
-        (x,) = transport.request(d, PacketID.POSITION, timeout=timeout, retries=retries)[PacketID.POSITION].floats()
-        out.append(x)
-    return np.array(out, dtype=float)
-
-
 def with_approach(traj: Trajectory, q_now, speed_fraction: float = 0.5) -> Trajectory:
     """``traj`` preceded by a straight joint-space move from ``q_now`` to its start, at rest."""
     move = time_parameterize([np.asarray(q_now, float), traj.start], v_max=P.V_MAX * speed_fraction,
@@ -150,7 +142,9 @@ def stream(
     from ..trajectory import JointLimits
 
     lim = JointLimits.of(limits)
-    q_now = read_positions(transport, device_ids)
+    arm = BridgeArm(transport, device_ids=device_ids, reply_timeout=cfg.reply_timeout or 0.6 * cfg.period,
+                    feedback_timeout=cfg.feedback_timeout, guard=guard)
+    q_now = arm.last
     off = np.abs(q_now - traj.start)
     if np.any(off > cfg.start_tolerance):
         if not approach:
@@ -164,13 +158,11 @@ def stream(
         refuse_unsafe(traj, limits)
 
     period = cfg.period
-    reply_timeout = cfg.reply_timeout or 0.6 * period
-    queries = [(d, (PacketID.POSITION,)) for d in device_ids]
     goal = traj.goal
     ticks = missed = 0
     meas = q_now
     settled = False
-    with guard or SafetyGuard(transport, device_ids):
+    with arm.guard:
         t0 = time.monotonic()
         last_feedback = t0
         k = 0
@@ -185,18 +177,14 @@ def stream(
             te = now - t0
             q_ref, qd_ref = traj.evaluate(te)
             setpoint = np.clip(q_ref + cfg.lead * qd_ref, lim.q_min, lim.q_max)
-            answers, arrived = transport.request_many(
-                queries, timeout=reply_timeout, return_times=True,
-                extra=[position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)],
-            )
+            got, arrived = arm.exchange([position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)])
             ticks += 1
-            got = [a.get(PacketID.POSITION) for a in answers]
-            if all(g is not None for g in got):
-                meas = np.array([g.floats()[0] for g in got])
+            if got is not None:
+                meas = got
                 last_feedback = time.monotonic()
                 if recorder is not None:
                     # stamped when the answers came (the measurement), with the reference then
-                    tm = max(float(np.mean(arrived)) - t0, te)  # the transport stamps with time.monotonic
+                    tm = max(arrived - t0, te)  # the transport stamps with time.monotonic
                     recorder.append(tm, traj.evaluate(tm)[0], meas)
                 if te >= traj.duration and np.all(np.abs(meas - goal) <= cfg.settle_tolerance):
                     settled = True
@@ -205,7 +193,7 @@ def stream(
                 missed += 1
                 silent = time.monotonic() - last_feedback
                 if silent > cfg.feedback_timeout:
-                    quiet = [f"0x{d:02X}" for d, g in zip(device_ids, got) if g is None]
+                    quiet = [f"0x{d:02X}" for d in arm.quiet]
                     raise FeedbackLostError(
                         f"no position feedback from device(s) {', '.join(quiet)} for {silent:.2f} s "
                         f"(timeout {cfg.feedback_timeout:.2f} s) at t = {te:.2f} s of {traj.duration:.2f} s; "

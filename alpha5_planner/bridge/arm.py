@@ -1,0 +1,150 @@
+"""The arm the host talks to: read the measured joints, send setpoints, stop.
+
+:class:`Arm` is the one notion of it, shared by ``alpha5 react`` (:mod:`alpha5_planner.reactive`)
+and the replay streaming (:func:`~.streamer.stream`). Its implementations:
+
+- :class:`SimulatedArm`: the emulator's arm dynamics (:class:`~.emulator.ArmModel`) in-process on a
+  clock passed in (simulated runs, deterministic);
+- :class:`BridgeArm`: the serial bridge over a :class:`~.transport.Transport`, which is the emulator on a
+  pty (``alpha5 emulate``, ``--emulator``) or the real arm on its port alike.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .. import params as P
+from ..exceptions import FeedbackLostError
+from .protocol import PacketID
+
+
+@runtime_checkable
+class Arm(Protocol):
+    """An arm the host talks to (simulated, the emulator or the real one): joints in, setpoints out, stop.
+
+    Packets are the Reach protocol's (:mod:`.protocol`): POSITION or VELOCITY setpoints per device.
+    """
+
+    def read(self) -> np.ndarray:
+        """The measured joints now, ``(base, shoulder, elbow, wrist)`` [rad]."""
+        ...
+
+    def send(self, packets) -> None:
+        """Send setpoint packets to the joints."""
+        ...
+
+    def exchange(self, packets=()) -> tuple[np.ndarray | None, float]:
+        """Send setpoints and read the joints in the same burst.
+
+        Returns ``(joints [rad] or None if the answer was incomplete, when they were measured [s],
+        on the arm's clock; NaN with None)``.
+        """
+        ...
+
+    def stop(self) -> None:
+        """Hold still and go to standby (also after a fault; never raises for a dead link)."""
+        ...
+
+
+def read_positions(transport, device_ids=P.DEVICE_IDS, *, timeout: float = 0.1, retries: int = 3) -> np.ndarray:
+    """The joints' positions now [rad], asking each device (with retries)."""
+    out = []
+    for d in device_ids:
+        (x,) = transport.request(d, PacketID.POSITION, timeout=timeout, retries=retries)[PacketID.POSITION].floats()
+        out.append(x)
+    return np.array(out, dtype=float)
+
+
+class SimulatedArm:
+    """The emulator's arm dynamics (:class:`~alpha5_planner.bridge.emulator.ArmModel`) in-process.
+
+    Same speed/acceleration limits, position loop and velocity mode as the emulator on a pty, with
+    the clock passed in. ``read()`` returns the joints now [rad]; ``send(packets)`` applies packets.
+    """
+
+    def __init__(self, q0, clock, *, position_gain: float = 10.0) -> None:
+        from .emulator import ArmModel, default_devices
+
+        self.clock = clock
+        self.model = ArmModel(default_devices(q0, position_gain=position_gain), position_gain=position_gain,
+                              now=clock.now())
+
+    def read(self) -> np.ndarray:
+        self.model.advance(self.clock.now())
+        return np.array([self.model.devices[d].position for d in P.DEVICE_IDS])
+
+    def send(self, packets) -> None:
+        now = self.clock.now()
+        for p in packets:
+            self.model.handle(p, now)
+
+    def stop(self) -> None:
+        from .protocol import Mode, mode_packet, velocity_packet
+
+        self.send([velocity_packet(d, 0.0) for d in P.DEVICE_IDS])
+        self.send([mode_packet(d, Mode.STANDBY) for d in P.DEVICE_IDS])
+
+    def exchange(self, packets=()) -> tuple[np.ndarray, float]:
+        self.send(packets)
+        return self.read(), self.clock.now()
+
+
+class BridgeArm:
+    """The arm (or the emulator) through the serial bridge's :class:`~alpha5_planner.bridge.transport.Transport`.
+
+    On construction asks every joint for its POSITION (with retries; :attr:`last`). ``exchange()``
+    writes the setpoints and asks every joint for its POSITION in one burst, waiting up to
+    ``reply_timeout`` [s]; an incomplete answer counts in :attr:`missed` and names the silent
+    devices in :attr:`quiet`. ``read()`` is an exchange without setpoints that reuses the last
+    positions on an incomplete answer, and after ``feedback_timeout`` [s] without a complete one
+    raises :class:`FeedbackLostError`. ``stop()`` is the bridge's hold and standby (:attr:`guard`, a
+    :class:`~.safety.SafetyGuard`, also usable as a context manager around a run).
+    """
+
+    def __init__(self, transport, *, device_ids: Sequence[int] = P.DEVICE_IDS, reply_timeout: float = 0.006,
+                 feedback_timeout: float = 0.3, guard=None) -> None:
+        from .safety import SafetyGuard
+
+        self.transport = transport
+        self.device_ids = tuple(device_ids)
+        self.guard = guard or SafetyGuard(transport, self.device_ids)
+        self.reply_timeout = reply_timeout
+        self.feedback_timeout = feedback_timeout
+        self._queries = [(d, (PacketID.POSITION,)) for d in self.device_ids]
+        self.last = read_positions(transport, self.device_ids)
+        self._last_time = time.monotonic()
+        self.missed = 0
+        self.quiet: tuple[int, ...] = ()
+
+    def exchange(self, packets=()) -> tuple[np.ndarray | None, float]:
+        answers, arrived = self.transport.request_many(self._queries, timeout=self.reply_timeout,
+                                                       extra=list(packets), return_times=True)
+        got = [a.get(PacketID.POSITION) for a in answers]
+        if any(g is None for g in got):
+            self.missed += 1
+            self.quiet = tuple(d for d, g in zip(self.device_ids, got) if g is None)
+            return None, math.nan
+        self.last = np.array([g.floats()[0] for g in got])
+        self._last_time = time.monotonic()
+        self.quiet = ()
+        return self.last.copy(), float(np.mean(arrived))
+
+    def read(self) -> np.ndarray:
+        if self.exchange()[0] is None:
+            silent = time.monotonic() - self._last_time
+            if silent > self.feedback_timeout:
+                quiet = [f"0x{d:02X}" for d in self.quiet]
+                raise FeedbackLostError(f"no position feedback from device(s) {', '.join(quiet)} for "
+                                        f"{silent:.2f} s (timeout {self.feedback_timeout:.2f} s)")
+        return self.last.copy()
+
+    def send(self, packets) -> None:
+        self.transport.send(*packets)
+
+    def stop(self) -> None:
+        self.guard.stop()
