@@ -129,13 +129,13 @@ def _robot():
 
 def load_task_scene(spec: str):
     """The :class:`Scene` of a task's ``scene`` field (a fresh object each call)."""
-    from . import benchmarks
+    from .benchmark.queries import SCENE_NAMES, load_scene
     from .scene import Scene
 
     if spec.lstrip().startswith("{"):
         return Scene.from_dict(json.loads(spec))
-    if spec in benchmarks.SCENE_NAMES:
-        return benchmarks.load_scene(spec)
+    if spec in SCENE_NAMES:
+        return load_scene(spec)
     return Scene.from_toml(spec)
 
 

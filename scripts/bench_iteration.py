@@ -16,7 +16,7 @@ import platform
 import time
 from pathlib import Path
 
-from alpha5_planner.fields import benchmark_iteration
+from alpha5_planner.benchmark.iteration import benchmark_iteration
 
 
 def main(argv=None) -> int:

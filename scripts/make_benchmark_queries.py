@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Generate the benchmark's fixed query set (alpha5_planner/scenes/queries.json).
+"""Generate the benchmark's fixed query set (alpha5_planner/benchmark/scenes/queries.json).
 
 Each query's start and goal are collision-free with a clearance of at least 5 mm, at least 1 rad
 apart, and connected by OMPL RRT-Connect within a generous budget (so every query is feasible);
@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from alpha5_planner.benchmarks import SCENE_NAMES, generate_queries, queries_path, write_queries
+from alpha5_planner.benchmark.queries import SCENE_NAMES, generate_queries, queries_path, write_queries
 
 
 def main(argv=None) -> int:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from alpha5_planner import benchmarks
+from alpha5_planner import benchmark
 from alpha5_planner.collision import CollisionModel, densify
 from alpha5_planner.planning import Status, plan
 from alpha5_planner.scene import Scene, thesis_scene
@@ -43,14 +43,14 @@ def test_auto_solves_every_chapter_4_case(robot, name, obstacle, query):
 
 
 def test_auto_on_a_seeded_sample_of_the_benchmark(robot):
-    queries = benchmarks.load_queries()
+    queries = benchmark.load_queries()
     rng = np.random.default_rng(2024)
     sample = [queries[i] for i in sorted(rng.choice(len(queries), size=15, replace=False))]
     assert {q.scene for q in sample} == {"free", "tank_corner", "clutter"}
     scenes = {}
     colliding_lines = 0
     for i, q in enumerate(sample):
-        scene = scenes.setdefault(q.scene, benchmarks.load_scene(q.scene))
+        scene = scenes.setdefault(q.scene, benchmark.load_scene(q.scene))
         r = plan(robot, scene, q.start, q.goal, method="auto", seed=i)
         assert r.success, (q.scene, r.message)
         independent_check(robot, scene, r.path, q.start, q.goal)

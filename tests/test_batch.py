@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 import pytest
 
 from alpha5_planner.batch import SerialExecutor, Task, canonical, read_results, run_batch, scene_spec
-from alpha5_planner.benchmarks import load_queries
+from alpha5_planner.benchmark.queries import load_queries
 from alpha5_planner.exceptions import PlanningError
 from alpha5_planner.scene import thesis_scene
 

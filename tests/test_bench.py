@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from alpha5_planner.benchmarks import SCENE_NAMES, load_queries, load_scene, query_stats
+from alpha5_planner.benchmark.queries import SCENE_NAMES, load_queries, load_scene, query_stats
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import SceneError
 
@@ -78,7 +78,7 @@ def test_bench_help_explains_the_options(capsys):
 
 
 def test_unknown_method_is_refused():
-    from alpha5_planner.bench import run_benchmark
+    from alpha5_planner.benchmark.runner import run_benchmark
     from alpha5_planner.exceptions import PlanningError
 
     with pytest.raises(PlanningError, match="unknown method"):

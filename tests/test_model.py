@@ -82,7 +82,7 @@ def test_geometry_follows_the_real_arm_not_dh_chords():
 
 
 def test_urdf_ships_inside_the_wheel(tmp_path):
-    """A built wheel carries alpha5_planner/urdf/alpha5.urdf, identical to the committed file."""
+    """A built wheel carries alpha5_planner/urdf/alpha5.urdf and the benchmark's scenes, identical to the committed files."""
     pytest.importorskip("hatchling")
     r = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path), str(ROOT)],
@@ -93,3 +93,7 @@ def test_urdf_ships_inside_the_wheel(tmp_path):
     (wheel,) = tmp_path.glob("alpha5_planner-*.whl")
     with zipfile.ZipFile(wheel) as z:
         assert z.read("alpha5_planner/urdf/alpha5.urdf").decode() == urdf_text()
+        # the benchmark's package data: its scenes and fixed queries, byte for byte
+        data = ROOT / "alpha5_planner" / "benchmark" / "scenes"
+        for name in ("free.toml", "tank_corner.toml", "clutter.toml", "queries.json"):
+            assert z.read(f"alpha5_planner/benchmark/scenes/{name}") == (data / name).read_bytes()

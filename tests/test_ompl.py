@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("ompl")
 
-from alpha5_planner.benchmarks import load_queries, load_scene  # noqa: E402
+from alpha5_planner.benchmark.queries import load_queries, load_scene  # noqa: E402
 from alpha5_planner.collision import CollisionModel  # noqa: E402
 from alpha5_planner.exceptions import PlanningError  # noqa: E402
 from alpha5_planner.kinematics import Kinematics  # noqa: E402

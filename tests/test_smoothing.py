@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from alpha5_planner.benchmarks import load_queries, load_scene
+from alpha5_planner.benchmark.queries import load_queries, load_scene
 from alpha5_planner.collision import CollisionModel, densify
 from alpha5_planner.exceptions import PlanningError
 from alpha5_planner.planners import smoothing as S

@@ -11,7 +11,7 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..bench import DEFAULT_METHODS  # light: no planner is imported here
+    from ..benchmark.runner import DEFAULT_METHODS  # light: no planner is imported here
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = (
@@ -42,8 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from ..bench import print_table, run_benchmark, write_docs, write_json
-    from ..benchmarks import load_queries
+    from ..benchmark.runner import print_table, run_benchmark, write_docs, write_json
+    from ..benchmark.queries import load_queries
     from ..exceptions import PlanningError
 
     if args.workers < 1:

@@ -7,12 +7,11 @@
 """
 
 from .attractive import JointAttraction, PointAttraction
-from .benchmark import benchmark_iteration
 from .base import FieldState, FieldTerm
 from .potential import PotentialField, TermValue, pf_field, thesis_arm_geometry, thesis_field
 from .repulsive import Repulsion
 
 __all__ = [
-    "benchmark_iteration", "FieldState", "FieldTerm", "JointAttraction", "PointAttraction", "PotentialField", "Repulsion",
+    "FieldState", "FieldTerm", "JointAttraction", "PointAttraction", "PotentialField", "Repulsion",
     "TermValue", "pf_field", "thesis_arm_geometry", "thesis_field",
 ]

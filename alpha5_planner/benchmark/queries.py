@@ -1,12 +1,12 @@
 """The benchmark's scenes and its fixed set of feasible queries.
 
-Three scenes ship with the package (``alpha5_planner/scenes/*.toml``):
+Three scenes ship with the package (``alpha5_planner/benchmark/scenes/*.toml``):
 
 - ``free``: no obstacles; only the arm's own links constrain it (self-collision);
 - ``tank_corner``: the floor and two walls of a tank corner as half-spaces;
 - ``clutter``: spheres, boxes and cylinders inside the arm's reach.
 
-The queries (``alpha5_planner/scenes/queries.json``) are generated once by
+The queries (``alpha5_planner/benchmark/scenes/queries.json``) are generated once by
 ``scripts/make_benchmark_queries.py`` (:func:`generate_queries`) and shipped, so every run of the
 benchmark plans the same queries. Each query's start and goal have a clearance of at least
 ``clearance`` (5 mm), are at least ``min_separation`` apart in joint space, and were connected by
@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .exceptions import PlanningError, SceneError
-from .scene import Scene
+from ..exceptions import PlanningError, SceneError
+from ..scene import Scene
 
 SCENE_NAMES: tuple[str, ...] = ("free", "tank_corner", "clutter")
 QUERIES_FILE = "queries.json"
@@ -37,7 +37,7 @@ QUICK_PER_SCENE = 10
 
 def scenes_dir() -> Path:
     """The package folder holding the scene TOML files and the query set."""
-    return Path(str(importlib.resources.files("alpha5_planner") / "scenes"))
+    return Path(str(importlib.resources.files("alpha5_planner.benchmark") / "scenes"))
 
 
 def scene_path(name: str) -> Path:
@@ -210,9 +210,9 @@ def generate_queries(
     """
     from tqdm import tqdm
 
-    from .collision import CollisionModel
-    from .planners.ompl_rrt import connect_result
-    from .robot import load_robot
+    from ..collision import CollisionModel
+    from ..planners.ompl_rrt import connect_result
+    from ..robot import load_robot
 
     robot = load_robot()
     out: list[BenchmarkQuery] = []

@@ -1,6 +1,6 @@
 """The benchmark: every planner on the same fixed queries, side by side.
 
-:func:`run_benchmark` plans each query of :mod:`alpha5_planner.benchmarks` with each method
+:func:`run_benchmark` plans each query of :mod:`.queries` with each method
 through :func:`alpha5_planner.planning.plan` (``on_invalid="status"``, so the same independent
 dense check judges every planner) and summarises, per method:
 
@@ -13,8 +13,7 @@ dense check judges every planner) and summarises, per method:
 - and paired ratios against ``ompl-rrtconnect`` on the queries both solved.
 
 At the top of the report: ``pf_iteration_us_p50`` and ``floor_iteration_us_p50``, from
-``alpha5_planner.fields.benchmark_iteration()`` when the fields package provides it (else null,
-with a note), measured in the same run.
+:func:`.iteration.benchmark_iteration`, measured in the same run.
 
 Methods that are not importable here (not written yet, or an optional dependency missing) are
 skipped with a printed note. :func:`write_docs` turns a report into ``benchmark.md`` with a
@@ -34,9 +33,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .batch import SerialExecutor, Task, run_batch
-from .benchmarks import SCENE_NAMES, BenchmarkQuery, load_queries, query_stats
-from .exceptions import PlanningError
+from ..batch import SerialExecutor, Task, run_batch
+from ..exceptions import PlanningError
+from .queries import SCENE_NAMES, BenchmarkQuery, load_queries, query_stats
 
 #: Methods in the order the report lists them.
 DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect")
@@ -46,7 +45,7 @@ REFERENCE = "ompl-rrtconnect"
 
 def available_methods(methods: Sequence[str]) -> tuple[list[str], dict[str, str]]:
     """(methods that can run here, {method: why not} for the others)."""
-    from .planning import PLANNERS, get_planner
+    from ..planning import PLANNERS, get_planner
 
     ok, skipped = [], {}
     for m in methods:
@@ -62,21 +61,14 @@ def available_methods(methods: Sequence[str]) -> tuple[list[str], dict[str, str]
 
 
 def iteration_microbenchmark() -> tuple[dict, str]:
-    """``pf_iteration_us_p50`` and ``floor_iteration_us_p50`` from the fields package, if it has
-    ``benchmark_iteration()`` (returning a dict with those keys); else nulls and why."""
-    none = {"pf_iteration_us_p50": None, "floor_iteration_us_p50": None}
-    try:
-        from . import fields
-    except ImportError as e:
-        return none, f"alpha5_planner.fields is not importable ({e})"
-    fn = getattr(fields, "benchmark_iteration", None)
-    if fn is None:
-        return none, "alpha5_planner.fields has no benchmark_iteration() yet"
-    out = fn()
-    if not isinstance(out, dict) or not all(k in out for k in none):
-        raise PlanningError(f"fields.benchmark_iteration() must return a dict with {sorted(none)}, got {out!r}")
-    extra = {k: v for k, v in out.items() if k not in none}
-    return {**{k: (None if out[k] is None else float(out[k])) for k in none}, **({"iteration_details": extra} if extra else {})}, ""
+    """``pf_iteration_us_p50`` and ``floor_iteration_us_p50`` from :func:`.iteration.benchmark_iteration`,
+    measured now (its other numbers under ``iteration_details``), and an empty note."""
+    from .iteration import benchmark_iteration
+
+    keys = ("pf_iteration_us_p50", "floor_iteration_us_p50")
+    out = benchmark_iteration()
+    extra = {k: v for k, v in out.items() if k not in keys}
+    return {**{k: (None if out[k] is None else float(out[k])) for k in keys}, **({"iteration_details": extra} if extra else {})}, ""
 
 
 def _pct(values, q) -> float | None:
@@ -299,7 +291,7 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         f"Written by `{command}` on {report['created']} ({report['machine']['platform']}, "
         f"{report['machine']['cpus']} CPUs, Python {report['machine']['python']}; {report['workers']} worker(s)).",
         "",
-        f"{q['n']} fixed feasible queries (`alpha5_planner/scenes/queries.json`, made by "
+        f"{q['n']} fixed feasible queries (`alpha5_planner/benchmark/scenes/queries.json`, made by "
         "`scripts/make_benchmark_queries.py`) over the scenes "
         + ", ".join(f"`{s}` ({v['n']})" for s, v in q["per_scene"].items())
         + f"; the straight joint-space line from start to goal collides for {100 * q['straight_line_collides']:.0f} % of them. "

@@ -56,7 +56,7 @@ def benchmark_iteration(robot: Robot | None = None, *, queries: int = 8, repeats
     ``computed_pairs_mean``, ``active_pairs_mean``, ``ratio_to_floor`` and ``iterations``.
     """
     from ..planners.pf import PFOptions
-    from .potential import pf_field
+    from ..fields.potential import pf_field
 
     robot = robot or load_robot()
     scene = three_obstacle_scene()
