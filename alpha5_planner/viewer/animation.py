@@ -1,0 +1,281 @@
+"""Animations: a path, a trajectory or a plan result played in meshcat, and recorded runs (the
+bridge's CSV, with their obstacle log), with the readers of those files.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import params as P
+from ..exceptions import ConfigurationError
+from ..scene import Scene
+from .tree import ARM, COLORS, COMMANDED, OBSTACLES, TRACE, ViewerError, _Y_TO_Z, _safe
+
+
+#: Recording CSV columns (the reactive controller's format): ``t``, then ``cmd_<joint>`` and
+#: ``meas_<joint>`` for each joint of ``q = (base, shoulder, elbow, wrist)``, radians.
+RECORDING_COMMANDED = tuple(f"cmd_{n}" for n in P.JOINT_NAMES)
+RECORDING_MEASURED = tuple(f"meas_{n}" for n in P.JOINT_NAMES)
+
+
+@dataclass(frozen=True)
+class AnimationRecord:
+    """What the last animation shows.
+
+    Attributes:
+        times: (F,) frame times from the start of the clip [s].
+        q: (F, 4) arm configurations at those frames [rad].
+        fps: frames per second of the clip.
+        tracks: the scene-tree paths that the clip moves.
+        trace: (F, 3) positions of the traced frame [m], or None.
+        obstacle_positions: obstacle name -> (F, 3) positions of the moving obstacles [m].
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+    fps: float
+    tracks: tuple[str, ...]
+    trace: np.ndarray | None = None
+    obstacle_positions: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1] - self.times[0]) if len(self.times) else 0.0
+
+
+def path_timing(path: np.ndarray, v_max: np.ndarray) -> np.ndarray:
+    """Times [s] of a path's waypoints if every segment is run at the rated speeds.
+
+    Each segment takes the time of its slowest joint at that joint's rated speed (no
+    acceleration phases): the motion a planner's path stands for, not a trajectory for the arm
+    (that is :func:`alpha5_planner.trajectory.time_parameterize`).
+    """
+    steps = np.abs(np.diff(path, axis=0)) / np.asarray(v_max, dtype=float)
+    return np.r_[0.0, np.cumsum(steps.max(axis=1))] if len(path) > 1 else np.zeros(1)
+
+
+def read_recording(csv_path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``(t, measured, commanded)`` from a recorded run's CSV.
+
+    The CSV has a header with ``t``, ``meas_base, ..., meas_wrist`` and optionally
+    ``cmd_base, ..., cmd_wrist`` (other columns are ignored); times in seconds, angles in
+    radians. ``commanded`` is None if the file has no ``cmd_`` columns.
+    """
+    path = Path(csv_path)
+    try:
+        with open(path, newline="") as f:
+            rows = [r for r in csv.reader(f) if r and any(c.strip() for c in r)]
+    except OSError as e:
+        raise ViewerError(f"cannot read recording CSV {str(path)!r}: {e}") from e
+    if not rows:
+        raise ViewerError(f"recording CSV {str(path)!r} is empty; expected a header t,cmd_base,...,meas_base,...")
+    header = [h.strip() for h in rows[0]]
+    needed = ("t", *RECORDING_MEASURED)
+    missing = [c for c in needed if c not in header]
+    if missing:
+        raise ViewerError(
+            f"recording CSV {str(path)!r} lacks the column(s) {', '.join(missing)}; it needs "
+            f"{', '.join(needed)} (and optionally {', '.join(RECORDING_COMMANDED)}); its header is {','.join(header)}"
+        )
+    if len(rows) < 2:
+        raise ViewerError(f"recording CSV {str(path)!r} has a header but no samples")
+    try:
+        data = np.array([[float(c) for c in r] for r in rows[1:]], dtype=float)
+    except ValueError as e:
+        raise ViewerError(f"recording CSV {str(path)!r} has a non-numeric value: {e}") from e
+    if data.ndim != 2 or data.shape[1] != len(header):
+        raise ViewerError(f"recording CSV {str(path)!r}: every row must have {len(header)} values like its header")
+    col = {h: i for i, h in enumerate(header)}
+    t = data[:, col["t"]]
+    if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(data)):
+        raise ViewerError(f"recording CSV {str(path)!r}: times must increase strictly and every value be finite")
+    meas = data[:, [col[c] for c in RECORDING_MEASURED]]
+    cmd = data[:, [col[c] for c in RECORDING_COMMANDED]] if all(c in col for c in RECORDING_COMMANDED) else None
+    return t, meas, cmd
+
+
+def read_obstacle_log(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``REC.obstacles.csv`` (``t,<name>_x,<name>_y,<name>_z,...``) as ``{name: (t, positions)}``."""
+    import csv
+
+    with open(path, newline="") as f:
+        rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    head = rows[0] if rows else []
+    if not head or head[0] != "t" or (len(head) - 1) % 3:
+        raise ViewerError(f"{path} is not an obstacle log: its header must be t,<name>_x,<name>_y,<name>_z,...")
+    data = np.array([[float(v) for v in r] for r in rows[1:] if len(r) == len(head)], dtype=float).reshape(-1, len(head))
+    return {head[1 + 3 * i][:-2]: (data[:, 0], data[:, 1 + 3 * i : 4 + 3 * i]) for i in range((len(head) - 1) // 3)}
+
+
+def load_plan_path(plan_file) -> np.ndarray:
+    """The (N, 4) joint path [rad] of a plan file (``PlanResult.to_json()`` format)."""
+    import json
+
+    path = Path(plan_file)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as e:
+        raise ViewerError(f"cannot read plan file {str(path)!r}: {e}") from e
+    except json.JSONDecodeError as e:
+        raise ViewerError(f"plan file {str(path)!r} is not valid JSON: {e}") from e
+    if not isinstance(data, dict) or "path" not in data:
+        raise ViewerError(f"plan file {str(path)!r} has no 'path' (a list of [base, shoulder, elbow, wrist] in radians)")
+    try:
+        q = np.asarray(data["path"], dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ViewerError(f"plan file {str(path)!r}: 'path' must be a list of 4 numbers per waypoint") from e
+    if q.ndim != 2 or q.shape[1] != P.NQ or len(q) == 0 or not np.all(np.isfinite(q)):
+        raise ViewerError(
+            f"plan file {str(path)!r}: 'path' must be N >= 1 finite waypoints of 4 values (radians), got shape {q.shape}"
+        )
+    return q
+
+
+class Animations:
+    """Paths, trajectories and recordings as meshcat animations (mixed into :class:`~.core.Viewer`)."""
+
+    def _motion(self, motion, times) -> tuple[np.ndarray, np.ndarray, Any]:
+        """(t, q, evaluator) of a PlanResult, a Trajectory or an (N, 4) path."""
+        if hasattr(motion, "t") and hasattr(motion, "q") and hasattr(motion, "evaluate"):  # Trajectory
+            if times is not None:
+                raise ViewerError("a Trajectory carries its own times; do not pass times")
+            t = np.asarray(motion.t, dtype=float)
+            return t - t[0], np.asarray(motion.q, dtype=float), lambda ts: motion.evaluate(ts + t[0])[0]
+        path = np.asarray(motion.path if hasattr(motion, "path") else motion, dtype=float)
+        if path.ndim != 2 or path.shape[1] != P.NQ or len(path) == 0:
+            raise ConfigurationError(f"a path must be N >= 1 joint vectors of 4 values [rad], got shape {path.shape}")
+        if not np.all(np.isfinite(path)):
+            raise ConfigurationError("the path has non-finite values")
+        if times is None:
+            t = path_timing(path, self.robot.v_max)
+        else:
+            t = np.asarray(times, dtype=float)
+            if t.shape != (len(path),) or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
+                raise ViewerError(f"times must be {len(path)} finite non-decreasing values [s], one per waypoint")
+            t = t - t[0]
+        return t, path, None
+
+    def animate(
+        self,
+        motion,
+        *,
+        times=None,
+        duration: float | None = None,  # [s] stretch the motion to this length (None: its own)
+        fps: float = 30.0,  # [1/s]
+        trace: str | None = "ee",
+        play: bool = True,
+        repetitions: int = 1,
+        time_offset: float = 0.0,  # [s] scene time at the start (for moving obstacles)
+        commanded=None,
+        obstacle_tracks: dict | None = None,
+    ) -> AnimationRecord:
+        """Animate the arm along a path or a timed trajectory, with the end-effector trace.
+
+        ``motion`` is a :class:`~alpha5_planner.planning.PlanResult`, an (N, 4) path [rad] or a
+        :class:`~alpha5_planner.trajectory.Trajectory`. A path is timed at the rated joint
+        speeds (:func:`path_timing`) unless ``times`` [s] are given; ``duration`` rescales
+        either. Moving obstacles of the scene move with the clip (their scene time is
+        ``time_offset`` + clip time). ``trace`` names the frame whose path is drawn as a line
+        (None: no trace). ``commanded`` is an optional second (F, 4) configuration series at the
+        same frames, shown as a translucent arm (see :meth:`animate_recording`).
+        ``obstacle_tracks`` maps obstacle names to ``(times (M,) [s], positions (M, 3) [m])``
+        (scene time): those obstacles follow the track, interpolated at each frame, instead of
+        their scene velocity (e.g. obstacles a perception callback moved during a reactive run).
+        """
+        if not (np.isfinite(fps) and fps > 0):
+            raise ViewerError(f"fps must be a positive number of frames per second, got {fps!r}")
+        t, q, evaluate = self._motion(motion, times)
+        total = float(t[-1])
+        if duration is not None:
+            if not (np.isfinite(duration) and duration > 0):
+                raise ViewerError(f"duration must be a positive number of seconds, got {duration!r}")
+            scale = duration / total if total > 0 else 1.0
+            t, total = t * scale, float(duration)
+        else:
+            scale = 1.0
+        n = max(2, int(math.ceil(total * fps - 1e-9)) + 1)
+        ft = np.arange(n) / fps
+        ft[-1] = min(ft[-1], total) if total > 0 else ft[-1]
+        if evaluate is not None:
+            fq = evaluate(np.clip(ft / scale, 0.0, t[-1] / scale))
+        elif len(q) == 1 or total == 0:
+            fq = np.repeat(q[:1], n, axis=0) if total == 0 else np.column_stack([np.interp(ft, t, q[:, j]) for j in range(P.NQ)])
+        else:
+            fq = np.column_stack([np.interp(ft, t, q[:, j]) for j in range(P.NQ)])
+        cmd = None
+        if commanded is not None:
+            cmd = np.asarray(commanded, dtype=float)
+            if cmd.shape != fq.shape:
+                raise ViewerError(f"commanded must have one configuration per frame, shape {fq.shape}, got {cmd.shape}")
+        anim = self._mc.animation.Animation(default_framerate=fps)
+        root = self._mc.path.Path(("meshcat",))
+        arm_paths = self._arm_paths(ARM)
+        tracks = list(arm_paths)
+        tracked = {}
+        for name, (tt, pp) in (obstacle_tracks or {}).items():
+            o = self.scene.obstacle(name)  # a clear error for an unknown name
+            tt, pp = np.asarray(tt, dtype=float), np.asarray(pp, dtype=float)
+            if o.kind != "halfspace" and len(tt):
+                tracked[name] = np.column_stack([np.interp(time_offset + ft, tt, pp[:, j]) for j in range(3)])
+        moving = [o for o in self.scene if (o.moving or o.name in tracked) and o.kind != "halfspace"]
+        obstacle_positions = {
+            o.name: tracked[o.name] if o.name in tracked else np.array([o.position_at(time_offset + tt) for tt in ft])
+            for o in moving
+        }
+        if cmd is not None:
+            if COMMANDED not in {p.rsplit("/", 1)[0] for p in self.objects}:
+                self._draw_arm(COMMANDED, color=COLORS["commanded"], opacity=0.3)
+            tracks += self._arm_paths(COMMANDED)
+        tracks += [f"{OBSTACLES}/{_safe(o.name)}" for o in moving]
+        for k in range(n):
+            frame = self._mc.animation.AnimationFrameVisualizer(anim, root, k)
+            for path, T in zip(arm_paths, self._arm_placements(fq[k])):
+                frame[path].set_transform(T @ _Y_TO_Z if self.objects[path].shape == "cylinder" else T)
+            if cmd is not None:
+                for path, T in zip(self._arm_paths(COMMANDED), self._arm_placements(cmd[k])):
+                    frame[path].set_transform(T @ _Y_TO_Z if self.objects[path].shape == "cylinder" else T)
+            for o in moving:
+                frame[f"{OBSTACLES}/{_safe(o.name)}"].set_transform(self._obstacle_pose(o, obstacle_positions[o.name][k]))
+        trace_pts = None
+        self.delete(TRACE)
+        if trace is not None:
+            self.robot.frame_id(trace)  # a clear error for an unknown frame
+            trace_pts = np.array([self._kin.update(qq, check=False).frame_position(trace) for qq in fq])
+            self._draw_line(TRACE, trace_pts, COLORS["trace"], info={"frame": trace})
+        self.set_configuration(fq[0])
+        if cmd is not None:
+            for path, T in zip(self._arm_paths(COMMANDED), self._arm_placements(cmd[0])):
+                self._place(path, T)
+        for o in moving:
+            self._place(f"{OBSTACLES}/{_safe(o.name)}", self._obstacle_pose(o, obstacle_positions[o.name][0]))
+        self._send(self._mc.commands.SetAnimation(anim, play=play, repetitions=int(repetitions)))
+        self.animation = AnimationRecord(ft, fq, float(fps), tuple(tracks), trace_pts, obstacle_positions)
+        return self.animation
+
+    def animate_recording(self, csv_path, scene: Scene | None = None, *, fps: float = 30.0, show_commanded: bool = True, **kwargs) -> AnimationRecord:
+        """Replay a recorded run (CSV ``t,cmd_base,...,meas_base,...``, see :func:`read_recording`).
+
+        The measured arm moves as recorded; the commanded one (if the file has it and
+        ``show_commanded``) moves alongside, translucent; obstacles of ``scene`` (default the
+        viewer's) move as their velocities say at the recording's times. Other keyword
+        arguments go to :meth:`animate`.
+        """
+        t, meas, cmd = read_recording(csv_path)
+        if scene is not None:
+            self.draw_scene(scene)
+        log = Path(csv_path).with_suffix("")
+        log = log.with_name(log.name + ".obstacles.csv")
+        if log.is_file() and "obstacle_tracks" not in kwargs:
+            kwargs["obstacle_tracks"] = {k: v for k, v in read_obstacle_log(log).items() if k in self.scene}
+        commanded = None
+        if show_commanded and cmd is not None:
+            n = max(2, int(math.ceil((t[-1] - t[0]) * fps - 1e-9)) + 1)
+            ft = np.minimum(t[0] + np.arange(n) / fps, t[-1])
+            commanded = np.column_stack([np.interp(ft, t, cmd[:, j]) for j in range(P.NQ)])
+        return self.animate(meas, times=t, fps=fps, time_offset=float(t[0]), commanded=commanded, **kwargs)
