@@ -62,7 +62,8 @@ times every tick, and leaves the arm safe: holding the goal when reached, otherw
 then STANDBY (also on Ctrl-C or any error), with the recording kept.
 
 The rooms: :mod:`.options` (settings, constants, outcomes, the tick's command), :mod:`.sources`
-(obstacle sources), :mod:`.safety_filter` (the least-distance filter), :mod:`.controller` (the
+(obstacle sources), :mod:`.safety_filter` (the least-distance filter), :mod:`.escape` (the escape
+check), :mod:`.controller` (the
 tick), :mod:`.loop` (the run loop, clocks, recordings and their readers), :mod:`.episodes` (random
 episodes and their independent clearance evaluation). The arms live with the bridge
 (:mod:`alpha5_planner.bridge.arm`) and are re-exported here.
