@@ -8,35 +8,42 @@ Rooms::
 
 It sits on top of the planning core (it imports ``planning``, ``planners``, ``fields``,
 ``collision``, ``batch``); nothing in the core imports it. ``alpha5 bench`` (``commands/bench.py``)
-and the scripts are its callers. Names here load on first use.
+and the scripts are its callers. ``iteration`` (it imports Pinocchio) loads only when imported itself.
 """
 
 from __future__ import annotations
 
-import importlib
+from .queries import (
+    QUERIES_FILE,
+    QUICK_PER_SCENE,
+    SCENE_NAMES,
+    BenchmarkQuery,
+    generate_queries,
+    load_queries,
+    load_scene,
+    queries_path,
+    query_stats,
+    scene_path,
+    scenes_dir,
+    write_queries,
+)
+from .runner import (
+    DEFAULT_METHODS,
+    REFERENCE,
+    available_methods,
+    iteration_microbenchmark,
+    markdown_table,
+    print_table,
+    run_benchmark,
+    summarise,
+    write_docs,
+    write_json,
+    write_plots,
+)
 
-_EXPORTS = {
-    "SCENE_NAMES": "queries", "QUERIES_FILE": "queries", "QUICK_PER_SCENE": "queries", "BenchmarkQuery": "queries",
-    "scenes_dir": "queries", "scene_path": "queries", "load_scene": "queries", "queries_path": "queries",
-    "load_queries": "queries", "query_stats": "queries", "generate_queries": "queries", "write_queries": "queries",
-    "DEFAULT_METHODS": "runner", "REFERENCE": "runner", "available_methods": "runner",
-    "iteration_microbenchmark": "runner", "summarise": "runner", "run_benchmark": "runner",
-    "print_table": "runner", "markdown_table": "runner", "write_json": "runner", "write_plots": "runner",
-    "write_docs": "runner",
-    "benchmark_iteration": "iteration", "three_obstacle_scene": "iteration",
-}
-
-__all__ = list(_EXPORTS)
-
-
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'alpha5_planner.benchmark' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(__all__)
+__all__ = [
+    "QUERIES_FILE", "QUICK_PER_SCENE", "SCENE_NAMES", "BenchmarkQuery", "generate_queries", "load_queries",
+    "load_scene", "queries_path", "query_stats", "scene_path", "scenes_dir", "write_queries",
+    "DEFAULT_METHODS", "REFERENCE", "available_methods", "iteration_microbenchmark", "markdown_table",
+    "print_table", "run_benchmark", "summarise", "write_docs", "write_json", "write_plots",
+]
