@@ -5,6 +5,7 @@ Layers, each usable alone (see ``docs/bridge.md``)::
     protocol   packets <-> bytes, the stream reader (pure, no I/O)
     transport  pyserial's serial_for_url, a reader thread, request/response, half duplex
     emulator   the arm on a pseudo-terminal or TCP port, with fault injection
+    arm        the Arm the host talks to: BridgeArm (over a transport), SimulatedArm (in-process)
     streamer   a timed trajectory at a fixed rate with velocity feed-forward
     safety     refuse before sending; hold and standby when anything goes wrong
     recording  the CSV written as it goes, .npz/.mat exports, tracking error and plot
@@ -21,6 +22,7 @@ _EXPORTS = {
     "encode_packet": "protocol", "decode_packet": "protocol",
     "Transport": "transport",
     "Emulator": "emulator", "EmulatorProcess": "emulator", "Faults": "emulator",
+    "Arm": "arm", "BridgeArm": "arm", "SimulatedArm": "arm", "read_positions": "arm",
     "stream": "streamer", "StreamConfig": "streamer", "StreamResult": "streamer",
     "SafetyGuard": "safety", "hold_and_standby": "safety", "refuse_unsafe": "safety",
     "CsvRecorder": "recording", "Recording": "recording", "load_recording": "recording",
