@@ -61,7 +61,6 @@ def plot_front_view(robot, result, scene, out, title: str = "") -> Path:
                 continue
             p, _ = scene.pose(o.name)
             ax.scatter(p[1], p[2], color="tab:red", s=40, label=f"{o.kind} obstacle")
-            r = getattr(o, "radius", None)
             ax.add_patch(plt.Circle((p[1], p[2]), 0.08, fill=False, ls=":", color="tab:red", label="d0 = 8 cm"))
     ax.set_xlabel("y [m]")
     ax.set_ylabel("z [m]")

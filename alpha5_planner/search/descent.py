@@ -2,9 +2,10 @@
 
     q_{k+1} = q_k + alpha_k tau_k / |tau_k|,     tau = -grad U
 
-with a constant ``alpha`` (the thesis's baseline) or ``alpha_k`` from a strong-Wolfe line search;
-optional random walks when a detector says the descent is stuck; joint limits never left
-(clipping, or projecting the direction onto the feasible box); optional certification that every
+with a constant ``alpha`` (the thesis's baseline), ``alpha_k`` from a strong-Wolfe line search, or
+from the thesis's Wolfe loop as printed (:mod:`.published`); optional random walks when a detector
+says the descent is stuck; joint limits clipped, the direction projected onto the feasible box,
+or (``limits="none"``, the thesis's own setting) not looked at; optional certification that every
 step's segment is collision-free.
 """
 
