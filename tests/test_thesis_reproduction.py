@@ -202,7 +202,7 @@ def test_joint_reference_test_of_section_3_1():
             arm = emu.joint_positions()
     assert r.reached_end
     np.testing.assert_allclose(arm, np.full(4, math.pi), atol=D(0.5))
-    # one joint at a time: while the reference is the k-th, only joints < k have reached pi
+    # one joint at a time: each of the five references was in force in turn, in order
     assert list(np.unique(r.index)) == [0, 1, 2, 3, 4]
 
 
