@@ -87,7 +87,8 @@ def test_velocity_command_mode_drives_the_joints_by_velocity_and_reaches_the_goa
     pos = [e for e in rx if e["packet"] == "POSITION"]
     assert len(vel) >= 4 * 50  # at least half a second of velocity commands at 100 Hz
     assert any(abs(e["data"][0]) > 0.05 for e in vel)  # they moved the arm
-    assert len(pos) == len(P.DEVICE_IDS) and min(e["t"] for e in pos) > max(e["t"] for e in vel)  # only the final hold
+    # POSITION only for the final hold at the goal, after every velocity command (in the log's order)
+    assert len(pos) == len(P.DEVICE_IDS) and min(rx.index(e) for e in pos) > max(rx.index(e) for e in vel)
     for e in vel:  # every velocity command within the rated speed of its joint
         assert abs(e["data"][0]) <= P.V_MAX[P.DEVICE_IDS.index(e["device"])] * 1.0001
     r = load_recording(rec)

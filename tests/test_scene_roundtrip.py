@@ -80,7 +80,7 @@ def _shape_params(g) -> tuple:
     if isinstance(g, coal.Capsule):
         return ("capsule", g.radius, g.halfLength)
     if isinstance(g, coal.Halfspace):
-        return ("halfspace", *np.round([*np.asarray(g.n), g.d], 14).tolist())  # Coal renormalises: ulps
+        return ("halfspace", *np.asarray(g.n).tolist(), g.d)
     g.computeLocalAABB()
     return ("mesh", g.num_vertices, *np.asarray(g.aabb_local.min_).tolist(), *np.asarray(g.aabb_local.max_).tolist())
 
@@ -97,7 +97,9 @@ def _assert_same(a: Obstacle, b: Obstacle) -> None:
     np.testing.assert_array_equal(a.rotation, b.rotation)
     np.testing.assert_array_equal(a.velocity, b.velocity)
     assert a.until == b.until
-    assert _shape_params(a.geometry) == _shape_params(b.geometry)
+    pa, pb = _shape_params(a.geometry), _shape_params(b.geometry)
+    assert pa[0] == pb[0] and len(pa) == len(pb)
+    np.testing.assert_allclose(pa[1:], pb[1:], rtol=1e-14, atol=1e-15)  # Coal renormalises a half-space: ulps
     for t in (0.0, 0.7, 3.0, 150.0):  # the motion it describes, until included
         np.testing.assert_array_equal(a.position_at(t), b.position_at(t))
         np.testing.assert_array_equal(a.velocity_at(t), b.velocity_at(t))
