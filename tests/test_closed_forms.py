@@ -436,3 +436,27 @@ def test_line_search_fallbacks_return_the_start_exactly():
     calls = []
     r = wolfe_line_search(lambda a: (calls.append(a), (2.0 + a, 1.0))[1], 2.0, -0.5)
     _exact_zero(r, 2.0, -0.5, 30)
+
+
+def test_repulsion_with_self_and_obstacle_pairs_sums_the_closed_form_per_pair(robot, rng):
+    """Different cutoffs and gains for self pairs and obstacle pairs: U is the sum, over the pairs
+    inside *their own* cutoff, of 1/2 delta (1/rho - 1/d0)^2, with rho from an independent model."""
+    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.floor(-0.1)])
+    rep = Repulsion(delta_obstacle=2e-3, d0_obstacle=0.09, delta_self=5e-4, d0_self=0.03)
+    field = PotentialField(CollisionModel(robot, scene), [rep], exact=True)
+    probe = CollisionModel(robot, scene)
+    kinds = np.array([p.kind for p in probe.pairs])
+    seen = {"self_between": 0, "obstacle_inside": 0}
+    for q in robot.random_q(rng, 200):
+        d = probe.distance_values(q)
+        if d.min() < 0.002:
+            continue
+        d0 = np.where(kinds == "self", 0.03, 0.09)
+        delta = np.where(kinds == "self", 5e-4, 2e-3)
+        inside = d <= d0
+        expected = float((0.5 * delta[inside] * (1 / d[inside] - 1 / d0[inside]) ** 2).sum())
+        U, _ = field.evaluate(q)
+        assert U == pytest.approx(expected, rel=1e-6, abs=1e-15)
+        seen["self_between"] += int(np.any((kinds == "self") & (d > 0.03) & (d <= 0.09)))
+        seen["obstacle_inside"] += int(np.any((kinds == "obstacle") & inside))
+    assert seen["self_between"] >= 5 and seen["obstacle_inside"] >= 5  # both situations were met
