@@ -460,3 +460,54 @@ def test_repulsion_with_self_and_obstacle_pairs_sums_the_closed_form_per_pair(ro
         seen["self_between"] += int(np.any((kinds == "self") & (d > 0.03) & (d <= 0.09)))
         seen["obstacle_inside"] += int(np.any((kinds == "obstacle") & inside))
     assert seen["self_between"] >= 5 and seen["obstacle_inside"] >= 5  # both situations were met
+
+
+def test_zoom_collapses_on_a_kink_and_returns_the_best_armijo_step():
+    """phi falls with slope -1 up to a = 0.5, then rises with slope 10: no point meets the curvature
+    condition (|phi'| is 1 or 10), the bracket closes on the kink, and the best step found (just
+    below 0.5, a decrease) comes back flagged as not converged, well inside the budget."""
+    calls = []
+
+    def phi(a):
+        calls.append(a)
+        return (1 - a, -1.0) if a <= 0.5 else (0.5 + 10 * (a - 0.5), 10.0)
+
+    r = wolfe_line_search(phi, 1.0, -1.0, alpha0=0.4, max_evaluations=200)
+    assert len(calls) == r.evaluations < 200
+    assert r.alpha == pytest.approx(0.5, abs=1e-9) and r.alpha <= 0.5
+    assert r.phi == pytest.approx(0.5, abs=1e-9) and r.dphi == -1.0
+    assert r.armijo and not r.curvature and not r.converged
+
+
+def test_exhausted_growth_returns_a_best_step_below_one():
+    r = wolfe_line_search(lambda a: (1 - a, -1.0), 1.0, -1.0, alpha0=0.01, max_evaluations=3)
+    assert r.alpha == pytest.approx(0.04) and r.armijo and not r.converged and r.evaluations == 3
+
+
+def test_armijo_scales_with_the_slope_at_zero():
+    """phi = 3 (1 - a + a^2), c1 = 0.3: at a = 0.75 phi = 2.4375 > 3 - 3 * 0.3 * 0.75 = 2.325, so the
+    step fails Armijo (which a test with slope -1 could not tell from 3 - 0.3 * 0.75 / 3)."""
+    phi, calls = _quadratic(1.0, 3.0)
+    r = wolfe_line_search(phi, 3.0, -3.0, alpha0=0.75, c1=0.3, c2=0.9)
+    np.testing.assert_allclose(calls, [0.75, 0.5], rtol=1e-12)
+    assert r.alpha == pytest.approx(0.5) and r.converged
+
+
+def test_zoom_accepts_the_first_interpolated_step_that_meets_the_scaled_curvature_condition():
+    """phi = 3 (1 - a + a^4): the first zoom point (the cubic through both ends) is not the exact
+    minimiser; its slope is within 0.9 * 3 but not within 0.9 / 3, so it is accepted at once."""
+    from alpha5_planner.search.linesearch import _cubic_min
+
+    s = 3.0
+    calls = []
+
+    def phi(a):
+        calls.append(a)
+        return s * (1 - a + a**4), s * (-1 + 4 * a**3)
+
+    f1, g1 = s * (1 - 1.5 + 1.5**4), s * (-1 + 4 * 1.5**3)
+    a1 = _cubic_min(0.0, s, -s, 1.5, f1, g1)
+    g_a1 = s * (-1 + 4 * a1**3)
+    assert 0.9 / s < abs(g_a1) <= 0.9 * s and 0.15 <= a1 <= 1.35  # the case this test is about
+    r = wolfe_line_search(phi, s, -s, alpha0=1.5, c2=0.9)
+    assert calls == [1.5, a1] and r.alpha == a1 and r.converged
