@@ -29,6 +29,7 @@ test-all: $(STAMP)
 
 # Line and branch coverage of the default suite; the safety modules' numbers are in docs/testing.md.
 coverage: $(STAMP)
+	@mkdir -p out
 	$(PY) -m pytest --cov=alpha5_planner --cov-branch --cov-report=term-missing:skip-covered \
 		--cov-report=json:out/coverage.json $(PYTEST_ARGS)
 	$(PY) scripts/coverage_table.py out/coverage.json

@@ -45,7 +45,9 @@ def main(argv=None) -> int:
         br = 100.0 * s["covered_branches"] / max(1, s["num_branches"]) if s.get("num_branches") else float("nan")
         print(f"{m:42s} {lines:6.1f}% {br:8.1f}%  {len(f['missing_lines'])}")
     t = data["totals"]
-    print(f"{'total':42s} {t['percent_covered']:6.1f}% (lines and branches together)")
+    lines = 100.0 * t["covered_lines"] / max(1, t["num_statements"])
+    br = 100.0 * t["covered_branches"] / max(1, t["num_branches"])
+    print(f"{'whole package':42s} {lines:6.1f}% {br:8.1f}%  {t['missing_lines']}")
     return 0
 
 
