@@ -132,10 +132,10 @@ def main(argv=None) -> int:
         return 2
     OUT.mkdir(parents=True, exist_ok=True)
     scores_file = OUT / "scores.json"
-    scores = json.loads(scores_file.read_text()) if scores_file.exists() else {}
     for k in keys:
         print(f"[mutate] {k}: {MODULES[k][0]} against {' '.join(MODULES[k][1])}", flush=True)
         r = run(k, a.max_children)
+        scores = json.loads(scores_file.read_text()) if scores_file.exists() else {}  # another run may have written
         scores[k] = r
         scores_file.write_text(json.dumps(scores, indent=1))
         print(f"[mutate] {k}: {r['killed']}/{r['killed'] + r['survived']} killed ({100 * r['score']:.1f} %; {r['no_tests']} run by no test), other {r['other']}, {r['seconds']} s", flush=True)
