@@ -77,9 +77,9 @@ def test_bad_port_and_closed_port_raise_bridge_errors():
 
 def test_the_planning_core_never_imports_the_bridge():
     code = (
-        "import importlib, importlib.util, sys\n"
+        "import importlib, sys\n"
         "for m in ('alpha5_planner.params', 'alpha5_planner.trajectory', 'alpha5_planner.planning'):\n"
-        "    if importlib.util.find_spec(m): importlib.import_module(m)\n"
+        "    importlib.import_module(m)  # each must exist: a missing one fails, not passes\n"
         "print(sorted(m for m in sys.modules if m.startswith(('serial', 'cobs', 'crcmod', 'alpha5_planner.bridge'))))\n"
     )
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
