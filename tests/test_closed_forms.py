@@ -211,7 +211,7 @@ def test_quadratic_conic_profile_is_the_formula_and_c1_at_d():
 @pytest.mark.parametrize("d", [10.0, 0.05])
 def test_joint_attraction_equals_the_closed_form(robot, d):
     q_goal = np.radians([200.0, 150.0, 60.0, 30.0])
-    w = np.array([1.0, 2.0, 0.5, 0.3])
+    w = np.array([1.7, 2.0, 0.5, 0.3])  # no weight of 1: a weight divided instead of multiplied shows
     term = JointAttraction(q_goal=q_goal, weights=w, gain=1.5, d=d)
     field = PotentialField(CollisionModel(robot, Scene(), self_collision=False), [term], exact=True)
     for q in (Q, q_goal + np.radians([1.0, -2.0, 0.5, 3.0])):
@@ -224,6 +224,12 @@ def test_joint_attraction_equals_the_closed_form(robot, d):
         np.testing.assert_allclose(g, exp_g, rtol=1e-10)
     U, g = field.evaluate(q_goal)
     assert U == 0.0 and np.all(g == 0.0)
+    # a term evaluated on its own adds its gradient by default (the FieldTerm contract)
+    U_ref, g_ref = field.evaluate(Q)
+    state = field.state.update(Q)
+    state.reset_gradient()
+    assert term.evaluate(state) == pytest.approx(U_ref)
+    np.testing.assert_allclose(state.joint_gradient(), g_ref, rtol=1e-12)
 
 
 @pytest.mark.parametrize("d", [10.0, 0.02])
@@ -249,6 +255,12 @@ def test_point_attraction_equals_the_closed_form(robot, d):
     U, g = field.evaluate(Q)
     assert U == pytest.approx(exp_U, rel=1e-10)
     np.testing.assert_allclose(g, slope * (e / n) @ J, rtol=1e-6, atol=1e-9)
+    state = field.state.update(Q)  # on its own, the term adds its gradient by default
+    state.reset_gradient()
+    assert term.evaluate(state) == pytest.approx(U)
+    np.testing.assert_allclose(state.joint_gradient(), g, rtol=1e-12)
+    U0, g0 = field.evaluate(q_goal)  # at the goal: zero, and finite (no 0/0)
+    assert U0 == pytest.approx(0.0, abs=1e-20) and np.all(np.isfinite(g0)) and np.abs(g0).max() < 1e-9
 
 
 # -- line search -----------------------------------------------------------------------------

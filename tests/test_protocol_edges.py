@@ -54,6 +54,11 @@ def test_ids_outside_one_byte_are_refused_by_name(device, packet, what):
         Packet(device, packet)
 
 
+def test_a_packet_without_data_by_default():
+    assert decode_packet(encode_packet(0x01, 0x60)) == Packet(0x01, 0x60, b"")
+    assert encode_packet(0x01, 0x60) == Packet(0x01, 0x60).encode()
+
+
 def test_ids_at_the_byte_boundaries_are_accepted():
     for d, p in ((0, 0), (0xFF, 0xFF)):
         assert decode_packet(encode_packet(d, p, b"\x07")) == Packet(d, p, b"\x07")
@@ -71,8 +76,9 @@ def test_frame_and_packet_length_boundaries_and_messages():
     long_raw = body + bytes((crc8(body),))  # 65 bytes: a frame of 66 would be refused first; decode directly
     with pytest.raises(LengthError, match="too long"):
         decode_packet(_frame(long_raw))
-    with pytest.raises(LengthError, match="empty frame; a packet has at least the 4 footer bytes"):
+    with pytest.raises(LengthError) as e:
         decode_packet(b"\x00")
+    assert str(e.value) == "empty frame; a packet has at least the 4 footer bytes"
     with pytest.raises(CobsError, match=r"invalid COBS frame 05 01"):
         decode_packet(b"\x05\x01")
 
