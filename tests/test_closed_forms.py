@@ -92,6 +92,10 @@ def test_repulsion_value_and_gradient_equal_the_closed_form_inside_the_cutoff(ro
     assert rho_true == pytest.approx(rho, abs=1e-12)
     assert U_exp > 0 and U == pytest.approx(U_exp, rel=1e-9)
     np.testing.assert_allclose(g, g_exp, rtol=1e-6, atol=1e-9 * np.abs(g_exp).max())
+    state = field.state.update(Q)  # the term on its own adds its gradient by default
+    state.reset_gradient()
+    assert field.terms[0].evaluate(state) == pytest.approx(U)
+    np.testing.assert_allclose(state.joint_gradient(), g, rtol=1e-12)
     # the descent direction moves the ball away from the obstacle
     assert float(-g @ (_expected(robot, Q, o, delta, d0)[2] / np.linalg.norm(g_exp))) < 0  # same line as g_exp
     n = _centre(robot, Q) - o
