@@ -34,10 +34,20 @@ _EXPORTS = {
     "time_parameterize": "alpha5_planner.trajectory",
 }
 
-__all__ = ["__version__", *_EXPORTS]
+#: Public modules, importable as attributes (``a5.planning.timed_trajectory``), also loaded lazily.
+SUBMODULES = (
+    "batch", "bench", "benchmarks", "bridge", "cli", "collision", "exceptions", "fields", "kinematics", "params",
+    "planners", "planning", "plots", "reactive", "robot", "scene", "search", "trajectory", "urdf", "viewer",
+)
+
+__all__ = ["__version__", *_EXPORTS, *SUBMODULES]
 
 
 def __getattr__(name: str):
+    if name in SUBMODULES:
+        value = importlib.import_module(f"alpha5_planner.{name}")
+        globals()[name] = value
+        return value
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'alpha5_planner' has no attribute {name!r}")

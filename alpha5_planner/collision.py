@@ -343,3 +343,84 @@ class PathCheck:
     first_invalid: np.ndarray | None
     checked: int  # configurations checked
     reason: str
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The smallest distances along a path (or at one configuration), obstacles and self apart.
+
+    Always measured on the real arm's collision shapes (:attr:`Robot.collision_model`).
+
+    Attributes:
+        obstacle: smallest arm-obstacle distance [m] (inf without obstacles; negative in contact).
+        obstacle_pair: (arm shape, obstacle name) of that distance, or None without obstacles.
+        self_distance: smallest distance between two links of the arm [m] (inf without self pairs).
+        self_pair: (arm shape, arm shape) of that distance, or None.
+        obstacle_q, self_q: (4,) the configurations [rad] where each minimum was found (or None).
+    """
+
+    obstacle: float
+    obstacle_pair: tuple[str, str] | None
+    self_distance: float
+    self_pair: tuple[str, str] | None
+    obstacle_q: np.ndarray | None = None
+    self_q: np.ndarray | None = None
+
+    @property
+    def min_distance(self) -> float:
+        """The smaller of the two [m]."""
+        return min(self.obstacle, self.self_distance)
+
+    def describe(self) -> str:
+        """``obstacle clearance 32.6 mm (jaw_fixed - obstacle), self clearance 6.3 mm (...)``."""
+        def one(what, d, pair):
+            if pair is None:
+                return f"{what} clearance - (no {what} pairs)"
+            return f"{what} clearance {d * 1000:.1f} mm ({pair[0]} - {pair[1]})"
+        return one("obstacle", self.obstacle, self.obstacle_pair) + ", " + one("self", self.self_distance, self.self_pair)
+
+    def to_json(self) -> dict:
+        """JSON fields of a plan file: ``obstacle_clearance_m``, ``obstacle_clearance_pair``, ..."""
+        fin = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
+        return {
+            "obstacle_clearance_m": fin(self.obstacle),
+            "obstacle_clearance_pair": list(self.obstacle_pair) if self.obstacle_pair else None,
+            "self_clearance_m": fin(self.self_distance),
+            "self_clearance_pair": list(self.self_pair) if self.self_pair else None,
+        }
+
+
+def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 0.002) -> Clearance:
+    """Obstacle and self clearance of the real arm along a piecewise-linear joint ``path``.
+
+    The path is densified so that no arm point moves more than ``resolution`` [m] between samples
+    (as :meth:`CollisionModel.check_path` does); each sample is measured on two models of the real
+    arm, one with only the obstacle pairs and one with only the self pairs, and the smallest
+    distance of each, with its pair, is kept. A single configuration is a path of one waypoint.
+    """
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    if path.ndim != 2 or path.shape[1] != robot.model.nq or not np.all(np.isfinite(path)):
+        from .exceptions import ConfigurationError
+
+        raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {robot.model.nq}), got shape {path.shape}")
+    if not (np.isfinite(resolution) and resolution > 0):
+        from .exceptions import ConfigurationError
+
+        raise ConfigurationError(f"resolution must be a positive number of metres, got {resolution!r}")
+    qs = densify(path, resolution)
+    out = []
+    for cm in (CollisionModel(robot, scene, self_collision=False), CollisionModel(robot, Scene(), self_collision=True)):
+        if not len(cm.pairs):
+            out.append((float("inf"), None, None))
+            continue
+        best, best_k, best_i = float("inf"), 0, 0
+        for i, q in enumerate(qs):
+            cm.sync()
+            k = pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
+            d = cm._results[k].min_distance
+            if d < best:
+                best, best_k, best_i = d, k, i
+        p = cm.pairs[best_k]
+        out.append((float(best), (p.arm_name, p.other_name), qs[best_i].copy()))
+    (do, po, qo), (ds, ps, qself) = out
+    return Clearance(do, po, ds, ps, qo, qself)

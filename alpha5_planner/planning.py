@@ -28,8 +28,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .collision import CollisionModel
-from .exceptions import PlanningError
+from .collision import CollisionModel, path_clearance
+from .exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
 from .robot import Robot
 from .scene import Scene
 
@@ -65,8 +65,14 @@ class PlanResult:
         time_s: wall time of the planner [s] (without plan()'s own checks).
         method: the method name.
         message: a human-readable account of the outcome.
-        min_clearance: smallest distance over the dense check of the path [m] (on the planner's
-            collision model), or nan if not checked.
+        min_clearance: the smaller of ``obstacle_clearance`` and ``self_clearance`` [m] (nan if
+            not checked). Kept for old readers; prefer the two below, which say what was close.
+        obstacle_clearance: smallest arm-obstacle distance along the densified path [m], on the
+            real arm's shapes whatever the planner's own model (inf without obstacles).
+        obstacle_pair: (arm shape, obstacle name) of ``obstacle_clearance``, or None.
+        self_clearance: smallest distance between two links of the real arm along the path [m]
+            (e.g. the mounting tube and the upper arm when folded; not an obstacle).
+        self_pair: (arm shape, arm shape) of ``self_clearance``, or None.
         timings: named durations [s] (e.g. "descent", "escape", "smoothing", "check").
         extras: planner-specific details (step sizes, escapes, ...).
     """
@@ -79,6 +85,10 @@ class PlanResult:
     potential: np.ndarray | None = None
     message: str = ""
     min_clearance: float = float("nan")
+    obstacle_clearance: float = float("nan")
+    obstacle_pair: tuple | None = None
+    self_clearance: float = float("nan")
+    self_pair: tuple | None = None
     timings: dict = field(default_factory=dict)
     extras: dict = field(default_factory=dict)
 
@@ -96,8 +106,25 @@ class PlanResult:
         """Length of the path in joint space [rad] (sum of segment norms)."""
         return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum()) if len(self.path) > 1 else 0.0
 
+    def clearance_text(self) -> str:
+        """``obstacle clearance 32.6 mm (jaw_moving - obstacle), self clearance 6.3 mm (mount_tube - upper_arm_long)``."""
+        if np.isnan(self.obstacle_clearance) and np.isnan(self.self_clearance):
+            return "clearance not checked"
+        return self._clearance().describe()
+
+    def _clearance(self):
+        from .collision import Clearance
+
+        return Clearance(self.obstacle_clearance, self.obstacle_pair, self.self_clearance, self.self_pair)
+
     def to_json(self) -> dict:
-        """The plan file format of ``alpha5 plan --out``."""
+        """The plan file format of ``alpha5 plan --out``.
+
+        ``min_clearance_m`` (the smaller of the two) is kept for old readers;
+        ``obstacle_clearance_m`` / ``self_clearance_m`` [m] and their ``*_pair`` name what was close.
+        """
+        clear = self._clearance().to_json() if not np.isnan(self.obstacle_clearance) else {
+            "obstacle_clearance_m": None, "obstacle_clearance_pair": None, "self_clearance_m": None, "self_clearance_pair": None}
         return {
             "status": self.status.value,
             "success": self.success,
@@ -105,7 +132,8 @@ class PlanResult:
             "path": np.asarray(self.path, dtype=float).tolist(),
             "iterations": int(self.iterations),
             "time_s": float(self.time_s),
-            "min_clearance_m": None if np.isnan(self.min_clearance) else float(self.min_clearance),
+            "min_clearance_m": None if not np.isfinite(self.min_clearance) else float(self.min_clearance),
+            **clear,
             "message": self.message,
         }
 
@@ -221,9 +249,11 @@ def plan(
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
     planner = get_planner(method)
-    scene = scene if scene is not None else Scene()
-    q_start = robot.check_q(q_start, name="q_start")
-    q_goal = robot.check_q(q_goal, name="q_goal")
+    scene = _check_scene(scene)
+    _check_seed(seed)
+    _check_resolution(check_resolution, "check_resolution")
+    q_start = check_q_hint(robot, q_start, "q_start")
+    q_goal = check_q_hint(robot, q_goal, "q_goal")
     collision = CollisionModel(robot, scene)
     for q, what, status in ((q_start, "start", Status.INVALID_START), (q_goal, "goal", Status.INVALID_GOAL)):
         D = collision.distances(q)
@@ -262,31 +292,169 @@ def plan(
     extras = extras_in
     extras.setdefault("q_goal", q_goal)
     extras["path_check_ok"] = check_ok
+    clear_fields = {}
+    if path.shape[1:] == (4,) and len(path) and np.all(np.isfinite(path)):
+        # on the real arm, obstacles and self apart, whatever model the planner checked on
+        c = path_clearance(robot, scene, path, check_resolution)
+        min_clear = c.min_distance
+        clear_fields = dict(obstacle_clearance=c.obstacle, obstacle_pair=c.obstacle_pair,
+                            self_clearance=c.self_distance, self_pair=c.self_pair)
     timings = dict(result.timings)
     timings["check"] = time.perf_counter() - t1
     return dataclasses.replace(
         result, status=status, message=message, path=path, time_s=elapsed, min_clearance=min_clear,
-        timings=timings, extras=extras, method=method,
+        timings=timings, extras=extras, method=method, **clear_fields,
     )
 
 
-__all__ = ["plan", "PlanResult", "Problem", "Status", "PLANNERS", "GOAL_TOLERANCE", "available_methods", "timed_trajectory"]
+# -- input checks shared by plan() and timed_trajectory() --------------------------------------
+def _check_scene(scene) -> Scene:
+    if scene is None:
+        return Scene()
+    if not isinstance(scene, Scene):
+        raise SceneError(f"scene must be an alpha5_planner.Scene or None, got {type(scene).__name__}")
+    return scene
+
+
+def _check_seed(seed) -> None:
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise PlanningError(f"seed must be None or an integer >= 0, got {seed!r}")
+
+
+def _check_resolution(value, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not (np.isfinite(v) and v > 0):
+        raise PlanningError(f"{name} must be a positive number of metres (e.g. 0.002), got {value!r}")
+    return v
+
+
+def _degrees_hint(values) -> str:
+    try:
+        big = np.nanmax(np.abs(np.asarray(values, dtype=float))) > 2 * np.pi
+    except (TypeError, ValueError):
+        return ""
+    return " (values above 2 pi look like degrees: joint values are radians, use numpy.radians(...))" if big else ""
+
+
+def check_q_hint(robot: Robot, q, name: str = "q") -> np.ndarray:
+    """``robot.check_q(q)``, whose error suggests radians when the values look like degrees."""
+    try:
+        return robot.check_q(q, name=name)
+    except ConfigurationError as e:
+        hint = _degrees_hint(q) if "limits" in str(e) else ""
+        if not hint:
+            raise
+        raise ConfigurationError(f"{e}{hint}") from None
+
+
+def check_joint_path(robot: Robot, path, name: str = "path") -> np.ndarray:
+    """``path`` as an (N, 4) float array of finite joint vectors inside the limits [rad].
+
+    Raises :class:`ConfigurationError` saying what is wrong (a path in degrees is told to use
+    radians).
+    """
+    try:
+        arr = np.asarray(path, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigurationError(f"{name} must be a list of joint vectors of 4 numbers (base, shoulder, elbow, wrist) in radians") from e
+    if arr.ndim != 2 or arr.shape[1] != 4 or len(arr) == 0:
+        raise ConfigurationError(f"{name} must have shape (N, 4) with N >= 1 (base, shoulder, elbow, wrist) in radians, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"{name} has non-finite values (NaN or inf) at waypoint {int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])}")
+    for i, q in enumerate(arr):
+        if not robot.within_limits(q):
+            try:
+                check_q_hint(robot, q, name=f"{name}[{i}]")
+            except ConfigurationError as e:
+                raise ConfigurationError(f"{e}{_degrees_hint(arr) if 'look like degrees' not in str(e) else ''}") from None
+    return arr
+
+
+def check_plan_file(path, *, require_success: bool = True) -> dict:
+    """Read and check a plan file (``alpha5 plan --out``, :meth:`PlanResult.to_json`).
+
+    Returns the document, with ``path`` as a list. Raises :class:`TrajectoryError` for a file that
+    is missing, not UTF-8, not JSON, without a (N, 4) finite ``path``, or (``require_success``)
+    whose ``success`` is anything but ``true``: a plan that did not succeed, or that does not say
+    so, is never replayed.
+    """
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except IsADirectoryError:
+        raise TrajectoryError(f"{path} is a folder, not a plan file") from None
+    except OSError as e:
+        raise TrajectoryError(f"cannot read plan file {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise TrajectoryError(f"plan file {path} is not UTF-8 text (byte {e.start}); a plan file is JSON") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise TrajectoryError(f"plan file {path} is not valid JSON: {e}") from None
+    if not isinstance(doc, dict) or "path" not in doc:
+        raise TrajectoryError(f"plan file {path}: a plan JSON has a 'path' list of [base, shoulder, elbow, wrist] joint vectors")
+    try:
+        q = np.asarray(doc["path"], dtype=float)
+    except (TypeError, ValueError):
+        raise TrajectoryError(f"plan file {path}: 'path' must be a list of 4 numbers per waypoint (radians)") from None
+    if q.ndim != 2 or q.shape[1] != 4 or len(q) == 0 or not np.all(np.isfinite(q)):
+        raise TrajectoryError(f"plan file {path}: 'path' must be N >= 1 finite waypoints of 4 values (radians), got shape {q.shape}")
+    if require_success and doc.get("success") is not True:
+        got = "missing" if "success" not in doc else repr(doc["success"])
+        raise TrajectoryError(
+            f"plan file {path}: 'success' is {got} (status {doc.get('status')!r}); only a plan with \"success\": true is replayed"
+        )
+    return doc
+
+
+__all__ = ["plan", "PlanResult", "Problem", "Status", "PLANNERS", "GOAL_TOLERANCE", "available_methods", "timed_trajectory",
+           "check_joint_path", "check_plan_file", "check_q_hint"]
 
 
 def timed_trajectory(robot: Robot, scene: Scene | None, path, *, rate_hz: float = 50.0, margin: float = 0.0,
                      resolution: float = 0.002):
     """A timed trajectory through ``path`` within the rated speeds, that is collision-free itself.
 
+    ``path`` (N x 4 [rad]) is checked first, like :func:`plan`'s input: shape, finite, inside the
+    limits (a path in degrees is refused, with a hint), and collision-free itself as straight
+    joint segments (certified, with ``margin`` [m]); a path that is not raises, naming the pair
+    that touches and where, so a colliding trajectory is never returned.
+
     toppra's spline passes through the waypoints but may cut corners between them. The sampled
     trajectory is checked densely (``resolution`` [m] of arm-point motion, ``margin`` [m]); if it
     touches anything, the path is first densified (0.05 rad between waypoints, so the spline hugs
     it) and parameterised again, and as a last resort the exact straight segments are timed with
     trapezoidal profiles (stopping at each waypoint). Returns ``(trajectory, method_used)``.
+
+    Raises:
+        ConfigurationError: a malformed path, non-finite, or outside the joint limits.
+        PlanningError: a bad ``resolution`` or ``margin``.
+        TrajectoryError: the path is not collision-free, or no timing of it is (never silently).
     """
     from .trajectory import time_parameterize
 
-    collision = CollisionModel(robot, scene if scene is not None else Scene())
-    path = np.atleast_2d(np.asarray(path, dtype=float))
+    path = check_joint_path(robot, path, "path")
+    scene = _check_scene(scene)
+    resolution = _check_resolution(resolution, "resolution")
+    try:
+        margin = float(margin)
+    except (TypeError, ValueError):
+        margin = float("nan")
+    if not (np.isfinite(margin) and margin >= 0):
+        raise PlanningError(f"margin must be a number of metres >= 0, got {margin!r}")
+    collision = CollisionModel(robot, scene)
+    pc = collision.check_path(path, resolution=resolution, margin=margin)
+    if not pc.ok:
+        raise TrajectoryError("the path is not collision-free, refusing to time it: " + _contact(collision, pc.first_invalid, margin)
+                              + "; plan it with plan() first")
 
     def densified(p, step=0.05):
         out = [p[:1]]
@@ -297,6 +465,19 @@ def timed_trajectory(robot: Robot, scene: Scene | None, path, *, rate_hz: float 
 
     for label, pts, method in (("toppra", path, "toppra"), ("toppra-dense", densified(path), "toppra"), ("trapezoid", path, "trapezoid")):
         traj = time_parameterize(pts, robot.v_max, robot.a_max, method=method, rate_hz=rate_hz)
-        if len(traj.t) < 2 or collision.check_path(traj.q, resolution=resolution, margin=margin).ok:
+        check = collision.check_path(traj.q, resolution=resolution, margin=margin)
+        if len(traj.t) < 2 or check.ok:
             return traj, label
-    return traj, "trapezoid"
+    raise TrajectoryError("no timing of the path stays collision-free (toppra, densified toppra and trapezoid all touch): "
+                          + _contact(collision, check.first_invalid, margin))
+
+
+def _contact(collision: CollisionModel, q, margin: float) -> str:
+    if q is None:
+        return "collision"
+    if not collision.robot.within_limits(q):
+        return f"outside the joint limits at q = {np.round(q, 4).tolist()} rad"
+    D = collision.distances(q)
+    p = D.closest()
+    what = "touches" if D.min_distance <= 0 else f"comes within {margin * 1000:.1f} mm of"
+    return f"{p.arm_name} {what} {p.other_name} ({p.kind}, {D.min_distance * 1000:.1f} mm) at q = {np.round(q, 4).tolist()} rad"
