@@ -184,12 +184,18 @@ class CollisionModel:
     def update(self, q) -> None:
         """Place every shape at configuration ``q`` (forward kinematics included)."""
         self.sync()
-        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
 
     def distances(self, q) -> Distances:
         """Signed distance and nearest points of every active pair at ``q``."""
         self.sync()
-        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
         n = len(self.pairs)
         d = np.empty(n)
         p1 = np.empty((n, 3))
@@ -203,7 +209,10 @@ class CollisionModel:
     def distance_values(self, q) -> np.ndarray:
         """Signed distances only (no nearest points copied out): the cheap query."""
         self.sync()
-        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
         return np.fromiter((r.min_distance for r in self._results), float, len(self._results))
 
     def min_distance(self, q) -> float:
@@ -212,7 +221,10 @@ class CollisionModel:
             return float("inf")
         self.sync()
         # computeDistances returns the index of the pair with the smallest distance
-        k = pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            k = pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
         return float(self._results[k].min_distance)
 
     def in_collision(self, q, margin: float = 0.0) -> bool:
@@ -229,7 +241,10 @@ class CollisionModel:
             for req, m in zip(self.geom_data.collisionRequests, margins.tolist()):
                 req.security_margin = m
             self._margin = margin
-        return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), True))
+        try:
+            return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), True))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
 
     def pair_margins(self, margin: float) -> np.ndarray:
         """(P,) the margin each pair must keep: ``margin``, capped for self pairs if asked."""
@@ -240,7 +255,11 @@ class CollisionModel:
 
     def is_valid(self, q, margin: float = 0.0) -> bool:
         """Inside the joint limits and collision-free with ``margin``."""
-        return self.robot.within_limits(q) and not self.in_collision(q, margin)
+        try:
+            inside = self.robot.within_limits(q)
+        except (TypeError, ValueError):
+            raise _bad_q(q, self.model.nq) from None
+        return inside and not self.in_collision(q, margin)
 
     # -- paths -----------------------------------------------------------------------------
     def segment_clear(self, q_a, q_b, margin: float = 0.0, min_step: float = 5e-4) -> tuple[bool, np.ndarray | None]:
@@ -284,7 +303,14 @@ class CollisionModel:
         that no point of the arm moves more than ``resolution`` [m] between samples, and the
         smallest distance found is reported: an independent check of a planner's own bookkeeping.
         """
-        path = np.atleast_2d(np.asarray(path, dtype=float))
+        try:
+            path = np.atleast_2d(np.asarray(path, dtype=float))
+        except (TypeError, ValueError):
+            raise _bad_q(path, self.model.nq) from None
+        if path.ndim != 2 or path.shape[1] != self.model.nq or not np.all(np.isfinite(path)):
+            from .exceptions import ConfigurationError
+
+            raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {self.model.nq}) [rad], got shape {path.shape}")
         distances = distances or not np.isfinite(margin)
         for q in path:
             if not self.robot.within_limits(q):  # the box is convex: vertices inside keep segments inside
@@ -316,6 +342,16 @@ class CollisionModel:
             if bad:
                 return PathCheck(False, worst, q, checked, "collision")
         return PathCheck(True, worst, None, checked, "")
+
+
+def _bad_q(q, nq: int):
+    from .exceptions import ConfigurationError
+
+    try:
+        shape = np.shape(np.asarray(q, dtype=float))
+    except (TypeError, ValueError):
+        return ConfigurationError(f"q must be {nq} numbers (base, shoulder, elbow, wrist) in radians, got {q!r}")
+    return ConfigurationError(f"q must have {nq} values (base, shoulder, elbow, wrist) in radians, got shape {shape}")
 
 
 #: An upper bound on the distance of any point of the arm from any joint axis [m]: a joint step

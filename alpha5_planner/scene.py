@@ -77,13 +77,48 @@ def _vec(name: str, fieldname: str, value, n: int = 3) -> np.ndarray:
 
 
 def _positive(name: str, fieldname: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as e:
-        raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be a number, got {value!r}") from e
-    if not (math.isfinite(v) and v > 0):
+    v = _finite(name, fieldname, value, "a positive number of metres")
+    if not v > 0:
         raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be a positive number of metres, got {value!r}")
     return v
+
+
+def _finite(name: str, fieldname: str, value, what: str = "a number", minimum: float | None = None) -> float:
+    """A finite float (>= ``minimum`` if given), or SceneError naming the field and what is allowed."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    v = float(value) if ok else float("nan")
+    if not (math.isfinite(v) and (minimum is None or v >= minimum)):
+        raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be {what}, got {value!r}")
+    return v
+
+
+#: Largest mesh file an obstacle may load [bytes]: Coal builds a BVH of every triangle (a 48 MB STL
+#: took 1.25 GB and 144 s). Decimate the mesh, or raise this limit knowingly.
+MAX_MESH_BYTES = 16 * 1024 * 1024
+
+
+def _mesh_scale(name: str, value) -> np.ndarray:
+    """``scale`` of a mesh: one positive number (metres per file unit) or three."""
+    if isinstance(value, (list, tuple)):
+        arr = _vec(name, "scale", value)
+        if np.any(arr <= 0):
+            raise SceneError(f"obstacle {name!r}: field 'scale' must be positive (metres per file unit), got {value!r}")
+        return arr
+    v = _finite(name, "scale", value, "a positive number of metres per file unit (e.g. 0.001 for mm), or three")
+    if v <= 0:
+        raise SceneError(f"obstacle {name!r}: field 'scale' must be a positive number of metres per file unit, got {value!r}")
+    return np.full(3, v)
+
+
+def _check_mesh_file(name: str, path: Path) -> None:
+    if path.is_dir():
+        raise SceneError(f"obstacle {name!r}: mesh file {str(path)!r} is a folder")
+    size = path.stat().st_size
+    if size > MAX_MESH_BYTES:
+        raise SceneError(
+            f"obstacle {name!r}: mesh file {str(path)!r} is {size / 2**20:.1f} MB, more than the {MAX_MESH_BYTES / 2**20:.0f} MB "
+            "limit (alpha5_planner.scene.MAX_MESH_BYTES): decimate it (a tank wall needs a few thousand triangles)"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,9 +174,7 @@ class Obstacle:
         velocity = _vec(name, "velocity", d["velocity"]) if "velocity" in d else np.zeros(3)
         until = None
         if "until" in d:
-            until = float(d["until"])
-            if not (math.isfinite(until) and until >= 0):
-                raise SceneError(f"obstacle {name!r}: field 'until' must be a time >= 0 s, got {d['until']!r}")
+            until = _finite(name, "until", d["until"], "a time >= 0 s (a number)", 0.0)
         spec = dict(d)
         if kind == "point":
             geometry = coal.Sphere(0.0)
@@ -161,22 +194,22 @@ class Obstacle:
             norm = np.linalg.norm(normal)
             if norm == 0:
                 raise SceneError(f"obstacle {name!r}: field 'normal' must be a non-zero vector")
-            try:
-                offset = float(d["offset"])
-            except (TypeError, ValueError) as e:
-                raise SceneError(f"obstacle {name!r}: field 'offset' must be a number of metres, got {d['offset']!r}") from e
+            offset = _finite(name, "offset", d["offset"], "a finite number of metres")
             normal = normal / norm
             geometry = coal.Halfspace(normal, offset)
             spec["normal"], spec["offset"] = normal.tolist(), offset
         else:  # mesh
+            if not isinstance(d["file"], str) or not d["file"]:
+                raise SceneError(f"obstacle {name!r}: field 'file' must be the mesh's file name (a string), got {d['file']!r}")
             path = Path(d["file"])
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
-            if not path.is_file():
+            if not path.is_file() and not path.is_dir():
                 raise SceneError(f"obstacle {name!r}: mesh file {str(path)!r} does not exist")
-            scale = float(d.get("scale", 1.0))
+            scale = _mesh_scale(name, d.get("scale", 1.0))
+            _check_mesh_file(name, path)
             try:
-                geometry = coal.MeshLoader().load(str(path), np.full(3, scale))
+                geometry = coal.MeshLoader().load(str(path), scale)
             except Exception as e:  # Coal raises a bare RuntimeError for unreadable files
                 raise SceneError(f"obstacle {name!r}: cannot read mesh file {str(path)!r}: {e}") from e
             spec["file"] = str(path)
@@ -351,10 +384,16 @@ class Scene:
     def from_toml(cls, path) -> "Scene":
         """Load a scene file (format in the module docstring). Mesh files are relative to it."""
         path = Path(path)
+        if path.is_dir():
+            raise SceneError(f"scene file {str(path)!r} is a folder; give a .toml file (e.g. examples/tank.toml)")
         if not path.is_file():
             raise SceneError(f"scene file {str(path)!r} does not exist")
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(path.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError as e:
+            raise SceneError(f"scene file {str(path)!r} is not UTF-8 text (byte {e.start}); a scene is a TOML file") from None
+        except OSError as e:
+            raise SceneError(f"cannot read scene file {str(path)!r}: {e.strerror or e}") from None
         except tomllib.TOMLDecodeError as e:
             raise SceneError(f"scene file {str(path)!r} is not valid TOML: {e}") from e
         return cls.from_dict(data, base_dir=path.parent, name=path.stem)

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ._common import seed_int
 
 def add_arguments(parser) -> None:
     parser.add_argument("--out", default="out", help="folder for the demo's outputs (default: out/)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="random seed, a whole number >= 0 (default 0)")
 
 
 def run(args) -> int:
@@ -25,7 +26,11 @@ def run(args) -> int:
     from ..robot import load_robot
     from ..scene import thesis_scene
 
+    from ..exceptions import ConfigurationError
+
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"--out {str(out)!r} is a file; the demo writes into a folder")
     out.mkdir(parents=True, exist_ok=True)
     robot = load_robot()
     scene = thesis_scene((0.0, -0.02, 0.293))
@@ -35,8 +40,9 @@ def run(args) -> int:
     for method in ("thesis", "pf", "auto"):
         r = plan(robot, scene, q_start, q_goal, method=method, seed=args.seed)
         results[method] = r
-        clear = "" if np.isnan(r.min_clearance) else f", clearance {r.min_clearance * 1000:.1f} mm"
-        print(f"  {method:7s} {r.status.value:15s} {r.iterations:5d} it {r.time_s * 1000:8.1f} ms{clear}  {r.message}")
+        print(f"  {method:7s} {r.status.value:15s} {r.iterations:5d} it {r.time_s * 1000:8.1f} ms  {r.message}")
+        print(f"          {r.clearance_text()}")
+    print("  (clearances on the real arm along each densified path; self = between two links of the arm)")
     auto = results["auto"]
     print(f"wrote {plot_traces(robot, results, scene, out / 'demo.png', 'test 4.4: end-effector traces')}")
     print(f"wrote {plot_plan(robot, auto, scene, out / 'demo_auto.png')}")

@@ -9,7 +9,8 @@ from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
 
 def add_arguments(parser) -> None:
     add_q_argument(parser, "--q", "a configuration to check (default: the thesis's start 5 90 125 0 deg)", required=False)
-    parser.add_argument("--scene", help="a scene TOML file to check the configuration against")
+    parser.add_argument("--scene", help="a scene TOML file to check the configuration against (default: the thesis's "
+                        "test 4.4 obstacle, one point at (0, -0.02, 0.293) m)")
     add_deg_flag(parser)
 
 
@@ -28,17 +29,23 @@ def run(args) -> int:
             f"  {name:9s} device 0x{P.DEVICE_IDS[i]:02X}  limits [{np.degrees(robot.q_min[i]):5.0f}, "
             f"{np.degrees(robot.q_max[i]):5.0f}] deg  rated {np.degrees(robot.v_max[i]):4.0f} deg/s"
         )
-    q = q_from_args(args.q, args.deg) if args.q is not None else np.radians([5.0, 90.0, 125.0, 0.0])
-    q = robot.check_q(q)
+    from ..collision import path_clearance
+    from ..planning import check_q_hint
+
+    q = q_from_args(args.q, args.deg, "--q") if args.q is not None else np.radians([5.0, 90.0, 125.0, 0.0])
+    scene = Scene.from_toml(args.scene) if args.scene else thesis_scene()
+    q = check_q_hint(robot, q, "--q")
     kin = Kinematics(robot).update(q)
     print(f"frames at q = {fmt_q(q, True)}:")
     for f in ("dh1", "dh2", "dh3", "dh4", "ee", "jaw_tip"):
         print(f"  {f:8s} " + " ".join(f"{v:+.4f}" for v in kin.frame_position(f)) + " m")
-    scene = Scene.from_toml(args.scene) if args.scene else thesis_scene()
     D = CollisionModel(robot, scene).distances(q)
-    k = int(np.argmin(D.distance))
-    p = D.pairs[k]
-    print(f"scene {scene.name!r}: {len(scene)} obstacle(s), {len(D.pairs)} pairs checked")
-    print(f"  closest pair {p.arm_name} - {p.other_name} ({p.kind}): {D.distance[k] * 1000:.1f} mm")
+    c = path_clearance(robot, scene, [q])
+    print(f"scene {scene.name!r}{'' if args.scene else ' (the default)'}: {len(scene)} obstacle(s), {len(D.pairs)} pairs checked")
+    if c.obstacle_pair is None:
+        print("  obstacle clearance: no obstacles")
+    else:
+        print(f"  obstacle clearance {c.obstacle * 1000:.1f} mm: {c.obstacle_pair[0]} - {c.obstacle_pair[1]}")
+    print(f"  self clearance {c.self_distance * 1000:.1f} mm: {c.self_pair[0]} - {c.self_pair[1]} (two links of the arm)")
     print("  in collision" if D.min_distance <= 0 else "  collision-free")
     return 0

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
+import sys
 
-
-from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
+from ._common import add_deg_flag, add_q_argument, check_output, fmt_q, positive_float, positive_int, q_from_args, seed_int
 
 
 def add_arguments(parser) -> None:
@@ -18,11 +17,12 @@ def add_arguments(parser) -> None:
                         help="planner: auto (default), pf, thesis, thesis-walk, thesis-wolfe, ompl-rrtconnect")
     parser.add_argument("--gains", nargs=4, type=float, metavar=("G1", "G2", "G3", "G4"),
                         help="attractive gains: thesis methods, gamma of DH origins 1..4; pf and auto, joint weights")
-    parser.add_argument("--max-iterations", type=int, help="descent iteration cap (thesis: 1000, 3000 with obstacles; pf: 2000)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same path; default 0)")
-    parser.add_argument("--out", help="write the plan as JSON (status, success, path in radians, iterations, time_s)")
+    parser.add_argument("--max-iterations", type=positive_int, help="descent iteration cap (thesis: 1000, 3000 with obstacles; pf: 2000)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="random seed, a whole number >= 0 (same seed, same path; default 0)")
+    parser.add_argument("--out", help="write the plan as JSON (status, success, path in radians, iterations, time_s, obstacle and self "
+                        "clearance [m] with their pairs); its folder must exist")
     parser.add_argument("--trajectory-out", help="write a timed trajectory CSV (t, joints, velocities; SI) within the rated speeds")
-    parser.add_argument("--rate", type=float, default=50.0, help="sample rate of --trajectory-out [Hz] (default 50)")
+    parser.add_argument("--rate", type=positive_float, default=50.0, help="sample rate of --trajectory-out [Hz] (default 50)")
     parser.add_argument("--plot", help="write the thesis's figures of the path as a PNG")
 
 
@@ -46,17 +46,21 @@ def run(args) -> int:
     from ..robot import load_robot
     from ..scene import Scene
 
+    # every input checked before any work: joint values, output folders, the scene
+    q_start = q_from_args(args.start, args.deg, "--start")
+    q_goal = q_from_args(args.goal, args.deg, "--goal")
+    outputs = {flag: check_output(value, flag) for flag, value in
+               (("--out", args.out), ("--trajectory-out", args.trajectory_out), ("--plot", args.plot))}
     robot = load_robot()
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
-    q_start = q_from_args(args.start, args.deg)
-    q_goal = q_from_args(args.goal, args.deg)
     result = plan(robot, scene, q_start, q_goal, method=args.method, options=_options(args), seed=args.seed)
     print(f"{result.method}: {result.status.value} - {result.message}")
     print(f"  {len(result.path)} waypoints, {result.iterations} iterations, {result.time_s * 1000:.1f} ms, "
-          f"path length {result.path_length():.3f} rad, min clearance {result.min_clearance * 1000:.1f} mm")
+          f"path length {result.path_length():.3f} rad")
+    print(f"  {result.clearance_text()} (real arm, densified path)")
     print(f"  end {fmt_q(result.path[-1], args.deg)}; goal {fmt_q(q_goal, args.deg)}")
-    if args.out:
-        Path(args.out).write_text(json.dumps(result.to_json(), indent=1))
+    if outputs["--out"]:
+        outputs["--out"].write_text(json.dumps(result.to_json(), indent=1))
         print(f"  wrote {args.out}")
     if args.trajectory_out:
         if not result.success:
@@ -68,6 +72,10 @@ def run(args) -> int:
     if args.plot:
         from ..plots import plot_plan
 
-        plot_plan(robot, result, scene, args.plot)
+        try:
+            plot_plan(robot, result, scene, args.plot)
+        except (OSError, ValueError, RuntimeError) as e:  # the plan itself is kept (and written above)
+            print(f"alpha5 plan: the plan is done, but --plot {args.plot} could not be written: {e}", file=sys.stderr)
+            return 1
         print(f"  wrote {args.plot}")
     return 0 if result.success else 1
