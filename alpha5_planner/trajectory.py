@@ -164,6 +164,8 @@ class Trajectory:
                 rows = list(csv.reader(f))
         except OSError as e:
             raise TrajectoryError(f"cannot read trajectory CSV {path}: {e}") from e
+        except UnicodeDecodeError as e:
+            raise TrajectoryError(f"trajectory CSV {path} is not UTF-8 text (byte {e.start})") from None
         if not rows:
             raise TrajectoryError(f"trajectory CSV {path} is empty; expected the header {','.join(CSV_COLUMNS)}")
         header = [h.strip() for h in rows[0]]

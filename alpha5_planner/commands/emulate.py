@@ -11,13 +11,13 @@ import signal
 import sys
 import threading
 
-from ._common import add_deg_flag, add_q_argument, q_from_args
+from ._common import add_deg_flag, add_q_argument, q_from_args, tcp_port
 
 
 def add_arguments(parser) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal (the default); its path is printed")
-    where.add_argument("--tcp", type=int, metavar="PORT", help="serve on this TCP port instead (0: any free port); "
+    where.add_argument("--tcp", type=tcp_port, metavar="PORT", help="serve on this TCP port instead (0: any free port); "
                        "clients open socket://HOST:PORT")
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on with --tcp (default 127.0.0.1)")
     add_q_argument(parser, "--initial-q", "joint angles at power-up (default mid-travel)", required=False)

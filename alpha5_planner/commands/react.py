@@ -26,7 +26,8 @@ from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
 
 def add_arguments(parser) -> None:
     add_q_argument(parser, "--start", "start configuration (the arm must be there; the simulated arm and --emulator start there)")
-    add_q_argument(parser, "--goal", "goal configuration")
+    add_q_argument(parser, "--goal", "goal configuration (reached when |q - goal| < 2 deg, the norm of the whole "
+                   "joint vector: the thesis's tolerance)")
     add_deg_flag(parser)
     parser.add_argument("--scene", metavar="FILE.toml", required=True,
                         help="obstacles (TOML); obstacles with velocity = [vx, vy, vz] m/s (and until = T s) move")

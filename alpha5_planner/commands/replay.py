@@ -78,6 +78,8 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
         raise TrajectoryError(f"no such file: {path}")
     if path.suffix.lower() == ".csv":
         return Trajectory.from_csv(path)
+    from ..planning import check_plan_file
+    check_plan_file(path)  # UTF-8 JSON, an (N, 4) finite path, and "success": true (a missing or "false" one is refused)
     try:
         doc = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
@@ -106,6 +108,10 @@ def run(args) -> int:
     from ..bridge.streamer import StreamConfig
     from ..exceptions import BridgeError, TrajectoryError
 
+    from ._common import check_output
+
+    for flag, value in (("--record", args.record), ("--plot", args.plot), ("--npz", args.npz), ("--mat", args.mat)):
+        check_output(value, flag)  # a missing folder is refused before anything is sent
     record = Path(args.record)
     tol = args.start_tolerance
     tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
@@ -172,13 +178,21 @@ def _stream(args, url, traj, config, record: Path) -> int:
         status = 1
     if not args.no_plot:
         plot = Path(args.plot) if args.plot else record.with_suffix(".png")
-        plot_tracking(rec, plot, title=f"Replay of {Path(args.input).name}")
-        print(f"plot: {plot}")
+        try:
+            plot_tracking(rec, plot, title=f"Replay of {Path(args.input).name}")
+            print(f"plot: {plot}")
+        except (OSError, ValueError, RuntimeError) as e:  # the run is done and recorded: keep it, say what failed
+            print(f"alpha5 replay: the run is recorded in {record}, but the plot {plot} could not be written: {e}", file=sys.stderr)
+            status = 1
     for arg, suffix, save in ((args.npz, ".npz", save_npz), (args.mat, ".mat", save_mat)):
         out = _default(arg, record, suffix)
         if out is not None:
-            save(rec, out)
-            print(f"export: {out}")
+            try:
+                save(rec, out)
+                print(f"export: {out}")
+            except (OSError, ValueError, RuntimeError) as e:
+                print(f"alpha5 replay: the run is recorded in {record}, but the export {out} failed: {e}", file=sys.stderr)
+                status = 1
     return status
 
 
