@@ -256,9 +256,11 @@ class CollisionModel:
     def is_valid(self, q, margin: float = 0.0) -> bool:
         """Inside the joint limits and collision-free with ``margin``."""
         try:
-            inside = self.robot.within_limits(q)
+            inside = np.shape(q) == (self.model.nq,) and self.robot.within_limits(q)
         except (TypeError, ValueError):
-            raise _bad_q(q, self.model.nq) from None
+            inside = False
+        if np.shape(q) != (self.model.nq,) or not inside and not np.all(np.isfinite(np.asarray(q, dtype=float))):
+            raise _bad_q(q, self.model.nq)
         return inside and not self.in_collision(q, margin)
 
     # -- paths -----------------------------------------------------------------------------

@@ -112,7 +112,13 @@ def datasheet_ik(position, wrist: float = 0.0, robot: Robot | None = None, *, al
     (``all_solutions=True`` keeps the others, flagged). Raises :class:`IKError` if the point is out
     of reach (outside the datasheet's torus) or no solution lies inside the limits.
     """
-    x, y, z = (float(v) / P.MM for v in np.asarray(position, dtype=float))  # the datasheet works in mm
+    try:
+        target = np.asarray(position, dtype=float)
+    except (TypeError, ValueError):
+        target = np.full(1, np.nan)
+    if target.shape != (3,) or not np.all(np.isfinite(target)):
+        raise IKError(f"position must be 3 finite numbers (x, y, z) [m] in the base frame, got {position!r}")
+    x, y, z = (float(v) / P.MM for v in target)  # the datasheet works in mm
     a0, d0 = P.DH_TABLE[0].a / P.MM, P.DH_TABLE[0].d / P.MM
     a1, a2, d3 = P.DH_TABLE[1].a / P.MM, P.DH_TABLE[2].a / P.MM, P.DH_TABLE[3].d / P.MM
     l1, l2 = a1, math.hypot(a2, d3)

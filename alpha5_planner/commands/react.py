@@ -86,6 +86,8 @@ def run(args) -> int:
         q_start = robot.check_q(q_from_args(args.start, args.deg), name="--start")
         q_goal = robot.check_q(q_from_args(args.goal, args.deg), name="--goal")
         scene = Scene.from_toml(args.scene)
+        from ._common import check_output
+        check_output(args.record, "--record")
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,
                                     lookahead=args.lookahead, hold_timeout=args.hold_timeout,
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,

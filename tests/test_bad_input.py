@@ -1,0 +1,278 @@
+"""Bad input, generated, through every command and the public API: never a traceback, never a
+foreign exception. A command answers with a one-line error and exit 2, before any work; the API
+raises the project's own exceptions (``alpha5_planner.exceptions.Alpha5Error``)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+
+import alpha5_planner as a5
+from alpha5_planner.cli import main
+from alpha5_planner.exceptions import Alpha5Error, ConfigurationError, SceneError, TrajectoryError
+from alpha5_planner.scene import OPTIONAL_FIELDS, REQUIRED_FIELDS, Obstacle, Scene
+
+GOOD = {
+    "point": {"position": [0.0, -0.02, 0.293]},
+    "sphere": {"position": [0.2, 0.0, 0.1], "radius": 0.03},
+    "box": {"position": [0.2, 0.0, 0.1], "size": [0.1, 0.1, 0.1]},
+    "cylinder": {"position": [0.2, 0.0, 0.1], "radius": 0.02, "length": 0.2},
+    "capsule": {"position": [0.2, 0.0, 0.1], "radius": 0.02, "length": 0.2},
+    "halfspace": {"normal": [0, 0, 1], "offset": -0.3},
+}
+#: bad values for any field; each must be refused for every numeric field it lands in
+BAD_VALUES = ["abc", float("nan"), float("inf"), -1.0, True, [1.0, 2.0], [float("nan")] * 3, {"x": 1}]
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if math.isinf(v) else repr(v))
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    return str(v)
+
+
+def _obstacle_corpus():
+    """(obstacle table) for every type x every field x every bad value that is not allowed."""
+    for kind, good in GOOD.items():
+        fields = [f for f in ("position", *REQUIRED_FIELDS[kind], "rpy", "velocity", "until") if not (kind == "halfspace" and f in ("position", "rpy", "velocity", "until"))]
+        for f, bad in itertools.product(fields, BAD_VALUES):
+            if f in ("until",) and bad == [1.0, 2.0]:
+                pass
+            if f == "offset" and isinstance(bad, float) and math.isfinite(bad):
+                continue  # a negative offset is a valid half-space
+            d = {"name": "o", "type": kind, **good, f: bad}
+            yield pytest.param(d, id=f"{kind}-{f}-{bad!r}"[:60])
+    yield pytest.param({"name": "m", "type": "mesh", "position": [0, 0, 0], "file": "x.stl", "scale": "0.001"}, id="mesh-scale-str")
+    yield pytest.param({"name": "m", "type": "mesh", "position": [0, 0, 0], "file": 3}, id="mesh-file-int")
+    yield pytest.param({"name": "o", "type": "sphere", "position": [0, 0, 0], "radius": 0.1, "until": "4"}, id="until-str")
+    yield pytest.param({"name": "o", "type": "sphere", "position": [0, 0, 0]}, id="missing-radius")
+    yield pytest.param({"name": "o", "type": "blob", "position": [0, 0, 0]}, id="unknown-type")
+    yield pytest.param({"name": "", "type": "point", "position": [0, 0, 0]}, id="empty-name")
+    yield pytest.param({"name": "o", "type": "point", "position": [0, 0, 0], "colour": "red"}, id="unknown-field")
+
+
+@pytest.mark.parametrize("table", list(_obstacle_corpus()))
+def test_every_bad_obstacle_field_is_a_scene_error(table, tmp_path):
+    (tmp_path / "x.stl").write_text("solid x\nendsolid x\n")
+    with pytest.raises(SceneError):
+        Obstacle.from_dict(table, base_dir=tmp_path)
+    # the same table as a TOML file, through the loader
+    if "nan" not in repr(table) or True:
+        body = "\n".join(f"{k} = {_toml_value(v)}" for k, v in table.items())
+        f = tmp_path / "s.toml"
+        f.write_text("[[obstacles]]\n" + body + "\n")
+        with pytest.raises(SceneError):
+            Scene.from_toml(f)
+
+
+def test_nan_offset_is_refused_and_no_longer_hides_a_collision(robot, tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('[[obstacles]]\nname = "floor"\ntype = "halfspace"\nnormal = [0, 0, 1]\noffset = nan\n')
+    with pytest.raises(SceneError, match="offset"):
+        Scene.from_toml(f)
+
+
+def test_mesh_size_limit_and_scale(tmp_path, monkeypatch):
+    from alpha5_planner import scene as S
+
+    stl = tmp_path / "big.stl"
+    stl.write_bytes(b"solid x\n" + b" " * 2048 + b"endsolid x\n")
+    monkeypatch.setattr(S, "MAX_MESH_BYTES", 1024)
+    with pytest.raises(SceneError, match="MAX_MESH_BYTES"):
+        Obstacle.from_dict({"name": "m", "type": "mesh", "position": [0, 0, 0], "file": str(stl)})
+    for scale in ("0.001", -1.0, 0.0, float("nan"), [1, 2]):
+        with pytest.raises(SceneError, match="scale"):
+            Obstacle.from_dict({"name": "m", "type": "mesh", "position": [0, 0, 0], "file": str(stl), "scale": scale})
+
+
+# -- the command line -----------------------------------------------------------------------------
+def _files(tmp_path):
+    (tmp_path / "latin1.toml").write_bytes(b'name = "caf\xe9"\n')
+    (tmp_path / "latin1.json").write_bytes(b'{"path": [[0.1, 1.6, 2.2, 0]], "success": true, "x": "\xe9"}')
+    (tmp_path / "latin1.csv").write_bytes(b"t,base,shoulder,elbow,wrist,v_base,v_shoulder,v_elbow,v_wrist\n0,\xe9\n")
+    (tmp_path / "bad.toml").write_text("[[obstacles]\nname=")
+    (tmp_path / "nan.toml").write_text('[[obstacles]]\nname = "w"\ntype = "halfspace"\nnormal = [0, 0, 1]\noffset = nan\n')
+    (tmp_path / "until.toml").write_text('[[obstacles]]\nname = "f"\ntype = "sphere"\nposition = [0.2, 0, 0.1]\nradius = 0.02\n'
+                                         'velocity = [0, 0.1, 0]\nuntil = "4"\n')
+    (tmp_path / "scale.toml").write_text('[[obstacles]]\nname = "m"\ntype = "mesh"\nposition = [0, 0, 0]\nfile = "x.stl"\nscale = "mm"\n')
+    (tmp_path / "x.stl").write_text("solid x\nendsolid x\n")
+    (tmp_path / "folder").mkdir()
+    good = [[0.0873, 1.5708, 2.1817, 0.0], [0.2618, 1.7453, 2.0944, 0.1745]]
+    (tmp_path / "nosuccess.json").write_text(json.dumps({"path": good}))
+    (tmp_path / "false.json").write_text(json.dumps({"path": good, "success": "false"}))
+    (tmp_path / "failed.json").write_text(json.dumps({"path": good, "success": False, "status": "local minimum"}))
+    (tmp_path / "nanpath.json").write_text('{"path": [[NaN, 1, 1, 1]], "success": true}')
+    (tmp_path / "shape.json").write_text(json.dumps({"path": [[1, 2, 3]], "success": True}))
+    (tmp_path / "list.json").write_text("[1, 2]")
+
+
+Q_OK = ["0.0873", "1.5708", "2.1817", "0"]
+Q_BAD = [["1", "2", "3"], ["1", "2", "3", "4", "5"], ["5", "90", "125", "0"], ["nan", "1", "1", "1"], ["a", "b", "c", "d"], ["1", "1", "inf", "1"]]
+SCENE_BAD = ["missing.toml", "folder", "latin1.toml", "bad.toml", "nan.toml", "until.toml", "scale.toml"]
+PLAN_BAD = ["missing.json", "folder", "latin1.json", "nosuccess.json", "false.json", "failed.json", "nanpath.json", "shape.json",
+            "list.json", "latin1.csv"]
+
+
+def _cli_corpus():
+    plan = ["plan", "--start", *Q_OK, "--goal", "0.2618", "1.7453", "2.0944", "0.1745"]
+    for flag, bad in itertools.product(("--start", "--goal"), Q_BAD):
+        argv = list(plan)
+        i = argv.index(flag)
+        yield ["plan", *argv[1:i], flag, *bad, *argv[i + 5:]]
+    for flag, bad in itertools.product(("--q",), Q_BAD):
+        yield ["info", flag, *bad]
+        yield ["view", flag, *bad, "--html", "o.html"]
+    for s in SCENE_BAD:
+        yield [*plan, "--scene", s]
+        yield ["info", "--scene", s]
+        yield ["view", "--scene", s, "--html", "o.html"]
+        yield ["react", "--start", *Q_OK, "--goal", "0.2618", "1.7453", "2.0944", "0.1745", "--scene", s, "--simulate",
+               "--record", "r.csv"]
+    for p in PLAN_BAD:
+        yield ["replay", p, "--emulator", "--record", "r.csv"]
+    for p in ("missing.json", "folder", "latin1.json", "nanpath.json", "shape.json", "list.json"):
+        yield ["view", "--path", p, "--html", "o.html"]
+    yield ["view", "--trajectory", "latin1.csv", "--html", "o.html"]
+    for opt in (["--seed", "-1"], ["--seed", "x"], ["--max-iterations", "0"], ["--max-iterations", "-5"], ["--rate", "0"],
+                ["--rate", "nan"], ["--method", "nope"], ["--out", "nowhere/p.json"], ["--out", "folder"],
+                ["--plot", "nowhere/p.png"], ["--trajectory-out", "nowhere/t.csv"], ["--gains", "1", "2"]):
+        yield [*plan, *opt]
+    yield ["plan", "--start", *Q_OK, "--goal", *Q_OK, "--deg", "--start", "400", "0", "0", "0"]
+    for port in ("99999", "-1", "http"):
+        yield ["emulate", "--tcp", port]
+    yield ["emulate", "--initial-q", "1", "2"]
+    yield ["replay", "missing.json", "--emulator", "--record", "nowhere/r.csv"]
+    yield ["demo", "--seed", "-1"]
+    yield ["nosuchcommand"]
+
+
+@pytest.mark.parametrize("argv", list(_cli_corpus()), ids=lambda a: " ".join(a)[:80])
+def test_bad_command_line_is_a_one_line_error_with_exit_2(argv, tmp_path, monkeypatch, capsys):
+    _files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse: usage, then one "alpha5 ...: error: ..." line
+        code = e.code
+    out, err = capsys.readouterr()
+    assert code == 2, (code, out, err)
+    assert "Traceback" not in err + out
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("alpha5") and ("error" in last or "refused" in last), err
+    assert not (tmp_path / "r.csv").exists() and not (tmp_path / "o.html").exists()  # checked before any work
+
+
+# -- the public API -------------------------------------------------------------------------------
+def _api_corpus(robot):
+    scene = Scene([Obstacle.sphere("fish", (-0.2, -0.12, 0.2), 0.03)])
+    cm = a5.CollisionModel(robot, scene)
+    q0, q1 = np.radians([5, 90, 125, 0]), np.radians([35, 110, 100, 40])
+    bad_q = [[1, 2], [1, 2, 3, 4, 5], "abcd", None, [np.nan, 1, 1, 1], [[1, 2, 3, 4]], {"a": 1}]
+    for q in bad_q:
+        # a NaN joint is not checked on the hot path: Coal then reports a collision (conservative)
+        yield f"in_collision({q!r})", lambda q=q: cm.in_collision(q) if np.shape(q) != (4,) else robot.check_q(q)
+        yield f"min_distance({q!r})", lambda q=q: cm.min_distance(q) if np.shape(q) != (4,) else robot.check_q(q)
+        yield f"distances({q!r})", lambda q=q: cm.distances(q) if np.shape(q) != (4,) else robot.check_q(q)
+        yield f"is_valid({q!r})", lambda q=q: cm.is_valid(q) if np.shape(q) != (4,) else robot.check_q(q)
+        yield f"plan start {q!r}", lambda q=q: a5.plan(robot, scene, q, q1)
+        yield f"plan goal {q!r}", lambda q=q: a5.plan(robot, scene, q0, q)
+        yield f"Kinematics.update({q!r})", lambda q=q: a5.Kinematics(robot).update(q)
+    yield "plan degrees", lambda: a5.plan(robot, scene, [5, 90, 125, 0], [35, 110, 100, 40])
+    yield "plan seed -1", lambda: a5.plan(robot, scene, q0, q1, seed=-1)
+    yield "plan seed str", lambda: a5.plan(robot, scene, q0, q1, seed="1")
+    yield "plan check_resolution -1", lambda: a5.plan(robot, scene, q0, q1, check_resolution=-1)
+    yield "plan check_resolution 0", lambda: a5.plan(robot, scene, q0, q1, check_resolution=0)
+    yield "plan check_resolution nan", lambda: a5.plan(robot, scene, q0, q1, check_resolution=float("nan"))
+    yield "plan method", lambda: a5.plan(robot, scene, q0, q1, method="rrt*")
+    yield "plan option", lambda: a5.plan(robot, scene, q0, q1, options={"nope": 1})
+    yield "plan options type", lambda: a5.plan(robot, scene, q0, q1, options=3)
+    yield "plan scene type", lambda: a5.plan(robot, "tank.toml", q0, q1)
+    yield "plan on_invalid", lambda: a5.plan(robot, scene, q0, q1, on_invalid="ignore")
+    tt = a5.planning.timed_trajectory
+    yield "timed degrees", lambda: tt(robot, scene, [[5, 90, 125, 0], [35, 110, 100, 40]])
+    yield "timed shape", lambda: tt(robot, scene, [[1, 2, 3]])
+    yield "timed empty", lambda: tt(robot, scene, [])
+    yield "timed nan", lambda: tt(robot, scene, [q0, [np.nan] * 4])
+    yield "timed str", lambda: tt(robot, scene, "path")
+    yield "timed resolution", lambda: tt(robot, scene, [q0, q1], resolution=-1)
+    yield "timed margin", lambda: tt(robot, scene, [q0, q1], margin=float("nan"))
+    yield "timed rate", lambda: tt(robot, scene, [q0, q1], rate_hz=0)
+    yield "time_parameterize shape", lambda: a5.time_parameterize([[1, 2]])
+    yield "time_parameterize method", lambda: a5.time_parameterize([q0, q1], method="magic")
+    yield "check_path shape", lambda: cm.check_path([[1, 2]])
+    yield "check_path nan", lambda: cm.check_path([q0, [np.nan] * 4])
+    yield "Scene.from_dict list", lambda: Scene.from_dict([1, 2])
+    yield "Scene.from_dict key", lambda: Scene.from_dict({"obstacle": []})
+    yield "Scene.from_toml missing", lambda: Scene.from_toml("/nonexistent.toml")
+    yield "Scene.from_toml folder", lambda: Scene.from_toml("/tmp")
+    yield "Scene.obstacle", lambda: scene.obstacle("nope")
+    yield "Scene.move nan", lambda: scene.move("fish", [np.nan, 0, 0])
+    yield "Scene.add duplicate", lambda: Scene([Obstacle.point("a", (0, 0, 0)), Obstacle.point("a", (0, 0, 0))])
+    yield "sphere radius str", lambda: Obstacle.sphere("s", (0, 0, 0), "0.1")
+    yield "box size", lambda: Obstacle.box("b", (0, 0, 0), (0.1, -0.1, 0.1))
+    yield "halfspace zero normal", lambda: Obstacle.halfspace("h", (0, 0, 0), 0.0)
+    yield "halfspace nan offset", lambda: Obstacle.halfspace("h", (0, 0, 1), float("nan"))
+    yield "frame", lambda: a5.Kinematics(robot).update(q0).frame_position("nope")
+    yield "check_plan_file", lambda: a5.planning.check_plan_file("/nonexistent.json")
+    yield "datasheet_ik shape", lambda: a5.datasheet_ik([1, 2])
+
+
+def test_bad_api_calls_raise_the_projects_exceptions(robot):
+    foreign = []
+    for label, call in _api_corpus(robot):
+        try:
+            call()
+        except Alpha5Error:
+            continue
+        except Exception as e:  # noqa: BLE001 - the point of the test
+            foreign.append(f"{label}: {type(e).__name__}: {str(e)[:100]}")
+            continue
+        foreign.append(f"{label}: no error")
+    assert not foreign, "\n".join(foreign)
+
+
+def test_a_nan_joint_reads_as_a_collision_never_as_free(robot):
+    cm = a5.CollisionModel(robot, Scene([Obstacle.sphere("fish", (-0.2, -0.12, 0.2), 0.03)]))
+    assert cm.in_collision([np.nan, 1.0, 1.0, 1.0]) and cm.min_distance([np.nan, 1.0, 1.0, 1.0]) <= 0.0
+    with pytest.raises(ConfigurationError):
+        cm.is_valid([np.nan, 1.0, 1.0, 1.0])
+
+
+def test_timed_trajectory_refuses_a_path_through_a_sphere(robot):
+    q0, q1 = np.radians([5, 90, 125, 0]), np.radians([5, 195, 66, 0])
+    mid = a5.Kinematics(robot).update((q0 + q1) / 2).frame_position("ee")
+    scene = Scene([Obstacle.sphere("fish", mid, 0.03)])
+    cm = a5.CollisionModel(robot, scene)
+    assert not cm.in_collision(q0) and not cm.in_collision(q1)
+    assert not cm.check_path([q0, q1]).ok  # the straight path goes through the fish
+    with pytest.raises(TrajectoryError, match="fish"):
+        a5.planning.timed_trajectory(robot, scene, [q0, q1])
+    traj, how = a5.planning.timed_trajectory(robot, None, [q0, q1])  # without the fish it is timed
+    assert how in ("toppra", "toppra-dense", "trapezoid") and traj.duration > 0
+
+
+def test_timed_trajectory_refuses_degrees_and_suggests_radians(robot):
+    with pytest.raises(ConfigurationError, match="radians"):
+        a5.planning.timed_trajectory(robot, None, [[5, 90, 125, 0], [5, 195, 66, 0]])
+
+
+def test_plan_file_success_must_be_true(tmp_path):
+    good = [[0.0873, 1.5708, 2.1817, 0.0]]
+    for doc in ({"path": good}, {"path": good, "success": "false"}, {"path": good, "success": "true"}, {"path": good, "success": 1}):
+        f = tmp_path / "p.json"
+        f.write_text(json.dumps(doc))
+        with pytest.raises(TrajectoryError, match="success"):
+            a5.planning.check_plan_file(f)
+    f.write_text(json.dumps({"path": good, "success": True}))
+    assert a5.planning.check_plan_file(f)["path"] == good
