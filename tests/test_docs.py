@@ -1,0 +1,51 @@
+"""Every Python code block of the README and docs/*.md runs verbatim, each in a fresh interpreter
+in a temporary folder holding a copy of ``examples/`` (so ``examples/tank.toml`` resolves as from a
+clone's root). A block that needs hardware, a browser or a live server is marked in the doc by an
+HTML comment on the line before it, ``<!-- no-test: why -->``, and listed in ``SKIPPED`` here,
+so a block can be skipped only on purpose."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+FENCE = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
+MARK = re.compile(r"<!--\s*no-test:\s*(.*?)-->\s*$")
+
+#: (doc, index of the Python block in that doc) of every block marked ``<!-- no-test: ... -->``
+SKIPPED = {("docs/viewer.md", 1)}
+
+
+def blocks():
+    out = []
+    for doc in DOCS:
+        text = doc.read_text()
+        for i, m in enumerate(FENCE.finditer(text)):
+            before = text[: m.start()].rstrip("\n").splitlines()
+            mark = MARK.search(before[-1]) if before else None
+            out.append((str(doc.relative_to(ROOT)), i, m.group(1), mark.group(1).strip() if mark else None))
+    return out
+
+
+def test_the_marked_blocks_are_exactly_the_listed_ones():
+    marked = {(doc, i) for doc, i, _, why in blocks() if why is not None}
+    assert marked == SKIPPED
+    assert len(blocks()) >= 4
+
+
+@pytest.mark.parametrize("doc,index,code,why", blocks(), ids=lambda v: str(v) if not isinstance(v, str) or len(v) < 40 else "")
+def test_code_block_runs_verbatim(doc, index, code, why, tmp_path):
+    if why is not None:
+        pytest.skip(f"{doc} block {index} is marked no-test: {why}")
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, f"{doc} block {index} failed:\n{r.stderr[-3000:]}"
