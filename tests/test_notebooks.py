@@ -3,7 +3,9 @@
 The kernel is this interpreter (the venv's python with its ipykernel): the test writes a kernel
 spec pointing at ``sys.executable`` into a temporary JUPYTER_PATH, so nothing needs to be
 installed in the user's Jupyter directories and a fresh machine that ran ``make test`` is enough.
-Each notebook runs in a temporary working directory (whatever it writes lands there).
+Each notebook runs as ``jupyter execute notebooks/NN_*.ipynb`` runs it, in the notebooks' own
+folder, and the test asserts that it leaves that folder exactly as it was: a notebook writes only
+into a temporary folder (``tempfile.mkdtemp``), never into the source tree.
 """
 
 from __future__ import annotations
@@ -71,7 +73,8 @@ def test_notebook_runs_from_a_clean_kernel(path, kernel, tmp_path):
     nb = nbformat.read(path, as_version=4)
     # IPC sockets in the temporary runtime directory: no TCP ports to race other test runs for
     km = KernelManager(kernel_name=kernel, transport="ipc", ip=str(tmp_path / "kernel"))
-    client = nbclient.NotebookClient(nb, km=km, timeout=TIMEOUT, resources={"metadata": {"path": str(tmp_path)}})
+    before = _tree(NOTEBOOK_DIR)
+    client = nbclient.NotebookClient(nb, km=km, timeout=TIMEOUT, resources={"metadata": {"path": str(NOTEBOOK_DIR)}})
     t0 = time.perf_counter()
     try:
         client.execute()  # raises CellExecutionError with the cell and the traceback on any error
@@ -81,4 +84,12 @@ def test_notebook_runs_from_a_clean_kernel(path, kernel, tmp_path):
     elapsed = time.perf_counter() - t0
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
+    after = _tree(NOTEBOOK_DIR)
+    assert after == before, f"{path.name} wrote into the source tree: {sorted(set(after) ^ set(before))}"
     print(f"{path.name}: {elapsed:.1f} s")
+
+
+def _tree(folder: Path) -> dict[str, int]:
+    """Every file under ``folder`` (but Jupyter's own checkpoints), with its modification time."""
+    return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*")
+            if ".ipynb_checkpoints" not in p.parts and "__pycache__" not in p.parts}
