@@ -49,3 +49,27 @@ def test_code_block_runs_verbatim(doc, index, code, why, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, f"{doc} block {index} failed:\n{r.stderr[-3000:]}"
+
+
+TOML_FENCE = re.compile(r"^```toml\n(.*?)^```", re.S | re.M)
+STL = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 10 0 0\nvertex 0 10 0\nendloop\nendfacet\nendsolid t\n"
+
+
+def test_every_toml_example_of_the_scene_doc_loads(tmp_path):
+    from alpha5_planner.scene import OBSTACLE_TYPES, Scene
+
+    text = (ROOT / "docs" / "scenes.md").read_text()
+    (tmp_path / "bracket.stl").write_text(STL)
+    kinds = set()
+    examples = TOML_FENCE.findall(text)
+    assert len(examples) >= 7
+    for i, toml in enumerate(examples):
+        f = tmp_path / f"example{i}.toml"
+        f.write_text(toml)
+        scene = Scene.from_toml(f)
+        assert len(scene) >= 1
+        kinds |= {o.kind for o in scene}
+    assert kinds == set(OBSTACLE_TYPES)  # every type has an example
+    for field in ("name", "type", "position", "rpy", "radius", "length", "size", "normal", "offset", "file", "scale",
+                  "velocity", "until"):
+        assert f"| `{field}` |" in text  # every field is in the table
