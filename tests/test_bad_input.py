@@ -144,6 +144,12 @@ def _cli_corpus():
     for p in ("missing.json", "folder", "latin1.json", "nanpath.json", "shape.json", "list.json"):
         yield ["view", "--path", p, "--html", "o.html"]
     yield ["view", "--trajectory", "latin1.csv", "--html", "o.html"]
+    yield ["view", "--recording", "latin1.csv", "--html", "o.html"]
+    yield ["view", "--html", "nowhere/o.html"]
+    yield ["replay", "latin1.csv", "--emulator", "--record", "r.csv"]
+    yield ["bench", "--out", "nowhere/b.json", "--quick"]
+    yield ["bench", "--workers", "0", "--quick"]
+    yield ["bench", "--limit", "-1", "--quick"]
     for opt in (["--seed", "-1"], ["--seed", "x"], ["--max-iterations", "0"], ["--max-iterations", "-5"], ["--rate", "0"],
                 ["--rate", "nan"], ["--method", "nope"], ["--out", "nowhere/p.json"], ["--out", "folder"],
                 ["--plot", "nowhere/p.png"], ["--trajectory-out", "nowhere/t.csv"], ["--gains", "1", "2"]):

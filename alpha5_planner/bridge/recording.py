@@ -87,6 +87,8 @@ def load_recording(path: str | Path) -> Recording:
             rows = list(csv.reader(f))
     except OSError as e:
         raise BridgeError(f"cannot read the recording {path}: {e}") from e
+    except UnicodeDecodeError as e:
+        raise BridgeError(f"the recording {path} is not UTF-8 text (byte {e.start}); a recording is a CSV") from None
     if not rows or [c.strip() for c in rows[0]] != list(COLUMNS):
         raise BridgeError(f"{path} is not a recording: its header must be {','.join(COLUMNS)}")
     data = []

@@ -46,8 +46,12 @@ def run(args) -> int:
     from ..benchmarks import load_queries
     from ..exceptions import PlanningError
 
+    from ._common import check_output
+
     if args.workers < 1:
         raise PlanningError(f"--workers must be >= 1, got {args.workers}")
+    check_output(args.out, "--out")  # before a minute of planning, not after
+    check_output(args.records, "--records")
     queries = load_queries(quick=args.quick, scenes=args.scenes)
     if args.limit is not None:
         if args.limit < 1:

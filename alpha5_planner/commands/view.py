@@ -55,16 +55,21 @@ def run(args) -> int:
         raise ViewerError(f"--hold must be a number of seconds >= 0, got {args.hold}")
     if args.max_distance is not None and not args.distances:
         raise ViewerError("--max-distance needs --distances")
+    from ..planning import check_plan_file
+    from ._common import check_output
+
+    check_output(args.html, "--html")
+    q = q_from_args(args.q, args.deg, "--q")
     robot = load_robot()
     scene = Scene.from_toml(args.scene) if args.scene else Scene(name="no obstacles")
     motion = None
     if args.path:
+        check_plan_file(args.path, require_success=False)  # readable UTF-8 JSON with an (N, 4) path
         motion = load_plan_path(args.path)
     elif args.trajectory:
         from ..trajectory import Trajectory
 
         motion = Trajectory.from_csv(args.trajectory)
-    q = q_from_args(args.q, args.deg)
     if q is not None:
         robot.check_q(q)
     viewer = Viewer(robot, scene, server=args.html is None)
