@@ -147,7 +147,8 @@ def run_task(task: Task) -> dict:
     """Plan one task in this process and return its result record (plain JSON data).
 
     Record: ``key``, ``task`` (its identity), ``seed``, ``status``, ``success``, ``message``,
-    ``iterations``, ``path_length`` [rad], ``min_clearance`` [m], ``smoothness`` [1/rad],
+    ``iterations``, ``path_length`` [rad], ``min_clearance`` [m] (the smaller of
+    ``obstacle_clearance`` and ``self_clearance`` [m], on the real arm), ``smoothness`` [1/rad],
     ``final_error`` [rad], optionally ``path``, and ``timing`` (``plan_s``, ``total_s``).
     """
     from .planners import smoothing
@@ -168,6 +169,8 @@ def run_task(task: Task) -> dict:
         "iterations": int(res.iterations),
         "path_length": float(res.path_length()),
         "min_clearance": _finite(res.min_clearance),
+        "obstacle_clearance": _finite(res.obstacle_clearance),
+        "self_clearance": _finite(res.self_clearance),
         "smoothness": float(smoothing.smoothness(res.path)) if len(res.path) > 1 else 0.0,
         "final_error": _finite(float(np.linalg.norm(res.path[-1] - np.array(task.q_goal)))),
         "n_states": int(len(res.path)),
