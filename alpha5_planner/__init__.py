@@ -28,7 +28,6 @@ _EXPORTS = {
     "CollisionModel": "alpha5_planner.collision",
     "plan": "alpha5_planner.planning",
     "PlanResult": "alpha5_planner.planning",
-    "PlanOptions": "alpha5_planner.planning",
     "Status": "alpha5_planner.planning",
     "Trajectory": "alpha5_planner.trajectory",
     "time_parameterize": "alpha5_planner.trajectory",
@@ -36,7 +35,7 @@ _EXPORTS = {
 
 #: Public modules, importable as attributes (``a5.planning.timed_trajectory``), also loaded lazily.
 SUBMODULES = (
-    "batch", "bench", "benchmarks", "bridge", "cli", "collision", "exceptions", "fields", "kinematics", "params",
+    "batch", "benchmark", "bridge", "cli", "collision", "exceptions", "fields", "kinematics", "params",
     "planners", "planning", "plots", "reactive", "robot", "scene", "search", "trajectory", "urdf", "viewer",
 )
 

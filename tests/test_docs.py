@@ -73,3 +73,16 @@ def test_every_toml_example_of_the_scene_doc_loads(tmp_path):
     for field in ("name", "type", "position", "rpy", "radius", "length", "size", "normal", "offset", "file", "scale",
                   "velocity", "until"):
         assert f"| `{field}` |" in text  # every field is in the table
+
+
+def test_every_public_name_and_module_resolves_in_a_fresh_process():
+    """``a5.planning.timed_trajectory`` works in a process that never called ``a5.plan`` (it used to
+    exist only as a side effect of that import), and so does every name in ``__all__``."""
+    code = ("import alpha5_planner as a5\n"
+            "assert callable(a5.planning.timed_trajectory) and callable(a5.trajectory.check_limits)\n"
+            "bad = [n for n in a5.__all__ if getattr(a5, n, None) is None]\n"
+            "assert not bad, bad\n"
+            "assert {'planning', 'trajectory', 'collision', 'scene', 'viewer', 'bridge', 'plots'} <= set(a5.SUBMODULES)\n")
+    r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
