@@ -12,6 +12,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -176,6 +177,8 @@ def test_static_page_contains_the_arm_and_every_obstacle(viewer, every_kind_scen
     three = {"box": "BoxGeometry", "sphere": "SphereGeometry", "cylinder": "CylinderGeometry",
              "capsule": "BufferGeometry", "mesh": "BufferGeometry"}
     for path, o in viewer.objects.items():
+        if o.shape in ("line", "segments"):  # the tank panels' outlines
+            continue
         geom = objects[f"/meshcat/{path}"]["object"]["geometries"][0]
         assert geom["type"] == three[o.shape], path
         color = objects[f"/meshcat/{path}"]["object"]["materials"][0]["color"]
@@ -482,12 +485,46 @@ def _screenshot(html_path, png_path, size=(800, 600)):
     return np.asarray(Image.open(png_path).convert("RGB"), dtype=int)
 
 
+def test_halfspaces_are_bounded_tank_panels_and_the_camera_frames_the_arm(robot):
+    from alpha5_planner.viewer.tree import CAMERA_TARGET, TANK, WORKSPACE
+
+    scene = Scene.from_toml(Path(__file__).resolve().parents[1] / "examples" / "tank.toml")
+    v = Viewer(robot, scene, server=False)
+    lo, hi = v.workspace()
+    np.testing.assert_allclose(lo, [WORKSPACE[0][0], -0.30, -0.12])  # cut by wall_y and the floor
+    np.testing.assert_allclose(hi, [0.35, WORKSPACE[1][1], WORKSPACE[2][1]])  # and by wall_x
+    floor, wall = v.objects[f"{OBSTACLES}/floor"], v.objects[f"{OBSTACLES}/wall_x"]
+    # the floor panel covers exactly the tank's floor, translucent, its top face on z = -0.12
+    assert sorted(floor.params["size"][:2]) == pytest.approx(sorted([hi[0] - lo[0], hi[1] - lo[1]]))
+    assert floor.opacity < 0.5 and wall.opacity < 0.5 and floor.params["panel"]
+    top = floor.transform[:3, 3] + floor.transform[:3, 2] * floor.params["size"][2] / 2
+    assert top[2] == pytest.approx(-0.12) and top[:2] == pytest.approx((lo[:2] + hi[:2]) / 2)
+    # the wall stands on the floor and reaches the top of the workspace, at x = 0.35
+    corners = v.objects[f"{TANK}/wall_x"].params["points"]
+    np.testing.assert_allclose(corners[:, 0], 0.35)
+    assert corners[:, 2].min() == pytest.approx(-0.12) and corners[:, 2].max() == pytest.approx(hi[2])
+    # the camera is on the open side (away from both walls), looking at the arm from about a metre
+    assert v.camera_position[0] < 0 and v.camera_position[1] > 0
+    np.testing.assert_allclose(v.camera_target, CAMERA_TARGET)
+    assert 0.6 < np.linalg.norm(v.camera_position - v.camera_target) < 1.2
+    # every obstacle is named in the page's legend, with its drawn colour
+    html = v.static_html()
+    assert [n for n, _, _ in v.legend()] == list(scene.names)
+    for name, kind, color in v.legend():
+        assert f"{name} <i>({kind})</i>" in html and f"#{color:06x}" in html
+    assert len({c for _, k, c in v.legend() if k != "halfspace"}) == 2  # the fish and the pipe differ
+
+
 @pytest.mark.browser
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get update && apt-get install -y chromium)")
-def test_headless_chromium_shows_the_arm(robot, tmp_path):
+@pytest.mark.parametrize("tank", [False, True], ids=["floor", "tank_corner"])
+def test_headless_chromium_shows_the_arm(robot, tmp_path, tank):
     """The static page, rendered by a real browser, shows the arm: the pixels that change when
-    the arm is removed are many, and they have the arm's dark low-saturation greys."""
+    the arm is removed are many, and they have the arm's dark low-saturation greys. In the tank
+    corner too: its floor and two walls are translucent panels that do not hide the arm."""
     scene = Scene([Obstacle.sphere("fish", (0.25, 0.15, 0.1), 0.04), Obstacle.floor(-0.1)])
+    if tank:
+        scene = Scene.from_toml(Path(__file__).resolve().parents[1] / "examples" / "tank.toml")
     v = Viewer(robot, scene, server=False)
     with_arm = _screenshot(v.save_html(tmp_path / "arm.html"), tmp_path / "arm.png")
     v.delete(ARM)

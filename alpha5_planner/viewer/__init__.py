@@ -23,7 +23,9 @@ Scene tree (paths under meshcat's root)::
 
     alpha5/arm/<shape>            the arm's visual shapes (the URDF's cylinders and boxes)
     alpha5/obstacles/<name>       one node per obstacle (a point is drawn as a small sphere,
-                                  a half-space as a thin slab on its boundary plane)
+                                  a half-space as a translucent tank panel on its plane, bounded
+                                  by the workspace cut by the floor and walls)
+    alpha5/tank/<name>            the outline of a half-space's panel
     alpha5/trace                  the end-effector trace of the last animation (a line)
     alpha5/traces/<name>          end-effector traces of other motions (:meth:`Viewer.show_trace`)
     alpha5/distances/...          witness points on the arm and on the other shape, and segments

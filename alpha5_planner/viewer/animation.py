@@ -73,6 +73,8 @@ def read_recording(csv_path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]
             rows = [r for r in csv.reader(f) if r and any(c.strip() for c in r)]
     except OSError as e:
         raise ViewerError(f"cannot read recording CSV {str(path)!r}: {e}") from e
+    except UnicodeDecodeError as e:
+        raise ViewerError(f"recording CSV {str(path)!r} is not UTF-8 text (byte {e.start})") from None
     if not rows:
         raise ViewerError(f"recording CSV {str(path)!r} is empty; expected a header t,cmd_base,...,meas_base,...")
     header = [h.strip() for h in rows[0]]
@@ -104,8 +106,11 @@ def read_obstacle_log(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """``REC.obstacles.csv`` (``t,<name>_x,<name>_y,<name>_z,...``) as ``{name: (t, positions)}``."""
     import csv
 
-    with open(path, newline="") as f:
-        rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    try:
+        with open(path, newline="") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    except (OSError, UnicodeDecodeError) as e:
+        raise ViewerError(f"cannot read the obstacle log {str(path)!r}: {e}") from None
     head = rows[0] if rows else []
     if not head or head[0] != "t" or (len(head) - 1) % 3:
         raise ViewerError(f"{path} is not an obstacle log: its header must be t,<name>_x,<name>_y,<name>_z,...")
@@ -122,6 +127,8 @@ def load_plan_path(plan_file) -> np.ndarray:
         data = json.loads(path.read_text())
     except OSError as e:
         raise ViewerError(f"cannot read plan file {str(path)!r}: {e}") from e
+    except UnicodeDecodeError as e:
+        raise ViewerError(f"plan file {str(path)!r} is not UTF-8 text (byte {e.start}); a plan file is JSON") from None
     except json.JSONDecodeError as e:
         raise ViewerError(f"plan file {str(path)!r} is not valid JSON: {e}") from e
     if not isinstance(data, dict) or "path" not in data:

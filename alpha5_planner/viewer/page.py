@@ -11,10 +11,14 @@ from pathlib import Path
 _HTML = """<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{title}</title>
-<style>body {{margin: 0;}} #meshcat-pane {{width: 100vw; height: 100vh; overflow: hidden;}}</style>
+<style>body {{margin: 0;}} #meshcat-pane {{width: 100vw; height: 100vh; overflow: hidden;}}
+#alpha5-legend {{position: absolute; left: 8px; bottom: 8px; background: rgba(255, 255, 255, 0.85); color: #222;
+  font: 12px sans-serif; padding: 6px 8px; border-radius: 4px; max-height: 45vh; overflow-y: auto;}}
+#alpha5-legend span {{display: inline-block; width: 10px; height: 10px; margin-right: 5px; border: 1px solid #555;}}</style>
 </head>
 <body>
 <div id="meshcat-pane"></div>
+{legend}
 <script>
 {mainjs}
 </script>
@@ -69,7 +73,15 @@ class StaticPage:
             cmds.append(_command_js(self._rec_animation))
         import html as _html
 
-        return _HTML.format(title=_html.escape(title), mainjs=js.read_text(), commands="".join(cmds))
+        return _HTML.format(title=_html.escape(title), mainjs=js.read_text(), commands="".join(cmds), legend=self._legend_html())
+
+    def _legend_html(self) -> str:
+        """The obstacles' names, kinds and colours as a corner legend of the page (empty without obstacles)."""
+        import html as _html
+
+        rows = [f'<div title="{_html.escape(kind)} {_html.escape(name)}"><span style="background: #{color:06x}"></span>'
+                f"{_html.escape(name)} <i>({_html.escape(kind)})</i></div>" for name, kind, color in self.legend()]
+        return f'<div id="alpha5-legend"><b>obstacles</b>{"".join(rows)}</div>' if rows else ""
 
     def save_html(self, path, title: str = "alpha5_planner") -> Path:
         """Write :meth:`static_html` to ``path``; returns the path."""

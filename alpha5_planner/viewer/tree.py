@@ -29,12 +29,23 @@ TARGETS = f"{ROOT}/targets"
 FRAMES = f"{ROOT}/frames"
 GOAL = f"{ROOT}/goal"
 COMMANDED = f"{ROOT}/commanded"
+TANK = f"{ROOT}/tank"
+
+#: The box around the arm [m] (world frame) that bounds the half-space panels, before the scene's
+#: axis-aligned floor and walls cut it: the arm reaches about 0.4 m from its base.
+WORKSPACE = ((-0.5, 0.5), (-0.5, 0.5), (-0.3, 0.6))
+#: Where the camera looks [m]: the middle of the arm's workspace, above its base.
+CAMERA_TARGET = (0.0, 0.0, 0.12)
+#: Distance of the camera from :data:`CAMERA_TARGET` [m]: the arm fills most of the view.
+CAMERA_DISTANCE = 0.95
 
 #: Default colours (0xRRGGBB).
 COLORS = {
     "obstacle": 0x2E8B57,  # sea green
     "point": 0xD62728,  # a point obstacle's marker
-    "halfspace": 0xC2B280,  # sand
+    "halfspace": 0xC2B280,  # sand: a floor
+    "wall": 0x9DB4C4,  # a tank wall (any half-space whose normal is not up)
+    "panel_edge": 0x4A6272,
     "trace": 0xFF8C00,  # dark orange
     "witness_arm": 0xFF2020,
     "witness_other": 0x1F77FF,
@@ -43,6 +54,8 @@ COLORS = {
     "goal": 0x2CA02C,
     "commanded": 0x1F77B4,
 }
+#: Colours of the obstacles (not half-spaces), in scene order: each has its own, named in the legend.
+OBSTACLE_PALETTE = (0x2E8B57, 0xD2691E, 0x6A5ACD, 0xB8860B, 0xC71585, 0x008B8B, 0x8B4513, 0x556B2F)
 #: Colours of :meth:`Viewer.show_trace` lines, in turn.
 TRACE_PALETTE = (0xD62728, 0x1F77B4, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF)
 
@@ -240,20 +253,37 @@ class SceneTree:
             return g.LineBasicMaterial(color=color, linewidth=2.0)
         return g.MeshPhongMaterial(color=color, opacity=opacity, transparent=opacity < 1.0)
 
-    def _camera(self, position) -> None:
-        x, y, z = (float(v) for v in position)
+    def _camera(self, position, target=CAMERA_TARGET) -> None:
+        t = np.asarray(target, dtype=float)
+        x, y, z = (float(v) for v in np.asarray(position, dtype=float) - t)
+        # the camera orbits the origin of /Cameras/default: put that on the target
+        self._send(self._mc.commands.SetTransform(_homogeneous(np.eye(3), t), self._mpath("/Cameras/default")))
         # meshcat's camera lives in a y-up frame: world (x, y, z) is (x, z, -y) there
         self.set_property("/Cameras/default/rotated/<object>", "position", [x, z, -y])
+        self.camera_position, self.camera_target = np.asarray(position, dtype=float), t
 
-    def _set_camera(self, position=(0.55, -0.75, 0.45)) -> None:
+    def _set_camera(self, position=None) -> None:
+        """Frame the arm: from the open side of the tank (away from the walls), looking at the arm."""
+        if position is None:
+            view = np.array([0.55, -0.75, 0.45])  # meshcat-like oblique view, from +x -y
+            side = np.zeros(3)
+            for o in self.scene:
+                if o.kind == "halfspace":
+                    n = np.asarray(o.spec["normal"], dtype=float)
+                    side[:2] += n[:2]  # a wall's normal points into the free water
+            if np.linalg.norm(side[:2]) > 1e-9:
+                h = side[:2] / np.linalg.norm(side[:2])
+                view = np.array([0.93 * h[0], 0.93 * h[1], 0.85])
+            position = np.asarray(CAMERA_TARGET) + CAMERA_DISTANCE * view / np.linalg.norm(view)
         self._camera(position)
 
-    def set_camera(self, position) -> None:
-        """Put the camera at ``position`` [m] (world frame), looking at the arm's base."""
+    def set_camera(self, position, target=CAMERA_TARGET) -> None:
+        """Put the camera at ``position`` [m] (world frame), looking at ``target`` [m] (default the arm)."""
         p = np.asarray(position, dtype=float)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise ViewerError(f"camera position must be 3 finite numbers in metres, got {position!r}")
-        self._camera(p)
+        t = np.asarray(target, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)) or t.shape != (3,) or not np.all(np.isfinite(t)):
+            raise ViewerError(f"camera position and target must be 3 finite numbers in metres, got {position!r}, {target!r}")
+        self._camera(p, t)
 
     def _draw_shape(self, path: str, geometry, T: np.ndarray, color: int, opacity: float, info: dict) -> None:
         """Draw a Coal shape at pose ``T`` (the shape's own frame) and record it."""
@@ -301,12 +331,49 @@ class SceneTree:
             path, "segments" if segments else "line", {"points": np.array(points, dtype=float), **(info or {})}, color
         )
 
+    def workspace(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) [m]: :data:`WORKSPACE` cut by the scene's axis-aligned floor and walls (the tank)."""
+        lo = np.array([w[0] for w in WORKSPACE], dtype=float)
+        hi = np.array([w[1] for w in WORKSPACE], dtype=float)
+        for o in self.scene:
+            if o.kind != "halfspace":
+                continue
+            n, d = np.asarray(o.spec["normal"], dtype=float), float(o.spec["offset"])
+            k = int(np.argmax(np.abs(n)))
+            if abs(n[k]) < 0.999:
+                continue
+            c = d / n[k]  # the plane x_k = c; the solid is on the side n points away from
+            if n[k] > 0 and lo[k] < c < hi[k]:
+                lo[k] = c
+            elif n[k] < 0 and lo[k] < c < hi[k]:
+                hi[k] = c
+        return lo, hi
+
+    def _panel(self, o: Obstacle):
+        """(pose, (width, height)) of a half-space's panel: the face of :meth:`workspace` on its
+        plane (a tank wall or floor), or a square of ``halfspace_extent`` for a slanted plane."""
+        n, d = np.asarray(o.spec["normal"], dtype=float), float(o.spec["offset"])
+        R = _frame_with_z(n)
+        lo, hi = self.workspace()
+        k = int(np.argmax(np.abs(n)))
+        if abs(n[k]) >= 0.999:
+            c = d / n[k]
+            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+            corners[:, k] = c
+            u, v = corners @ R[:, 0], corners @ R[:, 1]
+            size = (float(u.max() - u.min()), float(v.max() - v.min()))
+            centre = corners.mean(axis=0)
+        else:
+            m = (lo + hi) / 2
+            centre = m - (n @ m - d) * n
+            size = (self.halfspace_extent, self.halfspace_extent)
+        return R, centre, size
+
     def _obstacle_pose(self, o: Obstacle, position=None) -> np.ndarray:
         if o.kind == "halfspace":
-            n = np.asarray(o.geometry.n, dtype=float)
-            d = float(o.geometry.d)
+            R, centre, _ = self._panel(o)
             thickness = 0.002
-            return _homogeneous(_frame_with_z(n), d * n - 0.5 * thickness * n)
+            return _homogeneous(R, centre - 0.5 * thickness * R[:, 2])
         p, R = self.scene.pose(o.name)
         return _homogeneous(R, p if position is None else position)
 
@@ -315,12 +382,29 @@ class SceneTree:
         T = self._obstacle_pose(o)
         info = {"kind": o.kind, "name": o.name}
         if o.kind == "halfspace":
-            e = self.halfspace_extent
-            self._draw_shape(path, coal.Box(e, e, 0.002), T, COLORS["halfspace"], 0.5, info)
+            # a bounded, translucent panel of the tank (its top face on the plane, the solid behind),
+            # outlined so that it reads as a panel and does not hide the arm
+            R, centre, (w, h) = self._panel(o)
+            floor = float(np.asarray(o.spec["normal"], dtype=float)[2]) > 0.7
+            color = COLORS["halfspace"] if floor else COLORS["wall"]
+            self._draw_shape(path, coal.Box(w, h, 0.002), T, color, 0.35 if floor else 0.22, {**info, "panel": True})
+            c = [centre + R[:, 0] * a * w / 2 + R[:, 1] * b * h / 2 for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            self._draw_line(f"{TANK}/{_safe(o.name)}", np.array([c[0], c[1], c[1], c[2], c[2], c[3], c[3], c[0]]),
+                            COLORS["panel_edge"], segments=True, info={"name": o.name})
         elif o.kind == "point":
             self._draw_shape(path, coal.Sphere(self.point_radius), T, COLORS["point"], 1.0, {**info, "marker": True})
         else:
-            self._draw_shape(path, o.geometry, T, COLORS["obstacle"], 0.8, info)
+            i = [x.name for x in self.scene if x.kind not in ("halfspace", "point")].index(o.name)
+            self._draw_shape(path, o.geometry, T, OBSTACLE_PALETTE[i % len(OBSTACLE_PALETTE)], 0.8, info)
+
+    def legend(self) -> list[tuple[str, str, int]]:
+        """(name, kind, colour) of every drawn obstacle, in scene order (the page's legend)."""
+        out = []
+        for o in self.scene:
+            d = self.objects.get(f"{OBSTACLES}/{_safe(o.name)}")
+            if d is not None:
+                out.append((o.name, o.kind, d.color))
+        return out
 
     def draw_scene(self, scene: Scene | None = None) -> "Viewer":
         """(Re)draw every obstacle of the scene (or of a new ``scene``) at its current pose."""
@@ -328,6 +412,7 @@ class SceneTree:
             self.scene = scene
             self._collision = None
         self.delete(OBSTACLES)
+        self.delete(TANK)
         for o in self.scene:
             self._draw_obstacle(o)
         return self
