@@ -282,3 +282,38 @@ def test_plan_file_success_must_be_true(tmp_path):
             a5.planning.check_plan_file(f)
     f.write_text(json.dumps({"path": good, "success": True}))
     assert a5.planning.check_plan_file(f)["path"] == good
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["plan", "--start", "5", "90", "125", "0", "1", "--goal", "5", "195", "66", "0", "--deg"], "expected 4 joint values"),
+    (["plan", "--start", "5", "90", "125", "0", "--goal", "5", "195", "66", "0"], "add --deg"),
+    (["info", "--q", "5", "90", "125", "0"], "add --deg"),
+    (["info", "--scene", "folder"], "is a folder"),
+    (["plan", "--start", *Q_OK, "--goal", *Q_OK, "--out", "nowhere/p.json"], "does not exist (create it first)"),
+    (["replay", "nosuccess.json", "--emulator", "--record", "r.csv"], "'success' is missing"),
+    (["replay", "false.json", "--emulator", "--record", "r.csv"], "'success' is 'false'"),
+    (["info", "--scene", "latin1.toml"], "not UTF-8"),
+    (["info", "--scene", "nan.toml"], "'offset' must be a finite number"),
+    (["emulate", "--tcp", "99999"], "0..65535"),
+])
+def test_the_error_says_what_was_wrong(argv, message, tmp_path, monkeypatch, capsys):
+    _files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
+    err = capsys.readouterr().err
+    assert code == 2 and message in err.strip().splitlines()[-1], err
+
+
+def test_a_failing_plot_after_a_completed_replay_keeps_the_recording(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    good = [[0.0873, 1.5708, 2.1817, 0.0], [0.1, 1.58, 2.17, 0.01]]
+    (tmp_path / "p.json").write_text(json.dumps({"path": good, "success": True, "status": "success"}))
+    code = main(["replay", "p.json", "--emulator", "--record", "r.csv", "--plot", "r.unknown-format", "--npz"])
+    err = capsys.readouterr().err
+    assert code == 1 and "the run is recorded in r.csv, but the plot r.unknown-format could not be written" in err
+    from alpha5_planner.bridge.recording import load_recording
+
+    assert len(load_recording(tmp_path / "r.csv")) > 5 and (tmp_path / "r.npz").is_file()  # kept, and the export done
