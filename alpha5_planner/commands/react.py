@@ -137,7 +137,8 @@ def run(args) -> int:
     obs, ticks = R.sidecar_paths(record)
     print(f"alpha5 react: {result.outcome}: {result.message}")
     if not args.quiet:
-        print(f"{result.ticks} ticks, {result.replans} replans, min clearance {result.min_clearance * 1000:.1f} mm, "
+        print(f"{result.ticks} ticks, {result.replans} replans, "
+              f"obstacle clearance {result.min_clearance * 1000:.1f} mm (measured, arm-obstacle), "
               f"final {fmt_q(result.final_q, args.deg)}")
         print(f"timing: {result.timing.summary()}")
         print(f"recording: {record} (+ {obs.name}, {ticks.name})")
