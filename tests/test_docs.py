@@ -82,7 +82,8 @@ def test_every_public_name_and_module_resolves_in_a_fresh_process():
             "assert callable(a5.planning.timed_trajectory) and callable(a5.trajectory.check_limits)\n"
             "bad = [n for n in a5.__all__ if getattr(a5, n, None) is None]\n"
             "assert not bad, bad\n"
-            "assert {'planning', 'trajectory', 'collision', 'scene', 'viewer', 'bridge', 'plots'} <= set(a5.SUBMODULES)\n")
+            "assert {'planning', 'trajectory', 'collision', 'scene', 'viewer', 'bridge', 'plots'} <= set(a5.SUBMODULES)\n"
+            "assert callable(a5.bridge.recording.load_recording) and callable(a5.viewer.Viewer)\n")
     r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr

@@ -33,6 +33,10 @@ __all__ = list(_EXPORTS)
 
 
 def __getattr__(name: str):
+    if name in set(_EXPORTS.values()):  # the layers themselves: a5.bridge.recording.load_recording
+        value = importlib.import_module(f"{__name__}.{name}")
+        globals()[name] = value
+        return value
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'alpha5_planner.bridge' has no attribute {name!r}")
