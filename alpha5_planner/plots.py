@@ -192,16 +192,18 @@ def _arm_points(robot: Robot, q) -> np.ndarray:
 
 
 def _draw_arm(ax, pts: np.ndarray, **kw):
-    return ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "-o", ms=3, lw=2.5, **kw)[0]
+    kw = {"ls": "-", "marker": "o", "ms": 3, "lw": 2.5, **kw}
+    return ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], **kw)[0]
 
 
-def _draw_3d(ax, robot: Robot, traces: dict, scene, q_start, q_goal, goal_label: str):
-    arms = {"start arm": (_arm_points(robot, q_start), "0.65"), goal_label: (_arm_points(robot, q_goal), "0.15")}
-    pts = np.vstack([*[t for t, _, _ in traces.values()], *[a for a, _ in arms.values()]])
+def _draw_3d(ax, robot: Robot, traces: dict, scene, arms: dict):
+    """Traces {label: (points, colour, style)}, arms {label: (q, plot kwargs)}, the scene; equal axes."""
+    arm_pts = {label: (_arm_points(robot, q), kw) for label, (q, kw) in arms.items()}
+    pts = np.vstack([*[t for t, _, _ in traces.values()], *[a for a, _ in arm_pts.values()]])
     lim = _limits(pts, scene)
     handles = []
-    for label, (arm, color) in arms.items():
-        handles.append(_draw_arm(ax, arm, color=color, label=label))
+    for label, (arm, kw) in arm_pts.items():
+        handles.append(_draw_arm(ax, arm, label=label, **kw))
     for label, (trace, color, style) in traces.items():
         handles.append(ax.plot(trace[:, 0], trace[:, 1], trace[:, 2], style, color=color, lw=1.5, label=label)[0])
     handles += _draw_scene(ax, scene, lim)
@@ -268,11 +270,14 @@ def plot_plan(robot: Robot, result, scene: Scene | None, out: str | Path, title:
     ax = fig.add_subplot(grid[3], projection="3d")
     dense = dense_traces(robot, path)
     reached = bool(getattr(result, "success", False))
+    arms = {"start arm": (path[0], {"color": "0.65"})}
+    if reached:
+        arms["goal arm"] = (goal, {"color": "0.15"})
+    else:
+        arms["end arm (not the goal)"] = (path[-1], {"color": "0.15"})
+        arms["goal arm"] = (goal, {"color": "0.15", "alpha": 0.35, "ls": "--"})
     handles = _draw_3d(ax, robot, {"end-effector trace": (dense["ee"], "tab:blue", "-"),
-                                   "jaw-tip trace": (dense["jaw_tip"], "tab:green", ":")},
-                       scene, path[0], goal if reached else path[-1], "goal arm" if reached else "end arm (not the goal)")
-    if not reached:
-        handles.append(_draw_arm(ax, _arm_points(robot, goal), color="0.15", alpha=0.35, ls="--", label="goal arm"))
+                                   "jaw-tip trace": (dense["jaw_tip"], "tab:green", ":")}, scene, arms)
     ax.set_title("3D: traces by forward kinematics")
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(-0.32, 1.0))
     fig.suptitle(title or f"{result.method}: {result.status.value} ({result.iterations} iterations)")
@@ -288,7 +293,8 @@ def plot_traces(robot: Robot, results: dict, scene: Scene | None, out: str | Pat
     traces = {f"{name}: {r.status.value}": (dense_traces(robot, r.path, ("ee",))["ee"], colors[i % len(colors)], "-")
               for i, (name, r) in enumerate(results.items())}
     first = next(iter(results.values()))
-    handles = _draw_3d(ax, robot, traces, scene, first.path[0], first.extras.get("q_goal", first.path[-1]), "goal arm")
+    handles = _draw_3d(ax, robot, traces, scene, {"start arm": (first.path[0], {"color": "0.65"}),
+                                                  "goal arm": (first.extras.get("q_goal", first.path[-1]), {"color": "0.15"})})
     ax.legend(handles=handles, fontsize=8, loc="upper left")
     ax.set_title(title)
     return _save(plt, fig, out)
