@@ -407,6 +407,8 @@ def check_plan_file(path, *, require_success: bool = True) -> dict:
         raise TrajectoryError(f"plan file {path}: 'path' must be a list of 4 numbers per waypoint (radians)") from None
     if q.ndim != 2 or q.shape[1] != 4 or len(q) == 0 or not np.all(np.isfinite(q)):
         raise TrajectoryError(f"plan file {path}: 'path' must be N >= 1 finite waypoints of 4 values (radians), got shape {q.shape}")
+    if require_success and doc.get("success") is False:
+        raise TrajectoryError(f"plan file {path}: the plan did not succeed (status {doc.get('status')!r}); refusing to replay it")
     if require_success and doc.get("success") is not True:
         got = "missing" if "success" not in doc else repr(doc["success"])
         raise TrajectoryError(
