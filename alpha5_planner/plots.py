@@ -129,7 +129,8 @@ def _draw_scene(ax, scene: Scene | None, lim) -> list:
         return handles
     for i, o in enumerate(scene):
         color = HALFSPACE_COLOR if o.kind == "halfspace" else OBSTACLE_COLORS[i % len(OBSTACLE_COLORS)]
-        label = f"{o.kind} {o.name!r}"
+        generic = o.name.lower() in ("obstacle", o.kind) or o.name.lower().startswith("obstacle")
+        label = f"{o.kind} obstacle" if generic else f"{o.kind} {o.name!r}"  # the thesis's point: named once
         g = o.geometry
         if o.kind == "halfspace":
             X, Y, Z = _halfspace_panel(o.spec["normal"], o.spec["offset"], lim)
@@ -212,6 +213,8 @@ def _draw_3d(ax, robot: Robot, traces: dict, scene, arms: dict):
 
 
 def _save(plt, fig, out) -> Path:
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
