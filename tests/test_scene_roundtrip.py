@@ -217,6 +217,12 @@ def test_integer_values_and_defaults_survive_the_round_trip(tmp_path):
     (tmp_path / "noname.toml").write_text('[[obstacles]]\nname = "p"\ntype = "point"\nposition = [0.0, 0.0, 0.0]\n')
     assert Scene.from_toml(tmp_path / "noname.toml").name == "noname"  # the file's stem
     assert len(Scene.from_dict({"name": "empty"})) == 0  # no [[obstacles]]: an empty scene
+    (tmp_path / "rock.stl").write_text(CUBE_STL)  # the unit cube: 1 file unit = 1 m unless scaled
+    for extra, side in (({}, 1.0), ({"scale": 0.001}, 0.001)):
+        g = Obstacle.from_dict({"name": "m", "type": "mesh", "file": str(tmp_path / "rock.stl"),
+                                "position": [0, 0, 0], **extra}).geometry
+        g.computeLocalAABB()
+        np.testing.assert_allclose(np.asarray(g.aabb_local.max_), [side] * 3, rtol=1e-6)
 
 
 @pytest.mark.parametrize("table, field_named", [
@@ -239,3 +245,31 @@ def test_a_bad_table_is_refused_naming_the_field(table, field_named):
 
     with pytest.raises(SceneError, match=f"obstacle 'o'.*{field_named}"):
         Obstacle.from_dict({"name": "o", **table})
+
+
+def test_scene_tables_that_are_not_scenes_are_refused_with_what_is_allowed(tmp_path):
+    from alpha5_planner.exceptions import SceneError
+
+    with pytest.raises(SceneError) as e:
+        Scene.from_dict([{"name": "x"}])
+    assert str(e.value) == "a scene must be a table with an [[obstacles]] array"
+    with pytest.raises(SceneError) as e:
+        Scene.from_dict({"name": "s", "obstacle": [], "zeta": 1}, name="s")
+    assert str(e.value) == "scene 's': unknown top-level key 'obstacle'; allowed: 'name', 'obstacles'"
+    with pytest.raises(SceneError) as e:
+        Scene.from_dict({"obstacles": {"name": "x"}}, name="s")
+    assert "scene 's': 'obstacles' must be an array of tables" in str(e.value)
+    with pytest.raises(SceneError, match=f"scene file '{tmp_path / 'none.toml'}' does not exist"):
+        Scene.from_toml(tmp_path / "none.toml")
+    (tmp_path / "bad.toml").write_text("[[obstacles]\n")
+    with pytest.raises(SceneError, match=f"scene file '{tmp_path / 'bad.toml'}' is not valid TOML"):
+        Scene.from_toml(tmp_path / "bad.toml")
+
+
+def test_an_obstacle_is_at_rest_from_its_until_on():
+    o = Obstacle.sphere("s", (0.0, 0.0, 0.0), 0.01, velocity=[0.1, 0.0, 0.0], until=2.0)
+    assert o.velocity_at(1.999)[0] == 0.1
+    assert np.all(o.velocity_at(2.0) == 0.0) and np.all(o.velocity_at(5.0) == 0.0)
+    np.testing.assert_allclose(o.position_at(2.0), [0.2, 0.0, 0.0])
+    np.testing.assert_allclose(o.position_at(7.0), [0.2, 0.0, 0.0])
+    np.testing.assert_allclose(o.position_at(-1.0), [0.0, 0.0, 0.0])  # before t = 0: where it starts
