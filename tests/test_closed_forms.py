@@ -16,6 +16,8 @@ from a formula written out in the test:
 
 from __future__ import annotations
 
+import math
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -527,3 +529,23 @@ def test_zoom_accepts_the_first_interpolated_step_that_meets_the_scaled_curvatur
     assert 0.9 / s < abs(g_a1) <= 0.9 * s and 0.15 <= a1 <= 1.35  # the case this test is about
     r = wolfe_line_search(phi, s, -s, alpha0=1.5, c2=0.9)
     assert calls == [1.5, a1] and r.alpha == a1 and r.converged
+
+
+def test_a_rise_between_two_armijo_steps_brackets_them():
+    """phi = 1 - a + 0.15 (1 - cos 30 a): both 0.16 and 0.32 meet Armijo and slope down, but
+    phi(0.32) >= phi(0.16), so a minimum lies between them: N&W 3.5 zooms into [0.16, 0.32] rather
+    than growing the step again."""
+    calls = []
+
+    def phi(a):
+        calls.append(a)
+        return 1 - a + 0.15 * (1 - math.cos(30 * a)), -1 + 4.5 * math.sin(30 * a)
+
+    f1, g1 = phi(0.16)
+    f2, g2 = phi(0.32)
+    assert f2 >= f1 and g1 < 0 and g2 < 0 and f2 <= 1 - 1e-4 * 0.32  # the case this test is about
+    calls.clear()
+    r = wolfe_line_search(phi, 1.0, -1.0, alpha0=0.16, c2=0.1)
+    assert calls[:2] == [0.16, 0.32]
+    assert all(0.16 <= a <= 0.32 for a in calls[2:]) and len(calls) > 2
+    assert 0.16 < r.alpha < 0.32 and r.converged
