@@ -125,11 +125,26 @@ def test_heartbeat_sends_unasked(link):
     n0 = tr.stats.received.packets
     time.sleep(0.5)
     assert 12 <= tr.stats.received.packets - n0 <= 30  # 2 packets at 20 Hz for 0.5 s = 20
-    tr.send(pr.heartbeat_frequency_packet(0x03, 0))
+    assert got[PacketID.HEARTBEAT_SET].data == bytes([PacketID.POSITION, PacketID.VELOCITY] + [0] * 8)  # 10 bytes
+    # once set, a heartbeat cannot be stopped (the manufacturer's statement, see the emulator docstring)
+    tr.send(pr.heartbeat_frequency_packet(0x03, 0), pr.heartbeat_set_packet(0x03))
     time.sleep(0.1)
     n0 = tr.stats.received.packets
     time.sleep(0.3)
-    assert tr.stats.received.packets == n0
+    assert tr.stats.received.packets - n0 >= 6
+    assert emu.model.ignored["heartbeat stop"] == 2
+
+
+def test_heartbeat_stoppable_when_asked():
+    with Emulator(initial_q=Q0, heartbeat_stoppable=True, heartbeats={0x03: (20, (PacketID.POSITION,))}) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            time.sleep(0.2)
+            assert tr.latest(0x03, PacketID.POSITION) is not None
+            tr.send(pr.heartbeat_frequency_packet(0x03, 0))
+            time.sleep(0.1)
+            n0 = tr.stats.received.packets
+            time.sleep(0.3)
+            assert tr.stats.received.packets == n0
 
 
 def test_corrupted_bytes_are_rejected_and_counted_not_delivered():

@@ -1,7 +1,9 @@
 """An emulator of the Alpha 5 on the serial protocol, over a pseudo-terminal or TCP.
 
 Nobody on the project has an arm, so the bridge is built against this. It behaves as the
-protocol documents say the arm does:
+protocol documents say the arm does (the manufacturer's SDK, Reach-Robotics/reach_robotics_sdk:
+"Reach System - Communication Protocol" V1.12.5 and Lite V1.11.2, ``bplprotocol/packetID.py``
+and the example clients in ``bplprotocol/examples``):
 
 - five devices, 0x01 (jaws, mm) and 0x02..0x05 (wrist, elbow, shoulder, base; radians), each
   answering REQUEST (to itself or to the broadcast id 0xFF) with one packet per id asked for:
@@ -17,7 +19,25 @@ protocol documents say the arm does:
 - MODE: STANDBY and DISABLE stop the joint (it decelerates and holds); POSITION holds where it
   is; VELOCITY starts at zero demand. In DISABLE every control packet is ignored until a MODE;
 - HEARTBEAT_SET / HEARTBEAT_FREQUENCY: the device sends the named packets unasked at that rate;
-- POSITION_LIMITS / VELOCITY_LIMITS with two floats set new [max, min] limits.
+- POSITION_LIMITS / VELOCITY_LIMITS with two floats set new [max, min] custom limits, which
+  narrow the factory limits and never widen them (a value beyond the factory limit is cut to it);
+  both ends of VELOCITY_LIMITS are honoured (max caps positive speeds, min negative ones);
+- DISABLE and PASSIVE (0x26) ignore POSITION / VELOCITY / CURRENT packets; a MODE the device does
+  not know is refused (the mode does not change);
+- REQUEST is answered for its first 10 ids at most (the protocol's REQUEST holds 1 to 10);
+- HEARTBEAT_SET reads back as 10 bytes (unused slots 0, as ``examples/set_heartbeat.py`` writes
+  it); once a heartbeat runs it cannot be stopped (HEARTBEAT_FREQUENCY 0 or an empty
+  HEARTBEAT_SET is ignored until power-up, i.e. a new emulator): the issue reports this as the
+  manufacturer's statement, ``heartbeat_stoppable=True`` turns it off;
+- DEVICE_TYPE (0x67) is answered (one byte, the emulator's own code: 1 linear, 2 rotary);
+  SOFTWARE_VERSION reports a firmware version (3 bytes); SERIAL_NUMBER / MODEL_NUMBER (0x61,
+  0x62), which the current protocol dropped, go unanswered with ``legacy_ids=False``;
+- HARDWARE_STATUS (0x68, 4 bytes of fault flags) is sent unasked at 1 Hz while any flag is set
+  (``Faults.hardware``);
+- the line has a real rate: 115200 baud, 10 bits a byte (start, 8 data, stop), so every byte takes
+  86.8 us in each direction (full duplex); a packet is acted on when its last byte has arrived,
+  and an answer reaches the host when its last byte has left. Heartbeats plus answers beyond the
+  line rate queue up (and are dropped beyond 1 s of backlog), as on the arm.
 
 Fault injection (:class:`Faults`, for tests): drop or corrupt transmitted bytes at random, add
 latency to every answer, or stop answering altogether a given time after the first setpoint (the
@@ -48,15 +68,21 @@ import numpy as np
 
 from .. import params as P
 from ..exceptions import BridgeError
+from ..exceptions import PacketError
 from .protocol import (
     BROADCAST,
+    IGNORING_MODES,
+    MAX_REQUEST_IDS,
     Mode,
     Packet,
     PacketID,
     PacketReader,
     decode_floats,
     encode_floats,
+    hardware_status_bytes,
 )
+
+_KNOWN_MODES = frozenset(int(m) for m in Mode)
 
 #: Largest integration step of the emulated dynamics [s].
 MAX_STEP = 0.002
@@ -64,6 +90,15 @@ SOFTWARE_VERSION = (1, 12, 5)
 MODEL_NUMBER = 5.0
 SUPPLY_VOLTAGE = 24.0  # [V]
 TEMPERATURE = 25.0  # [degC]
+#: DEVICE_TYPE (0x67) answers: the emulator's own codes (the document's table is not readable here).
+DEVICE_TYPE_LINEAR = 1
+DEVICE_TYPE_ROTARY = 2
+#: HARDWARE_STATUS is sent unasked at 1 Hz while any flag is set [s].
+STATUS_PERIOD = 1.0
+#: 115200 baud, 10 bits a byte (start, 8 data, stop) [bytes/s].
+LINE_BYTES_PER_S = 115200 / 10
+#: Answers waiting longer than this for the line are dropped (a device's transmit buffer) [s].
+MAX_TX_BACKLOG = 1.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +112,11 @@ class Faults:
         stop_answering_after: go silent this long after the first POSITION or VELOCITY setpoint
             [s] (None: never); received packets are still obeyed and logged.
         seed: seed of the emulator's own random generator.
+        hardware: fault flags set at power-up, ``{device_id: ("encoder", ...)}`` (names in
+            :data:`~.protocol.HARDWARE_STATUS_FLAGS`); 0xFF sets them on every device.
+        position_reply: how POSITION answers are formed: "ok"; "long" (40 bytes: the position
+            and nine more floats, a corruption the CRC-8 can miss); "nan"; "far" (10 rad beyond
+            the travel).
     """
 
     drop_rate: float = 0.0
@@ -84,6 +124,8 @@ class Faults:
     latency: float = 0.0
     stop_answering_after: float | None = None
     seed: int = 0
+    hardware: dict | None = None
+    position_reply: str = "ok"
 
     def __post_init__(self) -> None:
         for name in ("drop_rate", "corrupt_rate"):
@@ -94,6 +136,18 @@ class Faults:
             raise BridgeError(f"fault latency must be 0 or more seconds, got {self.latency!r}")
         if self.stop_answering_after is not None and self.stop_answering_after < 0:
             raise BridgeError(f"stop_answering_after must be 0 or more seconds, got {self.stop_answering_after!r}")
+        if self.position_reply not in POSITION_REPLIES:
+            raise BridgeError(f"position_reply must be one of {', '.join(POSITION_REPLIES)}, got {self.position_reply!r}")
+        for dev, names in (self.hardware or {}).items():
+            if dev not in (*P.DEVICE_IDS, P.JAW_DEVICE_ID, BROADCAST):
+                raise BridgeError(f"hardware fault on device 0x{dev:02X}: the arm has devices 0x01..0x05 (0xFF: all)")
+            try:
+                hardware_status_bytes(*((names,) if isinstance(names, str) else names))
+            except PacketError as e:
+                raise BridgeError(str(e)) from e
+
+
+POSITION_REPLIES = ("ok", "long", "nan", "far")
 
 
 @dataclass
@@ -102,9 +156,9 @@ class DeviceState:
 
     device_id: int
     position: float  # [rad] or [mm]
-    pos_min: float
+    pos_min: float  # the limits in force (custom, within the factory ones)
     pos_max: float
-    v_max: float  # rated speed [rad/s] or [mm/s]
+    v_max: float  # upper velocity limit in force [rad/s] or [mm/s] (rated speed at power-up)
     accel: float  # [rad/s^2] or [mm/s^2]
     mode: int = Mode.STANDBY
     target_position: float = 0.0
@@ -113,6 +167,22 @@ class DeviceState:
     heartbeat_ids: tuple[int, ...] = ()
     heartbeat_hz: int = 0
     next_heartbeat: float = math.inf
+    v_min: float = math.nan  # lower velocity limit in force (negative); NaN: -v_max at power-up
+    factory_pos_min: float = math.nan  # NaN: the power-up pos_min
+    factory_pos_max: float = math.nan
+    factory_v: float = math.nan  # the rated speed; NaN: the power-up v_max
+    hardware_status: bytes = bytes(4)
+    next_status: float = math.inf
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.v_min):
+            self.v_min = -self.v_max
+        if math.isnan(self.factory_pos_min):
+            self.factory_pos_min = self.pos_min
+        if math.isnan(self.factory_pos_max):
+            self.factory_pos_max = self.pos_max
+        if math.isnan(self.factory_v):
+            self.factory_v = self.v_max
 
 
 def default_devices(initial_q=None, jaw_mm: float = 0.0, position_gain: float = 10.0) -> dict[int, DeviceState]:
@@ -145,10 +215,32 @@ class ArmModel:
     the unasked packets that are due. ``position_gain`` [1/s] is the position loop's gain.
     """
 
-    def __init__(self, devices: dict[int, DeviceState], *, position_gain: float = 10.0, now: float = 0.0) -> None:
+    def __init__(
+        self,
+        devices: dict[int, DeviceState],
+        *,
+        position_gain: float = 10.0,
+        now: float = 0.0,
+        software_version: tuple[int, int, int] = SOFTWARE_VERSION,
+        legacy_ids: bool = True,
+        heartbeat_stoppable: bool = False,
+    ) -> None:
         self.devices = devices
         self.position_gain = float(position_gain)
         self._t = now
+        self.software_version = tuple(int(x) for x in software_version)
+        self.legacy_ids = bool(legacy_ids)
+        self.heartbeat_stoppable = bool(heartbeat_stoppable)
+        #: Packets ignored since power-up, by reason (for tests and the log).
+        self.ignored: collections.Counter[str] = collections.Counter()
+        #: How POSITION answers are formed (see :class:`Faults`).
+        self.position_reply = "ok"
+
+    def set_hardware_status(self, device_id: int, data: bytes, now: float) -> None:
+        """Set a device's HARDWARE_STATUS flags; while any is set it is sent unasked at 1 Hz."""
+        d = self.devices[device_id]
+        d.hardware_status = bytes(data)
+        d.next_status = now if any(d.hardware_status) else math.inf
 
     def advance(self, now: float) -> None:
         """Integrate the dynamics up to ``now`` [s]."""
@@ -163,13 +255,13 @@ class ArmModel:
         self._t = now
 
     def _step(self, d: DeviceState, dt: float) -> None:
-        if d.mode == Mode.POSITION:
+        if d.mode in (Mode.POSITION, Mode.POSITION_HOLD):
             err = d.target_position - d.position
-            # with accel >= gain * v_max the proportional part's deceleration (gain * v) is always
-            # feasible, so the joint never overshoots
-            v_des = math.copysign(min(self.position_gain * abs(err), d.v_max), err)
-        elif d.mode == Mode.VELOCITY:
-            v_des = max(-d.v_max, min(d.v_max, d.target_velocity))
+            # with accel >= gain * rated speed the proportional part's deceleration (gain * v) is
+            # always feasible, so the joint never overshoots; the velocity limits in force cap it
+            v_des = max(min(d.v_min, 0.0), min(max(d.v_max, 0.0), self.position_gain * err))
+        elif d.mode in (Mode.VELOCITY, Mode.ZERO_VELOCITY):
+            v_des = max(d.v_min, min(d.v_max, d.target_velocity))
             if (d.position <= d.pos_min and v_des < 0) or (d.position >= d.pos_max and v_des > 0):
                 v_des = 0.0
             # brake so as to stop at the travel limit, not beyond
@@ -180,8 +272,8 @@ class ArmModel:
         dv = max(-d.accel * dt, min(d.accel * dt, v_des - d.velocity))
         d.velocity += dv
         d.position += d.velocity * dt
-        if d.position < d.pos_min or d.position > d.pos_max:  # the hard stop
-            d.position = min(max(d.position, d.pos_min), d.pos_max)
+        if d.position < d.factory_pos_min or d.position > d.factory_pos_max:  # the hard stop
+            d.position = min(max(d.position, d.factory_pos_min), d.factory_pos_max)
             d.velocity = 0.0
 
     # --- packets -------------------------------------------------------------------------------
@@ -202,36 +294,64 @@ class ArmModel:
     def _handle_one(self, d: DeviceState, p: Packet, now: float) -> list[Packet]:
         pid, data = p.packet_id, p.data
         if pid == PacketID.REQUEST:
-            return [a for rid in data if (a := self._answer(d, rid)) is not None]
-        if pid == PacketID.MODE and len(data) == 1:
+            if len(data) > MAX_REQUEST_IDS:
+                self.ignored["request ids beyond 10"] += len(data) - MAX_REQUEST_IDS
+            return [a for rid in data[:MAX_REQUEST_IDS] if (a := self._answer(d, rid)) is not None]
+        control = pid in (PacketID.POSITION, PacketID.VELOCITY, PacketID.CURRENT, PacketID.RELATIVE_POSITION)
+        if control and d.mode in IGNORING_MODES:
+            self.ignored[f"control packet in {Mode(d.mode).name}"] += 1
+        elif pid == PacketID.MODE and len(data) == 1:
             self._set_mode(d, data[0])
-        elif pid == PacketID.POSITION and len(data) == 4 and d.mode != Mode.DISABLE:
+        elif pid == PacketID.POSITION and len(data) == 4:
             (x,) = decode_floats(data)
             if math.isfinite(x) and d.pos_min <= x <= d.pos_max:  # out-of-limit setpoints are ignored
                 d.mode, d.target_position = Mode.POSITION, x
-        elif pid == PacketID.VELOCITY and len(data) == 4 and d.mode != Mode.DISABLE:
+            else:
+                self.ignored["position setpoint outside the limits"] += 1
+        elif pid == PacketID.VELOCITY and len(data) == 4:
             (v,) = decode_floats(data)
             if math.isfinite(v):
-                d.mode, d.target_velocity = Mode.VELOCITY, max(-d.v_max, min(d.v_max, v))  # clamped
+                d.mode, d.target_velocity = Mode.VELOCITY, max(d.v_min, min(d.v_max, v))  # clamped
         elif pid == PacketID.POSITION_LIMITS and len(data) == 8:
             hi, lo = decode_floats(data)
+            # custom limits narrow the factory limits, never widen them
+            hi, lo = min(hi, d.factory_pos_max), max(lo, d.factory_pos_min)
             if math.isfinite(hi) and math.isfinite(lo) and lo < hi:
                 d.pos_max, d.pos_min = hi, lo
+            else:
+                self.ignored["position limits not a range"] += 1
         elif pid == PacketID.VELOCITY_LIMITS and len(data) == 8:
             hi, lo = decode_floats(data)
-            if math.isfinite(hi) and hi > 0:
-                d.v_max = hi
-        elif pid == PacketID.HEARTBEAT_SET and len(data) <= 10:
-            d.heartbeat_ids = tuple(data)
+            hi, lo = min(hi, d.factory_v), max(lo, -d.factory_v)
+            if math.isfinite(hi) and math.isfinite(lo) and lo < hi:
+                d.v_max, d.v_min = hi, lo
+            else:
+                self.ignored["velocity limits not a range"] += 1
+        elif pid == PacketID.HEARTBEAT_SET and len(data) <= MAX_REQUEST_IDS:
+            ids = tuple(b for b in data if b)  # 0 marks an unused slot
+            if not ids and self._heartbeat_running(d) and not self.heartbeat_stoppable:
+                self.ignored["heartbeat stop"] += 1
+            else:
+                d.heartbeat_ids = ids
         elif pid == PacketID.HEARTBEAT_FREQUENCY and len(data) == 1:
-            d.heartbeat_hz = data[0]
-            d.next_heartbeat = now + 1.0 / d.heartbeat_hz if d.heartbeat_hz else math.inf
+            if data[0] == 0 and self._heartbeat_running(d) and not self.heartbeat_stoppable:
+                self.ignored["heartbeat stop"] += 1
+            else:
+                d.heartbeat_hz = data[0]
+                d.next_heartbeat = now + 1.0 / d.heartbeat_hz if d.heartbeat_hz else math.inf
         return []
 
+    @staticmethod
+    def _heartbeat_running(d: DeviceState) -> bool:
+        return bool(d.heartbeat_hz and d.heartbeat_ids)
+
     def _set_mode(self, d: DeviceState, mode: int) -> None:
-        if mode == Mode.POSITION:
+        if mode not in _KNOWN_MODES:  # refused: the device stays in its mode
+            self.ignored["unknown mode"] += 1
+            return
+        if mode in (Mode.POSITION, Mode.POSITION_HOLD):
             d.target_position = d.position
-        elif mode == Mode.VELOCITY:
+        elif mode in (Mode.VELOCITY, Mode.ZERO_VELOCITY):
             d.target_velocity = 0.0
         d.mode = mode
 
@@ -240,23 +360,29 @@ class ArmModel:
         floats = {
             PacketID.POSITION: (d.position,),
             PacketID.VELOCITY: (d.velocity,),
-            PacketID.CURRENT: (150.0 + 1500.0 * abs(d.velocity) / d.v_max,),
+            PacketID.CURRENT: (150.0 + 1500.0 * abs(d.velocity) / d.factory_v,),
             PacketID.POSITION_LIMITS: (d.pos_max, d.pos_min),
-            PacketID.VELOCITY_LIMITS: (d.v_max, -d.v_max),
+            PacketID.VELOCITY_LIMITS: (d.v_max, d.v_min),
             PacketID.CURRENT_LIMITS: (2000.0, -2000.0),
-            PacketID.SERIAL_NUMBER: (float(1000 + dev),),
-            PacketID.MODEL_NUMBER: (MODEL_NUMBER,),
             PacketID.INTERNAL_TEMPERATURE: (TEMPERATURE,),
             PacketID.VOLTAGE: (SUPPLY_VOLTAGE,),
         }
+        if self.legacy_ids:  # dropped from the current protocol document
+            floats[PacketID.SERIAL_NUMBER] = (float(1000 + dev),)
+            floats[PacketID.MODEL_NUMBER] = (MODEL_NUMBER,)
+        if rid == PacketID.POSITION and self.position_reply != "ok":
+            x = d.position
+            bad = {"long": (x, *([0.0] * 9)), "nan": (math.nan,), "far": (d.factory_pos_max + 10.0,)}
+            return Packet(dev, rid, encode_floats(*bad[self.position_reply]))
         if rid in floats:
             return Packet(dev, rid, encode_floats(*floats[rid]))
         raw = {
             PacketID.MODE: bytes((int(d.mode),)),
             PacketID.DEVICE_ID: bytes((dev,)),
-            PacketID.SOFTWARE_VERSION: bytes(SOFTWARE_VERSION),
-            PacketID.HARDWARE_STATUS: bytes(4),
-            PacketID.HEARTBEAT_SET: bytes(d.heartbeat_ids),
+            PacketID.DEVICE_TYPE: bytes((DEVICE_TYPE_LINEAR if dev == P.JAW_DEVICE_ID else DEVICE_TYPE_ROTARY,)),
+            PacketID.SOFTWARE_VERSION: bytes(self.software_version),
+            PacketID.HARDWARE_STATUS: d.hardware_status,
+            PacketID.HEARTBEAT_SET: bytes(d.heartbeat_ids) + bytes(MAX_REQUEST_IDS - len(d.heartbeat_ids)),
             PacketID.HEARTBEAT_FREQUENCY: bytes((d.heartbeat_hz,)),
         }
         if rid in raw:
@@ -264,15 +390,19 @@ class ArmModel:
         return None  # an id the device does not know: no answer
 
     def next_heartbeat(self) -> float:
-        return min((d.next_heartbeat for d in self.devices.values()), default=math.inf)
+        return min((min(d.next_heartbeat, d.next_status) for d in self.devices.values()), default=math.inf)
 
     def heartbeats(self, now: float) -> list[Packet]:
+        """The unasked packets due by ``now``: heartbeats, and HARDWARE_STATUS at 1 Hz while a flag is set."""
         out: list[Packet] = []
         for d in self.devices.values():
             if d.heartbeat_hz and d.heartbeat_ids and now >= d.next_heartbeat:
                 self.advance(now)
                 out.extend(a for rid in d.heartbeat_ids if (a := self._answer(d, rid)) is not None)
                 d.next_heartbeat = max(d.next_heartbeat + 1.0 / d.heartbeat_hz, now)
+            if any(d.hardware_status) and now >= d.next_status:
+                out.append(Packet(d.device_id, PacketID.HARDWARE_STATUS, d.hardware_status))
+                d.next_status = max(d.next_status + STATUS_PERIOD, now)
         return out
 
 
@@ -395,6 +525,15 @@ class Emulator:
             ``{"t": s, "event": "rx", "device": id, "packet": name, "data": [...]}``, plus
             ``{"event": "muted"}`` when it stops answering; flushed line by line.
         position_gain: the emulated position loop's gain [1/s].
+        position_limits: custom position limits at power-up, ``{device_id: (min, max)}`` [rad]
+            (jaws: mm), applied as a POSITION_LIMITS packet would be (narrowing only).
+        velocity_limits: custom velocity limits at power-up, ``{device_id: (min, max)}`` [rad/s].
+        heartbeats: heartbeats running at power-up (left on by an earlier tool),
+            ``{device_id: (hz, (packet_id, ...))}``.
+        line_rate: bytes take their time on the line (115200 baud, 10 bits a byte); False: instant.
+        legacy_ids: answer SERIAL_NUMBER and MODEL_NUMBER (dropped by the current protocol).
+        software_version: the firmware version SOFTWARE_VERSION reports.
+        heartbeat_stoppable: let HEARTBEAT_FREQUENCY 0 stop a running heartbeat.
     """
 
     def __init__(
@@ -404,13 +543,31 @@ class Emulator:
         faults: Faults | None = None,
         log_path: str | Path | None = None,
         position_gain: float = 10.0,
+        position_limits: dict | None = None,
+        velocity_limits: dict | None = None,
+        heartbeats: dict | None = None,
+        line_rate: bool = True,
+        legacy_ids: bool = True,
+        software_version: tuple[int, int, int] = SOFTWARE_VERSION,
+        heartbeat_stoppable: bool = False,
     ) -> None:
         self.faults = faults or Faults()
         self._t0 = time.monotonic()
         if not (math.isfinite(position_gain) and position_gain > 0):
             raise BridgeError(f"position_gain must be a positive number [1/s], got {position_gain!r}")
+        if len(software_version) != 3 or not all(0 <= int(x) <= 255 for x in software_version):
+            raise BridgeError(f"software_version is 3 numbers 0..255, got {software_version!r}")
         self.model = ArmModel(default_devices(initial_q, position_gain=position_gain),
-                              position_gain=position_gain, now=self._t0)
+                              position_gain=position_gain, now=self._t0, software_version=software_version,
+                              legacy_ids=legacy_ids, heartbeat_stoppable=heartbeat_stoppable)
+        self.model.position_reply = self.faults.position_reply
+        self.line_rate = bool(line_rate)
+        self._byte_time = 1.0 / LINE_BYTES_PER_S if line_rate else 0.0
+        self._rx_free = self._tx_free = self._t0  # when the line in each direction is next idle
+        self._rx_pending: collections.deque[tuple[float, bytes]] = collections.deque()
+        #: Answers dropped because the line was saturated for longer than MAX_TX_BACKLOG.
+        self.tx_dropped = 0
+        self._configure(position_limits, velocity_limits, heartbeats)
         self._rng = np.random.default_rng(self.faults.seed)
         self._reader = PacketReader()
         self._lock = threading.Lock()
@@ -423,6 +580,38 @@ class Emulator:
         #: The last 100000 received packets: (time since start [s], packet).
         self.received: collections.deque[tuple[float, Packet]] = collections.deque(maxlen=100_000)
         self._log = open(log_path, "a", buffering=1) if log_path else None
+
+    def _configure(self, position_limits, velocity_limits, heartbeats) -> None:
+        """Power-up settings, applied through the same packet handling as on the line."""
+        from .protocol import heartbeat_frequency_packet, heartbeat_set_packet, limits_packet
+
+        devs = self.model.devices
+        for what, table, pid in (("position_limits", position_limits, PacketID.POSITION_LIMITS),
+                                 ("velocity_limits", velocity_limits, PacketID.VELOCITY_LIMITS)):
+            for dev, pair in (table or {}).items():
+                if dev not in devs:
+                    raise BridgeError(f"{what} for device 0x{dev:02X}: the arm has devices 0x01..0x05")
+                lo, hi = (float(x) for x in pair)
+                if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                    raise BridgeError(f"{what} for device 0x{dev:02X} must be (min, max) with min < max, got {pair!r}")
+                self.model.handle(limits_packet(dev, pid, hi, lo), self._t0)
+        for dev, (hz, ids) in (heartbeats or {}).items():
+            if dev not in devs:
+                raise BridgeError(f"heartbeat for device 0x{dev:02X}: the arm has devices 0x01..0x05")
+            try:
+                self.model.handle(heartbeat_set_packet(dev, *ids), self._t0)
+                self.model.handle(heartbeat_frequency_packet(dev, int(hz)), self._t0)
+            except PacketError as e:
+                raise BridgeError(f"heartbeat for device 0x{dev:02X}: {e}") from e
+        for dev, names in (self.faults.hardware or {}).items():
+            names = (names,) if isinstance(names, str) else tuple(names)
+            for d in (devs if dev == BROADCAST else (dev,)):
+                self.model.set_hardware_status(d, hardware_status_bytes(*names), self._t0)
+
+    def set_fault(self, device_id: int, *names: str) -> None:
+        """Set (or with no names, clear) a device's HARDWARE_STATUS flags now."""
+        with self._lock:
+            self.model.set_hardware_status(device_id, hardware_status_bytes(*names), time.monotonic())
 
     # --- life cycle ----------------------------------------------------------------------------
 
@@ -489,13 +678,17 @@ class Emulator:
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
-                due = min([o.due for o in self._queue] + [self.model.next_heartbeat(), now + 0.05])
+                due = min([o.due for o in self._queue] + [self.model.next_heartbeat(), now + 0.05]
+                          + ([self._rx_pending[0][0]] if self._rx_pending else []))
             chunk = link.read(min(0.05, max(0.0, due - now)))
             now = time.monotonic()
             with self._lock:
                 if chunk:
-                    for p in self._reader.feed(chunk):
-                        self._receive(p, now)
+                    self._arrive(chunk, now)
+                while self._rx_pending and self._rx_pending[0][0] <= now:
+                    t_done, seg = self._rx_pending.popleft()
+                    for p in self._reader.feed(seg):
+                        self._receive(p, t_done)
                 self._check_mute(now)
                 for a in self.model.heartbeats(now):
                     self._enqueue(a, now)
@@ -503,6 +696,17 @@ class Emulator:
                 self._queue = [o for o in self._queue if o.due > now]
             for o in ready:
                 link.write(o.data)
+
+    def _arrive(self, chunk: bytes, now: float) -> None:  # lock held
+        """Bytes written by the host: each takes its time on the line; a frame counts when its 0x00 has."""
+        start = max(now, self._rx_free)
+        i = 0
+        while i < len(chunk):
+            j = chunk.find(b"\x00", i)
+            j = len(chunk) - 1 if j < 0 else j
+            self._rx_pending.append((start + (j + 1) * self._byte_time, chunk[i:j + 1]))
+            i = j + 1
+        self._rx_free = start + len(chunk) * self._byte_time
 
     def _receive(self, p: Packet, now: float) -> None:  # lock held
         t = now - self._t0
@@ -541,7 +745,12 @@ class Emulator:
         if f.drop_rate > 0:
             keep = self._rng.random(len(data)) >= f.drop_rate
             data = bytearray(b for b, k in zip(data, keep) if k)
-        self._queue.append(_Outgoing(now + f.latency, bytes(data)))
+        start = max(now + f.latency, self._tx_free)
+        if start - now > MAX_TX_BACKLOG:  # the line has been saturated for a second: dropped
+            self.tx_dropped += 1
+            return
+        self._tx_free = start + len(data) * self._byte_time
+        self._queue.append(_Outgoing(self._tx_free, bytes(data)))
 
 
 _FLOAT_PACKETS = {

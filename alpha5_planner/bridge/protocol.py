@@ -64,6 +64,7 @@ class PacketID(enum.IntEnum):
     MODEL_NUMBER = 0x62
     DEVICE_ID = 0x64
     INTERNAL_TEMPERATURE = 0x66
+    DEVICE_TYPE = 0x67
     HARDWARE_STATUS = 0x68
     SOFTWARE_VERSION = 0x6C
     VOLTAGE = 0x90
@@ -73,13 +74,69 @@ class PacketID(enum.IntEnum):
 
 
 class Mode(enum.IntEnum):
-    """Device modes (the MODE packet's byte)."""
+    """Device modes (the MODE packet's byte).
+
+    0x00..0x04 are in every protocol document (Lite V1.11.2 and V1.12.5, "MODE"); the newer
+    document adds ZERO_VELOCITY 0x15, POSITION_HOLD 0x1D and PASSIVE 0x26 (in PASSIVE, as in
+    DISABLE, the device ignores control packets).
+    """
 
     STANDBY = 0x00
     DISABLE = 0x01
     POSITION = 0x02
     VELOCITY = 0x03
     CURRENT = 0x04
+    ZERO_VELOCITY = 0x15
+    POSITION_HOLD = 0x1D
+    PASSIVE = 0x26
+
+
+#: Modes in which a device ignores POSITION / VELOCITY / CURRENT packets.
+IGNORING_MODES = frozenset({Mode.DISABLE, Mode.PASSIVE})
+
+#: HARDWARE_STATUS (0x68) is 4 bytes of fault flags, sent unasked at 1 Hz while any is set.
+#: The bit assignment below is this project's: the SDK's documents that define it are PDFs this
+#: project could not read as text, so the names are the project's and ``docs/hardware-day.md``
+#: lists confirming them as an open point. Any set bit, named or not, counts as a fault.
+HARDWARE_STATUS_FLAGS: dict[tuple[int, int], str] = {
+    (0, 0): "encoder",          # encoder position error / not detected
+    (0, 1): "overcurrent",      # motor over current
+    (0, 2): "overtemperature",  # internal over temperature
+    (0, 3): "motor_driver",     # motor driver fault
+    (0, 4): "undervoltage",
+    (0, 5): "overvoltage",
+    (0, 6): "humidity",         # water ingress
+    (0, 7): "comms",            # serial / CRC errors seen by the device
+    (1, 0): "motor_not_connected",
+    (1, 1): "device_id_conflict",
+    (1, 2): "flash",            # settings could not be read
+}
+FAULT_NAMES: dict[str, tuple[int, int]] = {v: k for k, v in HARDWARE_STATUS_FLAGS.items()}
+
+
+def hardware_status_flags(data: bytes) -> tuple[str, ...]:
+    """The names of the flags set in a HARDWARE_STATUS payload (unnamed bits as ``byteN.bitM``).
+
+    A payload that is not 4 bytes is itself reported as ``malformed(N bytes)``.
+    """
+    data = bytes(data)
+    out = [] if len(data) == 4 else [f"malformed({len(data)} bytes)"]
+    for i, byte in enumerate(data[:4]):
+        for b in range(8):
+            if byte >> b & 1:
+                out.append(HARDWARE_STATUS_FLAGS.get((i, b), f"byte{i}.bit{b}"))
+    return tuple(out)
+
+
+def hardware_status_bytes(*names: str) -> bytes:
+    """The 4-byte HARDWARE_STATUS payload with the named flags set (see HARDWARE_STATUS_FLAGS)."""
+    data = bytearray(4)
+    for n in names:
+        if n not in FAULT_NAMES:
+            raise PacketError(f"unknown hardware fault {n!r}; known: {', '.join(sorted(FAULT_NAMES))}")
+        i, b = FAULT_NAMES[n]
+        data[i] |= 1 << b
+    return bytes(data)
 
 
 def _name(packet_id: int) -> str:
@@ -292,12 +349,23 @@ def request_packet(device_id: int, *packet_ids: int) -> Packet:
 
 
 def heartbeat_set_packet(device_id: int, *packet_ids: int) -> Packet:
-    """HEARTBEAT_SET: the packets the device sends unasked at the heartbeat frequency (up to 10)."""
+    """HEARTBEAT_SET: the packets the device sends unasked at the heartbeat frequency (up to 10).
+
+    Written as the SDK's ``examples/set_heartbeat.py`` does: always 10 bytes, the unused slots 0.
+    """
     if len(packet_ids) > MAX_REQUEST_IDS:
         raise PacketError(f"a HEARTBEAT_SET names at most {MAX_REQUEST_IDS} packet ids; got {len(packet_ids)}")
     for p in packet_ids:
         _check_ids(0, p)
-    return Packet(device_id, PacketID.HEARTBEAT_SET, bytes(int(p) for p in packet_ids))
+    ids = [int(p) for p in packet_ids] + [0] * (MAX_REQUEST_IDS - len(packet_ids))
+    return Packet(device_id, PacketID.HEARTBEAT_SET, bytes(ids))
+
+
+def limits_packet(device_id: int, packet_id: int, maximum: float, minimum: float) -> Packet:
+    """POSITION_LIMITS / VELOCITY_LIMITS / CURRENT_LIMITS: two floats, [max, min] (in that order)."""
+    if packet_id not in (PacketID.POSITION_LIMITS, PacketID.VELOCITY_LIMITS, PacketID.CURRENT_LIMITS):
+        raise PacketError(f"limits_packet makes POSITION/VELOCITY/CURRENT_LIMITS, not {_name(packet_id)}")
+    return Packet(device_id, packet_id, encode_floats(maximum, minimum))
 
 
 def heartbeat_frequency_packet(device_id: int, hz: int) -> Packet:
