@@ -75,3 +75,7 @@ class FeedbackLostError(BridgeError):
 
 class ViewerError(Alpha5Error, ValueError):
     """Bad input to the viewer (a malformed plan or recording file, a bad option)."""
+
+
+class HardwareFaultError(BridgeError):
+    """A device reported a HARDWARE_STATUS error flag; the run was stopped."""

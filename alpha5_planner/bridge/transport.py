@@ -10,6 +10,21 @@ Half duplex (RS-485): one request on the bus at a time (each waits for its answe
 goes out), no broadcast requests (answers from several devices would collide), and the echo of
 our own frames that many RS-485 adapters return is discarded.
 
+Only plausible feedback is believed: a POSITION or VELOCITY packet from a joint is delivered only
+if it is exactly one finite float32 and, for POSITION, inside the joint's travel plus a tolerance
+(VELOCITY: within twice the rated speed). A corrupted frame can pass the CRC-8 (about 1 in 256),
+so anything else is dropped and counted (:attr:`TransportStats.implausible`). A rotary joint at its
+0 stop may report an angle just below 2 pi (the Lite V1.11.2 document gives angles as 0..2 pi):
+such a reading, above the travel and within ``WRAP_WINDOW`` of 2 pi, is taken as the small
+negative angle it is (counted in ``wrapped``), not as a joint 350 degrees away.
+
+HARDWARE_STATUS packets (0x68, sent unasked by a device at 1 Hz while an error flag is set) are
+decoded as they arrive; with ``stop_on_fault`` (default) every later request raises
+:class:`~alpha5_planner.exceptions.HardwareFaultError` naming the device and the flags, so a
+streaming run stops (its SafetyGuard holds and standbys the arm). Packets nobody asked for
+(heartbeats left on by an earlier tool, status packets) are counted per device and id
+(:meth:`Transport.unsolicited_rates`).
+
 Everything pyserial raises is re-raised as :class:`~alpha5_planner.exceptions.BridgeError`.
 """
 
@@ -22,12 +37,41 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from ..exceptions import BridgeError, BridgeTimeoutError, PacketError
-from .protocol import BROADCAST, Packet, PacketReader, ReaderStats, request_packet
+import struct
+
+from .. import params as P
+from ..exceptions import BridgeError, BridgeTimeoutError, HardwareFaultError, PacketError
+from .protocol import BROADCAST, Packet, PacketID, PacketReader, ReaderStats, hardware_status_flags, request_packet
 
 BAUDRATE = 115200  # [bit/s]
 #: How long an echo of our own frame is expected, in half-duplex mode [s].
 ECHO_WINDOW = 0.2
+#: A POSITION reply may lie this far outside the joint's travel and still be believed [rad] (jaws: mm).
+TRAVEL_TOLERANCE = math.radians(5.0)
+JAW_TOLERANCE = 2.0  # [mm]
+#: A rotary reading within this of 2 pi, above the travel, is the joint just below its 0 stop [rad].
+WRAP_WINDOW = math.radians(10.0)
+
+
+def default_travel() -> dict[int, tuple[float, float, float, float]]:
+    """``{device: (min, max, tolerance, max |velocity|)}`` from the model (radians; jaws mm)."""
+    out = {d: (float(P.Q_MIN[j]), float(P.Q_MAX[j]), TRAVEL_TOLERANCE, 2.0 * float(P.V_MAX[j]))
+           for j, d in enumerate(P.DEVICE_IDS)}
+    out[P.JAW_DEVICE_ID] = (P.JAW_MIN / P.MM, P.JAW_MAX / P.MM, JAW_TOLERANCE, 2.0 * P.JAW_V_MAX / P.MM)
+    return out
+
+
+@dataclass(frozen=True)
+class HardwareFault:
+    """A HARDWARE_STATUS with flags set, as received (time is ``time.monotonic`` [s])."""
+
+    device_id: int
+    flags: tuple[str, ...]
+    time: float
+
+    def describe(self) -> str:
+        names = {P.JAW_DEVICE_ID: "jaws", **dict(zip(P.DEVICE_IDS, P.JOINT_NAMES))}
+        return f"device 0x{self.device_id:02X} ({names.get(self.device_id, '?')}) reports {', '.join(self.flags)}"
 
 
 @dataclass(frozen=True)
@@ -39,6 +83,10 @@ class TransportStats:
     echoes_dropped: int
     timeouts: int  # request attempts that timed out
     retries: int
+    implausible: int = 0  # POSITION / VELOCITY packets dropped as implausible
+    wrapped: int = 0  # rotary readings near 2 pi taken as just below 0
+    unsolicited: int = 0  # packets no request was waiting for (heartbeats, status)
+    implausible_reasons: tuple[tuple[str, int], ...] = ()
 
 
 class _Waiter:
@@ -61,6 +109,9 @@ class Transport:
         timeout: default time to wait for an answer to a request [s].
         retries: default number of extra attempts after a request times out.
         half_duplex: RS-485 bus (see the module docstring).
+        travel: ``{device: (min, max, tolerance, max |velocity|)}`` for the plausibility check
+            (default :func:`default_travel`, the model's travel); None entries are not checked.
+        stop_on_fault: raise HardwareFaultError from requests once a fault flag has arrived.
     """
 
     def __init__(
@@ -71,6 +122,8 @@ class Transport:
         timeout: float = 0.05,  # [s]
         retries: int = 2,
         half_duplex: bool = False,
+        travel: dict | None = None,
+        stop_on_fault: bool = True,
     ) -> None:
         if timeout <= 0:
             raise BridgeError(f"request timeout must be positive seconds, got {timeout!r}")
@@ -111,6 +164,13 @@ class Transport:
         self._timeouts = 0
         self._retries = 0
         self._failure: BaseException | None = None
+        self.travel = default_travel() if travel is None else dict(travel)
+        self.stop_on_fault = bool(stop_on_fault)
+        self._implausible: collections.Counter[str] = collections.Counter()
+        self._wrapped = 0
+        self._unsolicited: dict[tuple[int, int], collections.deque[float]] = {}
+        self._unsolicited_total = 0
+        self._faults: list[HardwareFault] = []
         self._closing = threading.Event()
         self._thread = threading.Thread(target=self._read_loop, name=f"alpha5-reader {url}", daemon=True)
         self._thread.start()
@@ -141,7 +201,76 @@ class Transport:
     @property
     def stats(self) -> TransportStats:
         with self._lock:
-            return TransportStats(self._sent, self._reader.stats, self._echoes_dropped, self._timeouts, self._retries)
+            return TransportStats(self._sent, self._reader.stats, self._echoes_dropped, self._timeouts, self._retries,
+                                  sum(self._implausible.values()), self._wrapped, self._unsolicited_total,
+                                  tuple(sorted(self._implausible.items())))
+
+    # --- plausibility, faults, unsolicited packets ----------------------------------------------
+
+    def _plausible(self, p: Packet) -> Packet | None:  # with self._lock held
+        """``p`` as it should be believed, or None (dropped and counted)."""
+        if p.packet_id not in (PacketID.POSITION, PacketID.VELOCITY):
+            return p
+        lim = self.travel.get(p.device_id)
+        if lim is None:
+            return p
+        lo, hi, tol, vmax = lim
+        kind = PacketID(p.packet_id).name
+        if len(p.data) != 4:
+            self._implausible[f"{kind} of {len(p.data)} bytes"] += 1
+            return None
+        (x,) = struct.unpack("<f", p.data)
+        if not math.isfinite(x):
+            self._implausible[f"{kind} not finite"] += 1
+            return None
+        if p.packet_id == PacketID.VELOCITY:
+            if abs(x) > vmax:
+                self._implausible["VELOCITY beyond twice the rated speed"] += 1
+                return None
+            return p
+        rotary = p.device_id != P.JAW_DEVICE_ID
+        if rotary and lo == 0.0 and x > hi + tol and 2 * math.pi - WRAP_WINDOW <= x <= 2 * math.pi + tol:
+            self._wrapped += 1  # the joint just below its 0 stop, reported as 0..2 pi
+            x -= 2 * math.pi
+            p = Packet(p.device_id, p.packet_id, struct.pack("<f", x))
+        if not lo - tol <= x <= hi + tol:
+            self._implausible["POSITION outside the travel"] += 1
+            return None
+        return p
+
+    def _note_status(self, p: Packet, now: float) -> None:  # with self._lock held
+        if p.packet_id == PacketID.HARDWARE_STATUS:
+            flags = hardware_status_flags(p.data)
+            if flags:
+                self._faults.append(HardwareFault(p.device_id, flags, now))
+
+    @property
+    def hardware_faults(self) -> list[HardwareFault]:
+        """Every HARDWARE_STATUS with a flag set received so far, in order."""
+        with self._lock:
+            return list(self._faults)
+
+    def check_faults(self) -> None:
+        """Raise HardwareFaultError if any device has reported an error flag."""
+        with self._lock:
+            faults = list(self._faults)
+        if faults:
+            first = {}
+            for f in faults:
+                first.setdefault(f.device_id, f)
+            raise HardwareFaultError("hardware fault: " + "; ".join(f.describe() for f in first.values())
+                                     + " (HARDWARE_STATUS 0x68)")
+
+    def unsolicited_rates(self, window: float = 1.0) -> dict[tuple[int, int], float]:
+        """``{(device, packet_id): packets per second}`` of packets nobody asked for, over the last ``window`` s."""
+        now = time.monotonic()
+        with self._lock:
+            out = {}
+            for key, times in self._unsolicited.items():
+                n = sum(1 for t in times if now - t <= window)
+                if n:
+                    out[key] = n / window
+            return out
 
     # --- reading ------------------------------------------------------------------------------
 
@@ -171,14 +300,23 @@ class Transport:
                 self._echo.popleft()
                 self._echoes_dropped += 1
                 return
+        self._note_status(p, now)
+        p = self._plausible(p)
+        if p is None:
+            return
         self._latest[(p.device_id, p.packet_id)] = (now, p)
+        wanted = False
         for w in self._waiters:
             if w.device_id == p.device_id and p.packet_id in w.needed:
+                wanted = True
                 w.got[p.packet_id] = p
                 w.needed.discard(p.packet_id)
                 if not w.needed:
                     w.done_at = now
                     w.event.set()
+        if not wanted:
+            self._unsolicited_total += 1
+            self._unsolicited.setdefault((p.device_id, p.packet_id), collections.deque(maxlen=512)).append(now)
 
     def _wake_all(self) -> None:
         with self._lock:
@@ -222,7 +360,8 @@ class Transport:
     # --- request / response -------------------------------------------------------------------
 
     def request(
-        self, device_id: int, *packet_ids: int, timeout: float | None = None, retries: int | None = None
+        self, device_id: int, *packet_ids: int, timeout: float | None = None, retries: int | None = None,
+        check_faults: bool = True,
     ) -> dict[int, Packet]:
         """Ask one device for packets; returns ``{packet_id: Packet}`` with every id asked for.
 
@@ -241,7 +380,7 @@ class Transport:
             if attempt:
                 with self._lock:
                     self._retries += 1
-            (answer,) = self.request_many([(device_id, missing)], timeout=timeout)
+            (answer,) = self.request_many([(device_id, missing)], timeout=timeout, check_faults=check_faults)
             got.update(answer)
             missing = [p for p in missing if p not in got]
             if not missing:
@@ -259,6 +398,7 @@ class Transport:
         timeout: float | None = None,
         extra: Sequence[Packet] = (),
         return_times: bool = False,
+        check_faults: bool = True,
     ):
         """Ask several devices at once and wait up to ``timeout`` [s] for the answers; no retries.
 
@@ -268,8 +408,14 @@ class Transport:
         answers are awaited together. Half duplex: the extras first, then one device at a time.
         With ``return_times``, returns ``(answers, times)``: for each query the
         ``time.monotonic()`` at which its last answer arrived (NaN if incomplete).
+        Raises HardwareFaultError (before writing anything, or after the answers) once a device has
+        reported a fault flag, unless ``check_faults`` is False or the transport's
+        ``stop_on_fault`` is.
         """
         self._check_alive()
+        check_faults = check_faults and self.stop_on_fault
+        if check_faults:
+            self.check_faults()
         timeout = self.timeout if timeout is None else timeout
         waiters = [_Waiter(d, ids) for d, ids in queries]
         requests = [request_packet(d, *ids) for d, ids in queries]
@@ -298,5 +444,7 @@ class Transport:
             with self._lock:
                 for w in waiters:
                     self._waiters.remove(w)
+        if check_faults:
+            self.check_faults()
         answers = [dict(w.got) for w in waiters]
         return (answers, [w.done_at for w in waiters]) if return_times else answers
