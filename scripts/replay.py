@@ -10,7 +10,8 @@ device who it is and where it stands, and sends no setpoint::
 Checklist for the day the bridge meets the arm:
 
 1. Arm powered, in the water or clamped, nothing within reach of it. Someone holds the power switch.
-2. ``--probe``: five devices answer (0x01 jaws .. 0x05 base), positions look right, voltage sane.
+2. ``--probe``: five devices answer (0x01 jaws .. 0x05 base), positions look right, voltage sane,
+   the arm's own limits next to the model's (``docs/hardware-day.md`` is the whole checklist).
 3. The plan's start is where the arm is (the replay refuses to start more than 2 degrees off;
    ``--approach`` moves there in a straight joint-space line at half speed: check that line).
 4. First run slowly: ``--speed-fraction 0.3``. RS-485 adapters: ``--half-duplex``.
@@ -28,36 +29,39 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 
 
 def probe(port: str, half_duplex: bool = False) -> int:
-    """Print what every device says about itself; sends requests only, no setpoint."""
-    from alpha5_planner import params as P
-    from alpha5_planner.bridge.protocol import Mode, PacketID
+    """Print what every device says about itself, the arm's limits next to the model's and where
+    they differ; sends REQUESTs only, no setpoint. Works on current firmware, which no longer
+    answers SERIAL_NUMBER (0x61) and MODEL_NUMBER (0x62): those are optional.
+
+    Exit status: 0 every device answered its limits and reports no fault; 1 otherwise.
+    """
+    from alpha5_planner.bridge.arm_info import bus_budget, read_arm
     from alpha5_planner.bridge.transport import Transport
     from alpha5_planner.exceptions import BridgeError
 
-    names = {P.JAW_DEVICE_ID: "jaws", **dict(zip(P.DEVICE_IDS, P.JOINT_NAMES))}
-    ids = (PacketID.POSITION, PacketID.MODE, PacketID.POSITION_LIMITS, PacketID.SERIAL_NUMBER,
-           PacketID.MODEL_NUMBER, PacketID.SOFTWARE_VERSION, PacketID.VOLTAGE, PacketID.INTERNAL_TEMPERATURE)
+    try:
+        with Transport(port, half_duplex=half_duplex, timeout=0.1, retries=2, stop_on_fault=False) as tr:
+            report = read_arm(tr)
+            stats = tr.stats
+    except BridgeError as e:
+        print(f"replay.py --probe: error: {e}", file=sys.stderr)
+        return 1
+    print(report.format())
+    budget = bus_budget(50.0, report=report, half_duplex=half_duplex)
+    hb = report.heartbeats()
+    if hb:
+        print("heartbeats left on: " + "; ".join(f"0x{d:02X} {hz} Hz" for d, (hz, _) in hb.items())
+              + f" ({report.heartbeat_bytes_per_s():.0f} bytes/s; they cannot be stopped, power-cycle the arm to clear)")
+    print(f"bus at 50 Hz streaming: {budget.load:.0%} of the line" + (f" -- {budget.warning}" if budget.warning else ""))
+    if stats.implausible:
+        print(f"implausible answers dropped: {stats.implausible} ({dict(stats.implausible_reasons)})")
     status = 0
-    with Transport(port, half_duplex=half_duplex, timeout=0.1, retries=2) as tr:
-        for dev in sorted(names):
-            try:
-                got = tr.request(dev, *ids)
-            except BridgeError as e:
-                print(f"0x{dev:02X} {names[dev]:9s} no answer: {e}")
-                status = 1
-                continue
-            (pos,) = got[PacketID.POSITION].floats()
-            hi, lo = got[PacketID.POSITION_LIMITS].floats()
-            unit, conv = ("mm", 1.0) if dev == P.JAW_DEVICE_ID else ("deg", 57.29577951308232)
-            try:
-                mode = Mode(got[PacketID.MODE].data[0]).name
-            except ValueError:
-                mode = f"0x{got[PacketID.MODE].data[0]:02X}"
-            print(f"0x{dev:02X} {names[dev]:9s} pos {pos * conv:8.2f} {unit}  limits [{lo * conv:.1f}, {hi * conv:.1f}]  "
-                  f"mode {mode:8s} serial {got[PacketID.SERIAL_NUMBER].floats()[0]:.0f}  "
-                  f"model {got[PacketID.MODEL_NUMBER].floats()[0]:g}  "
-                  f"sw {'.'.join(map(str, got[PacketID.SOFTWARE_VERSION].data))}  "
-                  f"{got[PacketID.VOLTAGE].floats()[0]:.1f} V  {got[PacketID.INTERNAL_TEMPERATURE].floats()[0]:.1f} degC")
+    for f in report.faults():
+        print(f"FAULT {f}")
+        status = 1
+    for d in report.devices:
+        if d.position_limits is None or d.velocity_limits is None:
+            status = 1
     return status
 
 

@@ -284,7 +284,7 @@ class ArmReport:
             rows.append(f"0x{d.device_id:02X} {d.name:9s} pos {pos} {unit}  limits {plim} {unit}  speed {vlim} {unit}/s"
                         f"  mode {d.mode_name}  status {status}{model}"
                         + ("\n     " + "  ".join(extra) if extra else "")
-                        + (f"\n     not answered: {', '.join(d.missing)}" if d.missing else ""))
+                        + _missing_line(d.missing))
         try:
             diffs = self.differences(limits)
         except BridgeError as e:
@@ -293,6 +293,18 @@ class ArmReport:
             rows.append("the arm's limits agree with the model's" if not diffs else
                         "where the arm differs from the model:\n" + "\n".join(f"  {x}" for x in diffs))
         return "\n".join(rows)
+
+
+def _missing_line(missing: Sequence[str]) -> str:
+    required = {PacketID(p).name for p in REQUIRED_IDS}
+    req = [m for m in missing if m in required]
+    opt = [m for m in missing if m not in required]
+    out = ""
+    if req:
+        out += f"\n     NOT ANSWERED: {', '.join(req)}"
+    if opt:
+        out += f"\n     not answered (optional): {', '.join(opt)}"
+    return out
 
 
 def _decode(dev: int, got: dict, asked: Sequence[int]) -> DeviceInfo:

@@ -577,6 +577,8 @@ class Emulator:
         self._queue: list[_Outgoing] = []
         self._first_setpoint: float | None = None
         self.muted = False
+        #: Every byte received from the host, as it came off the line (the last 1 MB).
+        self.raw_received = bytearray()
         #: The last 100000 received packets: (time since start [s], packet).
         self.received: collections.deque[tuple[float, Packet]] = collections.deque(maxlen=100_000)
         self._log = open(log_path, "a", buffering=1) if log_path else None
@@ -707,6 +709,9 @@ class Emulator:
             self._rx_pending.append((start + (j + 1) * self._byte_time, chunk[i:j + 1]))
             i = j + 1
         self._rx_free = start + len(chunk) * self._byte_time
+        self.raw_received += chunk
+        if len(self.raw_received) > 1 << 20:
+            del self.raw_received[: len(self.raw_received) - (1 << 20)]
 
     def _receive(self, p: Packet, now: float) -> None:  # lock held
         t = now - self._t0

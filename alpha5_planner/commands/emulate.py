@@ -3,6 +3,12 @@
 Prints ``alpha5 emulate: listening on PATH`` (a pty path, or ``socket://HOST:PORT``) on the first
 line of standard output, then serves until Ctrl-C or SIGTERM (or ``--duration``). Point
 ``alpha5 replay --port PATH`` (or any Reach client) at it.
+
+The arm can be set up at power-up as an earlier tool might have left it: custom limits
+(``--position-limits``, ``--velocity-limits``: they narrow the factory limits, never widen them),
+heartbeats left on (``--heartbeat``), a hardware fault (``--fault encoder@4``: HARDWARE_STATUS sent
+unasked at 1 Hz), current firmware that no longer answers SERIAL_NUMBER / MODEL_NUMBER
+(``--no-legacy-ids``). The line runs at 115200 baud (``--instant-line`` turns that off).
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ import signal
 import sys
 import threading
 
+from ..bridge.protocol import FAULT_NAMES
 from ._common import add_deg_flag, add_q_argument, q_from_args
 
 
@@ -34,17 +41,95 @@ def add_arguments(parser) -> None:
                         help="go silent S seconds after the first POSITION or VELOCITY setpoint "
                         "(received packets are still obeyed and logged)")
     faults.add_argument("--seed", type=int, default=0, help="seed of the fault injection's random generator (default 0)")
+    faults.add_argument("--fault", action="append", default=[], metavar="NAME[@DEV]",
+                        help="a HARDWARE_STATUS fault flag set at power-up, on device DEV (1..5; default all), "
+                        f"sent unasked at 1 Hz; NAME is one of {', '.join(sorted(FAULT_NAMES))}; repeatable")
+    faults.add_argument("--position-reply", choices=("ok", "long", "nan", "far"), default="ok",
+                        help="how POSITION answers are formed: ok; long (40 bytes); nan; far (beyond the travel)")
+    arm = parser.add_argument_group("the arm as an earlier tool left it")
+    arm.add_argument("--position-limits", nargs=3, action="append", default=[], metavar=("DEV", "MIN", "MAX"),
+                     help="custom position limits of device DEV (1..5) [rad, mm for the jaws; degrees with --deg]; "
+                     "narrow the factory limits only; repeatable")
+    arm.add_argument("--velocity-limits", nargs=3, action="append", default=[], metavar=("DEV", "MIN", "MAX"),
+                     help="custom velocity limits of device DEV [rad/s, mm/s for the jaws; deg/s with --deg]; repeatable")
+    arm.add_argument("--heartbeat", nargs="+", action="append", default=[], metavar="DEV HZ ID",
+                     help="a heartbeat running at power-up: DEV HZ then 1..10 packet ids (e.g. 5 50 0x03 0x02); repeatable")
+    arm.add_argument("--no-legacy-ids", action="store_true",
+                     help="current firmware: do not answer SERIAL_NUMBER (0x61) and MODEL_NUMBER (0x62)")
+    arm.add_argument("--software-version", default="1.12.5", metavar="X.Y.Z", help="firmware version SOFTWARE_VERSION reports")
+    arm.add_argument("--heartbeat-stoppable", action="store_true",
+                     help="let HEARTBEAT_FREQUENCY 0 stop a running heartbeat (the arm, as documented, does not)")
+    parser.add_argument("--instant-line", action="store_true",
+                        help="bytes take no time (default: 115200 baud, 10 bits a byte, both directions)")
     parser.add_argument("--log", metavar="FILE", help="append every received packet to FILE as JSON lines")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="exit after S seconds (default: run until stopped)")
 
 
+def _int(text: str, what: str) -> int:
+    from ..exceptions import BridgeError
+
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise BridgeError(f"{what} must be an integer (0x.. for hex), got {text!r}") from None
+
+
+def _settings(args):
+    import math
+
+    from ..exceptions import BridgeError
+
+    k = math.radians(1) if args.deg else 1.0
+    limits = {}
+    for name in ("position_limits", "velocity_limits"):
+        table = {}
+        for dev, lo, hi in getattr(args, name):
+            d = _int(dev, "DEV")
+            jaw = d == 0x01
+            try:
+                table[d] = (float(lo) * (1.0 if jaw else k), float(hi) * (1.0 if jaw else k))
+            except ValueError:
+                raise BridgeError(f"--{name.replace('_', '-')} MIN MAX must be numbers") from None
+        limits[name] = table
+    heartbeats = {}
+    for hb in args.heartbeat:
+        if len(hb) < 3:
+            raise BridgeError("--heartbeat takes DEV HZ and 1 to 10 packet ids")
+        heartbeats[_int(hb[0], "DEV")] = (_int(hb[1], "HZ"), tuple(_int(x, "a packet id") for x in hb[2:]))
+    hardware = {}
+    for f in args.fault:
+        name, _, dev = f.partition("@")
+        if name not in FAULT_NAMES:
+            raise BridgeError(f"unknown --fault {name!r}; known: {', '.join(sorted(FAULT_NAMES))}")
+        d = _int(dev, "DEV") if dev else 0xFF
+        hardware.setdefault(d, []).append(name)
+    try:
+        version = tuple(int(x) for x in args.software_version.split("."))
+    except ValueError:
+        version = ()
+    if len(version) != 3:
+        raise BridgeError(f"--software-version is X.Y.Z, got {args.software_version!r}")
+    return limits, heartbeats, hardware, version
+
+
 def run(args) -> int:
     from ..bridge.emulator import Emulator, Faults
+    from ..exceptions import BridgeError
 
-    faults = Faults(drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, latency=args.latency,
-                    stop_answering_after=args.stop_answering_after, seed=args.seed)
-    emu = Emulator(q_from_args(args.initial_q, args.deg), faults=faults, log_path=args.log,
-                   position_gain=args.position_gain)
+    try:
+        limits, heartbeats, hardware, version = _settings(args)
+        faults = Faults(drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, latency=args.latency,
+                        stop_answering_after=args.stop_answering_after, seed=args.seed,
+                        hardware={d: tuple(n) for d, n in hardware.items()} or None,
+                        position_reply=args.position_reply)
+        emu = Emulator(q_from_args(args.initial_q, args.deg), faults=faults, log_path=args.log,
+                       position_gain=args.position_gain, position_limits=limits["position_limits"],
+                       velocity_limits=limits["velocity_limits"], heartbeats=heartbeats,
+                       line_rate=not args.instant_line, legacy_ids=not args.no_legacy_ids,
+                       software_version=version, heartbeat_stoppable=args.heartbeat_stoppable)
+    except BridgeError as e:
+        print(f"alpha5 emulate: error: {e}", file=sys.stderr)
+        return 2
     path = emu.start_tcp(args.tcp, args.host) if args.tcp is not None else emu.start_pty()
     print(f"alpha5 emulate: listening on {path}", flush=True)
 
