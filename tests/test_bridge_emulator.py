@@ -225,3 +225,183 @@ def test_emulate_command_over_tcp_as_a_separate_process():
         with Transport(emu.path, timeout=0.2) as tr:
             (x,) = tr.request(0x03, PacketID.POSITION)[PacketID.POSITION].floats()
             assert x == pytest.approx(math.radians(30), abs=1e-6)
+
+
+# --- the behaviours the protocol documents give the arm ------------------------------------------
+
+
+def _read_limits(tr, dev, pid):
+    hi, lo = tr.request(dev, pid)[pid].floats()  # [max, min]
+    return lo, hi
+
+
+def test_custom_position_limits_narrow_the_factory_limits_never_widen(link):
+    emu, tr = link
+    sh = 0x04
+    tr.send(pr.limits_packet(sh, PacketID.POSITION_LIMITS, math.radians(250), math.radians(-10)))  # wider both ways
+    time.sleep(0.05)
+    assert _read_limits(tr, sh, PacketID.POSITION_LIMITS) == pytest.approx((0.0, math.radians(200)), abs=1e-6)
+    tr.send(pr.limits_packet(sh, PacketID.POSITION_LIMITS, math.radians(115), math.radians(10)))
+    time.sleep(0.05)
+    assert _read_limits(tr, sh, PacketID.POSITION_LIMITS) == pytest.approx((math.radians(10), math.radians(115)), abs=1e-6)
+    # a setpoint beyond the custom limit is ignored, one inside is followed
+    tr.send(pr.position_packet(sh, math.radians(130)))
+    time.sleep(0.3)
+    assert emu.state(sh).position == pytest.approx(Q0[1], abs=1e-9) and emu.state(sh).mode == Mode.STANDBY
+    assert emu.model.ignored["position setpoint outside the limits"] == 1
+    tr.send(pr.position_packet(sh, math.radians(105)))
+    time.sleep(0.6)
+    assert math.degrees(emu.state(sh).position) == pytest.approx(105.0, abs=0.05)
+    # an inverted pair is not a range: ignored
+    tr.send(pr.limits_packet(sh, PacketID.POSITION_LIMITS, math.radians(20), math.radians(90)))
+    time.sleep(0.05)
+    assert _read_limits(tr, sh, PacketID.POSITION_LIMITS) == pytest.approx((math.radians(10), math.radians(115)), abs=1e-6)
+
+
+def test_both_ends_of_velocity_limits_are_honoured_and_never_widened(link):
+    emu, tr = link
+    base = 0x05
+    tr.send(pr.limits_packet(base, PacketID.VELOCITY_LIMITS, 5.0, -0.1))  # max beyond rated: cut to 30 deg/s
+    time.sleep(0.05)
+    assert _read_limits(tr, base, PacketID.VELOCITY_LIMITS) == pytest.approx((-0.1, P.V_MAX[0]), abs=1e-6)
+    tr.send(pr.velocity_packet(base, -1.0))  # clamped to the minimum, -0.1 rad/s
+    time.sleep(0.3)
+    x0, t0 = emu.state(base).position, time.monotonic()
+    time.sleep(0.4)
+    v = (emu.state(base).position - x0) / (time.monotonic() - t0)
+    assert v == pytest.approx(-0.1, rel=0.05)
+    # position mode: down at most 0.1 rad/s, up at the rated speed
+    tr.send(pr.position_packet(base, Q0[0] + 1.0))
+    time.sleep(0.5)
+    x0, t0 = emu.state(base).position, time.monotonic()
+    time.sleep(0.4)
+    assert (emu.state(base).position - x0) / (time.monotonic() - t0) == pytest.approx(P.V_MAX[0], rel=0.05)
+    tr.send(pr.position_packet(base, Q0[0] - 1.0))
+    time.sleep(0.5)
+    x0, t0 = emu.state(base).position, time.monotonic()
+    time.sleep(0.4)
+    assert (emu.state(base).position - x0) / (time.monotonic() - t0) == pytest.approx(-0.1, rel=0.05)
+
+
+@pytest.mark.parametrize("mode", [Mode.DISABLE, Mode.PASSIVE])
+def test_disable_and_passive_ignore_control_packets(link, mode):
+    emu, tr = link
+    tr.send(pr.mode_packet(0x03, mode))
+    time.sleep(0.05)
+    tr.send(pr.position_packet(0x03, Q0[2] + 0.3), pr.velocity_packet(0x03, 0.2))
+    time.sleep(0.3)
+    s = emu.state(0x03)
+    assert s.mode == mode and s.position == pytest.approx(Q0[2], abs=1e-9)
+    assert emu.model.ignored[f"control packet in {mode.name}"] == 2
+    assert tr.request(0x03, PacketID.MODE)[PacketID.MODE].data == bytes([mode])
+
+
+def test_unknown_mode_is_refused(link):
+    emu, tr = link
+    tr.send(pr.mode_packet(0x02, Mode.POSITION))
+    tr.send(pr.mode_packet(0x02, 0x7E))
+    time.sleep(0.1)
+    assert emu.state(0x02).mode == Mode.POSITION and emu.model.ignored["unknown mode"] == 1
+
+
+def test_request_is_answered_for_at_most_ten_ids(link):
+    emu, tr = link
+    ids = [PacketID.POSITION, PacketID.VELOCITY, PacketID.CURRENT, PacketID.MODE, PacketID.POSITION_LIMITS,
+           PacketID.VELOCITY_LIMITS, PacketID.CURRENT_LIMITS, PacketID.INTERNAL_TEMPERATURE, PacketID.VOLTAGE,
+           PacketID.DEVICE_ID, PacketID.SOFTWARE_VERSION, PacketID.DEVICE_TYPE]
+    n0 = tr.stats.received.packets
+    tr.send(Packet(0x02, PacketID.REQUEST, bytes(ids)))  # 12 ids: more than the protocol allows
+    time.sleep(0.2)
+    assert tr.stats.received.packets - n0 == 10
+    assert tr.latest(0x02, PacketID.DEVICE_ID) is not None and tr.latest(0x02, PacketID.SOFTWARE_VERSION) is None
+
+
+def test_device_type_and_firmware_version_are_answered():
+    with Emulator(initial_q=Q0, software_version=(2, 0, 7), legacy_ids=False) as emu:
+        with Transport(emu.start_pty(), timeout=0.1, retries=0) as tr:
+            for dev in (0x01, 0x02, 0x05):
+                got = tr.request(dev, PacketID.DEVICE_TYPE, PacketID.SOFTWARE_VERSION)
+                assert len(got[PacketID.DEVICE_TYPE].data) == 1
+                assert got[PacketID.SOFTWARE_VERSION].data == bytes([2, 0, 7])
+            assert tr.request(0x01, PacketID.DEVICE_TYPE)[PacketID.DEVICE_TYPE].data != \
+                tr.request(0x02, PacketID.DEVICE_TYPE)[PacketID.DEVICE_TYPE].data  # linear jaws, rotary joint
+            with pytest.raises(BridgeTimeoutError):  # current firmware: dropped ids go unanswered
+                tr.request(0x03, PacketID.SERIAL_NUMBER)
+            with pytest.raises(BridgeTimeoutError):
+                tr.request(0x03, PacketID.MODEL_NUMBER)
+
+
+def test_hardware_status_is_sent_unasked_at_1_hz_while_a_fault_is_set():
+    with Emulator(initial_q=Q0, faults=Faults(hardware={0x04: ("encoder",)})) as emu:
+        with Transport(emu.start_pty(), timeout=0.1, stop_on_fault=False) as tr:
+            time.sleep(2.5)
+            faults = tr.hardware_faults
+            assert [f.device_id for f in faults] == [0x04] * len(faults) and 2 <= len(faults) <= 4
+            assert faults[0].flags == ("encoder",)
+            gaps = np.diff([f.time for f in faults])
+            assert np.all(np.abs(gaps - 1.0) < 0.15)
+            status = tr.request(0x04, PacketID.HARDWARE_STATUS)[PacketID.HARDWARE_STATUS]
+            assert pr.hardware_status_flags(status.data) == ("encoder",)
+            assert pr.hardware_status_flags(tr.request(0x03, PacketID.HARDWARE_STATUS)[PacketID.HARDWARE_STATUS].data) == ()
+            emu.set_fault(0x04)  # cleared: no more unasked status
+            time.sleep(0.2)
+            n = len(tr.hardware_faults)
+            time.sleep(1.3)
+            assert len(tr.hardware_faults) == n
+
+
+def _request_time(tr, dev, ids) -> float:
+    t = time.monotonic()
+    tr.request(dev, *ids)
+    return time.monotonic() - t
+
+
+def test_the_line_has_a_real_rate():
+    ids = [PacketID.POSITION, PacketID.VELOCITY, PacketID.CURRENT, PacketID.POSITION_LIMITS, PacketID.VELOCITY_LIMITS,
+           PacketID.CURRENT_LIMITS, PacketID.INTERNAL_TEMPERATURE, PacketID.VOLTAGE, PacketID.MODE, PacketID.DEVICE_ID]
+    wire = pr.request_packet(0x02, *ids).encode()
+    answers = sum(len(p.encode()) for p in ArmModel(default_devices(Q0)).handle(Packet(0x02, PacketID.REQUEST, bytes(ids)), 0.0))
+    floor = (len(wire) + answers) / 11520.0  # bytes at 115200 baud, 10 bits a byte
+    assert floor > 0.009
+    with Emulator(initial_q=Q0) as emu:
+        with Transport(emu.start_pty(), timeout=0.5) as tr:
+            times = [_request_time(tr, 0x02, ids) for _ in range(5)]
+            assert min(times) >= 0.95 * floor
+    with Emulator(initial_q=Q0, line_rate=False) as emu:
+        with Transport(emu.start_pty(), timeout=0.5) as tr:
+            times = [_request_time(tr, 0x02, ids) for _ in range(5)]
+            assert min(times) < 0.6 * floor
+
+
+def test_heartbeats_beyond_the_line_saturate_it():
+    # every device sending 10 packets at 40 Hz: 5 x 10 x ~11 bytes x 40 = 22,000 bytes/s, twice the line
+    ids = (PacketID.POSITION, PacketID.VELOCITY, PacketID.CURRENT, PacketID.POSITION_LIMITS, PacketID.VELOCITY_LIMITS,
+           PacketID.CURRENT_LIMITS, PacketID.INTERNAL_TEMPERATURE, PacketID.VOLTAGE, PacketID.MODE, PacketID.DEVICE_ID)
+    with Emulator(initial_q=Q0, heartbeats={d: (40, ids) for d in (1, 2, 3, 4, 5)}) as emu:
+        with Transport(emu.start_pty(), timeout=0.05, retries=0) as tr:
+            time.sleep(1.5)
+            t0 = time.monotonic()
+            n0 = tr.stats.received.packets
+            time.sleep(1.0)
+            rate = (tr.stats.received.packets - n0) / (time.monotonic() - t0)
+            assert rate < 0.65 * 2000  # 2000 packets/s asked for; the line carries about half
+            assert emu.tx_dropped > 0
+            with pytest.raises(BridgeTimeoutError):  # an answer waits behind a second of backlog
+                tr.request(0x02, PacketID.SOFTWARE_VERSION)
+
+
+def test_jaws_move_at_their_rated_speed_in_position_mode(link):
+    emu, tr = link
+    assert emu.state(0x01).position == 0.0
+    tr.send(pr.position_packet(0x01, 10.0))  # mm
+    time.sleep(0.8)
+    x0, t0 = emu.state(0x01).position, time.monotonic()
+    time.sleep(1.0)
+    v = (emu.state(0x01).position - x0) / (time.monotonic() - t0)
+    assert v == pytest.approx(3.0, rel=0.03)  # mm/s, the manual's rated speed
+    assert emu.state(0x01).mode == Mode.POSITION
+    time.sleep(2.5)
+    assert emu.state(0x01).position == pytest.approx(10.0, abs=0.01)
+    tr.send(pr.position_packet(0x01, 30.0))  # beyond the 22 mm travel: ignored
+    time.sleep(0.2)
+    assert emu.state(0x01).target_position == pytest.approx(10.0)
