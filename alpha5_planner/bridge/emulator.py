@@ -117,6 +117,9 @@ class Faults:
         position_reply: how POSITION answers are formed: "ok"; "long" (40 bytes: the position
             and nine more floats, a corruption the CRC-8 can miss); "nan"; "far" (10 rad beyond
             the travel).
+        angle_offset: ``{device_id: offset}`` [rad]: the device's zero stop sits ``offset`` from
+            the model's (its limits and power-up position shift by it). Rotary angles are reported
+            as the older documents give them, 0..2 pi, so a joint just below 0 reads near 2 pi.
     """
 
     drop_rate: float = 0.0
@@ -126,6 +129,7 @@ class Faults:
     seed: int = 0
     hardware: dict | None = None
     position_reply: str = "ok"
+    angle_offset: dict | None = None
 
     def __post_init__(self) -> None:
         for name in ("drop_rate", "corrupt_rate"):
@@ -374,6 +378,8 @@ class ArmModel:
             x = d.position
             bad = {"long": (x, *([0.0] * 9)), "nan": (math.nan,), "far": (d.factory_pos_max + 10.0,)}
             return Packet(dev, rid, encode_floats(*bad[self.position_reply]))
+        if rid == PacketID.POSITION and dev != P.JAW_DEVICE_ID and d.position < 0:
+            floats[rid] = (d.position + 2 * math.pi,)  # rotary angles are reported as 0..2 pi
         if rid in floats:
             return Packet(dev, rid, encode_floats(*floats[rid]))
         raw = {
@@ -605,6 +611,12 @@ class Emulator:
                 self.model.handle(heartbeat_frequency_packet(dev, int(hz)), self._t0)
             except PacketError as e:
                 raise BridgeError(f"heartbeat for device 0x{dev:02X}: {e}") from e
+        for dev, off in (self.faults.angle_offset or {}).items():
+            if dev not in P.DEVICE_IDS or not math.isfinite(off):
+                raise BridgeError(f"angle_offset for device 0x{dev:02X}: a finite offset [rad] on a rotary joint 0x02..0x05")
+            d = devs[dev]
+            for f in ("position", "target_position", "pos_min", "pos_max", "factory_pos_min", "factory_pos_max"):
+                setattr(d, f, getattr(d, f) + off)
         for dev, names in (self.faults.hardware or {}).items():
             names = (names,) if isinstance(names, str) else tuple(names)
             for d in (devs if dev == BROADCAST else (dev,)):

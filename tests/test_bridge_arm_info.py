@@ -1,0 +1,266 @@
+"""The bridge reads the arm before it moves it: its own limits, status, firmware and heartbeats.
+
+Every arm here is an emulator on a real pseudo-terminal, set up the way the manufacturer's tools
+would set up an arm: by sending it POSITION_LIMITS / VELOCITY_LIMITS / HEARTBEAT packets over the
+line. What the bridge then sent is read back from the emulator's raw received bytes.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from alpha5_planner import params as P
+from alpha5_planner.bridge import protocol as pr
+from alpha5_planner.bridge.arm_info import (
+    LINE_BYTES_PER_S,
+    bus_budget,
+    check_against_arm,
+    read_arm,
+    refuse_for_arm,
+)
+from alpha5_planner.bridge.emulator import Emulator, EmulatorProcess, Faults
+from alpha5_planner.bridge.protocol import Packet, PacketID, PacketReader
+from alpha5_planner.bridge.streamer import StreamConfig, stream
+from alpha5_planner.bridge.transport import Transport
+from alpha5_planner.exceptions import BridgeError, BridgeTimeoutError, HardwareFaultError, TrajectoryError
+from alpha5_planner.trajectory import time_parameterize
+
+ROOT = Path(__file__).resolve().parent.parent
+START = np.radians([5.0, 90.0, 125.0, 10.0])
+GOAL = np.radians([5.0, 130.0, 100.0, 10.0])  # the shoulder to 130 deg
+SHOULDER = 0x04
+
+
+def configure(url: str, *packets: Packet) -> None:
+    """Set the arm up as the maker's tools would: packets over the line, then hang up."""
+    with Transport(url, timeout=0.1) as tr:
+        tr.send(*packets)
+        time.sleep(0.1)
+
+
+def packets_received(emu: Emulator) -> list[Packet]:
+    """Decode the emulator's raw received bytes independently of its own reader."""
+    return PacketReader().feed(bytes(emu.raw_received))
+
+
+def test_read_arm_reports_the_limits_set_over_the_protocol_and_where_they_differ():
+    with Emulator(initial_q=START) as emu:
+        url = emu.start_pty()
+        configure(url, pr.limits_packet(SHOULDER, PacketID.POSITION_LIMITS, math.radians(115), 0.0),
+                  pr.limits_packet(0x02, PacketID.VELOCITY_LIMITS, 0.3, -0.2))
+        with Transport(url, timeout=0.1) as tr:
+            report = read_arm(tr)
+    lo, hi = report.position_limits()
+    assert lo == pytest.approx(P.Q_MIN, abs=1e-6)
+    assert hi == pytest.approx([P.Q_MAX[0], math.radians(115), P.Q_MAX[2], P.Q_MAX[3]], abs=1e-6)
+    assert report.velocity_limits() == pytest.approx([P.V_MAX[0], P.V_MAX[1], P.V_MAX[2], 0.2], abs=1e-6)
+    assert report.measured_q() == pytest.approx(START, abs=1e-6)
+    diffs = {(d.joint, d.kind): d for d in report.differences()}
+    assert set(diffs) == {("shoulder", "position max"), ("wrist", "speed")}
+    assert diffs[("shoulder", "position max")].narrower and diffs[("wrist", "speed")].narrower
+    assert "shoulder (0x04) position max: arm 115.00 deg, model 200.00 deg" in report.format()
+    assert report.device(0x01).position_limits == pytest.approx((0.0, 22.0))  # the jaws, mm
+    assert report.faults() == [] and report.heartbeats() == {}
+    # only requests went out
+    assert {p.packet_id for p in packets_received(emu)[2:]} == {PacketID.REQUEST}
+
+
+def test_narrowed_position_limit_is_refused_before_any_setpoint_is_written():
+    traj = time_parameterize([START, GOAL], v_max=P.V_MAX * 0.9)
+    with Emulator(initial_q=START) as emu:
+        url = emu.start_pty()
+        configure(url, pr.limits_packet(SHOULDER, PacketID.POSITION_LIMITS, math.radians(115), 0.0))
+        n_config = len(packets_received(emu))
+        with Transport(url, timeout=0.1) as tr:
+            report = read_arm(tr)
+            with pytest.raises(TrajectoryError) as e:
+                refuse_for_arm(report, traj, rate_hz=50.0, lead=0.1)
+        after = packets_received(emu)[n_config:]
+    msg = str(e.value)
+    assert "'shoulder'" in msg and "POSITION_LIMITS maximum 115.00 deg" in msg and "at t = " in msg
+    # the first time named is when the setpoint q + lead qd first passes 115 deg
+    t_first = float(msg.split("at t = ")[1].split(" s")[0])
+    times = np.arange(0, traj.duration, 1e-3)
+    q, qd = traj.evaluate(times)
+    assert t_first == pytest.approx(times[np.argmax(q[:, 1] + 0.1 * qd[:, 1] > math.radians(115))], abs=0.021)
+    assert after and {p.packet_id for p in after} == {PacketID.REQUEST}  # on the raw bytes: requests only
+    assert np.all(emu.joint_positions() == START)
+
+
+def test_narrowed_velocity_limit_is_refused_and_a_trajectory_within_it_is_tracked():
+    slow = 0.15  # rad/s on the shoulder
+    fast = time_parameterize([START, GOAL], v_max=P.V_MAX * 0.9)
+    with Emulator(initial_q=START) as emu:
+        url = emu.start_pty()
+        configure(url, pr.limits_packet(SHOULDER, PacketID.VELOCITY_LIMITS, slow, -slow))
+        with Transport(url, timeout=0.1) as tr:
+            report = read_arm(tr)
+            with pytest.raises(TrajectoryError, match=r"'shoulder' \(device 0x04\) speed .* VELOCITY_LIMITS maximum 8.59 deg/s"):
+                refuse_for_arm(report, fast, rate_hz=50.0)
+            assert not any(p.packet_id == PacketID.POSITION for p in packets_received(emu))
+            # re-timed within the arm's own speeds, it is accepted and the arm follows it
+            v = np.minimum(P.V_MAX, report.velocity_limits()) * 0.9
+            retimed = time_parameterize([START, GOAL], v_max=v)
+            refuse_for_arm(report, retimed, rate_hz=50.0, lead=0.1)
+            recorded = []
+
+            class Rec:
+                samples = 0
+
+                def append(self, t, cmd, meas):
+                    recorded.append((t, cmd, meas))
+                    self.samples += 1
+
+            result = stream(tr, retimed, config=StreamConfig(settle_timeout=2.0), recorder=Rec())
+    assert result.settled
+    err = np.array([m - c for _, c, m in recorded])
+    assert np.degrees(np.abs(err).max()) < 1.5  # tracked: never the 24 deg lag of an unchecked run
+
+
+def test_hardware_status_fault_stops_the_run_with_its_name():
+    traj = time_parameterize([START, np.radians([60.0, 120.0, 100.0, 90.0])], v_max=P.V_MAX * 0.8)
+    assert traj.duration > 2.5
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            report = read_arm(tr)
+            refuse_for_arm(report, traj)
+
+            def inject():
+                time.sleep(0.8)
+                emu.set_fault(0x03, "overcurrent")
+
+            import threading
+
+            threading.Thread(target=inject, daemon=True).start()
+            t0 = time.monotonic()
+            with pytest.raises(HardwareFaultError, match=r"device 0x03 \(elbow\) reports overcurrent"):
+                stream(tr, traj)
+            stopped_after = time.monotonic() - t0
+            time.sleep(0.2)
+    assert stopped_after < 1.5  # within a tick or two of the status packet, not at the end (> 2.5 s)
+    last = packets_received(emu)[-8:]
+    assert any(p.packet_id == PacketID.MODE and p.data == bytes([pr.Mode.STANDBY]) for p in last)
+
+
+def test_a_fault_present_at_connect_is_refused():
+    with Emulator(initial_q=START, faults=Faults(hardware={0x02: ("encoder",)})) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            report = read_arm(tr)
+    assert report.faults() == ["device 0x02 (wrist): encoder"]
+    with pytest.raises(BridgeError, match="hardware fault .* encoder"):
+        refuse_for_arm(report)
+
+
+@pytest.mark.parametrize("reply, reason", [("long", "POSITION of 40 bytes"), ("nan", "POSITION not finite"),
+                                           ("far", "POSITION outside the travel")])
+def test_implausible_position_replies_are_dropped_and_counted(reply, reason):
+    with Emulator(initial_q=START, faults=Faults(position_reply=reply)) as emu:
+        with Transport(emu.start_pty(), timeout=0.05, retries=1) as tr:
+            with pytest.raises(BridgeTimeoutError):
+                tr.request(0x04, PacketID.POSITION)
+            assert tr.latest(0x04, PacketID.POSITION) is None
+            st = tr.stats
+    assert st.implausible == 2 and dict(st.implausible_reasons) == {reason: 2}
+    # the frames themselves were fine: the CRC-8 passed, only the contents were wrong
+    assert st.received.rejected == 0
+
+
+def test_rotary_angle_near_two_pi_at_the_zero_stop_is_a_small_negative_angle():
+    # loop:// hands back what is written: the bytes of a base at -0.4 deg reported as 359.6 deg
+    with Transport("loop://", timeout=0.05, retries=0) as tr:
+        tr.send(pr.position_packet(0x05, 2 * math.pi - math.radians(0.4)))
+        time.sleep(0.1)
+        (x,) = tr.latest(0x05, PacketID.POSITION)[1].floats()
+        assert math.degrees(x) == pytest.approx(-0.4, abs=1e-3)
+        # the shoulder at 359.6 deg is also just below its 0 stop; 300 deg on it is implausible
+        tr.send(pr.position_packet(0x04, math.radians(359.6)), pr.position_packet(0x04, math.radians(300.0)))
+        time.sleep(0.1)
+        (x,) = tr.latest(0x04, PacketID.POSITION)[1].floats()
+        assert math.degrees(x) == pytest.approx(-0.4, abs=1e-3)
+        # the base at 340 deg is inside its 350 deg travel: left alone
+        tr.send(pr.position_packet(0x05, math.radians(340.0)))
+        time.sleep(0.1)
+        (x,) = tr.latest(0x05, PacketID.POSITION)[1].floats()
+        assert math.degrees(x) == pytest.approx(340.0, abs=1e-3)
+        st = tr.stats
+    assert st.wrapped == 2 and st.implausible == 1
+
+
+def test_a_joint_at_its_zero_stop_reported_near_two_pi_starts_without_a_false_start_error():
+    # the emulator's base sits at 0 and reports its angle as the arm's older documents say,
+    # 0..2 pi: just below 0 reads as 359.7 deg. The start check must see 0, not 360.
+    traj = time_parameterize([np.radians([0.0, 90.0, 125.0, 10.0]), np.radians([20.0, 90.0, 125.0, 10.0])],
+                             v_max=P.V_MAX * 0.9)
+    with Emulator(initial_q=traj.start, faults=Faults(angle_offset={0x05: -math.radians(0.3)})) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            (x,) = tr.request(0x05, PacketID.POSITION)[PacketID.POSITION].floats()
+            assert math.degrees(x) == pytest.approx(-0.3, abs=1e-3)
+            result = stream(tr, traj)
+            assert tr.stats.wrapped >= 2 and tr.stats.implausible == 0
+    assert result.settled
+
+
+def test_bus_budget_counts_the_stream_and_the_heartbeats():
+    b = bus_budget(50.0)
+    assert b.host_to_arm == 4 * (10 + 7) * 50  # POSITION setpoint (10 bytes) + REQUEST (7) per joint
+    assert b.arm_to_host == 4 * 10 * 50 and b.warning is None and not b.saturated
+    assert len(pr.position_packet(5, 1.0).encode()) == 10 and len(pr.request_packet(5, 3).encode()) == 7
+    # heartbeats: 5 devices x (POSITION, VELOCITY, CURRENT) at 100 Hz = 15,000 bytes/s > the line
+    b = bus_budget(50.0, heartbeat_bytes_per_s=5 * 3 * 10 * 100)
+    assert b.saturated and "exceeds the line" in b.warning and b.load == pytest.approx(17000 / LINE_BYTES_PER_S)
+    assert bus_budget(50.0, half_duplex=True).load == pytest.approx((3400 + 2000) / LINE_BYTES_PER_S)
+
+
+def test_heartbeats_left_on_are_detected_and_a_saturated_line_is_refused():
+    traj = time_parameterize([START, GOAL], v_max=P.V_MAX * 0.5)
+    ids = (PacketID.POSITION, PacketID.VELOCITY, PacketID.CURRENT)
+    with Emulator(initial_q=START) as emu:
+        url = emu.start_pty()
+        configure(url, *(p for d in (1, 2, 3, 4, 5) for p in (pr.heartbeat_set_packet(d, *ids),
+                                                               pr.heartbeat_frequency_packet(d, 100))))
+        with Transport(url, timeout=0.1) as tr:
+            report = read_arm(tr)
+            n_before = len(packets_received(emu))
+            with pytest.raises(BridgeError, match="exceeds the line"):
+                refuse_for_arm(report, traj)
+            assert len(packets_received(emu)) == n_before
+    # on a saturated line the read-back may be lost in the queue; the traffic measured is the line itself
+    assert report.heartbeat_bytes_per_s() > 0.8 * LINE_BYTES_PER_S
+    # heartbeats the line can carry: read back from the devices, and only counted
+    with Emulator(initial_q=START, heartbeats={5: (100, ids), 2: (10, (PacketID.POSITION,))}) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            report = read_arm(tr)
+    assert report.heartbeats() == {5: (100, ids), 2: (10, (PacketID.POSITION,))}
+    assert report.position_heartbeat_hz() == pytest.approx([100, 0, 0, 10])
+    budget = refuse_for_arm(report, traj)
+    assert budget.heartbeats == pytest.approx(3 * 10 * 100 + 10 * 10, rel=0.05) and budget.warning is None
+
+
+def test_check_against_arm_takes_plain_limits_and_names_the_first_breach():
+    traj = time_parameterize([START, GOAL], v_max=P.V_MAX * 0.9)
+    lo, hi = P.Q_MIN.copy(), P.Q_MAX.copy()
+    check_against_arm(traj, arm_position_limits=(lo, hi), arm_velocity_limits=P.V_MAX)
+    hi[2] = math.radians(120)  # the elbow starts at 125 deg: broken at t = 0
+    with pytest.raises(TrajectoryError, match=r"'elbow' .* at t = 0.000 s"):
+        check_against_arm(traj, arm_position_limits=(lo, hi), arm_velocity_limits=P.V_MAX)
+
+
+def test_probe_works_on_current_firmware_without_serial_and_model_numbers():
+    args = ["--pty", "--no-legacy-ids", "--initial-q", "5", "90", "125", "10", "--deg",
+            "--position-limits", "4", "0", "115", "--heartbeat", "5", "20", "0x03"]
+    with EmulatorProcess(args) as emu:
+        r = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay.py"), "--probe", "--port", emu.path],
+                           capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert out.count("sw 1.12.5") == 5 and out.count("not answered (optional): SERIAL_NUMBER, MODEL_NUMBER") == 5
+    assert "shoulder (0x04) position max: arm 115.00 deg, model 200.00 deg (the arm's is narrower)" in out
+    assert "heartbeats left on: 0x05 20 Hz" in out
+    assert "FAULT" not in out and "NOT ANSWERED" not in out
