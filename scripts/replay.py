@@ -41,7 +41,7 @@ def probe(port: str, half_duplex: bool = False) -> int:
 
     try:
         with Transport(port, half_duplex=half_duplex, timeout=0.1, retries=2, stop_on_fault=False) as tr:
-            report = read_arm(tr)
+            report = read_arm(tr, device_ids=(0x01, 0x02, 0x03, 0x04, 0x05))
             stats = tr.stats
     except BridgeError as e:
         print(f"replay.py --probe: error: {e}", file=sys.stderr)

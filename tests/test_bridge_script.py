@@ -19,9 +19,10 @@ def test_probe_lists_every_device_and_sends_no_setpoint():
         out = subprocess.run([sys.executable, str(SCRIPT), "--probe", "--port", path],
                              capture_output=True, text=True, timeout=30)
         assert out.returncode == 0, out.stderr
-        lines = out.stdout.splitlines()
+        lines = [ln for ln in out.stdout.splitlines() if ln.startswith("0x")]
         assert [ln[:4] for ln in lines] == ["0x01", "0x02", "0x03", "0x04", "0x05"]
-        assert "elbow" in lines[2] and "pos    30.00 deg" in lines[2] and "limits [0.0, 200.0]" in lines[2]
+        assert "elbow" in lines[2] and "pos    30.00 deg" in lines[2] and "limits [   0.00,  200.00] deg" in lines[2]
+        assert "the arm's limits agree with the model's" in out.stdout
         assert {p.packet_id for _, p in emu.received} == {0x60}  # REQUEST only
 
 
