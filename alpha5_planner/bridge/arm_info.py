@@ -555,3 +555,25 @@ def refuse_for_arm(report: ArmReport, traj=None, *, rate_hz: float = 50.0, lead:
         raise BridgeError(budget.warning + "; lower --rate, or power-cycle the arm to clear heartbeats left on; "
                           "nothing was sent")
     return budget
+
+
+def check_at_connect(transport, traj=None, *, rate_hz: float = 50.0, lead: float = 0.0, half_duplex: bool = False,
+                     say=None) -> ArmReport:
+    """Read the arm and refuse what it forbids, before any setpoint (what replay and react do).
+
+    Prints (through ``say``, e.g. ``print``) where the arm's limits differ from the model's and
+    the bus-budget warning, if any. Raises like :func:`refuse_for_arm`; returns the report.
+    """
+    report = read_arm(transport)
+    budget = refuse_for_arm(report, traj, rate_hz=rate_hz, lead=lead, half_duplex=half_duplex)
+    if say is not None:
+        diffs = report.differences()
+        if diffs:
+            say("the arm's own limits differ from the model's (the stricter is kept): "
+                + "; ".join(str(d) for d in diffs))
+        if report.heartbeats():
+            say(f"heartbeats left on by an earlier tool: {report.heartbeat_bytes_per_s():.0f} bytes/s "
+                "(counted in the bus budget; power-cycle the arm to clear them)")
+        if budget.warning:
+            say("warning: " + budget.warning)
+    return report
