@@ -264,3 +264,84 @@ def test_probe_works_on_current_firmware_without_serial_and_model_numbers():
     assert "shoulder (0x04) position max: arm 115.00 deg, model 200.00 deg (the arm's is narrower)" in out
     assert "heartbeats left on: 0x05 20 Hz" in out
     assert "FAULT" not in out and "NOT ANSWERED" not in out
+
+
+# --- the commands: alpha5 replay and alpha5 react read the arm and refuse ---------------------------
+
+
+def write_plan(path: Path, *points) -> Path:
+    import json
+
+    path.write_text(json.dumps({"status": "reached", "success": True, "path": [list(map(float, p)) for p in points]}))
+    return path
+
+
+@pytest.mark.parametrize("setup, expect", [
+    ((pr.limits_packet(SHOULDER, PacketID.POSITION_LIMITS, math.radians(115), 0.0),),
+     "refused by the arm's own limits: joint 'shoulder' (device 0x04) position setpoint"),
+    ((pr.limits_packet(SHOULDER, PacketID.VELOCITY_LIMITS, 0.15, -0.15),),
+     "joint 'shoulder' (device 0x04) speed"),
+    (tuple(p for d in (1, 2, 3, 4, 5) for p in (pr.heartbeat_set_packet(d, PacketID.POSITION, PacketID.VELOCITY,
+                                                                          PacketID.CURRENT),
+                                                 pr.heartbeat_frequency_packet(d, 100))),
+     "the planned traffic exceeds the line"),
+])
+def test_alpha5_replay_refuses_what_the_arm_forbids_before_any_setpoint(tmp_path, capsys, setup, expect):
+    from alpha5_planner.cli import main
+
+    plan = write_plan(tmp_path / "plan.json", START, GOAL)
+    rec = tmp_path / "rec.csv"
+    with Emulator(initial_q=START) as emu:
+        url = emu.start_pty()
+        configure(url, *setup)
+        n_config = len(packets_received(emu))
+        rc = main(["replay", str(plan), "--port", url, "--record", str(rec)])
+        after = packets_received(emu)[n_config:]
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "alpha5 replay: refused, nothing was sent" in err and expect in err
+    assert after and {p.packet_id for p in after} == {PacketID.REQUEST}  # the raw bytes: requests only
+    assert not rec.exists()
+
+
+def test_alpha5_replay_refuses_an_arm_with_a_fault_and_runs_a_good_one(tmp_path, capsys):
+    from alpha5_planner.cli import main
+
+    plan = write_plan(tmp_path / "plan.json", START, START + np.radians([0, 0, 0, 20]))
+    with Emulator(initial_q=START, faults=Faults(hardware={0x02: ("encoder",)})) as emu:
+        rc = main(["replay", str(plan), "--port", emu.start_pty(), "--record", str(tmp_path / "a.csv"), "--no-plot"])
+    assert rc == 2 and "device 0x02 (wrist): encoder" in capsys.readouterr().err
+    with Emulator(initial_q=START, position_limits={SHOULDER: (0.0, math.radians(115))}) as emu:
+        rc = main(["replay", str(plan), "--port", emu.start_pty(), "--record", str(tmp_path / "b.csv"), "--no-plot"])
+        q = emu.joint_positions()
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "the arm's own limits differ from the model's" in out and "shoulder (0x04) position max" in out
+    assert math.degrees(q[3] - START[3]) == pytest.approx(20.0, abs=0.2)
+
+
+def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_speeds(tmp_path, capsys):
+    from alpha5_planner.cli import main
+    from alpha5_planner.bridge.recording import load_recording
+
+    scene = ROOT / "examples" / "crossing_fish.toml"
+    args = ["react", "--start", "60", "110", "100", "0", "--goal", "130", "110", "100", "0", "--deg",
+            "--scene", str(scene), "--quiet"]
+    start = np.radians([60.0, 110.0, 100.0, 0.0])
+    with Emulator(initial_q=start) as emu:
+        url = emu.start_pty()
+        configure(url, pr.limits_packet(0x05, PacketID.POSITION_LIMITS, math.radians(120), 0.0))
+        n_config = len(packets_received(emu))
+        rc = main([*args, "--record", str(tmp_path / "a.csv"), "--port", url])
+        after = packets_received(emu)[n_config:]
+    err = capsys.readouterr().err
+    assert rc == 2 and "refused, nothing was sent" in err and "--goal (against the arm's own POSITION_LIMITS)" in err
+    assert {p.packet_id for p in after} == {PacketID.REQUEST}
+    slow = 0.25  # rad/s on the base, below the controller's own 0.9 x 30 deg/s
+    with Emulator(initial_q=start, velocity_limits={0x05: (-slow, slow)}) as emu:
+        rc = main([*args, "--record", str(tmp_path / "b.csv"), "--port", emu.start_pty()])
+    assert rc == 0, capsys.readouterr()
+    r = load_recording(tmp_path / "b.csv")
+    w = 10
+    speed = np.abs(r.meas[w:, 0] - r.meas[:-w, 0]) / (r.t[w:] - r.t[:-w])
+    assert speed.max() <= slow * 1.03 and speed.max() > 0.8 * slow  # kept to the arm's own speed, and used it

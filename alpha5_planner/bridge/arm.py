@@ -51,6 +51,10 @@ class Arm(Protocol):
         ...
 
 
+#: Time a read waits beyond its bytes' line time for the answers [s].
+REPLY_MARGIN = 0.004
+
+
 def read_positions(transport, device_ids=P.DEVICE_IDS, *, timeout: float = 0.1, retries: int = 3) -> np.ndarray:
     """The joints' positions now [rad], asking each device (with retries)."""
     out = []
@@ -106,13 +110,19 @@ class BridgeArm:
     :class:`~.safety.SafetyGuard`, also usable as a context manager around a run).
     """
 
-    def __init__(self, transport, *, device_ids: Sequence[int] = P.DEVICE_IDS, reply_timeout: float = 0.006,
+    def __init__(self, transport, *, device_ids: Sequence[int] = P.DEVICE_IDS, reply_timeout: float | None = None,
                  feedback_timeout: float = 0.3, guard=None) -> None:
         from .safety import SafetyGuard
 
         self.transport = transport
         self.device_ids = tuple(device_ids)
         self.guard = guard or SafetyGuard(transport, self.device_ids)
+        if reply_timeout is None:
+            # the bytes of a read take their time at 115200 baud (4 REQUESTs out, 4 answers back:
+            # 5.9 ms); a fixed 6 ms left no room for jitter and missed most answers on the line
+            from .arm_info import exchange_line_time
+
+            reply_timeout = exchange_line_time(len(self.device_ids)) + REPLY_MARGIN
         self.reply_timeout = reply_timeout
         self.feedback_timeout = feedback_timeout
         self._queries = [(d, (PacketID.POSITION,)) for d in self.device_ids]

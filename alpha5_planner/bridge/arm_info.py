@@ -70,6 +70,13 @@ def frame_bytes(payload: int) -> int:
     return payload + FOOTER_SIZE + 1 + 1
 
 
+def exchange_line_time(n_devices: int, n_setpoints: int = 0, capacity: float = LINE_BYTES_PER_S) -> float:
+    """Seconds the bytes of one exchange take on the line: ``n_setpoints`` float setpoints and
+    ``n_devices`` REQUESTs of POSITION out, their answers back (an upper bound: in full duplex the
+    directions overlap) [s]."""
+    return (n_setpoints * frame_bytes(4) + n_devices * (frame_bytes(1) + frame_bytes(4))) / capacity
+
+
 @dataclass(frozen=True)
 class DeviceInfo:
     """What one device answered. Angles in radians (jaws: mm); None: not answered.

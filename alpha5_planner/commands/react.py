@@ -74,6 +74,36 @@ def _sigterm(signum, frame):
     raise KeyboardInterrupt
 
 
+class _Refused(Exception):
+    pass
+
+
+def _within_arm(robot, transport, q_start, q_goal, options, args):
+    """Read the arm (REQUESTs only; issue 12) and return the robot model narrowed to the arm's own
+    position limits and speeds, so that the controller stays inside what the arm accepts. Refuses
+    a hardware fault, unknown limits, a line saturated by heartbeats, and a start or goal outside
+    the arm's limits."""
+    import dataclasses
+
+    import numpy as np
+
+    from ..bridge.arm_info import check_at_connect
+    from ..exceptions import Alpha5Error
+
+    try:
+        report = check_at_connect(transport, None, rate_hz=options.rate_hz, half_duplex=args.half_duplex,
+                                  say=None if args.quiet else print)
+        lo, hi = report.position_limits()
+        narrowed = dataclasses.replace(robot, q_min=np.maximum(robot.q_min, lo), q_max=np.minimum(robot.q_max, hi),
+                                       v_max=np.minimum(robot.v_max, report.velocity_limits()))
+        narrowed.check_q(q_goal, name="--goal (against the arm's own POSITION_LIMITS)")
+        if q_start is not None:
+            narrowed.check_q(q_start, name="--start (against the arm's own POSITION_LIMITS)")
+    except Alpha5Error as e:
+        raise _Refused(str(e)) from e
+    return narrowed
+
+
 def run(args) -> int:
     from .. import reactive as R
     from ..exceptions import Alpha5Error
@@ -117,8 +147,12 @@ def run(args) -> int:
             tol = args.start_tolerance
             tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
             with Transport(url, half_duplex=args.half_duplex) as transport:
+                robot = _within_arm(robot, transport, q_start, q_goal, options, args)  # before a setpoint
                 result = R.run_bridge(robot, scene, transport, q_goal, options, q_start=q_start,
                                       start_tolerance=tol, record=record)
+    except _Refused as e:
+        print(f"alpha5 react: refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"alpha5 react: interrupted; the arm was commanded to hold still and standby; recording kept in {record}",
               file=sys.stderr)

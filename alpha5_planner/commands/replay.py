@@ -3,7 +3,10 @@
 Input: the JSON that ``alpha5 plan --out`` writes (a geometric path, time-parameterised here at
 ``--speed-fraction`` of the rated speeds) or a trajectory CSV
 (``t,base,shoulder,elbow,wrist,v_base,...``). A trajectory that leaves the joint limits or exceeds
-the rated speeds is refused before the port is even opened. Then the trajectory is streamed at
+the rated speeds is refused before the port is even opened; with the port open, before any
+setpoint, the arm is read (its own POSITION_LIMITS, VELOCITY_LIMITS, MODE, HARDWARE_STATUS,
+heartbeats: :mod:`alpha5_planner.bridge.arm_info`) and a trajectory it would not follow, a fault
+or a line saturated by heartbeats is refused too. Then the trajectory is streamed at
 ``--rate`` Hz, recorded to ``--record`` as it goes, and the tracking error and a plot of
 commanded against measured joints are written.
 
@@ -149,11 +152,15 @@ def _stream(args, url, traj, config, record: Path) -> int:
     recorder = None
     status = 0
     try:
-        with Transport(url, half_duplex=args.half_duplex) as transport, CsvRecorder(record) as recorder:
-            guard = SafetyGuard(transport)
-            result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard)
-            if args.standby_at_end:
-                guard.stop()
+        with Transport(url, half_duplex=args.half_duplex) as transport:
+            refused = _refuse_for_arm(args, transport, traj, config)  # the arm's own limits, before a setpoint
+            if refused:
+                return refused
+            with CsvRecorder(record) as recorder:
+                guard = SafetyGuard(transport)
+                result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard)
+                if args.standby_at_end:
+                    guard.stop()
     except KeyboardInterrupt:
         print(f"alpha5 replay: interrupted; {_aftermath(guard, recorder, record)}", file=sys.stderr)
         return 130
@@ -180,6 +187,26 @@ def _stream(args, url, traj, config, record: Path) -> int:
             save(rec, out)
             print(f"export: {out}")
     return status
+
+
+def _refuse_for_arm(args, transport, traj, config) -> int:
+    """Read the arm (REQUESTs only) and refuse what it forbids: its own position limits and speeds,
+    a hardware fault, a line saturated by heartbeats (issue 12). Returns 2 when refused, else 0."""
+    from .. import params as P
+    from ..bridge.arm_info import check_at_connect
+    from ..exceptions import BridgeError, TrajectoryError
+
+    try:
+        report = check_at_connect(transport, traj, rate_hz=config.rate_hz, lead=config.lead,
+                                  half_duplex=args.half_duplex, say=print)
+        if args.approach and np.any(config.approach_speed * P.V_MAX > report.velocity_limits() * (1 + 1e-3)):
+            raise TrajectoryError(
+                f"the approach move runs at {config.approach_speed:g} of the rated speeds, faster than the arm's own "
+                f"VELOCITY_LIMITS {np.degrees(report.velocity_limits()).round(2).tolist()} deg/s allow")
+    except (TrajectoryError, BridgeError) as e:
+        print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def _aftermath(guard, recorder, record: Path) -> str:
