@@ -63,8 +63,10 @@ def wait_for_standby(log, timeout=10.0):
 
 def ticks_on_the_wire(events, t_until=None):
     """Setpoint ticks the emulator received (each tick is one REQUEST per joint, after start-up)."""
+    # a tick asks each joint for POSITION alone; the connect-time read of the arm's limits
+    # (bridge.arm_info.read_arm) asks for several ids at once and is not a tick
     requests = [e for e in events if e.get("event") == "rx" and e["packet"] == "REQUEST"
-                and (t_until is None or e["t"] < t_until)]
+                and e["data"] == [0x03] and (t_until is None or e["t"] < t_until)]
     return len(requests) // len(P.DEVICE_IDS) - 1  # minus the start-up position reads
 
 
