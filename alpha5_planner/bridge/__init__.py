@@ -6,6 +6,7 @@ Layers, each usable alone (see ``docs/bridge.md``)::
     transport  pyserial's serial_for_url, a reader thread, request/response, half duplex
     emulator   the arm on a pseudo-terminal or TCP port, with fault injection
     arm        the Arm the host talks to: BridgeArm (over a transport), SimulatedArm (in-process)
+    arm_info   what the arm says about itself: its own limits, status, firmware, heartbeats, bus budget
     streamer   a timed trajectory at a fixed rate with velocity feed-forward
     safety     refuse before sending; hold and standby when anything goes wrong
     recording  the CSV written as it goes, .npz/.mat exports, tracking error and plot
@@ -23,6 +24,7 @@ _EXPORTS = {
     "Transport": "transport",
     "Emulator": "emulator", "EmulatorProcess": "emulator", "Faults": "emulator",
     "Arm": "arm", "BridgeArm": "arm", "SimulatedArm": "arm", "read_positions": "arm",
+    "read_arm": "arm_info", "ArmReport": "arm_info", "check_against_arm": "arm_info", "bus_budget": "arm_info",
     "stream": "streamer", "StreamConfig": "streamer", "StreamResult": "streamer",
     "SafetyGuard": "safety", "hold_and_standby": "safety", "refuse_unsafe": "safety",
     "CsvRecorder": "recording", "Recording": "recording", "load_recording": "recording",
