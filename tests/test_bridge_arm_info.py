@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -135,8 +136,6 @@ def test_hardware_status_fault_stops_the_run_with_its_name():
             def inject():
                 time.sleep(0.8)
                 emu.set_fault(0x03, "overcurrent")
-
-            import threading
 
             threading.Thread(target=inject, daemon=True).start()
             t0 = time.monotonic()
@@ -322,7 +321,6 @@ def test_alpha5_replay_refuses_an_arm_with_a_fault_and_runs_a_good_one(tmp_path,
 
 def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_speeds(tmp_path, capsys):
     from alpha5_planner.cli import main
-    from alpha5_planner.bridge.recording import load_recording
 
     scene = ROOT / "examples" / "crossing_fish.toml"
     args = ["react", "--start", "60", "110", "100", "0", "--goal", "130", "110", "100", "0", "--deg",
@@ -339,9 +337,26 @@ def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_spee
     assert {p.packet_id for p in after} == {PacketID.REQUEST}
     slow = 0.25  # rad/s on the base, below the controller's own 0.9 x 30 deg/s
     with Emulator(initial_q=start, velocity_limits={0x05: (-slow, slow)}) as emu:
+        samples, done = [], threading.Event()
+
+        def sample():  # what the arm did: the emulator's base, position and time taken together
+            while not done.wait(0.02):
+                s = emu.state(0x05)
+                samples.append((time.monotonic(), s.position))
+
+        threading.Thread(target=sample, daemon=True).start()
         rc = main([*args, "--record", str(tmp_path / "b.csv"), "--port", emu.start_pty()])
+        done.set()
     assert rc == 0, capsys.readouterr()
+    t, x = np.array([s[0] for s in samples]), np.array([s[1] for s in samples])
+    assert math.degrees(x[-1]) == pytest.approx(130.0, abs=2.0)
+    speed = np.abs(np.diff(x)) / np.diff(t)
+    assert speed.max() <= slow * 1.001 and speed.max() > 0.8 * slow  # kept to the arm's own speed, and used it
+    # the controller itself kept within it (the emulator would clamp any faster demand, so look at
+    # what was commanded): without the arm's limits it commands the base at up to 0.32 rad/s here
+    from alpha5_planner.bridge.recording import load_recording
+
     r = load_recording(tmp_path / "b.csv")
-    w = 10
-    speed = np.abs(r.meas[w:, 0] - r.meas[:-w, 0]) / (r.t[w:] - r.t[:-w])
-    assert speed.max() <= slow * 1.03 and speed.max() > 0.8 * slow  # kept to the arm's own speed, and used it
+    w = 20
+    cmd_speed = np.abs(r.cmd[w:, 0] - r.cmd[:-w, 0]) / (r.t[w:] - r.t[:-w])
+    assert cmd_speed.max() <= slow * 1.05

@@ -570,7 +570,6 @@ class Emulator:
         self.line_rate = bool(line_rate)
         self._byte_time = 1.0 / LINE_BYTES_PER_S if line_rate else 0.0
         self._rx_free = self._tx_free = self._t0  # when the line in each direction is next idle
-        self._rx_pending: collections.deque[tuple[float, bytes]] = collections.deque()
         #: Answers dropped because the line was saturated for longer than MAX_TX_BACKLOG.
         self.tx_dropped = 0
         self._configure(position_limits, velocity_limits, heartbeats)
@@ -692,17 +691,12 @@ class Emulator:
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
-                due = min([o.due for o in self._queue] + [self.model.next_heartbeat(), now + 0.05]
-                          + ([self._rx_pending[0][0]] if self._rx_pending else []))
+                due = min([o.due for o in self._queue] + [self.model.next_heartbeat(), now + 0.05])
             chunk = link.read(min(0.05, max(0.0, due - now)))
             now = time.monotonic()
             with self._lock:
                 if chunk:
                     self._arrive(chunk, now)
-                while self._rx_pending and self._rx_pending[0][0] <= now:
-                    t_done, seg = self._rx_pending.popleft()
-                    for p in self._reader.feed(seg):
-                        self._receive(p, t_done)
                 self._check_mute(now)
                 for a in self.model.heartbeats(now):
                     self._enqueue(a, now)
@@ -712,13 +706,21 @@ class Emulator:
                 link.write(o.data)
 
     def _arrive(self, chunk: bytes, now: float) -> None:  # lock held
-        """Bytes written by the host: each takes its time on the line; a frame counts when its 0x00 has."""
+        """Bytes written by the host: each takes its time on the line; a frame counts when its 0x00 has.
+
+        Each packet is handled at the time its last byte comes off the line (the model is integrated
+        to that time, a few milliseconds ahead at most), and its answers leave after it; handling
+        them all as the chunk is read, rather than waking at each packet's time, keeps the
+        emulator's own scheduling out of the timing on a busy machine.
+        """
         start = max(now, self._rx_free)
         i = 0
         while i < len(chunk):
             j = chunk.find(b"\x00", i)
             j = len(chunk) - 1 if j < 0 else j
-            self._rx_pending.append((start + (j + 1) * self._byte_time, chunk[i:j + 1]))
+            t_done = start + (j + 1) * self._byte_time
+            for p in self._reader.feed(chunk[i:j + 1]):
+                self._receive(p, t_done)
             i = j + 1
         self._rx_free = start + len(chunk) * self._byte_time
         self.raw_received += chunk
