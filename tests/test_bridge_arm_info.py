@@ -350,8 +350,9 @@ def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_spee
     assert rc == 0, capsys.readouterr()
     t, x = np.array([s[0] for s in samples]), np.array([s[1] for s in samples])
     assert math.degrees(x[-1]) == pytest.approx(130.0, abs=2.0)
-    speed = np.abs(np.diff(x)) / np.diff(t)
-    assert speed.max() <= slow * 1.001 and speed.max() > 0.8 * slow  # kept to the arm's own speed, and used it
+    k = 10  # 0.2 s windows: the emulator integrates up to a packet's arrival, a few ms ahead at most
+    speed = np.abs(x[k:] - x[:-k]) / (t[k:] - t[:-k])
+    assert speed.max() <= slow * 1.02 and speed.max() > 0.8 * slow  # kept to the arm's own speed, and used it
     # the controller itself kept within it (the emulator would clamp any faster demand, so look at
     # what was commanded): without the arm's limits it commands the base at up to 0.32 rad/s here
     from alpha5_planner.bridge.recording import load_recording
