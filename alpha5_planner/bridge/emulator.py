@@ -511,8 +511,9 @@ class _TcpLink:
 
 @dataclass
 class _Outgoing:
-    due: float
-    data: bytes
+    due: float  # when its last byte has left [s]
+    packet: Packet
+    duration: float  # its time on the line [s]
 
 
 class Emulator:
@@ -580,6 +581,7 @@ class Emulator:
         self._thread: threading.Thread | None = None
         self._link = None
         self._queue: list[_Outgoing] = []
+        self._pending: collections.deque[tuple[float, Packet]] = collections.deque()  # control packets on the line
         self._first_setpoint: float | None = None
         self.muted = False
         #: Every byte received from the host, as it came off the line (the last 1 MB).
@@ -691,27 +693,33 @@ class Emulator:
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
-                due = min([o.due for o in self._queue] + [self.model.next_heartbeat(), now + 0.05])
+                due = min([o.due for o in self._queue] + [self.model.next_heartbeat(), now + 0.05]
+                          + ([self._pending[0][0]] if self._pending else []))
             chunk = link.read(min(0.05, max(0.0, due - now)))
             now = time.monotonic()
             with self._lock:
                 if chunk:
                     self._arrive(chunk, now)
+                while self._pending and self._pending[0][0] <= now:
+                    t_arrive, p = self._pending.popleft()
+                    self._receive(p, t_arrive, t_arrive)
                 self._check_mute(now)
                 for a in self.model.heartbeats(now):
                     self._enqueue(a, now)
                 ready = [o for o in self._queue if o.due <= now]
                 self._queue = [o for o in self._queue if o.due > now]
-            for o in ready:
-                link.write(o.data)
+                wire = [self._transmit(o, now) for o in ready]
+            for data in wire:
+                if data:
+                    link.write(data)
 
     def _arrive(self, chunk: bytes, now: float) -> None:  # lock held
         """Bytes written by the host: each takes its time on the line; a frame counts when its 0x00 has.
 
-        Each packet is handled at the time its last byte comes off the line (the model is integrated
-        to that time, a few milliseconds ahead at most), and its answers leave after it; handling
-        them all as the chunk is read, rather than waking at each packet's time, keeps the
-        emulator's own scheduling out of the timing on a busy machine.
+        A control packet acts at the time its last byte comes off the line. A REQUEST is answered
+        in the line's time slots after that moment, and each answer's contents are taken as its
+        first byte leaves (see :meth:`_transmit`): the emulator's own wake-up delays on a busy
+        machine then shift an answer's contents and its arrival together, as on the arm.
         """
         start = max(now, self._rx_free)
         i = 0
@@ -720,14 +728,18 @@ class Emulator:
             j = len(chunk) - 1 if j < 0 else j
             t_done = start + (j + 1) * self._byte_time
             for p in self._reader.feed(chunk[i:j + 1]):
-                self._receive(p, t_done)
+                if p.packet_id == PacketID.REQUEST or t_done <= now or not self.line_rate:
+                    self._receive(p, t_done, min(t_done, now))
+                else:
+                    self._pending.append((t_done, p))
             i = j + 1
         self._rx_free = start + len(chunk) * self._byte_time
         self.raw_received += chunk
         if len(self.raw_received) > 1 << 20:
             del self.raw_received[: len(self.raw_received) - (1 << 20)]
 
-    def _receive(self, p: Packet, now: float) -> None:  # lock held
+    def _receive(self, p: Packet, now: float, handle_at: float | None = None) -> None:  # lock held
+        """``p`` arrived at ``now`` (its last byte off the line); the model takes it at ``handle_at``."""
         t = now - self._t0
         self.received.append((t, p))
         if self._log is not None:
@@ -740,7 +752,7 @@ class Emulator:
                                         "data": data}) + "\n")
         if p.packet_id in (PacketID.POSITION, PacketID.VELOCITY) and self._first_setpoint is None:
             self._first_setpoint = now
-        for a in self.model.handle(p, now):
+        for a in self.model.handle(p, now if handle_at is None else handle_at):
             self._enqueue(a, now)
 
     def _check_mute(self, now: float) -> None:
@@ -755,6 +767,23 @@ class Emulator:
     def _enqueue(self, p: Packet, now: float) -> None:  # lock held
         if self.muted:
             return
+        f = self.faults
+        start = max(now + f.latency, self._tx_free)
+        if start - now > MAX_TX_BACKLOG:  # the line has been saturated for a second: dropped
+            self.tx_dropped += 1
+            return
+        duration = len(p.encode()) * self._byte_time  # COBS: the length does not depend on the values
+        self._tx_free = start + duration
+        self._queue.append(_Outgoing(self._tx_free, p, duration))
+
+    def _transmit(self, o: _Outgoing, now: float) -> bytes:  # lock held
+        """The bytes of an answer as it goes out: its contents as of when its first byte left."""
+        if self.muted:
+            return b""
+        p = o.packet
+        if p.device_id in self.model.devices:
+            self.model.advance(now - o.duration)
+            p = self.model._answer(self.model.devices[p.device_id], p.packet_id) or p
         data = bytearray(p.encode())
         f = self.faults
         if f.corrupt_rate > 0:
@@ -764,12 +793,7 @@ class Emulator:
         if f.drop_rate > 0:
             keep = self._rng.random(len(data)) >= f.drop_rate
             data = bytearray(b for b, k in zip(data, keep) if k)
-        start = max(now + f.latency, self._tx_free)
-        if start - now > MAX_TX_BACKLOG:  # the line has been saturated for a second: dropped
-            self.tx_dropped += 1
-            return
-        self._tx_free = start + len(data) * self._byte_time
-        self._queue.append(_Outgoing(self._tx_free, bytes(data)))
+        return bytes(data)
 
 
 _FLOAT_PACKETS = {
