@@ -77,7 +77,8 @@ def test_bridge_arm_stop_leaves_the_emulator_still_in_standby(link):
 
 def test_bridge_arm_read_reuses_the_last_joints_then_raises_when_feedback_stops(link):
     emu, transport = link
-    arm = BridgeArm(transport, reply_timeout=0.01, feedback_timeout=0.2)
+    # 30 ms: a read's bytes take about 6 ms on the 115200-baud line, and a loaded machine adds to it
+    arm = BridgeArm(transport, reply_timeout=0.03, feedback_timeout=0.2)
     q = arm.read()
     emu.muted = True
     np.testing.assert_allclose(arm.read(), q)  # one silent tick: the last positions
