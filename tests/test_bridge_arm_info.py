@@ -361,3 +361,20 @@ def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_spee
     w = 20
     cmd_speed = np.abs(r.cmd[w:, 0] - r.cmd[:-w, 0]) / (r.t[w:] - r.t[:-w])
     assert cmd_speed.max() <= slow * 1.05
+
+
+def test_alpha5_emulate_sets_a_fault_at_start_and_refuses_bad_options(capsys):
+    from alpha5_planner.cli import main
+
+    with EmulatorProcess(["--pty", "--fault", "overcurrent@3", "--velocity-limits", "2", "-0.2", "0.3"]) as emu:
+        r = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay.py"), "--probe", "--port", emu.path],
+                           capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1
+    assert "FAULT device 0x03 (elbow): overcurrent" in r.stdout
+    assert "wrist (0x02) speed: arm 11.46 deg/s, model 50.00 deg/s (the arm's is narrower)" in r.stdout  # min(0.3, 0.2)
+    for bad, why in ((["--fault", "bogus"], "unknown --fault 'bogus'"),
+                     (["--position-limits", "9", "0", "1"], "device 0x09"),
+                     (["--heartbeat", "5", "10"], "--heartbeat takes DEV HZ and 1 to 10 packet ids"),
+                     (["--software-version", "1.2"], "X.Y.Z")):
+        assert main(["emulate", "--pty", "--duration", "0.1", *bad]) == 2
+        assert why in capsys.readouterr().err
