@@ -464,7 +464,7 @@ def check_against_arm(
     raise TrajectoryError(
         f"refused by the arm's own limits: joint '{P.JOINT_NAMES[j]}' (device 0x{dev:02X}) {what} "
         f"{math.degrees(values[k, j]):.2f} {unit} at t = {times[k]:.3f} s is {how} "
-        f"{math.degrees(limit[j]):.2f} {unit}; nothing was sent"
+        f"{math.degrees(limit[j]):.2f} {unit}"
         + (" (re-time slower, e.g. a lower --speed-fraction, or restore the arm's limits)" if what == "speed" else
            " (plan inside the arm's limits, or restore them with the manufacturer's tools)")
     )
@@ -548,19 +548,17 @@ def refuse_for_arm(report: ArmReport, traj=None, *, rate_hz: float = 50.0, lead:
     """
     faults = report.faults()
     if faults:
-        raise BridgeError("the arm reports a hardware fault (HARDWARE_STATUS 0x68): " + "; ".join(faults)
-                          + "; nothing was sent")
+        raise BridgeError("the arm reports a hardware fault (HARDWARE_STATUS 0x68): " + "; ".join(faults))
     missing = [f"0x{dev:02X}" for dev in report.joint_ids
                if report.device(dev).position_limits is None or report.device(dev).velocity_limits is None]
     if missing:
         raise BridgeError(f"device(s) {', '.join(missing)} did not answer POSITION_LIMITS / VELOCITY_LIMITS; "
-                          "the arm's own limits are unknown, nothing was sent")
+                          "the arm's own limits are unknown")
     if traj is not None:
         check_against_arm(traj, report, rate_hz=rate_hz, lead=lead)
     budget = bus_budget(rate_hz, report=report, half_duplex=half_duplex)
     if budget.saturated:
-        raise BridgeError(budget.warning + "; lower --rate, or power-cycle the arm to clear heartbeats left on; "
-                          "nothing was sent")
+        raise BridgeError(budget.warning + "; lower --rate, or power-cycle the arm to clear heartbeats left on")
     return budget
 
 
