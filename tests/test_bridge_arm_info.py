@@ -103,8 +103,10 @@ def test_narrowed_velocity_limit_is_refused_and_a_trajectory_within_it_is_tracke
         configure(url, pr.limits_packet(SHOULDER, PacketID.VELOCITY_LIMITS, slow, -slow))
         with Transport(url, timeout=0.1) as tr:
             report = read_arm(tr)
-            with pytest.raises(TrajectoryError, match=r"'shoulder' \(device 0x04\) speed .* VELOCITY_LIMITS maximum 8.59 deg/s"):
+            with pytest.raises(TrajectoryError, match=r"'shoulder' \(device 0x04\) speed .* VELOCITY_LIMITS maximum 8.59 deg/s") as e:
                 refuse_for_arm(report, fast, rate_hz=50.0)
+            fit = float(str(e.value).split("it would fit at ")[1].split(" ")[0])
+            assert fit == pytest.approx(slow / np.abs(fast.qd[:, 1]).max(), abs=0.01)
             assert not any(p.packet_id == PacketID.POSITION for p in packets_received(emu))
             # re-timed within the arm's own speeds, it is accepted and the arm follows it
             v = np.minimum(P.V_MAX, report.velocity_limits()) * 0.9
@@ -378,3 +380,16 @@ def test_alpha5_emulate_sets_a_fault_at_start_and_refuses_bad_options(capsys):
                      (["--software-version", "1.2"], "X.Y.Z")):
         assert main(["emulate", "--pty", "--duration", "0.1", *bad]) == 2
         assert why in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode", [pr.Mode.DISABLE, pr.Mode.PASSIVE])
+def test_a_joint_in_a_mode_that_ignores_setpoints_is_refused(mode):
+    traj = time_parameterize([START, GOAL], v_max=P.V_MAX * 0.5)
+    with Emulator(initial_q=START) as emu:
+        url = emu.start_pty()
+        configure(url, pr.mode_packet(0x03, mode))
+        with Transport(url, timeout=0.1) as tr:
+            report = read_arm(tr)
+    assert report.device(0x03).mode == mode
+    with pytest.raises(BridgeError, match=f"device 0x03 \\(elbow\\) is in {mode.name}: in that mode a device ignores"):
+        refuse_for_arm(report, traj)

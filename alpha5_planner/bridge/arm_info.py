@@ -39,7 +39,7 @@ import numpy as np
 
 from .. import params as P
 from ..exceptions import BridgeError, TrajectoryError
-from .protocol import FOOTER_SIZE, Mode, PacketID, hardware_status_flags
+from .protocol import FOOTER_SIZE, IGNORING_MODES, Mode, PacketID, hardware_status_flags
 
 #: The line: 115200 baud, 10 bits a byte (start, 8 data, stop) [bytes/s].
 LINE_BYTES_PER_S = 115200 / 10
@@ -461,12 +461,16 @@ def check_against_arm(
     (k, j), what, values, limit, how = worst
     dev = report.joint_ids[j] if report is not None else P.DEVICE_IDS[j]
     unit = "deg/s" if what == "speed" else "deg"
+    hint = " (plan inside the arm's limits, or restore them with the manufacturer's tools)"
+    if what == "speed":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fit = np.nanmin(np.where(qd > 0, vhi / qd, np.where(qd < 0, vlo / qd, np.inf)))
+        hint = (f" (it would fit at {fit:.2f} of its speed: re-time slower, e.g. a --speed-fraction that much "
+                "lower, or restore the arm's limits)")
     raise TrajectoryError(
         f"refused by the arm's own limits: joint '{P.JOINT_NAMES[j]}' (device 0x{dev:02X}) {what} "
         f"{math.degrees(values[k, j]):.2f} {unit} at t = {times[k]:.3f} s is {how} "
-        f"{math.degrees(limit[j]):.2f} {unit}"
-        + (" (re-time slower, e.g. a lower --speed-fraction, or restore the arm's limits)" if what == "speed" else
-           " (plan inside the arm's limits, or restore them with the manufacturer's tools)")
+        f"{math.degrees(limit[j]):.2f} {unit}{hint}"
     )
 
 
@@ -542,13 +546,19 @@ def refuse_for_arm(report: ArmReport, traj=None, *, rate_hz: float = 50.0, lead:
                    half_duplex: bool = False) -> BusBudget:
     """Everything the arm's own answers forbid, before a setpoint: raises or returns the bus budget.
 
-    Raises BridgeError when a device reports a fault flag or did not answer its limits, or when
+    Raises BridgeError when a device reports a fault flag, is in a mode that ignores setpoints
+    (DISABLE, PASSIVE) or did not answer its limits, or when
     the planned traffic plus heartbeats exceed the line; TrajectoryError (via
     :func:`check_against_arm`) when ``traj`` leaves the arm's limits or speeds.
     """
     faults = report.faults()
     if faults:
         raise BridgeError("the arm reports a hardware fault (HARDWARE_STATUS 0x68): " + "; ".join(faults))
+    ignoring = [f"device 0x{dev:02X} ({report.device(dev).name}) is in {report.device(dev).mode_name}"
+                for dev in report.joint_ids if report.device(dev).mode in IGNORING_MODES]
+    if ignoring:
+        raise BridgeError("; ".join(ignoring) + ": in that mode a device ignores every setpoint (protocol document, "
+                          "MODE) and the arm would not follow; put it in STANDBY or POSITION first")
     missing = [f"0x{dev:02X}" for dev in report.joint_ids
                if report.device(dev).position_limits is None or report.device(dev).velocity_limits is None]
     if missing:
