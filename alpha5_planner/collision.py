@@ -184,12 +184,18 @@ class CollisionModel:
     def update(self, q) -> None:
         """Place every shape at configuration ``q`` (forward kinematics included)."""
         self.sync()
-        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
 
     def distances(self, q) -> Distances:
         """Signed distance and nearest points of every active pair at ``q``."""
         self.sync()
-        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
         n = len(self.pairs)
         d = np.empty(n)
         p1 = np.empty((n, 3))
@@ -203,7 +209,10 @@ class CollisionModel:
     def distance_values(self, q) -> np.ndarray:
         """Signed distances only (no nearest points copied out): the cheap query."""
         self.sync()
-        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
         return np.fromiter((r.min_distance for r in self._results), float, len(self._results))
 
     def min_distance(self, q) -> float:
@@ -212,7 +221,10 @@ class CollisionModel:
             return float("inf")
         self.sync()
         # computeDistances returns the index of the pair with the smallest distance
-        k = pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        try:
+            k = pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
         return float(self._results[k].min_distance)
 
     def in_collision(self, q, margin: float = 0.0) -> bool:
@@ -229,7 +241,10 @@ class CollisionModel:
             for req, m in zip(self.geom_data.collisionRequests, margins.tolist()):
                 req.security_margin = m
             self._margin = margin
-        return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), True))
+        try:
+            return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), True))
+        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
+            raise _bad_q(q, self.model.nq) from None
 
     def pair_margins(self, margin: float) -> np.ndarray:
         """(P,) the margin each pair must keep: ``margin``, capped for self pairs if asked."""
@@ -240,7 +255,13 @@ class CollisionModel:
 
     def is_valid(self, q, margin: float = 0.0) -> bool:
         """Inside the joint limits and collision-free with ``margin``."""
-        return self.robot.within_limits(q) and not self.in_collision(q, margin)
+        try:
+            inside = np.shape(q) == (self.model.nq,) and self.robot.within_limits(q)
+        except (TypeError, ValueError):
+            inside = False
+        if np.shape(q) != (self.model.nq,) or not inside and not np.all(np.isfinite(np.asarray(q, dtype=float))):
+            raise _bad_q(q, self.model.nq)
+        return inside and not self.in_collision(q, margin)
 
     # -- paths -----------------------------------------------------------------------------
     def segment_clear(self, q_a, q_b, margin: float = 0.0, min_step: float = 5e-4) -> tuple[bool, np.ndarray | None]:
@@ -284,7 +305,14 @@ class CollisionModel:
         that no point of the arm moves more than ``resolution`` [m] between samples, and the
         smallest distance found is reported: an independent check of a planner's own bookkeeping.
         """
-        path = np.atleast_2d(np.asarray(path, dtype=float))
+        try:
+            path = np.atleast_2d(np.asarray(path, dtype=float))
+        except (TypeError, ValueError):
+            raise _bad_q(path, self.model.nq) from None
+        if path.ndim != 2 or path.shape[1] != self.model.nq or not np.all(np.isfinite(path)):
+            from .exceptions import ConfigurationError
+
+            raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {self.model.nq}) [rad], got shape {path.shape}")
         distances = distances or not np.isfinite(margin)
         for q in path:
             if not self.robot.within_limits(q):  # the box is convex: vertices inside keep segments inside
@@ -318,6 +346,16 @@ class CollisionModel:
         return PathCheck(True, worst, None, checked, "")
 
 
+def _bad_q(q, nq: int):
+    from .exceptions import ConfigurationError
+
+    try:
+        shape = np.shape(np.asarray(q, dtype=float))
+    except (TypeError, ValueError):
+        return ConfigurationError(f"q must be {nq} numbers (base, shoulder, elbow, wrist) in radians, got {q!r}")
+    return ConfigurationError(f"q must have {nq} values (base, shoulder, elbow, wrist) in radians, got shape {shape}")
+
+
 #: An upper bound on the distance of any point of the arm from any joint axis [m]: a joint step
 #: of dq moves no point of the arm more than sum(|dq|) * REACH_BOUND.
 REACH_BOUND = 0.46
@@ -343,3 +381,84 @@ class PathCheck:
     first_invalid: np.ndarray | None
     checked: int  # configurations checked
     reason: str
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The smallest distances along a path (or at one configuration), obstacles and self apart.
+
+    Always measured on the real arm's collision shapes (:attr:`Robot.collision_model`).
+
+    Attributes:
+        obstacle: smallest arm-obstacle distance [m] (inf without obstacles; negative in contact).
+        obstacle_pair: (arm shape, obstacle name) of that distance, or None without obstacles.
+        self_distance: smallest distance between two links of the arm [m] (inf without self pairs).
+        self_pair: (arm shape, arm shape) of that distance, or None.
+        obstacle_q, self_q: (4,) the configurations [rad] where each minimum was found (or None).
+    """
+
+    obstacle: float
+    obstacle_pair: tuple[str, str] | None
+    self_distance: float
+    self_pair: tuple[str, str] | None
+    obstacle_q: np.ndarray | None = None
+    self_q: np.ndarray | None = None
+
+    @property
+    def min_distance(self) -> float:
+        """The smaller of the two [m]."""
+        return min(self.obstacle, self.self_distance)
+
+    def describe(self) -> str:
+        """``obstacle clearance 32.6 mm (jaw_fixed - obstacle), self clearance 6.3 mm (...)``."""
+        def one(what, d, pair):
+            if pair is None:
+                return f"{what} clearance - (no {what} pairs)"
+            return f"{what} clearance {d * 1000:.1f} mm ({pair[0]} - {pair[1]})"
+        return one("obstacle", self.obstacle, self.obstacle_pair) + ", " + one("self", self.self_distance, self.self_pair)
+
+    def to_json(self) -> dict:
+        """JSON fields of a plan file: ``obstacle_clearance_m``, ``obstacle_clearance_pair``, ..."""
+        fin = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
+        return {
+            "obstacle_clearance_m": fin(self.obstacle),
+            "obstacle_clearance_pair": list(self.obstacle_pair) if self.obstacle_pair else None,
+            "self_clearance_m": fin(self.self_distance),
+            "self_clearance_pair": list(self.self_pair) if self.self_pair else None,
+        }
+
+
+def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 0.002) -> Clearance:
+    """Obstacle and self clearance of the real arm along a piecewise-linear joint ``path``.
+
+    The path is densified so that no arm point moves more than ``resolution`` [m] between samples
+    (as :meth:`CollisionModel.check_path` does); each sample is measured on two models of the real
+    arm, one with only the obstacle pairs and one with only the self pairs, and the smallest
+    distance of each, with its pair, is kept. A single configuration is a path of one waypoint.
+    """
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    if path.ndim != 2 or path.shape[1] != robot.model.nq or not np.all(np.isfinite(path)):
+        from .exceptions import ConfigurationError
+
+        raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {robot.model.nq}), got shape {path.shape}")
+    if not (np.isfinite(resolution) and resolution > 0):
+        from .exceptions import ConfigurationError
+
+        raise ConfigurationError(f"resolution must be a positive number of metres, got {resolution!r}")
+    qs = densify(path, resolution)
+    out = []
+    for cm in (CollisionModel(robot, scene, self_collision=False), CollisionModel(robot, Scene(), self_collision=True)):
+        if not len(cm.pairs):
+            out.append((float("inf"), None, None))
+            continue
+        best, best_k, best_i = float("inf"), 0, 0
+        for i, q in enumerate(qs):
+            cm.sync()
+            k = pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
+            d = cm._results[k].min_distance
+            if d < best:
+                best, best_k, best_i = d, k, i
+        p = cm.pairs[best_k]
+        out.append((float(best), (p.arm_name, p.other_name), qs[best_i].copy()))
+    (do, po, qo), (ds, ps, qself) = out
+    return Clearance(do, po, ds, ps, qo, qself)
