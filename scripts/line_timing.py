@@ -4,8 +4,8 @@
 A tick of the replay streamer writes, in one burst, a POSITION setpoint and a REQUEST of POSITION
 for each of the four joints (68 bytes) and waits for the four answers (40 bytes). At 115200 baud
 and 10 bits a byte the last answer can arrive at the earliest about 7.6 ms after the burst; the
-streamer waits 60 % of a period (12 ms at 50 Hz). This prints the measured time from the burst to
-the last answer (percentiles over ``--ticks`` ticks) on an in-process emulator over a real pty,
+streamer waits 80 % of a period (16 ms at 50 Hz; it waited 60 %, 12 ms, before). This prints the
+measured time from the burst to the last answer (percentiles over ``--ticks`` ticks) on an in-process emulator over a real pty,
 with the line rate and without, side by side, and the bus budget of the stream::
 
     nice -n 10 python scripts/line_timing.py --ticks 200
@@ -51,13 +51,13 @@ def main() -> int:
     a = p.parse_args()
     period = 1.0 / a.rate
     print(f"bytes of a tick on the line (upper bound): {exchange_line_time(4, 4) * 1e3:.2f} ms; "
-          f"the streamer waits {0.6 * period * 1e3:.1f} ms; bus load {bus_budget(a.rate).load:.0%}")
+          f"the streamer waits {0.8 * period * 1e3:.1f} ms; bus load {bus_budget(a.rate).load:.0%}")
     with open("/proc/loadavg") as f:
         print(f"load average: {f.read().split()[0]}")
-    print(f"{'line':>10} {'p50 ms':>8} {'p90 ms':>8} {'p99 ms':>8} {'max ms':>8} {f'> {0.6 * period * 1e3:.0f} ms':>10}")
+    print(f"{'line':>10} {'p50 ms':>8} {'p90 ms':>8} {'p99 ms':>8} {'max ms':>8} {f'> {0.8 * period * 1e3:.0f} ms':>10}")
     for line_rate in (True, False):
         t = measure(line_rate, a.ticks, period) * 1e3
-        late = np.mean(~(t <= 0.6 * period * 1e3))
+        late = np.mean(~(t <= 0.8 * period * 1e3))
         print(f"{'115200' if line_rate else 'instant':>10} " + " ".join(f"{x:8.2f}" for x in np.nanpercentile(t, [50, 90, 99, 100]))
               + f" {late:10.1%}")
     return 0

@@ -393,3 +393,23 @@ def test_a_joint_in_a_mode_that_ignores_setpoints_is_refused(mode):
     assert report.device(0x03).mode == mode
     with pytest.raises(BridgeError, match=f"device 0x03 \\(elbow\\) is in {mode.name}: in that mode a device ignores"):
         refuse_for_arm(report, traj)
+
+
+def test_alpha5_react_stops_on_a_hardware_fault_with_its_name(tmp_path, capsys):
+    from alpha5_planner.cli import main
+
+    start = np.radians([60.0, 110.0, 100.0, 0.0])
+    with Emulator(initial_q=start) as emu:
+        url = emu.start_pty()
+        threading.Timer(1.0, emu.set_fault, args=(0x04, "encoder")).start()
+        t0 = time.monotonic()
+        rc = main(["react", "--start", "60", "110", "100", "0", "--goal", "130", "110", "100", "0", "--deg",
+                   "--scene", str(ROOT / "examples" / "crossing_fish.toml"), "--quiet",
+                   "--record", str(tmp_path / "r.csv"), "--port", url])
+        elapsed = time.monotonic() - t0
+        time.sleep(0.1)
+        last = packets_received(emu)[-8:]
+    err = capsys.readouterr().err
+    assert rc == 1 and "device 0x04 (shoulder) reports encoder" in err and "recording kept" in err
+    assert elapsed < 2.5  # stopped at the fault, not at the goal (about 4 s away)
+    assert any(p.packet_id == PacketID.MODE and p.data == bytes([pr.Mode.STANDBY]) for p in last)

@@ -44,7 +44,8 @@ class StreamConfig:
     Attributes:
         rate_hz: setpoint and polling rate [Hz].
         lead: velocity feed-forward time, see the module docstring [s]; 0 turns it off.
-        reply_timeout: how long a tick waits for the positions [s] (None: 60 % of a period).
+        reply_timeout: how long a tick waits for the positions [s] (None: 80 % of a period; at 50 Hz
+            and 115200 baud a tick's bytes alone take about 7.6 ms of the 16 ms).
         feedback_timeout: stop the arm when no complete feedback came for this long [s].
         settle_tolerance: after the trajectory, wait until every joint is this close to the goal [rad].
         settle_timeout: ... but no longer than this [s].
@@ -142,7 +143,7 @@ def stream(
     from ..trajectory import JointLimits
 
     lim = JointLimits.of(limits)
-    arm = BridgeArm(transport, device_ids=device_ids, reply_timeout=cfg.reply_timeout or 0.6 * cfg.period,
+    arm = BridgeArm(transport, device_ids=device_ids, reply_timeout=cfg.reply_timeout or 0.8 * cfg.period,
                     feedback_timeout=cfg.feedback_timeout, guard=guard)
     q_now = arm.last
     off = np.abs(q_now - traj.start)
