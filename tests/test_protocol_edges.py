@@ -109,7 +109,8 @@ def test_request_and_heartbeat_set_take_one_to_ten_ids():
     hb = heartbeat_set_packet(0x03, *ten)
     assert (hb.device_id, hb.packet_id, hb.data) == (0x03, PacketID.HEARTBEAT_SET, bytes(ten))
     assert decode_packet(hb.encode()) == hb
-    assert heartbeat_set_packet(0x03).data == b""  # none: heartbeats off
+    assert heartbeat_set_packet(0x03).data == bytes(10)  # always 10 bytes, unused slots 0 (the SDK's way)
+    assert heartbeat_set_packet(0x03, 0x03, 0x02).data == bytes((0x03, 0x02)) + bytes(8)
     with pytest.raises(PacketError, match="a HEARTBEAT_SET names at most 10 packet ids; got 11"):
         heartbeat_set_packet(0x03, *ten, 0x6A)
     with pytest.raises(PacketError, match="packet id must be an integer 0..255"):
