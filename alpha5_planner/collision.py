@@ -76,6 +76,13 @@ class CollisionModel:
         arm_geometry: replace the arm's shapes (e.g. the thesis's segments between DH origins);
             no self pairs are built for a custom arm geometry.
         obstacle_kinds: if given, only obstacles of these kinds take part.
+        cull_beyond: if given [m], leave out every arm-obstacle pair that provably stays farther
+            apart than this over the whole joint range (exact culling, see :meth:`reach_balls`):
+            an obstacle no arm shape can come within ``cull_beyond`` of costs nothing per query.
+            Distances above ``cull_beyond`` may then be reported larger than they are (the pair
+            that has them is not computed); a margin above it is refused. If a left-out obstacle
+            is moved to where the bound no longer holds, the next query raises ``RuntimeError``
+            (build without culling for scenes whose obstacles move around).
     """
 
     def __init__(
@@ -86,6 +93,7 @@ class CollisionModel:
         self_collision: bool = True,
         arm_geometry: pin.GeometryModel | None = None,
         self_margin_cap: float | None = None,
+        cull_beyond: float | None = None,
     ):
         self.robot = robot
         self.model = robot.model
@@ -94,16 +102,33 @@ class CollisionModel:
         gm = (arm_geometry if custom else robot.collision_model).copy()
         self.geom_model_arm = arm_geometry if custom else robot.collision_model
         self.n_arm = gm.ngeoms
+        if cull_beyond is not None and not (np.isfinite(cull_beyond) and cull_beyond >= 0):
+            raise ValueError(f"cull_beyond must be None or a finite distance >= 0 m, got {cull_beyond!r}")
+        self.cull_beyond = cull_beyond
         self._obstacle_geom: dict[str, int] = {}
-        for o in self.scene:
-            p, R = self.scene.pose(o.name)
-            go = pin.GeometryObject(f"obstacle:{o.name}", 0, 0, pin.SE3(R, p), o.geometry)
-            self._obstacle_geom[o.name] = gm.addGeometryObject(go)
+        self._culled: tuple[str, ...] = ()
+        self._partial: dict[str, np.ndarray] = {}
+        keep: dict[str, list[int]] = {}
+        if cull_beyond is None:
+            keep = {o.name: list(range(self.n_arm)) for o in self.scene}
+        else:
+            self._balls = self.reach_balls(robot, gm, self.n_arm)
+            lower = self._obstacle_lower_bounds(self.scene.names)  # (n_obstacles, n_arm)
+            near = lower <= cull_beyond
+            names = self.scene.names
+            keep = {names[k]: np.flatnonzero(near[k]).tolist() for k in np.flatnonzero(near.any(axis=1))}
+            self._culled = tuple(n for k, n in enumerate(names) if not near[k].any())
+            self._partial = {names[k]: np.flatnonzero(~near[k]) for k in np.flatnonzero(near.any(axis=1) & ~near.all(axis=1))}
+        for name in keep:
+            p, R = self.scene.pose(name)
+            go = pin.GeometryObject(f"obstacle:{name}", 0, 0, pin.SE3(R, p), self.scene.obstacle(name).geometry)
+            self._obstacle_geom[name] = gm.addGeometryObject(go)
         pairs: list[Pair] = []
         objs = gm.geometryObjects
         for i in range(self.n_arm):
             for name, j in self._obstacle_geom.items():
-                pairs.append(Pair(i, j, "obstacle", objs[i].name, name, objs[i].parentJoint, 0))
+                if i in keep[name]:
+                    pairs.append(Pair(i, j, "obstacle", objs[i].name, name, objs[i].parentJoint, 0))
         if self_collision and not custom:
             for i, j in robot.self_collision_pairs():
                 pairs.append(Pair(i, j, "self", objs[i].name, objs[j].name, objs[i].parentJoint, objs[j].parentJoint))
@@ -123,6 +148,69 @@ class CollisionModel:
         self._scene_version = self.scene.version
         self._scene_names = self.scene.names
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
+        self._margins_cache: dict[float, np.ndarray] = {}
+        self._compute_pair = pin.computeDistance
+
+    # -- exact culling -----------------------------------------------------------------------
+    @staticmethod
+    def reach_balls(robot: Robot, geom_model: pin.GeometryModel, n_arm: int) -> tuple[np.ndarray, np.ndarray]:
+        """(centres (n_arm, 3) [m], radii (n_arm,) [m]): a ball that holds each arm shape at every
+        configuration of the joint range.
+
+        A shape on the base (joint 0) does not move: its ball is around its own origin. A shape on
+        body b >= 1 stays within ``sum(|o_{i+1} - o_i|, i < b) + extent`` of the first joint's
+        origin ``o_1``, which does not move either (triangle inequality along the chain of joint
+        origins, as in :meth:`lever_bounds`). A shape of unknown extent gets an infinite ball.
+        """
+        model = robot.model
+        data = model.createData()
+        pin.forwardKinematics(model, data, (robot.q_min + robot.q_max) / 2)
+        hop = [0.0] * (model.njoints + 1)
+        for i in range(1, model.njoints - 1):
+            hop[i] = float(np.linalg.norm(data.oMi[i + 1].translation - data.oMi[i].translation))
+        centres = np.zeros((n_arm, 3))
+        radii = np.zeros(n_arm)
+        for k in range(n_arm):
+            g = geom_model.geometryObjects[k]
+            ext = _extent(g.geometry)
+            b = g.parentJoint
+            if b == 0:
+                centres[k] = (data.oMi[0] * g.placement).translation
+                radii[k] = ext
+            else:
+                centres[k] = data.oMi[1].translation
+                radii[k] = sum(hop[1:b]) + float(np.linalg.norm(g.placement.translation)) + ext
+        return centres, radii
+
+    def _obstacle_lower_bounds(self, names) -> np.ndarray:
+        """(len(names), n_arm) lower bounds on the distance of each obstacle from each arm shape
+        over the whole joint range [m]: ``dist(centre, obstacle) - radius`` of the shape's ball."""
+        centres, radii = self._balls
+        out = np.empty((len(names), self.n_arm))
+        uniq, inverse = np.unique(centres, axis=0, return_inverse=True)
+        inverse = np.asarray(inverse).reshape(-1)
+        point = coal.Sphere(1e-9)
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        req.enable_signed_distance = True
+        sphere_rows, sphere_pos, sphere_r = [], [], []
+        for k, name in enumerate(names):
+            p, R = self.scene.pose(name)
+            geom = self.scene.obstacle(name).geometry
+            if isinstance(geom, coal.Sphere):
+                sphere_rows.append(k)
+                sphere_pos.append(p)
+                sphere_r.append(geom.radius)
+                continue
+            tf = coal.Transform3s(np.asarray(R, dtype=float), np.asarray(p, dtype=float))
+            for u, c in enumerate(uniq):
+                res.clear()
+                d = coal.distance(point, coal.Transform3s(np.eye(3), c), geom, tf, req, res) - 1e-9
+                out[k, inverse == u] = d - radii[inverse == u]
+        if sphere_rows:
+            P = np.array(sphere_pos)
+            d = np.linalg.norm(P[:, None, :] - centres[None, :, :], axis=2) - np.array(sphere_r)[:, None] - radii[None, :]
+            out[sphere_rows] = d
+        return out
 
     # -- motion bounds -----------------------------------------------------------------------
     def lever_bounds(self) -> np.ndarray:
@@ -178,6 +266,17 @@ class CollisionModel:
         for name, j in self._obstacle_geom.items():
             p, R = self.scene._poses[name]
             objs[j].placement = pin.SE3(R, p)
+        if self.cull_beyond is not None:
+            names = self._culled + tuple(self._partial)
+            if names:
+                lower = self._obstacle_lower_bounds(names)
+                for k, name in enumerate(names):
+                    cols = slice(None) if k < len(self._culled) else self._partial[name]
+                    if np.any(lower[k, cols] <= self.cull_beyond):
+                        raise RuntimeError(
+                            f"obstacle {name!r} moved to within {self.cull_beyond * 1000:.0f} mm of the arm's reach, but this "
+                            "CollisionModel left it out (cull_beyond); build it with cull_beyond=None for obstacles that move"
+                        )
         self._scene_version = self.scene.version
 
     # -- queries ---------------------------------------------------------------------------
@@ -233,9 +332,20 @@ class CollisionModel:
 
     def pair_margins(self, margin: float) -> np.ndarray:
         """(P,) the margin each pair must keep: ``margin``, capped for self pairs if asked."""
+        cached = self._margins_cache.get(margin)
+        if cached is not None:
+            return cached
+        if self.cull_beyond is not None and margin > self.cull_beyond:
+            raise ValueError(
+                f"margin {margin} m exceeds this CollisionModel's cull_beyond ({self.cull_beyond} m): pairs farther apart "
+                "than that were left out; build it with a larger cull_beyond"
+            )
         m = np.full(len(self.pairs), float(margin))
         if self.self_margin_cap is not None:
             m[self._is_self] = np.minimum(m[self._is_self], self.self_margin_cap)
+        m.flags.writeable = False
+        if len(self._margins_cache) < 16:
+            self._margins_cache[margin] = m
         return m
 
     def is_valid(self, q, margin: float = 0.0) -> bool:
@@ -246,16 +356,24 @@ class CollisionModel:
     def segment_clear(self, q_a, q_b, margin: float = 0.0, min_step: float = 5e-4) -> tuple[bool, np.ndarray | None]:
         """Whether the straight joint segment q_a -> q_b keeps every pair farther than its margin.
 
-        Conservative advancement: at each evaluated configuration, every pair's distance can
-        shrink by at most ``L_k . |dq|`` per unit of the segment parameter (the pair's lever bounds,
-        :meth:`lever_bounds`), so the next evaluation is placed where the first pair *could* reach
-        its margin. Between evaluations the clearance is certified, not sampled. ``min_step`` [m]
-        of arm-point motion is the smallest advance (where a pair is within a hair of its margin
-        the check degrades to sampling at that step). Returns ``(ok, first_bad_configuration)``.
+        Conservative advancement, per pair: a pair's distance can shrink by at most
+        ``L_k . |dq|`` per unit of the segment parameter (its lever bounds, :meth:`lever_bounds`),
+        so after an evaluation at ``s`` with slack ``d_k - margin_k`` the pair is certified up to
+        ``s + slack / (L_k . |dq|)`` and is not computed again before that. The segment advances to
+        the first place where some pair *could* reach its margin and computes only the pairs due
+        there (usually one or two): between evaluations the clearance is certified, not sampled.
+        ``min_step`` [m] of arm-point motion is the smallest advance (where a pair is within a hair
+        of its margin the check degrades to sampling at that step).
+
+        Coarse first: before the certified pass, the segment's midpoint gets a boolean query with
+        the same margins (a colliding shortcut is usually rejected there, at the cost of one query).
+        Returns ``(ok, bad)``: ``bad`` is a configuration on the segment that violates a margin
+        (the first one met by the advancement, or the midpoint), None if ``ok``.
         """
         q_a = np.asarray(q_a, dtype=float)
         dq = np.asarray(q_b, dtype=float) - q_a
-        if not len(self.pairs):
+        P = len(self.pairs)
+        if not P:
             return True, None
         if self._levers is None:
             self._levers = self.lever_bounds()
@@ -263,17 +381,34 @@ class CollisionModel:
         margins = self.pair_margins(margin)
         travel = float(np.abs(dq).sum()) * REACH_BOUND
         ds_min = min_step / travel if travel > 0 else 1.0
+        if travel > 8 * min_step:
+            q_mid = q_a + 0.5 * dq
+            if self.in_collision(q_mid, margin):
+                return False, q_mid
+        with np.errstate(divide="ignore"):
+            inv_rate = np.where(rate > 0, 1.0 / rate, np.inf)
+        # s = 0: every pair, in one call
+        slack = self.distance_values(q_a) - margins
+        if slack.min() <= 0.0:
+            return False, q_a.copy()
+        due_at = slack * inv_rate  # each pair is certified on [0, due_at)
+        model, data, gm, gd = self.model, self.data, self.geom_model, self.geom_data
+        compute, results = self._compute_pair, self._results
+        update = pin.updateGeometryPlacements
         s = 0.0
         while True:
-            q = q_a + s * dq
-            slack = self.distance_values(q) - margins
-            if slack.min() <= 0.0:
-                return False, q
-            if s >= 1.0:
+            nxt = float(due_at.min())
+            if nxt > 1.0:
                 return True, None
-            with np.errstate(divide="ignore"):
-                ds = float(np.min(np.where(rate > 0, slack / rate, np.inf)))
-            s = min(1.0, s + max(ds, ds_min))
+            s = min(1.0, max(nxt, s + ds_min))
+            q = q_a + s * dq
+            update(model, data, gm, gd, q)
+            for k in np.flatnonzero(due_at <= s).tolist():
+                compute(gm, gd, k)
+                sl = results[k].min_distance - margins[k]
+                if sl <= 0.0:
+                    return False, q
+                due_at[k] = s + sl * inv_rate[k]
 
     def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":
         """Check a piecewise-linear joint path: limits, and every pair farther than ``margin`` [m].
@@ -316,6 +451,19 @@ class CollisionModel:
             if bad:
                 return PathCheck(False, worst, q, checked, "collision")
         return PathCheck(True, worst, None, checked, "")
+
+
+def _extent(shape) -> float:
+    """Radius of a ball around the shape's own origin that holds the shape [m] (inf if unknown)."""
+    if isinstance(shape, coal.Capsule):
+        return float(shape.halfLength + shape.radius)
+    if isinstance(shape, coal.Box):
+        return float(np.linalg.norm(shape.halfSide))
+    if isinstance(shape, coal.Sphere):
+        return float(shape.radius)
+    if isinstance(shape, coal.Cylinder):
+        return float(np.hypot(shape.halfLength, shape.radius))
+    return float("inf")
 
 
 #: An upper bound on the distance of any point of the arm from any joint axis [m]: a joint step

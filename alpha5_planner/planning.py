@@ -33,6 +33,10 @@ from .exceptions import PlanningError
 from .robot import Robot
 from .scene import Scene
 
+#: Arm-obstacle pairs that provably stay farther apart than this over the whole joint range are
+#: left out of the planners' collision model (exact culling, ``CollisionModel(cull_beyond=...)``) [m].
+PLAN_CULL_BEYOND = 0.05
+
 #: Success threshold of the thesis: |q - q_goal| < 2 deg (norm of the whole joint vector).
 GOAL_TOLERANCE = float(np.radians(2.0))  # [rad]
 
@@ -68,6 +72,8 @@ class PlanResult:
         min_clearance: smallest distance over the dense check of the path [m] (on the planner's
             collision model), or nan if not checked.
         timings: named durations [s] (e.g. "descent", "escape", "smoothing", "check").
+        wait_s: wall time a caller of :func:`plan` waits [s]: input checks, collision models,
+            the planner and the independent final check (nan outside :func:`plan`).
         extras: planner-specific details (step sizes, escapes, ...).
     """
 
@@ -81,6 +87,7 @@ class PlanResult:
     min_clearance: float = float("nan")
     timings: dict = field(default_factory=dict)
     extras: dict = field(default_factory=dict)
+    wait_s: float = float("nan")
 
     @property
     def success(self) -> bool:
@@ -218,13 +225,14 @@ def plan(
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
     """
+    t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
     planner = get_planner(method)
     scene = scene if scene is not None else Scene()
     q_start = robot.check_q(q_start, name="q_start")
     q_goal = robot.check_q(q_goal, name="q_goal")
-    collision = CollisionModel(robot, scene)
+    collision = CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND)
     for q, what, status in ((q_start, "start", Status.INVALID_START), (q_goal, "goal", Status.INVALID_GOAL)):
         D = collision.distances(q)
         if D.min_distance <= 0.0:
@@ -243,7 +251,7 @@ def plan(
     # -- the independent check ----------------------------------------------------------------
     t1 = time.perf_counter()
     extras_in = dict(result.extras)
-    checker = extras_in.pop("_checker", None) or CollisionModel(robot, scene)
+    checker = extras_in.pop("_checker", None) or CollisionModel(robot, _within_reach(robot, scene))
     margin = float(extras_in.pop("_check_margin", 0.0))
     path = np.atleast_2d(np.asarray(result.path, dtype=float))
     status, message = result.status, result.message
@@ -266,8 +274,38 @@ def plan(
     timings["check"] = time.perf_counter() - t1
     return dataclasses.replace(
         result, status=status, message=message, path=path, time_s=elapsed, min_clearance=min_clear,
-        timings=timings, extras=extras, method=method,
+        timings=timings, extras=extras, method=method, wait_s=time.perf_counter() - t_call,
     )
+
+
+def _within_reach(robot: Robot, scene: Scene, keep_within: float = 0.01) -> Scene:
+    """The scene without the obstacles that no point of the arm can come within ``keep_within`` [m]
+    of, by a deliberately crude bound of its own (not the planners' culling): every arm point
+    stays within ``sum |joint placement offsets| + max shape reach`` of the world origin, the shape
+    reach taken from Coal's bounding boxes. The independent check runs on what is left."""
+    import coal
+
+    if not len(scene):
+        return scene
+    radius = float(sum(np.linalg.norm(robot.model.jointPlacements[i].translation) for i in range(1, robot.model.njoints)))
+    reach = 0.0
+    for g in robot.collision_model.geometryObjects:
+        g.geometry.computeLocalAABB()
+        reach = max(reach, float(np.linalg.norm(g.placement.translation) + np.linalg.norm(g.geometry.aabb_center) + g.geometry.aabb_radius))
+    ball = coal.Sphere(radius + reach)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    kept = []
+    for o in scene:
+        p, R = scene.pose(o.name)
+        res.clear()
+        if coal.distance(ball, coal.Transform3s(), o.geometry, coal.Transform3s(np.asarray(R, float), np.asarray(p, float)), req, res) <= keep_within:
+            kept.append(o)
+    if len(kept) == len(scene):
+        return scene
+    sub = Scene(kept, name=scene.name)
+    sub.time = scene.time
+    sub._poses = {o.name: scene.pose(o.name) for o in kept}  # where they are now
+    return sub
 
 
 __all__ = ["plan", "PlanResult", "Problem", "Status", "PLANNERS", "GOAL_TOLERANCE", "available_methods", "timed_trajectory"]

@@ -147,7 +147,8 @@ def thesis_field(
 
 def pf_field(robot: Robot, scene: Scene | None, q_goal, options, *, exact: bool = False) -> PotentialField:
     """The project's field on the real link geometry (options: :class:`~alpha5_planner.planners.pf.PFOptions`)."""
-    collision = CollisionModel(robot, scene, self_collision=options.d0_self > 0)
+    # obstacle pairs that never come within the repulsive cutoff add nothing to the field: left out
+    collision = CollisionModel(robot, scene, self_collision=options.d0_self > 0, cull_beyond=max(float(options.d0), 0.0))
     terms: list[FieldTerm] = [
         JointAttraction(
             q_goal=np.asarray(q_goal, dtype=float),

@@ -1,0 +1,123 @@
+#!/usr/bin/env python3
+"""Cost against obstacles the arm cannot touch: N far 2 cm spheres, N = 0, 10, 100, 1,000, 10,000.
+
+The spheres are placed uniformly at random in the shell between ``--r-min`` (0.45 m) and
+``--r-max`` (1.2 m) from the base, where no configuration of the arm reaches them. For each N the
+script times one distance query (``CollisionModel.min_distance`` and ``distance_values``) at random
+configurations and ``plan(method="auto")`` on 8 random free queries (the same queries for every N,
+so the curve shows only the obstacles' cost), and prints and records (JSON) the p50 of each
+against the empty scene. Time is wall time on a possibly shared machine: the ratio to N = 0,
+measured in the same run, is what to read.
+
+Usage: python scripts/bench_far_clutter.py [--counts 0,10,100,1000,10000] [--queries 8] [--seed 0]
+       [--out docs/far-clutter-benchmark.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def far_scene(n: int, rng: np.random.Generator, r_min: float, r_max: float, radius: float = 0.02):
+    from alpha5_planner.scene import Obstacle, Scene
+
+    obs = []
+    for k in range(n):
+        v = rng.normal(size=3)
+        v /= np.linalg.norm(v)
+        r = (r_min**3 + rng.uniform() * (r_max**3 - r_min**3)) ** (1 / 3)  # uniform in the shell's volume
+        obs.append(Obstacle.sphere(f"far{k}", v * r, radius))
+    return Scene(obs, name=f"far-{n}")
+
+
+def random_queries(robot, collision, n: int, rng: np.random.Generator, clearance: float = 0.005):
+    out = []
+    while len(out) < n:
+        a, b = (rng.uniform(robot.q_min, robot.q_max) for _ in range(2))
+        if collision.min_distance(a) > clearance and collision.min_distance(b) > clearance and np.linalg.norm(a - b) > 1.0:
+            out.append((a, b))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--counts", default="0,10,100,1000,10000", help="obstacle counts N, comma-separated (default 0,10,100,1000,10000)")
+    p.add_argument("--queries", type=int, default=8, help="random auto queries per N (default 8)")
+    p.add_argument("--configs", type=int, default=200, help="random configurations for the distance query timing (default 200)")
+    p.add_argument("--r-min", type=float, default=0.45, help="inner radius of the clutter shell around the base [m] (default 0.45)")
+    p.add_argument("--r-max", type=float, default=1.2, help="outer radius of the clutter shell [m] (default 1.2)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scenes and queries (default 0)")
+    p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "far-clutter-benchmark.json"),
+                   help="JSON file to write (default docs/far-clutter-benchmark.json)")
+    args = p.parse_args(argv)
+    from alpha5_planner.collision import CollisionModel
+    from alpha5_planner.planning import PLAN_CULL_BEYOND, plan
+    from alpha5_planner.robot import load_robot
+    from alpha5_planner.scene import Scene
+
+    counts = [int(c) for c in args.counts.split(",")]
+    robot = load_robot()
+    rng = np.random.default_rng(args.seed)
+    empty = CollisionModel(robot, Scene())
+    queries = random_queries(robot, empty, args.queries, rng)
+    configs = rng.uniform(robot.q_min, robot.q_max, size=(args.configs, 4))
+    plan(robot, Scene(), *queries[0], method="auto", seed=0)  # warm up (compiled kernels, imports)
+    rows = []
+    for n in counts:
+        scene = far_scene(n, np.random.default_rng(args.seed + 1 + n), args.r_min, args.r_max)
+        t = time.perf_counter()
+        col = CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND)  # as plan() builds it
+        build_ms = (time.perf_counter() - t) * 1e3
+        col.min_distance(configs[0])
+        md, dv = [], []
+        for q in configs:
+            t = time.perf_counter()
+            col.min_distance(q)
+            md.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            col.distance_values(q)
+            dv.append(time.perf_counter() - t)
+        full = []  # the same query without culling, for reference (skipped above 1,000 obstacles: slow to build)
+        if n <= 1000:
+            col_full = CollisionModel(robot, scene)
+            for q in configs[:50]:
+                t = time.perf_counter()
+                col_full.min_distance(q)
+                full.append(time.perf_counter() - t)
+        times, waits, ok = [], [], 0
+        for k, (a, b) in enumerate(queries):
+            t = time.perf_counter()
+            r = plan(robot, scene, a, b, method="auto", seed=k, on_invalid="status")
+            waits.append(time.perf_counter() - t)
+            times.append(r.time_s)
+            ok += r.success
+        row = {
+            "n": n, "pairs": len(col.pairs), "build_ms": build_ms,
+            "min_distance_us_p50": float(np.median(md) * 1e6), "distance_values_us_p50": float(np.median(dv) * 1e6),
+            "min_distance_unculled_us_p50": float(np.median(full) * 1e6) if full else None,
+            "auto_ms_p50": float(np.median(times) * 1e3), "auto_wait_ms_p50": float(np.median(waits) * 1e3),
+            "auto_success": ok, "queries": len(queries),
+        }
+        rows.append(row)
+        base = rows[0]
+        print(f"N = {n:6d}  pairs {row['pairs']:6d} (of {n * col.n_arm + len(empty.pairs)})  build {build_ms:8.1f} ms  min_distance {row['min_distance_us_p50']:8.1f} us "
+              f"({row['min_distance_us_p50'] / base['min_distance_us_p50']:.2f}x)  auto p50 {row['auto_ms_p50']:7.1f} ms "
+              f"({row['auto_ms_p50'] / base['auto_ms_p50']:.2f}x), caller waits {row['auto_wait_ms_p50']:7.1f} ms  "
+              f"success {ok}/{len(queries)}", flush=True)
+    out = {"rows": rows, "seed": args.seed, "r_min": args.r_min, "r_max": args.r_max, "sphere_radius": 0.02,
+           "machine": platform.machine(), "cpus": os.cpu_count(), "load_avg": os.getloadavg(), "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(out, indent=1))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
