@@ -1,0 +1,119 @@
+"""Exact culling of far obstacles, per-pair conservative advancement, and the final check's own
+reach filter: each against the unculled model on random configurations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from alpha5_planner.collision import CollisionModel, densify
+from alpha5_planner.planning import PLAN_CULL_BEYOND, _within_reach, plan
+from alpha5_planner.scene import Obstacle, Scene
+
+
+def _shell_scene(rng, n=150, r_min=0.3, r_max=0.9):
+    obs = []
+    for k in range(n):
+        v = rng.normal(size=3)
+        v /= np.linalg.norm(v)
+        kind = k % 3
+        p = v * rng.uniform(r_min, r_max)
+        if kind == 0:
+            obs.append(Obstacle.sphere(f"s{k}", p, 0.02))
+        elif kind == 1:
+            obs.append(Obstacle.box(f"b{k}", p, [0.03, 0.05, 0.02], rpy=rng.uniform(-1, 1, 3)))
+        else:
+            obs.append(Obstacle.cylinder(f"c{k}", p, 0.015, 0.06, rpy=rng.uniform(-1, 1, 3)))
+    obs.append(Obstacle.floor(-0.6))
+    return Scene(obs)
+
+
+def test_culled_pairs_never_come_within_the_cutoff(robot, rng):
+    """Every left-out pair is farther than cull_beyond at every sampled configuration, and every
+    kept pair has exactly the distance of the unculled model."""
+    scene = _shell_scene(rng)
+    full = CollisionModel(robot, scene)
+    cut = CollisionModel(robot, scene, cull_beyond=0.05)
+    assert 0 < len(cut.pairs) < len(full.pairs)  # something culled, something kept
+    index = {(p.arm, p.other_name): k for k, p in enumerate(full.pairs)}
+    kept = np.array([index[(p.arm, p.other_name)] for p in cut.pairs])
+    dropped = np.setdiff1d(np.arange(len(full.pairs)), kept)
+    worst_dropped = np.inf
+    for _ in range(300):
+        q = robot.random_q(rng)
+        d_full = full.distance_values(q)
+        np.testing.assert_allclose(cut.distance_values(q), d_full[kept], atol=1e-5)  # GJK tolerance on far pairs
+        worst_dropped = min(worst_dropped, d_full[dropped].min())
+        if d_full.min() <= 0.05:
+            assert cut.min_distance(q) == pytest.approx(d_full.min(), abs=1e-5)
+    assert worst_dropped > 0.05
+
+
+def test_moving_a_culled_obstacle_into_reach_raises(robot):
+    scene = Scene([Obstacle.sphere("far", [1.5, 0, 0], 0.02), Obstacle.sphere("near", [0.2, 0.2, 0.1], 0.02)])
+    cm = CollisionModel(robot, scene, cull_beyond=0.05)
+    assert {p.other_name for p in cm.pairs if p.kind == "obstacle"} == {"near"}
+    q = np.zeros(4)
+    scene.move("far", [1.4, 0, 0])  # still out of reach: fine
+    cm.min_distance(q)
+    scene.move("far", [0.25, 0.0, 0.1])
+    with pytest.raises(RuntimeError, match="cull_beyond"):
+        cm.min_distance(q)
+
+
+def test_margin_beyond_the_culling_distance_is_refused(robot):
+    cm = CollisionModel(robot, Scene([Obstacle.sphere("s", [0.2, 0.2, 0.1], 0.02)]), cull_beyond=0.01)
+    with pytest.raises(ValueError, match="cull_beyond"):
+        cm.in_collision(np.zeros(4), margin=0.02)
+
+
+def test_segment_clear_against_a_dense_check(robot, rng, clutter_scene=None):
+    """Per-pair advancement: an accepted segment keeps every pair above its margin at 0.5 mm
+    sampling; a rejected one names a configuration that violates it."""
+    from alpha5_planner.benchmarks import load_scene
+
+    cm = CollisionModel(robot, load_scene("clutter"))
+    margin = 0.003
+    accepted = rejected = 0
+    for _ in range(60):
+        a, b = robot.random_q(rng), robot.random_q(rng)
+        if cm.min_distance(a) <= margin:
+            continue
+        b = a + rng.uniform(0.1, 0.6) * (b - a)
+        ok, bad = cm.segment_clear(a, b, margin)
+        if ok:
+            accepted += 1
+            assert min(cm.min_distance(q) for q in densify(np.array([a, b]), 0.0005)) > margin - 1e-9
+        else:
+            rejected += 1
+            assert cm.min_distance(bad) <= margin + 1e-12
+    assert accepted >= 5 and rejected >= 5
+
+
+def test_final_check_reach_filter_keeps_everything_the_arm_can_touch(robot, rng):
+    """_within_reach (the final check's own bound) drops only obstacles the arm never gets within 1 cm of."""
+    scene = _shell_scene(rng)
+    scene.move("s0", [0.21, 0.0, 0.05])  # moved: the filtered scene must keep the current pose
+    sub = _within_reach(robot, scene)
+    assert "s0" in sub and np.allclose(sub.pose("s0")[0], [0.21, 0.0, 0.05])
+    gone = [o.name for o in scene if o.name not in sub]
+    assert gone  # the bound does drop far obstacles
+    only_gone = CollisionModel(robot, Scene([scene.obstacle(n) for n in gone]), self_collision=False)
+    assert min(only_gone.min_distance(robot.random_q(rng)) for _ in range(300)) > 0.01
+
+
+def test_plan_in_far_clutter_is_checked_and_succeeds(robot, rng):
+    """With 300 far spheres, auto succeeds and the caller's wait covers the planner's time."""
+    obs = []
+    for k in range(300):
+        v = rng.normal(size=3)
+        obs.append(Obstacle.sphere(f"f{k}", v / np.linalg.norm(v) * rng.uniform(0.5, 1.2), 0.02))
+    scene = Scene(obs)
+    from alpha5_planner.benchmarks import load_queries
+
+    q = load_queries(scenes=["free"])[3]
+    a, b = q.start, q.goal
+    r = plan(robot, scene, a, b, method="auto", seed=1)
+    assert r.success and r.extras["path_check_ok"]
+    assert r.wait_s >= r.time_s + r.timings["check"]
+    assert PLAN_CULL_BEYOND > 0.003  # above every planner margin
