@@ -70,7 +70,7 @@ def test_margin_beyond_the_culling_distance_is_refused(robot):
 def test_segment_clear_against_a_dense_check(robot, rng, clutter_scene=None):
     """Per-pair advancement: an accepted segment keeps every pair above its margin at 0.5 mm
     sampling; a rejected one names a configuration that violates it."""
-    from alpha5_planner.benchmarks import load_scene
+    from alpha5_planner.benchmark import load_scene
 
     cm = CollisionModel(robot, load_scene("clutter"))
     margin = 0.003
@@ -109,7 +109,7 @@ def test_plan_in_far_clutter_is_checked_and_succeeds(robot, rng):
         v = rng.normal(size=3)
         obs.append(Obstacle.sphere(f"f{k}", v / np.linalg.norm(v) * rng.uniform(0.5, 1.2), 0.02))
     scene = Scene(obs)
-    from alpha5_planner.benchmarks import load_queries
+    from alpha5_planner.benchmark import load_queries
 
     q = load_queries(scenes=["free"])[3]
     a, b = q.start, q.goal
