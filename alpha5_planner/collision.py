@@ -370,45 +370,59 @@ class CollisionModel:
         Returns ``(ok, bad)``: ``bad`` is a configuration on the segment that violates a margin
         (the first one met by the advancement, or the midpoint), None if ``ok``.
         """
-        q_a = np.asarray(q_a, dtype=float)
-        dq = np.asarray(q_b, dtype=float) - q_a
+        return self._advance(np.array([q_a, q_b], dtype=float), margin, min_step)
+
+    def _advance(self, path: np.ndarray, margin: float, min_step: float = 5e-4) -> tuple[bool, np.ndarray | None]:
+        """Per-pair conservative advancement along a polyline (see :meth:`segment_clear`).
+
+        Each pair's certified slack is carried from one segment to the next (at a vertex the
+        pair's distance is at least ``margin_k + rate_k * (due_k - 1)``), so a path of many short
+        segments costs about as much as one segment of the same length."""
         P = len(self.pairs)
         if not P:
             return True, None
         if self._levers is None:
             self._levers = self.lever_bounds()
-        rate = self._levers @ np.abs(dq)  # [m] per unit of s
         margins = self.pair_margins(margin)
-        travel = float(np.abs(dq).sum()) * REACH_BOUND
-        ds_min = min_step / travel if travel > 0 else 1.0
-        if travel > 8 * min_step:
-            q_mid = q_a + 0.5 * dq
-            if self.in_collision(q_mid, margin):
-                return False, q_mid
-        with np.errstate(divide="ignore"):
-            inv_rate = np.where(rate > 0, 1.0 / rate, np.inf)
-        # s = 0: every pair, in one call
-        slack = self.distance_values(q_a) - margins
-        if slack.min() <= 0.0:
-            return False, q_a.copy()
-        due_at = slack * inv_rate  # each pair is certified on [0, due_at)
         model, data, gm, gd = self.model, self.data, self.geom_model, self.geom_data
         compute, results = self._compute_pair, self._results
         update = pin.updateGeometryPlacements
-        s = 0.0
-        while True:
-            nxt = float(due_at.min())
-            if nxt > 1.0:
-                return True, None
-            s = min(1.0, max(nxt, s + ds_min))
-            q = q_a + s * dq
-            update(model, data, gm, gd, q)
-            for k in np.flatnonzero(due_at <= s).tolist():
-                compute(gm, gd, k)
-                sl = results[k].min_distance - margins[k]
-                if sl <= 0.0:
-                    return False, q
-                due_at[k] = s + sl * inv_rate[k]
+        # coarse first: the midpoints of the long segments (a colliding shortcut usually fails there)
+        for q_a, q_b in zip(path[:-1], path[1:]):
+            if float(np.abs(q_b - q_a).sum()) * REACH_BOUND > 8 * min_step:
+                q_mid = 0.5 * (q_a + q_b)
+                if self.in_collision(q_mid, margin):
+                    return False, q_mid
+        lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
+        if lb.min() <= 0.0:
+            return False, path[0].copy()
+        for q_a, q_b in zip(path[:-1], path[1:]):
+            dq = q_b - q_a
+            rate = self._levers @ np.abs(dq)  # [m] per unit of s
+            travel = float(np.abs(dq).sum()) * REACH_BOUND
+            if travel == 0.0:
+                continue
+            ds_min = min_step / travel
+            with np.errstate(divide="ignore"):
+                inv_rate = np.where(rate > 0, 1.0 / rate, np.inf)
+            due_at = lb * inv_rate  # each pair is certified on [0, due_at)
+            s = 0.0
+            while True:
+                nxt = float(due_at.min())
+                if nxt > 1.0:
+                    break
+                s = min(1.0, max(nxt, s + ds_min))
+                q = q_a + s * dq
+                update(model, data, gm, gd, q)
+                for k in np.flatnonzero(due_at <= s).tolist():
+                    compute(gm, gd, k)
+                    sl = results[k].min_distance - margins[k]
+                    if sl <= 0.0:
+                        return False, q
+                    due_at[k] = s + sl * inv_rate[k]
+            moving = rate > 0
+            lb = np.where(moving, rate * (due_at - 1.0), lb)
+        return True, None
 
     def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":
         """Check a piecewise-linear joint path: limits, and every pair farther than ``margin`` [m].
@@ -429,12 +443,9 @@ class CollisionModel:
             if len(path) == 1:
                 ok = not self.in_collision(path[0], margin)
                 return PathCheck(ok, float("nan"), None if ok else path[0], 1, "" if ok else "collision")
-            for a, b in zip(path[:-1], path[1:]):
-                ok, bad = self.segment_clear(a, b, margin)
-                checked += 1
-                if not ok:
-                    return PathCheck(False, float("nan"), bad, checked, "collision")
-            return PathCheck(True, float("nan"), None, checked, "")
+            ok, bad = self._advance(path, margin)
+            checked = len(path) - 1
+            return PathCheck(ok, float("nan"), bad, checked, "" if ok else "collision")
         worst = float("inf")
         checked = 0
         uniform = self.self_margin_cap is None or margin <= self.self_margin_cap

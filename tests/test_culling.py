@@ -117,3 +117,28 @@ def test_plan_in_far_clutter_is_checked_and_succeeds(robot, rng):
     assert r.success and r.extras["path_check_ok"]
     assert r.wait_s >= r.time_s + r.timings["check"]
     assert PLAN_CULL_BEYOND > 0.003  # above every planner margin
+
+
+def test_check_path_carries_slack_across_vertices(robot, rng):
+    """A many-vertex path: check_path's verdict (slack carried from segment to segment) matches a
+    0.5 mm dense sampling whenever the sampling is clear of the margin by more than its step."""
+    from alpha5_planner.benchmark import load_scene
+
+    cm = CollisionModel(robot, load_scene("clutter"))
+    margin, agree, tested = 0.003, 0, 0
+    for _ in range(25):
+        a = robot.random_q(rng)
+        if cm.min_distance(a) <= margin:
+            continue
+        path = np.cumsum(np.vstack([a, rng.normal(scale=0.04, size=(30, 4))]), axis=0)
+        path = np.clip(path, robot.q_min, robot.q_max)
+        res = cm.check_path(path, margin=margin)
+        tested += 1
+        dense = min(cm.min_distance(q) for q in densify(path, 0.0005))
+        if res.ok:
+            assert dense > margin - 1e-9
+            agree += 1
+        else:
+            assert cm.min_distance(res.first_invalid) <= margin + 1e-12
+            agree += dense <= margin + 0.0005
+    assert tested >= 8 and agree == tested
