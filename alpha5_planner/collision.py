@@ -26,6 +26,40 @@ from .robot import Robot
 from .scene import Scene
 
 
+def _next_due_py(due_at, s, ds_min, idx):
+    nxt = float(due_at.min())
+    if nxt > 1.0:
+        return -1.0, 0
+    s = min(1.0, max(nxt, s + ds_min))
+    due = np.flatnonzero(due_at <= s)
+    idx[: len(due)] = due
+    return s, len(due)
+
+
+try:  # the advancement's per-step bookkeeping as one compiled loop (numba, optional: ``[fast]``)
+    from numba import njit
+
+    @njit(cache=True, nogil=True)
+    def _next_due(due_at, s, ds_min, idx):  # pragma: no cover - compiled
+        """Where the advancement goes next and which pairs are due there: ``(s, n)``, the due
+        pairs in ``idx[:n]``; ``(-1, 0)`` once every pair is certified past the segment's end."""
+        nxt = np.inf
+        for k in range(due_at.shape[0]):
+            if due_at[k] < nxt:
+                nxt = due_at[k]
+        if nxt > 1.0:
+            return -1.0, 0
+        s = min(1.0, max(nxt, s + ds_min))
+        n = 0
+        for k in range(due_at.shape[0]):
+            if due_at[k] <= s:
+                idx[n] = k
+                n += 1
+        return s, n
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    _next_due = _next_due_py
+
+
 @dataclass(frozen=True)
 class Pair:
     """One active pair. ``arm`` and ``other`` index the collision model's geometry objects."""
@@ -387,6 +421,8 @@ class CollisionModel:
         model, data, gm, gd = self.model, self.data, self.geom_model, self.geom_data
         compute, results = self._compute_pair, self._results
         update = pin.updateGeometryPlacements
+        idx = np.empty(P, dtype=np.int64)
+        next_due = _next_due
         # coarse first: the midpoints of the long segments (a colliding shortcut usually fails there)
         for q_a, q_b in zip(path[:-1], path[1:]):
             if float(np.abs(q_b - q_a).sum()) * REACH_BOUND > 8 * min_step:
@@ -408,13 +444,12 @@ class CollisionModel:
             due_at = lb * inv_rate  # each pair is certified on [0, due_at)
             s = 0.0
             while True:
-                nxt = float(due_at.min())
-                if nxt > 1.0:
+                s, n = next_due(due_at, s, ds_min, idx)
+                if n == 0:
                     break
-                s = min(1.0, max(nxt, s + ds_min))
                 q = q_a + s * dq
                 update(model, data, gm, gd, q)
-                for k in np.flatnonzero(due_at <= s).tolist():
+                for k in idx[:n].tolist():
                     compute(gm, gd, k)
                     sl = results[k].min_distance - margins[k]
                     if sl <= 0.0:

@@ -142,3 +142,15 @@ def test_check_path_carries_slack_across_vertices(robot, rng):
             assert cm.min_distance(res.first_invalid) <= margin + 1e-12
             agree += dense <= margin + 0.0005
     assert tested >= 8 and agree == tested
+
+
+def test_next_due_compiled_matches_numpy(rng):
+    from alpha5_planner.collision import _next_due, _next_due_py
+
+    for _ in range(50):
+        due = rng.uniform(0.0, 1.5, size=int(rng.integers(1, 40)))
+        s, ds = float(rng.uniform(0, 0.5)), float(rng.uniform(0, 0.2))
+        i1, i2 = np.empty(len(due), np.int64), np.empty(len(due), np.int64)
+        (s1, n1), (s2, n2) = _next_due(due, s, ds, i1), _next_due_py(due, s, ds, i2)
+        assert s1 == s2 and n1 == n2 and np.array_equal(i1[:n1], i2[:n2])
+        assert n1 == 0 or np.all(due[i1[:n1]] <= s1)
