@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
-"""Write urdf/alpha5.urdf from the parameter table in alpha5_planner/params.py.
+"""Write urdf/alpha5.urdf from the parameter table in alpha5_planner/params.py, and urdf/alpha5.srdf
+(planning groups and disabled link pairs) from the pair lists the collision model uses.
 
-Usage: python scripts/generate_urdf.py [--check] [--out PATH]
+Usage: python scripts/generate_urdf.py [--check] [--out PATH] [--srdf-out PATH]
 
-  --check     do not write; exit 1 if the committed file differs from the table
-  --out PATH  where to write (default: urdf/alpha5.urdf at the repository root)
+  --check          do not write; exit 1 if a committed file differs from what would be written
+  --out PATH       where to write the URDF (default: urdf/alpha5.urdf at the repository root)
+  --srdf-out PATH  where to write the SRDF (default: urdf/alpha5.srdf at the repository root)
 """
 
 from __future__ import annotations
@@ -16,22 +18,27 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from alpha5_planner.urdf import urdf_text  # noqa: E402
+from alpha5_planner.urdf import srdf_text, urdf_text  # noqa: E402
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="exit 1 if the file on disk differs from the table")
-    parser.add_argument("--out", type=Path, default=ROOT / "urdf" / "alpha5.urdf", help="output path")
+    parser.add_argument("--out", type=Path, default=ROOT / "urdf" / "alpha5.urdf", help="URDF output path")
+    parser.add_argument("--srdf-out", type=Path, default=ROOT / "urdf" / "alpha5.srdf", help="SRDF output path")
     args = parser.parse_args(argv)
-    text = urdf_text()
+    files = ((args.out, urdf_text()), (args.srdf_out, srdf_text()))
     if args.check:
-        same = args.out.exists() and args.out.read_text() == text
-        print(f"{args.out}: {'up to date' if same else 'DIFFERS from params.py; run scripts/generate_urdf.py'}")
-        return 0 if same else 1
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    print(f"wrote {args.out} ({len(text)} bytes)")
+        bad = 0
+        for path, text in files:
+            same = path.exists() and path.read_text() == text
+            bad += not same
+            print(f"{path}: {'up to date' if same else 'DIFFERS from the tables; run scripts/generate_urdf.py'}")
+        return 1 if bad else 0
+    for path, text in files:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        print(f"wrote {path} ({len(text)} bytes)")
     return 0
 
 

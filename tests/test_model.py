@@ -93,6 +93,7 @@ def test_urdf_ships_inside_the_wheel(tmp_path):
     (wheel,) = tmp_path.glob("alpha5_planner-*.whl")
     with zipfile.ZipFile(wheel) as z:
         assert z.read("alpha5_planner/urdf/alpha5.urdf").decode() == urdf_text()
+        assert z.read("alpha5_planner/urdf/alpha5.srdf") == (ROOT / "urdf" / "alpha5.srdf").read_bytes()
         # the benchmark's package data: its scenes and fixed queries, byte for byte
         data = ROOT / "alpha5_planner" / "benchmark" / "scenes"
         for name in ("free.toml", "tank_corner.toml", "clutter.toml", "queries.json"):
