@@ -174,7 +174,7 @@ def run_task(task: Task) -> dict:
     }
     if task.keep_path:
         rec["path"] = np.asarray(res.path, dtype=float).tolist()
-    rec["timing"] = {"plan_s": float(res.time_s), "total_s": time.perf_counter() - t0,
+    rec["timing"] = {"plan_s": float(res.time_s), "wait_s": float(res.wait_s), "total_s": time.perf_counter() - t0,
                      **{k: float(v) for k, v in res.timings.items()}}
     return rec
 

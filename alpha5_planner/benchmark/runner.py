@@ -90,6 +90,9 @@ def summarise(records: list[dict]) -> dict:
         "plan_time_ms_p50": _pct(times, 50),
         "plan_time_ms_p95": _pct(times, 95),
         "plan_time_ms_p50_success": _pct([1000.0 * r["timing"]["plan_s"] for r in ok], 50),
+        # what a caller of plan() waits: input checks, collision models, planner, final check
+        "wait_time_ms_p50": _pct([1000.0 * r["timing"]["wait_s"] for r in records if "wait_s" in r["timing"]], 50),
+        "wait_time_ms_p95": _pct([1000.0 * r["timing"]["wait_s"] for r in records if "wait_s" in r["timing"]], 95),
         "path_length_p50": _pct([r["path_length"] for r in ok], 50),
         "path_length_mean": float(np.mean([r["path_length"] for r in ok])) if ok else None,
         "min_clearance_p50": _pct([r["min_clearance"] for r in ok], 50),
@@ -203,15 +206,16 @@ def _f(v, fmt: str) -> str:
 
 def markdown_table(report: dict) -> str:
     rows = [
-        "| method | success | plan time p50 [ms] | p95 [ms] | path length p50 [rad] | min clearance p50 / min [mm] | smoothness p50 [1/rad] |",
-        "|---|---|---|---|---|---|---|",
+        "| method | success | plan time p50 [ms] | p95 [ms] | caller waits p50 / p95 [ms] | path length p50 [rad] | min clearance p50 / min [mm] | smoothness p50 [1/rad] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for m in report["methods"]:
         s = report[m]
         mc = "-" if s["min_clearance_p50"] is None else f"{s['min_clearance_p50'] * 1000:.1f} / {s['min_clearance_min'] * 1000:.1f}"
         rows.append(
             f"| {m} | {s['n_success']}/{s['n']} ({100 * s['success_rate']:.0f} %) | {_f(s['plan_time_ms_p50'], '.1f')} | "
-            f"{_f(s['plan_time_ms_p95'], '.1f')} | {_f(s['path_length_p50'], '.2f')} | {mc} | {_f(s['smoothness_p50'], '.1f')} |"
+            f"{_f(s['plan_time_ms_p95'], '.1f')} | {_f(s.get('wait_time_ms_p50'), '.1f')} / {_f(s.get('wait_time_ms_p95'), '.1f')} | "
+            f"{_f(s['path_length_p50'], '.2f')} | {mc} | {_f(s['smoothness_p50'], '.1f')} |"
         )
     return "\n".join(rows)
 
@@ -296,7 +300,7 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         + ", ".join(f"`{s}` ({v['n']})" for s, v in q["per_scene"].items())
         + f"; the straight joint-space line from start to goal collides for {100 * q['straight_line_collides']:.0f} % of them. "
         "Every path is judged by the same independent dense collision check in `plan()` (2 mm of arm-point motion); "
-        "plan time is the planner's own wall time; path length, clearance and smoothness are over successful queries.",
+        "plan time is the planner's own wall time, 'caller waits' the whole `plan()` call (input checks, collision models, the planner and the independent final check); path length, clearance and smoothness are over successful queries.",
         "",
         markdown_table(report),
         "",
