@@ -38,7 +38,7 @@ from ..exceptions import PlanningError
 from .queries import SCENE_NAMES, BenchmarkQuery, load_queries, query_stats
 
 #: Methods in the order the report lists them.
-DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect")
+DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect", "roboplan", "roboplan-as-is")
 #: The peer every other method is compared with.
 REFERENCE = "ompl-rrtconnect"
 
@@ -99,6 +99,8 @@ def summarise(records: list[dict]) -> dict:
         "min_clearance_min": min((r["min_clearance"] for r in ok if r["min_clearance"] is not None), default=None),
         "smoothness_p50": _pct([r["smoothness"] for r in ok], 50),
         "statuses": statuses,
+        # returned as a success by the planner, rejected by plan()'s independent dense check
+        "rejected_by_check": statuses.get("invalid path", 0),
     }
 
 
@@ -206,14 +208,14 @@ def _f(v, fmt: str) -> str:
 
 def markdown_table(report: dict) -> str:
     rows = [
-        "| method | success | plan time p50 [ms] | p95 [ms] | caller waits p50 / p95 [ms] | path length p50 [rad] | min clearance p50 / min [mm] | smoothness p50 [1/rad] |",
+        "| method | success (rejected by the check) | plan time p50 [ms] | p95 [ms] | caller waits p50 / p95 [ms] | path length p50 [rad] | min clearance p50 / min [mm] | smoothness p50 [1/rad] |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for m in report["methods"]:
         s = report[m]
         mc = "-" if s["min_clearance_p50"] is None else f"{s['min_clearance_p50'] * 1000:.1f} / {s['min_clearance_min'] * 1000:.1f}"
         rows.append(
-            f"| {m} | {s['n_success']}/{s['n']} ({100 * s['success_rate']:.0f} %) | {_f(s['plan_time_ms_p50'], '.1f')} | "
+            f"| {m} | {s['n_success']}/{s['n']} ({100 * s['success_rate']:.0f} %; {s.get('rejected_by_check', 0)}) | {_f(s['plan_time_ms_p50'], '.1f')} | "
             f"{_f(s['plan_time_ms_p95'], '.1f')} | {_f(s.get('wait_time_ms_p50'), '.1f')} / {_f(s.get('wait_time_ms_p95'), '.1f')} | "
             f"{_f(s['path_length_p50'], '.2f')} | {mc} | {_f(s['smoothness_p50'], '.1f')} |"
         )

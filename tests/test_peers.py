@@ -1,0 +1,47 @@
+"""The roboplan peers: the project-equivalent model agrees with the collision model, and every
+peer path is judged by plan()'s own dense check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("roboplan")
+
+from alpha5_planner.benchmark import load_queries, load_scene  # noqa: E402
+from alpha5_planner.benchmark.peers import roboplan_scene  # noqa: E402
+from alpha5_planner.collision import CollisionModel  # noqa: E402
+from alpha5_planner.planning import Status, plan  # noqa: E402
+
+
+@pytest.mark.parametrize("name", ["free", "tank_corner", "clutter"])
+def test_equivalent_model_agrees_with_the_collision_model(robot, rng, name):
+    """At random configurations roboplan's verdict on the equivalent model (margin 3 mm split
+    between arm and obstacles) is the project's ``min_distance <= 3 mm``, except within a hair of
+    the margin (the box corners the inflation leaves sharp)."""
+    scene = load_scene(name)
+    cm = CollisionModel(robot, scene)
+    rs = roboplan_scene(scene, "equivalent", 0.003)
+    disagree = 0
+    n = 400
+    for _ in range(n):
+        q = robot.random_q(rng)
+        d = cm.min_distance(q)
+        theirs = rs.hasCollisions(np.r_[q, 0.0])
+        if theirs != (d <= 0.003):
+            disagree += 1
+            assert abs(d - 0.003) < 0.002, (q, d, theirs)
+    assert disagree <= n // 100
+
+
+def test_peer_paths_go_through_the_dense_check(robot):
+    qs = [q for q in load_queries() if q.scene == "tank_corner"][:3]
+    scene = load_scene("tank_corner")
+    for method in ("roboplan", "roboplan-as-is"):
+        for q in qs:
+            r = plan(robot, scene, q.start, q.goal, method=method, seed=0, on_invalid="status")
+            assert r.status in (Status.SUCCESS, Status.INVALID_PATH, Status.NO_PATH)
+            assert np.allclose(r.path[0], q.start)
+            assert r.extras["path_check_ok"] == (r.status is not Status.INVALID_PATH) or r.status is Status.NO_PATH
+            if r.status is Status.SUCCESS:
+                assert np.allclose(r.path[-1], q.goal, atol=1e-6) and r.extras["path_check_ok"]
