@@ -456,7 +456,8 @@ class CollisionModel:
                         return False, q
                     due_at[k] = s + sl * inv_rate[k]
             moving = rate > 0
-            lb = np.where(moving, rate * (due_at - 1.0), lb)
+            with np.errstate(invalid="ignore"):  # inf * 0 on pairs that do not move: np.where keeps their lb
+                lb = np.where(moving, rate * (due_at - 1.0), lb)
         return True, None
 
     def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":

@@ -45,3 +45,32 @@ def test_peer_paths_go_through_the_dense_check(robot):
             assert r.extras["path_check_ok"] == (r.status is not Status.INVALID_PATH) or r.status is Status.NO_PATH
             if r.status is Status.SUCCESS:
                 assert np.allclose(r.path[-1], q.goal, atol=1e-6) and r.extras["path_check_ok"]
+
+
+def test_auto_escape_by_roboplan_is_certified_by_the_project_check(robot):
+    """On queries where the descent gets stuck, auto bridges with roboplan; the bridge passed the
+    project's check, and the whole path passes plan()'s independent dense check."""
+    scene = load_scene("clutter")
+    escaped = 0
+    for q in [q for q in load_queries() if q.scene == "clutter"][:6]:
+        r = plan(robot, scene, q.start, q.goal, method="auto", seed=0)
+        assert r.success and r.extras["path_check_ok"] and r.min_clearance > 0.0
+        for e in r.extras["escapes"]:
+            if e.get("planner") == "roboplan" and e["status"] == "success":
+                escaped += 1
+                assert "certified" in e["message"]
+    assert escaped >= 1
+
+
+def test_roboplan_bridge_refused_when_the_project_check_fails(robot, rng):
+    """bridge() returns None when roboplan's path does not pass the project's check (here asked
+    for an impossible 5 cm clearance), so auto falls back to OMPL."""
+    from alpha5_planner.planners.roboplan_rrt import bridge
+
+    q = [q for q in load_queries() if q.scene == "clutter"][0]
+    cm = CollisionModel(robot, load_scene("clutter"))
+    path, msg = bridge(cm, q.start, q.goal, 1.0, rng, certify_margin=0.05)
+    assert path is None and "failed the project's check" in msg
+    path, msg = bridge(cm, q.start, q.goal, 1.0, rng)
+    assert path is not None and cm.check_path(path, margin=0.001).ok
+    assert np.array_equal(path[0], q.start) and np.array_equal(path[-1], q.goal)

@@ -4,7 +4,10 @@
    steps). In free space and around most obstacles this alone reaches the goal, on a short path
    that keeps its distance from obstacles.
 2. **Escape** when the descent reports a local minimum: bridge the stuck configuration to the goal
-   with OMPL's RRT-Connect on this project's collision model (the escape respects obstacles, unlike
+   with roboplan's C++ RRT-Connect on the project-equivalent model, its path accepted only once the
+   project's own check certifies every edge (1 mm of clearance, as OMPL's bridge guarantees); if
+   roboplan is missing, finds nothing or its path fails the check, with OMPL's RRT-Connect on this
+   project's collision model (the escape respects obstacles, unlike
    the thesis's random walk). If the stuck configuration sits in a pocket that RRT-Connect cannot
    leave within its budget, bridge from the start instead.
 3. **Shorten and smooth** the whole path: greedy vertex reduction, random shortcuts and corner
@@ -42,6 +45,8 @@ class AutoOptions:
         partial_iterations: random one-joint shortcut attempts on a bridged path (see
             :func:`partial_shortcut`).
         corner_rounds: rounds of Chaikin corner rounding (0: none).
+        escape: "roboplan" (C++ RRT-Connect, certified by the project's check, OMPL as the
+            fallback) or "ompl" (OMPL's RRT-Connect on the project's collision model only).
     """
 
     pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=15))
@@ -52,12 +57,15 @@ class AutoOptions:
     shortcut_iterations: int = 30
     corner_rounds: int = 1
     partial_iterations: int = 20
+    escape: str = "roboplan"
 
     def __post_init__(self):
         if isinstance(self.pf, dict):
             object.__setattr__(self, "pf", PFOptions(**self.pf))
         if not (self.time_limit > 0 and self.margin >= 0 and self.resolution > 0):
             raise ValueError("AutoOptions: time_limit and resolution must be > 0, margin >= 0")
+        if self.escape not in ("roboplan", "ompl"):
+            raise ValueError(f"AutoOptions: escape must be 'roboplan' or 'ompl', got {self.escape!r}")
 
 
 def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margin: float) -> np.ndarray:
@@ -97,6 +105,12 @@ def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margi
     return p
 
 
+def _have_roboplan() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("roboplan") is not None
+
+
 def plan_auto(problem: Problem, options, rng) -> PlanResult:
     from .ompl_rrt import connect_result
     from .smoothing import smooth
@@ -117,6 +131,16 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
             budget = deadline - time.perf_counter()
             if budget <= 0:
                 break
+            if o.escape == "roboplan" and _have_roboplan():
+                from .roboplan_rrt import bridge as rp_bridge
+
+                rp_path, rp_msg = rp_bridge(collision, q_from, problem.q_goal, min(budget / 2, 1.0), rng, margin=o.margin)
+                escapes.append({"from": origin, "status": "success" if rp_path is not None else "no path found",
+                                "message": rp_msg, "planner": "roboplan"})
+                if rp_path is not None:
+                    bridge = rp_path
+                    path = np.vstack([path, bridge[1:]]) if origin == "stuck" else bridge
+                    break
             res = connect_result(collision, q_from, problem.q_goal, budget if origin == "start" else budget / 2, rng,
                                  margin=o.margin, resolution=o.resolution)
             escapes.append({"from": origin, "status": str(res.status), "message": res.message})
