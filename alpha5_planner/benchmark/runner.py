@@ -267,6 +267,22 @@ def write_plots(report: dict, records: list[dict], out_dir) -> list[Path]:
     plt.close(fig)
     paths.append(p)
 
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for m in methods:
+        ok = [r for r in by_m[m] if r["success"]]
+        if ok:
+            ax.scatter([r["path_length"] for r in ok], [1000 * r["timing"]["plan_s"] for r in ok], s=7, alpha=0.55, label=m)
+    ax.set_yscale("log")
+    ax.set_xlabel("path length [rad] (successes)")
+    ax.set_ylabel("plan time [ms]")
+    ax.set_title("Plan time against path length, one point per solved query")
+    ax.legend(fontsize=7, ncol=2, markerscale=2)
+    fig.tight_layout()
+    p = out_dir / "benchmark_time_vs_length.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+
     scenes = [s for s in SCENE_NAMES if s in report["queries"]["per_scene"]]
     fig, ax = plt.subplots(figsize=(7, 3.4))
     w = 0.8 / max(1, len(methods))
@@ -326,12 +342,18 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         ]
     else:
         lines.append("- `auto` was not run here, so its targets are not reported.")
-    lines += ["", "## Per scene", ""]
+    if "auto" in report and "roboplan" in report:
+        a, rp = report["auto"], report["roboplan"]
+        lines.append(
+            f"- `auto` plan time p50 {_f(a['plan_time_ms_p50'], '.1f')} ms against roboplan's {_f(rp['plan_time_ms_p50'], '.1f')} ms "
+            f"in the same run (target: at most roboplan's), p95 {_f(a['plan_time_ms_p95'], '.1f')} ms (target at most 60 ms); "
+            f"the caller of `plan()` waits p50 {_f(a.get('wait_time_ms_p50'), '.1f')} ms, p95 {_f(a.get('wait_time_ms_p95'), '.1f')} ms."
+        )
+    lines += ["", "## Per scene", "", "| method | scene | success (rejected by the check) | plan time p50 [ms] | path length p50 [rad] |", "|---|---|---|---|---|"]
     for m in report["methods"]:
-        per = report[m]["per_scene"]
-        lines.append(f"- `{m}`: " + ", ".join(
-            f"{s} {v['n_success']}/{v['n']}, p50 {_f(v['plan_time_ms_p50'], '.0f')} ms, length {_f(v['path_length_p50'], '.2f')} rad"
-            for s, v in per.items()))
+        for sc, v in report[m]["per_scene"].items():
+            lines.append(f"| {m} | {sc} | {v['n_success']}/{v['n']} ({v.get('rejected_by_check', 0)}) | "
+                         f"{_f(v['plan_time_ms_p50'], '.1f')} | {_f(v['path_length_p50'], '.2f')} |")
     lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots] + [""]
     lines += [
         "## How the peers are set up",
@@ -340,6 +362,15 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         "collision model as validity checker (margin 3 mm), motion checks every 4 mm of arm-point motion "
         "(`setStateValidityCheckingResolution` = 4 mm / (2 x 0.46 m x 9.74 rad)), then `PathSimplifier.simplifyMax`; "
         "5 s budget. See `alpha5_planner/planners/ompl_rrt.py`.",
+        "- `roboplan`: roboplan 0.7 (`pip install roboplan`; C++ RRT-Connect on the same Pinocchio 4.1 and Coal 3.0) with its "
+        "defaults (`RRTOptions(rrt_connect=True)`, 0.05 rad edge step with bisection, then `PathShortcutter`), on the "
+        "project-equivalent model the package writes (`alpha5_planner.planners.roboplan_rrt.equivalent_urdf` / `equivalent_srdf`: "
+        "every shape on its own link, capsules as a cylinder plus two spheres, the 3 mm margin split between arm and obstacles, "
+        "the project's self pairs only, obstacle-obstacle pairs off, half-spaces as 20 m boxes). Plan time excludes building "
+        "roboplan's scene (in `timings['setup']`).",
+        "- `roboplan-as-is`: the same planner on the shipped `urdf/alpha5.urdf` (URDF cylinders, no capsule caps) and "
+        "`urdf/alpha5.srdf`, obstacles as they are: what a user gets out of the box.",
+        "- mplib is not run: it bundles its own Pinocchio/FCL builds and would need its own environment; not set up here.",
         "- Seeds: every task's seed is derived from its content (`alpha5_planner.batch.Task.seed`), so reruns plan the same paths.",
         "",
     ]
