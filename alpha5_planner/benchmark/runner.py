@@ -160,7 +160,7 @@ def run_benchmark(
     options = options or {}
     tasks = [
         Task.make(q.start, q.goal, q.scene, m, options.get(m), tags={"query": q.id})
-        for m in run for q in queries
+        for q in queries for m in run  # interleaved: every method on a query before the next query (same machine load)
     ]
     if executor is None:
         executor = SerialExecutor() if workers <= 1 else None
