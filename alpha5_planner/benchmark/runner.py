@@ -354,6 +354,20 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         for sc, v in report[m]["per_scene"].items():
             lines.append(f"| {m} | {sc} | {v['n_success']}/{v['n']} ({v.get('rejected_by_check', 0)}) | "
                          f"{_f(v['plan_time_ms_p50'], '.1f')} | {_f(v['path_length_p50'], '.2f')} |")
+    far = docs_dir / "far-clutter-benchmark.json"
+    if far.exists():
+        fc = json.loads(far.read_text())
+        lines += ["", "## Far clutter", "",
+                  f"N spheres of 2 cm, {fc['r_min']} to {fc['r_max']} m from the base (out of the arm's reach), "
+                  f"{fc['rows'][0]['queries']} random free queries each, written by `scripts/bench_far_clutter.py` on {fc['date']} "
+                  f"(load average {', '.join(f'{x:.1f}' for x in fc['load_avg'])} on {fc['cpus']} CPUs). Pairs left after exact culling "
+                  "(`CollisionModel(cull_beyond=...)`), one distance query with culling (as `plan()` builds the model) and without, "
+                  "`auto`'s plan time and the caller's wait:", "",
+                  "| N | pairs kept | min_distance [us] | unculled [us] | auto p50 [ms] | caller waits p50 [ms] | success |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in fc["rows"]:
+            lines.append(f"| {r['n']} | {r['pairs']} | {r['min_distance_us_p50']:.1f} | {_f(r.get('min_distance_unculled_us_p50'), '.1f')} | "
+                         f"{r['auto_ms_p50']:.1f} | {r['auto_wait_ms_p50']:.1f} | {r['auto_success']}/{r['queries']} |")
     lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots] + [""]
     lines += [
         "## How the peers are set up",

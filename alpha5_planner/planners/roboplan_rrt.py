@@ -151,8 +151,9 @@ def _base_scene(kind: str, margin: float):
     return desc, srdf
 
 
-def roboplan_scene(scene, kind: str = "equivalent", margin: float = 0.003):
-    """A roboplan ``Scene`` of the arm (``kind``: "equivalent" or "as-is") and ``scene``'s obstacles."""
+def roboplan_scene(scene, kind: str = "equivalent", margin: float = 0.003, only=None):
+    """A roboplan ``Scene`` of the arm (``kind``: "equivalent" or "as-is") and ``scene``'s obstacles
+    (only those named in ``only``, if given)."""
     import coal
 
     rc, _ = _roboplan()
@@ -162,7 +163,7 @@ def roboplan_scene(scene, kind: str = "equivalent", margin: float = 0.003):
     h = margin / 2 if kind == "equivalent" else 0.0
     colour = np.array([0.8, 0.2, 0.2, 1.0])
     names = []
-    for o in scene:
+    for o in scene if only is None else (scene.obstacle(n) for n in only):
         p, R = scene.pose(o.name)
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, p
@@ -260,7 +261,9 @@ def bridge(collision, q_a, q_b, time_limit: float, rng, *, margin: float = 0.003
     roboplan finds nothing within ``time_limit`` [s] or its path fails the certification (the
     caller then falls back to OMPL on the project's model)."""
     rc, rr = _roboplan()
-    rs = roboplan_scene(collision.scene, "equivalent", margin)
+    # only the obstacles the collision model kept: the others provably never come within its
+    # culling distance (> margin) of the arm, and the path is certified by the project's check anyway
+    rs = roboplan_scene(collision.scene, "equivalent", margin, only=tuple(collision._obstacle_geom))
     seed = int(rng.integers(1, 2**31 - 1))
     rs.setRngSeed(seed)
     opts = rr.RRTOptions(group_name="arm", rrt_connect=True, max_planning_time=float(time_limit),
