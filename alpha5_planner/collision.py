@@ -150,9 +150,10 @@ class CollisionModel:
             lower = self._obstacle_lower_bounds(self.scene.names)  # (n_obstacles, n_arm)
             near = lower <= cull_beyond
             names = self.scene.names
-            keep = {names[k]: np.flatnonzero(near[k]).tolist() for k in np.flatnonzero(near.any(axis=1))}
-            self._culled = tuple(n for k, n in enumerate(names) if not near[k].any())
-            self._partial = {names[k]: np.flatnonzero(~near[k]) for k in np.flatnonzero(near.any(axis=1) & ~near.all(axis=1))}
+            any_near, all_near = near.any(axis=1), near.all(axis=1)
+            keep = {names[k]: np.flatnonzero(near[k]).tolist() for k in np.flatnonzero(any_near).tolist()}
+            self._culled = tuple(names[k] for k in np.flatnonzero(~any_near).tolist())
+            self._partial = {names[k]: np.flatnonzero(~near[k]) for k in np.flatnonzero(any_near & ~all_near).tolist()}
         for name in keep:
             p, R = self.scene.pose(name)
             go = pin.GeometryObject(f"obstacle:{name}", 0, 0, pin.SE3(R, p), self.scene.obstacle(name).geometry)
@@ -227,9 +228,10 @@ class CollisionModel:
         req, res = coal.DistanceRequest(), coal.DistanceResult()
         req.enable_signed_distance = True
         sphere_rows, sphere_pos, sphere_r = [], [], []
+        poses, obstacles = self.scene._poses, self.scene._obstacles  # read only, no copies
         for k, name in enumerate(names):
-            p, R = self.scene.pose(name)
-            geom = self.scene.obstacle(name).geometry
+            p, R = poses[name]
+            geom = obstacles[name].geometry
             if isinstance(geom, coal.Sphere):
                 sphere_rows.append(k)
                 sphere_pos.append(p)
