@@ -26,7 +26,8 @@ from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
 
 def add_arguments(parser) -> None:
     add_q_argument(parser, "--start", "start configuration (the arm must be there; the simulated arm and --emulator start there)")
-    add_q_argument(parser, "--goal", "goal configuration")
+    add_q_argument(parser, "--goal", "goal configuration (reached when |q - goal| < 2 deg, the norm of the whole "
+                   "joint vector: the thesis's tolerance)")
     add_deg_flag(parser)
     parser.add_argument("--scene", metavar="FILE.toml", required=True,
                         help="obstacles (TOML); obstacles with velocity = [vx, vy, vz] m/s (and until = T s) move")
@@ -85,6 +86,8 @@ def run(args) -> int:
         q_start = robot.check_q(q_from_args(args.start, args.deg), name="--start")
         q_goal = robot.check_q(q_from_args(args.goal, args.deg), name="--goal")
         scene = Scene.from_toml(args.scene)
+        from ._common import check_output
+        check_output(args.record, "--record")
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,
                                     lookahead=args.lookahead, hold_timeout=args.hold_timeout,
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,
@@ -134,7 +137,8 @@ def run(args) -> int:
     obs, ticks = R.sidecar_paths(record)
     print(f"alpha5 react: {result.outcome}: {result.message}")
     if not args.quiet:
-        print(f"{result.ticks} ticks, {result.replans} replans, min clearance {result.min_clearance * 1000:.1f} mm, "
+        print(f"{result.ticks} ticks, {result.replans} replans, "
+              f"obstacle clearance {result.min_clearance * 1000:.1f} mm (measured, arm-obstacle), "
               f"final {fmt_q(result.final_q, args.deg)}")
         print(f"timing: {result.timing.summary()}")
         print(f"recording: {record} (+ {obs.name}, {ticks.name})")
