@@ -643,11 +643,10 @@ def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 
 
         raise ConfigurationError(f"resolution must be a positive number of metres, got {resolution!r}")
     qs = densify(path, resolution)
-    out = []
-    for cm in (CollisionModel(robot, scene, self_collision=False), CollisionModel(robot, Scene(), self_collision=True)):
+
+    def smallest(cm):
         if not len(cm.pairs):
-            out.append((float("inf"), None, None))
-            continue
+            return float("inf"), None, None
         best, best_k, best_i = float("inf"), 0, 0
         for i, q in enumerate(qs):
             cm.sync()
@@ -656,6 +655,26 @@ def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 
             if d < best:
                 best, best_k, best_i = d, k, i
         p = cm.pairs[best_k]
-        out.append((float(best), (p.arm_name, p.other_name), qs[best_i].copy()))
+        return float(best), (p.arm_name, p.other_name), qs[best_i].copy()
+
+    # obstacles, exactly, without computing the pairs that cannot matter: pairs culled at c are
+    # farther than c everywhere, so a minimum <= c over the kept pairs is the minimum; if it is
+    # above c, cull again at that minimum (then it is exact); if nothing is kept, widen c
+    scene = scene if scene is not None else Scene()
+    obstacle = (float("inf"), None, None)
+    if len(scene):
+        c = 0.05
+        while True:
+            obstacle = smallest(CollisionModel(robot, scene, self_collision=False, cull_beyond=c))
+            if obstacle[0] <= c:
+                break
+            if np.isfinite(obstacle[0]):
+                obstacle = smallest(CollisionModel(robot, scene, self_collision=False, cull_beyond=obstacle[0]))
+                break
+            if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
+                obstacle = smallest(CollisionModel(robot, scene, self_collision=False))
+                break
+            c *= 4.0
+    out = [obstacle, smallest(CollisionModel(robot, Scene(), self_collision=True))]
     (do, po, qo), (ds, ps, qself) = out
     return Clearance(do, po, ds, ps, qo, qself)

@@ -154,3 +154,16 @@ def test_next_due_compiled_matches_numpy(rng):
         (s1, n1), (s2, n2) = _next_due(due, s, ds, i1), _next_due_py(due, s, ds, i2)
         assert s1 == s2 and n1 == n2 and np.array_equal(i1[:n1], i2[:n2])
         assert n1 == 0 or np.all(due[i1[:n1]] <= s1)
+
+
+def test_path_clearance_with_culling_equals_the_unculled_minimum(robot, rng):
+    """path_clearance culls exactly: its obstacle clearance is the unculled model's minimum over
+    the same densified path, also when every obstacle is far (nothing within the first cutoff)."""
+    from alpha5_planner.collision import path_clearance
+
+    for scene in (_shell_scene(rng, n=60), _shell_scene(rng, n=40, r_min=0.7, r_max=1.0)):
+        path = np.array([robot.random_q(rng) for _ in range(3)])
+        full = CollisionModel(robot, scene, self_collision=False)
+        want = min(full.min_distance(q) for q in densify(path, 0.004))
+        got = path_clearance(robot, scene, path, 0.004)
+        assert got.obstacle == pytest.approx(want, abs=1e-5)
