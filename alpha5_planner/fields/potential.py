@@ -150,10 +150,15 @@ def thesis_field(
     return PotentialField(collision, terms, exact=exact)
 
 
-def pf_field(robot: Robot, scene: Scene | None, q_goal, options, *, exact: bool = False) -> PotentialField:
-    """The project's field on the real link geometry (options: :class:`~alpha5_planner.planners.pf.PFOptions`)."""
-    # obstacle pairs that never come within the repulsive cutoff add nothing to the field: left out
-    collision = CollisionModel(robot, scene, self_collision=options.d0_self > 0, cull_beyond=max(float(options.d0), 0.0))
+def pf_field(robot: Robot, scene: Scene | None, q_goal, options, *, exact: bool = False, cull: bool = False) -> PotentialField:
+    """The project's field on the real link geometry (options: :class:`~alpha5_planner.planners.pf.PFOptions`).
+
+    ``cull``: leave out the obstacle pairs that never come within the repulsive cutoff over the
+    whole joint range (they add exactly nothing to the field); only for a scene whose obstacles do
+    not move while the field is used (a planning query), since a culled obstacle moved into reach
+    makes the next query raise."""
+    collision = CollisionModel(robot, scene, self_collision=options.d0_self > 0,
+                               cull_beyond=max(float(options.d0), 0.0) if cull else None)
     terms: list[FieldTerm] = [
         JointAttraction(
             q_goal=np.asarray(q_goal, dtype=float),

@@ -5,7 +5,8 @@
    that keeps its distance from obstacles.
 2. **Escape** when the descent reports a local minimum: bridge the stuck configuration to the goal
    with roboplan's C++ RRT-Connect on the project-equivalent model, its path accepted only once the
-   project's own check certifies every edge (1 mm of clearance, as OMPL's bridge guarantees); if
+   project's own check certifies every edge (``margin - resolution / 2`` of clearance, 1 mm by
+   default, what OMPL's bridge guarantees); if
    roboplan is missing, finds nothing or its path fails the check, with OMPL's RRT-Connect on this
    project's collision model (the escape respects obstacles, unlike
    the thesis's random walk). If the stuck configuration sits in a pocket that RRT-Connect cannot
@@ -20,6 +21,7 @@ path given time; a query it cannot solve within ``time_limit`` returns ``no path
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field
 
@@ -134,7 +136,11 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
             if o.escape == "roboplan" and _have_roboplan():
                 from .roboplan_rrt import bridge as rp_bridge
 
-                rp_path, rp_msg = rp_bridge(collision, q_from, problem.q_goal, min(budget / 2, 1.0), rng, margin=o.margin)
+                # certified as OMPL's bridge is: every pair farther than margin - resolution / 2
+                # a copy of the generator: the caller's stream (OMPL's seed, smoothing) is the same whether
+                # or not roboplan runs, so a failed roboplan attempt changes nothing downstream
+                rp_path, rp_msg = rp_bridge(collision, q_from, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng), margin=o.margin,
+                                            certify_margin=max(o.margin - o.resolution / 2, 0.0))
                 escapes.append({"from": origin, "status": "success" if rp_path is not None else "no path found",
                                 "message": rp_msg, "planner": "roboplan"})
                 if rp_path is not None:
