@@ -33,6 +33,10 @@ from .exceptions import ConfigurationError, PlanningError, SceneError, Trajector
 from .robot import Robot
 from .scene import Scene
 
+#: Arm-obstacle pairs that provably stay farther apart than this over the whole joint range are
+#: left out of the planners' collision model (exact culling, ``CollisionModel(cull_beyond=...)``) [m].
+PLAN_CULL_BEYOND = 0.05
+
 #: Success threshold of the thesis: |q - q_goal| < 2 deg (norm of the whole joint vector).
 GOAL_TOLERANCE = float(np.radians(2.0))  # [rad]
 
@@ -74,6 +78,8 @@ class PlanResult:
             (e.g. the mounting tube and the upper arm when folded; not an obstacle).
         self_pair: (arm shape, arm shape) of ``self_clearance``, or None.
         timings: named durations [s] (e.g. "descent", "escape", "smoothing", "check").
+        wait_s: wall time a caller of :func:`plan` waits [s]: input checks, collision models,
+            the planner and the independent final check (nan outside :func:`plan`).
         extras: planner-specific details (step sizes, escapes, ...).
     """
 
@@ -91,6 +97,7 @@ class PlanResult:
     self_pair: tuple | None = None
     timings: dict = field(default_factory=dict)
     extras: dict = field(default_factory=dict)
+    wait_s: float = float("nan")
 
     @property
     def success(self) -> bool:
@@ -166,6 +173,8 @@ PLANNERS: dict[str, str] = {
     "pf": "alpha5_planner.planners.pf:plan_pf",
     "auto": "alpha5_planner.planners.auto:plan_auto",
     "ompl-rrtconnect": "alpha5_planner.planners.ompl_rrt:plan_ompl_rrtconnect",
+    "roboplan": "alpha5_planner.planners.roboplan_rrt:plan_roboplan",
+    "roboplan-as-is": "alpha5_planner.planners.roboplan_rrt:plan_roboplan_as_is",
 }
 # pyroboplan's RRT-Connect is not a peer here: pyroboplan 1.3.1 pins pin==4.0.0, matplotlib==3.10.9
 # and toppra==0.6.3 (it would downgrade this project's Pinocchio) and pulls in drake and Mosek.
@@ -187,7 +196,7 @@ def get_planner(method: str) -> Callable:
     try:
         mod = importlib.import_module(module)
     except ModuleNotFoundError as e:
-        hint = {"ompl": "pip install ompl", "pyroboplan": "pip install pyroboplan"}.get(e.name or "", "")
+        hint = {"ompl": "pip install ompl", "pyroboplan": "pip install pyroboplan", "roboplan": "pip install roboplan"}.get(e.name or "", "")
         raise PlanningError(f"method {method!r} is not available here: {e}" + (f" ({hint})" if hint else "")) from e
     return getattr(mod, func)
 
@@ -247,6 +256,7 @@ def plan(
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
     """
+    t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
     planner = get_planner(method)
@@ -255,7 +265,7 @@ def plan(
     _check_resolution(check_resolution, "check_resolution")
     q_start = check_q_hint(robot, q_start, "q_start")
     q_goal = check_q_hint(robot, q_goal, "q_goal")
-    collision = CollisionModel(robot, scene)
+    collision = CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND)
     for q, what, status in ((q_start, "start", Status.INVALID_START), (q_goal, "goal", Status.INVALID_GOAL)):
         D = collision.distances(q)
         if D.min_distance <= 0.0:
@@ -274,7 +284,7 @@ def plan(
     # -- the independent check ----------------------------------------------------------------
     t1 = time.perf_counter()
     extras_in = dict(result.extras)
-    checker = extras_in.pop("_checker", None) or CollisionModel(robot, scene)
+    checker = extras_in.pop("_checker", None) or CollisionModel(robot, _within_reach(robot, scene))
     margin = float(extras_in.pop("_check_margin", 0.0))
     path = np.atleast_2d(np.asarray(result.path, dtype=float))
     status, message = result.status, result.message
@@ -304,8 +314,38 @@ def plan(
     timings["check"] = time.perf_counter() - t1
     return dataclasses.replace(
         result, status=status, message=message, path=path, time_s=elapsed, min_clearance=min_clear,
-        timings=timings, extras=extras, method=method, **clear_fields,
+        timings=timings, extras=extras, method=method, wait_s=time.perf_counter() - t_call, **clear_fields,
     )
+
+
+def _within_reach(robot: Robot, scene: Scene, keep_within: float = 0.01) -> Scene:
+    """The scene without the obstacles that no point of the arm can come within ``keep_within`` [m]
+    of, by a deliberately crude bound of its own (not the planners' culling): every arm point
+    stays within ``sum |joint placement offsets| + max shape reach`` of the world origin, the shape
+    reach taken from Coal's bounding boxes. The independent check runs on what is left."""
+    import coal
+
+    if not len(scene):
+        return scene
+    radius = float(sum(np.linalg.norm(robot.model.jointPlacements[i].translation) for i in range(1, robot.model.njoints)))
+    reach = 0.0
+    for g in robot.collision_model.geometryObjects:
+        g.geometry.computeLocalAABB()
+        reach = max(reach, float(np.linalg.norm(g.placement.translation) + np.linalg.norm(g.geometry.aabb_center) + g.geometry.aabb_radius))
+    ball = coal.Sphere(radius + reach)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    kept = []
+    for o in scene:
+        p, R = scene.pose(o.name)
+        res.clear()
+        if coal.distance(ball, coal.Transform3s(), o.geometry, coal.Transform3s(np.asarray(R, float), np.asarray(p, float)), req, res) <= keep_within:
+            kept.append(o)
+    if len(kept) == len(scene):
+        return scene
+    sub = Scene(kept, name=scene.name)
+    sub.time = scene.time
+    sub._poses = {o.name: scene.pose(o.name) for o in kept}  # where they are now
+    return sub
 
 
 # -- input checks shared by plan() and timed_trajectory() --------------------------------------
