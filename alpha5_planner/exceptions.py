@@ -41,6 +41,10 @@ class TrajectoryError(Alpha5Error, ValueError):
     """A path or trajectory that cannot be parameterised, or violates limits."""
 
 
+class ExecutionError(TrajectoryError):
+    """The setpoints that would be sent break a limit, a speed, or touch the scene or the arm itself."""
+
+
 class ProtocolError(Alpha5Error):
     """Base of the serial protocol's decoding errors."""
 
@@ -75,3 +79,11 @@ class FeedbackLostError(BridgeError):
 
 class ViewerError(Alpha5Error, ValueError):
     """Bad input to the viewer (a malformed plan or recording file, a bad option)."""
+
+
+class TrackingError(BridgeError):
+    """The measured arm left the band around its setpoints for too long; the arm was stopped."""
+
+
+class ImplausibleFeedbackError(FeedbackLostError):
+    """The arm's position replies stayed implausible (non-finite, out of travel, too fast, stale)."""

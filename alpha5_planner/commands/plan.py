@@ -56,7 +56,11 @@ def run(args) -> int:
           f"path length {result.path_length():.3f} rad, min clearance {result.min_clearance * 1000:.1f} mm")
     print(f"  end {fmt_q(result.path[-1], args.deg)}; goal {fmt_q(q_goal, args.deg)}")
     if args.out:
-        Path(args.out).write_text(json.dumps(result.to_json(), indent=1))
+        from ..execution import scene_fingerprint
+
+        doc = result.to_json()
+        doc["scene"] = scene_fingerprint(args.scene)  # replay checks it is given the same scene
+        Path(args.out).write_text(json.dumps(doc, indent=1))
         print(f"  wrote {args.out}")
     if args.trajectory_out:
         if not result.success:
