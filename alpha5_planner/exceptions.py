@@ -81,7 +81,7 @@ class ViewerError(Alpha5Error, ValueError):
     """Bad input to the viewer (a malformed plan or recording file, a bad option)."""
 
 
-class TrackingError(BridgeError):
+class TrackingLostError(BridgeError):
     """The measured arm left the band around its setpoints for too long; the arm was stopped."""
 
 

@@ -9,18 +9,24 @@ position mode keeps driving to its last setpoint, for ever. So the host must sto
   needs no knowledge of where the joint is, unlike a POSITION hold after feedback was lost) and
   then STANDBY, each sent twice, and never raises (the link may be the thing that failed).
 - :class:`SafetyGuard` wraps a streaming run: on any exception, Ctrl-C included, it calls
-  :func:`hold_and_standby` (with SIGINT ignored meanwhile, so a second Ctrl-C cannot cut the stop
-  short) and lets the exception go on.
+  :func:`hold_and_standby` (with SIGINT and SIGTERM ignored meanwhile, so a second Ctrl-C or kill
+  cannot cut the stop short: it always ends with STANDBY) and lets the exception go on.
+- :func:`port_lock` takes an exclusive lock on a serial device for the whole run, so a second
+  host (another ``alpha5 replay`` or ``react``) on the same port is refused instead of commanding
+  the arm too.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 import threading
 import time
 from collections.abc import Sequence
 
 from .. import params as P
+from ..exceptions import BridgeError
 from ..trajectory import Trajectory, check_limits
 from .protocol import Mode, mode_packet, velocity_packet
 
@@ -65,16 +71,55 @@ class SafetyGuard:
 
     def stop(self) -> None:
         """Hold and standby now (also used at the end of a run that should not stay powered)."""
-        main = threading.current_thread() is threading.main_thread()
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        try:
+        with uninterruptible():
             self.problems = hold_and_standby(self.transport, self.device_ids)
             self.stopped = True
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, old)
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         if exc_type is not None:
             self.stop()
         return False
+
+
+@contextlib.contextmanager
+def uninterruptible():
+    """Ignore SIGINT and SIGTERM inside the block (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+@contextlib.contextmanager
+def port_lock(url: str):
+    """Hold an exclusive lock on the serial device ``url`` for the block (no-op for socket:// or loop://).
+
+    Raises BridgeError if another process holds it (another alpha5 replay or react, or any tool
+    that locks the port, as pyserial's ``exclusive=True`` does). The lock is ``flock`` on the
+    device: released when the block ends or the process dies.
+    """
+    if "://" in url or not os.path.exists(url):
+        yield
+        return
+    import fcntl
+
+    try:
+        fd = os.open(url, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError as e:
+        raise BridgeError(f"cannot open serial port {url!r}: {e}") from e
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise BridgeError(
+                f"serial port {url} is in use by another program (another alpha5 replay or react?); "
+                "one host at a time may command the arm"
+            ) from None
+        yield
+    finally:
+        os.close(fd)
