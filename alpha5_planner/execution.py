@@ -50,11 +50,15 @@ from .trajectory import Trajectory
 
 #: Setpoint rates the streamer accepts [Hz]. Below 10 Hz the arm would cover more than a few
 #: degrees between setpoints (its motion between them stops being a short straight step); above
-#: 100 Hz four setpoints, four requests and four answers no longer fit a period at 115200 baud.
-RATE_RANGE = (10.0, 100.0)
+#: 60 Hz four setpoints, four requests and four answers (about 108 bytes, 9.4 ms at 115200 baud, 10 bits
+#: a byte) no longer fit the 60 % of a period the streamer waits for its answers.
+RATE_RANGE = (10.0, 60.0)
 #: Leads the streamer accepts [s]: 0 (no feed-forward) up to three times the position-loop time
 #: constant the emulator models (0.1 s). A lead whose first step is too fast is refused by the check.
 LEAD_RANGE = (0.0, 0.3)
+#: The position loop's lag the tracking band allows for, whatever the lead [s] (the emulator's
+#: time constant, 1 / its position gain of 10 per second).
+LOOP_LAG = 0.1
 #: Relative tolerance on speed and acceleration limits [-] (rounding of the sampled curve).
 REL_TOL = 1e-3
 #: How far a trajectory CSV's curve may swing outside the positions of two consecutive samples [rad].
@@ -112,9 +116,10 @@ class Schedule:
 
     def band(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Per joint, the interval the arm is expected in at tick ``k`` [rad]: between the
-        reference a lead behind, the reference, and the setpoint (a lead ahead)."""
+        reference ``max(lead, LOOP_LAG)`` behind (a position loop lags), the reference, and the
+        setpoint (a lead ahead)."""
         k = min(max(int(k), 0), len(self) - 1)
-        behind = self.trajectory.evaluate(max(self.t[k] - self.lead, 0.0))[0]
+        behind = self.trajectory.evaluate(max(self.t[k] - max(self.lead, LOOP_LAG), 0.0))[0]
         pts = np.vstack([behind, self.ref[k], self.q[k]])
         return pts.min(axis=0), pts.max(axis=0)
 

@@ -5,14 +5,16 @@ Same options as ``alpha5 replay`` (``--help`` lists them), plus ``--probe``, whi
 device who it is and where it stands, and sends no setpoint::
 
     python scripts/replay.py --probe --port /dev/ttyUSB0
-    python scripts/replay.py plan.json --port /dev/ttyUSB0 --record out/arm-run.csv --mat
+    python scripts/replay.py plan.json --scene tank.toml --port /dev/ttyUSB0 --record out/arm-run.csv --mat
 
 Checklist for the day the bridge meets the arm:
 
 1. Arm powered, in the water or clamped, nothing within reach of it. Someone holds the power switch.
 2. ``--probe``: five devices answer (0x01 jaws .. 0x05 base), positions look right, voltage sane.
 3. The plan's start is where the arm is (the replay refuses to start more than 2 degrees off;
-   ``--approach`` moves there in a straight joint-space line at half speed: check that line).
+   ``--approach`` moves there in a straight joint-space line at half speed, checked with the rest).
+   Give the scene the plan was made in (``--scene``): the exact setpoints are checked against it,
+   the limits, the speeds and the arm itself before the first byte (docs/bridge.md).
 4. First run slowly: ``--speed-fraction 0.3``. RS-485 adapters: ``--half-duplex``.
 5. Ctrl-C at any time: the arm is told to hold still and standby, the recording keeps every sample.
 6. Look at the tracking-error table and the plot; tune ``--lead`` (about the arm's position-loop
