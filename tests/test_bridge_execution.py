@@ -25,12 +25,12 @@ import pytest
 
 import alpha5_planner
 from alpha5_planner import params as P
-from alpha5_planner.benchmarks import load_queries, scenes_dir
+from alpha5_planner.benchmark.queries import load_queries, scenes_dir
 from alpha5_planner.bridge.emulator import Emulator, Faults
 from alpha5_planner.bridge.protocol import Mode, PacketID, encode_floats
 from alpha5_planner.cli import main
 from alpha5_planner.collision import CollisionModel
-from alpha5_planner.execution import scene_fingerprint
+from alpha5_planner.execution import checker, scene_fingerprint
 from alpha5_planner.planning import plan
 from alpha5_planner.scene import Scene
 from alpha5_planner.trajectory import Trajectory, time_parameterize
@@ -97,22 +97,29 @@ def tank_plans(robot, tank, tmp_path_factory):
 
 
 def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None):
-    """Run ``alpha5 replay ARGS --port PTY`` against an in-process emulator at ``q0``; sample it.
+    """Run ``alpha5 replay ARGS --port PTY`` as its own process against an emulator at ``q0`` in this
+    one (so the sampling does not compete with the replay for the interpreter); sample the emulator.
 
-    Returns ``(exit code, sampled joints (N, 4), the emulator's received packets)``.
+    Returns ``(exit code, sampled joints (N, 4), the emulator's received packets)``; the replay's
+    stdout and stderr are printed (pytest's capsys sees them).
     """
     with Emulator(initial_q=q0, faults=faults) as emu:
         path = emu.start_pty()
         if prepare is not None:
             prepare(emu)
         s = Sampler(emu)
+        proc = replay_process([*args, "--port", path])
         try:
-            rc = main(["replay", *map(str, args), "--port", path, "--no-plot"])
+            out, err = proc.communicate(timeout=120)
             time.sleep(0.05)
         finally:
+            if proc.poll() is None:
+                proc.kill()
             q = s.stop()
         received = list(emu.received)
-    return rc, q, received
+    sys.stdout.write(out)
+    sys.stderr.write(err)
+    return proc.returncode, q, received
 
 
 def setpoints(received, device: int) -> tuple[np.ndarray, np.ndarray]:
@@ -415,7 +422,7 @@ def test_the_tracking_guard_stops_an_arm_that_falls_behind(robot, tmp_path):
         with Transport(port) as tr, CsvRecorder(tmp_path / "r.csv") as rec:
             guard = SafetyGuard(tr)
             with pytest.raises(TrackingLostError) as e:
-                stream(tr, traj, config=StreamConfig(), recorder=rec, guard=guard, robot=robot)
+                stream(tr, traj, config=StreamConfig(), recorder=rec, guard=guard, check=checker(robot, None))
         time.sleep(0.05)
         modes = {d: emu.state(d).mode for d in P.DEVICE_IDS}
     msg = str(e.value)

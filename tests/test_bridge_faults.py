@@ -86,7 +86,7 @@ def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
     with EmulatorProcess(emulator_args("--stop-answering-after", "1.0", "--log", str(log))) as emu:
         t0 = time.monotonic()
         rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file),
-                   "--feedback-timeout", str(timeout)])
+                   "--feedback-timeout", str(timeout), "--no-scene-check"])
         elapsed = time.monotonic() - t0
         events = wait_for_standby(log)  # the emulator may lag on a busy machine: let it read all
     err = capsys.readouterr().err
@@ -125,7 +125,7 @@ def test_sigint_during_a_replay_holds_and_stands_by(tmp_path):
     with EmulatorProcess(emulator_args("--log", str(log))) as emu:
         proc = subprocess.Popen(
             [sys.executable, "-m", "alpha5_planner", "replay", str(traj), "--port", emu.path,
-             "--record", str(rec_file), "--no-plot"],
+             "--record", str(rec_file), "--no-plot", "--no-scene-check"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         )
         try:
@@ -178,7 +178,7 @@ def test_trajectory_outside_the_limits_is_refused_before_a_byte_is_sent(tmp_path
         cases = [(bad, "joint 'elbow' position"), (fast, "joint 'wrist' speed"),
                  (failed, "the plan did not succeed"), (outside, "joint 'wrist' position")]
         for f, why in cases:
-            rc = main(["replay", str(f), "--port", port, "--record", str(tmp_path / "r.csv")])
+            rc = main(["replay", str(f), "--port", port, "--record", str(tmp_path / "r.csv"), "--no-scene-check"])
             err = capsys.readouterr().err
             assert rc == 2, err
             assert "refused, nothing was sent" in err and why in err
@@ -197,7 +197,7 @@ def test_the_link_vanishing_mid_stream_is_reported_and_the_recording_kept(tmp_pa
     rec_file = tmp_path / "rec.csv"
     with EmulatorProcess(emulator_args()) as emu:
         threading.Timer(0.8, emu.proc.kill).start()  # the cable is pulled
-        rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file), "--no-plot"])
+        rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file), "--no-plot", "--no-scene-check"])
     err = capsys.readouterr().err
     assert rc == 1
     assert "failed" in err and "the hold and standby commands could not all be sent" in err

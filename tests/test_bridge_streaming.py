@@ -24,6 +24,7 @@ def write_plan(path, points_deg, success=True):
     path.write_text(json.dumps({
         "status": "reached" if success else "stuck", "success": success,
         "path": np.radians(points_deg).tolist(), "iterations": len(points_deg), "time_s": 0.01,
+        "scene": None,  # planned in free space
     }))
     return path
 
@@ -100,7 +101,7 @@ def test_replay_on_the_in_process_emulator_with_a_trajectory_csv_half_duplex(tmp
     traj = time_parameterize(np.radians([(100, 100, 100, 100), (110, 95, 105, 120)]), v_max=P.V_MAX * 0.8)
     traj.to_csv(tmp_path / "traj.csv")
     rc = main(["replay", str(tmp_path / "traj.csv"), "--emulator", "--record", str(tmp_path / "r.csv"),
-               "--no-plot", "--rate", "40", "--half-duplex"])
+               "--no-plot", "--rate", "40", "--half-duplex", "--no-scene-check"])
     out = capsys.readouterr().out
     assert rc == 0, out
     rec = load_recording(tmp_path / "r.csv")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from alpha5_planner import params as P
-from alpha5_planner.benchmarks import scenes_dir
+from alpha5_planner.benchmark.queries import scenes_dir
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import ExecutionError
 from alpha5_planner.execution import (

@@ -100,14 +100,24 @@ class BridgeArm:
     On construction asks every joint for its POSITION (with retries; :attr:`last`). ``exchange()``
     writes the setpoints and asks every joint for its POSITION in one burst, waiting up to
     ``reply_timeout`` [s]; an incomplete answer counts in :attr:`missed` and names the silent
-    devices in :attr:`quiet`. ``read()`` is an exchange without setpoints that reuses the last
-    positions on an incomplete answer, and after ``feedback_timeout`` [s] without a complete one
-    raises :class:`FeedbackLostError`. ``stop()`` is the bridge's hold and standby (:attr:`guard`, a
+    devices in :attr:`quiet`. At connect the reply time is measured (:meth:`_measure_reply_age`):
+    an arm that answers later than ``max_reply_age`` [s] is refused, as its streamed positions
+    would be stale (None: not measured). A complete answer is believed only if it is plausible
+    (:func:`~.schedule.plausible_reply`: finite, inside the travel, consistent with
+    the last believed reading and the rated speed). An implausible answer is returned as None, counted in :attr:`implausible` (the
+    reason in :attr:`last_problem`), and ``max_implausible`` of them in a row raise
+    :class:`ImplausibleFeedbackError`. :attr:`fresh` tells whether the last exchange was believed.
+    ``read()`` is an exchange without setpoints that reuses the last positions on an incomplete or
+    unbelieved answer, and after ``feedback_timeout`` [s] without a believed one raises
+    :class:`FeedbackLostError`. ``stop()`` is the bridge's hold and standby (:attr:`guard`, a
     :class:`~.safety.SafetyGuard`, also usable as a context manager around a run).
     """
 
     def __init__(self, transport, *, device_ids: Sequence[int] = P.DEVICE_IDS, reply_timeout: float = 0.006,
-                 feedback_timeout: float = 0.3, guard=None) -> None:
+                 feedback_timeout: float = 0.3, guard=None, max_reply_age: float | None = 0.08,
+                 max_implausible: int = 5) -> None:
+        from ..exceptions import ImplausibleFeedbackError
+        from .schedule import plausible_reply
         from .safety import SafetyGuard
 
         self.transport = transport
@@ -115,23 +125,90 @@ class BridgeArm:
         self.guard = guard or SafetyGuard(transport, self.device_ids)
         self.reply_timeout = reply_timeout
         self.feedback_timeout = feedback_timeout
+        self.max_reply_age = max_reply_age
+        self.max_implausible = max_implausible
         self._queries = [(d, (PacketID.POSITION,)) for d in self.device_ids]
         self.last = read_positions(transport, self.device_ids)
+        ok, why = plausible_reply(self.last)
+        if not ok:
+            raise ImplausibleFeedbackError(f"the arm's first position reading is implausible: {why}; nothing was sent")
         self._last_time = time.monotonic()
+        self._last_sent = self._last_time - 1.0  # the start-up reads: retried, up to a second ago
+        #: the slowest answer to a lone request at connect [s]
+        self.reply_age = self._measure_reply_age() if max_reply_age is not None else math.nan
         self.missed = 0
+        self.implausible = 0
+        self._implausible_run = 0
+        self.last_problem = ""
+        self.fresh = True
         self.quiet: tuple[int, ...] = ()
 
+    def _measure_reply_age(self, probes: int = 3, quiet: float = 0.25) -> float:
+        """Time a device takes to answer a lone request [s]; raise if over ``max_reply_age``.
+
+        The Reach protocol has no sequence numbers: a late answer passes for the answer to a later
+        request, and the positions streamed would be that old. So the reply time is measured where
+        no earlier request can still be answered: after the line has been quiet for ``quiet``
+        seconds, one request at a time, each awaited up to a second.
+        """
+        from ..exceptions import ImplausibleFeedbackError
+
+        def last_arrival():
+            times = [lt[0] for d in self.device_ids if (lt := self.transport.latest(d, PacketID.POSITION))]
+            return max(times, default=-math.inf)
+
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() - last_arrival() < quiet and time.monotonic() < deadline:
+            time.sleep(0.02)  # late answers of the start-up reads still coming
+        worst = 0.0
+        for k in range(probes):
+            d = self.device_ids[k % len(self.device_ids)]
+            sent = time.monotonic()
+            (answer,), (arrived,) = self.transport.request_many([(d, (PacketID.POSITION,))], timeout=1.0,
+                                                                 return_times=True)
+            if PacketID.POSITION not in answer:
+                raise FeedbackLostError(f"device 0x{d:02X} did not answer a position request within 1 s")
+            worst = max(worst, arrived - sent)
+        if worst > self.max_reply_age:
+            raise ImplausibleFeedbackError(
+                f"the arm answers a position request after {1000 * worst:.0f} ms (at most "
+                f"{1000 * self.max_reply_age:.0f} ms): streamed positions would be that old (stale); nothing was sent")
+        return worst
+
     def exchange(self, packets=()) -> tuple[np.ndarray | None, float]:
+        from ..exceptions import ImplausibleFeedbackError
+        from .schedule import plausible_reply
+
+        sent = time.monotonic()
         answers, arrived = self.transport.request_many(self._queries, timeout=self.reply_timeout,
                                                        extra=list(packets), return_times=True)
         got = [a.get(PacketID.POSITION) for a in answers]
         if any(g is None for g in got):
             self.missed += 1
             self.quiet = tuple(d for d, g in zip(self.device_ids, got) if g is None)
+            self.fresh = False
             return None, math.nan
-        self.last = np.array([g.floats()[0] for g in got])
-        self._last_time = time.monotonic()
         self.quiet = ()
+        q = np.array([g.floats()[0] for g in got])
+        when = float(np.max(arrived))
+        # the last believed reading was measured no earlier than its request went out, this one no
+        # later than it arrived: the joints moved for at most that long (a stalled host, whose
+        # stamps come late, never makes a real motion look too fast)
+        ok, why = plausible_reply(q, q_prev=self.last, dt=when - self._last_sent)
+        if not ok:
+            self.implausible += 1
+            self._implausible_run += 1
+            self.last_problem = why
+            self.fresh = False
+            if self._implausible_run >= self.max_implausible:
+                raise ImplausibleFeedbackError(
+                    f"{self._implausible_run} implausible position answers in a row ({self.implausible} in all): {why}")
+            return None, math.nan
+        self._implausible_run = 0
+        self.fresh = True
+        self.last = q
+        self._last_time = when
+        self._last_sent = sent
         return self.last.copy(), float(np.mean(arrived))
 
     def read(self) -> np.ndarray:
@@ -139,8 +216,9 @@ class BridgeArm:
             silent = time.monotonic() - self._last_time
             if silent > self.feedback_timeout:
                 quiet = [f"0x{d:02X}" for d in self.quiet]
-                raise FeedbackLostError(f"no position feedback from device(s) {', '.join(quiet)} for "
-                                        f"{silent:.2f} s (timeout {self.feedback_timeout:.2f} s)")
+                why = f"; last implausible answer: {self.last_problem}" if self.last_problem else ""
+                raise FeedbackLostError(f"no position feedback{' from device(s) ' + ', '.join(quiet) if quiet else ''} "
+                                        f"for {silent:.2f} s (none plausible; timeout {self.feedback_timeout:.2f} s){why}")
         return self.last.copy()
 
     def send(self, packets) -> None:

@@ -71,6 +71,9 @@ def add_arguments(parser) -> None:
 
 
 def _sigterm(signum, frame):
+    # the first Ctrl-C or SIGTERM stops the run; any further one is ignored until the arm is stopped
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
 
 
@@ -97,7 +100,7 @@ def run(args) -> int:
     if not args.quiet:
         print(f"react: {fmt_q(q_start, args.deg)} -> {fmt_q(q_goal, args.deg)} around {scene.name} "
               f"({len(scene)} obstacles, {sum(o.moving for o in scene)} moving) at {options.rate_hz:g} Hz")
-    previous = signal.signal(signal.SIGTERM, _sigterm)
+    previous = {s: signal.signal(s, _sigterm) for s in (signal.SIGINT, signal.SIGTERM)}
     emu = None
     try:
         if args.simulate:
@@ -116,7 +119,9 @@ def run(args) -> int:
                 url = args.port
             tol = args.start_tolerance
             tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
-            with Transport(url, half_duplex=args.half_duplex) as transport:
+            from ..bridge.safety import port_lock
+
+            with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:  # one host per port
                 result = R.run_bridge(robot, scene, transport, q_goal, options, q_start=q_start,
                                       start_tolerance=tol, record=record)
     except KeyboardInterrupt:
@@ -128,7 +133,8 @@ def run(args) -> int:
         print(f"alpha5 react: error: {e}{kept}", file=sys.stderr)
         return 1 if record.exists() else 2
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
         if emu is not None:
             emu.stop()
     obs, ticks = R.sidecar_paths(record)

@@ -1,15 +1,24 @@
 """``alpha5 replay``: move the arm (or the emulator) through a plan or trajectory and record it.
 
-Input: the JSON that ``alpha5 plan --out`` writes (a geometric path, time-parameterised here at
-``--speed-fraction`` of the rated speeds) or a trajectory CSV
-(``t,base,shoulder,elbow,wrist,v_base,...``). A trajectory that leaves the joint limits or exceeds
-the rated speeds is refused before the port is even opened. Then the trajectory is streamed at
-``--rate`` Hz, recorded to ``--record`` as it goes, and the tracking error and a plot of
-commanded against measured joints are written.
+Input: the JSON that ``alpha5 plan --out`` writes (a geometric path, re-timed here at
+``--speed-fraction`` of the rated speeds through the collision-checked
+``planning.timed_trajectory``) or a trajectory CSV (``t,base,shoulder,elbow,wrist,v_base,...``).
+A plan records the scene it was planned in (path and sha256); it is replayed only with that scene
+(``--scene``), unless ``--no-scene-check``; a CSV records none, so it needs ``--scene`` or
+``--no-scene-check`` too (then it is checked against the arm itself only).
 
-Exit status: 0 done and settled at the goal; 1 stopped by a fault (feedback lost, port error)
-or not settled; 2 refused before anything was sent; 130 interrupted (Ctrl-C or SIGTERM). On a
-fault or an interruption the arm is commanded to hold still and standby, and the port is closed.
+What is sent is what is checked (:mod:`alpha5_planner.execution`): the exact setpoints the
+streamer will send at ``--rate`` and ``--lead`` are checked against the joint limits (the model's
+and, once read from it, the arm's own), the speeds and accelerations, the scene and the arm
+itself, densely, first from the trajectory's start before the port is opened and again from the
+arm's measured position before the first setpoint. Then the setpoints are streamed (never
+skipping one: a stalled host pauses the trajectory), recorded to ``--record`` as they go, and the
+tracking error and a plot of commanded against measured joints are written.
+
+Exit status: 0 done and settled at the goal; 1 stopped by a fault (feedback lost or implausible,
+tracking lost, port error or in use) or not settled; 2 refused before anything was sent; 130
+interrupted (Ctrl-C or SIGTERM; further signals are ignored until the arm is stopped). On a fault
+or an interruption the arm is commanded to hold still and standby, and the port is closed.
 """
 
 from __future__ import annotations
@@ -35,7 +44,16 @@ def add_arguments(parser) -> None:
                         help="replay on an in-process emulator started at the trajectory's start")
     parser.add_argument("--record", metavar="FILE.csv", required=True,
                         help="recording CSV (t, cmd_*, meas_*), written and flushed sample by sample")
-    parser.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="setpoint and polling rate [Hz] (default 50)")
+    parser.add_argument("--scene", metavar="FILE.toml",
+                        help="the obstacles the setpoints are checked against; a plan JSON must be replayed in the scene "
+                        "it was planned in (its path and sha256 are in the plan)")
+    parser.add_argument("--no-scene-check", action="store_true",
+                        help="replay a plan without its recorded scene, or in another one (the setpoints are still checked "
+                        "against --scene if given, and against the arm itself)")
+    parser.add_argument("--margin", type=float, default=0.0, metavar="M",
+                        help="clearance the checked setpoints keep from the scene and the arm itself [m] (default 0)")
+    parser.add_argument("--rate", type=float, default=50.0, metavar="HZ",
+                        help="setpoint and polling rate [Hz], 10 to 60 (default 50)")
     parser.add_argument("--plot", metavar="FILE.png", help="figure of commanded vs measured joints (default: the recording's name with .png)")
     parser.add_argument("--no-plot", action="store_true", help="do not write the figure")
     parser.add_argument("--npz", nargs="?", const="", metavar="FILE.npz",
@@ -49,7 +67,10 @@ def add_arguments(parser) -> None:
                         help="plan input only: time parameterisation (default toppra: smooth and time-optimal)")
     parser.add_argument("--lead", type=float, default=0.1, metavar="S",
                         help="velocity feed-forward: setpoints lead the reference by S seconds along its velocity "
-                        "(about the arm's position-loop time constant; 0 turns it off; default 0.1)")
+                        "(about the arm's position-loop time constant; 0 to 0.3, 0 turns it off; default 0.1)")
+    parser.add_argument("--tracking-tolerance", type=float, default=None, metavar="ANGLE",
+                        help="stop the arm (hold, standby, exit 1) when a joint stays this far outside where its "
+                        "setpoints put it for 3 ticks (default 3 deg; radians, or degrees with --deg)")
     parser.add_argument("--feedback-timeout", type=float, default=0.5, metavar="S",
                         help="stop the arm (hold, standby) when position feedback stops for S seconds (default 0.5)")
     parser.add_argument("--settle-timeout", type=float, default=3.0, metavar="S",
@@ -67,17 +88,32 @@ def add_arguments(parser) -> None:
     add_deg_flag(parser)
 
 
-def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: str = "toppra"):
-    """A Trajectory from a plan JSON (time-parameterised here) or a trajectory CSV."""
-    from .. import params as P
-    from ..exceptions import TrajectoryError
+def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: str = "toppra", scene_path=None,
+                    no_scene_check: bool = True, robot=None, scene=None):
+    """A Trajectory from a plan JSON (re-timed through ``planning.timed_trajectory``) or a trajectory CSV.
+
+    A plan's recorded scene is checked against ``scene_path`` (see
+    :func:`alpha5_planner.execution.check_plan_scene`) unless ``no_scene_check``; a CSV must not
+    swing between its samples (:func:`alpha5_planner.execution.check_csv_curve`).
+    """
+    import dataclasses
+
+    from ..exceptions import ExecutionError, TrajectoryError
+    from ..execution import check_csv_curve, check_plan_scene
+    from ..planning import timed_trajectory
+    from ..robot import load_robot
     from ..trajectory import Trajectory, time_parameterize
 
     path = Path(path)
     if not path.exists():
         raise TrajectoryError(f"no such file: {path}")
     if path.suffix.lower() == ".csv":
-        return Trajectory.from_csv(path)
+        if scene_path is None and not no_scene_check:
+            raise ExecutionError(f"{path}: a trajectory CSV does not record the scene it was made for; give --scene, "
+                                 "or --no-scene-check to check it against the arm itself only")
+        traj = Trajectory.from_csv(path)
+        check_csv_curve(traj)
+        return traj
     try:
         doc = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
@@ -88,7 +124,13 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
         raise TrajectoryError(f"{path}: the plan did not succeed (status {doc.get('status')!r}); refusing to replay it")
     if not 0 < speed_fraction <= 1:
         raise TrajectoryError(f"--speed-fraction must be in (0, 1], got {speed_fraction}")
-    return time_parameterize(doc["path"], v_max=P.V_MAX * speed_fraction, method=method)
+    check_plan_scene(doc, scene_path, no_scene_check=no_scene_check, plan_name=str(path))
+    robot = robot if robot is not None else load_robot()
+    slow = dataclasses.replace(robot, v_max=robot.v_max * speed_fraction)
+    if method == "trapezoid":
+        return time_parameterize(doc["path"], v_max=slow.v_max, a_max=slow.a_max, method="trapezoid")
+    traj, _how = timed_trajectory(slow, scene, doc["path"])
+    return traj
 
 
 def _default(arg: str | None, record: Path, suffix: str) -> Path | None:
@@ -97,31 +139,69 @@ def _default(arg: str | None, record: Path, suffix: str) -> Path | None:
     return Path(arg) if arg else record.with_suffix(suffix)
 
 
-def _sigterm(signum, frame):
+def _interrupt(signum, frame):
+    # the first Ctrl-C or SIGTERM stops the run; any further one is ignored until the arm is stopped
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
 
 
+def _angle(value, deg: bool, default_deg: float) -> float:
+    return math.radians(default_deg) if value is None else (math.radians(value) if deg else value)
+
+
+def _outputs(args, record: Path) -> list[Path]:
+    outs = [record]
+    if not args.no_plot:
+        outs.append(Path(args.plot) if args.plot else record.with_suffix(".png"))
+    for arg, suffix in ((args.npz, ".npz"), (args.mat, ".mat")):
+        out = _default(arg, record, suffix)
+        if out is not None:
+            outs.append(out)
+    return outs
+
+
+def _refuse_overwriting_inputs(args, record: Path) -> None:
+    from ..exceptions import BridgeError
+
+    inputs = [Path(args.input)] + ([Path(args.scene)] if args.scene else [])
+    for out in _outputs(args, record):
+        for inp in inputs:
+            if out.resolve() == inp.resolve():
+                raise BridgeError(f"the output {out} is the input {inp}; it would be overwritten: choose another name")
+
+
 def run(args) -> int:
-    from ..bridge.safety import refuse_unsafe
-    from ..bridge.streamer import StreamConfig
-    from ..exceptions import BridgeError, TrajectoryError
+    from ..bridge.streamer import StreamConfig, prepare
+    from ..exceptions import Alpha5Error
+    from ..execution import checker
+    from ..robot import load_robot
+    from ..scene import Scene
 
     record = Path(args.record)
-    tol = args.start_tolerance
-    tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
     try:
+        _refuse_overwriting_inputs(args, record)
         config = StreamConfig(rate_hz=args.rate, lead=args.lead, feedback_timeout=args.feedback_timeout,
-                              settle_timeout=args.settle_timeout, start_tolerance=tol)
-        traj = load_trajectory(args.input, speed_fraction=args.speed_fraction, method=args.method)
-        refuse_unsafe(traj)  # before the port is opened: not a byte goes out
-    except (TrajectoryError, BridgeError) as e:
+                              settle_timeout=args.settle_timeout, start_tolerance=_angle(args.start_tolerance, args.deg, 2.0),
+                              tracking_tolerance=_angle(args.tracking_tolerance, args.deg, 3.0), margin=args.margin)
+        robot = load_robot()
+        scene = Scene.from_toml(args.scene) if args.scene else None
+        traj = load_trajectory(args.input, speed_fraction=args.speed_fraction, method=args.method,
+                               scene_path=args.scene, no_scene_check=args.no_scene_check, robot=robot, scene=scene)
+        # before the port is opened: the setpoints from the trajectory's start (again from the
+        # arm's measured position once it is read)
+        check = checker(robot, scene, margin=config.margin)
+        _, checked = prepare(traj, traj.start, check, config=config)
+    except Alpha5Error as e:
         print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
         return 2
     print(f"trajectory: {traj.t.size} samples over {traj.duration:.2f} s, "
           f"from {fmt_q(traj.start, args.deg)} to {fmt_q(traj.goal, args.deg)}")
+    print(f"setpoints at {config.rate_hz:g} Hz, lead {config.lead:g} s, in {scene.name if scene else 'free space'}: "
+          f"{checked.summary()}")
 
     emu = None
-    previous = signal.signal(signal.SIGTERM, _sigterm)
+    previous = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         if args.emulator:
             from ..bridge.emulator import Emulator
@@ -131,38 +211,58 @@ def run(args) -> int:
             print(f"emulator on {url}")
         else:
             url = args.port
-        return _stream(args, url, traj, config, record)
+        return _stream(args, url, traj, config, record, check)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
         if emu is not None:
             emu.stop()
 
 
-def _stream(args, url, traj, config, record: Path) -> int:
+def _arm_limits(transport):
+    """The arm's own position and velocity limits, in q order, if the bridge can read them (else None, None)."""
+    try:
+        from ..bridge.arm_info import read_arm
+    except ImportError:
+        return None, None
+    report = read_arm(transport)
+    return report.position_limits(), report.velocity_limits()
+
+
+def _stream(args, url, traj, config, record: Path, check) -> int:
     from ..bridge.recording import CsvRecorder, format_tracking, load_recording, plot_tracking, save_mat, save_npz, tracking_error
-    from ..bridge.safety import SafetyGuard
+    from ..bridge.safety import SafetyGuard, port_lock
     from ..bridge.streamer import stream
     from ..bridge.transport import Transport
-    from ..exceptions import Alpha5Error
+    from ..exceptions import Alpha5Error, TrajectoryError
 
     guard = None
     recorder = None
     status = 0
     try:
-        with Transport(url, half_duplex=args.half_duplex) as transport, CsvRecorder(record) as recorder:
+        with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:
+            arm_pos, arm_vel = _arm_limits(transport)
             guard = SafetyGuard(transport)
-            result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard)
-            if args.standby_at_end:
-                guard.stop()
+            with CsvRecorder(record) as recorder:
+                result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard,
+                                check=check, arm_position_limits=arm_pos, arm_velocity_limits=arm_vel)
+                if args.standby_at_end:
+                    guard.stop()
     except KeyboardInterrupt:
         print(f"alpha5 replay: interrupted; {_aftermath(guard, recorder, record)}", file=sys.stderr)
         return 130
+    except TrajectoryError as e:  # the check from the measured start: refused before any setpoint
+        print(f"alpha5 replay: refused, no setpoint was sent: {e}", file=sys.stderr)
+        return 2
     except Alpha5Error as e:
         print(f"alpha5 replay: error: {e}; {_aftermath(guard, recorder, record)}", file=sys.stderr)
         return 1
 
+    paused = f"; {result.late} late ticks paused the trajectory {result.paused:.2f} s" if result.late else ""
     print(f"streamed {result.ticks} ticks at {config.rate_hz:g} Hz in {result.duration:.2f} s, "
-          f"{result.missed} without an answer; {result.samples} samples in {record}")
+          f"{result.missed} without a plausible answer ({result.implausible} implausible){paused}; "
+          f"{result.samples} samples in {record}; largest tracking error "
+          f"{np.degrees(result.max_tracking_error):.2f} deg")
     rec = load_recording(record)
     err = tracking_error(rec, traj.goal)
     print(format_tracking(err, deg=args.deg))

@@ -256,6 +256,8 @@ def run(controller: ReactiveController, arm, clock, *, record: str | Path | None
                 packets = [velocity_packet(d, 0.0) for d in P.DEVICE_IDS]
                 cmd_pos = q
             compute = time.perf_counter() - w0
+            if getattr(arm, "fresh", True) is False and not cmd.hold:
+                packets = []  # this tick's reading was missing or implausible: command nothing from it
             arm.send(packets)
             per = (start - last_start) if last_start is not None else period
             last_start = start
