@@ -149,8 +149,12 @@ def test_tank_plans_replayed_in_their_scene_never_touch_it(robot, tank, tank_pla
     assert rc == 0, out.err
     assert "setpoints at 50 Hz, lead 0.1 s, in tank_corner: checked" in out.out
     clearance = measured_clearance(robot, tank, q)
+    ratio = max_setpoint_speed_ratio(received)
+    with capsys.disabled():  # the numbers, seen with -s
+        print(f"\n{qid}: measured clearance {clearance * 1000:.1f} mm over {len(q)} samples; largest setpoint "
+              f"step {100 * ratio:.0f} % of the rated speed x period")
     assert clearance > 0.0, f"{qid}: the measured arm came {clearance * 1000:.1f} mm"
-    assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
+    assert ratio <= 1.0 + 1e-3
 
 
 def test_a_plan_is_refused_without_its_scene_or_in_another(robot, tank_plans, tmp_path, capsys):
@@ -291,7 +295,10 @@ def test_a_stalled_host_pauses_the_trajectory_instead_of_jumping(robot, tank, ta
     assert re.search(r"\d+ late ticks paused the trajectory 1\.\d\d s", out), out
     # the largest setpoint step is one period of checked motion, never the missed ticks at once
     assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
-    assert measured_clearance(robot, tank, q) > 0.0
+    clearance = measured_clearance(robot, tank, q)
+    print(f"stall: measured clearance {clearance * 1000:.1f} mm; largest setpoint step "
+          f"{100 * max_setpoint_speed_ratio(received):.0f} % of the rated speed x period")
+    assert clearance > 0.0
     # and the arm held still during the stall (it had reached its last setpoint)
     t_b, base = setpoints(received, P.DEVICE_IDS[0])
     gap = int(np.argmax(np.diff(t_b)))
@@ -460,6 +467,8 @@ def _property(robot, tmp_path, capsys, n_per_scene, seed):
         assert rc in (0, 2), (qid, err)  # replayed, or refused by the check before any byte
         if rc == 0:
             c = measured_clearance(robot, scene, q)
+            with capsys.disabled():
+                print(f"\n{qid}: measured clearance {c * 1000:.1f} mm")
             worst.append(c)
             assert c > 0.0, f"{qid}: the measured arm came to {c * 1000:.1f} mm"
     assert worst  # at least some were replayed
