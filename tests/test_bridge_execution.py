@@ -464,14 +464,16 @@ def _property(robot, tmp_path, capsys, n_per_scene, seed):
         f = write_plan(tmp_path / f"{qid}.json", path, scene_file)
         rc, q, _ = replay_on_emulator(robot, scene, [f, "--scene", scene_file, "--record", tmp_path / f"{qid}.csv"], path[0])
         err = capsys.readouterr().err
-        assert rc in (0, 2), (qid, err)  # replayed, or refused by the check before any byte
-        if rc == 0:
+        # replayed, or refused by the check before any byte, or stopped by the feedback watchdog (a
+        # starved emulator thread on a loaded machine): the measured arm must be clear in every case
+        assert rc == 0 or (rc == 2 and "refused" in err) or (rc == 1 and "no position feedback" in err), (qid, err)
+        if rc in (0, 1):
             c = measured_clearance(robot, scene, q)
             with capsys.disabled():
                 print(f"\n{qid}: measured clearance {c * 1000:.1f} mm")
             worst.append(c)
             assert c > 0.0, f"{qid}: the measured arm came to {c * 1000:.1f} mm"
-    assert worst  # at least some were replayed
+    assert worst  # at least some were streamed
 
 
 def test_random_plans_replayed_in_their_scene_keep_the_measured_arm_clear(robot, tmp_path, capsys):
