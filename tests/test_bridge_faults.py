@@ -93,7 +93,7 @@ def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
     assert rc == 1
     assert "no position feedback" in err and "timeout 0.30 s" in err
     assert "the arm was commanded to hold still and then standby, and the port closed" in err
-    assert elapsed < 1.0 + timeout + 1.5  # well before the 4 s trajectory would have ended
+    assert elapsed < 1.0 + timeout + 1.5 + 2.0  # start-up (the checks, the reply-time probe) included
 
     (muted,) = [e["t"] for e in events if e.get("event") == "muted"]
     hold, standby = stop_commands_after(events, muted)
@@ -101,6 +101,8 @@ def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
     # within the feedback timeout (plus a tick and scheduling slack on a shared machine)
     assert max(standby.values()) - muted <= timeout + 0.4
     assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
+    first_setpoint = min(e["t"] for e in events if e.get("event") == "rx" and e["packet"] == "POSITION")
+    assert max(standby.values()) - first_setpoint < 1.0 + timeout + 1.5  # well before the 4 s trajectory's end
     # never left mid-command: nothing but the stop after the last STANDBY
     last_standby = max(standby.values())
     assert not [e for e in events if e.get("event") == "rx" and e["t"] > last_standby and e["packet"] == "POSITION"]
