@@ -81,6 +81,10 @@ class ViewerError(Alpha5Error, ValueError):
     """Bad input to the viewer (a malformed plan or recording file, a bad option)."""
 
 
+class HardwareFaultError(BridgeError):
+    """A device reported a HARDWARE_STATUS error flag; the run was stopped."""
+
+
 class TrackingLostError(BridgeError):
     """The measured arm left the band around its setpoints for too long; the arm was stopped."""
 

@@ -20,7 +20,7 @@ from ..trajectory import Trajectory
 #: Setpoint rates the streamer accepts [Hz]. Below 10 Hz the arm would cover more than a few
 #: degrees between setpoints (its motion between them stops being a short straight step); above
 #: 60 Hz four setpoints, four requests and four answers (about 108 bytes, 9.4 ms at 115200 baud, 10 bits
-#: a byte) no longer fit the 60 % of a period the streamer waits for its answers.
+#: a byte) leave too little of the 80 % of a period the streamer waits for its answers.
 RATE_RANGE = (10.0, 60.0)
 #: Leads the streamer accepts [s]: 0 (no feed-forward) up to three times the position-loop time
 #: constant the emulator models (0.1 s). A lead whose first step is too fast is refused by the check.

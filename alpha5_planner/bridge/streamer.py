@@ -56,7 +56,8 @@ class StreamConfig:
     Attributes:
         rate_hz: setpoint and polling rate [Hz], within ``execution.RATE_RANGE``.
         lead: feed-forward time, see the module docstring [s], within ``execution.LEAD_RANGE``.
-        reply_timeout: how long a tick waits for the positions [s] (None: 60 % of a period).
+        reply_timeout: how long a tick waits for the positions [s] (None: 80 % of a period; at 50 Hz
+            and 115200 baud a tick's bytes alone take about 7.6 ms of the 16 ms).
         feedback_timeout: stop the arm when no plausible feedback came for this long [s].
         settle_tolerance: after the trajectory, wait until every joint is this close to the goal [rad].
         settle_timeout: ... but no longer than this [s].
@@ -232,7 +233,7 @@ def stream(
     """
     cfg = config or StreamConfig()
     period = cfg.period
-    arm = BridgeArm(transport, device_ids=device_ids, reply_timeout=cfg.reply_timeout or 0.6 * period,
+    arm = BridgeArm(transport, device_ids=device_ids, reply_timeout=cfg.reply_timeout or 0.8 * period,
                     feedback_timeout=cfg.feedback_timeout, guard=guard, max_reply_age=cfg.max_reply_age,
                     max_implausible=cfg.max_implausible)
     q_now = arm.last

@@ -26,7 +26,8 @@ from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
 
 def add_arguments(parser) -> None:
     add_q_argument(parser, "--start", "start configuration (the arm must be there; the simulated arm and --emulator start there)")
-    add_q_argument(parser, "--goal", "goal configuration")
+    add_q_argument(parser, "--goal", "goal configuration (reached when |q - goal| < 2 deg, the norm of the whole "
+                   "joint vector: the thesis's tolerance)")
     add_deg_flag(parser)
     parser.add_argument("--scene", metavar="FILE.toml", required=True,
                         help="obstacles (TOML); obstacles with velocity = [vx, vy, vz] m/s (and until = T s) move")
@@ -77,6 +78,36 @@ def _sigterm(signum, frame):
     raise KeyboardInterrupt
 
 
+class _Refused(Exception):
+    pass
+
+
+def _within_arm(robot, transport, q_start, q_goal, options, args):
+    """Read the arm (REQUESTs only; issue 12) and return the robot model narrowed to the arm's own
+    position limits and speeds, so that the controller stays inside what the arm accepts. Refuses
+    a hardware fault, unknown limits, a line saturated by heartbeats, and a start or goal outside
+    the arm's limits."""
+    import dataclasses
+
+    import numpy as np
+
+    from ..bridge.arm_info import check_at_connect
+    from ..exceptions import Alpha5Error
+
+    try:
+        report = check_at_connect(transport, None, rate_hz=options.rate_hz, half_duplex=args.half_duplex,
+                                  say=None if args.quiet else print)
+        lo, hi = report.position_limits()
+        narrowed = dataclasses.replace(robot, q_min=np.maximum(robot.q_min, lo), q_max=np.minimum(robot.q_max, hi),
+                                       v_max=np.minimum(robot.v_max, report.velocity_limits()))
+        narrowed.check_q(q_goal, name="--goal (against the arm's own POSITION_LIMITS)")
+        if q_start is not None:
+            narrowed.check_q(q_start, name="--start (against the arm's own POSITION_LIMITS)")
+    except Alpha5Error as e:
+        raise _Refused(str(e)) from e
+    return narrowed
+
+
 def run(args) -> int:
     from .. import reactive as R
     from ..exceptions import Alpha5Error
@@ -88,6 +119,8 @@ def run(args) -> int:
         q_start = robot.check_q(q_from_args(args.start, args.deg), name="--start")
         q_goal = robot.check_q(q_from_args(args.goal, args.deg), name="--goal")
         scene = Scene.from_toml(args.scene)
+        from ._common import check_output
+        check_output(args.record, "--record")
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,
                                     lookahead=args.lookahead, hold_timeout=args.hold_timeout,
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,
@@ -122,8 +155,12 @@ def run(args) -> int:
             from ..bridge.safety import port_lock
 
             with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:  # one host per port
+                robot = _within_arm(robot, transport, q_start, q_goal, options, args)  # before a setpoint
                 result = R.run_bridge(robot, scene, transport, q_goal, options, q_start=q_start,
                                       start_tolerance=tol, record=record)
+    except _Refused as e:
+        print(f"alpha5 react: refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"alpha5 react: interrupted; the arm was commanded to hold still and standby; recording kept in {record}",
               file=sys.stderr)
@@ -140,7 +177,8 @@ def run(args) -> int:
     obs, ticks = R.sidecar_paths(record)
     print(f"alpha5 react: {result.outcome}: {result.message}")
     if not args.quiet:
-        print(f"{result.ticks} ticks, {result.replans} replans, min clearance {result.min_clearance * 1000:.1f} mm, "
+        print(f"{result.ticks} ticks, {result.replans} replans, "
+              f"obstacle clearance {result.min_clearance * 1000:.1f} mm (measured, arm-obstacle), "
               f"final {fmt_q(result.final_q, args.deg)}")
         print(f"timing: {result.timing.summary()}")
         print(f"recording: {record} (+ {obs.name}, {ticks.name})")

@@ -6,6 +6,9 @@ Input: the JSON that ``alpha5 plan --out`` writes (a geometric path, re-timed he
 A plan records the scene it was planned in (path and sha256); it is replayed only with that scene
 (``--scene``), unless ``--no-scene-check``; a CSV records none, so it needs ``--scene`` or
 ``--no-scene-check`` too (then it is checked against the arm itself only).
+With the port open, before any setpoint, the arm is read (its own POSITION_LIMITS,
+VELOCITY_LIMITS, MODE, HARDWARE_STATUS, heartbeats: :mod:`alpha5_planner.bridge.arm_info`) and a
+trajectory it would not follow, a fault or a line saturated by heartbeats is refused too.
 
 What is sent is what is checked (:mod:`alpha5_planner.execution`): the exact setpoints the
 streamer will send at ``--rate`` and ``--lead`` are checked against the joint limits (the model's
@@ -114,6 +117,8 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
         traj = Trajectory.from_csv(path)
         check_csv_curve(traj)
         return traj
+    from ..planning import check_plan_file
+    check_plan_file(path)  # UTF-8 JSON, an (N, 4) finite path, and "success": true (a missing or "false" one is refused)
     try:
         doc = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
@@ -178,6 +183,10 @@ def run(args) -> int:
     from ..robot import load_robot
     from ..scene import Scene
 
+    from ._common import check_output
+
+    for flag, value in (("--record", args.record), ("--plot", args.plot), ("--npz", args.npz), ("--mat", args.mat)):
+        check_output(value, flag)  # a missing folder is refused before anything is sent
     record = Path(args.record)
     try:
         _refuse_overwriting_inputs(args, record)
@@ -241,6 +250,9 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
     status = 0
     try:
         with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:
+            refused = _refuse_for_arm(args, transport, traj, config)  # the arm's own limits, before a setpoint
+            if refused:
+                return refused
             arm_pos, arm_vel = _arm_limits(transport)
             guard = SafetyGuard(transport)
             with CsvRecorder(record) as recorder:
@@ -272,14 +284,42 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
         status = 1
     if not args.no_plot:
         plot = Path(args.plot) if args.plot else record.with_suffix(".png")
-        plot_tracking(rec, plot, title=f"Replay of {Path(args.input).name}")
-        print(f"plot: {plot}")
+        try:
+            plot_tracking(rec, plot, title=f"Replay of {Path(args.input).name}")
+            print(f"plot: {plot}")
+        except (OSError, ValueError, RuntimeError) as e:  # the run is done and recorded: keep it, say what failed
+            print(f"alpha5 replay: the run is recorded in {record}, but the plot {plot} could not be written: {e}", file=sys.stderr)
+            status = 1
     for arg, suffix, save in ((args.npz, ".npz", save_npz), (args.mat, ".mat", save_mat)):
         out = _default(arg, record, suffix)
         if out is not None:
-            save(rec, out)
-            print(f"export: {out}")
+            try:
+                save(rec, out)
+                print(f"export: {out}")
+            except (OSError, ValueError, RuntimeError) as e:
+                print(f"alpha5 replay: the run is recorded in {record}, but the export {out} failed: {e}", file=sys.stderr)
+                status = 1
     return status
+
+
+def _refuse_for_arm(args, transport, traj, config) -> int:
+    """Read the arm (REQUESTs only) and refuse what it forbids: its own position limits and speeds,
+    a hardware fault, a line saturated by heartbeats (issue 12). Returns 2 when refused, else 0."""
+    from .. import params as P
+    from ..bridge.arm_info import check_at_connect
+    from ..exceptions import BridgeError, TrajectoryError
+
+    try:
+        report = check_at_connect(transport, traj, rate_hz=config.rate_hz, lead=config.lead,
+                                  half_duplex=args.half_duplex, say=print)
+        if args.approach and np.any(config.approach_speed * P.V_MAX > report.velocity_limits() * (1 + 1e-3)):
+            raise TrajectoryError(
+                f"the approach move runs at {config.approach_speed:g} of the rated speeds, faster than the arm's own "
+                f"VELOCITY_LIMITS {np.degrees(report.velocity_limits()).round(2).tolist()} deg/s allow")
+    except (TrajectoryError, BridgeError) as e:
+        print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def _aftermath(guard, recorder, record: Path) -> str:
