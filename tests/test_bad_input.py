@@ -310,7 +310,7 @@ def test_the_error_says_what_was_wrong(argv, message, tmp_path, monkeypatch, cap
 def test_a_failing_plot_after_a_completed_replay_keeps_the_recording(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     good = [[0.0873, 1.5708, 2.1817, 0.0], [0.1, 1.58, 2.17, 0.01]]
-    (tmp_path / "p.json").write_text(json.dumps({"path": good, "success": True, "status": "success"}))
+    (tmp_path / "p.json").write_text(json.dumps({"path": good, "success": True, "status": "success", "scene": None}))
     code = main(["replay", "p.json", "--emulator", "--record", "r.csv", "--plot", "r.unknown-format", "--npz"])
     err = capsys.readouterr().err
     assert code == 1 and "the run is recorded in r.csv, but the plot r.unknown-format could not be written" in err

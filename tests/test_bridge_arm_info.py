@@ -29,9 +29,17 @@ from alpha5_planner.bridge.arm_info import (
 from alpha5_planner.bridge.emulator import Emulator, EmulatorProcess, Faults
 from alpha5_planner.bridge.protocol import Packet, PacketID, PacketReader
 from alpha5_planner.bridge.streamer import StreamConfig, stream
+from alpha5_planner.execution import checker
 from alpha5_planner.bridge.transport import Transport
 from alpha5_planner.exceptions import BridgeError, BridgeTimeoutError, HardwareFaultError, TrajectoryError
 from alpha5_planner.trajectory import time_parameterize
+
+
+def CHECK():
+    """The check of the exact setpoints (issue 11) against the arm itself, free space."""
+    from alpha5_planner.robot import load_robot
+
+    return checker(load_robot(), None)
 
 ROOT = Path(__file__).resolve().parent.parent
 START = np.radians([5.0, 90.0, 125.0, 10.0])
@@ -121,7 +129,7 @@ def test_narrowed_velocity_limit_is_refused_and_a_trajectory_within_it_is_tracke
                     recorded.append((t, cmd, meas))
                     self.samples += 1
 
-            result = stream(tr, retimed, config=StreamConfig(settle_timeout=2.0), recorder=Rec())
+            result = stream(tr, retimed, config=StreamConfig(settle_timeout=2.0), recorder=Rec(), check=CHECK())
     assert result.settled
     err = np.array([m - c for _, c, m in recorded])
     assert np.degrees(np.abs(err).max()) < 1.5  # tracked: never the 24 deg lag of an unchecked run
@@ -142,7 +150,7 @@ def test_hardware_status_fault_stops_the_run_with_its_name():
             threading.Thread(target=inject, daemon=True).start()
             t0 = time.monotonic()
             with pytest.raises(HardwareFaultError, match=r"device 0x03 \(elbow\) reports overcurrent"):
-                stream(tr, traj)
+                stream(tr, traj, check=CHECK())
             stopped_after = time.monotonic() - t0
             time.sleep(0.2)
     assert stopped_after < 1.5  # within a tick or two of the status packet, not at the end (> 2.5 s)
@@ -203,7 +211,7 @@ def test_a_joint_at_its_zero_stop_reported_near_two_pi_starts_without_a_false_st
         with Transport(emu.start_pty(), timeout=0.1) as tr:
             (x,) = tr.request(0x05, PacketID.POSITION)[PacketID.POSITION].floats()
             assert math.degrees(x) == pytest.approx(-0.3, abs=1e-3)
-            result = stream(tr, traj)
+            result = stream(tr, traj, check=CHECK())
             assert tr.stats.wrapped >= 2 and tr.stats.implausible == 0
     assert result.settled
 
@@ -273,7 +281,7 @@ def test_probe_works_on_current_firmware_without_serial_and_model_numbers():
 def write_plan(path: Path, *points) -> Path:
     import json
 
-    path.write_text(json.dumps({"status": "reached", "success": True, "path": [list(map(float, p)) for p in points]}))
+    path.write_text(json.dumps({"status": "reached", "success": True, "scene": None, "path": [list(map(float, p)) for p in points]}))
     return path
 
 

@@ -111,10 +111,10 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
     if not path.exists():
         raise TrajectoryError(f"no such file: {path}")
     if path.suffix.lower() == ".csv":
+        traj = Trajectory.from_csv(path)
         if scene_path is None and not no_scene_check:
             raise ExecutionError(f"{path}: a trajectory CSV does not record the scene it was made for; give --scene, "
                                  "or --no-scene-check to check it against the arm itself only")
-        traj = Trajectory.from_csv(path)
         check_csv_curve(traj)
         return traj
     from ..planning import check_plan_file
