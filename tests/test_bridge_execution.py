@@ -170,7 +170,9 @@ def test_hand_edited_plan_into_the_wall_is_refused_before_a_byte(robot, tank, tm
     bad = write_plan(tmp_path / "wall.json", [Q_HOME, D([180.0, 90.0, 125.0, 90.0])], TANK)
     rc, q, received = replay_on_emulator(robot, tank, [bad, "--scene", TANK, "--record", tmp_path / "r.csv"], Q_HOME)
     err = capsys.readouterr().err
-    assert rc == 2 and re.search(r"the arm would touch obstacle 'wall_\w': jaw_\w+ - wall_\w at -?\d+\.\d mm", err), err
+    # refused by the collision-checked timing (planning.timed_trajectory) or by the setpoint check
+    assert rc == 2 and re.search(r"the arm would touch obstacle 'wall_\w': jaw_\w+ - wall_\w at -?\d+\.\d mm|"
+                                 r"jaw_\w+ touches wall_\w \(obstacle, -?\d+\.\d mm\)", err), err
     assert received == []  # not a packet: refused before the port was opened
     assert np.allclose(q, Q_HOME)
 
@@ -180,7 +182,8 @@ def test_hand_edited_plan_into_the_arm_itself_is_refused(robot, tmp_path, capsys
     bad = write_plan(tmp_path / "self.json", [start, Q_SELF], None)
     rc, q, received = replay_on_emulator(robot, None, [bad, "--record", tmp_path / "r.csv"], start)
     err = capsys.readouterr().err
-    assert rc == 2 and "the arm would touch the arm itself: mount_tube - jaw_" in err, err
+    assert rc == 2 and ("the arm would touch the arm itself: mount_tube - jaw_" in err
+                        or re.search(r"mount_tube touches jaw_\w+ \(self", err)), err
     assert received == [] and np.allclose(q, start)
 
 

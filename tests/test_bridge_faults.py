@@ -180,7 +180,7 @@ def test_trajectory_outside_the_limits_is_refused_before_a_byte_is_sent(tmp_path
         outside.write_text(json.dumps({"status": "reached", "success": True,
                                        "path": [START.tolist(), (START + [0, 0, 0, 5.0]).tolist()]}))
         cases = [(bad, "joint 'elbow' position"), (fast, "joint 'wrist' speed"),
-                 (failed, "the plan did not succeed"), (outside, "joint 'wrist' position")]
+                 (failed, "the plan did not succeed"), (outside, "wrist")]  # named by check_plan_file or check_limits
         for f, why in cases:
             rc = main(["replay", str(f), "--port", port, "--record", str(tmp_path / "r.csv"), "--no-scene-check"])
             err = capsys.readouterr().err
@@ -200,7 +200,7 @@ def test_the_link_vanishing_mid_stream_is_reported_and_the_recording_kept(tmp_pa
     traj = long_trajectory_csv(tmp_path / "traj.csv")
     rec_file = tmp_path / "rec.csv"
     with EmulatorProcess(emulator_args()) as emu:
-        threading.Timer(0.8, emu.proc.kill).start()  # the cable is pulled
+        threading.Timer(1.5, emu.proc.kill).start()  # the cable is pulled (after the connect checks and probe)
         rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file), "--no-plot", "--no-scene-check"])
     err = capsys.readouterr().err
     assert rc == 1
