@@ -26,6 +26,40 @@ from .robot import Robot
 from .scene import Scene
 
 
+def _next_due_py(due_at, s, ds_min, idx):
+    nxt = float(due_at.min())
+    if nxt > 1.0:
+        return -1.0, 0
+    s = min(1.0, max(nxt, s + ds_min))
+    due = np.flatnonzero(due_at <= s)
+    idx[: len(due)] = due
+    return s, len(due)
+
+
+try:  # the advancement's per-step bookkeeping as one compiled loop (numba, optional: ``[fast]``)
+    from numba import njit
+
+    @njit(cache=True, nogil=True)
+    def _next_due(due_at, s, ds_min, idx):  # pragma: no cover - compiled
+        """Where the advancement goes next and which pairs are due there: ``(s, n)``, the due
+        pairs in ``idx[:n]``; ``(-1, 0)`` once every pair is certified past the segment's end."""
+        nxt = np.inf
+        for k in range(due_at.shape[0]):
+            if due_at[k] < nxt:
+                nxt = due_at[k]
+        if nxt > 1.0:
+            return -1.0, 0
+        s = min(1.0, max(nxt, s + ds_min))
+        n = 0
+        for k in range(due_at.shape[0]):
+            if due_at[k] <= s:
+                idx[n] = k
+                n += 1
+        return s, n
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    _next_due = _next_due_py
+
+
 @dataclass(frozen=True)
 class Pair:
     """One active pair. ``arm`` and ``other`` index the collision model's geometry objects."""
@@ -76,6 +110,13 @@ class CollisionModel:
         arm_geometry: replace the arm's shapes (e.g. the thesis's segments between DH origins);
             no self pairs are built for a custom arm geometry.
         obstacle_kinds: if given, only obstacles of these kinds take part.
+        cull_beyond: if given [m], leave out every arm-obstacle pair that provably stays farther
+            apart than this over the whole joint range (exact culling, see :meth:`reach_balls`):
+            an obstacle no arm shape can come within ``cull_beyond`` of costs nothing per query.
+            Distances above ``cull_beyond`` may then be reported larger than they are (the pair
+            that has them is not computed); a margin above it is refused. If a left-out obstacle
+            is moved to where the bound no longer holds, the next query raises ``RuntimeError``
+            (build without culling for scenes whose obstacles move around).
     """
 
     def __init__(
@@ -86,6 +127,7 @@ class CollisionModel:
         self_collision: bool = True,
         arm_geometry: pin.GeometryModel | None = None,
         self_margin_cap: float | None = None,
+        cull_beyond: float | None = None,
     ):
         self.robot = robot
         self.model = robot.model
@@ -94,16 +136,34 @@ class CollisionModel:
         gm = (arm_geometry if custom else robot.collision_model).copy()
         self.geom_model_arm = arm_geometry if custom else robot.collision_model
         self.n_arm = gm.ngeoms
+        if cull_beyond is not None and not (np.isfinite(cull_beyond) and cull_beyond >= 0):
+            raise ValueError(f"cull_beyond must be None or a finite distance >= 0 m, got {cull_beyond!r}")
+        self.cull_beyond = cull_beyond
         self._obstacle_geom: dict[str, int] = {}
-        for o in self.scene:
-            p, R = self.scene.pose(o.name)
-            go = pin.GeometryObject(f"obstacle:{o.name}", 0, 0, pin.SE3(R, p), o.geometry)
-            self._obstacle_geom[o.name] = gm.addGeometryObject(go)
+        self._culled: tuple[str, ...] = ()
+        self._partial: dict[str, np.ndarray] = {}
+        keep: dict[str, list[int]] = {}
+        if cull_beyond is None:
+            keep = {o.name: list(range(self.n_arm)) for o in self.scene}
+        else:
+            self._balls = self.reach_balls(robot, gm, self.n_arm)
+            lower = self._obstacle_lower_bounds(self.scene.names)  # (n_obstacles, n_arm)
+            near = lower <= cull_beyond
+            names = self.scene.names
+            any_near, all_near = near.any(axis=1), near.all(axis=1)
+            keep = {names[k]: np.flatnonzero(near[k]).tolist() for k in np.flatnonzero(any_near).tolist()}
+            self._culled = tuple(names[k] for k in np.flatnonzero(~any_near).tolist())
+            self._partial = {names[k]: np.flatnonzero(~near[k]) for k in np.flatnonzero(any_near & ~all_near).tolist()}
+        for name in keep:
+            p, R = self.scene.pose(name)
+            go = pin.GeometryObject(f"obstacle:{name}", 0, 0, pin.SE3(R, p), self.scene.obstacle(name).geometry)
+            self._obstacle_geom[name] = gm.addGeometryObject(go)
         pairs: list[Pair] = []
         objs = gm.geometryObjects
         for i in range(self.n_arm):
             for name, j in self._obstacle_geom.items():
-                pairs.append(Pair(i, j, "obstacle", objs[i].name, name, objs[i].parentJoint, 0))
+                if i in keep[name]:
+                    pairs.append(Pair(i, j, "obstacle", objs[i].name, name, objs[i].parentJoint, 0))
         if self_collision and not custom:
             for i, j in robot.self_collision_pairs():
                 pairs.append(Pair(i, j, "self", objs[i].name, objs[j].name, objs[i].parentJoint, objs[j].parentJoint))
@@ -123,6 +183,70 @@ class CollisionModel:
         self._scene_version = self.scene.version
         self._scene_names = self.scene.names
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
+        self._margins_cache: dict[float, np.ndarray] = {}
+        self._compute_pair = pin.computeDistance
+
+    # -- exact culling -----------------------------------------------------------------------
+    @staticmethod
+    def reach_balls(robot: Robot, geom_model: pin.GeometryModel, n_arm: int) -> tuple[np.ndarray, np.ndarray]:
+        """(centres (n_arm, 3) [m], radii (n_arm,) [m]): a ball that holds each arm shape at every
+        configuration of the joint range.
+
+        A shape on the base (joint 0) does not move: its ball is around its own origin. A shape on
+        body b >= 1 stays within ``sum(|o_{i+1} - o_i|, i < b) + extent`` of the first joint's
+        origin ``o_1``, which does not move either (triangle inequality along the chain of joint
+        origins, as in :meth:`lever_bounds`). A shape of unknown extent gets an infinite ball.
+        """
+        model = robot.model
+        data = model.createData()
+        pin.forwardKinematics(model, data, (robot.q_min + robot.q_max) / 2)
+        hop = [0.0] * (model.njoints + 1)
+        for i in range(1, model.njoints - 1):
+            hop[i] = float(np.linalg.norm(data.oMi[i + 1].translation - data.oMi[i].translation))
+        centres = np.zeros((n_arm, 3))
+        radii = np.zeros(n_arm)
+        for k in range(n_arm):
+            g = geom_model.geometryObjects[k]
+            ext = _extent(g.geometry)
+            b = g.parentJoint
+            if b == 0:
+                centres[k] = (data.oMi[0] * g.placement).translation
+                radii[k] = ext
+            else:
+                centres[k] = data.oMi[1].translation
+                radii[k] = sum(hop[1:b]) + float(np.linalg.norm(g.placement.translation)) + ext
+        return centres, radii
+
+    def _obstacle_lower_bounds(self, names) -> np.ndarray:
+        """(len(names), n_arm) lower bounds on the distance of each obstacle from each arm shape
+        over the whole joint range [m]: ``dist(centre, obstacle) - radius`` of the shape's ball."""
+        centres, radii = self._balls
+        out = np.empty((len(names), self.n_arm))
+        uniq, inverse = np.unique(centres, axis=0, return_inverse=True)
+        inverse = np.asarray(inverse).reshape(-1)
+        point = coal.Sphere(1e-9)
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        req.enable_signed_distance = True
+        sphere_rows, sphere_pos, sphere_r = [], [], []
+        poses, obstacles = self.scene._poses, self.scene._obstacles  # read only, no copies
+        for k, name in enumerate(names):
+            p, R = poses[name]
+            geom = obstacles[name].geometry
+            if isinstance(geom, coal.Sphere):
+                sphere_rows.append(k)
+                sphere_pos.append(p)
+                sphere_r.append(geom.radius)
+                continue
+            tf = coal.Transform3s(np.asarray(R, dtype=float), np.asarray(p, dtype=float))
+            for u, c in enumerate(uniq):
+                res.clear()
+                d = coal.distance(point, coal.Transform3s(np.eye(3), c), geom, tf, req, res) - 1e-9
+                out[k, inverse == u] = d - radii[inverse == u]
+        if sphere_rows:
+            P = np.array(sphere_pos)
+            d = np.linalg.norm(P[:, None, :] - centres[None, :, :], axis=2) - np.array(sphere_r)[:, None] - radii[None, :]
+            out[sphere_rows] = d
+        return out
 
     # -- motion bounds -----------------------------------------------------------------------
     def lever_bounds(self) -> np.ndarray:
@@ -178,6 +302,17 @@ class CollisionModel:
         for name, j in self._obstacle_geom.items():
             p, R = self.scene._poses[name]
             objs[j].placement = pin.SE3(R, p)
+        if self.cull_beyond is not None:
+            names = self._culled + tuple(self._partial)
+            if names:
+                lower = self._obstacle_lower_bounds(names)
+                for k, name in enumerate(names):
+                    cols = slice(None) if k < len(self._culled) else self._partial[name]
+                    if np.any(lower[k, cols] <= self.cull_beyond):
+                        raise RuntimeError(
+                            f"obstacle {name!r} moved to within {self.cull_beyond * 1000:.0f} mm of the arm's reach, but this "
+                            "CollisionModel left it out (cull_beyond); build it with cull_beyond=None for obstacles that move"
+                        )
         self._scene_version = self.scene.version
 
     # -- queries ---------------------------------------------------------------------------
@@ -248,9 +383,20 @@ class CollisionModel:
 
     def pair_margins(self, margin: float) -> np.ndarray:
         """(P,) the margin each pair must keep: ``margin``, capped for self pairs if asked."""
+        cached = self._margins_cache.get(margin)
+        if cached is not None:
+            return cached
+        if self.cull_beyond is not None and margin > self.cull_beyond:
+            raise ValueError(
+                f"margin {margin} m exceeds this CollisionModel's cull_beyond ({self.cull_beyond} m): pairs farther apart "
+                "than that were left out; build it with a larger cull_beyond"
+            )
         m = np.full(len(self.pairs), float(margin))
         if self.self_margin_cap is not None:
             m[self._is_self] = np.minimum(m[self._is_self], self.self_margin_cap)
+        m.flags.writeable = False
+        if len(self._margins_cache) < 16:
+            self._margins_cache[margin] = m
         return m
 
     def is_valid(self, q, margin: float = 0.0) -> bool:
@@ -267,34 +413,75 @@ class CollisionModel:
     def segment_clear(self, q_a, q_b, margin: float = 0.0, min_step: float = 5e-4) -> tuple[bool, np.ndarray | None]:
         """Whether the straight joint segment q_a -> q_b keeps every pair farther than its margin.
 
-        Conservative advancement: at each evaluated configuration, every pair's distance can
-        shrink by at most ``L_k . |dq|`` per unit of the segment parameter (the pair's lever bounds,
-        :meth:`lever_bounds`), so the next evaluation is placed where the first pair *could* reach
-        its margin. Between evaluations the clearance is certified, not sampled. ``min_step`` [m]
-        of arm-point motion is the smallest advance (where a pair is within a hair of its margin
-        the check degrades to sampling at that step). Returns ``(ok, first_bad_configuration)``.
+        Conservative advancement, per pair: a pair's distance can shrink by at most
+        ``L_k . |dq|`` per unit of the segment parameter (its lever bounds, :meth:`lever_bounds`),
+        so after an evaluation at ``s`` with slack ``d_k - margin_k`` the pair is certified up to
+        ``s + slack / (L_k . |dq|)`` and is not computed again before that. The segment advances to
+        the first place where some pair *could* reach its margin and computes only the pairs due
+        there (usually one or two): between evaluations the clearance is certified, not sampled.
+        ``min_step`` [m] of arm-point motion is the smallest advance (where a pair is within a hair
+        of its margin the check degrades to sampling at that step).
+
+        Coarse first: before the certified pass, the segment's midpoint gets a boolean query with
+        the same margins (a colliding shortcut is usually rejected there, at the cost of one query).
+        Returns ``(ok, bad)``: ``bad`` is a configuration on the segment that violates a margin
+        (the first one met by the advancement, or the midpoint), None if ``ok``.
         """
-        q_a = np.asarray(q_a, dtype=float)
-        dq = np.asarray(q_b, dtype=float) - q_a
-        if not len(self.pairs):
+        return self._advance(np.array([q_a, q_b], dtype=float), margin, min_step)
+
+    def _advance(self, path: np.ndarray, margin: float, min_step: float = 5e-4) -> tuple[bool, np.ndarray | None]:
+        """Per-pair conservative advancement along a polyline (see :meth:`segment_clear`).
+
+        Each pair's certified slack is carried from one segment to the next (at a vertex the
+        pair's distance is at least ``margin_k + rate_k * (due_k - 1)``), so a path of many short
+        segments costs about as much as one segment of the same length."""
+        P = len(self.pairs)
+        if not P:
             return True, None
         if self._levers is None:
             self._levers = self.lever_bounds()
-        rate = self._levers @ np.abs(dq)  # [m] per unit of s
         margins = self.pair_margins(margin)
-        travel = float(np.abs(dq).sum()) * REACH_BOUND
-        ds_min = min_step / travel if travel > 0 else 1.0
-        s = 0.0
-        while True:
-            q = q_a + s * dq
-            slack = self.distance_values(q) - margins
-            if slack.min() <= 0.0:
-                return False, q
-            if s >= 1.0:
-                return True, None
+        model, data, gm, gd = self.model, self.data, self.geom_model, self.geom_data
+        compute, results = self._compute_pair, self._results
+        update = pin.updateGeometryPlacements
+        idx = np.empty(P, dtype=np.int64)
+        next_due = _next_due
+        # coarse first: the midpoints of the long segments (a colliding shortcut usually fails there)
+        for q_a, q_b in zip(path[:-1], path[1:]):
+            if float(np.abs(q_b - q_a).sum()) * REACH_BOUND > 8 * min_step:
+                q_mid = 0.5 * (q_a + q_b)
+                if self.in_collision(q_mid, margin):
+                    return False, q_mid
+        lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
+        if lb.min() <= 0.0:
+            return False, path[0].copy()
+        for q_a, q_b in zip(path[:-1], path[1:]):
+            dq = q_b - q_a
+            rate = self._levers @ np.abs(dq)  # [m] per unit of s
+            travel = float(np.abs(dq).sum()) * REACH_BOUND
+            if travel == 0.0:
+                continue
+            ds_min = min_step / travel
             with np.errstate(divide="ignore"):
-                ds = float(np.min(np.where(rate > 0, slack / rate, np.inf)))
-            s = min(1.0, s + max(ds, ds_min))
+                inv_rate = np.where(rate > 0, 1.0 / rate, np.inf)
+            due_at = lb * inv_rate  # each pair is certified on [0, due_at)
+            s = 0.0
+            while True:
+                s, n = next_due(due_at, s, ds_min, idx)
+                if n == 0:
+                    break
+                q = q_a + s * dq
+                update(model, data, gm, gd, q)
+                for k in idx[:n].tolist():
+                    compute(gm, gd, k)
+                    sl = results[k].min_distance - margins[k]
+                    if sl <= 0.0:
+                        return False, q
+                    due_at[k] = s + sl * inv_rate[k]
+            moving = rate > 0
+            with np.errstate(invalid="ignore"):  # inf * 0 on pairs that do not move: np.where keeps their lb
+                lb = np.where(moving, rate * (due_at - 1.0), lb)
+        return True, None
 
     def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":
         """Check a piecewise-linear joint path: limits, and every pair farther than ``margin`` [m].
@@ -322,12 +509,9 @@ class CollisionModel:
             if len(path) == 1:
                 ok = not self.in_collision(path[0], margin)
                 return PathCheck(ok, float("nan"), None if ok else path[0], 1, "" if ok else "collision")
-            for a, b in zip(path[:-1], path[1:]):
-                ok, bad = self.segment_clear(a, b, margin)
-                checked += 1
-                if not ok:
-                    return PathCheck(False, float("nan"), bad, checked, "collision")
-            return PathCheck(True, float("nan"), None, checked, "")
+            ok, bad = self._advance(path, margin)
+            checked = len(path) - 1
+            return PathCheck(ok, float("nan"), bad, checked, "" if ok else "collision")
         worst = float("inf")
         checked = 0
         uniform = self.self_margin_cap is None or margin <= self.self_margin_cap
@@ -344,6 +528,19 @@ class CollisionModel:
             if bad:
                 return PathCheck(False, worst, q, checked, "collision")
         return PathCheck(True, worst, None, checked, "")
+
+
+def _extent(shape) -> float:
+    """Radius of a ball around the shape's own origin that holds the shape [m] (inf if unknown)."""
+    if isinstance(shape, coal.Capsule):
+        return float(shape.halfLength + shape.radius)
+    if isinstance(shape, coal.Box):
+        return float(np.linalg.norm(shape.halfSide))
+    if isinstance(shape, coal.Sphere):
+        return float(shape.radius)
+    if isinstance(shape, coal.Cylinder):
+        return float(np.hypot(shape.halfLength, shape.radius))
+    return float("inf")
 
 
 def _bad_q(q, nq: int):
@@ -446,11 +643,10 @@ def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 
 
         raise ConfigurationError(f"resolution must be a positive number of metres, got {resolution!r}")
     qs = densify(path, resolution)
-    out = []
-    for cm in (CollisionModel(robot, scene, self_collision=False), CollisionModel(robot, Scene(), self_collision=True)):
+
+    def smallest(cm):
         if not len(cm.pairs):
-            out.append((float("inf"), None, None))
-            continue
+            return float("inf"), None, None
         best, best_k, best_i = float("inf"), 0, 0
         for i, q in enumerate(qs):
             cm.sync()
@@ -459,6 +655,26 @@ def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 
             if d < best:
                 best, best_k, best_i = d, k, i
         p = cm.pairs[best_k]
-        out.append((float(best), (p.arm_name, p.other_name), qs[best_i].copy()))
+        return float(best), (p.arm_name, p.other_name), qs[best_i].copy()
+
+    # obstacles, exactly, without computing the pairs that cannot matter: pairs culled at c are
+    # farther than c everywhere, so a minimum <= c over the kept pairs is the minimum; if it is
+    # above c, cull again at that minimum (then it is exact); if nothing is kept, widen c
+    scene = scene if scene is not None else Scene()
+    obstacle = (float("inf"), None, None)
+    if len(scene):
+        c = 0.05
+        while True:
+            obstacle = smallest(CollisionModel(robot, scene, self_collision=False, cull_beyond=c))
+            if obstacle[0] <= c:
+                break
+            if np.isfinite(obstacle[0]):
+                obstacle = smallest(CollisionModel(robot, scene, self_collision=False, cull_beyond=obstacle[0]))
+                break
+            if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
+                obstacle = smallest(CollisionModel(robot, scene, self_collision=False))
+                break
+            c *= 4.0
+    out = [obstacle, smallest(CollisionModel(robot, Scene(), self_collision=True))]
     (do, po, qo), (ds, ps, qself) = out
     return Clearance(do, po, ds, ps, qo, qself)

@@ -38,7 +38,7 @@ from ..exceptions import PlanningError
 from .queries import SCENE_NAMES, BenchmarkQuery, load_queries, query_stats
 
 #: Methods in the order the report lists them.
-DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect")
+DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect", "roboplan", "roboplan-as-is")
 #: The peer every other method is compared with.
 REFERENCE = "ompl-rrtconnect"
 
@@ -90,12 +90,17 @@ def summarise(records: list[dict]) -> dict:
         "plan_time_ms_p50": _pct(times, 50),
         "plan_time_ms_p95": _pct(times, 95),
         "plan_time_ms_p50_success": _pct([1000.0 * r["timing"]["plan_s"] for r in ok], 50),
+        # what a caller of plan() waits: input checks, collision models, planner, final check
+        "wait_time_ms_p50": _pct([1000.0 * r["timing"]["wait_s"] for r in records if "wait_s" in r["timing"]], 50),
+        "wait_time_ms_p95": _pct([1000.0 * r["timing"]["wait_s"] for r in records if "wait_s" in r["timing"]], 95),
         "path_length_p50": _pct([r["path_length"] for r in ok], 50),
         "path_length_mean": float(np.mean([r["path_length"] for r in ok])) if ok else None,
         "min_clearance_p50": _pct([r["min_clearance"] for r in ok], 50),
         "min_clearance_min": min((r["min_clearance"] for r in ok if r["min_clearance"] is not None), default=None),
         "smoothness_p50": _pct([r["smoothness"] for r in ok], 50),
         "statuses": statuses,
+        # returned as a success by the planner, rejected by plan()'s independent dense check
+        "rejected_by_check": statuses.get("invalid path", 0),
     }
 
 
@@ -155,7 +160,7 @@ def run_benchmark(
     options = options or {}
     tasks = [
         Task.make(q.start, q.goal, q.scene, m, options.get(m), tags={"query": q.id})
-        for m in run for q in queries
+        for q in queries for m in run  # interleaved: every method on a query before the next query (same machine load)
     ]
     if executor is None:
         executor = SerialExecutor() if workers <= 1 else None
@@ -203,15 +208,16 @@ def _f(v, fmt: str) -> str:
 
 def markdown_table(report: dict) -> str:
     rows = [
-        "| method | success | plan time p50 [ms] | p95 [ms] | path length p50 [rad] | min clearance p50 / min [mm] | smoothness p50 [1/rad] |",
-        "|---|---|---|---|---|---|---|",
+        "| method | success (rejected by the check) | plan time p50 [ms] | p95 [ms] | caller waits p50 / p95 [ms] | path length p50 [rad] | min clearance p50 / min [mm] | smoothness p50 [1/rad] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for m in report["methods"]:
         s = report[m]
         mc = "-" if s["min_clearance_p50"] is None else f"{s['min_clearance_p50'] * 1000:.1f} / {s['min_clearance_min'] * 1000:.1f}"
         rows.append(
-            f"| {m} | {s['n_success']}/{s['n']} ({100 * s['success_rate']:.0f} %) | {_f(s['plan_time_ms_p50'], '.1f')} | "
-            f"{_f(s['plan_time_ms_p95'], '.1f')} | {_f(s['path_length_p50'], '.2f')} | {mc} | {_f(s['smoothness_p50'], '.1f')} |"
+            f"| {m} | {s['n_success']}/{s['n']} ({100 * s['success_rate']:.0f} %; {s.get('rejected_by_check', 0)}) | {_f(s['plan_time_ms_p50'], '.1f')} | "
+            f"{_f(s['plan_time_ms_p95'], '.1f')} | {_f(s.get('wait_time_ms_p50'), '.1f')} / {_f(s.get('wait_time_ms_p95'), '.1f')} | "
+            f"{_f(s['path_length_p50'], '.2f')} | {mc} | {_f(s['smoothness_p50'], '.1f')} |"
         )
     return "\n".join(rows)
 
@@ -261,6 +267,22 @@ def write_plots(report: dict, records: list[dict], out_dir) -> list[Path]:
     plt.close(fig)
     paths.append(p)
 
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for m in methods:
+        ok = [r for r in by_m[m] if r["success"]]
+        if ok:
+            ax.scatter([r["path_length"] for r in ok], [1000 * r["timing"]["plan_s"] for r in ok], s=7, alpha=0.55, label=m)
+    ax.set_yscale("log")
+    ax.set_xlabel("path length [rad] (successes)")
+    ax.set_ylabel("plan time [ms]")
+    ax.set_title("Plan time against path length, one point per solved query")
+    ax.legend(fontsize=7, ncol=2, markerscale=2)
+    fig.tight_layout()
+    p = out_dir / "benchmark_time_vs_length.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+
     scenes = [s for s in SCENE_NAMES if s in report["queries"]["per_scene"]]
     fig, ax = plt.subplots(figsize=(7, 3.4))
     w = 0.8 / max(1, len(methods))
@@ -296,7 +318,7 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         + ", ".join(f"`{s}` ({v['n']})" for s, v in q["per_scene"].items())
         + f"; the straight joint-space line from start to goal collides for {100 * q['straight_line_collides']:.0f} % of them. "
         "Every path is judged by the same independent dense collision check in `plan()` (2 mm of arm-point motion); "
-        "plan time is the planner's own wall time; path length, clearance and smoothness are over successful queries.",
+        "plan time is the planner's own wall time, 'caller waits' the whole `plan()` call (input checks, collision models, the planner and the independent final check); path length, clearance and smoothness are over successful queries.",
         "",
         markdown_table(report),
         "",
@@ -320,12 +342,32 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         ]
     else:
         lines.append("- `auto` was not run here, so its targets are not reported.")
-    lines += ["", "## Per scene", ""]
+    if "auto" in report and "roboplan" in report:
+        a, rp = report["auto"], report["roboplan"]
+        lines.append(
+            f"- `auto` plan time p50 {_f(a['plan_time_ms_p50'], '.1f')} ms against roboplan's {_f(rp['plan_time_ms_p50'], '.1f')} ms "
+            f"in the same run (target: at most roboplan's), p95 {_f(a['plan_time_ms_p95'], '.1f')} ms (target at most 60 ms); "
+            f"the caller of `plan()` waits p50 {_f(a.get('wait_time_ms_p50'), '.1f')} ms, p95 {_f(a.get('wait_time_ms_p95'), '.1f')} ms."
+        )
+    lines += ["", "## Per scene", "", "| method | scene | success (rejected by the check) | plan time p50 [ms] | path length p50 [rad] |", "|---|---|---|---|---|"]
     for m in report["methods"]:
-        per = report[m]["per_scene"]
-        lines.append(f"- `{m}`: " + ", ".join(
-            f"{s} {v['n_success']}/{v['n']}, p50 {_f(v['plan_time_ms_p50'], '.0f')} ms, length {_f(v['path_length_p50'], '.2f')} rad"
-            for s, v in per.items()))
+        for sc, v in report[m]["per_scene"].items():
+            lines.append(f"| {m} | {sc} | {v['n_success']}/{v['n']} ({v.get('rejected_by_check', 0)}) | "
+                         f"{_f(v['plan_time_ms_p50'], '.1f')} | {_f(v['path_length_p50'], '.2f')} |")
+    far = docs_dir / "far-clutter-benchmark.json"
+    if far.exists():
+        fc = json.loads(far.read_text())
+        lines += ["", "## Far clutter", "",
+                  f"N spheres of 2 cm, {fc['r_min']} to {fc['r_max']} m from the base (out of the arm's reach), "
+                  f"{fc['rows'][0]['queries']} random free queries each, written by `scripts/bench_far_clutter.py` on {fc['date']} "
+                  f"(load average {', '.join(f'{x:.1f}' for x in fc['load_avg'])} on {fc['cpus']} CPUs). Pairs left after exact culling "
+                  "(`CollisionModel(cull_beyond=...)`), one distance query with culling (as `plan()` builds the model) and without, "
+                  "`auto`'s plan time and the caller's wait:", "",
+                  "| N | pairs kept | min_distance [us] | unculled [us] | auto p50 [ms] | caller waits p50 [ms] | success |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in fc["rows"]:
+            lines.append(f"| {r['n']} | {r['pairs']} | {r['min_distance_us_p50']:.1f} | {_f(r.get('min_distance_unculled_us_p50'), '.1f')} | "
+                         f"{r['auto_ms_p50']:.1f} | {r['auto_wait_ms_p50']:.1f} | {r['auto_success']}/{r['queries']} |")
     lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots] + [""]
     lines += [
         "## How the peers are set up",
@@ -334,6 +376,15 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         "collision model as validity checker (margin 3 mm), motion checks every 4 mm of arm-point motion "
         "(`setStateValidityCheckingResolution` = 4 mm / (2 x 0.46 m x 9.74 rad)), then `PathSimplifier.simplifyMax`; "
         "5 s budget. See `alpha5_planner/planners/ompl_rrt.py`.",
+        "- `roboplan`: roboplan 0.7 (`pip install roboplan`; C++ RRT-Connect on the same Pinocchio 4.1 and Coal 3.0) with its "
+        "defaults (`RRTOptions(rrt_connect=True)`, 0.05 rad edge step with bisection, then `PathShortcutter`), on the "
+        "project-equivalent model the package writes (`alpha5_planner.planners.roboplan_rrt.equivalent_urdf` / `equivalent_srdf`: "
+        "every shape on its own link, capsules as a cylinder plus two spheres, the 3 mm margin split between arm and obstacles, "
+        "the project's self pairs only, obstacle-obstacle pairs off, half-spaces as 20 m boxes). Plan time excludes building "
+        "roboplan's scene (in `timings['setup']`).",
+        "- `roboplan-as-is`: the same planner on the shipped `urdf/alpha5.urdf` (URDF cylinders, no capsule caps) and "
+        "`urdf/alpha5.srdf`, obstacles as they are: what a user gets out of the box.",
+        "- mplib is not run: it bundles its own Pinocchio/FCL builds and would need its own environment; not set up here.",
         "- Seeds: every task's seed is derived from its content (`alpha5_planner.batch.Task.seed`), so reruns plan the same paths.",
         "",
     ]
