@@ -64,7 +64,7 @@ def test_the_watchdog_stops_the_arm_between_one_and_one_and_a_half_feedback_time
     timeout, rate = 0.5, 50.0
     log = tmp_path / "emu.jsonl"
     with EmulatorProcess(_emulator("--stop-answering-after", "1.0", "--log", str(log))) as emu:
-        rc = main(["replay", str(_trajectory_csv(tmp_path / "t.csv")), "--port", emu.path, "--record",
+        rc = main(["replay", str(_trajectory_csv(tmp_path / "t.csv")), "--no-scene-check", "--port", emu.path, "--record",
                    str(tmp_path / "r.csv"), "--no-plot", "--feedback-timeout", str(timeout), "--rate", str(rate)])
         events = _wait_for_standby(log)
     err = capsys.readouterr().err
@@ -104,7 +104,7 @@ def _gaps_within_ticks(tmp_path, name, *flags, latency=0.004):
     log = tmp_path / f"{name}.jsonl"
     csv = _trajectory_csv(tmp_path / f"{name}.csv", delta_deg=(10.0, 5.0, -5.0, 10.0))
     with EmulatorProcess(_emulator("--latency", str(latency), "--log", str(log))) as emu:
-        rc = main(["replay", str(csv), "--port", emu.path, "--record", str(tmp_path / f"{name}.rec.csv"),
+        rc = main(["replay", str(csv), "--no-scene-check", "--port", emu.path, "--record", str(tmp_path / f"{name}.rec.csv"),
                    "--no-plot", "--rate", "20", *flags])
     assert rc == 0
     ticks = _ticks(read_log(log))
@@ -128,7 +128,7 @@ def test_standby_at_end_holds_and_stands_every_joint_by_after_the_goal(tmp_path,
     goal = START + np.radians([10.0, 5.0, -5.0, 10.0])
     csv = _trajectory_csv(tmp_path / "t.csv", delta_deg=(10.0, 5.0, -5.0, 10.0))
     with EmulatorProcess(_emulator("--log", str(log))) as emu:
-        rc = main(["replay", str(csv), "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot",
+        rc = main(["replay", str(csv), "--no-scene-check", "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot",
                    "--standby-at-end"])
         events = _wait_for_standby(log)
     assert rc == 0, capsys.readouterr().err
@@ -153,8 +153,8 @@ def test_an_arm_that_cannot_follow_does_not_settle_exit_1_and_is_left_holding_th
     goal = START + np.radians([10.0, 5.0, -5.0, 10.0])
     csv = _trajectory_csv(tmp_path / "t.csv", delta_deg=(10.0, 5.0, -5.0, 10.0))
     with EmulatorProcess(_emulator("--log", str(log), "--position-gain", "0.3")) as emu:
-        rc = main(["replay", str(csv), "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot",
-                   "--settle-timeout", "0.3"])
+        rc = main(["replay", str(csv), "--no-scene-check", "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot",
+                   "--settle-timeout", "0.3", "--tracking-tolerance", "3.0"])  # 3 rad: the tracking guard stays out of this test's way
     cap = capsys.readouterr()
     assert rc == 1, cap.err
     assert "did not settle" in cap.err
