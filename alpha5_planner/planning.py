@@ -205,6 +205,7 @@ def plan(
     *,
     on_invalid: str = "raise",
     check_resolution: float = 0.002,  # [m] no arm point moves more than this between checks
+    collision: CollisionModel | None = None,
 ) -> PlanResult:
     """Plan a path from ``q_start`` to ``q_goal`` [rad] around ``scene``.
 
@@ -214,6 +215,12 @@ def plan(
         seed: seeds the planner's ``numpy.random.Generator`` (same seed, same path).
         on_invalid: "raise" (default) raises :class:`PlanningError` for a start or goal in
             collision; "status" returns a result with ``INVALID_START`` / ``INVALID_GOAL``.
+        q_goal: a joint vector, or a :class:`~alpha5_planner.goals.PositionGoal` (a point of the
+            arm at a world position): resolved into joint goals (IK branches, wrist), each checked
+            for limits and collision, and planned to the best valid one; an unreachable goal gives
+            ``INVALID_GOAL`` with the reason (``extras["goal_status"]``).
+        collision: plan and check against this collision model instead of the arm against
+            ``scene`` (e.g. the arm carrying a payload, :mod:`alpha5_planner.payload`).
     Raises:
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
@@ -222,9 +229,15 @@ def plan(
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
     planner = get_planner(method)
     scene = scene if scene is not None else Scene()
+    from .goals import PositionGoal, plan_to_position
+
+    if isinstance(q_goal, PositionGoal):
+        return plan_to_position(robot, scene, q_start, q_goal, plan_fn=plan, method=method, options=options, seed=seed,
+                                on_invalid=on_invalid, check_resolution=check_resolution, collision=collision)
     q_start = robot.check_q(q_start, name="q_start")
     q_goal = robot.check_q(q_goal, name="q_goal")
-    collision = CollisionModel(robot, scene)
+    given_collision = collision
+    collision = collision if collision is not None else CollisionModel(robot, scene)
     for q, what, status in ((q_start, "start", Status.INVALID_START), (q_goal, "goal", Status.INVALID_GOAL)):
         D = collision.distances(q)
         if D.min_distance <= 0.0:
@@ -243,7 +256,7 @@ def plan(
     # -- the independent check ----------------------------------------------------------------
     t1 = time.perf_counter()
     extras_in = dict(result.extras)
-    checker = extras_in.pop("_checker", None) or CollisionModel(robot, scene)
+    checker = extras_in.pop("_checker", None) or given_collision or CollisionModel(robot, scene)
     margin = float(extras_in.pop("_check_margin", 0.0))
     path = np.atleast_2d(np.asarray(result.path, dtype=float))
     status, message = result.status, result.message

@@ -1,0 +1,616 @@
+"""The task the arm is in the tank for: pick a dead fish and drop it off.
+
+::
+
+    result = pick(robot, scene, Fish(position=(0.3, 0.05, -0.03), yaw=0.4), drop=(0.0, 0.25, 0.25))
+
+Phases (each a joint path with a jaw column, ``(base, shoulder, elbow, wrist, jaws)``; jaws =
+opening in metres, 0 closed .. 0.022 open):
+
+1. ``open``: the jaws open at the start (if they are not);
+2. ``to pre-grasp``: planned (``plan``, jaws open, the fish an obstacle) to the pre-grasp, a few
+   cm back along the jaws' axis from the grasp;
+3. ``approach``: a straight line of the grip point (between the finger tips) to the fish's grasp
+   point (:mod:`alpha5_planner.cartesian`);
+4. ``close``: the jaws close to the fish's thickness (the arm holds still);
+5. ``retreat``: a straight line back along the jaws' axis, carrying the fish;
+6. ``carry``: planned to the drop with the fish attached to the jaws as a capsule checked against
+   the scene and the arm (:mod:`alpha5_planner.payload`);
+7. ``release``: the jaws open over the drop (the fish is released);
+8. ``drop retreat``: a straight line back along the jaws' axis;
+9. ``return``: planned back to the start.
+
+The grasp: the grip point at the fish's grasp point (its centre unless given), the jaws closing
+across the fish (their opening axis perpendicular to the fish's long axis, set by the wrist). The
+grasp configurations are a :class:`~alpha5_planner.goals.PositionGoal` resolved with the open
+jaws against the scene and the fish (the fingers must straddle it without touching).
+
+One timed trajectory (:class:`TaskTrajectory`) covers the whole task: arm phases are time
+parameterised within the rated joint speeds (toppra, or exact trapezoids if the spline would cut
+a corner into something), jaw phases move the jaws alone at their rated 3 mm/s.
+:func:`check_task` is the independent dense check of that trajectory: every sample and the arm
+motion between samples, the arm with the jaws as they are, the fish where it is (an obstacle
+before the grasp, carried from the close to the release).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from . import params as P
+from .cartesian import approach_line, cartesian_path
+from .collision import CollisionModel, densify
+from .exceptions import ConfigurationError
+from .goals import GoalStatus, PositionGoal, grip_point, resolve_goal
+from .kinematics import Kinematics
+from .payload import Payload, PayloadCollisionModel, fish_capsule
+from .robot import Robot, load_robot
+from .scene import Obstacle, Scene, rpy_matrix
+
+#: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``).
+TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws")
+#: A rest pose clear of the tank example (forearm up, jaws forward) [rad].
+REST_Q = np.radians([5.0, 90.0, 125.0, 0.0])
+
+
+@dataclass(frozen=True)
+class Fish:
+    """A dead fish: a capsule lying with its long axis horizontal at ``yaw``.
+
+    Attributes:
+        position: (3,) centre [m], world (= arm base) frame.
+        yaw: heading of the long axis about world z [rad].
+        length: overall length [m].
+        radius: half its thickness [m] (the jaws close to 2 * radius).
+        name: for messages and the scene.
+        grasp: (3,) the grasp point [m]; None: the centre.
+    """
+
+    position: np.ndarray
+    yaw: float = 0.0
+    length: float = 0.12
+    radius: float = 0.010
+    name: str = "fish"
+    grasp: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.position, dtype=float)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise ConfigurationError(f"fish {self.name!r}: position must be 3 finite coordinates in metres, got {self.position!r}")
+        for n in ("length", "radius"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigurationError(f"fish {self.name!r}: {n} must be a positive number of metres, got {v!r}")
+        if not math.isfinite(float(self.yaw)):
+            raise ConfigurationError(f"fish {self.name!r}: yaw must be a finite angle in radians, got {self.yaw!r}")
+        if self.length < 2 * self.radius:
+            raise ConfigurationError(f"fish {self.name!r}: length {self.length} m is less than its thickness {2 * self.radius} m")
+        object.__setattr__(self, "position", pos)
+        if self.grasp is not None:
+            g = np.asarray(self.grasp, dtype=float)
+            if g.shape != (3,) or not np.all(np.isfinite(g)):
+                raise ConfigurationError(f"fish {self.name!r}: grasp must be 3 finite coordinates in metres, got {self.grasp!r}")
+            object.__setattr__(self, "grasp", g)
+
+    @property
+    def axis(self) -> np.ndarray:
+        return np.array([math.cos(self.yaw), math.sin(self.yaw), 0.0])
+
+    @property
+    def grasp_point(self) -> np.ndarray:
+        return self.position.copy() if self.grasp is None else self.grasp.copy()
+
+    @property
+    def thickness(self) -> float:
+        return 2.0 * self.radius
+
+    @property
+    def rpy(self) -> tuple[float, float, float]:
+        return (0.0, math.pi / 2, float(self.yaw))  # the capsule's z along the fish's axis
+
+    def pose(self) -> pin.SE3:
+        return pin.SE3(rpy_matrix(self.rpy), self.position)
+
+    def geometry(self):
+        return fish_capsule(self.radius, self.length)
+
+    def obstacle(self) -> Obstacle:
+        return Obstacle.capsule(self.name, self.position, self.radius, max(self.length - 2 * self.radius, 1e-6), rpy=self.rpy)
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "position": self.position.tolist(), "yaw": float(self.yaw), "length": float(self.length),
+                "radius": float(self.radius), "grasp": self.grasp_point.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Fish":
+        """A fish from a scene's ``[[fish]]`` table: position, yaw (rad), length, radius, grasp, name."""
+        from .exceptions import SceneError
+
+        if not isinstance(d, dict):
+            raise SceneError(f"a [[fish]] entry must be a table, got {d!r}")
+        allowed = {"name", "position", "yaw", "length", "radius", "grasp"}
+        unknown = sorted(set(d) - allowed)
+        if unknown:
+            raise SceneError(f"fish: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+        if "position" not in d:
+            raise SceneError("fish: missing field 'position' ([x, y, z] in metres)")
+        kw = {k: d[k] for k in ("yaw", "length", "radius", "grasp", "name") if k in d}
+        try:
+            return cls(position=d["position"], **kw)
+        except (ConfigurationError, TypeError, ValueError) as e:
+            raise SceneError(str(e)) from e
+
+
+class PickStatus(str, Enum):
+    SUCCESS = "picked and dropped"
+    INVALID_START = "invalid start"
+    TOO_THICK = "fish too thick for the jaws"
+    NO_GRASP = "no collision-free grasp"
+    NO_APPROACH = "no straight approach"
+    NO_PATH = "no path"
+    NO_DROP = "drop unreachable"
+    INVALID_TRAJECTORY = "invalid trajectory"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class PickOptions:
+    """Options of :func:`pick` (lengths in metres)."""
+
+    approach_distance: float = 0.04  # pre-grasp this far back along the jaws' axis
+    retreat_distance: float = 0.04
+    drop_retreat_distance: float = 0.03
+    grasp_tolerance: float = 0.002  # grip point within this of the grasp point
+    drop_tolerance: float = 0.01
+    method: str = "auto"
+    rate_hz: float = 50.0
+    lift_clearance: float = 0.0  # the carried fish keeps this from the scene
+    start_jaws: float = P.JAW_MAX
+    return_to_start: bool = True
+    max_grasps: int = 4  # grasp configurations tried, nearest the start first
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of the task: ``path`` (N, 5) = (4 joints [rad], jaws [m])."""
+
+    name: str
+    path: np.ndarray
+    kind: str  # "move" (planned) | "line" (straight) | "jaws"
+    carrying: bool
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "kind": self.kind, "carrying": self.carrying, "path": np.asarray(self.path, float).tolist()}
+
+
+@dataclass(frozen=True)
+class TaskTrajectory:
+    """The whole task timed: ``t`` (N,), ``q`` (N, 5), ``qd`` (N, 5), ``phase`` (N,) phase index."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    phase: np.ndarray
+    phase_names: tuple[str, ...]
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
+
+    def to_csv(self, path) -> None:
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(TASK_CSV_COLUMNS)
+            for i in range(len(self.t)):
+                w.writerow([repr(float(self.t[i]))] + [repr(float(v)) for v in (*self.q[i], *self.qd[i])])
+
+    @staticmethod
+    def read_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, q (N,5), qd (N,5)) from a task CSV."""
+        rows = list(csv.reader(open(path, newline="")))
+        if not rows or [h.strip() for h in rows[0]] != list(TASK_CSV_COLUMNS):
+            raise ConfigurationError(f"{path}: not a task trajectory CSV; expected the header {','.join(TASK_CSV_COLUMNS)}")
+        data = np.array([[float(c) for c in r] for r in rows[1:] if r], dtype=float)
+        return data[:, 0], data[:, 1:6], data[:, 6:11]
+
+
+@dataclass(frozen=True)
+class PickResult:
+    """The outcome of :func:`pick`. ``reason`` says why when it failed."""
+
+    status: PickStatus
+    reason: str
+    fish: Fish
+    drop: np.ndarray
+    phases: tuple[Phase, ...] = ()
+    grasp_q: np.ndarray | None = None
+    grasp_jaw_tip: np.ndarray | None = None
+    grasp_grip_point: np.ndarray | None = None
+    trajectory: TaskTrajectory | None = None
+    planning_time_s: float = 0.0
+    detail: str = ""  # the failing step's own status (a GoalStatus, a LineStatus, a plan Status)
+    base_offset: np.ndarray | None = None  # [m] for an unreachable fish: a base move that would make it reachable
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status is PickStatus.SUCCESS
+
+    @property
+    def execution_time_s(self) -> float:
+        return self.trajectory.duration if self.trajectory is not None else 0.0
+
+    def to_json(self) -> dict:
+        """The ``alpha5 pick --out`` format (radians, metres)."""
+        out = {
+            "status": self.status.value,
+            "success": self.success,
+            "reason": self.reason,
+            "fish": self.fish.to_json(),
+            "drop": np.asarray(self.drop, float).tolist(),
+            "grasp": None if self.grasp_q is None else {
+                "q": np.asarray(self.grasp_q, float).tolist(),
+                "jaw_tip": np.asarray(self.grasp_jaw_tip, float).tolist(),
+                "grip_point": np.asarray(self.grasp_grip_point, float).tolist(),
+            },
+            "phases": [p.to_json() for p in self.phases],
+            "planning_time_s": float(self.planning_time_s),
+            "execution_time_s": float(self.execution_time_s),
+        }
+        if self.detail:
+            out["detail"] = self.detail
+        if self.base_offset is not None:
+            out["base_offset"] = np.asarray(self.base_offset, float).tolist()
+        return out
+
+
+@lru_cache(maxsize=16)
+def robot_with_jaws(opening: float) -> Robot:
+    """The robot with its jaws locked at ``opening`` [m] (cached: robots are never mutated)."""
+    return load_robot(jaw_opening=float(round(opening, 9)))
+
+
+def _with_jaws(path4: np.ndarray, jaws: float) -> np.ndarray:
+    path4 = np.atleast_2d(path4)
+    return np.column_stack([path4, np.full(len(path4), jaws)])
+
+
+def _scene_without(scene: Scene, name: str) -> Scene:
+    s = scene.copy()
+    if name in s:
+        s.remove(name)
+    return s
+
+
+def _scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
+    s = scene.copy()
+    if obstacle.name in s:
+        s.remove(obstacle.name)
+    s.add(obstacle)
+    return s
+
+
+def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
+         seed: int | None = 0, find_base_offset: bool = False) -> PickResult:
+    """Plan the whole task (see the module docstring). Never raises for an unreachable fish:
+    the result's status and reason say why; bad input raises :class:`ConfigurationError`.
+
+    Args:
+        robot: the arm (its jaw opening is ignored: each phase uses the jaws as they are).
+        scene: the obstacles; an obstacle with the fish's name is the fish and is replaced by it.
+        fish: the fish to pick.
+        drop: (3,) where the grip point releases the fish [m].
+        q_start: (4,) [rad], default :data:`REST_Q`.
+        find_base_offset: for an unreachable fish, search the nearest base offset from which it
+            would be reachable (:func:`alpha5_planner.reach.nearest_base_offset`).
+    """
+    from .planning import plan, resolve_options
+
+    t_begin = time.perf_counter()
+    o = resolve_options(PickOptions, options)
+    drop = np.asarray(drop, dtype=float)
+    if drop.shape != (3,) or not np.all(np.isfinite(drop)):
+        raise ConfigurationError(f"the drop point must be 3 finite coordinates in metres, got {drop!r}")
+    scene = scene if scene is not None else Scene()
+    q_start = robot.check_q(REST_Q if q_start is None else q_start, name="q_start")
+    if not (P.JAW_MIN <= o.start_jaws <= P.JAW_MAX):
+        raise ConfigurationError(f"start_jaws must be in [{P.JAW_MIN}, {P.JAW_MAX}] m, got {o.start_jaws}")
+    base = _scene_without(scene, fish.name)
+    with_fish = _scene_with(base, fish.obstacle())
+    r_open = robot_with_jaws(P.JAW_MAX)
+    closed = fish.thickness
+    phases: list[Phase] = []
+
+    def fail(status, reason, detail="", **kw) -> PickResult:
+        res = PickResult(status, reason, fish, drop, tuple(phases), planning_time_s=time.perf_counter() - t_begin,
+                         detail=str(detail), **kw)
+        if find_base_offset and status in (PickStatus.NO_GRASP, PickStatus.NO_APPROACH):
+            from .reach import nearest_base_offset
+
+            off = nearest_base_offset(robot, scene, fish, q_start=q_start)
+            if off is not None:
+                res = dataclasses.replace(res, base_offset=off, reason=reason + (
+                    f"; from a base offset of {np.round(off, 3).tolist()} m (base frame) it would be reachable"))
+        return res
+
+    if closed > P.JAW_MAX:
+        return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.0f} mm thick; the jaws open {P.JAW_MAX * 1000:.0f} mm")
+    cm_start = CollisionModel(robot_with_jaws(o.start_jaws), with_fish)
+    if cm_start.min_distance(q_start) <= 0:
+        D = cm_start.distances(q_start)
+        p = D.closest()
+        return fail(PickStatus.INVALID_START, f"the start configuration is in collision: {p.arm_name} touches {p.other_name}")
+    # -- the grasp ------------------------------------------------------------------------------
+    cm_open = CollisionModel(r_open, with_fish)
+    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
+    res = resolve_goal(r_open, goal, cm_open, q_ref=q_start)
+    if not res.success:
+        return fail(PickStatus.NO_GRASP, f"fish {fish.name!r}: {res.status}: {res.message}", res.status)
+    r_closed = robot_with_jaws(closed)
+    last = ("", "")
+    for jg in res.goals[: o.max_grasps]:
+        q_grasp = jg.q
+        if CollisionModel(r_closed, base).min_distance(q_grasp) <= 0:  # the closed fingers, the fish held
+            last = (PickStatus.NO_GRASP, "the closed jaws touch the scene at the grasp")
+            continue
+        at, back = approach_line(r_open, q_grasp, o.approach_distance, point=grip_point(P.JAW_MAX))
+        line = cartesian_path(r_open, cm_open, q_grasp, back, point=grip_point(P.JAW_MAX))
+        if not line.success:
+            last = (PickStatus.NO_APPROACH, f"the approach line cannot be followed: {line.message}", line.status)
+            continue
+        approach = line.path[::-1]
+        q_pre = approach[0]
+        # the carried fish: attached where the closing jaws push it, against the fixed finger
+        kin = Kinematics(r_closed).update(q_grasp)
+        T_tip = kin.frame_pose("jaw_tip")
+        shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
+        fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
+        payload = Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
+        cm_carry = PayloadCollisionModel(r_closed, base, payload)
+        _, up = approach_line(r_closed, q_grasp, o.retreat_distance, point=grip_point(closed))
+        retreat = cartesian_path(r_closed, cm_carry, q_grasp, up, point=grip_point(closed), margin=-1.0)
+        if not retreat.success or not _lifts_clear(cm_carry, retreat.path, 0.0):
+            last = (PickStatus.NO_APPROACH, f"the retreat with the fish cannot be followed: {retreat.message}", retreat.status)
+            continue
+        break
+    else:
+        st, msg, *det = last
+        return fail(st, f"fish {fish.name!r}: {msg}", det[0] if det else "")
+    grasp_tip = Kinematics(r_open).update(q_grasp).frame_position("jaw_tip")
+    grasp_grip = Kinematics(r_open).update(q_grasp).frame_pose("jaw_tip").act(grip_point(P.JAW_MAX))
+    # -- the moves --------------------------------------------------------------------------------
+    if o.start_jaws != P.JAW_MAX:
+        phases.append(Phase("open", _jaw_path(q_start, o.start_jaws, P.JAW_MAX), "jaws", False))
+    to_pre = plan(r_open, with_fish, q_start, q_pre, method=o.method, seed=seed, on_invalid="status", collision=cm_open)
+    if not to_pre.success:
+        return fail(PickStatus.NO_PATH, f"no path to the pre-grasp: {to_pre.status}: {to_pre.message}", to_pre.status)
+    phases.append(Phase("to pre-grasp", _with_jaws(to_pre.path, P.JAW_MAX), "move", False))
+    phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", False))
+    phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", False))
+    phases.append(Phase("retreat", _with_jaws(retreat.path, closed), "line", True))
+    q_lift = retreat.path[-1]
+    # -- the drop -----------------------------------------------------------------------------------
+    drop_goal = PositionGoal(drop, point=grip_point(closed), tolerance=o.drop_tolerance)
+    dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=o.lift_clearance)
+    if not dres.success:
+        return fail(PickStatus.NO_DROP, f"the drop point: {dres.status}: {dres.message}", dres.status)
+    carry = None
+    cm_drop_open = CollisionModel(r_open, base)
+    for jg in dres.goals[:3]:
+        if cm_drop_open.min_distance(jg.q) <= 0:
+            continue
+        for method in dict.fromkeys((o.method, "ompl-rrtconnect")):
+            carry = plan(r_closed, base, q_lift, jg.q, method=method, seed=seed, on_invalid="status",
+                         collision=PayloadCollisionModel(r_closed, base, payload))
+            if carry.success:
+                break
+        if carry is not None and carry.success:
+            break
+    if carry is None or not carry.success:
+        why = f"{carry.status}: {carry.message}" if carry is not None else "the open jaws touch the scene at every drop configuration"
+        return fail(PickStatus.NO_PATH, f"no path carrying the fish to the drop: {why}", carry.status if carry else "")
+    q_drop = carry.path[-1]
+    phases.append(Phase("carry", _with_jaws(carry.path, closed), "move", True))
+    phases.append(Phase("release", _jaw_path(q_drop, closed, P.JAW_MAX), "jaws", False))
+    _, back = approach_line(r_open, q_drop, o.drop_retreat_distance)
+    dret = cartesian_path(r_open, cm_drop_open, q_drop, back)
+    q_after = q_drop
+    if dret.success:
+        phases.append(Phase("drop retreat", _with_jaws(dret.path, P.JAW_MAX), "line", False))
+        q_after = dret.path[-1]
+    if o.return_to_start:
+        home = plan(r_open, base, q_after, q_start, method=o.method, seed=seed, on_invalid="status", collision=cm_drop_open)
+        if not home.success:
+            return fail(PickStatus.NO_PATH, f"no path back to the start: {home.status}: {home.message}", home.status)
+        phases.append(Phase("return", _with_jaws(home.path, P.JAW_MAX), "move", False))
+    # -- one timed trajectory ----------------------------------------------------------------------
+    traj = time_task(phases, fish=fish, scene=base, payload=payload, rate_hz=o.rate_hz)
+    result = PickResult(PickStatus.SUCCESS, f"fish {fish.name!r} picked and dropped", fish, drop, tuple(phases), q_grasp,
+                        grasp_tip, grasp_grip, traj, time.perf_counter() - t_begin,
+                        extras={"payload": payload, "grasp_resolution": res, "drop_resolution": dres})
+    chk = check_task(result, scene)
+    if not chk.ok:
+        return dataclasses.replace(result, status=PickStatus.INVALID_TRAJECTORY,
+                                   reason=f"the timed task trajectory failed the dense check: {chk.reason}")
+    return dataclasses.replace(result, extras={**result.extras, "check": chk})
+
+
+#: A carried fish may start this far into what it rests on (the floor under it) [m].
+RESTING_CONTACT = 0.001
+
+
+def _lifts_clear(cm, path, clearance: float = 0.0, resolution: float = 0.002) -> bool:
+    """Lifting the fish off what it lies on: every pair keeps ``clearance`` along ``path``, except
+    the carried fish against scene obstacles it starts touching (at most :data:`RESTING_CONTACT`
+    deep), whose distance must grow until clear and then stay clear."""
+    q = densify(np.atleast_2d(path), resolution)
+    D = np.array([cm.distance_values(x) for x in q])  # (M, P)
+    payload_pairs = np.array([p.arm == getattr(cm, "payload_geom", -1) and p.kind == "obstacle" for p in cm.pairs])
+    resting = payload_pairs & (D[0] <= clearance)
+    if np.any(D[:, ~resting] <= clearance):
+        return False
+    for k in np.flatnonzero(resting):
+        d = D[:, k]
+        if d[0] < -RESTING_CONTACT:
+            return False
+        clear = d > clearance
+        if not clear.any():
+            return False
+        first = int(np.argmax(clear))
+        if not (np.all(clear[first:]) and np.all(np.diff(d[: first + 1]) >= -1e-7)):
+            return False
+    return True
+
+
+def _jaw_path(q, a: float, b: float) -> np.ndarray:
+    return np.vstack([np.r_[q, a], np.r_[q, b]])
+
+
+# ---------------------------------------------------------------------------------------------
+# timing
+
+
+def _jaw_profile(a: float, b: float, rate_hz: float, v: float = P.JAW_V_MAX, acc: float = P.JAW_V_MAX / 0.2):
+    from .trajectory import _trapezoid_profile
+
+    d = b - a
+    if abs(d) < 1e-12:
+        return np.zeros(1), np.full(1, a), np.zeros(1)
+    vs, as_ = v / abs(d), acc / abs(d)
+    _, _, _, T = _trapezoid_profile(vs, as_, np.zeros(1))
+    ts = np.append(np.arange(0.0, T, 1.0 / rate_hz), T)
+    s, sd, _, _ = _trapezoid_profile(vs, as_, ts)
+    return ts, a + s * d, sd * d
+
+
+def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate_hz: float = 50.0) -> TaskTrajectory:
+    """One trajectory through every phase, within the rated speeds, each arm phase collision-free.
+
+    Arm phases: toppra through the waypoints, checked densely against the phase's collision model
+    (the jaws as they are, the fish an obstacle or carried); if the spline cuts into something,
+    exact trapezoids along the straight segments. Jaw phases: the jaws alone, trapezoid at
+    the rated jaw speed.
+    """
+    from .trajectory import time_parameterize
+
+    ts, qs, qds, ph = [], [], [], []
+    t0 = 0.0
+    for k, phase in enumerate(phases):
+        path = np.asarray(phase.path, dtype=float)
+        if phase.kind == "jaws":
+            t, jaw, vj = _jaw_profile(path[0, 4], path[-1, 4], rate_hz)
+            q = np.column_stack([np.repeat(path[:1, :4], len(t), axis=0), jaw])
+            qd = np.column_stack([np.zeros((len(t), 4)), vj])
+        else:
+            jaws = float(path[0, 4])
+            cm = phase_collision(phase, fish=fish, scene=scene, payload=payload)
+            pts = path[:, :4]
+            if len(pts) < 2 or np.allclose(pts[0], pts[-1]) and len(pts) == 2:
+                t, q4, qd4 = np.zeros(1), pts[:1], np.zeros((1, 4))
+            else:
+                tr = None
+                for method in ("toppra", "trapezoid"):
+                    cand = time_parameterize(pts, P.V_MAX, P.A_MAX, method=method, rate_hz=rate_hz).sample(rate_hz)
+                    if method == "trapezoid" or cm.check_path(cand.q, resolution=0.002, distances=True,
+                                                             margin=-1.0 if phase.carrying and phase.kind == "line" else 0.0).ok:
+                        if phase.carrying and phase.kind == "line" and method == "toppra" and not _lifts_clear(cm, cand.q):
+                            continue
+                        tr = cand
+                        break
+                t, q4, qd4 = tr.t - tr.t[0], tr.q, tr.qd
+            q = np.column_stack([q4, np.full(len(t), jaws)])
+            qd = np.column_stack([qd4, np.zeros(len(t))])
+        sl = slice(1, None) if ts else slice(None)  # the shared sample once
+        ts.append(t0 + t[sl])
+        qs.append(q[sl])
+        qds.append(qd[sl])
+        ph.append(np.full(len(t[sl]), k))
+        t0 += float(t[-1])
+    return TaskTrajectory(np.concatenate(ts), np.vstack(qs), np.vstack(qds), np.concatenate(ph), tuple(p.name for p in phases))
+
+
+def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload | None) -> CollisionModel:
+    """The collision model a phase is checked against: the jaws at the phase's opening; the fish
+    an obstacle before it is grasped, carried while ``phase.carrying``, gone after the release."""
+    jaws = float(np.asarray(phase.path)[0, 4])
+    robot = robot_with_jaws(jaws)
+    base = _scene_without(scene, fish.name)
+    if phase.carrying:
+        return PayloadCollisionModel(robot, base, payload)
+    if phase.name in ("open", "to pre-grasp", "approach", "close"):
+        return CollisionModel(robot, _scene_with(base, fish.obstacle()))
+    return CollisionModel(robot, base)
+
+
+@dataclass(frozen=True)
+class TaskCheck:
+    ok: bool
+    min_distance: float  # [m] over the whole task (the carried fish's lift-off from its resting contact excepted)
+    reason: str
+    checked: int
+
+
+def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> TaskCheck:
+    """The independent dense check of a task's timed trajectory (see the module docstring).
+
+    Rebuilds every collision model from the task's description (nothing shared with the planning),
+    walks the trajectory's samples phase by phase, densified so no arm point moves more than
+    ``resolution`` between checks; jaw motions are checked at both openings (the moving finger
+    translates by less than its own thickness, so the two boxes cover its sweep). The carried
+    fish lying on the floor at the grasp is allowed to start in contact while it lifts off (its
+    distance must grow until clear, then stay clear).
+    """
+    traj = result.trajectory
+    payload = result.extras.get("payload")
+    worst = float("inf")
+    n = 0
+    for k, phase in enumerate(result.phases):
+        idx = np.flatnonzero(traj.phase == k)
+        if k > 0:
+            idx = np.r_[idx[0] - 1, idx] if len(idx) else idx
+        samples = traj.q[idx]
+        if phase.kind == "jaws":
+            # each end at its own opening: the fish an obstacle while the jaws are open around it,
+            # held (not checked against the fingers) once they are closed on it
+            base = _scene_without(scene, result.fish.name)
+            for jaws, held in ((samples[0, 4], phase.name == "release"), (samples[-1, 4], phase.name == "close")):
+                robot = robot_with_jaws(float(jaws))
+                if held:
+                    cm = CollisionModel(robot, base)
+                elif phase.name in ("open", "close"):
+                    cm = CollisionModel(robot, _scene_with(base, result.fish.obstacle()))
+                else:
+                    cm = CollisionModel(robot, base)
+                d = cm.min_distance(samples[0, :4])
+                worst, n = min(worst, d), n + 1
+                if d <= 0:
+                    return TaskCheck(False, worst, f"{phase.name}: contact at jaws {jaws * 1000:.1f} mm ({d * 1000:.1f} mm)", n)
+            continue
+        cm = phase_collision(phase, fish=result.fish, scene=scene, payload=payload)
+        q = densify(samples[:, :4], resolution)
+        d = np.array([cm.min_distance(x) for x in q])
+        n += len(d)
+        if phase.carrying and phase.kind == "line":
+            if not _lifts_clear(cm, samples[:, :4], 0.0, resolution):
+                return TaskCheck(False, min(worst, float(d.min())), f"{phase.name}: the carried fish does not lift clear", n)
+            d = d[int(np.argmax(d > 0)):]
+        if len(d) and d.min() <= 0:
+            return TaskCheck(False, min(worst, float(d.min())), f"{phase.name}: contact ({d.min() * 1000:.1f} mm)", n)
+        worst = min(worst, float(d.min()) if len(d) else worst)
+    return TaskCheck(True, worst, "", n)
+
+
+__all__ = ["pick", "Fish", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
+           "check_task", "time_task", "REST_Q", "robot_with_jaws"]
