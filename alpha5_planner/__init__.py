@@ -32,6 +32,11 @@ _EXPORTS = {
     "Status": "alpha5_planner.planning",
     "Trajectory": "alpha5_planner.trajectory",
     "time_parameterize": "alpha5_planner.trajectory",
+    "pick": "alpha5_planner.pick",
+    "Fish": "alpha5_planner.pick",
+    "PositionGoal": "alpha5_planner.goals",
+    "resolve_goal": "alpha5_planner.goals",
+    "cartesian_path": "alpha5_planner.cartesian",
 }
 
 __all__ = ["__version__", *_EXPORTS]

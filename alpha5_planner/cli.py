@@ -26,6 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("alpha5_planner.commands.replay", "stream a plan or trajectory to the arm (or emulator) and record it"),
     "view": ("alpha5_planner.commands.view", "show the arm, a scene and a plan in meshcat, or write a static HTML page"),
     "react": ("alpha5_planner.commands.react", "run the reactive potential-field controller around moving obstacles"),
+    "reach": ("alpha5_planner.commands.reach", "map where the jaw tip can reach (collision-free, within limits) for the operator"),
+    "pick": ("alpha5_planner.commands.pick", "pick a dead fish and drop it off: plan (and replay) the whole task"),
 }
 
 

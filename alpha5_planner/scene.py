@@ -247,8 +247,11 @@ class Obstacle:
 class Scene:
     """The obstacles around the arm. Obstacles move with :meth:`move`; nothing is rebuilt."""
 
-    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene"):
+    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None):
         self.name = name
+        #: the task (``alpha5 pick``): fish to pick (:class:`alpha5_planner.pick.Fish`) and where to drop them [m]
+        self.fish = tuple(fish)
+        self.drop = None if drop is None else np.asarray(drop, dtype=float)
         self._obstacles: dict[str, Obstacle] = {}
         self._poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.version = 0
@@ -329,7 +332,7 @@ class Scene:
         return any(o.moving for o in self._obstacles.values())
 
     def copy(self) -> "Scene":
-        s = Scene(self._obstacles.values(), name=self.name)
+        s = Scene(self._obstacles.values(), name=self.name, fish=self.fish, drop=self.drop)
         s._poses = {k: (p.copy(), R.copy()) for k, (p, R) in self._poses.items()}
         s.time = self.time
         return s
@@ -339,13 +342,14 @@ class Scene:
     def from_dict(cls, data: dict, base_dir: Path | None = None, name: str = "scene") -> "Scene":
         if not isinstance(data, dict):
             raise SceneError("a scene must be a table with an [[obstacles]] array")
-        unknown = sorted(set(data) - {"obstacles", "name"})
+        unknown = sorted(set(data) - {"obstacles", "name", "fish", "drop"})
         if unknown:
-            raise SceneError(f"scene {name!r}: unknown top-level key {unknown[0]!r}; allowed: 'name', 'obstacles'")
+            raise SceneError(f"scene {name!r}: unknown top-level key {unknown[0]!r}; allowed: 'name', 'obstacles', 'fish', 'drop'")
         obstacles = data.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise SceneError(f"scene {name!r}: 'obstacles' must be an array of tables ([[obstacles]])")
-        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)))
+        fish, drop = _task_from_dict(data, name)
+        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)), fish=fish, drop=drop)
 
     @classmethod
     def from_toml(cls, path) -> "Scene":
@@ -360,7 +364,12 @@ class Scene:
         return cls.from_dict(data, base_dir=path.parent, name=path.stem)
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
+        d = {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
+        if self.fish:
+            d["fish"] = [{k: v for k, v in f.to_json().items() if k != "grasp" or f.grasp is not None} for f in self.fish]
+        if self.drop is not None:
+            d["drop"] = {"position": self.drop.tolist()}
+        return d
 
     def to_toml(self, path) -> None:
         """Write the scene (initial poses) as TOML that :meth:`from_toml` reads back."""
@@ -377,10 +386,38 @@ class Scene:
             lines.append("[[obstacles]]")
             lines += [f"{k} = {val(v)}" for k, v in o.to_dict().items()]
             lines.append("")
+        for f in self.to_dict().get("fish", []):
+            lines.append("[[fish]]")
+            lines += [f"{k} = {val(v)}" for k, v in f.items()]
+            lines.append("")
+        if self.drop is not None:
+            lines += ["[drop]", f"position = {val(self.drop.tolist())}", ""]
         Path(path).write_text("\n".join(lines))
 
     def __repr__(self) -> str:
         return f"Scene({self.name!r}, obstacles=[{', '.join(f'{o.name}:{o.kind}' for o in self)}])"
+
+
+def _task_from_dict(data: dict, name: str):
+    """The task tables of a scene file: ``[[fish]]`` (position, yaw, length, radius, grasp, name)
+    and ``[drop]`` (position), see :mod:`alpha5_planner.pick`."""
+    fish_t = data.get("fish", [])
+    if not isinstance(fish_t, list):
+        raise SceneError(f"scene {name!r}: 'fish' must be an array of tables ([[fish]])")
+    fish = []
+    if fish_t:
+        from .pick import Fish
+
+        for k, d in enumerate(fish_t):
+            if isinstance(d, dict) and "name" not in d:
+                d = {**d, "name": f"fish{k}"}
+            fish.append(Fish.from_dict(d))
+    drop = data.get("drop")
+    if drop is not None:
+        if not isinstance(drop, dict) or set(drop) != {"position"}:
+            raise SceneError(f"scene {name!r}: [drop] must be a table with one field, position = [x, y, z] (metres)")
+        drop = _vec("drop", "position", drop["position"])
+    return fish, drop
 
 
 def thesis_scene(position=(0.0, -0.02, 0.293), name: str = "obstacle") -> Scene:

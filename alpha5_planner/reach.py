@@ -1,0 +1,222 @@
+"""Where the arm can reach: the reachable jaw-tip set on a plane, and where the base should go.
+
+:func:`reach_map` samples a plane (by default horizontal at a height ``z``) on a grid and
+classifies each point: reachable (some IK branch and wrist angle puts the ``jaw_tip`` there inside
+the joint limits and collision-free), in collision (solutions exist inside the limits but all
+touch the scene or the arm), outside the limits, or out of reach. The jaw tip lies on the forearm
+axis, so the datasheet's analytic two-branch IK (with the jaw tip's forearm length) is exact
+there and the map is cheap: a boolean Coal query per branch and wrist angle.
+
+:func:`nearest_base_offset` answers an unreachable fish: the smallest move of the arm's base (in
+the base frame, metres) after which the fish has a collision-free grasp, searched over a grid of
+offsets nearest first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import params as P
+from .collision import CollisionModel
+from .goals import axis_ik
+from .robot import Robot
+from .scene import Obstacle, Scene
+
+#: Classes of a reach map's cells.
+REACHABLE, IN_COLLISION, OUTSIDE_LIMITS, OUT_OF_REACH = 0, 1, 2, 3
+CLASS_NAMES = ("reachable", "every solution in collision", "outside the limits", "out of reach")
+
+
+@dataclass(frozen=True)
+class ReachMap:
+    """A classified grid on a plane.
+
+    Attributes:
+        plane: "xy" | "xz" | "yz"; ``at``: the plane's fixed coordinate [m].
+        u, v: grid coordinates along the plane's two axes [m].
+        cls: (len(v), len(u)) class of each cell (:data:`REACHABLE` ...).
+        clearance: (len(v), len(u)) best clearance of a reachable cell [m] (nan elsewhere).
+    """
+
+    plane: str
+    at: float
+    u: np.ndarray
+    v: np.ndarray
+    cls: np.ndarray
+    clearance: np.ndarray
+
+    def points(self) -> np.ndarray:
+        """(len(v), len(u), 3) world coordinates of the cells."""
+        U, V = np.meshgrid(self.u, self.v)
+        W = np.full_like(U, self.at)
+        order = {"xy": (U, V, W), "xz": (U, W, V), "yz": (W, U, V)}[self.plane]
+        return np.stack(order, axis=-1)
+
+    def counts(self) -> dict[str, int]:
+        return {name: int(np.sum(self.cls == k)) for k, name in enumerate(CLASS_NAMES)}
+
+    def radial_range(self) -> tuple[float, float] | None:
+        """Smallest and largest distance of a reachable cell from the base axis [m]."""
+        p = self.points()[self.cls == REACHABLE]
+        if not len(p):
+            return None
+        r = np.hypot(p[:, 0], p[:, 1])
+        return float(r.min()), float(r.max())
+
+
+def classify_point(robot: Robot, collision: CollisionModel, p, wrists) -> tuple[int, float]:
+    sols = axis_ik(p, P.FOREARM_JAW_TIP, robot)
+    if not sols:
+        return OUT_OF_REACH, float("nan")
+    inside = [q for _b, q, ins in sols if ins]
+    if not inside:
+        return OUTSIDE_LIMITS, float("nan")
+    best = -float("inf")
+    for q in inside:
+        for w in wrists:
+            qq = np.r_[q[:3], w]
+            if not collision.in_collision(qq):
+                best = max(best, collision.min_distance(qq))
+                break
+    return (REACHABLE, best) if best > 0 else (IN_COLLISION, float("nan"))
+
+
+def reach_map(robot: Robot, scene: Scene | None = None, *, plane: str = "xy", at: float = -0.10,
+              extent: float = 0.45, step: float = 0.01, wrist_samples: int = 4, progress: bool = False) -> ReachMap:
+    """The reachable jaw-tip set on a plane (see the module docstring).
+
+    Args:
+        plane: "xy" (horizontal, at height ``at``), "xz" or "yz" (vertical, at y or x = ``at``).
+        extent: half-size of the square sampled [m]; ``step``: grid spacing [m].
+        wrist_samples: wrist angles tried per branch (the wrist turns the fingers).
+    """
+    if plane not in ("xy", "xz", "yz"):
+        from .exceptions import ConfigurationError
+
+        raise ConfigurationError(f"plane must be xy, xz or yz, got {plane!r}")
+    collision = CollisionModel(robot, scene if scene is not None else Scene())
+    u = np.arange(-extent, extent + 1e-9, step)
+    v = u.copy()
+    wrists = np.linspace(robot.q_min[3], robot.q_max[3], wrist_samples)
+    m = ReachMap(plane, float(at), u, v, np.zeros((len(v), len(u)), dtype=int), np.full((len(v), len(u)), np.nan))
+    pts = m.points()
+    it = range(len(v))
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="reach map", unit="row")
+    for i in it:
+        for j in range(len(u)):
+            m.cls[i, j], m.clearance[i, j] = classify_point(robot, collision, pts[i, j], wrists)
+    return m
+
+
+def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str | None = None) -> None:
+    """The map as an image for the operator: reachable cells coloured by clearance, the others by why."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    fig, ax = plt.subplots(figsize=(7.5, 6.5))
+    ext = (m.u[0], m.u[-1], m.v[0], m.v[-1])
+    why = np.where(m.cls == REACHABLE, np.nan, m.cls.astype(float))
+    ax.imshow(why, origin="lower", extent=ext, cmap=ListedColormap(["#ffffff", "#f4a261", "#bdbdbd", "#f7f7f7"]),
+              vmin=0, vmax=3, interpolation="nearest")
+    clr = np.where(m.cls == REACHABLE, m.clearance * 1000, np.nan)
+    im = ax.imshow(clr, origin="lower", extent=ext, cmap="viridis", interpolation="nearest")
+    fig.colorbar(im, ax=ax, label="clearance of the best configuration [mm]")
+    labels = {"xy": ("x [m]", "y [m]"), "xz": ("x [m]", "z [m]"), "yz": ("y [m]", "z [m]")}[m.plane]
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    fixed = {"xy": "z", "xz": "y", "yz": "x"}[m.plane]
+    ax.set_title(title or f"Reachable jaw tip, {m.plane} plane at {fixed} = {m.at:.3f} m")
+    if m.plane == "xy":
+        ax.plot([0, -P.MOUNT_TUBE_LENGTH], [0, 0], color="k", lw=6, solid_capstyle="round", label="base and mounting tube")
+        for f in (scene.fish if scene is not None else ()):
+            ax.plot(*f.position[:2], marker="x", color="crimson", ms=10, mew=2)
+            ax.annotate(f.name, f.position[:2], textcoords="offset points", xytext=(6, 6), color="crimson")
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=c, label=n) for c, n in zip(("#2a9d8f", "#f4a261", "#bdbdbd", "#f7f7f7"), CLASS_NAMES)]
+    ax.legend(handles=handles, loc="lower left", fontsize=8, framealpha=0.9)
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------
+# where the base should go
+
+
+def shifted_scene(scene: Scene, offset) -> Scene:
+    """The scene seen from a base moved by ``offset`` [m] (base frame): every obstacle moved by -offset."""
+    o = np.asarray(offset, dtype=float)
+    out = Scene(name=scene.name, fish=scene.fish, drop=scene.drop)
+    for ob in scene:
+        p, _R = scene.pose(ob.name)
+        if ob.kind == "halfspace":
+            n = np.asarray(ob.spec["normal"], dtype=float)
+            out.add(Obstacle.halfspace(ob.name, n, float(ob.spec["offset"]) - float(n @ o)))
+        else:
+            import dataclasses
+
+            out.add(dataclasses.replace(ob, position=p - o))
+    return out
+
+
+def grasp_reachable(robot: Robot, scene: Scene, fish) -> bool:
+    """Whether ``fish`` has a collision-free grasp (open jaws around it, closed jaws clear)."""
+    from .goals import PositionGoal, grip_point, resolve_goal
+    from .pick import _scene_with, _scene_without, robot_with_jaws
+
+    base = _scene_without(scene, fish.name)
+    r_open = robot_with_jaws(P.JAW_MAX)
+    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), across=fish.axis)
+    res = resolve_goal(r_open, goal, CollisionModel(r_open, _scene_with(base, fish.obstacle())))
+    if not res.success:
+        return False
+    closed = CollisionModel(robot_with_jaws(fish.thickness), base)
+    return any(closed.min_distance(g.q) > 0 for g in res.goals)
+
+
+def nearest_base_offset(robot: Robot, scene: Scene, fish, *, q_start=None, step: float = 0.02,
+                        horizontal: float = 0.16, down: float = 0.10, up: float = 0.06, max_candidates: int = 600):
+    """The smallest base offset [m] (base frame) from which ``fish`` has a collision-free grasp.
+
+    Candidates on a grid (``step``), within ``horizontal`` in x and y and ``down`` / ``up`` in z,
+    are tried nearest first (those whose jaw-tip triangle cannot close are skipped cheaply).
+    Returns None if none within the grid works.
+    """
+    import dataclasses
+
+    h = np.arange(-horizontal, horizontal + 1e-9, step)
+    zz = np.arange(-down, up + 1e-9, step)
+    grid = np.array(np.meshgrid(h, h, zz, indexing="ij")).reshape(3, -1).T
+    grid = grid[np.argsort(np.linalg.norm(grid, axis=1), kind="stable")]
+    tried = 0
+    for off in grid[1:]:
+        f = dataclasses.replace(fish, position=fish.position - off,
+                                grasp=None if fish.grasp is None else fish.grasp - off)
+        if not any(ins for _b, _q, ins in axis_ik(f.grasp_point, P.FOREARM_JAW_TIP, robot)):
+            continue
+        tried += 1
+        if tried > max_candidates:
+            return None
+        if grasp_reachable(robot, shifted_scene(scene, off), f):
+            return np.round(off, 6)
+    return None
+
+
+def fmt_offset(off) -> str:
+    x, y, z = (float(v) for v in off)
+    return f"({x:+.2f}, {y:+.2f}, {z:+.2f}) m, {math.hypot(x, y, z):.2f} m away"
+
+
+__all__ = ["ReachMap", "reach_map", "plot_reach_map", "nearest_base_offset", "shifted_scene", "grasp_reachable",
+           "CLASS_NAMES", "REACHABLE", "IN_COLLISION", "OUTSIDE_LIMITS", "OUT_OF_REACH"]
