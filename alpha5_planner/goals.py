@@ -285,6 +285,7 @@ def resolve_goal(
     *,
     q_ref=None,
     margin: float = 0.0,
+    limit_margin: float = 0.0,
 ) -> GoalResolution:
     """The joint goals of ``goal``: every branch and wrist candidate, checked.
 
@@ -293,6 +294,8 @@ def resolve_goal(
         q_ref: (4,) [rad] if given, valid goals are sorted by their joint distance from it
             (the nearest first); otherwise by clearance (the largest first).
         margin: a valid goal keeps a clearance above this [m].
+        limit_margin: a valid goal keeps this far inside the limits of base, shoulder and elbow
+            [rad] (room for a straight approach from it).
     """
     collision = collision if collision is not None else CollisionModel(robot)
     ik = _PointIK(robot, goal.frame, goal.point)
@@ -328,6 +331,8 @@ def resolve_goal(
                     w_new = min(ws, key=lambda a: abs((a - q[3] + math.pi) % (2 * math.pi) - math.pi))
                     q, err = ik.solve(target, np.r_[q[:3], w_new], hold_wrist=True)
             inside = robot.within_limits(q) and (w >= q_lo - 1e-9 and w <= q_hi + 1e-9)
+            if limit_margin > 0 and inside:
+                inside = bool(np.all(q[:3] >= robot.q_min[:3] + limit_margin) and np.all(q[:3] <= robot.q_max[:3] - limit_margin))
             ok_pos = err <= goal.tolerance
             clear = float("nan")
             valid = False

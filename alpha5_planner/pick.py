@@ -59,6 +59,9 @@ from .scene import Obstacle, Scene, rpy_matrix
 
 #: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``).
 TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws")
+#: A grasp keeps this far inside the limits of base, shoulder and elbow [rad]: room for the
+#: straight approach and retreat (a grasp at a limit has only half the directions to leave by).
+GRASP_LIMIT_MARGIN = float(np.radians(2.0))
 #: A rest pose clear of the tank example (forearm up, jaws forward) [rad].
 REST_Q = np.radians([5.0, 90.0, 125.0, 0.0])
 
@@ -355,39 +358,39 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     # -- the grasp ------------------------------------------------------------------------------
     cm_open = CollisionModel(r_open, with_fish)
     goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
-    res = resolve_goal(r_open, goal, cm_open, q_ref=q_start)
+    res = resolve_goal(r_open, goal, cm_open, q_ref=q_start, limit_margin=GRASP_LIMIT_MARGIN)
     if not res.success:
         return fail(PickStatus.NO_GRASP, f"fish {fish.name!r}: {res.status}: {res.message}", res.status)
     r_closed = robot_with_jaws(closed)
     last = ("", "")
+    found = None
     for jg in res.goals[: o.max_grasps]:
         q_grasp = jg.q
         if CollisionModel(r_closed, base).min_distance(q_grasp) <= 0:  # the closed fingers, the fish held
             last = (PickStatus.NO_GRASP, "the closed jaws touch the scene at the grasp")
             continue
-        at, back = approach_line(r_open, q_grasp, o.approach_distance, point=grip_point(P.JAW_MAX))
-        line = cartesian_path(r_open, cm_open, q_grasp, back, point=grip_point(P.JAW_MAX))
-        if not line.success:
-            last = (PickStatus.NO_APPROACH, f"the approach line cannot be followed: {line.message}", line.status)
+        approach = _first_line(r_open, cm_open, q_grasp, o.approach_distance, grip_point(P.JAW_MAX))
+        if isinstance(approach, str):
+            last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
             continue
-        approach = line.path[::-1]
-        q_pre = approach[0]
+        approach = approach[::-1]
         # the carried fish: attached where the closing jaws push it, against the fixed finger
-        kin = Kinematics(r_closed).update(q_grasp)
-        T_tip = kin.frame_pose("jaw_tip")
+        T_tip = Kinematics(r_closed).update(q_grasp).frame_pose("jaw_tip")
         shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
         fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
         payload = Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
         cm_carry = PayloadCollisionModel(r_closed, base, payload)
-        _, up = approach_line(r_closed, q_grasp, o.retreat_distance, point=grip_point(closed))
-        retreat = cartesian_path(r_closed, cm_carry, q_grasp, up, point=grip_point(closed), margin=-1.0)
-        if not retreat.success or not _lifts_clear(cm_carry, retreat.path, 0.0):
-            last = (PickStatus.NO_APPROACH, f"the retreat with the fish cannot be followed: {retreat.message}", retreat.status)
+        retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
+        if isinstance(retreat, str):
+            last = (PickStatus.NO_APPROACH, f"no straight retreat with the fish can be followed: {retreat}")
             continue
+        found = (q_grasp, approach, payload, cm_carry, retreat)
         break
-    else:
+    if found is None:
         st, msg, *det = last
         return fail(st, f"fish {fish.name!r}: {msg}", det[0] if det else "")
+    q_grasp, approach, payload, cm_carry, retreat_path = found
+    q_pre = approach[0]
     grasp_tip = Kinematics(r_open).update(q_grasp).frame_position("jaw_tip")
     grasp_grip = Kinematics(r_open).update(q_grasp).frame_pose("jaw_tip").act(grip_point(P.JAW_MAX))
     # -- the moves --------------------------------------------------------------------------------
@@ -399,8 +402,8 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     phases.append(Phase("to pre-grasp", _with_jaws(to_pre.path, P.JAW_MAX), "move", False))
     phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", False))
     phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", False))
-    phases.append(Phase("retreat", _with_jaws(retreat.path, closed), "line", True))
-    q_lift = retreat.path[-1]
+    phases.append(Phase("retreat", _with_jaws(retreat_path, closed), "line", True))
+    q_lift = retreat_path[-1]
     # -- the drop -----------------------------------------------------------------------------------
     drop_goal = PositionGoal(drop, point=grip_point(closed), tolerance=o.drop_tolerance)
     dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=o.lift_clearance)
@@ -449,6 +452,43 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
 
 #: A carried fish may start this far into what it rests on (the floor under it) [m].
 RESTING_CONTACT = 0.001
+
+
+def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False):
+    """The first straight line from the grasp that can be followed: back along the jaws' axis,
+    straight up, back and up, up and out, up and in (from the base axis); each at the full
+    ``distance``, then a half and a quarter of it. Returns the joint path (from
+    the grasp), or the last failure's message."""
+    from .goals import _PointIK
+
+    ik = _PointIK(robot, "jaw_tip", point)
+    at = ik.position(q_grasp)
+    x = ik.jaw_axes(q_grasp)[0]
+    last = ""
+    up = np.array([0.0, 0.0, 1.0])
+    out = np.r_[at[:2], 0.0] / max(np.linalg.norm(at[:2]), 1e-9)
+    directions = (("back along the jaws' axis", -x), ("straight up", up),
+                  ("back and up", (up - x) / np.linalg.norm(up - x)), ("up and outward", (up + out) / np.linalg.norm(up + out)),
+                  ("up and inward", (up - out) / np.linalg.norm(up - out)))
+    # at a joint limit: the direction the point moves when the joints near a limit move away from it
+    near = np.radians(5.0)
+    away = np.where(q_grasp - robot.q_min < near, 1.0, 0.0) - np.where(robot.q_max - q_grasp < near, 1.0, 0.0)
+    away[3] = 0.0
+    if np.any(away):
+        ik.kin.update(q_grasp, check=False)
+        v = ik.kin.point_jacobian(ik.joint, at) @ away
+        if np.linalg.norm(v) > 1e-9:
+            v = v / np.linalg.norm(v)
+            if v[2] < 0:  # never into what the fish lies on: keep the rising part
+                v = np.r_[v[:2], 0.0] / max(np.linalg.norm(v[:2]), 1e-9)
+            directions = (("away from the joint limits", v), *directions)
+    for d in (distance, distance / 2, distance / 4):
+        for label, direction in directions:
+            line = cartesian_path(robot, cm, q_grasp, at + d * direction, point=point, margin=-1.0 if lifting else 0.0)
+            if line.success and (not lifting or _lifts_clear(cm, line.path)):
+                return line.path
+            last = f"{d * 1000:.0f} mm {label}: " + (line.message if not line.success else "the fish does not lift clear")
+    return last
 
 
 def _lifts_clear(cm, path, clearance: float = 0.0, resolution: float = 0.002) -> bool:

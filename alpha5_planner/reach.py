@@ -171,14 +171,15 @@ def shifted_scene(scene: Scene, offset) -> Scene:
 
 
 def grasp_reachable(robot: Robot, scene: Scene, fish) -> bool:
-    """Whether ``fish`` has a collision-free grasp (open jaws around it, closed jaws clear)."""
+    """Whether ``fish`` has a collision-free grasp: open jaws around it, closed jaws clear, inside
+    the joint limits by :data:`~alpha5_planner.pick.GRASP_LIMIT_MARGIN` (the same test as :func:`pick`)."""
     from .goals import PositionGoal, grip_point, resolve_goal
-    from .pick import _scene_with, _scene_without, robot_with_jaws
+    from .pick import GRASP_LIMIT_MARGIN, _scene_with, _scene_without, robot_with_jaws
 
     base = _scene_without(scene, fish.name)
     r_open = robot_with_jaws(P.JAW_MAX)
     goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), across=fish.axis)
-    res = resolve_goal(r_open, goal, CollisionModel(r_open, _scene_with(base, fish.obstacle())))
+    res = resolve_goal(r_open, goal, CollisionModel(r_open, _scene_with(base, fish.obstacle())), limit_margin=GRASP_LIMIT_MARGIN)
     if not res.success:
         return False
     closed = CollisionModel(robot_with_jaws(fish.thickness), base)
