@@ -399,7 +399,10 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     to_pre = plan(r_open, with_fish, q_start, q_pre, method=o.method, seed=seed, on_invalid="status", collision=cm_open)
     if not to_pre.success:
         return fail(PickStatus.NO_PATH, f"no path to the pre-grasp: {to_pre.status}: {to_pre.message}", to_pre.status)
-    phases.append(Phase("to pre-grasp", _with_jaws(to_pre.path, P.JAW_MAX), "move", False))
+    to_pre_path = _end_at(to_pre.path, q_pre, cm_open)
+    if to_pre_path is None:
+        return fail(PickStatus.NO_PATH, "the planned path ends short of the pre-grasp and the last step is blocked")
+    phases.append(Phase("to pre-grasp", _with_jaws(to_pre_path, P.JAW_MAX), "move", False))
     phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", False))
     phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", False))
     phases.append(Phase("retreat", _with_jaws(retreat_path, closed), "line", True))
@@ -410,6 +413,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     if not dres.success:
         return fail(PickStatus.NO_DROP, f"the drop point: {dres.status}: {dres.message}", dres.status)
     carry = None
+    carry_path = None
     cm_drop_open = CollisionModel(r_open, base)
     for jg in dres.goals[:3]:
         if cm_drop_open.min_distance(jg.q) <= 0:
@@ -418,12 +422,15 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
             carry = plan(r_closed, base, q_lift, jg.q, method=method, seed=seed, on_invalid="status",
                          collision=PayloadCollisionModel(r_closed, base, payload))
             if carry.success:
-                break
-        if carry is not None and carry.success:
+                carry_path = _end_at(carry.path, jg.q, cm_carry)
+                if carry_path is not None:
+                    break
+        if carry_path is not None:
             break
-    if carry is None or not carry.success:
+    if carry_path is None:
         why = f"{carry.status}: {carry.message}" if carry is not None else "the open jaws touch the scene at every drop configuration"
         return fail(PickStatus.NO_PATH, f"no path carrying the fish to the drop: {why}", carry.status if carry else "")
+    carry = dataclasses.replace(carry, path=carry_path)
     q_drop = carry.path[-1]
     phases.append(Phase("carry", _with_jaws(carry.path, closed), "move", True))
     phases.append(Phase("release", _jaw_path(q_drop, closed, P.JAW_MAX), "jaws", False))
@@ -437,7 +444,10 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         home = plan(r_open, base, q_after, q_start, method=o.method, seed=seed, on_invalid="status", collision=cm_drop_open)
         if not home.success:
             return fail(PickStatus.NO_PATH, f"no path back to the start: {home.status}: {home.message}", home.status)
-        phases.append(Phase("return", _with_jaws(home.path, P.JAW_MAX), "move", False))
+        home_path = _end_at(home.path, q_start, cm_drop_open)
+        if home_path is None:
+            return fail(PickStatus.NO_PATH, "the path back ends short of the start and the last step is blocked")
+        phases.append(Phase("return", _with_jaws(home_path, P.JAW_MAX), "move", False))
     # -- one timed trajectory ----------------------------------------------------------------------
     traj = time_task(phases, fish=fish, scene=base, payload=payload, rate_hz=o.rate_hz)
     result = PickResult(PickStatus.SUCCESS, f"fish {fish.name!r} picked and dropped", fish, drop, tuple(phases), q_grasp,
@@ -452,6 +462,17 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
 
 #: A carried fish may start this far into what it rests on (the floor under it) [m].
 RESTING_CONTACT = 0.001
+
+
+def _end_at(path, q, cm):
+    """``path`` ending exactly at ``q`` (a planner stops within its goal tolerance): the last
+    straight step appended if it passes the dense check, else None."""
+    path = np.atleast_2d(path)
+    if np.allclose(path[-1], q, atol=1e-12):
+        return path
+    if not cm.check_path(np.vstack([path[-1], q]), resolution=0.002, distances=True).ok:
+        return None
+    return np.vstack([path, q])
 
 
 def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False):

@@ -1,0 +1,96 @@
+"""Straight-line motion (the tip within 2 mm of the line, dense collision check, a status when it
+cannot be followed) and a payload carried in the jaws (checked against the scene and the arm)."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from alpha5_planner.cartesian import LineStatus, _line_distance, approach_line, cartesian_path
+from alpha5_planner.collision import CollisionModel, densify
+from alpha5_planner.kinematics import Kinematics
+from alpha5_planner.payload import Payload, PayloadCollisionModel, fish_capsule
+from alpha5_planner.scene import Obstacle, Scene
+
+Q = np.radians([120.0, 60.0, 80.0, 40.0])
+
+
+def test_approach_line_is_followed_within_2mm(robot):
+    cm = CollisionModel(robot)
+    kin = Kinematics(robot)
+    for q in (Q, np.radians([30.0, 100.0, 120.0, 200.0])):
+        at, back = approach_line(robot, q, 0.05)
+        x = kin.update(q).frame_pose("jaw_tip").rotation[:, 0]
+        assert np.allclose(at - back, 0.05 * x)  # back along the jaws' own axis
+        res = cartesian_path(robot, cm, q, back)
+        assert res.success, res.message
+        # independently: the tip along the whole joint path, finely
+        tips = np.array([kin.update(p).frame_position("jaw_tip") for p in densify(res.path, 0.0005)])
+        assert _line_distance(tips, at, back).max() <= 0.002
+        assert np.linalg.norm(tips[-1] - back) < 1e-4
+        assert CollisionModel(robot).check_path(res.path, distances=True).ok
+
+
+def test_line_out_of_reach_gets_a_status(robot):
+    res = cartesian_path(robot, None, Q, [0.7, 0.0, 0.0])
+    assert not res.success and res.status in (LineStatus.UNREACHABLE, LineStatus.LIMITS)
+    assert len(res.path) >= 1 and np.allclose(res.path[0], Q)
+
+
+def test_line_into_an_obstacle_is_refused(robot):
+    at, back = approach_line(robot, Q, -0.06)  # forward 6 cm
+    mid = (at + back) / 2
+    scene = Scene([Obstacle.sphere("blocker", mid + np.array([0.0, 0.0, 0.0]), 0.01)])
+    res = cartesian_path(robot, CollisionModel(robot, scene), Q, back)
+    assert res.status is LineStatus.COLLISION
+    free = cartesian_path(robot, CollisionModel(robot), Q, back)
+    assert free.success
+
+
+def _fish_payload(robot, q, offset=(0.0, 0.0, 0.0)):
+    kin = Kinematics(robot).update(q)
+    T = kin.frame_pose("jaw_tip")
+    pose = pin.SE3(T.rotation @ pin.utils.rotate("x", np.pi / 2), T.translation + T.rotation @ np.asarray(offset))
+    return Payload.grasped(robot, q, "fish", fish_capsule(0.01, 0.12), pose), pose
+
+
+def test_payload_moves_with_the_jaws_and_is_measured_like_an_obstacle(robot, rng):
+    payload, _ = _fish_payload(robot, Q)
+    sphere = Obstacle.sphere("ball", [0.2, 0.1, 0.1], 0.03)
+    cm = PayloadCollisionModel(robot, Scene([sphere]), payload)
+    rows = [k for k, p in enumerate(cm.pairs) if p.arm_name == "payload:fish" and p.other_name == "ball"]
+    assert len(rows) == 1
+    for q in robot.random_q(rng, 5):
+        D = cm.distances(q)
+        # independently: the capsule where the jaws hold it, against the ball, by Coal directly
+        T = payload.world_pose(robot, q)
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        d = coal.distance(payload.geometry, coal.Transform3s(T.rotation, T.translation), coal.Sphere(0.03),
+                          coal.Transform3s(np.eye(3), np.array([0.2, 0.1, 0.1])), req, res)
+        assert abs(D.distance[rows[0]] - d) < 1e-6
+        # the payload keeps its pose relative to the jaw tip frame
+        rel = Kinematics(robot).update(q).frame_pose("jaw_tip").actInv(T)
+        rel0 = Kinematics(robot).update(Q).frame_pose("jaw_tip").actInv(payload.world_pose(robot, Q))
+        assert np.allclose(rel.homogeneous, rel0.homogeneous, atol=1e-9)
+
+
+def test_payload_pairs_with_the_arm_except_the_jaws(robot):
+    payload, _ = _fish_payload(robot, Q)
+    cm = PayloadCollisionModel(robot, Scene([Obstacle.floor(-0.2)]), payload)
+    names = {p.other_name for p in cm.pairs if p.arm_name == "payload:fish"}
+    assert "floor" in names and {"mount_tube", "turret", "upper_arm_long", "elbow_housing"} <= names
+    assert not names & {"jaw_fixed", "jaw_moving", "forearm"}  # held by / rigid with the jaws
+
+
+def test_a_payload_through_the_arm_is_a_collision(robot):
+    # a long capsule along the forearm, back through the elbow housing
+    kin = Kinematics(robot).update(Q)
+    T = kin.frame_pose("jaw_tip")
+    pose = pin.SE3(T.rotation @ pin.utils.rotate("y", np.pi / 2), T.translation - 0.15 * T.rotation[:, 0])
+    payload = Payload.grasped(robot, Q, "rod", coal.Capsule(0.01, 0.25), pose)
+    cm = PayloadCollisionModel(robot, Scene(), payload)
+    D = cm.distances(Q)
+    k = int(np.argmin(D.distance))
+    assert D.distance[k] < 0 and D.pairs[k].arm_name == "payload:rod"
+    assert CollisionModel(robot).min_distance(Q) > 0  # the arm alone is clear
