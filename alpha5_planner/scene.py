@@ -5,7 +5,7 @@ TOML::
 
     [[obstacles]]
     name = "dead_fish"
-    type = "sphere"            # point | sphere | box | cylinder | capsule | halfspace | mesh
+    type = "sphere"            # point | sphere | box | cylinder | capsule | halfspace | mesh | pointcloud
     position = [0.0, -0.02, 0.293]
     radius = 0.03              # sphere, cylinder, capsule
     # size = [x, y, z]         # box, full extents
@@ -15,6 +15,7 @@ TOML::
     # offset = -0.25
     # file = "tank.stl"        # mesh, relative to the scene file
     # scale = 1.0              # mesh: metres per file unit (e.g. 0.001 for a file in mm)
+    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see pointcloud.py)
     # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
     # until = 4.0              # optional: stops moving after this time [s]
 
@@ -48,7 +49,10 @@ REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
     "capsule": ("radius", "length"),
     "halfspace": ("normal", "offset"),
     "mesh": ("file",),
+    "pointcloud": ("file", "resolution"),  # alpha5_planner.pointcloud: a Coal octree of the file's points
 }
+#: Fields only some types take.
+KIND_OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {"pointcloud": ("q", "self_margin")}
 OPTIONAL_FIELDS = ("rpy", "velocity", "until", "scale")
 OBSTACLE_TYPES = tuple(REQUIRED_FIELDS)
 
@@ -126,11 +130,11 @@ class Obstacle:
             raise SceneError(f"obstacle {name!r}: missing field 'type' (one of {', '.join(OBSTACLE_TYPES)})")
         if kind not in REQUIRED_FIELDS:
             raise SceneError(f"obstacle {name!r}: unknown type {kind!r}; types are: {', '.join(OBSTACLE_TYPES)}")
-        needs_position = kind != "halfspace"
+        needs_position = kind not in ("halfspace", "pointcloud")
         missing = [f for f in (("position",) if needs_position else ()) + REQUIRED_FIELDS[kind] if f not in d]
         if missing:
             raise SceneError(f"obstacle {name!r} ({kind}): missing field {missing[0]!r}; a {kind} needs {', '.join((('position',) if needs_position else ()) + REQUIRED_FIELDS[kind])}")
-        allowed = {"name", "type", "position", *REQUIRED_FIELDS[kind], *OPTIONAL_FIELDS}
+        allowed = {"name", "type", "position", *REQUIRED_FIELDS[kind], *OPTIONAL_FIELDS, *KIND_OPTIONAL_FIELDS.get(kind, ())}
         unknown = sorted(set(d) - allowed)
         if unknown:
             raise SceneError(f"obstacle {name!r} ({kind}): unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
@@ -168,6 +172,10 @@ class Obstacle:
             normal = normal / norm
             geometry = coal.Halfspace(normal, offset)
             spec["normal"], spec["offset"] = normal.tolist(), offset
+        elif kind == "pointcloud":
+            from .pointcloud import pointcloud_geometry
+
+            geometry = pointcloud_geometry(spec, name, base_dir, position, rotation)
         else:  # mesh
             path = Path(d["file"])
             if not path.is_absolute() and base_dir is not None:
@@ -238,7 +246,7 @@ class Obstacle:
         return self.velocity.copy()
 
     def to_dict(self) -> dict:
-        d = dict(self.spec)
+        d = {k: v for k, v in self.spec.items() if not k.startswith("_")}  # "_..." are load-time notes
         if self.kind != "halfspace":
             d["position"] = [float(v) for v in self.position]
         return d
