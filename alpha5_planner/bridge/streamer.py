@@ -211,3 +211,41 @@ def stream(
         final_measured=meas,
         final_error=meas - goal,
     )
+
+
+def move_jaws(transport, opening: float, *, tolerance: float = 0.1e-3, timeout: float | None = None,
+              poll_hz: float = 20.0, on_sample=None) -> float:
+    """Command the jaws (device 0x01, millimetres on the wire) to ``opening`` [m] and wait there.
+
+    The bridge waits for the jaws: it repeats the POSITION setpoint and polls the jaws' POSITION at
+    ``poll_hz`` until they are within ``tolerance`` [m] of it, so the arm never moves on with the
+    jaws still travelling. ``timeout`` [s] defaults to the travel at the rated 3 mm/s, times 1.5,
+    plus 2 s. ``on_sample(t, commanded [m], measured [m])`` sees every poll (t from the start [s]).
+    Returns the measured opening [m]; raises BridgeTimeoutError if the jaws do not get there.
+    """
+    from ..exceptions import BridgeTimeoutError
+    from .protocol import PacketID
+
+    if not (P.JAW_MIN <= opening <= P.JAW_MAX):
+        raise BridgeError(f"jaw opening {opening * 1000:.2f} mm is outside [{P.JAW_MIN * 1000:g}, {P.JAW_MAX * 1000:g}] mm")
+
+    def measure() -> float:
+        (mm,) = transport.request(P.JAW_DEVICE_ID, PacketID.POSITION, timeout=0.1, retries=3)[PacketID.POSITION].floats()
+        return mm * P.MM
+
+    t0 = time.monotonic()
+    now_m = measure()
+    if timeout is None:
+        timeout = abs(opening - now_m) / P.JAW_V_MAX * 1.5 + 2.0
+    while True:
+        transport.send(position_packet(P.JAW_DEVICE_ID, opening / P.MM))
+        now_m = measure()
+        t = time.monotonic() - t0
+        if on_sample is not None:
+            on_sample(t, opening, now_m)
+        if abs(now_m - opening) <= tolerance:
+            return now_m
+        if t > timeout:
+            raise BridgeTimeoutError(f"the jaws are at {now_m * 1000:.2f} mm, not {opening * 1000:.2f} mm, after {t:.1f} s "
+                                     f"(allowed {timeout:.1f} s at the rated {P.JAW_V_MAX * 1000:g} mm/s)")
+        time.sleep(1.0 / poll_hz)

@@ -1,0 +1,187 @@
+"""Replaying a planned pick on the emulator or the arm, through the same safety as ``alpha5 replay``.
+
+Arm phases are streamed by :func:`alpha5_planner.bridge.streamer.stream` (refused before a byte
+goes out if outside the limits or rated speeds; position setpoints at the rate with velocity
+feed-forward; feedback timeout; hold and standby on any fault or Ctrl-C; settled at each phase's
+end before the next begins). Jaw phases go to device 0x01 in millimetres with
+:func:`~alpha5_planner.bridge.streamer.move_jaws`, which waits until the jaws are there. Before
+the first phase, the jaws are brought to the task's starting opening the same way.
+
+The recording (``--record``) has one row per measured sample:
+``t,phase,cmd_base,...,cmd_jaws,meas_base,...,meas_jaws`` (seconds from the start, radians, jaws
+in metres). During arm phases the jaws are measured at the phase's start and end (they are not
+commanded then) and the row carries the last measurement.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import params as P
+
+REPLAY_COLUMNS = ("t", "phase", *(f"cmd_{n}" for n in (*P.JOINT_NAMES, "jaws")), *(f"meas_{n}" for n in (*P.JOINT_NAMES, "jaws")))
+
+
+class TaskRecorder:
+    """The task recording CSV, flushed row by row (nothing is lost on a fault)."""
+
+    def __init__(self, path) -> None:
+        self.path = Path(path)
+        self._f = open(self.path, "w", newline="")
+        self._w = csv.writer(self._f)
+        self._w.writerow(REPLAY_COLUMNS)
+        self._f.flush()
+        self.samples = 0
+        self.t0 = time.monotonic()
+        self.phase = ""
+        self.jaw_cmd = float("nan")
+        self.jaw_meas = float("nan")
+        self.q_cmd = np.full(4, np.nan)
+        self.q_meas = np.full(4, np.nan)
+
+    def row(self, t: float) -> None:
+        self._w.writerow([f"{t:.6f}", self.phase, *(f"{v:.9g}" for v in (*self.q_cmd, self.jaw_cmd, *self.q_meas, self.jaw_meas))])
+        self._f.flush()
+        self.samples += 1
+
+    def arm(self, offset: float):
+        """A recorder for :func:`stream` (``append(t, cmd, meas)``), times shifted to the task's clock."""
+        outer = self
+
+        class _Arm:
+            samples = 0
+
+            def append(self, t, cmd, meas):
+                outer.q_cmd, outer.q_meas = np.asarray(cmd, float), np.asarray(meas, float)
+                outer.row(offset + t)
+                _Arm.samples += 1
+
+        return _Arm()
+
+    def jaws(self, offset: float):
+        def on_sample(t, cmd, meas):
+            self.jaw_cmd, self.jaw_meas = cmd, meas
+            self.row(offset + t)
+
+        return on_sample
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+
+@dataclass(frozen=True)
+class TaskRecording:
+    t: np.ndarray
+    phase: np.ndarray
+    cmd: np.ndarray  # (N, 5)
+    meas: np.ndarray  # (N, 5)
+
+    @classmethod
+    def read(cls, path) -> "TaskRecording":
+        rows = list(csv.reader(open(path, newline="")))
+        if not rows or tuple(rows[0]) != REPLAY_COLUMNS:
+            from .exceptions import BridgeError
+
+            raise BridgeError(f"{path} is not a task recording (header {','.join(REPLAY_COLUMNS)})")
+        body = [r for r in rows[1:] if r]
+        t = np.array([float(r[0]) for r in body])
+        ph = np.array([r[1] for r in body])
+        v = np.array([[float(c) for c in r[2:]] for r in body]).reshape(len(body), 10)
+        return cls(t, ph, v[:, :5], v[:, 5:])
+
+
+def _arm_trajectory(task, k):
+    from .trajectory import Trajectory
+
+    idx = np.flatnonzero(task.phase == k)
+    if k > 0 and len(idx):
+        idx = np.r_[idx[0] - 1, idx]  # from where the previous phase ended
+    t = task.t[idx]
+    return Trajectory(t=t - t[0], q=task.q[idx, :4], qd=task.qd[idx, :4])
+
+
+def replay_task(result, *, emulator: bool = False, port: str | None = None, record: str, rate_hz: float = 50.0,
+                deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None) -> int:
+    """Stream a successful :class:`~alpha5_planner.pick.PickResult`; returns an exit status
+    (0 done and settled, 1 a fault, 2 refused before anything was sent, 130 interrupted)."""
+    from .bridge.safety import SafetyGuard, refuse_unsafe
+    from .bridge.streamer import StreamConfig, move_jaws, stream
+    from .bridge.transport import Transport
+    from .exceptions import Alpha5Error, BridgeError, TrajectoryError
+
+    task = result.trajectory
+    phases = result.phases
+    try:
+        arm_trajs = {k: _arm_trajectory(task, k) for k, p in enumerate(phases) if p.kind != "jaws"}
+        for tr in arm_trajs.values():
+            refuse_unsafe(tr)
+        config = StreamConfig(rate_hz=rate_hz, lead=lead)
+    except (TrajectoryError, BridgeError) as e:
+        print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
+    emu = None
+    rec = TaskRecorder(record)
+    guard = None
+    try:
+        if emulator:
+            from .bridge.emulator import Emulator
+
+            emu = Emulator(initial_q=task.q[0, :4])
+            if jaws_at_start is not None:  # an emulator whose jaws start elsewhere (tests)
+                d = emu.model.devices[P.JAW_DEVICE_ID]
+                d.position = d.target_position = jaws_at_start / P.MM
+            url = emu.start_pty()
+            print(f"emulator on {url}")
+        else:
+            url = port
+        with Transport(url) as transport:
+            guard = SafetyGuard(transport)
+            offset = 0.0
+            rec.phase = "jaws to start"
+            rec.jaw_meas = move_jaws(transport, float(task.q[0, 4]), on_sample=rec.jaws(offset))
+            offset = time.monotonic() - rec.t0
+            for k, p in enumerate(phases):
+                rec.phase = p.name
+                if p.kind == "jaws":
+                    rec.jaw_meas = move_jaws(transport, float(p.path[-1, 4]), on_sample=rec.jaws(offset))
+                else:
+                    rec.jaw_cmd = float(p.path[0, 4])
+                    res = stream(transport, arm_trajs[k], config=config, recorder=rec.arm(offset), guard=guard)
+                    if not res.settled:
+                        raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
+                                          f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
+                    rec.jaw_meas = _read_jaws(transport)
+                    rec.row(time.monotonic() - rec.t0)
+                offset = time.monotonic() - rec.t0
+            print(f"replayed {len(phases)} phases in {offset:.1f} s; {rec.samples} samples in {record}")
+            return 0
+    except KeyboardInterrupt:
+        print(f"alpha5 pick: replay interrupted; the arm was commanded to hold still; {rec.samples} samples kept in {record}",
+              file=sys.stderr)
+        return 130
+    except Alpha5Error as e:
+        if guard is not None:
+            guard.stop()
+        print(f"alpha5 pick: replay stopped: {e}; {rec.samples} samples kept in {record}", file=sys.stderr)
+        return 1
+    finally:
+        rec.close()
+        if emu is not None:
+            emu.stop()
+
+
+def _read_jaws(transport) -> float:
+    from .bridge.protocol import PacketID
+
+    (mm,) = transport.request(P.JAW_DEVICE_ID, PacketID.POSITION, timeout=0.1, retries=3)[PacketID.POSITION].floats()
+    return mm * P.MM
+
+
+__all__ = ["replay_task", "TaskRecording", "TaskRecorder", "REPLAY_COLUMNS"]

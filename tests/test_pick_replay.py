@@ -1,0 +1,41 @@
+"""The whole pick replayed on the emulator: what the arm and its jaws did, from the recording."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from alpha5_planner import params as P
+from alpha5_planner.pick import pick
+from alpha5_planner.pick_replay import TaskRecording, replay_task
+from alpha5_planner.scene import Scene
+
+#: max |measured - commanded| of a joint during the arm phases [rad] (the emulator with 0.1 s lead)
+TRACKING_BOUND = np.radians(1.0)
+
+
+@pytest.mark.slow
+def test_the_task_on_the_emulator(robot, tmp_path):
+    scene = Scene.from_toml("examples/pick_pipes.toml")
+    res = pick(robot, scene, scene.fish[0], scene.drop)
+    assert res.success, res.reason
+    rec_path = tmp_path / "rec.csv"
+    assert replay_task(res, emulator=True, record=str(rec_path), jaws_at_start=0.0) == 0
+    rec = TaskRecording.read(rec_path)
+    phase = lambda name: rec.phase == name  # noqa: E731
+    thick = scene.fish[0].thickness
+    # the jaws, as measured: opened before the approach, closed on the fish at the grasp, open at the drop
+    assert np.allclose(rec.meas[phase("approach"), 4], P.JAW_MAX, atol=1e-4)
+    assert rec.meas[phase("close"), 4][-1] == pytest.approx(thick, abs=1e-4)
+    assert np.allclose(rec.meas[phase("carry"), 4], thick, atol=1e-4)
+    assert rec.meas[phase("release"), 4][-1] == pytest.approx(P.JAW_MAX, abs=1e-4)
+    # ... at their rated speed: opening 22 mm from closed took at least 22 mm / 3 mm/s
+    t_open = rec.t[phase("jaws to start")]
+    assert t_open[-1] - t_open[0] >= P.JAW_MAX / P.JAW_V_MAX * 0.95
+    # the arm held still while the jaws moved, and tracked its setpoints elsewhere
+    q_grasp = res.grasp_q
+    arm = np.isin(rec.phase, ["to pre-grasp", "approach", "retreat", "carry", "drop retreat", "return"])
+    assert np.abs(rec.meas[arm, :4] - rec.cmd[arm, :4]).max() <= TRACKING_BOUND
+    end_of_approach = rec.meas[phase("approach"), :4][-1]
+    assert np.abs(end_of_approach - q_grasp).max() <= np.radians(0.2)
+    assert np.abs(rec.meas[-1, :4] - res.phases[-1].path[-1, :4]).max() <= np.radians(0.2)
