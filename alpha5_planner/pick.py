@@ -157,6 +157,7 @@ class Fish:
 class PickStatus(str, Enum):
     SUCCESS = "picked and dropped"
     INVALID_START = "invalid start"
+    FISH_IN_OBSTACLE = "fish inside an obstacle"
     TOO_THICK = "fish too thick for the jaws"
     NO_GRASP = "no collision-free grasp"
     NO_APPROACH = "no straight approach"
@@ -350,6 +351,9 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
 
     if closed > P.JAW_MAX:
         return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.0f} mm thick; the jaws open {P.JAW_MAX * 1000:.0f} mm")
+    inside = fish_overlaps(fish, base)
+    if inside:
+        return fail(PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
     cm_start = CollisionModel(robot_with_jaws(o.start_jaws), with_fish)
     if cm_start.min_distance(q_start) <= 0:
         D = cm_start.distances(q_start)
@@ -462,6 +466,21 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
 
 #: A carried fish may start this far into what it rests on (the floor under it) [m].
 RESTING_CONTACT = 0.001
+
+
+def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
+    """Obstacles the fish's capsule goes into deeper than :data:`RESTING_CONTACT` (resting on is fine)."""
+    import coal
+
+    T = fish.pose()
+    out = []
+    for o in scene:
+        p, R = scene.pose(o.name)
+        d = coal.distance(fish.geometry(), coal.Transform3s(T.rotation, T.translation), o.geometry,
+                          coal.Transform3s(R, p), coal.DistanceRequest(), coal.DistanceResult())
+        if d < -RESTING_CONTACT:
+            out.append(o.name)
+    return out
 
 
 def _end_at(path, q, cm):

@@ -52,11 +52,15 @@ def random_floor_fish(robot: Robot, scene: Scene, n: int, rng: np.random.Generat
     cells = m.points()[m.cls == REACHABLE]
     if not len(cells):  # nothing reachable on this floor: fish anywhere the arm's triangle closes
         cells = m.points()[m.cls != OUT_OF_REACH]
+    from .pick import fish_overlaps
+
     out = []
-    for k in range(n):
+    while len(out) < n:  # fish lie on the floor, not through the pipes
         c = cells[rng.integers(len(cells))]
         p = c + np.r_[rng.uniform(-step / 2, step / 2, 2), 0.0]
-        out.append(Fish(position=p, yaw=float(rng.uniform(0, np.pi)), radius=radius, length=length, name=f"fish{k}"))
+        f = Fish(position=p, yaw=float(rng.uniform(0, np.pi)), radius=radius, length=length, name=f"fish{len(out)}")
+        if not fish_overlaps(f, scene):
+            out.append(f)
     return out
 
 

@@ -176,7 +176,11 @@ def grasp_reachable(robot: Robot, scene: Scene, fish) -> bool:
     from .goals import PositionGoal, grip_point, resolve_goal
     from .pick import GRASP_LIMIT_MARGIN, _scene_with, _scene_without, robot_with_jaws
 
+    from .pick import fish_overlaps
+
     base = _scene_without(scene, fish.name)
+    if fish_overlaps(fish, base):
+        return False
     r_open = robot_with_jaws(P.JAW_MAX)
     goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), across=fish.axis)
     res = resolve_goal(r_open, goal, CollisionModel(r_open, _scene_with(base, fish.obstacle())), limit_margin=GRASP_LIMIT_MARGIN)
