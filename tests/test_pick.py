@@ -131,7 +131,7 @@ def test_bad_fish_and_impossible_fish(robot, pipes):
     assert thick.status is PickStatus.TOO_THICK and "thick" in thick.reason
     through = pick(robot, pipes, Fish(position=[0.18, 0.05, -0.03]), pipes.drop)  # through the feed pipe
     assert through.status is PickStatus.FISH_IN_OBSTACLE and "feed_pipe" in through.reason
-    far = pick(robot, pipes, Fish(position=[0.0, 0.0, -0.6]), pipes.drop)
+    far = pick(robot, Scene(), Fish(position=[0.0, 0.6, -0.03]), pipes.drop)
     assert far.status is PickStatus.NO_GRASP and "out of reach" in far.reason
     cm = CollisionModel(robot_with_jaws(P.JAW_MAX), pipes)
     q_bad = next(q for q in robot.random_q(np.random.default_rng(0), 200) if cm.min_distance(q) < 0)
