@@ -210,3 +210,36 @@ def test_fifty_random_fish(robot, path):
     b = run_batch(robot, scene, fish, scene.drop)
     assert b.problems == []
     assert b.picked == b.graspable
+
+
+def test_the_viewer_carries_the_fish(picked, pipes, robot):
+    from alpha5_planner.viewer import Viewer
+    from alpha5_planner.viewer.pick import animate_pick, fish_poses
+
+    v = Viewer(robot, pipes, server=False)
+    rec = animate_pick(v, picked, fps=5)
+    path = "alpha5/obstacles/" + pipes.fish[0].name
+    assert path in rec.tracks and v.objects[path].shape == "capsule"
+    traj = picked.trajectory
+    names = traj.phase_names
+    t = traj.t
+    before = t[traj.phase == names.index("approach")]
+    during = t[traj.phase == names.index("carry")]
+    Tb = fish_poses(picked, before)
+    assert np.allclose(Tb, pipes.fish[0].pose().homogeneous)  # lying still until the jaws close
+    Td = fish_poses(picked, during[::10])
+    r_closed = robot_with_jaws(pipes.fish[0].thickness)
+    qs = traj.q[traj.phase == names.index("carry")][::10, :4]
+    rel = [np.linalg.inv(Kinematics(r_closed).update(q).frame_pose("jaw_tip").homogeneous) @ T for q, T in zip(qs, Td)]
+    assert np.allclose(rel, rel[0], atol=1e-9)  # carried rigidly in the jaws
+    assert np.linalg.norm(Td[-1][:3, 3] - Td[0][:3, 3]) > 0.1  # and it went somewhere
+
+
+def test_the_viewer_draws_a_point_cloud(robot):
+    from alpha5_planner.pointcloud import pointcloud_obstacle
+    from alpha5_planner.viewer import Viewer
+
+    pts = np.random.default_rng(0).uniform([0.1, 0.1, 0.0], [0.2, 0.2, 0.1], (500, 3))
+    v = Viewer(robot, Scene([pointcloud_obstacle("scan", pts, 0.02)]), server=False)
+    drawn = v.objects["alpha5/obstacles/scan"]
+    assert drawn.shape == "points" and 0 < drawn.params["n_points"] <= 500

@@ -174,6 +174,7 @@ class Animations:
         time_offset: float = 0.0,  # [s] scene time at the start (for moving obstacles)
         commanded=None,
         obstacle_tracks: dict | None = None,
+        pose_tracks: dict | None = None,
     ) -> AnimationRecord:
         """Animate the arm along a path or a timed trajectory, with the end-effector trace.
 
@@ -187,6 +188,8 @@ class Animations:
         ``obstacle_tracks`` maps obstacle names to ``(times (M,) [s], positions (M, 3) [m])``
         (scene time): those obstacles follow the track, interpolated at each frame, instead of
         their scene velocity (e.g. obstacles a perception callback moved during a reactive run).
+        ``pose_tracks`` maps drawn scene-tree paths to a function of the frame times (F,) [s]
+        giving (F, 4, 4) world poses (e.g. a fish carried in the jaws, :func:`.pick.animate_pick`).
         """
         if not (np.isfinite(fps) and fps > 0):
             raise ViewerError(f"fps must be a positive number of frames per second, got {fps!r}")
@@ -233,6 +236,8 @@ class Animations:
                 self._draw_arm(COMMANDED, color=COLORS["commanded"], opacity=0.3)
             tracks += self._arm_paths(COMMANDED)
         tracks += [f"{OBSTACLES}/{_safe(o.name)}" for o in moving]
+        posed = {path: np.asarray(fn(ft), dtype=float) for path, fn in (pose_tracks or {}).items()}
+        tracks += list(posed)
         for k in range(n):
             frame = self._mc.animation.AnimationFrameVisualizer(anim, root, k)
             for path, T in zip(arm_paths, self._arm_placements(fq[k])):
@@ -242,6 +247,8 @@ class Animations:
                     frame[path].set_transform(T @ _Y_TO_Z if self.objects[path].shape == "cylinder" else T)
             for o in moving:
                 frame[f"{OBSTACLES}/{_safe(o.name)}"].set_transform(self._obstacle_pose(o, obstacle_positions[o.name][k]))
+            for path, Ts in posed.items():
+                frame[path].set_transform(Ts[k])
         trace_pts = None
         self.delete(TRACE)
         if trace is not None:
@@ -254,6 +261,8 @@ class Animations:
                 self._place(path, T)
         for o in moving:
             self._place(f"{OBSTACLES}/{_safe(o.name)}", self._obstacle_pose(o, obstacle_positions[o.name][0]))
+        for path, Ts in posed.items():
+            self._place(path, Ts[0])
         self._send(self._mc.commands.SetAnimation(anim, play=play, repetitions=int(repetitions)))
         self.animation = AnimationRecord(ft, fq, float(fps), tuple(tracks), trace_pts, obstacle_positions)
         return self.animation

@@ -280,6 +280,11 @@ class SceneTree:
             v, f = _mesh_arrays(geometry)
             self._set_object(path, g.TriangularMeshGeometry(v, f), mat)
             shape, params, Tm = "mesh", {"n_vertices": len(v), "n_faces": len(f)}, T
+        elif isinstance(geometry, coal.OcTree):  # a point cloud: its occupied voxels' centres
+            boxes = np.asarray(geometry.toBoxes(), dtype=float).reshape(-1, 6)
+            pts = np.asarray(boxes[:, :3], dtype=np.float32)
+            self._set_object(path, g.PointsGeometry(pts.T), g.PointsMaterial(size=float(geometry.getResolution()), color=color))
+            shape, params, Tm = "points", {"n_points": len(pts), "resolution": float(geometry.getResolution())}, T
         else:
             raise ViewerError(f"{path}: cannot draw a {type(geometry).__name__}")
         self.objects[path] = DrawnObject(path, shape, {**params, **info}, color, opacity, np.array(T, dtype=float))
