@@ -71,6 +71,8 @@ endsolid tet
 
 @pytest.fixture
 def every_kind_scene(tmp_path):
+    from alpha5_planner.pointcloud import pointcloud_obstacle
+
     (tmp_path / "tet.stl").write_text(STL)
     scene = Scene(
         [
@@ -81,6 +83,7 @@ def every_kind_scene(tmp_path):
             Obstacle.capsule("k", (0.1, 0.25, 0.2), 0.03, 0.15, rpy=(1.0, 0.0, 0.0)),
             Obstacle.floor(-0.1),
             Obstacle.from_dict({"name": "tank/wall", "type": "mesh", "file": "tet.stl", "position": [0.3, 0.0, 0.0]}, tmp_path),
+            pointcloud_obstacle("scan", np.random.default_rng(0).uniform([-0.3, -0.3, 0.3], [-0.2, -0.2, 0.35], (200, 3)), 0.02),
         ],
         name="every-kind",
     )
@@ -115,7 +118,7 @@ def test_tree_has_every_obstacle_type_at_its_pose(viewer, every_kind_scene):
     obs = {o.params["name"]: o for p, o in viewer.objects.items() if p.startswith(OBSTACLES + "/")}
     assert set(obs) == set(every_kind_scene.names)
     expected_shape = {"point": "sphere", "sphere": "sphere", "box": "box", "cylinder": "cylinder",
-                      "capsule": "capsule", "halfspace": "box", "mesh": "mesh"}
+                      "capsule": "capsule", "halfspace": "box", "mesh": "mesh", "pointcloud": "points"}
     for o in every_kind_scene:
         d = obs[o.name]
         assert d.params["kind"] == o.kind
@@ -174,7 +177,7 @@ def test_static_page_contains_the_arm_and_every_obstacle(viewer, every_kind_scen
     for path in viewer.objects:
         assert f"/meshcat/{path}" in objects, path
     three = {"box": "BoxGeometry", "sphere": "SphereGeometry", "cylinder": "CylinderGeometry",
-             "capsule": "BufferGeometry", "mesh": "BufferGeometry"}
+             "capsule": "BufferGeometry", "mesh": "BufferGeometry", "points": "BufferGeometry"}
     for path, o in viewer.objects.items():
         geom = objects[f"/meshcat/{path}"]["object"]["geometries"][0]
         assert geom["type"] == three[o.shape], path
