@@ -79,8 +79,13 @@ def cartesian_path(
     line_tolerance: float = 0.002,  # [m]
     margin: float = 0.0,  # [m] clearance the path must keep
     resolution: float = 0.002,  # [m] of arm-point motion in the dense checks
+    across=None,
 ) -> CartesianResult:
-    """A joint path moving ``point`` (fixed in ``frame``) in a straight line to ``target`` [m]."""
+    """A joint path moving ``point`` (fixed in ``frame``) in a straight line to ``target`` [m].
+
+    ``across``: a world direction kept across the jaws all along the line (the wrist turns so the
+    jaws' opening axis stays perpendicular to it, e.g. around a fish's body); else the wrist is held.
+    """
     q_start = robot.check_q(q_start, name="q_start")
     target = np.asarray(target, dtype=float)
     if target.shape != (3,) or not np.all(np.isfinite(target)):
@@ -94,9 +99,20 @@ def cartesian_path(
     path = [q_start]
     pts = [a]
     q = q_start
+    turn = None
+    if across is not None:
+        from .goals import _direction_fn, PositionGoal
+
+        turn = _direction_fn(PositionGoal(target, across=across))
     for k in range(1, n + 1):
         goal = a + (target - a) * (k / n)
         q_new, err = ik.solve(goal, q, hold_wrist=True, tol=1e-6)
+        for _ in range(3 if turn is not None else 0):
+            ws = ik.wrist_for(q_new, turn)
+            if not ws:
+                break
+            w = min(ws, key=lambda v: abs((v - q_new[3] + np.pi) % (2 * np.pi) - np.pi))
+            q_new, err = ik.solve(goal, np.r_[q_new[:3], w], hold_wrist=True, tol=1e-6)
         if err > line_tolerance / 4:
             status = LineStatus.LIMITS if np.any(np.isclose(q_new, robot.q_min) | np.isclose(q_new, robot.q_max)) else LineStatus.UNREACHABLE
             return _fail(status, path, pts, f"the {frame} cannot follow the line past {k - 1} of {n} steps "

@@ -373,7 +373,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         if CollisionModel(r_closed, base).min_distance(q_grasp) <= 0:  # the closed fingers, the fish held
             last = (PickStatus.NO_GRASP, "the closed jaws touch the scene at the grasp")
             continue
-        approach = _first_line(r_open, cm_open, q_grasp, o.approach_distance, grip_point(P.JAW_MAX))
+        approach = _first_line(r_open, cm_open, q_grasp, o.approach_distance, grip_point(P.JAW_MAX), across=fish.axis)
         if isinstance(approach, str):
             last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
             continue
@@ -494,7 +494,7 @@ def _end_at(path, q, cm):
     return np.vstack([path, q])
 
 
-def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False):
+def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False, across=None):
     """The first straight line from the grasp that can be followed: back along the jaws' axis,
     straight up, back and up, up and out, up and in (from the base axis); each at the full
     ``distance``, then a half and a quarter of it. Returns the joint path (from
@@ -522,9 +522,18 @@ def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False):
             if v[2] < 0:  # never into what the fish lies on: keep the rising part
                 v = np.r_[v[:2], 0.0] / max(np.linalg.norm(v[:2]), 1e-9)
             directions = (("away from the joint limits", v), *directions)
+    if across is not None:  # keep the fish centred between the fingers: lines across the opening axis only
+        y = ik.jaw_axes(q_grasp)[1]
+        flat = []
+        for label, v in directions:
+            v = v - (v @ y) * y
+            if np.linalg.norm(v) > 0.2:
+                flat.append((label + " (in the jaws' plane)", v / np.linalg.norm(v)))
+        directions = tuple(flat)
     for d in (distance, distance / 2, distance / 4):
         for label, direction in directions:
-            line = cartesian_path(robot, cm, q_grasp, at + d * direction, point=point, margin=-1.0 if lifting else 0.0)
+            line = cartesian_path(robot, cm, q_grasp, at + d * direction, point=point, margin=-1.0 if lifting else 0.0,
+                                  across=across)
             if line.success and (not lifting or _lifts_clear(cm, line.path)):
                 return line.path
             last = f"{d * 1000:.0f} mm {label}: " + (line.message if not line.success else "the fish does not lift clear")
