@@ -100,8 +100,13 @@ class BatchResult:
 
     def summary(self) -> dict:
         reasons: dict[str, int] = {}
+        why: dict[str, int] = {}
         for o in self.outcomes:
             reasons[o.status] = reasons.get(o.status, 0) + 1
+            if o.status != "picked and dropped":
+                key = next((w for w in ("out of reach", "outside the limits", "in collision", "inside", "thick")
+                            if w in o.reason), o.status)
+                why[key] = why.get(key, 0) + 1
         ok = [o for o in self.outcomes if o.status == "picked and dropped"]
         return {
             "scene": self.scene,
@@ -114,6 +119,7 @@ class BatchResult:
             "median_task_s": self.median_task_time(),
             "min_clearance_mm": float(np.nanmin([o.min_clearance for o in ok]) * 1000) if ok else float("nan"),
             "outcomes": reasons,
+            "reasons": why,
             "problems": self.problems,
         }
 
