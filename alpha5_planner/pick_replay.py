@@ -161,6 +161,8 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                     rec.row(time.monotonic() - rec.t0)
                 offset = time.monotonic() - rec.t0
             print(f"replayed {len(phases)} phases in {offset:.1f} s; {rec.samples} samples in {record}")
+            rec.close()
+            print(summarize(TaskRecording.read(record)))
             return 0
     except KeyboardInterrupt:
         print(f"alpha5 pick: replay interrupted; the arm was commanded to hold still; {rec.samples} samples kept in {record}",
@@ -175,6 +177,20 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
         rec.close()
         if emu is not None:
             emu.stop()
+
+
+def summarize(rec: "TaskRecording") -> str:
+    """What the recording says: the jaws at the grasp and the drop, and the arm's tracking."""
+    lines = []
+    for name, what in (("close", "at the grasp"), ("release", "at the drop")):
+        m = rec.phase == name
+        if m.any():
+            lines.append(f"  jaws measured {what}: {rec.meas[m, 4][-1] * 1000:.2f} mm")
+    arm = np.isfinite(rec.cmd[:, 0]) & np.isfinite(rec.meas[:, 0]) & ~np.isin(rec.phase, ["close", "release", "open", "jaws to start"])
+    if arm.any():
+        e = np.degrees(np.abs(rec.meas[arm, :4] - rec.cmd[arm, :4]).max(axis=0))
+        lines.append("  max |measured - commanded| [deg]: " + ", ".join(f"{n} {v:.2f}" for n, v in zip(P.JOINT_NAMES, e)))
+    return "\n".join(lines)
 
 
 def _read_jaws(transport) -> float:
