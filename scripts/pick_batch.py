@@ -54,7 +54,14 @@ def main(argv=None) -> int:
         for p in s["problems"]:
             print("  PROBLEM", p)
     if args.out:
-        Path(args.out).write_text(json.dumps(report, indent=1, default=float))
+        def clean(v):  # NaN (nothing picked) as null: strict JSON
+            if isinstance(v, dict):
+                return {k: clean(x) for k, x in v.items()}
+            if isinstance(v, list):
+                return [clean(x) for x in v]
+            return None if isinstance(v, float) and v != v else v
+
+        Path(args.out).write_text(json.dumps(clean(report), indent=1, default=float))
         print(f"wrote {args.out}")
     return 1 if bad else 0
 
