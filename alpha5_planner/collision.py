@@ -118,6 +118,8 @@ class CollisionModel:
         self._results = list(self.geom_data.distanceResults)
         self._margin = None
         self.self_margin_cap = self_margin_cap
+        #: pairs whose Coal result has its nearest points the other way round (an octree second)
+        self._swap = np.array([isinstance(objs[p.other].geometry, coal.OcTree) for p in pairs], dtype=bool)
         self._levers = None
         self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._scene_version = self.scene.version
@@ -198,6 +200,9 @@ class CollisionModel:
             d[k] = r.min_distance
             p1[k] = r.getNearestPoint1()
             p2[k] = r.getNearestPoint2()
+        swap = getattr(self, "_swap", None)
+        if swap is not None and swap.any():  # Coal gives an octree's nearest point first
+            p1[swap], p2[swap] = p2[swap].copy(), p1[swap].copy()
         return Distances(d, p1, p2, self.pairs)
 
     def distance_values(self, q) -> np.ndarray:

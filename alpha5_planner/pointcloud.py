@@ -120,10 +120,11 @@ def make_octree(points, resolution: float) -> coal.OcTree:
     return coal.makeOctree(np.ascontiguousarray(np.asarray(points, dtype=float)), float(resolution))
 
 
-def arm_distance(robot, q, points) -> np.ndarray:
+def arm_distance(robot, q, points, shapes=None) -> np.ndarray:
     """Distance of each world point (M, 3) from the arm's collision shapes at ``q`` [m] (negative inside).
 
-    Exact for the arm's capsules and boxes, vectorised (no Coal call per point).
+    Exact for the arm's capsules and boxes, vectorised (no Coal call per point). ``shapes``: only
+    the shapes of these names (default all).
     """
     import pinocchio as pin
 
@@ -133,6 +134,8 @@ def arm_distance(robot, q, points) -> np.ndarray:
     pin.updateGeometryPlacements(robot.model, data, gm, gdata, np.asarray(q, dtype=float))
     best = np.full(len(points), np.inf)
     for g, M in zip(gm.geometryObjects, gdata.oMg):
+        if shapes is not None and g.name not in shapes:
+            continue
         local = (points - M.translation) @ M.rotation  # into the shape's frame
         shape = g.geometry
         if isinstance(shape, coal.Capsule):

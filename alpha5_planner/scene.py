@@ -175,6 +175,8 @@ class Obstacle:
         elif kind == "pointcloud":
             from .pointcloud import pointcloud_geometry
 
+            if "velocity" in d:
+                raise SceneError(f"obstacle {name!r}: a point cloud is sensed where it is; it takes no 'velocity'")
             geometry = pointcloud_geometry(spec, name, base_dir, position, rotation)
         else:  # mesh
             path = Path(d["file"])

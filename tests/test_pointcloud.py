@@ -105,3 +105,36 @@ def test_cloud_files(tmp_path):
     (tmp_path / "r.toml").write_text('[[obstacles]]\nname = "s"\ntype = "pointcloud"\nfile = "flat.npy"\n')
     with pytest.raises(SceneError, match="resolution"):
         Scene.from_toml(tmp_path / "r.toml")
+
+
+def test_octree_witness_points_are_on_the_arm(robot):
+    """Coal gives an octree's nearest point first; the collision model puts the arm's first."""
+    _box, cloud = _scenes()
+    cm = CollisionModel(robot, cloud)
+    rng = np.random.default_rng(4)
+    seen = 0
+    for q in robot.random_q(rng, 60):
+        D = cm.distances(q)
+        for k, p in enumerate(D.pairs):
+            if p.kind == "obstacle" and 0.006 < D.distance[k] < 0.1:
+                # the arm's witness point is on the arm's surface, the other one a voxel's distance away
+                # (Coal's octree witness points are only within a few mm of the surfaces: the test is
+                # which one is the arm's)
+                on_arm = arm_distance(robot, q, np.array([D.point_arm[k], D.point_other[k]]), shapes={p.arm_name})
+                assert on_arm[0] < on_arm[1] - 0.002 and abs(on_arm[1] - D.distance[k]) < 0.01
+                seen += 1
+    assert seen > 20
+
+
+def test_reactive_mode_around_a_cloud(tmp_path):
+    import subprocess
+    import sys
+
+    np.save(tmp_path / "box.npy", box_surface())
+    (tmp_path / "cloud.toml").write_text('[[obstacles]]\nname = "scan"\ntype = "pointcloud"\nfile = "box.npy"\n'
+                                         f"resolution = 0.01\nq = {Q0.tolist()}\n")
+    r = subprocess.run([sys.executable, "-m", "alpha5_planner", "react", "--start", *map(str, Q0), "--goal", *map(str, Q1),
+                        "--scene", str(tmp_path / "cloud.toml"), "--simulate", "--record", str(tmp_path / "rec.csv"), "--quiet"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "reached" in r.stdout + r.stderr

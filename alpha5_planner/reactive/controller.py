@@ -42,6 +42,10 @@ from .safety_filter import (
 from .sources import ObstacleSource
 
 
+
+#: Obstacles that never move: no swept volume, no prediction (a point cloud is sensed where it is).
+_STATIC_KINDS = ("halfspace", "pointcloud")
+
 class ReactiveController(EscapeCheck):
     """The field as a controller with its safety filter; one :meth:`step` per tick (no I/O).
 
@@ -98,14 +102,14 @@ class ReactiveController(EscapeCheck):
         self.held = False
         self._closing = False
         # anticipation: each obstacle's swept volume over the lookahead, a capsule of its bounding radius
-        solid = [ob for ob in scene if ob.kind != "halfspace"] if o.lookahead > 0 else []
+        solid = [ob for ob in scene if ob.kind not in _STATIC_KINDS] if o.lookahead > 0 else []
         self.sweep_scene = Scene([Obstacle.capsule(f"{ob.name}@sweep", np.full(3, _PARKED), bounding_radius(ob), 1e-3)
                                   for ob in solid], name=f"{scene.name}-sweeps")
         self._sweeps = {ob.name: self.sweep_scene.obstacle(f"{ob.name}@sweep").geometry for ob in solid}
         self._sweep_line: dict[str, tuple] = {}  # name -> (p [m], unit direction, speed [m/s], length [m])
         self.sweep_collision = CollisionModel(robot, self.sweep_scene, self_collision=False) if solid else None
         # escape check: the obstacles at future instants, in their own scene
-        movers = [ob.name for ob in scene if ob.kind != "halfspace"]
+        movers = [ob.name for ob in scene if ob.kind not in _STATIC_KINDS]
         self._pred_names = movers
         self._pred_scene = scene.copy() if (o.escape and movers) else None
         self._pred_cm = CollisionModel(robot, self._pred_scene, self_collision=False) if self._pred_scene is not None else None
@@ -122,7 +126,7 @@ class ReactiveController(EscapeCheck):
         scene = self.scene
         if scene.has_moving:
             scene.set_time(t)
-        vel = {o.name: o.velocity_at(t) for o in scene if o.kind != "halfspace"}
+        vel = {o.name: o.velocity_at(t) for o in scene if o.kind not in _STATIC_KINDS}
         if self.source is not None:
             given = getattr(self.source, "velocities", None)
             given = given(t) if given is not None else {}
