@@ -426,7 +426,12 @@ def _task_from_dict(data: dict, name: str):
     if drop is not None:
         if not isinstance(drop, dict) or set(drop) != {"position"}:
             raise SceneError(f"scene {name!r}: [drop] must be a table with one field, position = [x, y, z] (metres)")
-        drop = _vec("drop", "position", drop["position"])
+        try:
+            drop = np.asarray(drop["position"], dtype=float)
+        except (TypeError, ValueError):
+            drop = np.full(1, np.nan)
+        if drop.shape != (3,) or not np.all(np.isfinite(drop)):
+            raise SceneError(f"scene {name!r}: [drop] position must be 3 finite numbers [x, y, z] in metres")
     return fish, drop
 
 
