@@ -108,7 +108,7 @@ def _arm_trajectory(task, k):
 
 
 def replay_task(result, *, emulator: bool = False, port: str | None = None, record: str, rate_hz: float = 50.0,
-                deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None) -> int:
+                deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None, emulator_q=None) -> int:
     """Stream a successful :class:`~alpha5_planner.pick.PickResult`; returns an exit status
     (0 done and settled, 1 a fault, 2 refused before anything was sent, 130 interrupted)."""
     from .bridge.safety import SafetyGuard, refuse_unsafe
@@ -133,7 +133,7 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
         if emulator:
             from .bridge.emulator import Emulator
 
-            emu = Emulator(initial_q=task.q[0, :4])
+            emu = Emulator(initial_q=task.q[0, :4] if emulator_q is None else emulator_q)
             if jaws_at_start is not None:  # an emulator whose jaws start elsewhere (tests)
                 d = emu.model.devices[P.JAW_DEVICE_ID]
                 d.position = d.target_position = jaws_at_start / P.MM
@@ -142,35 +142,50 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
         else:
             url = port
         with Transport(url) as transport:
-            guard = SafetyGuard(transport)
-            offset = 0.0
-            rec.phase = "jaws to start"
-            rec.jaw_meas = move_jaws(transport, float(task.q[0, 4]), on_sample=rec.jaws(offset))
-            offset = time.monotonic() - rec.t0
-            for k, p in enumerate(phases):
-                rec.phase = p.name
-                if p.kind == "jaws":
-                    rec.jaw_meas = move_jaws(transport, float(p.path[-1, 4]), on_sample=rec.jaws(offset))
-                else:
-                    rec.jaw_cmd = float(p.path[0, 4])
-                    res = stream(transport, arm_trajs[k], config=config, recorder=rec.arm(offset), guard=guard)
-                    if not res.settled:
-                        raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
-                                          f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
-                    rec.jaw_meas = _read_jaws(transport)
-                    rec.row(time.monotonic() - rec.t0)
+            try:
+                guard = SafetyGuard(transport)
+                from .bridge.arm import read_positions
+
+                q_now = read_positions(transport)  # before anything moves: the arm must be at the start
+                off = np.abs(q_now - task.q[0, :4])
+                if np.any(off > config.start_tolerance):
+                    j = int(np.argmax(off))
+                    raise BridgeError(f"the arm is {np.degrees(off[j]):.2f} deg from the task's start on joint "
+                                      f"'{P.JOINT_NAMES[j]}' (allowed {np.degrees(config.start_tolerance):.2f} deg); "
+                                      "nothing was moved: move it to the start first")
+                offset = 0.0
+                rec.phase = "jaws to start"
+                rec.jaw_meas = move_jaws(transport, float(task.q[0, 4]), on_sample=rec.jaws(offset))
                 offset = time.monotonic() - rec.t0
-            print(f"replayed {len(phases)} phases in {offset:.1f} s; {rec.samples} samples in {record}")
-            rec.close()
-            print(summarize(TaskRecording.read(record)))
-            return 0
+                for k, p in enumerate(phases):
+                    rec.phase = p.name
+                    if p.kind == "jaws":
+                        rec.jaw_meas = move_jaws(transport, float(p.path[-1, 4]), on_sample=rec.jaws(offset))
+                    else:
+                        rec.jaw_cmd = float(p.path[0, 4])
+                        res = stream(transport, arm_trajs[k], config=config, recorder=rec.arm(offset), guard=guard)
+                        if not res.settled:
+                            raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
+                                              f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
+                        rec.jaw_meas = _read_jaws(transport)
+                        rec.row(time.monotonic() - rec.t0)
+                    offset = time.monotonic() - rec.t0
+                print(f"replayed {len(phases)} phases in {offset:.1f} s; {rec.samples} samples in {record}")
+                rec.close()
+                print(summarize(TaskRecording.read(record)))
+                return 0
+            except BaseException:
+                # a fault or Ctrl-C anywhere (also while the jaws move): the joints hold and go to
+                # standby, the jaws stop where they are
+                if guard is not None:
+                    guard.stop()
+                _hold_jaws(transport)
+                raise
     except KeyboardInterrupt:
         print(f"alpha5 pick: replay interrupted; the arm was commanded to hold still; {rec.samples} samples kept in {record}",
               file=sys.stderr)
         return 130
     except Alpha5Error as e:
-        if guard is not None:
-            guard.stop()
         print(f"alpha5 pick: replay stopped: {e}; {rec.samples} samples kept in {record}", file=sys.stderr)
         return 1
     finally:
@@ -191,6 +206,15 @@ def summarize(rec: "TaskRecording") -> str:
         e = np.degrees(np.abs(rec.meas[arm, :4] - rec.cmd[arm, :4]).max(axis=0))
         lines.append("  max |measured - commanded| [deg]: " + ", ".join(f"{n} {v:.2f}" for n, v in zip(P.JOINT_NAMES, e)))
     return "\n".join(lines)
+
+
+def _hold_jaws(transport) -> None:
+    from .bridge.protocol import velocity_packet
+
+    try:
+        transport.send(velocity_packet(P.JAW_DEVICE_ID, 0.0))
+    except Exception:  # a dead link: nothing more can be sent
+        pass
 
 
 def _read_jaws(transport) -> float:

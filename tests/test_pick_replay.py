@@ -39,3 +39,15 @@ def test_the_task_on_the_emulator(robot, tmp_path):
     end_of_approach = rec.meas[phase("approach"), :4][-1]
     assert np.abs(end_of_approach - q_grasp).max() <= np.radians(0.2)
     assert np.abs(rec.meas[-1, :4] - res.phases[-1].path[-1, :4]).max() <= np.radians(0.2)
+
+
+def test_an_arm_away_from_the_start_is_refused_before_anything_moves(robot, tmp_path):
+    from alpha5_planner.pick_replay import TaskRecording
+
+    scene = Scene.from_toml("examples/pick_pipes.toml")
+    res = pick(robot, scene, scene.fish[0], scene.drop)
+    assert res.success
+    away = res.trajectory.q[0, :4] + np.radians([10.0, 0.0, 0.0, 0.0])
+    rec_path = tmp_path / "rec.csv"
+    assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0) == 1
+    assert len(TaskRecording.read(rec_path).t) == 0  # nothing was commanded, nothing recorded
