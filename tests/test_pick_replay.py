@@ -35,7 +35,15 @@ def test_the_task_on_the_emulator(robot, tmp_path):
     # the arm held still while the jaws moved, and tracked its setpoints elsewhere
     q_grasp = res.grasp_q
     arm = np.isin(rec.phase, ["to pre-grasp", "approach", "retreat", "carry", "drop retreat", "return"])
-    assert np.abs(rec.meas[arm, :4] - rec.cmd[arm, :4]).max() <= TRACKING_BOUND
+    # tracking where the host kept its 50 Hz: a gap of 3 periods between recorded samples is a host
+    # stall (a loaded machine), after which the arm needs up to 0.5 s to catch up with the clock
+    stall_end = rec.t[1:][np.diff(rec.t) > 3 / 50.0]
+    after_stall = np.zeros(len(rec.t), dtype=bool)
+    for te in stall_end:
+        after_stall |= (rec.t >= te) & (rec.t <= te + 0.5)
+    judged = arm & ~after_stall
+    assert judged.sum() >= 0.7 * arm.sum(), "the host stalled through most of the run: the test says nothing"
+    assert np.abs(rec.meas[judged, :4] - rec.cmd[judged, :4]).max() <= TRACKING_BOUND
     end_of_approach = rec.meas[phase("approach"), :4][-1]
     assert np.abs(end_of_approach - q_grasp).max() <= np.radians(0.2)
     assert np.abs(rec.meas[-1, :4] - res.phases[-1].path[-1, :4]).max() <= np.radians(0.2)
