@@ -60,6 +60,9 @@ def test_every_toml_example_of_the_scene_doc_loads(tmp_path):
 
     text = (ROOT / "docs" / "scenes.md").read_text()
     (tmp_path / "bracket.stl").write_text(STL)
+    import numpy as np
+
+    np.save(tmp_path / "scan.npy", np.random.default_rng(0).uniform([0.2, 0.2, 0.0], [0.3, 0.3, 0.1], (300, 3)))
     kinds = set()
     examples = TOML_FENCE.findall(text)
     assert len(examples) >= 7
