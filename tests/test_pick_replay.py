@@ -59,3 +59,18 @@ def test_an_arm_away_from_the_start_is_refused_before_anything_moves(robot, tmp_
     rec_path = tmp_path / "rec.csv"
     assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0) == 1
     assert len(TaskRecording.read(rec_path).t) == 0  # nothing was commanded, nothing recorded
+
+
+@pytest.mark.slow
+def test_pick_command_on_the_emulator(tmp_path):
+    import subprocess
+    import sys
+
+    rec = tmp_path / "rec.csv"
+    r = subprocess.run([sys.executable, "-m", "alpha5_planner", "pick", "--scene", "examples/pick_pipes.toml", "--emulator",
+                        "--record", str(rec), "--out", str(tmp_path / "pick.json")], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "jaws measured at the grasp: 20.0" in r.stdout and "jaws measured at the drop: 2" in r.stdout
+    got = TaskRecording.read(rec)
+    assert got.meas[got.phase == "close", 4][-1] == pytest.approx(0.020, abs=1e-4)
+    assert got.meas[got.phase == "release", 4][-1] == pytest.approx(P.JAW_MAX, abs=1e-4)
