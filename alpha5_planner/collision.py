@@ -206,8 +206,8 @@ class CollisionModel:
             d[k] = r.min_distance
             p1[k] = r.getNearestPoint1()
             p2[k] = r.getNearestPoint2()
-        swap = getattr(self, "_swap", None)
-        if swap is not None and swap.any():  # Coal gives an octree's nearest point first
+        swap = self._swap
+        if swap.any():  # Coal gives an octree's nearest point first
             p1[swap], p2[swap] = p2[swap].copy(), p1[swap].copy()
         return Distances(d, p1, p2, self.pairs)
 

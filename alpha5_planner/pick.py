@@ -42,7 +42,6 @@ import time
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -51,7 +50,7 @@ from . import params as P
 from .cartesian import approach_line, cartesian_path
 from .collision import CollisionModel, densify
 from .exceptions import ConfigurationError
-from .goals import GoalStatus, PositionGoal, grip_point, resolve_goal
+from .goals import PositionGoal, grip_point, resolve_goal
 from .kinematics import Kinematics
 from .payload import Payload, PayloadCollisionModel, fish_capsule
 from .robot import Robot, load_robot

@@ -19,7 +19,7 @@ from alpha5_planner.exceptions import ConfigurationError, SceneError
 from alpha5_planner.kinematics import Kinematics
 from alpha5_planner.pick import TASK_CSV_COLUMNS, Fish, PickStatus, TaskTrajectory, check_task, pick, robot_with_jaws
 from alpha5_planner.pick_batch import random_floor_fish, run_batch
-from alpha5_planner.reach import REACHABLE, grasp_reachable, nearest_base_offset, reach_map, shifted_scene
+from alpha5_planner.reach import REACHABLE, grasp_reachable, reach_map, shifted_scene
 from alpha5_planner.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -41,10 +41,9 @@ from .safety_filter import (
 )
 from .sources import ObstacleSource
 
-
-
 #: Obstacles that never move: no swept volume, no prediction (a point cloud is sensed where it is).
 _STATIC_KINDS = ("halfspace", "pointcloud")
+
 
 class ReactiveController(EscapeCheck):
     """The field as a controller with its safety filter; one :meth:`step` per tick (no I/O).
