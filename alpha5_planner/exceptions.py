@@ -41,6 +41,10 @@ class TrajectoryError(Alpha5Error, ValueError):
     """A path or trajectory that cannot be parameterised, or violates limits."""
 
 
+class ExecutionError(TrajectoryError):
+    """The setpoints that would be sent break a limit, a speed, or touch the scene or the arm itself."""
+
+
 class ProtocolError(Alpha5Error):
     """Base of the serial protocol's decoding errors."""
 
@@ -79,3 +83,11 @@ class ViewerError(Alpha5Error, ValueError):
 
 class HardwareFaultError(BridgeError):
     """A device reported a HARDWARE_STATUS error flag; the run was stopped."""
+
+
+class TrackingLostError(BridgeError):
+    """The measured arm left the band around its setpoints for too long; the arm was stopped."""
+
+
+class ImplausibleFeedbackError(FeedbackLostError):
+    """The arm's position replies stayed implausible (non-finite, out of travel, too fast, stale)."""

@@ -88,14 +88,14 @@ def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
     with EmulatorProcess(emulator_args("--stop-answering-after", "1.0", "--log", str(log))) as emu:
         t0 = time.monotonic()
         rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file),
-                   "--feedback-timeout", str(timeout)])
+                   "--feedback-timeout", str(timeout), "--no-scene-check"])
         elapsed = time.monotonic() - t0
         events = wait_for_standby(log)  # the emulator may lag on a busy machine: let it read all
     err = capsys.readouterr().err
     assert rc == 1
     assert "no position feedback" in err and "timeout 0.30 s" in err
     assert "the arm was commanded to hold still and then standby, and the port closed" in err
-    assert elapsed < 1.0 + timeout + 1.5  # well before the 4 s trajectory would have ended
+    assert elapsed < 1.0 + timeout + 1.5 + 2.0  # start-up (the checks, the reply-time probe) included
 
     (muted,) = [e["t"] for e in events if e.get("event") == "muted"]
     hold, standby = stop_commands_after(events, muted)
@@ -103,6 +103,8 @@ def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
     # within the feedback timeout (plus a tick and scheduling slack on a shared machine)
     assert max(standby.values()) - muted <= timeout + 0.4
     assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
+    first_setpoint = min(e["t"] for e in events if e.get("event") == "rx" and e["packet"] == "POSITION")
+    assert max(standby.values()) - first_setpoint < 1.0 + timeout + 1.5  # well before the 4 s trajectory's end
     # never left mid-command: nothing but the stop after the last STANDBY
     last_standby = max(standby.values())
     assert not [e for e in events if e.get("event") == "rx" and e["t"] > last_standby and e["packet"] == "POSITION"]
@@ -127,7 +129,7 @@ def test_sigint_during_a_replay_holds_and_stands_by(tmp_path):
     with EmulatorProcess(emulator_args("--log", str(log))) as emu:
         proc = subprocess.Popen(
             [sys.executable, "-m", "alpha5_planner", "replay", str(traj), "--port", emu.path,
-             "--record", str(rec_file), "--no-plot"],
+             "--record", str(rec_file), "--no-plot", "--no-scene-check"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         )
         try:
@@ -178,9 +180,9 @@ def test_trajectory_outside_the_limits_is_refused_before_a_byte_is_sent(tmp_path
         outside.write_text(json.dumps({"status": "reached", "success": True,
                                        "path": [START.tolist(), (START + [0, 0, 0, 5.0]).tolist()]}))
         cases = [(bad, "joint 'elbow' position"), (fast, "joint 'wrist' speed"),
-                 (failed, "the plan did not succeed"), (outside, "joint 'wrist' position")]
+                 (failed, "the plan did not succeed"), (outside, "wrist")]  # named by check_plan_file or check_limits
         for f, why in cases:
-            rc = main(["replay", str(f), "--port", port, "--record", str(tmp_path / "r.csv")])
+            rc = main(["replay", str(f), "--port", port, "--record", str(tmp_path / "r.csv"), "--no-scene-check"])
             err = capsys.readouterr().err
             assert rc == 2, err
             assert "refused, nothing was sent" in err and why in err
@@ -198,8 +200,8 @@ def test_the_link_vanishing_mid_stream_is_reported_and_the_recording_kept(tmp_pa
     traj = long_trajectory_csv(tmp_path / "traj.csv")
     rec_file = tmp_path / "rec.csv"
     with EmulatorProcess(emulator_args()) as emu:
-        threading.Timer(0.8, emu.proc.kill).start()  # the cable is pulled
-        rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file), "--no-plot"])
+        threading.Timer(1.5, emu.proc.kill).start()  # the cable is pulled (after the connect checks and probe)
+        rc = main(["replay", str(traj), "--port", emu.path, "--record", str(rec_file), "--no-plot", "--no-scene-check"])
     err = capsys.readouterr().err
     assert rc == 1
     assert "failed" in err and "the hold and standby commands could not all be sent" in err

@@ -1,0 +1,76 @@
+"""The roboplan peers: the project-equivalent model agrees with the collision model, and every
+peer path is judged by plan()'s own dense check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("roboplan")
+
+from alpha5_planner.benchmark import load_queries, load_scene  # noqa: E402
+from alpha5_planner.benchmark.peers import roboplan_scene  # noqa: E402
+from alpha5_planner.collision import CollisionModel  # noqa: E402
+from alpha5_planner.planning import Status, plan  # noqa: E402
+
+
+@pytest.mark.parametrize("name", ["free", "tank_corner", "clutter"])
+def test_equivalent_model_agrees_with_the_collision_model(robot, rng, name):
+    """At random configurations roboplan's verdict on the equivalent model (margin 3 mm split
+    between arm and obstacles) is the project's ``min_distance <= 3 mm``, except within a hair of
+    the margin (the box corners the inflation leaves sharp)."""
+    scene = load_scene(name)
+    cm = CollisionModel(robot, scene)
+    rs = roboplan_scene(scene, "equivalent", 0.003)
+    disagree = 0
+    n = 400
+    for _ in range(n):
+        q = robot.random_q(rng)
+        d = cm.min_distance(q)
+        theirs = rs.hasCollisions(np.r_[q, 0.0])
+        if theirs != (d <= 0.003):
+            disagree += 1
+            assert abs(d - 0.003) < 0.002, (q, d, theirs)
+    assert disagree <= n // 100
+
+
+def test_peer_paths_go_through_the_dense_check(robot):
+    qs = [q for q in load_queries() if q.scene == "tank_corner"][:3]
+    scene = load_scene("tank_corner")
+    for method in ("roboplan", "roboplan-as-is"):
+        for q in qs:
+            r = plan(robot, scene, q.start, q.goal, method=method, seed=0, on_invalid="status")
+            assert r.status in (Status.SUCCESS, Status.INVALID_PATH, Status.NO_PATH)
+            assert np.allclose(r.path[0], q.start)
+            assert r.extras["path_check_ok"] == (r.status is not Status.INVALID_PATH) or r.status is Status.NO_PATH
+            if r.status is Status.SUCCESS:
+                assert np.allclose(r.path[-1], q.goal, atol=1e-6) and r.extras["path_check_ok"]
+
+
+def test_auto_escape_by_roboplan_is_certified_by_the_project_check(robot):
+    """On queries where the descent gets stuck, auto bridges with roboplan; the bridge passed the
+    project's check, and the whole path passes plan()'s independent dense check."""
+    scene = load_scene("clutter")
+    escaped = 0
+    for q in [q for q in load_queries() if q.scene == "clutter"][:6]:
+        r = plan(robot, scene, q.start, q.goal, method="auto", seed=0)
+        assert r.success and r.extras["path_check_ok"] and r.min_clearance > 0.0
+        for e in r.extras["escapes"]:
+            if e.get("planner") == "roboplan" and e["status"] == "success":
+                escaped += 1
+                assert "certified" in e["message"]
+    assert escaped >= 1
+
+
+def test_roboplan_bridge_refused_when_the_project_check_fails(robot, rng):
+    """bridge() returns None when roboplan's path does not pass the project's check (here asked
+    for an impossible 5 cm clearance), so auto falls back to OMPL."""
+    from alpha5_planner.planners.roboplan_rrt import bridge
+
+    q = [q for q in load_queries() if q.scene == "clutter"][0]
+    cm = CollisionModel(robot, load_scene("clutter"))
+    path, msg = bridge(cm, q.start, q.goal, 1.0, rng, certify_margin=0.05)
+    assert path is None and "failed the project's check" in msg
+    path, msg = bridge(cm, q.start, q.goal, 1.0, rng)
+    assert path is not None and cm.check_path(path, margin=0.001).ok
+    assert np.array_equal(path[0], q.start) and np.array_equal(path[-1], q.goal)
