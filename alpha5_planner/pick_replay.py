@@ -108,7 +108,8 @@ def _arm_trajectory(task, k):
 
 
 def replay_task(result, *, emulator: bool = False, port: str | None = None, record: str, rate_hz: float = 50.0,
-                deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None, emulator_q=None) -> int:
+                deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None, emulator_q=None,
+                scene=None) -> int:
     """Stream a successful :class:`~alpha5_planner.pick.PickResult`; returns an exit status
     (0 done and settled, 1 a fault, 2 refused before anything was sent, 130 interrupted)."""
     from .bridge.safety import SafetyGuard, refuse_unsafe
@@ -163,7 +164,8 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                         rec.jaw_meas = move_jaws(transport, float(p.path[-1, 4]), on_sample=rec.jaws(offset))
                     else:
                         rec.jaw_cmd = float(p.path[0, 4])
-                        res = stream(transport, arm_trajs[k], config=config, recorder=rec.arm(offset), guard=guard)
+                        res = stream(transport, arm_trajs[k], config=config, recorder=rec.arm(offset), guard=guard,
+                                     check=_setpoint_check(p, result, scene))
                         if not res.settled:
                             raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
                                               f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
@@ -206,6 +208,18 @@ def summarize(rec: "TaskRecording") -> str:
         e = np.degrees(np.abs(rec.meas[arm, :4] - rec.cmd[arm, :4]).max(axis=0))
         lines.append("  max |measured - commanded| [deg]: " + ", ".join(f"{n} {v:.2f}" for n, v in zip(P.JOINT_NAMES, e)))
     return "\n".join(lines)
+
+
+def _setpoint_check(phase, result, scene):
+    """The streamer's check of the exact setpoints of an arm phase (``execution.checker``): limits,
+    speeds, the scene (without the fish) and the arm itself, the jaws at the phase's opening. The
+    fish (an obstacle, or carried) is checked on the timed task by :func:`~alpha5_planner.pick.check_task`."""
+    from .execution import checker
+    from .pick import _scene_without, robot_with_jaws
+    from .scene import Scene
+
+    base = _scene_without(scene if scene is not None else Scene(), result.fish.name)
+    return checker(robot_with_jaws(float(phase.path[0, 4])), base)
 
 
 def _hold_jaws(transport) -> None:

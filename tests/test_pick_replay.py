@@ -20,7 +20,7 @@ def test_the_task_on_the_emulator(robot, tmp_path):
     res = pick(robot, scene, scene.fish[0], scene.drop)
     assert res.success, res.reason
     rec_path = tmp_path / "rec.csv"
-    assert replay_task(res, emulator=True, record=str(rec_path), jaws_at_start=0.0) == 0
+    assert replay_task(res, emulator=True, record=str(rec_path), jaws_at_start=0.0, scene=scene) == 0
     rec = TaskRecording.read(rec_path)
     phase = lambda name: rec.phase == name  # noqa: E731
     thick = scene.fish[0].thickness
@@ -57,7 +57,7 @@ def test_an_arm_away_from_the_start_is_refused_before_anything_moves(robot, tmp_
     assert res.success
     away = res.trajectory.q[0, :4] + np.radians([10.0, 0.0, 0.0, 0.0])
     rec_path = tmp_path / "rec.csv"
-    assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0) == 1
+    assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0, scene=scene) == 1
     assert len(TaskRecording.read(rec_path).t) == 0  # nothing was commanded, nothing recorded
 
 

@@ -135,5 +135,5 @@ def run(args) -> int:
         from ..pick_replay import replay_task
 
         return replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
-                           deg=args.deg)
+                           deg=args.deg, scene=scene)
     return 0
