@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..exceptions import PlanningError
+
 from ..planning import PlanResult, Problem, Status, resolve_options
 from .pf import PFOptions, run_pf
 
@@ -139,8 +141,11 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
                 # certified as OMPL's bridge is: every pair farther than margin - resolution / 2
                 # a copy of the generator: the caller's stream (OMPL's seed, smoothing) is the same whether
                 # or not roboplan runs, so a failed roboplan attempt changes nothing downstream
-                rp_path, rp_msg = rp_bridge(collision, q_from, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng), margin=o.margin,
-                                            certify_margin=max(o.margin - o.resolution / 2, 0.0))
+                try:
+                    rp_path, rp_msg = rp_bridge(collision, q_from, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng),
+                                                margin=o.margin, certify_margin=max(o.margin - o.resolution / 2, 0.0))
+                except PlanningError as e:  # a scene roboplan cannot model (e.g. a point cloud): OMPL below
+                    rp_path, rp_msg = None, str(e)
                 escapes.append({"from": origin, "status": "success" if rp_path is not None else "no path found",
                                 "message": rp_msg, "planner": "roboplan"})
                 if rp_path is not None:
