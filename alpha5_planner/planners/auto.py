@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..exceptions import PlanningError
-
 from ..planning import PlanResult, Problem, Status, resolve_options
 from .pf import PFOptions, run_pf
 
