@@ -31,6 +31,11 @@ _EXPORTS = {
     "Status": "alpha5_planner.planning",
     "Trajectory": "alpha5_planner.trajectory",
     "time_parameterize": "alpha5_planner.trajectory",
+    "pick": "alpha5_planner.pick",
+    "Fish": "alpha5_planner.pick",
+    "PositionGoal": "alpha5_planner.goals",
+    "resolve_goal": "alpha5_planner.goals",
+    "cartesian_path": "alpha5_planner.cartesian",
 }
 
 #: Public modules, importable as attributes (``a5.planning.timed_trajectory``), also loaded lazily.
