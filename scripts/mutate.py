@@ -16,6 +16,7 @@ Run it under ``nice`` on a shared machine (``make mutate`` does). Not part of CI
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import os
 import re
@@ -41,6 +42,27 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     # the execution check and the setpoint schedule (issue 11): what reaches the arm. Pure, no pty.
     "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py"]),
     "schedule": ("alpha5_planner/bridge/schedule.py", ["tests/test_execution.py", "tests/test_execution_edges.py"]),
+    # collision.py's path checks only (conservative advancement, the dense check, densify): the
+    # pty-free tests that check them against an independent dense sampling
+    "collision_paths": ("alpha5_planner/collision.py", [
+        "tests/test_collision.py",
+        "tests/test_collision_paths.py",
+        "tests/test_culling.py::test_segment_clear_against_a_dense_check",
+        "tests/test_culling.py::test_check_path_carries_slack_across_vertices",
+        "tests/test_culling.py::test_next_due_compiled_matches_numpy",
+        "tests/test_culling.py::test_margin_beyond_the_culling_distance_is_refused",
+    ]),
+}
+
+#: key -> mutmut mutant-name patterns (fnmatch) when only some functions of the module are mutated
+FUNCTIONS: dict[str, list[str]] = {
+    "collision_paths": [
+        "alpha5_planner.collision.x*CollisionModel*segment_clear__mutmut_*",
+        "alpha5_planner.collision.x*CollisionModel*_advance__mutmut_*",
+        "alpha5_planner.collision.x*CollisionModel*check_path__mutmut_*",
+        "alpha5_planner.collision.x_densify__mutmut_*",
+        "alpha5_planner.collision.x__next_due_py__mutmut_*",
+    ],
 }
 
 
@@ -80,12 +102,12 @@ def _prepare(key: str) -> Path:
     return work
 
 
-def _results(work: Path, env) -> dict[str, list[str]]:
+def _results(work: Path, env, patterns=()) -> dict[str, list[str]]:
     out = subprocess.run([sys.executable, "-m", "mutmut", "results", "--all", "true"], cwd=work, env=env, capture_output=True, text=True)
     by: dict[str, list[str]] = {}
     for line in out.stdout.splitlines():
         m = re.match(r"\s*(\S+):\s*(.+?)\s*$", line)
-        if m:
+        if m and (not patterns or any(fnmatch.fnmatch(m.group(1), p) for p in patterns)):
             by.setdefault(m.group(2), []).append(m.group(1))
     return by
 
@@ -96,15 +118,17 @@ def run(key: str, max_children: int) -> dict:
     env["PYTHONPATH"] = str(work)
     env.setdefault("MPLBACKEND", "Agg")
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(max_children)], cwd=work, env=env, capture_output=True, text=True)
+    patterns = FUNCTIONS.get(key, [])
+    proc = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(max_children), *patterns], cwd=work, env=env, capture_output=True, text=True)
     (work / "mutmut-run.log").write_text(proc.stdout + proc.stderr)
-    by = _results(work, env)
+    by = _results(work, env, patterns)
     killed = len(by.get("killed", [])) + len(by.get("timeout", []))
     survived = by.get("survived", []) + by.get("no tests", [])  # a mutant no test runs is not killed
     counted = killed + len(survived)
     res = {
         "module": MODULES[key][0],
         "tests": MODULES[key][1],
+        "functions": patterns,
         "mutants": sum(len(v) for v in by.values()),
         "killed": killed,
         "survived": len(survived),
@@ -126,7 +150,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.list:
         for k, (m, t) in MODULES.items():
-            print(f"{k:12s} {m:45s} {' '.join(t)}")
+            print(f"{k:16s} {m:45s} {' '.join(t)}" + (f"  (only {' '.join(FUNCTIONS[k])})" if k in FUNCTIONS else ""))
         return 0
     keys = a.modules or list(MODULES)
     bad = [k for k in keys if k not in MODULES]
@@ -142,6 +166,8 @@ def main(argv=None) -> int:
         scores[k] = r
         scores_file.write_text(json.dumps(scores, indent=1))
         print(f"[mutate] {k}: {r['killed']}/{r['killed'] + r['survived']} killed ({100 * r['score']:.1f} %; {r['no_tests']} run by no test), other {r['other']}, {r['seconds']} s", flush=True)
+        if r["returncode"]:
+            print(f"[mutate] {k}: mutmut exited {r['returncode']}; see {OUT / k / 'mutmut-run.log'}", flush=True)
         for s in r["survivors"]:
             print(f"    survived: {s}")
     return 0
