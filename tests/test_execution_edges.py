@@ -230,3 +230,153 @@ def test_plausible_reply_names_the_joint_furthest_over_its_own_bound():
     assert not ok and why.startswith("joint 'elbow' moved 3.00 deg in 20 ms")
     ok, why = plausible_reply(prev - D([100, 0, 0, 0]), q_prev=prev, dt=1.0)
     assert not ok and "in 1000 ms" in why
+
+
+# -- the check ---------------------------------------------------------------------------------
+
+import dataclasses  # noqa: E402
+
+from alpha5_planner.execution import ExecutionCheck, check_execution, check_plan_scene, checker, scene_fingerprint  # noqa: E402
+
+
+def _hold(q, n=5, rate=50.0):
+    """A schedule that holds ``q`` for n ticks (the check sees only its numbers)."""
+    traj = Trajectory(t=np.array([0.0, (n - 1) / rate]), q=np.vstack([q, q]), qd=np.zeros((2, 4)))
+    return build_schedule(traj, rate, 0.0)
+
+
+def _shifted(s, dq):
+    return dataclasses.replace(s, q=s.q + dq, q_start=s.q_start + dq)
+
+
+def test_a_setpoint_exactly_at_a_limit_or_within_a_micro_radian_passes_and_beyond_is_refused(robot):
+    q = Q_HOME.copy()
+    q[0] = robot.q_max[0]
+    s = _hold(q)
+    check_execution(robot, None, s)
+    check_execution(robot, None, _shifted(s, np.array([1e-6 * 0.99, 0, 0, 0])))
+    with pytest.raises(ExecutionError, match=r"joint 'base' .* above the model's upper limit 350\.00 deg \(allowed \[0\.00, 350\.00\] deg\)"):
+        check_execution(robot, None, _shifted(s, np.array([2e-6, 0, 0, 0])))
+    q = Q_HOME.copy()
+    q[0] = robot.q_min[0]
+    s = _hold(q)
+    check_execution(robot, None, s)
+    check_execution(robot, None, _shifted(s, np.array([-1e-6 * 0.99, 0, 0, 0])))
+    with pytest.raises(ExecutionError, match=r"setpoint of joint 'base' at t = 0\.000 s is -0\.00 deg, below the model's lower limit 0\.00 deg"):
+        check_execution(robot, None, _shifted(s, np.array([-2e-6, 0, 0, 0])))
+
+
+def test_limits_name_their_source_the_arm_only_where_it_is_narrower(robot):
+    q = Q_HOME.copy()
+    q[0] = D(5.0)
+    s = _hold(q)
+    lo, hi = robot.q_min.copy(), robot.q_max.copy()
+    lo[0] = D(10.0)
+    with pytest.raises(ExecutionError, match=r"'base' .* below the arm's own lower limit 10\.00 deg"):
+        check_execution(robot, None, s, arm_position_limits=(lo, hi))
+    # the arm reporting exactly the model's limits: the model's are named
+    q[0] = D(-1.0)
+    with pytest.raises(ExecutionError, match=r"below the model's lower limit 0\.00 deg"):
+        check_execution(robot, None, _hold(q), arm_position_limits=(robot.q_min.copy(), robot.q_max.copy()))
+    q = Q_HOME.copy()
+    q[2] = D(201.0)
+    with pytest.raises(ExecutionError, match=r"'elbow' .* above the model's upper limit 200\.00 deg"):
+        check_execution(robot, None, _hold(q), arm_position_limits=(robot.q_min.copy(), robot.q_max.copy()))
+    # wider arm limits never widen the model's
+    with pytest.raises(ExecutionError, match=r"above the model's upper limit 200\.00 deg"):
+        check_execution(robot, None, _hold(q), arm_position_limits=(robot.q_min - 1, robot.q_max + 1))
+    # speeds: the arm's own only where lower than the rated
+    traj = toppra([Q_HOME, Q_HOME + D([0, 40, 0, 0])], fraction=1.0)
+    s = build_schedule(traj, 50.0, 0.0)
+    fast = dataclasses.replace(s, rate_hz=100.0)  # the same steps in half the time: twice the rated speed
+    with pytest.raises(ExecutionError, match=r"over rated speed limit 30\.0 deg/s"):
+        check_execution(robot, None, fast, a_max=False, arm_velocity_limits=robot.v_max.copy())
+    with pytest.raises(ExecutionError, match=r"over rated speed limit 30\.0 deg/s"):
+        check_execution(robot, None, fast, a_max=False, arm_velocity_limits=-2 * robot.v_max)
+    with pytest.raises(ExecutionError, match=r"over the arm's own speed limit 17\.2 deg/s"):
+        check_execution(robot, None, s, a_max=False, arm_velocity_limits=-0.3 * np.ones(4))
+
+
+def test_a_non_finite_measured_start_or_setpoint_is_refused_first(robot):
+    s = _hold(Q_HOME)
+    for bad in (dataclasses.replace(s, q_start=np.array([np.nan, *Q_HOME[1:]])),
+                dataclasses.replace(s, q=np.where(np.arange(4) == 2, np.inf, s.q))):
+        with pytest.raises(ExecutionError, match=r"^the setpoints or the measured start are not all finite$"):
+            check_execution(robot, None, bad)
+
+
+def test_the_check_reports_what_it_checked(robot):
+    traj = toppra([Q_HOME, Q_HOME + D([20, 0, 0, 0])])
+    s = build_schedule(traj, 50.0, 0.1)
+    c = check_execution(robot, None, s)
+    assert isinstance(c, ExecutionCheck) and c.ok and c.ticks == len(s)
+    assert c.configurations > len(s)  # densified between setpoints
+    assert not np.isnan(c.max_accel_ratio) and 0 < c.max_accel_ratio <= 1.0 + 1e-3 + 0.02
+    assert c.min_clearance > 0 and " - " in c.closest
+    text = c.summary()
+    assert text.startswith(f"checked {len(s)} setpoints ({c.configurations} configurations): min clearance ")
+    assert f"{1000 * c.min_clearance:.1f} mm ({c.closest}); peak speed {100 * c.max_speed_ratio:.0f} % of the limit, " \
+           f"acceleration {100 * c.max_accel_ratio:.0f} %" in text
+    c2 = check_execution(robot, None, s, a_max=False)
+    assert np.isnan(c2.max_accel_ratio) and "acceleration" not in c2.summary() and c2.summary().endswith("of the limit")
+    # the default resolution is 2 mm: a coarser one checks fewer configurations, a finer one more
+    assert check_execution(robot, None, s, resolution=0.002).configurations == c.configurations
+    assert check_execution(robot, None, s, resolution=0.02).configurations < c.configurations
+    assert check_execution(robot, None, s, resolution=0.001).configurations > c.configurations
+
+
+def test_checker_checks_against_its_scene_with_its_margin(robot):
+    from alpha5_planner.benchmark.queries import scenes_dir
+    from alpha5_planner.scene import Scene
+
+    tank = Scene.from_toml(scenes_dir() / "tank_corner.toml")
+    traj = toppra([Q_HOME, Q_HOME + D([20, 0, 0, 40])])
+    s = build_schedule(traj, 50.0, 0.1)
+    ref = check_execution(robot, tank, s)
+    c = checker(robot, tank)(s)
+    assert c.min_clearance == ref.min_clearance and c.configurations == ref.configurations and c.closest == ref.closest
+    assert checker(robot, tank, resolution=0.02)(s).configurations < ref.configurations
+    with pytest.raises(ExecutionError, match=r"allowed: more than "):
+        checker(robot, tank, margin=ref.min_clearance + 0.001)(s)
+    checker(robot, tank, margin=ref.min_clearance - 0.001)(s)
+    lo, hi = robot.q_min.copy(), robot.q_max.copy()
+    hi[3] = Q_HOME[3] + D(10.0)
+    with pytest.raises(ExecutionError, match=r"'wrist' .* the arm's own upper limit"):
+        checker(robot, tank)(s, arm_position_limits=(lo, hi))
+    with pytest.raises(ExecutionError, match=r"the arm's own speed limit"):
+        checker(robot, tank)(s, arm_velocity_limits=np.full(4, 0.05))
+    assert checker(robot, None)(s).min_clearance >= ref.min_clearance  # free space: only the arm itself
+
+
+# -- the plan file's scene ---------------------------------------------------------------------
+
+def test_plan_scene_messages_say_what_was_recorded_and_what_to_do(tmp_path):
+    from alpha5_planner.benchmark.queries import scenes_dir
+
+    a = tmp_path / "a.toml"
+    b = tmp_path / "b.toml"
+    a.write_text((scenes_dir() / "tank_corner.toml").read_text())
+    b.write_text((scenes_dir() / "clutter.toml").read_text())
+    fa, fb = scene_fingerprint(a), scene_fingerprint(b)
+    assert scene_fingerprint(None) is None and fa["path"] == str(a.resolve()) and len(fa["sha256"]) == 64
+    doc = {"scene": fa}
+    assert check_plan_scene(doc, a) == f"planned in this scene ({fa['path']}, sha256 {fa['sha256'][:12]}...)"
+    with pytest.raises(ExecutionError) as e:
+        check_plan_scene(doc, None)
+    assert str(e.value) == (f"the plan was planned in the scene {fa['path']} (sha256 {fa['sha256'][:12]}...); "
+                            "give it with --scene, or --no-scene-check to replay without one")
+    with pytest.raises(ExecutionError) as e:
+        check_plan_scene(doc, b, plan_name="p.json")
+    assert str(e.value) == (f"--scene {b} (sha256 {fb['sha256'][:12]}...) is not the scene p.json was planned in "
+                            f"({fa['path']}, sha256 {fa['sha256'][:12]}...); re-plan, or give --no-scene-check")
+    for bad_doc in ({}, [], "x", None):
+        with pytest.raises(ExecutionError) as e:
+            check_plan_scene(bad_doc, a)
+        assert str(e.value) == ("the plan does not record the scene it was planned in (written before plan files did); "
+                                "re-plan it with alpha5 plan --out, or give --no-scene-check to replay it anyway")
+    assert check_plan_scene({}, a, no_scene_check=True) == "scene check skipped (--no-scene-check)"
+    assert check_plan_scene({"scene": None}, None) == "planned and replayed in free space"
+    with pytest.raises(ExecutionError) as e:
+        check_plan_scene({"scene": None}, a)
+    assert str(e.value) == (f"the plan was planned in free space, but --scene {a} was given; "
+                            "re-plan it in that scene, or give --no-scene-check")
