@@ -138,8 +138,11 @@ def descend(
                 first_minimum = first_minimum or it
                 break
 
-            def phi(a, q=q, p=p):
+            last: list = [None]  # the line search's last evaluation: (a, U, grad), the field's state is there
+
+            def phi(a, q=q, p=p, last=last):
                 u, gr = field.evaluate(np.minimum(np.maximum(q + a * p, q_min), q_max))
+                last[0] = (a, u, gr)
                 return u, float(gr @ p)
 
             ls = wolfe_line_search(phi, U, float(g @ p), alpha0=min(s.alpha0, a_cap), alpha_max=a_cap, c1=s.c1, c2=s.c2)
@@ -150,7 +153,10 @@ def descend(
                 first_minimum = first_minimum or it
                 break
             q_new = np.minimum(np.maximum(q + a * p, q_min), q_max)
-            U_new, g_new = field.evaluate(q_new)
+            if last[0] is not None and last[0][0] == a:  # usually the accepted step was evaluated last: reuse it
+                U_new, g_new = last[0][1], last[0][2]
+            else:
+                U_new, g_new = field.evaluate(q_new)
         if segment_checker is not None and s.certify_segments:
             new_bounds = field.pair_bounds()
             if not field.state.segment_certified(bounds, q, new_bounds, q_new):
