@@ -1,5 +1,7 @@
 """``auto``: the default planner. Potential-field descent first; a bridge when it is stuck; smoothing.
 
+0. **Straight first**: if the straight segment start -> goal keeps the margin, it is the answer
+   (it is what step 3 would return for it).
 1. **Descend** with ``pf`` (joint-space attraction, repulsion on the real geometry, strong-Wolfe
    steps). In free space and around most obstacles this alone reaches the goal, on a short path
    that keeps its distance from obstacles.
@@ -28,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..planning import PlanResult, Problem, Status, resolve_options
+from ..fields.potential import pf_field
 from .pf import PFOptions, run_pf
 
 
@@ -47,6 +50,8 @@ class AutoOptions:
         partial_iterations: random one-joint shortcut attempts on a bridged path (see
             :func:`partial_shortcut`).
         corner_rounds: rounds of Chaikin corner rounding (0: none).
+        straight_first: with ``smooth``, first check the straight segment start -> goal with
+            ``margin`` and return it if it is clear (what smoothing would return for it).
         escape: "roboplan" (C++ RRT-Connect, certified by the project's check, OMPL as the
             fallback) or "ompl" (OMPL's RRT-Connect on the project's collision model only).
     """
@@ -60,6 +65,7 @@ class AutoOptions:
     corner_rounds: int = 1
     partial_iterations: int = 20
     escape: str = "roboplan"
+    straight_first: bool = True
 
     def __post_init__(self):
         if isinstance(self.pf, dict):
@@ -120,11 +126,30 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
     o = resolve_options(AutoOptions, options)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
+    collision = problem.collision
+    if o.smooth and o.straight_first:
+        # the straight segment is what smoothing would return whenever it is clear (its vertex
+        # reduction tries the goal first): check it before descending. A colliding line is usually
+        # rejected by the check's coarse midpoint query, so this costs little when it fails.
+        line = np.array([problem.q_start, problem.q_goal], dtype=float)
+        if collision.check_path(line, margin=o.margin).ok:
+            timings["straight"] = time.perf_counter() - t0
+            field_ = pf_field(problem.robot, problem.scene, problem.q_goal, o.pf, cull=True)
+            return PlanResult(
+                status=Status.SUCCESS,
+                path=line,
+                iterations=0,
+                time_s=time.perf_counter() - t0,
+                method="auto",
+                potential=np.array([field_.value(q) for q in line]),
+                message="the straight segment to the goal is clear (checked with the margin): no descent needed",
+                timings=timings,
+                extras={"escapes": [], "descent_status": "not run", "raw_length": float(np.linalg.norm(line[1] - line[0]))},
+            )
     field_, out = run_pf(problem, o.pf, rng)
     timings["descent"] = time.perf_counter() - t0
     path = out.path
     escapes: list[dict] = []
-    collision = problem.collision
     if out.status != "success":
         deadline = t0 + o.time_limit
         t1 = time.perf_counter()
