@@ -175,6 +175,8 @@ PLANNERS: dict[str, str] = {
     "ompl-rrtconnect": "alpha5_planner.planners.ompl_rrt:plan_ompl_rrtconnect",
     "roboplan": "alpha5_planner.planners.roboplan_rrt:plan_roboplan",
     "roboplan-as-is": "alpha5_planner.planners.roboplan_rrt:plan_roboplan_as_is",
+    "mplib": "alpha5_planner.benchmark.mplib_peer:plan_mplib",  # a worker in mplib's own venv (alpha5 bench --setup-mplib)
+    "mplib-as-is": "alpha5_planner.benchmark.mplib_peer:plan_mplib_as_is",
 }
 # pyroboplan's RRT-Connect is not a peer here: pyroboplan 1.3.1 pins pin==4.0.0, matplotlib==3.10.9
 # and toppra==0.6.3 (it would downgrade this project's Pinocchio) and pulls in drake and Mosek.

@@ -38,7 +38,8 @@ from ..exceptions import PlanningError
 from .queries import SCENE_NAMES, BenchmarkQuery, load_queries, query_stats
 
 #: Methods in the order the report lists them.
-DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect", "roboplan", "roboplan-as-is")
+DEFAULT_METHODS: tuple[str, ...] = ("thesis", "thesis-walk", "pf", "auto", "ompl-rrtconnect", "roboplan", "roboplan-as-is",
+                                     "mplib", "mplib-as-is")
 #: The peer every other method is compared with.
 REFERENCE = "ompl-rrtconnect"
 
@@ -56,7 +57,15 @@ def available_methods(methods: Sequence[str]) -> tuple[list[str], dict[str, str]
         except (PlanningError, ImportError, AttributeError) as e:
             skipped[m] = str(e)
         else:
-            ok.append(m)
+            why = None
+            if m.startswith("mplib"):  # a worker in its own venv: skipped, saying how to enable it, when there is none
+                from .mplib_peer import unavailable
+
+                why = unavailable()
+            if why:
+                skipped[m] = why
+            else:
+                ok.append(m)
     return ok, skipped
 
 

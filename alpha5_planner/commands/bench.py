@@ -39,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="planning budget of ompl-rrtconnect per query [s] (default its option's 5 s)")
     parser.add_argument("--no-micro", action="store_true", help="skip the PF iteration micro-benchmark")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--setup-mplib", action="store_true",
+                        help="create the venv the mplib peers run in (mplib 0.2.1 and numpy<2 from PyPI, in "
+                        "$XDG_CACHE_HOME/alpha5_planner/mplib-0.2.1, or ~/.cache/...) and exit; without it the bench "
+                        "runs mplib only if that venv exists or ALPHA5_MPLIB_PYTHON names a Python with mplib")
 
 
 def run(args) -> int:
@@ -48,6 +52,11 @@ def run(args) -> int:
 
     from ._common import check_output
 
+    if args.setup_mplib:
+        from ..benchmark.mplib_peer import setup_venv
+
+        setup_venv()
+        return 0
     if args.workers < 1:
         raise PlanningError(f"--workers must be >= 1, got {args.workers}")
     check_output(args.out, "--out")  # before a minute of planning, not after
