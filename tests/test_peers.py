@@ -74,3 +74,61 @@ def test_roboplan_bridge_refused_when_the_project_check_fails(robot, rng):
     path, msg = bridge(cm, q.start, q.goal, 1.0, rng)
     assert path is not None and cm.check_path(path, margin=0.001).ok
     assert np.array_equal(path[0], q.start) and np.array_equal(path[-1], q.goal)
+
+
+# -- mplib (a worker in its own venv: alpha5 bench --setup-mplib) ------------------------------
+
+def _mplib_or_skip():
+    from alpha5_planner.benchmark import mplib_peer
+
+    why = mplib_peer.unavailable()
+    if why:
+        pytest.skip(why)
+    return mplib_peer
+
+
+@pytest.mark.parametrize("name", ["free", "tank_corner", "clutter"])
+def test_mplib_equivalent_model_agrees_with_the_collision_model(robot, rng, name):
+    """mplib's verdict on the equivalent model is the project's ``min_distance <= 3 mm`` at random
+    configurations, except within a hair of the margin (sharp inflated box corners)."""
+    mp = _mplib_or_skip()
+    scene = load_scene(name)
+    cm = CollisionModel(robot, scene)
+    qs = [robot.random_q(rng) for _ in range(300)]
+    theirs = mp.collides(scene, qs, "equivalent", 0.003)
+    disagree = 0
+    for q, t in zip(qs, theirs):
+        d = cm.min_distance(q)
+        if t != (d <= 0.003):
+            disagree += 1
+            assert abs(d - 0.003) < 0.002, (q, d, t)
+    assert disagree <= 3
+
+
+def test_mplib_paths_go_through_the_dense_check(robot):
+    """Both mplib peers plan through plan(); a path the dense check rejects is INVALID_PATH, and on
+    the shipped URDF that happens (the jaws against the mounting tube: the reason for the
+    equivalent model)."""
+    _mplib_or_skip()
+    scene = load_scene("free")
+    rejected = {"mplib": 0, "mplib-as-is": 0}
+    for q in [q for q in load_queries() if q.scene == "free"][:8]:
+        for method in rejected:
+            r = plan(robot, scene, q.start, q.goal, method=method, seed=0, on_invalid="status")
+            assert r.status in (Status.SUCCESS, Status.INVALID_PATH, Status.NO_PATH)
+            assert np.allclose(r.path[0], q.start)
+            if r.status is Status.SUCCESS:
+                assert r.extras["path_check_ok"] and np.allclose(r.path[-1], q.goal, atol=1e-6)
+            rejected[method] += r.status is Status.INVALID_PATH
+    assert rejected["mplib"] == 0
+    assert rejected["mplib-as-is"] >= 1
+
+
+def test_bench_skips_mplib_without_its_venv_saying_how(monkeypatch, tmp_path):
+    from alpha5_planner.benchmark.runner import available_methods
+
+    monkeypatch.setenv("ALPHA5_MPLIB_PYTHON", str(tmp_path / "no-such-python"))
+    ok, skipped = available_methods(["pf", "mplib", "mplib-as-is"])
+    assert ok == ["pf"]
+    assert set(skipped) == {"mplib", "mplib-as-is"}
+    assert all("--setup-mplib" in why and "ALPHA5_MPLIB_PYTHON" in why for why in skipped.values())

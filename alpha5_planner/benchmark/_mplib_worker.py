@@ -9,6 +9,8 @@ One JSON request per line on stdin, one JSON answer per line on stdout:
   -> ``{"ok": true, "status": str, "path": [[4], ...] | null, "time_s": s, "setup_s": s}``;
   ``time_s`` is mplib's OMPL RRT-Connect call with its simplification (the call
   ``Planner.plan_qpos`` makes before its time parametrisation, which is left out);
+- ``{"op": "collides", "urdf", "srdf", "obstacles", "qs": [[4], ...]}`` -> ``{"ok": true,
+  "collides": [bool, ...]}``: mplib's collision verdict (self and world) at each configuration;
 - ``{"op": "ping"}`` -> ``{"ok": true, "mplib": version}``.
 
 A failure answers ``{"ok": false, "error": str}``.
@@ -50,16 +52,30 @@ def _obstacle(spec):
     return fcl.FCLObject(spec["name"], Pose(T), [fcl.CollisionObject(g)], [Pose()])
 
 
-def _plan(req):
-    import mplib
-
-    t0 = time.perf_counter()
+def _world(req):
     p = _planner(req["urdf"], req["srdf"])
     world = p.planning_world
     for name in list(world.get_object_names()):
         world.remove_object(name)
     for spec in req["obstacles"]:
         world.add_object(_obstacle(spec))
+    return p, world
+
+
+def _collides(req):
+    p, world = _world(req)
+    out = []
+    for q in req["qs"]:
+        p.robot.set_qpos(p.pad_move_group_qpos(np.array(q, dtype=float)), True)
+        out.append(len(world.check_collision()) > 0)
+    return {"ok": True, "collides": out}
+
+
+def _plan(req):
+    import mplib
+
+    t0 = time.perf_counter()
+    p, world = _world(req)
     mplib.set_global_seed(int(req["seed"]))
     start = p.pad_move_group_qpos(np.array(req["start"], dtype=float))
     p.robot.set_qpos(start, True)
@@ -91,6 +107,8 @@ def main():
                 out = {"ok": True, "mplib": getattr(mplib, "__version__", "?")}
             elif req["op"] == "plan":
                 out = _plan(req)
+            elif req["op"] == "collides":
+                out = _collides(req)
             else:
                 out = {"ok": False, "error": f"unknown op {req['op']!r}"}
         except Exception as e:  # noqa: BLE001 - every failure goes back to the caller as text

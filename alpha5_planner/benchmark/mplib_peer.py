@@ -190,6 +190,15 @@ def obstacle_specs(scene, inflate: float) -> list[dict]:
     return out
 
 
+def collides(scene, qs, kind: str = "equivalent", margin: float = 0.003) -> list[bool]:
+    """mplib's collision verdict at each configuration of ``qs`` (self and world), on the model
+    ``kind`` with ``scene``'s obstacles: what its planner checks (for the agreement test)."""
+    urdf, srdf = model_files(kind, margin)
+    specs = obstacle_specs(scene, margin / 2 if kind == "equivalent" else 0.0)
+    return _get_worker().ask({"op": "collides", "urdf": urdf, "srdf": srdf, "obstacles": specs,
+                              "qs": np.asarray(qs, dtype=float).tolist()})["collides"]
+
+
 @dataclass(frozen=True)
 class MplibOptions:
     """Options of the mplib peers.
