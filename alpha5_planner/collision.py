@@ -36,8 +36,76 @@ def _next_due_py(due_at, s, ds_min, idx):
     return s, len(due)
 
 
+def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx):
+    """The advancement's bookkeeping along a polyline, up to the next configuration where some
+    pair is due: ``(seg, s, n)``, the due pairs in ``idx[:n]``; ``n = 0`` once the last segment is
+    certified. ``lb`` (P,) is each pair's certified slack at the start of segment ``seg``
+    (updated in place as segments are passed), ``due_at`` (P,) where each pair is certified to on
+    the current segment, ``rates`` (S, P) each pair's rate bound per segment, ``ds_min`` (S,) the
+    smallest advance per segment (inf: a segment that does not move). ``fresh``: ``seg`` starts now."""
+    S = rates.shape[0]
+    while seg < S:
+        if fresh:
+            if not np.isfinite(ds_min[seg]):
+                seg += 1
+                continue
+            r = rates[seg]
+            with np.errstate(divide="ignore"):
+                due_at[:] = np.where(r > 0, lb / np.where(r > 0, r, 1.0), np.inf)
+            s = 0.0
+            fresh = False
+        nxt = float(due_at.min())
+        if nxt > 1.0:
+            r = rates[seg]
+            with np.errstate(invalid="ignore"):
+                lb[:] = np.where(r > 0, r * (due_at - 1.0), lb)
+            seg += 1
+            fresh = True
+            continue
+        s = min(1.0, max(nxt, s + ds_min[seg]))
+        due = np.flatnonzero(due_at <= s)
+        idx[: len(due)] = due
+        return seg, s, len(due)
+    return seg, s, 0
+
+
 try:  # the advancement's per-step bookkeeping as one compiled loop (numba, optional: ``[fast]``)
     from numba import njit
+
+    @njit(cache=True, nogil=True)
+    def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx):  # pragma: no cover - compiled
+        """Compiled :func:`_scan_py` (same arguments, same result)."""
+        S, P = rates.shape
+        while seg < S:
+            if fresh:
+                if not np.isfinite(ds_min[seg]):
+                    seg += 1
+                    continue
+                for k in range(P):
+                    r = rates[seg, k]
+                    due_at[k] = lb[k] / r if r > 0 else np.inf
+                s = 0.0
+                fresh = False
+            nxt = np.inf
+            for k in range(P):
+                if due_at[k] < nxt:
+                    nxt = due_at[k]
+            if nxt > 1.0:
+                for k in range(P):
+                    r = rates[seg, k]
+                    if r > 0:
+                        lb[k] = r * (due_at[k] - 1.0)
+                seg += 1
+                fresh = True
+                continue
+            s = min(1.0, max(nxt, s + ds_min[seg]))
+            n = 0
+            for k in range(P):
+                if due_at[k] <= s:
+                    idx[n] = k
+                    n += 1
+            return seg, s, n
+        return seg, s, 0
 
     @njit(cache=True, nogil=True)
     def _next_due(due_at, s, ds_min, idx):  # pragma: no cover - compiled
@@ -58,6 +126,7 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
         return s, n
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _next_due = _next_due_py
+    _scan = _scan_py
 
 
 @dataclass(frozen=True)
@@ -445,7 +514,7 @@ class CollisionModel:
         compute, results = self._compute_pair, self._results
         update = pin.updateGeometryPlacements
         idx = np.empty(P, dtype=np.int64)
-        next_due = _next_due
+        scan = _scan
         # coarse first: the midpoints of the long segments (a colliding shortcut usually fails there)
         for q_a, q_b in zip(path[:-1], path[1:]):
             if float(np.abs(q_b - q_a).sum()) * REACH_BOUND > 8 * min_step:
@@ -455,32 +524,30 @@ class CollisionModel:
         lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
         if lb.min() <= 0.0:
             return False, path[0].copy()
-        for q_a, q_b in zip(path[:-1], path[1:]):
-            dq = q_b - q_a
-            rate = self._levers @ np.abs(dq)  # [m] per unit of s
-            travel = float(np.abs(dq).sum()) * REACH_BOUND
-            if travel == 0.0:
-                continue
-            ds_min = min_step / travel
-            with np.errstate(divide="ignore"):
-                inv_rate = np.where(rate > 0, 1.0 / rate, np.inf)
-            due_at = lb * inv_rate  # each pair is certified on [0, due_at)
-            s = 0.0
-            while True:
-                s, n = next_due(due_at, s, ds_min, idx)
-                if n == 0:
-                    break
-                q = q_a + s * dq
-                update(model, data, gm, gd, q)
-                for k in idx[:n].tolist():
-                    compute(gm, gd, k)
-                    sl = results[k].min_distance - margins[k]
-                    if sl <= 0.0:
-                        return False, q
-                    due_at[k] = s + sl * inv_rate[k]
-            moving = rate > 0
-            with np.errstate(invalid="ignore"):  # inf * 0 on pairs that do not move: np.where keeps their lb
-                lb = np.where(moving, rate * (due_at - 1.0), lb)
+        # every segment's rate bounds at once; the bookkeeping between evaluations is one compiled
+        # loop (_scan) that returns only where a pair is due
+        dqs = np.diff(path, axis=0)
+        absdq = np.abs(dqs)
+        rates = np.ascontiguousarray(absdq @ self._levers.T)  # (S, P) [m] per unit of s
+        travel = absdq.sum(axis=1) * REACH_BOUND
+        with np.errstate(divide="ignore"):
+            ds_min = np.where(travel > 0, min_step / np.where(travel > 0, travel, 1.0), np.inf)
+        due_at = np.empty(P)
+        seg, s, fresh = 0, 0.0, True
+        while True:
+            seg, s, n = scan(lb, due_at, rates, ds_min, seg, s, fresh, idx)
+            if n == 0:
+                break
+            fresh = False
+            q = path[seg] + s * dqs[seg]
+            update(model, data, gm, gd, q)
+            r = rates[seg]
+            for k in idx[:n].tolist():
+                compute(gm, gd, k)
+                sl = results[k].min_distance - margins[k]
+                if sl <= 0.0:
+                    return False, q
+                due_at[k] = s + sl / r[k]
         return True, None
 
     def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":

@@ -156,6 +156,40 @@ def test_next_due_compiled_matches_numpy(rng):
         assert n1 == 0 or np.all(due[i1[:n1]] <= s1)
 
 
+def test_scan_compiled_matches_numpy(rng):
+    """The advancement's compiled polyline bookkeeping and its numpy twin walk the same way: the
+    same stops (segment, s, due pairs) and the same slack carried across segments, also over
+    segments that do not move (skipped) and pairs that do not move (rate 0)."""
+    from alpha5_planner.collision import _scan, _scan_py
+
+    for _ in range(40):
+        S, P = int(rng.integers(1, 8)), int(rng.integers(1, 30))
+        rates = rng.uniform(0.0, 0.02, size=(S, P)) * (rng.uniform(size=(S, P)) > 0.2)
+        ds_min = rng.uniform(0.01, 0.3, size=S)
+        ds_min[rng.uniform(size=S) < 0.2] = np.inf
+        lbs = [rng.uniform(0.001, 0.05, size=P)]
+        lbs.append(lbs[0].copy())
+        dues, idxs = [np.empty(P), np.empty(P)], [np.empty(P, np.int64), np.empty(P, np.int64)]
+        state = [(0, 0.0, True), (0, 0.0, True)]
+        for _ in range(200):
+            out = []
+            for j, f in enumerate((_scan, _scan_py)):
+                seg, s, fresh = state[j]
+                out.append(f(lbs[j], dues[j], rates, ds_min, seg, s, fresh, idxs[j]))
+            (g1, s1, n1), (g2, s2, n2) = out
+            assert (g1, n1) == (g2, n2) and s1 == pytest.approx(s2, abs=1e-12)
+            assert np.array_equal(np.sort(idxs[0][:n1]), np.sort(idxs[1][:n2]))
+            np.testing.assert_allclose(lbs[0], lbs[1], rtol=1e-12, atol=1e-15)
+            if n1 == 0:
+                assert g1 == S
+                break
+            assert np.all(dues[0][idxs[0][:n1]] <= s1)
+            for j in (0, 1):  # as the advancement does: the due pairs get a fresh slack
+                for k in idxs[j][:n1]:
+                    dues[j][k] = (s1 if j == 0 else s2) + 0.003 / rates[g1, k]
+                state[j] = (g1, s1 if j == 0 else s2, False)
+
+
 def test_path_clearance_with_culling_equals_the_unculled_minimum(robot, rng):
     """path_clearance culls exactly: its obstacle clearance is the unculled model's minimum over
     the same densified path, also when every obstacle is far (nothing within the first cutoff)."""
