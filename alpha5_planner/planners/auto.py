@@ -49,7 +49,8 @@ class AutoOptions:
         shortcut_iterations: random shortcut attempts.
         partial_iterations: random one-joint shortcut attempts on a bridged path (see
             :func:`partial_shortcut`).
-        corner_rounds: rounds of Chaikin corner rounding (0: none).
+        corner_rounds: rounds of Chaikin corner rounding (0: none; two make smoother paths for less
+            time than more random partial shortcuts).
         straight_first: with ``smooth``, first check the straight segment start -> goal with
             ``margin`` and return it if it is clear (what smoothing would return for it).
         escape: "roboplan" (C++ RRT-Connect, certified by the project's check, OMPL as the
@@ -62,8 +63,8 @@ class AutoOptions:
     resolution: float = 0.004
     smooth: bool = True
     shortcut_iterations: int = 30
-    corner_rounds: int = 1
-    partial_iterations: int = 20
+    corner_rounds: int = 2
+    partial_iterations: int = 8
     escape: str = "roboplan"
     straight_first: bool = True
 
