@@ -393,7 +393,14 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         "roboplan's scene (in `timings['setup']`).",
         "- `roboplan-as-is`: the same planner on the shipped `urdf/alpha5.urdf` (URDF cylinders, no capsule caps) and "
         "`urdf/alpha5.srdf`, obstacles as they are: what a user gets out of the box.",
-        "- mplib is not run: it bundles its own Pinocchio/FCL builds and would need its own environment; not set up here.",
+        "- `mplib`: mplib 0.2.1 (C++ OMPL RRT-Connect + FCL; it bundles its own OMPL, FCL and Pinocchio and needs numpy < 2, "
+        "so it runs in a worker process in its own venv: `alpha5 bench --setup-mplib` creates it from PyPI, "
+        "`ALPHA5_MPLIB_PYTHON` points at another; without one the bench skips mplib and says so). Given the same "
+        "project-equivalent URDF and SRDF as `roboplan` and the obstacles grown by half the margin; its RRT-Connect with "
+        "its defaults (`rrt_range` 0.1 rad) and its path simplification, i.e. `Planner.plan_qpos` without the time "
+        "parametrisation. Plan time is that call, measured in the worker (the JSON round trip and the obstacle set-up are "
+        "not counted). See `alpha5_planner/benchmark/mplib_peer.py`.",
+        "- `mplib-as-is`: the same on the shipped `urdf/alpha5.urdf` and `urdf/alpha5.srdf`, obstacles as they are.",
         "- Seeds: every task's seed is derived from its content (`alpha5_planner.batch.Task.seed`), so reruns plan the same paths.",
         "",
     ]
