@@ -5,7 +5,7 @@ TOML::
 
     [[obstacles]]
     name = "dead_fish"
-    type = "sphere"            # point | sphere | box | cylinder | capsule | halfspace | mesh
+    type = "sphere"            # point | sphere | box | cylinder | capsule | halfspace | mesh | pointcloud
     position = [0.0, -0.02, 0.293]
     radius = 0.03              # sphere, cylinder, capsule
     # size = [x, y, z]         # box, full extents
@@ -15,6 +15,7 @@ TOML::
     # offset = -0.25
     # file = "tank.stl"        # mesh, relative to the scene file
     # scale = 1.0              # mesh: metres per file unit (e.g. 0.001 for a file in mm)
+    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see pointcloud.py)
     # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
     # until = 4.0              # optional: stops moving after this time [s]
 
@@ -48,7 +49,10 @@ REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
     "capsule": ("radius", "length"),
     "halfspace": ("normal", "offset"),
     "mesh": ("file",),
+    "pointcloud": ("file", "resolution"),  # alpha5_planner.pointcloud: a Coal octree of the file's points
 }
+#: Fields only some types take.
+KIND_OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {"pointcloud": ("q", "self_margin")}
 OPTIONAL_FIELDS = ("rpy", "velocity", "until", "scale")
 OBSTACLE_TYPES = tuple(REQUIRED_FIELDS)
 
@@ -161,11 +165,11 @@ class Obstacle:
             raise SceneError(f"obstacle {name!r}: missing field 'type' (one of {', '.join(OBSTACLE_TYPES)})")
         if kind not in REQUIRED_FIELDS:
             raise SceneError(f"obstacle {name!r}: unknown type {kind!r}; types are: {', '.join(OBSTACLE_TYPES)}")
-        needs_position = kind != "halfspace"
+        needs_position = kind not in ("halfspace", "pointcloud")
         missing = [f for f in (("position",) if needs_position else ()) + REQUIRED_FIELDS[kind] if f not in d]
         if missing:
             raise SceneError(f"obstacle {name!r} ({kind}): missing field {missing[0]!r}; a {kind} needs {', '.join((('position',) if needs_position else ()) + REQUIRED_FIELDS[kind])}")
-        allowed = {"name", "type", "position", *REQUIRED_FIELDS[kind], *OPTIONAL_FIELDS}
+        allowed = {"name", "type", "position", *REQUIRED_FIELDS[kind], *OPTIONAL_FIELDS, *KIND_OPTIONAL_FIELDS.get(kind, ())}
         unknown = sorted(set(d) - allowed)
         if unknown:
             raise SceneError(f"obstacle {name!r} ({kind}): unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
@@ -198,6 +202,12 @@ class Obstacle:
             normal = normal / norm
             geometry = coal.Halfspace(normal, offset)
             spec["normal"], spec["offset"] = normal.tolist(), offset
+        elif kind == "pointcloud":
+            from .pointcloud import pointcloud_geometry
+
+            if "velocity" in d:
+                raise SceneError(f"obstacle {name!r}: a point cloud is sensed where it is; it takes no 'velocity'")
+            geometry = pointcloud_geometry(spec, name, base_dir, position, rotation)
         else:  # mesh
             if not isinstance(d["file"], str) or not d["file"]:
                 raise SceneError(f"obstacle {name!r}: field 'file' must be the mesh's file name (a string), got {d['file']!r}")
@@ -271,7 +281,7 @@ class Obstacle:
         return self.velocity.copy()
 
     def to_dict(self) -> dict:
-        d = dict(self.spec)
+        d = {k: v for k, v in self.spec.items() if not k.startswith("_")}  # "_..." are load-time notes
         if self.kind != "halfspace":
             d["position"] = [float(v) for v in self.position]
         return d
@@ -280,8 +290,11 @@ class Obstacle:
 class Scene:
     """The obstacles around the arm. Obstacles move with :meth:`move`; nothing is rebuilt."""
 
-    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene"):
+    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None):
         self.name = name
+        #: the task (``alpha5 pick``): fish to pick (:class:`alpha5_planner.pick.Fish`) and where to drop them [m]
+        self.fish = tuple(fish)
+        self.drop = None if drop is None else np.asarray(drop, dtype=float)
         self._obstacles: dict[str, Obstacle] = {}
         self._poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.version = 0
@@ -362,7 +375,7 @@ class Scene:
         return any(o.moving for o in self._obstacles.values())
 
     def copy(self) -> "Scene":
-        s = Scene(self._obstacles.values(), name=self.name)
+        s = Scene(self._obstacles.values(), name=self.name, fish=self.fish, drop=self.drop)
         s._poses = {k: (p.copy(), R.copy()) for k, (p, R) in self._poses.items()}
         s.time = self.time
         return s
@@ -372,13 +385,14 @@ class Scene:
     def from_dict(cls, data: dict, base_dir: Path | None = None, name: str = "scene") -> "Scene":
         if not isinstance(data, dict):
             raise SceneError("a scene must be a table with an [[obstacles]] array")
-        unknown = sorted(set(data) - {"obstacles", "name"})
+        unknown = sorted(set(data) - {"obstacles", "name", "fish", "drop"})
         if unknown:
-            raise SceneError(f"scene {name!r}: unknown top-level key {unknown[0]!r}; allowed: 'name', 'obstacles'")
+            raise SceneError(f"scene {name!r}: unknown top-level key {unknown[0]!r}; allowed: 'name', 'obstacles', 'fish', 'drop'")
         obstacles = data.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise SceneError(f"scene {name!r}: 'obstacles' must be an array of tables ([[obstacles]])")
-        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)))
+        fish, drop = _task_from_dict(data, name)
+        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)), fish=fish, drop=drop)
 
     @classmethod
     def from_toml(cls, path) -> "Scene":
@@ -399,7 +413,12 @@ class Scene:
         return cls.from_dict(data, base_dir=path.parent, name=path.stem)
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
+        d = {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
+        if self.fish:
+            d["fish"] = [{k: v for k, v in f.to_json().items() if k != "grasp" or f.grasp is not None} for f in self.fish]
+        if self.drop is not None:
+            d["drop"] = {"position": self.drop.tolist()}
+        return d
 
     def to_toml(self, path) -> None:
         """Write the scene (initial poses) as TOML that :meth:`from_toml` reads back."""
@@ -416,10 +435,43 @@ class Scene:
             lines.append("[[obstacles]]")
             lines += [f"{k} = {val(v)}" for k, v in o.to_dict().items()]
             lines.append("")
+        for f in self.to_dict().get("fish", []):
+            lines.append("[[fish]]")
+            lines += [f"{k} = {val(v)}" for k, v in f.items()]
+            lines.append("")
+        if self.drop is not None:
+            lines += ["[drop]", f"position = {val(self.drop.tolist())}", ""]
         Path(path).write_text("\n".join(lines))
 
     def __repr__(self) -> str:
         return f"Scene({self.name!r}, obstacles=[{', '.join(f'{o.name}:{o.kind}' for o in self)}])"
+
+
+def _task_from_dict(data: dict, name: str):
+    """The task tables of a scene file: ``[[fish]]`` (position, yaw, length, radius, grasp, name)
+    and ``[drop]`` (position), see :mod:`alpha5_planner.pick`."""
+    fish_t = data.get("fish", [])
+    if not isinstance(fish_t, list):
+        raise SceneError(f"scene {name!r}: 'fish' must be an array of tables ([[fish]])")
+    fish = []
+    if fish_t:
+        from .pick import Fish
+
+        for k, d in enumerate(fish_t):
+            if isinstance(d, dict) and "name" not in d:
+                d = {**d, "name": f"fish{k}"}
+            fish.append(Fish.from_dict(d))
+    drop = data.get("drop")
+    if drop is not None:
+        if not isinstance(drop, dict) or set(drop) != {"position"}:
+            raise SceneError(f"scene {name!r}: [drop] must be a table with one field, position = [x, y, z] (metres)")
+        try:
+            drop = np.asarray(drop["position"], dtype=float)
+        except (TypeError, ValueError):
+            drop = np.full(1, np.nan)
+        if drop.shape != (3,) or not np.all(np.isfinite(drop)):
+            raise SceneError(f"scene {name!r}: [drop] position must be 3 finite numbers [x, y, z] in metres")
+    return fish, drop
 
 
 def thesis_scene(position=(0.0, -0.02, 0.293), name: str = "obstacle") -> Scene:

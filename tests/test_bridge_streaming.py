@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 
@@ -24,6 +23,7 @@ def write_plan(path, points_deg, success=True):
     path.write_text(json.dumps({
         "status": "reached" if success else "stuck", "success": success,
         "path": np.radians(points_deg).tolist(), "iterations": len(points_deg), "time_s": 0.01,
+        "scene": None,  # planned in free space
     }))
     return path
 
@@ -100,7 +100,7 @@ def test_replay_on_the_in_process_emulator_with_a_trajectory_csv_half_duplex(tmp
     traj = time_parameterize(np.radians([(100, 100, 100, 100), (110, 95, 105, 120)]), v_max=P.V_MAX * 0.8)
     traj.to_csv(tmp_path / "traj.csv")
     rc = main(["replay", str(tmp_path / "traj.csv"), "--emulator", "--record", str(tmp_path / "r.csv"),
-               "--no-plot", "--rate", "40", "--half-duplex"])
+               "--no-plot", "--rate", "40", "--half-duplex", "--no-scene-check"])
     out = capsys.readouterr().out
     assert rc == 0, out
     rec = load_recording(tmp_path / "r.csv")
@@ -129,8 +129,6 @@ def test_arm_away_from_the_start_is_refused_unless_approach_is_asked(tmp_path, c
 
 def test_a_path_from_alpha5_plan_is_replayed_to_its_goal(tmp_path, capsys):
     # The whole chain: `alpha5 plan --out` (the planners), then `alpha5 replay` over a pty.
-    if importlib.util.find_spec("alpha5_planner.commands.plan") is None:
-        pytest.skip("alpha5 plan is not available")
     start, goal = (5.0, 90.0, 125.0, 0.0), (20.0, 140.0, 100.0, 30.0)
     plan = tmp_path / "plan.json"
     rc = main(["plan", "--start", *map(str, start), "--goal", *map(str, goal), "--deg", "--out", str(plan)])
