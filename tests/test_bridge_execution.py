@@ -62,9 +62,30 @@ class Sampler:
             time.sleep(self.period)
 
     def stop(self) -> np.ndarray:
+        """The sampled joints (N, 4) [rad]; their sample times stay in ``self.t``."""
         self._stop.set()
         self._thread.join()
         return np.array(self.q)
+
+
+def largest_measured_speed_ratio(t, q, window: float = 0.25) -> float:
+    """Largest joint displacement of the measured arm over any stretch of at least ``window`` s,
+    over what the rated speed allows in that stretch plus one 50 Hz tick.
+
+    Measured on the sampler's own clock, over windows rather than single 2 ms samples, so that a
+    host that starves the emulator's thread on a loaded machine (the emulator then catches up its
+    motion in one step) is not taken for a jump; a setpoint jump of the kind issue 11 found
+    (43-49 deg in one tick) is 5x over this bound.
+    """
+    t, q = np.asarray(t), np.asarray(q)
+    worst, j = 0.0, 0
+    for i in range(len(t)):
+        while j < len(t) and t[j] - t[i] < window:
+            j += 1
+        if j == len(t):
+            break
+        worst = max(worst, float((np.abs(q[j] - q[i]) / (P.V_MAX * (t[j] - t[i] + 0.02))).max()))
+    return worst
 
 
 def measured_clearance(robot, scene, q) -> float:
@@ -96,13 +117,18 @@ def tank_plans(robot, tank, tmp_path_factory):
     return out
 
 
+LAST_SAMPLE_TIMES = np.zeros(0)
+
+
 def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None):
     """Run ``alpha5 replay ARGS --port PTY`` as its own process against an emulator at ``q0`` in this
     one (so the sampling does not compete with the replay for the interpreter); sample the emulator.
 
     Returns ``(exit code, sampled joints (N, 4), the emulator's received packets)``; the replay's
-    stdout and stderr are printed (pytest's capsys sees them).
+    stdout and stderr are printed (pytest's capsys sees them). The sample times of the last call
+    are in ``LAST_SAMPLE_TIMES``.
     """
+    global LAST_SAMPLE_TIMES
     with Emulator(initial_q=q0, faults=faults) as emu:
         path = emu.start_pty()
         if prepare is not None:
@@ -116,6 +142,7 @@ def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None):
             if proc.poll() is None:
                 proc.kill()
             q = s.stop()
+            LAST_SAMPLE_TIMES = np.array(s.t)
         received = list(emu.received)
     sys.stdout.write(out)
     sys.stderr.write(err)
@@ -255,7 +282,7 @@ def test_a_file_starting_at_negative_time_starts_at_its_first_sample(robot, tmp_
     _, base = setpoints(received, P.DEVICE_IDS[0])
     assert abs(base[0] - Q_HOME[0]) < P.V_MAX[0] / 50  # no jump into the file's t = 0
     assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
-    assert np.abs(np.diff(q[:, 0])).max() <= P.V_MAX[0] * 0.02  # the measured base: no jump either (< 1 tick)
+    assert largest_measured_speed_ratio(LAST_SAMPLE_TIMES, q) <= 1.0  # the measured arm: no jump either
 
 
 # -- host stalls, signals, two hosts ------------------------------------------------------------
@@ -401,7 +428,7 @@ def test_implausible_feedback_stops_the_run_in_standby(robot, tmp_path, capsys, 
     assert hold == standby == set(P.DEVICE_IDS)
     # nothing commanded from the bad readings: the setpoints went on smoothly up to the stop
     assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
-    assert np.abs(np.diff(q, axis=0)).max() <= P.V_MAX.max() * 0.02
+    assert largest_measured_speed_ratio(LAST_SAMPLE_TIMES, q) <= 1.0  # the measured arm: no jump either
     lines = rec.read_text().splitlines()
     assert len(lines) > 30 and all("nan" not in line for line in lines[1:])  # recording kept, bad readings not in it
 

@@ -18,13 +18,16 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from alpha5_planner.scene import OBSTACLE_TYPES, OPTIONAL_FIELDS, REQUIRED_FIELDS, Obstacle, Scene
+from alpha5_planner.scene import KIND_OPTIONAL_FIELDS, OBSTACLE_TYPES, OPTIONAL_FIELDS, REQUIRED_FIELDS, Obstacle, Scene
 
 CUBE_STL = "solid c\n" + "".join(
     f"facet normal 0 0 0\n outer loop\n  vertex {a}\n  vertex {b}\n  vertex {c}\n endloop\nendfacet\n"
     for a, b, c in [("0 0 0", "1 0 0", "1 1 0"), ("0 0 0", "1 1 0", "0 1 0"), ("0 0 1", "1 1 1", "1 0 1"),
                     ("0 0 0", "1 0 1", "1 0 0"), ("0 1 0", "1 1 0", "1 1 1"), ("1 0 0", "1 1 1", "1 1 0")]
 ) + "endsolid c\n"
+
+#: A small sensed cloud (a 3 x 3 x 2 grid of points 2 cm apart) for ``type = "pointcloud"``.
+CLOUD = np.array([[x, y, z] for x in (0.0, 0.02, 0.04) for y in (0.0, 0.02, 0.04) for z in (0.0, 0.02)])
 
 finite = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False, width=64)
 positive = st.floats(1e-3, 1.0, allow_nan=False)
@@ -34,8 +37,16 @@ names = st.text(alphabet=st.characters(codec="ascii", exclude_characters="\x00\r
 
 
 @st.composite
-def obstacle_table(draw, kind: str, name: str, mesh_file: str) -> dict:
+def obstacle_table(draw, kind: str, name: str, mesh_file: str, cloud_file: str) -> dict:
     d: dict = {"name": name, "type": kind}
+    if kind == "pointcloud":  # a sensed cloud: where it is (no velocity), pose optional
+        d["file"] = cloud_file
+        d["resolution"] = draw(st.floats(0.005, 0.05, allow_nan=False))
+        if draw(st.booleans()):
+            d["position"] = draw(vec3)
+        if draw(st.booleans()):
+            d["rpy"] = draw(vec3)
+        return d
     if kind != "halfspace":
         d["position"] = draw(vec3)
     if kind in ("sphere", "cylinder", "capsule"):
@@ -62,12 +73,12 @@ def obstacle_table(draw, kind: str, name: str, mesh_file: str) -> dict:
 
 
 @st.composite
-def scenes(draw, mesh_file: str):
+def scenes(draw, mesh_file: str, cloud_file: str):
     kinds = draw(st.lists(st.sampled_from(OBSTACLE_TYPES), min_size=1, max_size=7))
     kinds = list(dict.fromkeys(list(OBSTACLE_TYPES) + kinds)) if draw(st.booleans()) else kinds
     used = draw(st.lists(names, min_size=len(kinds), max_size=len(kinds), unique=True))
     return draw(st.text(alphabet="abcdefgh-_ ", min_size=1, max_size=10)), [
-        draw(obstacle_table(k, n, mesh_file)) for k, n in zip(kinds, used)]
+        draw(obstacle_table(k, n, mesh_file, cloud_file)) for k, n in zip(kinds, used)]
 
 
 def _shape_params(g) -> tuple:
@@ -81,8 +92,19 @@ def _shape_params(g) -> tuple:
         return ("capsule", g.radius, g.halfLength)
     if isinstance(g, coal.Halfspace):
         return ("halfspace", *np.asarray(g.n).tolist(), g.d)
+    if isinstance(g, coal.OcTree):
+        return ("octree", g.getResolution(), len(g.toBoxes()))
     g.computeLocalAABB()
     return ("mesh", g.num_vertices, *np.asarray(g.aabb_local.min_).tolist(), *np.asarray(g.aabb_local.max_).tolist())
+
+
+def _table(o: Obstacle) -> dict:
+    """The obstacle's table: its fields ("_..." keys are load-time notes, never written), with the
+    position it stands at (a point cloud's table may leave it out: then it stands at the origin)."""
+    d = {k: v for k, v in o.spec.items() if not k.startswith("_")}
+    if o.kind == "pointcloud":
+        d["position"] = [float(v) for v in d.get("position", o.position)]
+    return d
 
 
 def _assert_same(a: Obstacle, b: Obstacle) -> None:
@@ -90,9 +112,10 @@ def _assert_same(a: Obstacle, b: Obstacle) -> None:
     if a.kind == "halfspace":  # the normal is normalised on every read: 1 ulp may move (noted in docs/testing.md)
         np.testing.assert_allclose(b.spec["normal"], a.spec["normal"], rtol=0, atol=4e-16)
         assert {**a.spec, "normal": None} == {**b.spec, "normal": None}
-    else:
-        assert a.spec == b.spec  # every field of the table, values included
-    assert set(b.spec) <= {"name", "type", "position", *REQUIRED_FIELDS[b.kind], *OPTIONAL_FIELDS}
+    else:  # every field of the table, values included ("_..." keys are load-time notes, never written)
+        assert _table(a) == _table(b)
+    assert set(_table(b)) <= {"name", "type", "position", *REQUIRED_FIELDS[b.kind], *OPTIONAL_FIELDS,
+                              *KIND_OPTIONAL_FIELDS.get(b.kind, ())}
     np.testing.assert_array_equal(a.position, b.position)
     np.testing.assert_array_equal(a.rotation, b.rotation)
     np.testing.assert_array_equal(a.velocity, b.velocity)
@@ -111,7 +134,8 @@ def test_every_field_of_every_obstacle_type_survives_the_toml_round_trip(data):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         (tmp / "rock.stl").write_text(CUBE_STL)
-        scene_name, tables = data.draw(scenes(str(tmp / "rock.stl")))
+        np.save(tmp / "cloud.npy", CLOUD)
+        scene_name, tables = data.draw(scenes(str(tmp / "rock.stl"), str(tmp / "cloud.npy")))
         original = Scene.from_dict({"name": scene_name, "obstacles": tables}, base_dir=tmp)
         # what was asked for is what was built
         for o, d in zip(original, tables):
@@ -171,8 +195,9 @@ def test_rpy_is_rz_ry_rx_like_urdf(rpy):
 def test_each_table_builds_the_shape_pose_and_motion_it_describes(data):
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "rock.stl").write_text(CUBE_STL)
+        np.save(Path(tmp) / "cloud.npy", CLOUD)
         kind = data.draw(st.sampled_from(OBSTACLE_TYPES))
-        d = data.draw(obstacle_table(kind, "o", str(Path(tmp) / "rock.stl")))
+        d = data.draw(obstacle_table(kind, "o", str(Path(tmp) / "rock.stl"), str(Path(tmp) / "cloud.npy")))
         o = Obstacle.from_dict(d)
         rpy = d.get("rpy", [0.0, 0.0, 0.0])
         np.testing.assert_allclose(o.rotation, _rot(2, rpy[2]) @ _rot(1, rpy[1]) @ _rot(0, rpy[0]), atol=1e-12)
@@ -188,6 +213,9 @@ def test_each_table_builds_the_shape_pose_and_motion_it_describes(data):
         elif kind in ("cylinder", "capsule"):
             assert isinstance(g, coal.Cylinder if kind == "cylinder" else coal.Capsule)
             assert g.radius == d["radius"] and g.halfLength == pytest.approx(d["length"] / 2, rel=1e-15)
+        elif kind == "pointcloud":  # an octree of the file's points at the table's resolution
+            assert isinstance(g, coal.OcTree) and g.getResolution() == pytest.approx(d["resolution"], rel=1e-12)
+            assert len(g.toBoxes()) > 0
         elif kind == "halfspace":
             n = np.asarray(d["normal"]) / np.linalg.norm(d["normal"])
             np.testing.assert_allclose(np.asarray(g.n), n, atol=1e-12)
@@ -255,7 +283,7 @@ def test_scene_tables_that_are_not_scenes_are_refused_with_what_is_allowed(tmp_p
     assert str(e.value) == "a scene must be a table with an [[obstacles]] array"
     with pytest.raises(SceneError) as e:
         Scene.from_dict({"name": "s", "obstacle": [], "zeta": 1}, name="s")
-    assert str(e.value) == "scene 's': unknown top-level key 'obstacle'; allowed: 'name', 'obstacles'"
+    assert str(e.value) == "scene 's': unknown top-level key 'obstacle'; allowed: 'name', 'obstacles', 'fish', 'drop'"
     with pytest.raises(SceneError) as e:
         Scene.from_dict({"obstacles": {"name": "x"}}, name="s")
     assert "scene 's': 'obstacles' must be an array of tables" in str(e.value)
