@@ -127,6 +127,8 @@ def check_execution(
     margin: float = 0.0,
     resolution: float = 0.002,
     collision=None,
+    payload=None,
+    resting_contact: float = 0.0,
 ) -> ExecutionCheck:
     """Check the setpoints ``schedule`` will send, as they will be sent; raise ExecutionError if not safe.
 
@@ -140,7 +142,14 @@ def check_execution(
         a_max: acceleration limits [rad/s^2] (default ``robot.a_max``; False: unchecked).
         margin: clearance every pair must keep [m].
         resolution: no arm point moves more than this between collision checks [m].
-        collision: a CollisionModel of ``robot`` and ``scene`` to reuse (default: a fresh one).
+        collision: a CollisionModel of ``robot`` and ``scene`` to reuse (default: a fresh one, a
+            :class:`~alpha5_planner.payload.PayloadCollisionModel` with ``payload``).
+        payload: a :class:`~alpha5_planner.payload.Payload` held in the jaws while these setpoints
+            are sent: checked like a part of the arm, against the scene and every arm shape not
+            rigid with it (a carried fish).
+        resting_contact: how deep [m] the payload may start in an obstacle it rests on at the
+            measured start (lifting it off the floor): such a pair's distance must grow until
+            clear, then stay clear (default 0: no contact at all).
     """
     from .collision import REACH_BOUND, CollisionModel
 
@@ -193,7 +202,18 @@ def check_execution(
                 f"by {100 * (r[k, j] - 1):.1f} %"
             )
     # -- collision: the motion, densely ------------------------------------------------------------
-    cm = collision if collision is not None else CollisionModel(robot, scene)
+    if collision is not None:
+        cm = collision
+    elif payload is not None:
+        from .payload import PayloadCollisionModel
+
+        cm = PayloadCollisionModel(robot, scene, payload)
+    else:
+        cm = CollisionModel(robot, scene)
+    if resting_contact < 0 or not math.isfinite(resting_contact):
+        raise ExecutionError(f"resting_contact must be a finite depth >= 0 m, got {resting_contact}")
+    payload_geom = getattr(cm, "payload_geom", None)
+    lifting = np.array([p.kind == "obstacle" and p.arm == payload_geom for p in cm.pairs], dtype=bool)
     # the reference from its start up to the first setpoint (the arm lags behind the setpoints)
     traj = schedule.trajectory
     n_pre = max(2, int(math.ceil(schedule.lead / dt)) + 1)
@@ -205,7 +225,12 @@ def check_execution(
     ]
     worst, closest, checked = float("inf"), "", 0
     margins = cm.pair_margins(margin)
+    # the payload's resting contacts at the measured start (each polyline starts there)
+    d0 = cm.distance_values(q0) if len(cm.pairs) else np.zeros(0)
+    resting0 = lifting & (d0 <= margins) & (d0 >= -resting_contact) if resting_contact > 0 else np.zeros(len(d0), bool)
     for pts, times in polylines:
+        resting = resting0.copy()  # still lifting off (distance growing, not yet clear)
+        last = d0.copy()
         for i in range(len(pts) - 1):
             a, b = pts[i], pts[i + 1]
             m = max(1, int(math.ceil(np.abs(b - a).sum() * REACH_BOUND / resolution)))
@@ -216,6 +241,18 @@ def check_execution(
                 checked += 1
                 if not len(dv):
                     continue
+                if resting.any():
+                    shrinking = resting & (dv < last - 1e-7)
+                    if shrinking.any():
+                        p = cm.pairs[int(np.argmax(shrinking))]
+                        when = times[i] + s * (times[i + 1] - times[i])
+                        raise ExecutionError(
+                            f"the carried {p.arm_name} would press into obstacle '{p.other_name}' it rests on: "
+                            f"{1000 * float(dv[cm.pairs.index(p)]):.1f} mm at t = {max(when, 0.0):.3f} s, "
+                            f"at q = {np.degrees(qs).round(2).tolist()} deg (it must lift clear)")
+                    last = dv
+                    resting &= dv <= margins  # clear: from now on an ordinary pair
+                    dv = np.where(resting, np.inf, dv)
                 kmin = int(np.argmin(dv))
                 if dv[kmin] < worst:
                     worst = float(dv[kmin])
@@ -237,18 +274,26 @@ def check_execution(
 
 
 
-def checker(robot, scene, *, margin: float = 0.0, resolution: float = 0.002):
+def checker(robot, scene, *, margin: float = 0.0, resolution: float = 0.002, payload=None,
+            resting_contact: float = 0.0):
     """``check(schedule, arm_position_limits=None, arm_velocity_limits=None) -> ExecutionCheck``:
     :func:`check_execution` against ``robot`` and ``scene`` with one collision model, for
-    :func:`alpha5_planner.bridge.streamer.stream`'s ``check``."""
+    :func:`alpha5_planner.bridge.streamer.stream`'s ``check``; with ``payload`` (a
+    :class:`~alpha5_planner.payload.Payload` in the jaws) the payload is checked too, and may start
+    up to ``resting_contact`` [m] into what it rests on while lifting off (see :func:`check_execution`)."""
     from .collision import CollisionModel
 
-    cm = CollisionModel(robot, scene)
+    if payload is not None:
+        from .payload import PayloadCollisionModel
+
+        cm = PayloadCollisionModel(robot, scene, payload)
+    else:
+        cm = CollisionModel(robot, scene)
 
     def check(schedule, arm_position_limits=None, arm_velocity_limits=None):
         return check_execution(robot, scene, schedule, arm_position_limits=arm_position_limits,
                                arm_velocity_limits=arm_velocity_limits, margin=margin, resolution=resolution,
-                               collision=cm)
+                               collision=cm, resting_contact=resting_contact)
 
     return check
 

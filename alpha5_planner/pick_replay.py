@@ -1,7 +1,11 @@
 """Replaying a planned pick on the emulator or the arm, through the same safety as ``alpha5 replay``.
 
-Arm phases are streamed by :func:`alpha5_planner.bridge.streamer.stream` (refused before a byte
-goes out if outside the limits or rated speeds; position setpoints at the rate with velocity
+Before anything is sent, every arm phase's exact setpoints (the streamer's schedule at the rate
+and lead) are checked by :func:`check_task_setpoints`: limits, speeds, accelerations, the scene,
+the arm itself, and the fish (an obstacle before the grasp; carried in the jaws as a payload from
+the retreat to the drop, against the scene and the arm); one failing phase refuses the whole task.
+Arm phases are then streamed by :func:`alpha5_planner.bridge.streamer.stream` (each phase's
+setpoints checked again from the arm's measured position with the same check; position setpoints at the rate with velocity
 feed-forward; feedback timeout; hold and standby on any fault or Ctrl-C; settled at each phase's
 end before the next begins). Jaw phases go to device 0x01 in millimetres with
 :func:`~alpha5_planner.bridge.streamer.move_jaws`, which waits until the jaws are there. Before
@@ -115,7 +119,7 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
     from .bridge.safety import SafetyGuard, refuse_unsafe
     from .bridge.streamer import StreamConfig, move_jaws, stream
     from .bridge.transport import Transport
-    from .exceptions import Alpha5Error, BridgeError, TrajectoryError
+    from .exceptions import Alpha5Error, BridgeError, ExecutionError, TrajectoryError
 
     task = result.trajectory
     phases = result.phases
@@ -124,9 +128,14 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
         for tr in arm_trajs.values():
             refuse_unsafe(tr)
         config = StreamConfig(rate_hz=rate_hz, lead=lead)
-    except (TrajectoryError, BridgeError) as e:
+        checks = check_task_setpoints(result, scene, rate_hz=rate_hz, lead=lead)
+    except (TrajectoryError, BridgeError, ExecutionError) as e:
         print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
         return 2
+    worst = min(checks, key=lambda c: c[1].min_clearance) if checks else None
+    if worst is not None:
+        print(f"setpoints of {len(checks)} arm phases checked (the fish an obstacle, then carried): min clearance "
+              f"{1000 * worst[1].min_clearance:.1f} mm ({worst[0]}: {worst[1].closest})")
     emu = None
     rec = TaskRecorder(record)
     guard = None
@@ -165,7 +174,7 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                     else:
                         rec.jaw_cmd = float(p.path[0, 4])
                         res = stream(transport, arm_trajs[k], config=config, recorder=rec.arm(offset), guard=guard,
-                                     check=_setpoint_check(p, result, scene))
+                                     check=phase_checker(p, result, scene))
                         if not res.settled:
                             raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
                                               f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
@@ -210,16 +219,50 @@ def summarize(rec: "TaskRecording") -> str:
     return "\n".join(lines)
 
 
-def _setpoint_check(phase, result, scene):
+def phase_checker(phase, result, scene):
     """The streamer's check of the exact setpoints of an arm phase (``execution.checker``): limits,
-    speeds, the scene (without the fish) and the arm itself, the jaws at the phase's opening. The
-    fish (an obstacle, or carried) is checked on the timed task by :func:`~alpha5_planner.pick.check_task`."""
+    speeds, accelerations, the scene and the arm itself, the jaws at the phase's opening, and the
+    fish as the task has it then: an obstacle before the grasp, carried (a
+    :class:`~alpha5_planner.payload.Payload` in the jaws, against the scene and the arm) from the
+    close to the release, allowed to start on what it rests on only while the retreat lifts it
+    off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
     from .execution import checker
-    from .pick import _scene_without, robot_with_jaws
+    from .pick import RESTING_CONTACT, _scene_with, _scene_without, robot_with_jaws
     from .scene import Scene
 
     base = _scene_without(scene if scene is not None else Scene(), result.fish.name)
-    return checker(robot_with_jaws(float(phase.path[0, 4])), base)
+    robot = robot_with_jaws(float(phase.path[0, 4]))
+    if phase.carrying:
+        payload = result.extras.get("payload")
+        if payload is None:
+            from .exceptions import ExecutionError
+
+            raise ExecutionError(f"phase {phase.name!r} carries the fish, but the task has no payload to check it with")
+        lifting = phase.kind == "line"
+        return checker(robot, base, payload=payload, resting_contact=RESTING_CONTACT if lifting else 0.0)
+    if phase.name in ("open", "to pre-grasp", "approach", "close"):
+        return checker(robot, _scene_with(base, result.fish.obstacle()))
+    return checker(robot, base)
+
+
+def check_task_setpoints(result, scene, *, rate_hz: float = 50.0, lead: float = 0.1) -> list:
+    """Every arm phase's exact setpoints, as :func:`replay_task` will stream them (each from the
+    phase's start, where the previous phase settled), checked with :func:`phase_checker`; returns
+    ``[(phase name, ExecutionCheck), ...]`` or raises ExecutionError naming the phase. Run before
+    the first byte of the task, so a task is refused whole rather than stopped half way."""
+    from .exceptions import ExecutionError
+    from .execution import build_schedule
+
+    out = []
+    for k, p in enumerate(result.phases):
+        if p.kind == "jaws":
+            continue
+        tr = _arm_trajectory(result.trajectory, k)
+        try:
+            out.append((p.name, phase_checker(p, result, scene)(build_schedule(tr, rate_hz, lead))))
+        except ExecutionError as e:
+            raise ExecutionError(f"phase {p.name!r}: {e}") from None
+    return out
 
 
 def _hold_jaws(transport) -> None:
@@ -238,4 +281,4 @@ def _read_jaws(transport) -> float:
     return mm * P.MM
 
 
-__all__ = ["replay_task", "TaskRecording", "TaskRecorder", "REPLAY_COLUMNS"]
+__all__ = ["replay_task", "phase_checker", "check_task_setpoints", "TaskRecording", "TaskRecorder", "REPLAY_COLUMNS"]
