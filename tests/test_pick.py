@@ -243,3 +243,32 @@ def test_the_viewer_draws_a_point_cloud(robot):
     v = Viewer(robot, Scene([pointcloud_obstacle("scan", pts, 0.02)]), server=False)
     drawn = v.objects["alpha5/obstacles/scan"]
     assert drawn.shape == "points" and 0 < drawn.params["n_points"] <= 500
+
+
+def test_the_viewer_moves_the_finger_with_the_jaw_column(picked, pipes, robot):
+    from alpha5_planner.viewer import Viewer
+    from alpha5_planner.viewer.pick import animate_pick
+
+    v = Viewer(robot, pipes, server=False)
+    rec = animate_pick(v, picked, fps=5)
+    path = "alpha5/arm/jaw_moving"
+    assert path in rec.tracks and path in rec.poses
+    T = rec.poses[path]
+    traj = picked.trajectory
+    t = rec.times + traj.t[0]
+    jaws = np.interp(t, traj.t, traj.q[:, 4])
+    q4 = np.column_stack([np.interp(t, traj.t, traj.q[:, j]) for j in range(4)])
+    assert jaws.max() - jaws.min() >= 0.0019  # the clip shows the jaws open and closed on the fish
+    assert np.any((jaws > jaws.min() + 1e-4) & (jaws < jaws.max() - 1e-4))  # and closing in between
+    # in the fixed jaw's frame (jaw_tip, rigid with it) the finger slides along one axis by the opening
+    rel = np.array([np.linalg.inv(Kinematics(robot).update(q).frame_pose("jaw_tip").homogeneous) @ Tk for q, Tk in zip(q4, T)])
+    assert np.allclose(rel[:, :3, :3], rel[0, :3, :3], atol=1e-9)
+    k_open, k_closed = int(np.argmax(jaws)), int(np.argmin(jaws))
+    axis = rel[k_open, :3, 3] - rel[k_closed, :3, 3]
+    axis /= np.linalg.norm(axis)
+    expected = rel[k_closed, :3, 3] + np.outer(jaws - jaws[k_closed], axis)
+    assert np.allclose(rel[:, :3, 3], expected, atol=1e-9)
+    # and where a viewer of the arm with its jaws locked at that opening draws it
+    for k in np.linspace(0, len(t) - 1, 7).astype(int):
+        w = Viewer(robot_with_jaws(float(jaws[k])), pipes, server=False).set_configuration(q4[k])
+        assert np.allclose(w.objects[path].transform, T[k], atol=1e-6), k

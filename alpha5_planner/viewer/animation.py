@@ -35,6 +35,7 @@ class AnimationRecord:
         tracks: the scene-tree paths that the clip moves.
         trace: (F, 3) positions of the traced frame [m], or None.
         obstacle_positions: obstacle name -> (F, 3) positions of the moving obstacles [m].
+        poses: scene-tree path -> (F, 4, 4) world poses of the ``pose_tracks`` paths at the frames.
     """
 
     times: np.ndarray
@@ -43,6 +44,7 @@ class AnimationRecord:
     tracks: tuple[str, ...]
     trace: np.ndarray | None = None
     obstacle_positions: dict = field(default_factory=dict)
+    poses: dict = field(default_factory=dict)
 
     @property
     def duration(self) -> float:
@@ -248,6 +250,8 @@ class Animations:
         for k in range(n):
             frame = self._mc.animation.AnimationFrameVisualizer(anim, root, k)
             for path, T in zip(arm_paths, self._arm_placements(fq[k])):
+                if path in posed:  # posed by its track below (e.g. the moving finger at the jaw opening)
+                    continue
                 frame[path].set_transform(T @ _Y_TO_Z if self.objects[path].shape == "cylinder" else T)
             if cmd is not None:
                 for path, T in zip(self._arm_paths(COMMANDED), self._arm_placements(cmd[k])):
@@ -271,7 +275,8 @@ class Animations:
         for path, Ts in posed.items():
             self._place(path, Ts[0])
         self._send(self._mc.commands.SetAnimation(anim, play=play, repetitions=int(repetitions)))
-        self.animation = AnimationRecord(ft, fq, float(fps), tuple(tracks), trace_pts, obstacle_positions)
+        self.animation = AnimationRecord(ft, fq, float(fps), tuple(dict.fromkeys(tracks)), trace_pts, obstacle_positions,
+                                         {p: Ts.copy() for p, Ts in posed.items()})
         return self.animation
 
     def animate_recording(self, csv_path, scene: Scene | None = None, *, fps: float = 30.0, show_commanded: bool = True, **kwargs) -> AnimationRecord:

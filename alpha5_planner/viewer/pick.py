@@ -10,14 +10,17 @@
 
 The fish is drawn as its capsule (``alpha5/obstacles/<fish>``): lying where it is until the jaws
 close on it, carried with the jaws (its pose rigid with the jaw body, as the collision check
-holds it) until the release, then left where it was let go.
+holds it) until the release, then left where it was let go. The moving finger (``alpha5/arm/jaw_moving``) is placed at the
+task's jaw column at every frame: open on the approach, closing on the fish, open at the drop
+(:func:`finger_poses`); the rest of the arm follows the joints as in every animation.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .tree import OBSTACLES, _safe
+from .. import params as P
+from .tree import ARM, OBSTACLES, _safe
 
 
 def fish_poses(result, times) -> np.ndarray:
@@ -48,6 +51,34 @@ def fish_poses(result, times) -> np.ndarray:
     return out
 
 
+def task_at(result, times) -> np.ndarray:
+    """(F, 5) the task's ``(base, shoulder, elbow, wrist, jaws)`` at task times ``times`` [s]
+    (interpolated in the timed trajectory; jaws = opening [m])."""
+    traj = result.trajectory
+    t = np.asarray(times, dtype=float)
+    return np.column_stack([np.interp(t, traj.t, traj.q[:, j]) for j in range(P.NQ + 1)])
+
+
+def finger_paths(viewer) -> list[str]:
+    """The scene-tree paths of the arm's shapes that ride on the jaw joint (the moving finger)."""
+    model = viewer.robot.full_model
+    jaw = next(j for j in range(1, model.njoints) if model.joints[j].idx_q == P.NQ)
+    return [path for g, path in zip(viewer._visual.geometryObjects, viewer._arm_paths(ARM)) if g.parentJoint == jaw]
+
+
+def finger_poses(viewer, result, times) -> dict:
+    """Scene-tree path -> (F, 4, 4) world poses of the moving finger's shapes at task times
+    ``times`` [s]: the arm at the task's joints and the jaws at the task's opening then."""
+    paths = finger_paths(viewer)
+    index = [viewer._arm_paths(ARM).index(p) for p in paths]
+    out = {p: np.empty((len(np.atleast_1d(times)), 4, 4)) for p in paths}
+    for k, qf in enumerate(task_at(result, np.atleast_1d(times))):
+        Ts = viewer._full_placements(qf)
+        for p, i in zip(paths, index):
+            out[p][k] = Ts[i]
+    return out
+
+
 def animate_pick(viewer, result, *, fps: float = 20.0, play: bool = True, trace: str | None = "jaw_tip"):
     """Animate a successful pick in ``viewer`` (whose scene should be the task's); returns the
     :class:`~.animation.AnimationRecord`."""
@@ -69,8 +100,21 @@ def animate_pick(viewer, result, *, fps: float = 20.0, play: bool = True, trace:
     traj = result.trajectory
     arm = Trajectory(t=traj.t, q=traj.q[:, :4], qd=traj.qd[:, :4])
     path = f"{OBSTACLES}/{_safe(fish.name)}"
-    return viewer.animate(arm, fps=fps, play=play, trace=trace,
-                          pose_tracks={path: lambda ft: fish_poses(result, ft + traj.t[0])})
+    tracks = {path: lambda ft: fish_poses(result, ft + traj.t[0])}
+    cache: dict = {}
+
+    def finger(p):
+        def poses(ft):
+            key = tuple(np.round(ft, 9))
+            if key not in cache:
+                cache.clear()
+                cache[key] = finger_poses(viewer, result, ft + traj.t[0])
+            return cache[key][p]
+        return poses
+
+    for p in finger_paths(viewer):
+        tracks[p] = finger(p)
+    return viewer.animate(arm, fps=fps, play=play, trace=trace, pose_tracks=tracks)
 
 
-__all__ = ["animate_pick", "fish_poses"]
+__all__ = ["animate_pick", "fish_poses", "finger_poses", "finger_paths", "task_at"]
