@@ -58,7 +58,7 @@ def _block_in_the_fish_s_way(res, scene):
     tr = _arm_trajectory(res.trajectory, k)
     robot = robot_with_jaws(float(p.path[0, 4]))
     payload = res.extras["payload"]
-    for frac in np.linspace(0.9, 0.1, 9):
+    for frac in np.linspace(0.95, 0.05, 19):
         pose = payload.world_pose(robot, tr.evaluate(frac * tr.duration)[0])
         for side in (-0.45, 0.45):  # 54 mm along the fish from its centre (its ends are at 60 mm)
             at = pose.translation + side * res.fish.length * pose.rotation[:, 2]
