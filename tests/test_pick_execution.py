@@ -72,7 +72,7 @@ def _block_in_the_fish_s_way(res, scene):
     return None
 
 
-def test_a_carry_into_a_wall_is_refused_before_the_first_byte(task, pipes, tmp_path):
+def test_a_carry_into_a_wall_is_refused_before_the_first_byte(task, pipes, tmp_path, capsys):
     walled = _block_in_the_fish_s_way(task, pipes)
     assert walled is not None, "no place on the carry where only the fish would touch"
     # the arm alone clears it on every phase (checked in _block_in_the_fish_s_way); with the fish:
@@ -85,6 +85,7 @@ def test_a_carry_into_a_wall_is_refused_before_the_first_byte(task, pipes, tmp_p
         q_after = emu.joint_positions()
         raw, received = bytes(emu.raw_received), list(emu.received)
     assert rc == 2
+    assert "replay refused, nothing was sent: phase 'carry'" in capsys.readouterr().err
     assert raw == b"" and received == []  # not a byte: refused before the port was opened
     assert not rec.exists()
     assert np.allclose(q_after, task.trajectory.q[0, :4])
