@@ -33,7 +33,7 @@ import numpy as np
 from . import params as P
 from .collision import CollisionModel
 from .exceptions import ConfigurationError
-from .kinematics import Kinematics
+from .kinematics import Kinematics, axis_ik
 from .robot import Robot
 
 #: The frame whose axes define the jaws' directions (see the module docstring).
@@ -149,45 +149,6 @@ class GoalResolution:
     @property
     def best(self) -> JointGoal | None:
         return self.goals[0] if self.goals else None
-
-
-# ---------------------------------------------------------------------------------------------
-# analytic seeds
-
-
-def axis_ik(position, length: float, robot: Robot | None = None) -> list[tuple[str, np.ndarray, bool]]:
-    """The datasheet's two-branch IK for a point on the forearm axis ``length`` [m] from DH frame 3.
-
-    ``length = 0.180`` is the datasheet end point (``ee``), ``0.225`` the ``jaw_tip``. Returns
-    ``(branch, q, within_limits)`` for each branch whose triangle closes (the wrist at 0).
-    """
-    x, y, z = (float(v) for v in np.asarray(position, dtype=float))
-    a0, d0 = P.DH_TABLE[0].a, P.DH_TABLE[0].d
-    a1, a2 = P.DH_TABLE[1].a, P.DH_TABLE[2].a
-    l1, l2 = a1, math.hypot(a2, length)
-    R = math.hypot(x, y)
-    q_min = robot.q_min if robot is not None else P.Q_MIN
-    q_max = robot.q_max if robot is not None else P.Q_MAX
-    out = []
-    for branch in ("under-arm", "over-arm"):
-        if branch == "under-arm":
-            t0, l3 = math.atan2(y, x) + math.pi, math.hypot(R - a0, z - d0)
-        else:
-            t0, l3 = math.atan2(y, x), math.hypot(R + a0, z - d0)
-        c2 = (l1**2 + l2**2 - l3**2) / (2 * l1 * l2)
-        c1 = (l1**2 + l3**2 - l2**2) / (2 * l1 * l3) if l3 > 0 else 2.0
-        if abs(c2) > 1.0 or abs(c1) > 1.0:
-            continue
-        t2 = math.acos(c2) - math.asin(2 * a2 / l1) - math.asin(a2 / l2)
-        if branch == "under-arm":
-            t1 = math.pi / 2 + math.atan2(z - d0, R - a0) - math.acos(c1) - math.asin(2 * a2 / l1)
-        else:
-            t1 = 3 * math.pi / 2 - math.atan2(z - d0, R + a0) - math.acos(c1) - math.asin(2 * a2 / l1)
-        q = np.array([t0, t1, t2, 0.0]) % (2 * math.pi)
-        q[:3] = np.where(q[:3] > 2 * math.pi - 1e-9, 0.0, q[:3])
-        inside = bool(np.all(q[:3] >= q_min[:3] - 1e-9) and np.all(q[:3] <= q_max[:3] + 1e-9))
-        out.append((branch, q, inside))
-    return out
 
 
 # ---------------------------------------------------------------------------------------------

@@ -101,10 +101,6 @@ class IKSolution:
     within_limits: bool
 
 
-def _wrap(a: float) -> float:
-    return a % (2.0 * math.pi)
-
-
 def datasheet_ik(position, wrist: float = 0.0, robot: Robot | None = None, *, all_solutions: bool = False) -> list[IKSolution]:
     """The datasheet's analytic IK of the end point (frame ``ee``) at ``position`` [m].
 
@@ -118,21 +114,44 @@ def datasheet_ik(position, wrist: float = 0.0, robot: Robot | None = None, *, al
         target = np.full(1, np.nan)
     if target.shape != (3,) or not np.all(np.isfinite(target)):
         raise IKError(f"position must be 3 finite numbers (x, y, z) [m] in the base frame, got {position!r}")
-    x, y, z = (float(v) / P.MM for v in target)  # the datasheet works in mm
-    a0, d0 = P.DH_TABLE[0].a / P.MM, P.DH_TABLE[0].d / P.MM
-    a1, a2, d3 = P.DH_TABLE[1].a / P.MM, P.DH_TABLE[2].a / P.MM, P.DH_TABLE[3].d / P.MM
-    l1, l2 = a1, math.hypot(a2, d3)
+    wrist = float(wrist)
+    q_min = robot.q_min if robot is not None else P.Q_MIN
+    q_max = robot.q_max if robot is not None else P.Q_MAX
+    wrist_inside = q_min[3] - 1e-9 <= wrist <= q_max[3] + 1e-9
+    out: list[IKSolution] = []
+    for branch, q, inside in axis_ik(target, abs(P.DH_TABLE[3].d), robot):  # the end point: 180 mm along the forearm
+        q[3] = wrist
+        inside = inside and wrist_inside
+        if inside or all_solutions:
+            out.append(IKSolution(q=q, branch=branch, within_limits=inside))
+    if not out:
+        reach = P.DH_TABLE[0].a + P.DH_TABLE[1].a + math.hypot(P.DH_TABLE[2].a, P.DH_TABLE[3].d)
+        raise IKError(
+            f"no datasheet IK solution inside the joint limits for the end point {np.round(position, 4).tolist()} m "
+            f"(reach is about {reach:.3f} m from the shoulder)"
+        )
+    return out
+
+
+def axis_ik(position, length: float, robot: Robot | None = None) -> list[tuple[str, np.ndarray, bool]]:
+    """The datasheet's two-branch IK for a point on the forearm axis ``length`` [m] from DH frame 3.
+
+    ``length = 0.180`` is the datasheet end point (``ee``), ``0.225`` the ``jaw_tip``. Returns
+    ``(branch, q, within_limits)`` for each branch whose triangle closes (the wrist at 0).
+    """
+    x, y, z = (float(v) for v in np.asarray(position, dtype=float))  # metres: the triangles only use ratios
+    a0, d0 = P.DH_TABLE[0].a, P.DH_TABLE[0].d
+    a1, a2 = P.DH_TABLE[1].a, P.DH_TABLE[2].a
+    l1, l2 = a1, math.hypot(a2, length)
     R = math.hypot(x, y)
     q_min = robot.q_min if robot is not None else P.Q_MIN
     q_max = robot.q_max if robot is not None else P.Q_MAX
-    out: list[IKSolution] = []
+    out = []
     for branch in ("under-arm", "over-arm"):
         if branch == "under-arm":
-            t0 = math.atan2(y, x) + math.pi
-            l3 = math.hypot(R - a0, z - d0)
+            t0, l3 = math.atan2(y, x) + math.pi, math.hypot(R - a0, z - d0)
         else:
-            t0 = math.atan2(y, x)
-            l3 = math.hypot(R + a0, z - d0)
+            t0, l3 = math.atan2(y, x), math.hypot(R + a0, z - d0)
         c2 = (l1**2 + l2**2 - l3**2) / (2 * l1 * l2)
         c1 = (l1**2 + l3**2 - l2**2) / (2 * l1 * l3) if l3 > 0 else 2.0
         if abs(c2) > 1.0 or abs(c1) > 1.0:
@@ -142,17 +161,10 @@ def datasheet_ik(position, wrist: float = 0.0, robot: Robot | None = None, *, al
             t1 = math.pi / 2 + math.atan2(z - d0, R - a0) - math.acos(c1) - math.asin(2 * a2 / l1)
         else:
             t1 = 3 * math.pi / 2 - math.atan2(z - d0, R + a0) - math.acos(c1) - math.asin(2 * a2 / l1)
-        q = np.array([_wrap(t0), _wrap(t1), _wrap(t2), float(wrist)])
-        # angles within 1e-9 of 2 pi are 0 for the limits check
+        q = np.array([t0, t1, t2, 0.0]) % (2 * math.pi)
         q[:3] = np.where(q[:3] > 2 * math.pi - 1e-9, 0.0, q[:3])
-        inside = bool(np.all(q >= q_min - 1e-9) and np.all(q <= q_max + 1e-9))
-        if inside or all_solutions:
-            out.append(IKSolution(q=q, branch=branch, within_limits=inside))
-    if not out:
-        raise IKError(
-            f"no datasheet IK solution inside the joint limits for the end point {np.round(position, 4).tolist()} m "
-            f"(reach is about {(a0 + l1 + l2) * P.MM:.3f} m from the shoulder)"
-        )
+        inside = bool(np.all(q[:3] >= q_min[:3] - 1e-9) and np.all(q[:3] <= q_max[:3] + 1e-9))
+        out.append((branch, q, inside))
     return out
 
 
