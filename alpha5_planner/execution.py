@@ -103,16 +103,16 @@ def _limits(robot, arm_position_limits, arm_velocity_limits):
         alo, ahi = (np.broadcast_to(np.asarray(a, float), (P.NQ,)) for a in arm_position_limits)
         for j in range(P.NQ):
             if alo[j] > lo[j]:
-                lo[j], src_lo[j] = alo[j], "the arm's own"
+                lo[j], src_lo[j] = alo[j], "the arm's own (POSITION_LIMITS)"
             if ahi[j] < hi[j]:
-                hi[j], src_hi[j] = ahi[j], "the arm's own"
+                hi[j], src_hi[j] = ahi[j], "the arm's own (POSITION_LIMITS)"
     v = np.asarray(robot.v_max, float).copy()
     src_v = ["rated"] * P.NQ
     if arm_velocity_limits is not None:
         av = np.broadcast_to(np.abs(np.asarray(arm_velocity_limits, float)), (P.NQ,))
         for j in range(P.NQ):
             if av[j] < v[j]:
-                v[j], src_v[j] = av[j], "the arm's own"
+                v[j], src_v[j] = av[j], "the arm's own (VELOCITY_LIMITS)"
     return lo, hi, src_lo, src_hi, v, src_v
 
 

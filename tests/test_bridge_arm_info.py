@@ -287,9 +287,9 @@ def write_plan(path: Path, *points) -> Path:
 
 @pytest.mark.parametrize("setup, expect", [
     ((pr.limits_packet(SHOULDER, PacketID.POSITION_LIMITS, math.radians(115), 0.0),),
-     "refused by the arm's own limits: joint 'shoulder' (device 0x04) position setpoint"),
+     "no setpoint was sent: setpoint of joint 'shoulder' at t = "),
     ((pr.limits_packet(SHOULDER, PacketID.VELOCITY_LIMITS, 0.15, -0.15),),
-     "joint 'shoulder' (device 0x04) speed"),
+     "no setpoint was sent: joint 'shoulder' setpoint step "),
     (tuple(p for d in (1, 2, 3, 4, 5) for p in (pr.heartbeat_set_packet(d, PacketID.POSITION, PacketID.VELOCITY,
                                                                           PacketID.CURRENT),
                                                  pr.heartbeat_frequency_packet(d, 100))),
@@ -308,7 +308,7 @@ def test_alpha5_replay_refuses_what_the_arm_forbids_before_any_setpoint(tmp_path
         after = packets_received(emu)[n_config:]
     err = capsys.readouterr().err
     assert rc == 2, err
-    assert "alpha5 replay: refused, nothing was sent" in err and expect in err
+    assert "alpha5 replay: refused, n" in err and expect in err  # limits: by the check of the exact setpoints
     assert after and {p.packet_id for p in after} == {PacketID.REQUEST}  # the raw bytes: requests only
     assert not rec.exists()
 

@@ -486,3 +486,66 @@ def test_random_plans_replayed_in_their_scene_keep_the_measured_arm_clear(robot,
 @pytest.mark.slow
 def test_many_random_plans_replayed_in_their_scene_keep_the_measured_arm_clear(robot, tmp_path, capsys):
     _property(robot, tmp_path, capsys, n_per_scene=8, seed=12)
+
+
+# --- one read of the arm at connect; its own limits judged by the check of the exact setpoints ----
+
+
+def configure_over_the_line(url: str, *packets) -> None:
+    """Set the arm up as the maker's tools would: packets over the line, then hang up."""
+    from alpha5_planner.bridge.transport import Transport
+
+    with Transport(url, timeout=0.1) as tr:
+        tr.send(*packets)
+        time.sleep(0.1)
+
+
+def _free_plan(path: Path, *points) -> Path:
+    path.write_text(json.dumps({"status": "success", "success": True, "method": "hand", "scene": None,
+                                "path": [list(map(float, p)) for p in points]}))
+    return path
+
+
+@pytest.mark.parametrize("what", ["position", "velocity"])
+def test_the_arms_own_limits_narrowed_over_the_protocol_refuse_the_replay_with_requests_only(robot, tmp_path, capsys,
+                                                                                              what):
+    from alpha5_planner.bridge.protocol import PacketReader, limits_packet
+    from alpha5_planner.bridge.streamer import StreamConfig, prepare
+    from alpha5_planner.commands.replay import load_trajectory
+
+    goal = Q_HOME + D([-30.0, 40.0, 0.0, 0.0])  # base 270 -> 240, shoulder 90 -> 130 deg
+    plan_file = _free_plan(tmp_path / "plan.json", Q_HOME, goal)
+    rec = tmp_path / "rec.csv"
+    if what == "position":  # shoulder (device 0x04) to [0, 115] deg
+        packet, joint = limits_packet(0x04, PacketID.POSITION_LIMITS, math.radians(115.0), 0.0), 1
+    else:  # base (device 0x05) to 0.1 rad/s
+        packet, joint = limits_packet(0x05, PacketID.VELOCITY_LIMITS, 0.1, -0.1), 0
+    with Emulator(initial_q=Q_HOME) as emu:
+        url = emu.start_pty()
+        configure_over_the_line(url, packet)
+        n_config = len(emu.raw_received)
+        rc = main(["replay", str(plan_file), "--port", url, "--record", str(rec), "--no-plot"])
+        time.sleep(0.05)
+        raw = bytes(emu.raw_received[n_config:])
+        q_end = emu.joint_positions()
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    after = PacketReader().feed(raw)  # decoded independently of the emulator's own reader
+    assert after and {p.packet_id for p in after} == {PacketID.REQUEST}, {p.packet_id for p in after}
+    assert np.allclose(q_end, Q_HOME, atol=1e-9)
+    assert not rec.exists()
+    # one read, one refusal path: the check of the exact setpoints, naming joint, limit and first time
+    assert err.count("alpha5 replay: refused") == 1 and "no setpoint was sent" in err, err
+    # the first breaking tick, from the same schedule built independently of the arm's limits
+    traj = load_trajectory(plan_file, robot=robot)
+    schedule, _ = prepare(traj, Q_HOME, checker(robot, None), config=StreamConfig())
+    if what == "position":
+        k = int(np.argmax(schedule.q[:, 1] > math.radians(115.0) + 1e-6))
+        assert (f"setpoint of joint 'shoulder' at t = {schedule.t[k]:.3f} s" in err
+                and "above the arm's own (POSITION_LIMITS) upper limit 115.00 deg" in err), err
+    else:
+        steps = np.abs(np.diff(np.vstack([Q_HOME, schedule.q]), axis=0))[:, 0] * 50.0
+        k = int(np.argmax(steps > 0.1 * (1 + 1e-3)))
+        when = "from the measured start to the first setpoint" if k == 0 else f"at t = {schedule.t[k]:.3f} s"
+        assert (f"joint 'base' setpoint step {when} is " in err
+                and "over the arm's own (VELOCITY_LIMITS) speed limit 5.7 deg/s" in err), err

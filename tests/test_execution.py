@@ -117,7 +117,7 @@ def test_the_arms_own_position_limit_refuses_naming_joint_limit_and_time(robot):
     with pytest.raises(ExecutionError) as e:
         check_execution(robot, None, s, arm_position_limits=(lo, hi))
     msg = str(e.value)
-    assert "'shoulder'" in msg and "the arm's own upper limit 115.00 deg" in msg
+    assert "'shoulder'" in msg and "the arm's own (POSITION_LIMITS) upper limit 115.00 deg" in msg
     k = int(np.argmax(s.q[:, 1] > D(115.0) + 1e-6))
     assert f"t = {s.t[k]:.3f} s" in msg  # the first tick that breaks it
     check_execution(robot, None, s)  # the model's limits alone allow it
@@ -128,7 +128,7 @@ def test_the_arms_own_velocity_limit_refuses(robot):
     s = build_schedule(traj, 50.0, 0.1)
     v = robot.v_max.copy()
     v[1] = 0.15
-    with pytest.raises(ExecutionError, match=r"joint 'shoulder' .* over the arm's own speed limit 8\.6 deg/s"):
+    with pytest.raises(ExecutionError, match=r"joint 'shoulder' .* over the arm's own \(VELOCITY_LIMITS\) speed limit 8\.6 deg/s"):
         check_execution(robot, None, s, arm_velocity_limits=v)
 
 

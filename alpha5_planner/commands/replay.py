@@ -228,20 +228,10 @@ def run(args) -> int:
             emu.stop()
 
 
-def _arm_limits(transport):
-    """The arm's own position and velocity limits, in q order, if the bridge can read them (else None, None)."""
-    try:
-        from ..bridge.arm_info import read_arm
-    except ImportError:
-        return None, None
-    report = read_arm(transport)
-    return report.position_limits(), report.velocity_limits()
-
-
 def _stream(args, url, traj, config, record: Path, check) -> int:
     from ..bridge.recording import CsvRecorder, format_tracking, load_recording, plot_tracking, save_mat, save_npz, tracking_error
     from ..bridge.safety import SafetyGuard, port_lock
-    from ..bridge.streamer import stream
+    from ..bridge.streamer import prepare, stream
     from ..bridge.transport import Transport
     from ..exceptions import Alpha5Error, TrajectoryError
 
@@ -250,14 +240,17 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
     status = 0
     try:
         with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:
-            refused = _refuse_for_arm(args, transport, traj, config)  # the arm's own limits, before a setpoint
-            if refused:
-                return refused
-            arm_pos, arm_vel = _arm_limits(transport)
+            report = _read_arm(transport, config, args)  # one read of the arm, REQUESTs only, before a setpoint
+            if report is None:
+                return 2
+            arm_limits = dict(arm_position_limits=report.position_limits(), arm_velocity_limits=report.velocity_limits())
+            # the exact setpoints from where that read found the arm, against its own limits, before
+            # a recording is opened (stream() checks them again from its own first reading)
+            prepare(traj, report.measured_q(), check, config=config, approach=args.approach, **arm_limits)
             guard = SafetyGuard(transport)
             with CsvRecorder(record) as recorder:
                 result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard,
-                                check=check, arm_position_limits=arm_pos, arm_velocity_limits=arm_vel)
+                                check=check, **arm_limits)
                 if args.standby_at_end:
                     guard.stop()
     except KeyboardInterrupt:
@@ -302,24 +295,24 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
     return status
 
 
-def _refuse_for_arm(args, transport, traj, config) -> int:
-    """Read the arm (REQUESTs only) and refuse what it forbids: its own position limits and speeds,
-    a hardware fault, a line saturated by heartbeats (issue 12). Returns 2 when refused, else 0."""
-    from .. import params as P
+def _read_arm(transport, config, args):
+    """Read the arm once (REQUESTs only) and refuse what its answers forbid by themselves: a hardware
+    fault, a mode that ignores setpoints, unanswered limits, a line saturated by heartbeats (issue 12).
+
+    Returns the :class:`~alpha5_planner.bridge.arm_info.ArmReport` (None when refused, after saying
+    why). Its position and velocity limits are not checked here: they go into the one check of the
+    exact setpoints (``execution.check_execution``, from the measured position, approach included),
+    which names the joint, the limit and the first time that breaks it.
+    """
     from ..bridge.arm_info import check_at_connect
-    from ..exceptions import BridgeError, TrajectoryError
+    from ..exceptions import BridgeError
 
     try:
-        report = check_at_connect(transport, traj, rate_hz=config.rate_hz, lead=config.lead,
-                                  half_duplex=args.half_duplex, say=print)
-        if args.approach and np.any(config.approach_speed * P.V_MAX > report.velocity_limits() * (1 + 1e-3)):
-            raise TrajectoryError(
-                f"the approach move runs at {config.approach_speed:g} of the rated speeds, faster than the arm's own "
-                f"VELOCITY_LIMITS {np.degrees(report.velocity_limits()).round(2).tolist()} deg/s allow")
-    except (TrajectoryError, BridgeError) as e:
+        return check_at_connect(transport, None, rate_hz=config.rate_hz, lead=config.lead,
+                                half_duplex=args.half_duplex, say=print)
+    except BridgeError as e:
         print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
-        return 2
-    return 0
+        return None
 
 
 def _aftermath(guard, recorder, record: Path) -> str:
