@@ -549,3 +549,31 @@ def test_the_arms_own_limits_narrowed_over_the_protocol_refuse_the_replay_with_r
         when = "from the measured start to the first setpoint" if k == 0 else f"at t = {schedule.t[k]:.3f} s"
         assert (f"joint 'base' setpoint step {when} is " in err
                 and "over the arm's own (VELOCITY_LIMITS) speed limit 5.7 deg/s" in err), err
+
+
+def test_a_slow_half_duplex_bus_pauses_the_trajectory_and_reaches_the_goal(robot, tmp_path, capsys):
+    # 19200 baud: a tick's 108 bytes (4 setpoints, 4 requests, 4 answers) take 56 ms of a 20 ms period
+    goal = Q_HOME + D([-30.0, 20.0, -20.0, 30.0])
+    plan_file = _free_plan(tmp_path / "plan.json", Q_HOME, goal)
+    with Emulator(initial_q=Q_HOME, baud=19200) as emu:
+        path = emu.start_pty()
+        s = Sampler(emu)
+        proc = replay_process([plan_file, "--record", tmp_path / "rec.csv", "--half-duplex", "--port", path])
+        try:
+            out, err = proc.communicate(timeout=120)
+            time.sleep(0.05)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            q = s.stop()
+        received = list(emu.received)
+    assert proc.returncode == 0, out + err
+    m = re.search(r"(\d+) late ticks paused the trajectory ([\d.]+) s", out)
+    assert m and int(m.group(1)) > 10 and float(m.group(2)) > 0.3, out  # the trajectory's clock paused
+    # no skipping ahead: every setpoint one period of the schedule from the last, within the rated speed
+    assert max_setpoint_speed_ratio(received) <= 1.0
+    n = [len(setpoints(received, d)[1]) for d in P.DEVICE_IDS]
+    assert min(n) == max(n) and min(n) >= 80  # all of the schedule's ticks, none skipped
+    # what the arm did: it ended at the goal, and never moved faster than rated
+    assert np.abs(q[-1] - goal).max() <= math.radians(0.1)
+    assert np.all(np.abs(np.diff(q, axis=0)) <= P.V_MAX * 0.05 + 1e-9)  # 2 ms samples, allowing sampler jitter

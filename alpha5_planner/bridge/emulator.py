@@ -537,7 +537,9 @@ class Emulator:
         velocity_limits: custom velocity limits at power-up, ``{device_id: (min, max)}`` [rad/s].
         heartbeats: heartbeats running at power-up (left on by an earlier tool),
             ``{device_id: (hz, (packet_id, ...))}``.
-        line_rate: bytes take their time on the line (115200 baud, 10 bits a byte); False: instant.
+        line_rate: bytes take their time on the line (``baud``, 10 bits a byte); False: instant.
+        baud: the line's rate [bit/s] (the arm's 115200 by default; lower for a slow bus, e.g. a
+            half-duplex RS-485 adapter at 19200 baud).
         legacy_ids: answer SERIAL_NUMBER and MODEL_NUMBER (dropped by the current protocol).
         software_version: the firmware version SOFTWARE_VERSION reports.
         heartbeat_stoppable: let HEARTBEAT_FREQUENCY 0 stop a running heartbeat.
@@ -554,6 +556,7 @@ class Emulator:
         velocity_limits: dict | None = None,
         heartbeats: dict | None = None,
         line_rate: bool = True,
+        baud: float = 115200.0,
         legacy_ids: bool = True,
         software_version: tuple[int, int, int] = SOFTWARE_VERSION,
         heartbeat_stoppable: bool = False,
@@ -569,7 +572,10 @@ class Emulator:
                               legacy_ids=legacy_ids, heartbeat_stoppable=heartbeat_stoppable)
         self.model.position_reply = self.faults.position_reply
         self.line_rate = bool(line_rate)
-        self._byte_time = 1.0 / LINE_BYTES_PER_S if line_rate else 0.0
+        if not (math.isfinite(baud) and baud > 0):
+            raise BridgeError(f"baud must be a positive number of bits per second, got {baud!r}")
+        self.baud = float(baud)
+        self._byte_time = 10.0 / self.baud if line_rate else 0.0
         self._rx_free = self._tx_free = self._t0  # when the line in each direction is next idle
         #: Answers dropped because the line was saturated for longer than MAX_TX_BACKLOG.
         self.tx_dropped = 0
