@@ -122,11 +122,14 @@ from .episodes import (
     DODGE_RATIO,
     FIXED_SHAPES,
     REACTION_TIME,
+    RETREAT_TIME,
     Episode,
+    Retreat,
     episode_clearance,
     motion_end,
     random_episode,
     recording_clearance,
+    retreat_check,
 )
 
 __all__ = [
@@ -166,6 +169,9 @@ __all__ = [
     "load_obstacle_log",
     "motion_end",
     "random_episode",
+    "retreat_check",
+    "Retreat",
+    "RETREAT_TIME",
     "read_trailer",
     "recording_clearance",
     "run",

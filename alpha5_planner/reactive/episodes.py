@@ -36,9 +36,113 @@ class Episode:
         return motion_end(self.scene)
 
 
-#: Episode rule: a sphere is no faster than this fraction of the sideways speed the arm can give
-#: the point its track passes closest to (deepest into the arm's straight path) [-].
+#: Episode rule: a sphere closes on the arm (along the contact normal) no faster than this fraction
+#: of the speed at which the arm can retreat along that normal [-].
 DODGE_RATIO = 0.8
+
+#: Episode rule: a joint closer to its stop than it travels in this long at 0.9 of its rated speed
+#: adds to the retreat only in proportion to the room it has (a joint at its stop adds nothing) [s].
+RETREAT_TIME = 0.25
+
+#: Episode rule: the retreat is checked every this long while the sphere is within ``clearance``
+#: of the arm on its straight path (timed at 0.9 of the rated speeds) [s].
+RETREAT_STEP = 0.05
+
+
+@dataclass(frozen=True)
+class Retreat:
+    """The worst moment of the "dodgeable" rule for one sphere (see :func:`retreat_check`).
+
+    Attributes:
+        ok: the sphere's closing speed is at most DODGE_RATIO x the retreat speed at every checked moment.
+        t: the worst moment [s] (nan: the sphere never comes within the clearance).
+        q: the arm on its straight path then [rad].
+        arm_shape: the arm shape nearest the sphere then.
+        distance: sphere - arm distance then [m].
+        closing: the sphere's speed towards the arm point along the normal [m/s].
+        retreat: the arm point's best speed away along the normal, joint stops respected [m/s].
+        unconstrained: the same ignoring the joint stops [m/s].
+        blocked: joints whose retreat direction is cut by their stop (within RETREAT_TIME of travel).
+        normal_row: d(distance)/dq of the arm point along the normal [m/rad].
+    """
+
+    ok: bool
+    t: float
+    q: np.ndarray
+    arm_shape: str
+    distance: float
+    closing: float
+    retreat: float
+    unconstrained: float
+    blocked: tuple[str, ...]
+    normal_row: np.ndarray
+
+    def __str__(self) -> str:
+        if math.isnan(self.t):
+            return "the sphere never comes within the clearance of the arm's straight path"
+        stops = f"; blocked by their stops: {', '.join(self.blocked)}" if self.blocked else ""
+        return (f"at t = {self.t:.2f} s the sphere closes on {self.arm_shape} at {100 * self.closing:.1f} cm/s along the "
+                f"normal, the arm retreats at most {100 * self.retreat:.1f} cm/s ({100 * self.unconstrained:.1f} cm/s "
+                f"ignoring the stops{stops}); normal row {np.round(self.normal_row, 3).tolist()} m/rad; "
+                f"{'dodgeable' if self.ok else 'not dodgeable'} (ratio {DODGE_RATIO})")
+
+
+def retreat_check(robot: Robot, qs, qg, sphere: Obstacle, *, clearance: float = 0.03, probe=None) -> Retreat:
+    """The "dodgeable" episode rule for one moving sphere against the arm's straight path.
+
+    The arm moves from ``qs`` to ``qg`` on the straight joint path at 0.9 of its rated speeds
+    (the timing the spheres are aimed with); the sphere moves on its straight track until it
+    stops. Every :data:`RETREAT_STEP` while it is within ``clearance`` of the arm there (and
+    moving), with ``n`` the unit normal from the nearest arm point to the sphere's centre and ``J``
+    that point's Jacobian: the sphere closes at ``c = -n . v``; the arm retreats at most
+    ``sum_j |g_j| 0.9 v_max_j a_j`` with ``g = -n^T J``, where ``a_j`` in [0, 1] is the room joint
+    ``j`` has towards its stop in the retreating direction over what it travels in
+    :data:`RETREAT_TIME` (0 at its stop). The rule: ``c <= DODGE_RATIO x retreat`` at every such
+    moment. Returns the worst moment (by ``c - DODGE_RATIO x retreat``).
+    """
+    qs, qg = np.asarray(qs, float), np.asarray(qg, float)
+    kin = Kinematics(robot)
+    if probe is None:
+        probe = CollisionModel(robot, Scene([Obstacle.sphere("probe", np.zeros(3), 0.01)]), self_collision=False)
+    probe_scene = probe.scene
+    fixed = np.array([p.arm_name in FIXED_SHAPES for p in probe.pairs], dtype=bool)
+    r = float(sphere.spec["radius"])
+    vmax = np.asarray(robot.v_max, float) * 0.9
+    T = float(np.max(np.abs(qg - qs) / vmax))
+    end = float(sphere.until) if sphere.until is not None else T + 10.0
+    worst = None
+    for t in np.arange(0.0, end, RETREAT_STEP):
+        q = qs + min(t / T, 1.0) * (qg - qs) if T > 0 else qs
+        c_pos = sphere.position_at(float(t))
+        probe_scene.move("probe", c_pos)
+        D = probe.distances(q)
+        dist = np.where(fixed, np.inf, D.distance + 0.01 - r)
+        k = int(np.argmin(dist))
+        if dist[k] > clearance:
+            continue
+        pair = D.pairs[k]
+        if not pair.arm_joint:
+            continue
+        pt = D.point_arm[k]
+        n = c_pos - pt
+        n = n / max(np.linalg.norm(n), 1e-9)
+        closing = float(-n @ sphere.velocity_at(float(t)))
+        kin.update(q)
+        row = n @ kin.point_jacobian(pair.arm_joint, pt)  # d(distance)/dq: the arm point moving towards the sphere
+        g = -row  # retreat: the point moving away
+        direction = np.sign(g)
+        room = np.where(direction > 0, robot.q_max - q, q - robot.q_min)
+        a = np.clip(room / (vmax * RETREAT_TIME), 0.0, 1.0)
+        unconstrained = float(np.sum(np.abs(g) * vmax))
+        retreat = float(np.sum(np.abs(g) * vmax * a))
+        blocked = tuple(P.JOINT_NAMES[j] for j in range(P.NQ) if a[j] < 1.0 and abs(g[j]) * vmax[j] > 0.005)
+        excess = closing - DODGE_RATIO * retreat
+        if worst is None or excess > worst[0]:
+            worst = (excess, Retreat(excess <= 0.0, float(t), q.copy(), pair.arm_name, float(dist[k]), closing, retreat,
+                                     unconstrained, blocked, row.copy()))
+    if worst is None:
+        return Retreat(True, math.nan, qs.copy(), "", math.inf, 0.0, 0.0, 0.0, (), np.zeros(P.NQ))
+    return worst[1]
 
 #: Episode rule: the arm, left standing at its start, is not reached (within the start clearance)
 #: by any sphere in this long [s]: it starts at rest and needs time to get going.
@@ -51,7 +155,8 @@ FIXED_SHAPES = ("mount_tube", "turret", "shoulder_housing")
 
 def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 2),
                    speed: tuple[float, float] = (0.02, 0.08), radius: tuple[float, float] = (0.02, 0.05),
-                   clearance: float = 0.03, base_clearance: float = 0.04, travel: float = 0.3) -> Episode:
+                   clearance: float = 0.03, base_clearance: float = 0.04, travel: float = 0.3,
+                   dodge: str = "retreat") -> Episode:
     """A seeded random episode (a fixed rule of the seed; nothing is selected by how a run goes).
 
     Start and goal are uniform in the joint limits (links 5 mm apart at least, at least 0.5 rad
@@ -63,11 +168,15 @@ def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 
     not reached within a second) and the goal (where it stops) clear by ``clearance``, and its whole track keeps ``base_clearance``
     [m] from the shapes the arm cannot move away (:data:`FIXED_SHAPES`, at the start's and the
     goal's base angle): a sphere driven into the mounting tube hits it whatever the arm does.
-    And a sphere is no faster than :data:`DODGE_RATIO` (0.8) of the arm's achievable escape
-    speed where its track passes closest to the straight path (deepest penetration over 11
-    configurations of the path and the track at 1 cm): the largest speed, perpendicular to the
-    sphere's direction, that the arm point there gets from the 16 corners of 0.9 of the rated
-    joint speeds. A sphere breaking a rule is drawn again (up to 50 times), then the whole query.
+    And the sphere is dodgeable (``dodge="retreat"``, :func:`retreat_check`): whenever it is
+    within ``clearance`` of the arm on its straight path (timed at 0.9 of the rated speeds), it
+    closes along the contact normal no faster than :data:`DODGE_RATIO` (0.8) of the speed at which
+    the arm point there can retreat along that normal, with only the joint directions their stops
+    allow. (``dodge="sideways"``: the earlier rule, kept to reproduce old episodes: the speed
+    perpendicular to the sphere's direction the point deepest in the straight path gets from the
+    16 corners of 0.9 of the rated speeds, stops ignored; it admitted seeds 910 and 1005, which no
+    controller could dodge.) A sphere breaking a rule is drawn again (up to 50 times), then the
+    whole query.
 
     The default speeds (2-8 cm/s) are ones the arm can get away from: at 0.9 of the rated joint
     speeds (30 deg/s) the elbow, the slowest aimed point, moves at a median 6-8 cm/s in its two
@@ -75,6 +184,8 @@ def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 
     over random configurations, see docs/reactive.md).
     """
 
+    if dodge not in ("retreat", "sideways"):
+        raise ReactiveError(f"dodge rule {dodge!r} is not one of 'retreat', 'sideways'")
     rng = np.random.default_rng(seed)
     empty = CollisionModel(robot, Scene())
     kin = Kinematics(robot)
@@ -140,8 +251,15 @@ def random_episode(robot: Robot, seed: int, *, n_spheres: tuple[int, int] = (1, 
                 r = float(rng.uniform(*radius))
                 tc = s * T
                 start, stop = p - u * v * tc, p + u * travel
-                if track_clear_of_base(start, stop, r, qs, qg) and dodgeable(start, stop, v, u, qs, qg):
-                    spheres.append(Obstacle.sphere(f"sphere{i}", start, r, velocity=(u * v).tolist(), until=tc + travel / v))
+                if not track_clear_of_base(start, stop, r, qs, qg):
+                    continue
+                sphere = Obstacle.sphere(f"sphere{i}", start, r, velocity=(u * v).tolist(), until=tc + travel / v)
+                if dodge == "sideways":
+                    ok = dodgeable(start, stop, v, u, qs, qg)
+                else:
+                    ok = retreat_check(robot, qs, qg, sphere, clearance=clearance, probe=probe).ok
+                if ok:
+                    spheres.append(sphere)
                     break
         if len(spheres) < k:
             continue
