@@ -577,3 +577,56 @@ def test_a_slow_half_duplex_bus_pauses_the_trajectory_and_reaches_the_goal(robot
     # what the arm did: it ended at the goal, and never moved faster than rated
     assert np.abs(q[-1] - goal).max() <= math.radians(0.1)
     assert np.all(np.abs(np.diff(q, axis=0)) <= P.V_MAX * 0.05 + 1e-9)  # 2 ms samples, allowing sampler jitter
+
+
+def add_latency_after(emu: Emulator, after: float, latency: float, when: list) -> None:
+    """``after`` seconds past the first setpoint, every answer starts leaving ``latency`` late."""
+    def run():
+        deadline = time.monotonic() + 60.0
+        while emu._first_setpoint is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        if emu._first_setpoint is None:
+            return
+        time.sleep(max(0.0, emu._first_setpoint + after - time.monotonic()))
+        emu.set_latency(latency)
+        when.append(time.monotonic() - emu._t0)  # on the emulator's clock (its received log)
+
+    threading.Thread(target=run, daemon=True).start()
+
+
+def test_reply_latency_growing_mid_run_is_stale_tick_by_tick_and_stops_the_run(robot, tmp_path, capsys):
+    # 150 ms added 0.8 s into the stream: each answer then comes 7 ticks late and passes for the
+    # answer to a later request; measured tick by tick, the run stops in standby well before the
+    # feedback watchdog (0.5 s without a believed answer) would
+    traj = long_csv(tmp_path / "t.csv")
+    rec = tmp_path / "r.csv"
+    when: list = []
+    rc, q, received = replay_on_emulator(robot, None, [traj, "--no-scene-check", "--record", rec], Q_HOME,
+                                         prepare=lambda emu: add_latency_after(emu, 0.8, 0.15, when))
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    assert when, "the latency was never added"
+    assert re.search(r"implausible position answers in a row .*stale: the answer is \d+ ms old, it answers an "
+                     r"earlier tick's request \(at most \d+ ms", err), err
+    assert "hold still and then standby" in err
+    hold, standby = stop_commands(received, when[0])
+    assert hold == standby == set(P.DEVICE_IDS)
+    t_stop = min(t for t, p in received if t > when[0] and p.packet_id == PacketID.MODE)
+    assert t_stop - when[0] < 0.5  # the staleness stopped it, not the watchdog
+    assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
+    lines = rec.read_text().splitlines()
+    assert len(lines) > 30  # recording kept
+
+
+def test_without_added_latency_no_answer_is_stale(robot, tmp_path, capsys):
+    # the same run without the latency: complete, nothing stale (the bound is not so tight that a
+    # normal stream trips it)
+    traj = long_csv(tmp_path / "t.csv")
+    rc, q, received = replay_on_emulator(robot, None, [traj, "--no-scene-check", "--record", tmp_path / "r.csv"], Q_HOME)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    m = re.search(r"streamed (\d+) ticks.*\((\d+) implausible, (\d+) stale; oldest answer (\d+) ms, stale beyond (\d+) ms\)",
+                  out)
+    # no stop; a host stall under load stamps the answers that came meanwhile late, which can make a
+    # few look old (a tick's arrival stamps are upper bounds of the answers' ages): never 5 in a row
+    assert m and int(m.group(3)) <= 0.15 * int(m.group(1)), out

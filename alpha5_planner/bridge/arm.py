@@ -11,6 +11,7 @@ and the replay streaming (:func:`~.streamer.stream`). Its implementations:
 
 from __future__ import annotations
 
+import collections
 import math
 import time
 from collections.abc import Sequence
@@ -119,7 +120,7 @@ class BridgeArm:
 
     def __init__(self, transport, *, device_ids: Sequence[int] = P.DEVICE_IDS, reply_timeout: float | None = None,
                  feedback_timeout: float = 0.3, guard=None, max_reply_age: float | None = 0.08,
-                 max_implausible: int = 5) -> None:
+                 max_implausible: int = 5, period: float | None = None) -> None:
         from ..exceptions import ImplausibleFeedbackError
         from .schedule import plausible_reply
         from .safety import SafetyGuard
@@ -146,12 +147,81 @@ class BridgeArm:
         self._last_sent = self._last_time - 1.0  # the start-up reads: retried, up to a second ago
         #: the slowest answer to a lone request at connect [s]
         self.reply_age = self._measure_reply_age() if max_reply_age is not None else math.nan
+        if getattr(transport, "half_duplex", False) and math.isfinite(self.reply_age):
+            # one request at a time: each answer is awaited before the next request goes out (an
+            # earlier answer still coming would be taken for the next one's, stale), the first
+            # behind the tick's setpoints on the line, at the line speed measured at connect
+            from .arm_info import exchange_line_time
+
+            slowdown = max(1.0, self.reply_age / exchange_line_time(1))
+            self.reply_timeout = max(self.reply_timeout,
+                                     2.0 * self.reply_age + exchange_line_time(0, len(self.device_ids)) * slowdown)
         self.missed = 0
         self.implausible = 0
+        #: answers older than :attr:`stale_age` (counted in :attr:`implausible` too), and unanswered
+        #: requests given up as lost after :attr:`expire` [s]
+        self.stale = 0
+        self.lost = 0
+        #: the age of the last believed reading and the oldest one seen [s] (nan before a tick)
+        self.last_age = math.nan
+        self.worst_age = math.nan
+        self.stale_age, self.expire = self._stale_bound(period)
+        self._outstanding = {d: collections.deque() for d in self.device_ids}
+        self._seen = {d: self.transport.arrivals(d, PacketID.POSITION)[0] if self.stale_age is not None else 0
+                      for d in self.device_ids}
         self._implausible_run = 0
         self.last_problem = ""
         self.fresh = True
         self.quiet: tuple[int, ...] = ()
+
+    def _stale_bound(self, period):
+        """The per-tick staleness bound and the time after which an unanswered request is lost [s].
+
+        An answer to this tick's request is never stale. One attributed to an earlier tick's
+        request (:meth:`_ages`) is stale when older than a period plus the tick's line time: an
+        answer lost on the line shifts the attribution by one request, one period (not stale);
+        a reply latency beyond the bound makes every answer stale. The tick's line time is the bytes of one exchange (the
+        setpoints, the requests, the answers: :func:`~.arm_info.exchange_line_time`) at the line
+        speed measured at connect (the slowest lone request's answer over that request's and
+        answer's bytes, at least the arm's 115200 baud). A request unanswered after twice the bound
+        plus a period is given up as lost (an answer to it would have been stale anyway).
+        None without a ``period`` or without the connect measurement (per-tick staleness off).
+        """
+        if period is None or not math.isfinite(self.reply_age) or not hasattr(self.transport, "arrivals"):
+            return None, None
+        from .arm_info import exchange_line_time
+
+        n = len(self.device_ids)
+        slowdown = max(1.0, self.reply_age / exchange_line_time(1))
+        bound = period + exchange_line_time(n, n) * slowdown
+        return bound, 2.0 * bound + period
+
+    def _ages(self, sent: float, arrived) -> tuple[np.ndarray, np.ndarray]:
+        """Each device's answer in this exchange: its age [s] and whether it answers an earlier
+        tick's request. Requests are answered in order and the protocol has no sequence numbers, so
+        an answer is attributed to the oldest request of that device still unanswered; its age is
+        its arrival less that request's send time (an answer to this exchange's own request is as
+        old as the exchange, however long a slow bus or a busy host make it)."""
+        ages = np.zeros(len(self.device_ids))
+        earlier = np.zeros(len(self.device_ids), dtype=bool)
+        oldest = 0.0  # the oldest answer to an earlier tick's request that came since the last exchange
+        for i, d in enumerate(self.device_ids):
+            pending = self._outstanding[d]
+            pending.append(sent)
+            count, times = self.transport.arrivals(d, PacketID.POSITION, since=self._seen[d])
+            self._seen[d] = count
+            for a in times:
+                while pending and a - pending[0] > self.expire:
+                    pending.popleft()
+                    self.lost += 1
+                if not pending:
+                    continue  # nobody asked: a heartbeat, or the answer to a request given up as lost
+                asked = pending.popleft()
+                if asked < sent:
+                    oldest = max(oldest, a - asked)
+                if a == arrived[i]:
+                    ages[i], earlier[i] = a - asked, asked < sent
+        return ages, earlier, oldest
 
     def _measure_reply_age(self, probes: int = 3, quiet: float = 0.25) -> float:
         """Time a device takes to answer a lone request [s]; raise if over ``max_reply_age``.
@@ -193,6 +263,15 @@ class BridgeArm:
         answers, arrived = self.transport.request_many(self._queries, timeout=self.reply_timeout,
                                                        extra=list(packets), return_times=True)
         got = [a.get(PacketID.POSITION) for a in answers]
+        ages = self._ages(sent, arrived) if self.stale_age is not None else None  # every request counts, answered or not
+        if ages is not None and ages[2] > self.stale_age:
+            # answers (used or not, in this exchange or between) to earlier ticks' requests, too old:
+            # the line's answers are late, whatever this tick's completeness
+            self.stale += 1
+            self.worst_age = ages[2] if math.isnan(self.worst_age) else max(self.worst_age, ages[2])
+            return self._unbelieved(f"stale: the answer is {1000 * ages[2]:.0f} ms old, it answers an earlier "
+                                    f"tick's request (at most {1000 * self.stale_age:.0f} ms: a period plus "
+                                    "the tick's line time)")
         if any(g is None for g in got):
             self.missed += 1
             self.quiet = tuple(d for d, g in zip(self.device_ids, got) if g is None)
@@ -201,25 +280,34 @@ class BridgeArm:
         self.quiet = ()
         q = np.array([g.floats()[0] for g in got])
         when = float(np.max(arrived))
+        if ages is not None:
+            age = float(ages[0].max())
+            self.worst_age = age if math.isnan(self.worst_age) else max(self.worst_age, age)
+            self.last_age = age
         # the last believed reading was measured no earlier than its request went out, this one no
         # later than it arrived: the joints moved for at most that long (a stalled host, whose
         # stamps come late, never makes a real motion look too fast)
         ok, why = plausible_reply(q, q_prev=self.last, dt=when - self._last_sent)
         if not ok:
-            self.implausible += 1
-            self._implausible_run += 1
-            self.last_problem = why
-            self.fresh = False
-            if self._implausible_run >= self.max_implausible:
-                raise ImplausibleFeedbackError(
-                    f"{self._implausible_run} implausible position answers in a row ({self.implausible} in all): {why}")
-            return None, math.nan
+            return self._unbelieved(why)
         self._implausible_run = 0
         self.fresh = True
         self.last = q
         self._last_time = when
         self._last_sent = sent
         return self.last.copy(), float(np.mean(arrived))
+
+    def _unbelieved(self, why: str):
+        from ..exceptions import ImplausibleFeedbackError
+
+        self.implausible += 1
+        self._implausible_run += 1
+        self.last_problem = why
+        self.fresh = False
+        if self._implausible_run >= self.max_implausible:
+            raise ImplausibleFeedbackError(
+                f"{self._implausible_run} implausible position answers in a row ({self.implausible} in all): {why}")
+        return None, math.nan
 
     def read(self) -> np.ndarray:
         if self.exchange()[0] is None:

@@ -629,6 +629,13 @@ class Emulator:
             for d in (devs if dev == BROADCAST else (dev,)):
                 self.model.set_hardware_status(d, hardware_status_bytes(*names), self._t0)
 
+    def set_latency(self, latency: float) -> None:
+        """From now on every answer leaves ``latency`` [s] late (a reply latency that grows mid-run)."""
+        import dataclasses
+
+        with self._lock:
+            self.faults = dataclasses.replace(self.faults, latency=float(latency))  # validated by Faults
+
     def set_fault(self, device_id: int, *names: str) -> None:
         """Set (or with no names, clear) a device's HARDWARE_STATUS flags now."""
         with self._lock:

@@ -133,6 +133,9 @@ class StreamResult:
         max_tracking_error: largest tracking error measured (see the module docstring) [rad].
         implausible: answers dropped as implausible or stale.
         check: the pre-flight :class:`~alpha5_planner.execution.ExecutionCheck`.
+        stale: answers dropped as stale (older than ``stale_age``; counted in ``implausible`` too).
+        worst_reply_age: the oldest answer measured, tick by tick [s].
+        stale_age: the staleness bound: a period plus the tick's line time at the measured line speed [s].
     """
 
     samples: int
@@ -147,6 +150,9 @@ class StreamResult:
     max_tracking_error: float = 0.0
     implausible: int = 0
     check: object = None
+    stale: int = 0
+    worst_reply_age: float = math.nan
+    stale_age: float = math.nan
 
 
 def with_approach(traj: Trajectory, q_now, speed_fraction: float = 0.5) -> Trajectory:
@@ -235,7 +241,7 @@ def stream(
     period = cfg.period
     arm = BridgeArm(transport, device_ids=device_ids, reply_timeout=cfg.reply_timeout or 0.8 * period,
                     feedback_timeout=cfg.feedback_timeout, guard=guard, max_reply_age=cfg.max_reply_age,
-                    max_implausible=cfg.max_implausible)
+                    max_implausible=cfg.max_implausible, period=period)
     q_now = arm.last
     schedule, checked = prepare(traj, q_now, check, config=cfg, approach=approach, limits=limits,
                                 arm_position_limits=arm_position_limits, arm_velocity_limits=arm_velocity_limits)
@@ -320,4 +326,7 @@ def stream(
         max_tracking_error=worst_tracking,
         implausible=arm.implausible,
         check=checked,
+        stale=arm.stale,
+        worst_reply_age=arm.worst_age,
+        stale_age=arm.stale_age if arm.stale_age is not None else math.nan,
     )

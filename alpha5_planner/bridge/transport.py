@@ -158,6 +158,8 @@ class Transport:
         self._lock = threading.Lock()  # waiters, latest, echo queue, counters
         self._waiters: list[_Waiter] = []
         self._latest: dict[tuple[int, int], tuple[float, Packet]] = {}
+        #: every packet's arrival, by (device, packet id): (count, the last 256 arrival times)
+        self._arrivals: dict[tuple[int, int], list] = {}
         self._echo: collections.deque[tuple[float, Packet]] = collections.deque()
         self._sent = 0
         self._echoes_dropped = 0
@@ -305,6 +307,9 @@ class Transport:
         if p is None:
             return
         self._latest[(p.device_id, p.packet_id)] = (now, p)
+        seen = self._arrivals.setdefault((p.device_id, p.packet_id), [0, collections.deque(maxlen=256)])
+        seen[0] += 1
+        seen[1].append(now)
         wanted = False
         for w in self._waiters:
             if w.device_id == p.device_id and p.packet_id in w.needed:
@@ -327,6 +332,14 @@ class Transport:
         """The last packet of this kind from this device and its arrival time (``time.monotonic``)."""
         with self._lock:
             return self._latest.get((device_id, int(packet_id)))
+
+    def arrivals(self, device_id: int, packet_id: int, since: int = 0) -> tuple[int, list[float]]:
+        """How many packets of this kind came from this device so far, and the arrival times
+        (``time.monotonic``) of those numbered after ``since`` (the last 256 at most), oldest first."""
+        with self._lock:
+            count, times = self._arrivals.get((device_id, int(packet_id)), (0, ()))
+            new = min(max(count - since, 0), len(times))
+            return count, list(times)[len(times) - new:]
 
     def _check_alive(self) -> None:
         if self._failure is not None:

@@ -265,7 +265,8 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
 
     paused = f"; {result.late} late ticks paused the trajectory {result.paused:.2f} s" if result.late else ""
     print(f"streamed {result.ticks} ticks at {config.rate_hz:g} Hz in {result.duration:.2f} s, "
-          f"{result.missed} without a plausible answer ({result.implausible} implausible){paused}; "
+          f"{result.missed} without a plausible answer ({result.implausible} implausible, {result.stale} stale; "
+          f"oldest answer {1000 * result.worst_reply_age:.0f} ms, stale beyond {1000 * result.stale_age:.0f} ms){paused}; "
           f"{result.samples} samples in {record}; largest tracking error "
           f"{np.degrees(result.max_tracking_error):.2f} deg")
     rec = load_recording(record)
