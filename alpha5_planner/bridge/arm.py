@@ -167,6 +167,7 @@ class BridgeArm:
         self.worst_age = math.nan
         self.stale_age, self.expire = self._stale_bound(period)
         self._outstanding = {d: collections.deque() for d in self.device_ids}
+        self._given_up: dict[int, float | None] = {d: None for d in self.device_ids}
         self._seen = {d: self.transport.arrivals(d, PacketID.POSITION)[0] if self.stale_age is not None else 0
                       for d in self.device_ids}
         self._implausible_run = 0
@@ -212,10 +213,12 @@ class BridgeArm:
             self._seen[d] = count
             for a in times:
                 while pending and a - pending[0] > self.expire:
-                    pending.popleft()
+                    self._given_up[d] = pending.popleft()
                     self.lost += 1
-                if not pending:
-                    continue  # nobody asked: a heartbeat, or the answer to a request given up as lost
+                if not pending or pending[0] > a:  # no request of this device out when it came
+                    if self._given_up[d] is not None:  # the answer to a request given up as lost: older still
+                        oldest = max(oldest, a - self._given_up[d])
+                    continue  # else nobody asked: a heartbeat
                 asked = pending.popleft()
                 if asked < sent:
                     oldest = max(oldest, a - asked)
