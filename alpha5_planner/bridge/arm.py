@@ -168,6 +168,10 @@ class BridgeArm:
         self.stale_age, self.expire = self._stale_bound(period)
         self._outstanding = {d: collections.deque() for d in self.device_ids}
         self._given_up: dict[int, float | None] = {d: None for d in self.device_ids}
+        self.period = period
+        #: exchanges whose ages were not judged because the host itself was away
+        self.host_away = 0
+        self._last_done = time.monotonic()
         self._seen = {d: self.transport.arrivals(d, PacketID.POSITION)[0] if self.stale_age is not None else 0
                       for d in self.device_ids}
         self._implausible_run = 0
@@ -267,14 +271,15 @@ class BridgeArm:
                                                        extra=list(packets), return_times=True)
         got = [a.get(PacketID.POSITION) for a in answers]
         ages = self._ages(sent, arrived) if self.stale_age is not None else None  # every request counts, answered or not
-        if ages is not None and ages[2] > self.stale_age:
-            # answers (used or not, in this exchange or between) to earlier ticks' requests, too old:
-            # the line's answers are late, whatever this tick's completeness
-            self.stale += 1
-            self.worst_age = ages[2] if math.isnan(self.worst_age) else max(self.worst_age, ages[2])
-            return self._unbelieved(f"stale: the answer is {1000 * ages[2]:.0f} ms old, it answers an earlier "
-                                    f"tick's request (at most {1000 * self.stale_age:.0f} ms: a period plus "
-                                    "the tick's line time)")
+        done = time.monotonic()
+        # a host that was away (between exchanges, or during this one) stamps what came meanwhile
+        # late: its ages are not the line's, and are not judged this tick
+        away = (sent - self._last_done > 2.0 * self.period + self.reply_timeout if self.period else False) or \
+            done - sent > 2.0 * self.reply_timeout + (self.period or 0.0)
+        self._last_done = done
+        if away:
+            self.host_away += 1
+            ages = None
         if any(g is None for g in got):
             self.missed += 1
             self.quiet = tuple(d for d, g in zip(self.device_ids, got) if g is None)
@@ -286,6 +291,12 @@ class BridgeArm:
         if ages is not None:
             age = float(ages[0].max())
             self.worst_age = age if math.isnan(self.worst_age) else max(self.worst_age, age)
+            if np.any(ages[1] & (ages[0] > self.stale_age)):  # the reading used answers an earlier tick's request
+                old = float(ages[0][ages[1]].max())
+                self.stale += 1
+                return self._unbelieved(f"stale: the answer is {1000 * old:.0f} ms old, it answers an earlier "
+                                        f"tick's request (at most {1000 * self.stale_age:.0f} ms: a period plus "
+                                        "the tick's line time)")
             self.last_age = age
         # the last believed reading was measured no earlier than its request went out, this one no
         # later than it arrived: the joints moved for at most that long (a stalled host, whose
