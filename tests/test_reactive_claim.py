@@ -1,4 +1,6 @@
-"""The reactive mode's safety claim over 1,000 seeded episodes of the documented rules (slow, opt-in).
+"""The reactive mode's safety claim over 1,000 seeded episodes of the documented rules (slow, opt-in),
+and the "dodgeable" rule (the retreat along the contact normal, the joints' stops respected) that
+excludes the episodes no controller could dodge (fast).
 
 ``python scripts/reactive_batch.py --episodes 1000 --seed 0`` is the same batch as a script, with
 a progress bar and a table. Contact is judged over the whole episode by an independent dense check
