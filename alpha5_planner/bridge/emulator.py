@@ -14,7 +14,9 @@ and the example clients in ``bplprotocol/examples``):
   speed-limited dynamics: in position mode a proportional loop (``position_gain`` [1/s]) whose
   speed is capped at the rated speed and whose acceleration is capped at ``position_gain`` times
   the rated speed (full speed in one time constant, the least that never overshoots); in velocity
-  mode the demand is clamped to the rated speed and the joint stops at its travel limits;
+  mode the demand is clamped to the rated speed and the joint stops at its travel limits; that
+  ideal loop is the default, and ``controller=MotorController()`` replaces it on the four rotary
+  joints with a motor-like one (deadband with hysteresis, stiction; see :class:`MotorController`);
 - an out-of-limit POSITION setpoint is ignored (the mode does not change either);
 - MODE: STANDBY and DISABLE stop the joint (it decelerates and holds); POSITION holds where it
   is; VELOCITY starts at zero demand. In DISABLE every control packet is ignored until a MODE;
@@ -154,6 +156,67 @@ class Faults:
 POSITION_REPLIES = ("ok", "long", "nan", "far")
 
 
+@dataclass(frozen=True)
+class MotorController:
+    """A position loop closer to a geared DC motor's than the ideal one (rotary joints only).
+
+    The arm's firmware loop is not documented (the SDK gives only the POSITION / VELOCITY_LIMITS
+    packets), so the values are assumptions, chosen as plausible for a small geared servo; the
+    thesis's account of its arm ("the motors perpetually activate and deactivate" on small steps
+    of reference, chapter 6) is what the deadband and the stiction stand for. In POSITION mode:
+
+    - the speed command is ``gain * error``, capped at the joint's velocity limits in force and
+      at ``sqrt(2 * accel * |error|)`` (the speed it can still stop from before the target), and
+      the speed changes at most ``accel`` per second;
+    - deadband with hysteresis: once ``|error| < deadband`` the motor switches off (the joint
+      stops and holds); it switches on again only when ``|error| > restart``;
+    - stiction: a command slower than ``stiction_speed`` does not move the joint, and a moving
+      joint slower than that stops (friction); so the joint either stands or moves at that speed
+      or faster.
+
+    Attributes:
+        gain: proportional gain of the position loop [1/s].
+        accel: acceleration limit [rad/s^2].
+        deadband: the motor switches off within this error [rad].
+        restart: the motor switches on again beyond this error [rad] (>= deadband).
+        stiction_speed: the slowest speed at which a joint moves [rad/s].
+    """
+
+    gain: float = 30.0
+    accel: float = 10.0
+    deadband: float = math.radians(0.2)
+    restart: float = math.radians(0.5)
+    stiction_speed: float = math.radians(2.0)
+
+    def __post_init__(self) -> None:
+        for name in ("gain", "accel"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise BridgeError(f"motor controller {name} must be a positive number, got {v!r}")
+        for name in ("deadband", "restart", "stiction_speed"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise BridgeError(f"motor controller {name} must be 0 or more, got {v!r}")
+        if self.restart < self.deadband:
+            raise BridgeError(f"motor controller restart ({self.restart!r} rad) must be at least the deadband "
+                              f"({self.deadband!r} rad): the motor switches on again beyond restart")
+
+
+#: ``controller=`` names: "ideal" (the default proportional loop) or "motor" (:class:`MotorController()`).
+CONTROLLERS = ("ideal", "motor")
+
+
+def as_controller(controller) -> MotorController | None:
+    """``None`` / "ideal" -> None (the ideal loop); "motor" -> MotorController(); a MotorController as is."""
+    if controller is None or controller == "ideal":
+        return None
+    if controller == "motor":
+        return MotorController()
+    if isinstance(controller, MotorController):
+        return controller
+    raise BridgeError(f"controller must be one of {', '.join(CONTROLLERS)} or a MotorController, got {controller!r}")
+
+
 @dataclass
 class DeviceState:
     """One emulated device (mutable: it is the emulator's internal state). SI (jaws: mm)."""
@@ -177,6 +240,7 @@ class DeviceState:
     factory_v: float = math.nan  # the rated speed; NaN: the power-up v_max
     hardware_status: bytes = bytes(4)
     next_status: float = math.inf
+    motor_off: bool = True  # MotorController: the motor switched off (at rest, or inside the deadband)
 
     def __post_init__(self) -> None:
         if math.isnan(self.v_min):
@@ -216,7 +280,8 @@ class ArmModel:
     """The devices and their dynamics, with time passed in (no I/O, no threads).
 
     ``handle(packet, now)`` applies a received packet and returns the answers; ``heartbeats(now)``
-    the unasked packets that are due. ``position_gain`` [1/s] is the position loop's gain.
+    the unasked packets that are due. ``position_gain`` [1/s] is the position loop's gain;
+    ``controller`` a :class:`MotorController` for the rotary joints (None: the ideal loop).
     """
 
     def __init__(
@@ -228,9 +293,12 @@ class ArmModel:
         software_version: tuple[int, int, int] = SOFTWARE_VERSION,
         legacy_ids: bool = True,
         heartbeat_stoppable: bool = False,
+        controller: MotorController | None = None,
     ) -> None:
         self.devices = devices
         self.position_gain = float(position_gain)
+        #: The rotary joints' position loop: None the ideal one, else a :class:`MotorController`.
+        self.controller = as_controller(controller)
         self._t = now
         self.software_version = tuple(int(x) for x in software_version)
         self.legacy_ids = bool(legacy_ids)
@@ -259,6 +327,11 @@ class ArmModel:
         self._t = now
 
     def _step(self, d: DeviceState, dt: float) -> None:
+        if self.controller is not None and d.device_id in P.DEVICE_IDS:
+            if d.mode in (Mode.POSITION, Mode.POSITION_HOLD):
+                self._motor_step(d, dt, self.controller)
+                return
+            d.motor_off = True  # out of position mode: the loop starts again from rest
         if d.mode in (Mode.POSITION, Mode.POSITION_HOLD):
             err = d.target_position - d.position
             # with accel >= gain * rated speed the proportional part's deceleration (gain * v) is
@@ -275,6 +348,29 @@ class ArmModel:
             v_des = 0.0
         dv = max(-d.accel * dt, min(d.accel * dt, v_des - d.velocity))
         d.velocity += dv
+        d.position += d.velocity * dt
+        if d.position < d.factory_pos_min or d.position > d.factory_pos_max:  # the hard stop
+            d.position = min(max(d.position, d.factory_pos_min), d.factory_pos_max)
+            d.velocity = 0.0
+
+    @staticmethod
+    def _motor_step(d: DeviceState, dt: float, c: MotorController) -> None:
+        """One step of :class:`MotorController`'s position loop (see there)."""
+        err = d.target_position - d.position
+        if d.motor_off and abs(err) > c.restart:
+            d.motor_off = False
+        elif not d.motor_off and abs(err) < c.deadband:
+            d.motor_off = True
+        if d.motor_off:
+            v_des = 0.0
+        else:
+            v_des = math.copysign(min(c.gain * abs(err), math.sqrt(2 * c.accel * abs(err))), err)
+            v_des = max(min(d.v_min, 0.0), min(max(d.v_max, 0.0), v_des))
+            if abs(v_des) < c.stiction_speed:
+                v_des = 0.0
+        d.velocity += max(-c.accel * dt, min(c.accel * dt, v_des - d.velocity))
+        if abs(d.velocity) < c.stiction_speed and abs(v_des) < c.stiction_speed:
+            d.velocity = 0.0  # friction holds it: too slow to move
         d.position += d.velocity * dt
         if d.position < d.factory_pos_min or d.position > d.factory_pos_max:  # the hard stop
             d.position = min(max(d.position, d.factory_pos_min), d.factory_pos_max)
@@ -541,6 +637,9 @@ class Emulator:
         legacy_ids: answer SERIAL_NUMBER and MODEL_NUMBER (dropped by the current protocol).
         software_version: the firmware version SOFTWARE_VERSION reports.
         heartbeat_stoppable: let HEARTBEAT_FREQUENCY 0 stop a running heartbeat.
+        controller: the rotary joints' position loop: "ideal" or None (the proportional loop of
+            ``position_gain``, the default), "motor" or a :class:`MotorController` (deadband with
+            hysteresis, stiction; ``position_gain`` then applies to the jaws only).
     """
 
     def __init__(
@@ -557,6 +656,7 @@ class Emulator:
         legacy_ids: bool = True,
         software_version: tuple[int, int, int] = SOFTWARE_VERSION,
         heartbeat_stoppable: bool = False,
+        controller: MotorController | str | None = None,
     ) -> None:
         self.faults = faults or Faults()
         self._t0 = time.monotonic()
@@ -566,7 +666,8 @@ class Emulator:
             raise BridgeError(f"software_version is 3 numbers 0..255, got {software_version!r}")
         self.model = ArmModel(default_devices(initial_q, position_gain=position_gain),
                               position_gain=position_gain, now=self._t0, software_version=software_version,
-                              legacy_ids=legacy_ids, heartbeat_stoppable=heartbeat_stoppable)
+                              legacy_ids=legacy_ids, heartbeat_stoppable=heartbeat_stoppable,
+                              controller=as_controller(controller))
         self.model.position_reply = self.faults.position_reply
         self.line_rate = bool(line_rate)
         self._byte_time = 1.0 / LINE_BYTES_PER_S if line_rate else 0.0
