@@ -142,3 +142,29 @@ def test_emulator_takes_the_controller():
         assert emu.model.controller is None
     with pytest.raises(BridgeError, match="controller"):
         Emulator(initial_q=Q0, controller="fast")
+
+
+def test_alpha5_emulate_controller_motor(capsys):
+    """``alpha5 emulate --controller motor``: over the line, a small step is held, a larger one moves."""
+    import time
+
+    from alpha5_planner.bridge.emulator import EmulatorProcess
+    from alpha5_planner.bridge.transport import Transport
+    from alpha5_planner.cli import main
+
+    def position(tr, dev):
+        return tr.request_many([(dev, (pr.PacketID.POSITION,))], timeout=0.5)[0][pr.PacketID.POSITION].floats()[0]
+
+    args = ["--pty", "--initial-q", "5", "90", "125", "0", "--deg", "--controller", "motor", "--motor-restart", "1.0"]
+    with EmulatorProcess(args) as emu:
+        with Transport(emu.path) as tr:
+            x0 = position(tr, 0x04)
+            tr.send(pr.position_packet(0x04, x0 + D(0.8)))  # below the 1 deg restart given: held
+            time.sleep(0.4)
+            assert position(tr, 0x04) == pytest.approx(x0, abs=1e-6)
+            tr.send(pr.position_packet(0x04, x0 + D(1.5)))  # beyond it: moves, stops inside the deadband
+            time.sleep(0.6)
+            assert 0 <= x0 + D(1.5) - position(tr, 0x04) < MOTOR.deadband + 1e-6
+    assert main(["emulate", "--pty", "--duration", "0.1", "--controller", "motor", "--motor-deadband", "2",
+                 "--motor-restart", "1", "--deg"]) == 2
+    assert "restart" in capsys.readouterr().err

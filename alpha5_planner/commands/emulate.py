@@ -9,6 +9,8 @@ The arm can be set up at power-up as an earlier tool might have left it: custom 
 heartbeats left on (``--heartbeat``), a hardware fault (``--fault encoder@4``: HARDWARE_STATUS sent
 unasked at 1 Hz), current firmware that no longer answers SERIAL_NUMBER / MODEL_NUMBER
 (``--no-legacy-ids``). The line runs at 115200 baud (``--instant-line`` turns that off).
+``--controller motor`` replaces the ideal position loop of the rotary joints with a motor-like one
+(deadband with hysteresis, stiction: ``bridge.emulator.MotorController``).
 """
 
 from __future__ import annotations
@@ -31,6 +33,20 @@ def add_arguments(parser) -> None:
     add_deg_flag(parser)
     parser.add_argument("--position-gain", type=float, default=10.0, metavar="PER_S",
                         help="gain of the emulated position loop [1/s] (default 10)")
+    motor = parser.add_argument_group("position loop of the rotary joints")
+    motor.add_argument("--controller", choices=("ideal", "motor"), default="ideal",
+                       help="ideal: the proportional loop of --position-gain (default); motor: a motor-like loop "
+                       "with deadband (hysteresis) and stiction, set by the --motor-* options")
+    motor.add_argument("--motor-gain", type=float, default=30.0, metavar="PER_S",
+                       help="motor: position loop gain [1/s] (default 30)")
+    motor.add_argument("--motor-accel", type=float, default=None, metavar="A",
+                       help="motor: acceleration limit [rad/s^2; deg/s^2 with --deg] (default 10 rad/s^2)")
+    motor.add_argument("--motor-deadband", type=float, default=None, metavar="E",
+                       help="motor: the motor switches off within this error [rad; deg with --deg] (default 0.2 deg)")
+    motor.add_argument("--motor-restart", type=float, default=None, metavar="E",
+                       help="motor: ... and on again beyond this error [rad; deg with --deg] (default 0.5 deg)")
+    motor.add_argument("--motor-stiction", type=float, default=None, metavar="V",
+                       help="motor: slowest speed a joint moves at [rad/s; deg/s with --deg] (default 2 deg/s)")
     faults = parser.add_argument_group("fault injection (for tests)")
     faults.add_argument("--drop-rate", type=float, default=0.0, metavar="P",
                         help="probability that each transmitted byte is lost (default 0)")
@@ -112,6 +128,22 @@ def _settings(args):
     return limits, heartbeats, hardware, version
 
 
+def _controller(args):
+    """The --controller and --motor-* options as None (ideal) or a MotorController."""
+    import math
+
+    from ..bridge.emulator import MotorController
+
+    if args.controller == "ideal":
+        return None
+    k = math.radians(1) if args.deg else 1.0
+    base = MotorController()
+    pick = lambda v, default: default if v is None else v * k  # noqa: E731
+    return MotorController(gain=args.motor_gain, accel=pick(args.motor_accel, base.accel), deadband=pick(args.motor_deadband, base.deadband),
+                           restart=pick(args.motor_restart, base.restart),
+                           stiction_speed=pick(args.motor_stiction, base.stiction_speed))
+
+
 def run(args) -> int:
     from ..bridge.emulator import Emulator, Faults
     from ..exceptions import BridgeError
@@ -126,7 +158,8 @@ def run(args) -> int:
                        position_gain=args.position_gain, position_limits=limits["position_limits"],
                        velocity_limits=limits["velocity_limits"], heartbeats=heartbeats,
                        line_rate=not args.instant_line, legacy_ids=not args.no_legacy_ids,
-                       software_version=version, heartbeat_stoppable=args.heartbeat_stoppable)
+                       software_version=version, heartbeat_stoppable=args.heartbeat_stoppable,
+                       controller=_controller(args))
     except BridgeError as e:
         print(f"alpha5 emulate: error: {e}", file=sys.stderr)
         return 2
