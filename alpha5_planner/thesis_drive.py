@@ -16,6 +16,12 @@ joint at a time is sent to ``pi`` and the next reference is pushed once the arm 
 figure 5.51): the times the measured joint speed falls below ``low`` times its typical moving
 speed and rises above ``high`` times it again (hysteresis), not counting the final stop.
 
+:class:`JointProbe` samples an emulator's joints directly (its state, not over the line) at a
+fixed rate in a thread, so that stops shorter than the driver's own sampling period are seen:
+with the emulator's motor-like position loop (``bridge.emulator.MotorController``) the arm can
+reach each reference and stand still before the driver's next tick, which the driver's own
+samples, one a tick, never show.
+
 This is not the project's way: :func:`alpha5_planner.bridge.streamer.stream` streams a timed
 trajectory at a fixed rate with velocity feed-forward. It is here to reproduce the thesis.
 """
@@ -148,6 +154,51 @@ def joint_reference_test(transport, *, tolerance: float = math.radians(0.5), rat
         refs.append(q)
     return threshold_drive(transport, np.array(refs), tolerance, rate_hz=rate_hz, timeout=timeout, hold=0.5,
                            device_ids=device_ids)
+
+
+class JointProbe:
+    """Samples ``emulator.joint_positions()`` every ``1 / rate_hz`` s in a thread, as a context manager.
+
+    ``t`` [s] (``time.monotonic()`` minus ``t0``, default the probe's start) and ``q`` [rad], N x 4.
+    """
+
+    def __init__(self, emulator, rate_hz: float = 200.0, t0: float | None = None) -> None:
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise BridgeError(f"the probe's rate_hz must be a positive number of Hz, got {rate_hz!r}")
+        import threading
+
+        self._emu, self._period = emulator, 1.0 / rate_hz
+        self.t0 = time.monotonic() if t0 is None else t0
+        self._ts: list[float] = []
+        self._qs: list[np.ndarray] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="joint-probe", daemon=True)
+
+    def _run(self) -> None:
+        n = 0
+        start = time.monotonic()
+        while not self._stop.is_set():
+            q = self._emu.joint_positions()
+            self._ts.append(time.monotonic() - self.t0)
+            self._qs.append(q)
+            n += 1
+            self._stop.wait(max(0.0, start + n * self._period - time.monotonic()))
+
+    def __enter__(self) -> JointProbe:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    @property
+    def t(self) -> np.ndarray:
+        return np.array(self._ts)
+
+    @property
+    def q(self) -> np.ndarray:
+        return np.array(self._qs).reshape(-1, P.NQ)
 
 
 def joint_speed(t, q) -> tuple[np.ndarray, np.ndarray]:

@@ -111,11 +111,18 @@ def plot_arm_run(runs: dict, out, goal=None, joint_names=("base", "shoulder", "e
         ax.set_ylabel("joint [deg]")
         ax.legend(fontsize=7)
         ax = axes[1, k]
+        if r.get("probe_t") is not None and len(r["probe_t"]) > 1:  # the emulator's joints sampled at 200 Hz
+            pt, pq = np.asarray(r["probe_t"]), np.degrees(np.asarray(r["probe_q"]))
+            pv = np.linalg.norm(np.diff(pq, axis=0), axis=1) / np.maximum(np.diff(pt), 1e-6)
+            ax.plot(pt[1:], pv, lw=0.5, color="0.6", label="joints at 200 Hz")
         if len(t) > 1:
             v = np.linalg.norm(np.diff(qm, axis=0), axis=1) / np.maximum(np.diff(t), 1e-6)
-            ax.plot(t[1:], v, lw=0.8)
+            ax.plot(t[1:], v, lw=0.8, label="driver's samples")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("|qdot| measured [deg/s]")
-        ax.set_title(f"{name}: joint speed ({r.get('stops', '?')} stop-and-go)", fontsize=9)
+        stops = f"{r.get('stops', '?')}" + (f" / {r['stops_probe']} at 200 Hz" if "stops_probe" in r else "")
+        ax.set_title(f"{name}: joint speed ({stops} stop-and-go)", fontsize=9)
+        if "probe_t" in r:
+            ax.legend(fontsize=7)
     fig.suptitle((title + "\n" if title else "") + "joints measured (solid), reference in force (dotted), goal (dashed)", fontsize=10)
     return _save(plt, fig, out)

@@ -18,11 +18,21 @@ and reports the final error (when the thesis's loop ended, and after holding), t
 the stop-and-go count, with figures like the thesis's 5.48-5.51. It also runs the joint-reference
 test of section 3.1. Writes docs/thesis-reproduction/arm/results.{md,json} and PNGs.
 
-Usage: python scripts/thesis_arm.py [--out DIR] [--thresholds DEG ...] [--rates HZ ...] [--quick]
+With ``--controller motor`` the emulator's rotary joints run the motor-like position loop
+(``bridge.emulator.MotorController``: deadband with hysteresis, stiction) instead of the ideal
+proportional one, and the results go to docs/thesis-reproduction/arm/motor/. Every run also
+samples the emulator's joints directly at 200 Hz (``thesis_drive.JointProbe``): the stop-and-go
+count is given from the driver's own samples (one a tick, what the thesis recorded) and from
+those (what the arm did between the driver's ticks).
 
-  --out DIR          output folder (default docs/thesis-reproduction/arm)
+Usage: python scripts/thesis_arm.py [--out DIR] [--thresholds DEG ...] [--rates HZ ...]
+                                    [--controller ideal|motor] [--timeout S] [--quick]
+
+  --out DIR          output folder (default docs/thesis-reproduction/arm, or arm/motor)
   --thresholds DEG   switching thresholds to try, degrees (default 0.5 2 5)
   --rates HZ         loop rates of the threshold drive (default 50 10)
+  --controller C     the emulator's position loop: ideal (default) or motor
+  --timeout S        give a threshold run up to S seconds to reach the last set point (default 180)
   --quick            the free path only, one threshold, one rate
 """
 
@@ -47,7 +57,7 @@ from alpha5_planner.exceptions import FeedbackLostError  # noqa: E402
 from alpha5_planner.planning import plan, timed_trajectory  # noqa: E402
 from alpha5_planner.robot import load_robot  # noqa: E402
 from alpha5_planner.scene import Scene, thesis_scene  # noqa: E402
-from alpha5_planner.thesis_drive import joint_reference_test, stop_and_go, threshold_drive  # noqa: E402
+from alpha5_planner.thesis_drive import JointProbe, joint_reference_test, stop_and_go, threshold_drive  # noqa: E402
 
 D = np.radians
 PATH_44 = ((5, 90, 125, 0), (5, 195, 66, 0))
@@ -70,20 +80,29 @@ class ListRecorder:
         self.meas.append(np.array(meas, dtype=float))
 
 
+CONTROLLER = "ideal"  # set by --controller
+TIMEOUT = 180.0  # set by --timeout
+
+
 def run_threshold(path, threshold, rate, hold=2.0):
-    with Emulator(initial_q=path[0]) as emu:
+    with Emulator(initial_q=path[0], controller=CONTROLLER) as emu:
         url = emu.start_pty()
-        with Transport(url) as tr:
-            r = threshold_drive(tr, path, threshold, rate_hz=rate, hold=hold, timeout=180.0)
+        with Transport(url) as tr, JointProbe(emu) as probe:
+            r = threshold_drive(tr, path, threshold, rate_hz=rate, hold=hold, timeout=TIMEOUT)
     # the motion up to the thesis's end of recording (last set point within the threshold)
     upto = r.t <= (r.t_end if r.reached_end else r.t[-1])
+    pt, pq = probe.t, probe.q
+    pupto = pt <= (r.t_end if r.reached_end else r.t[-1])
     return r, {
-        "t": r.t, "q_meas": r.q_meas, "q_ref": r.q_ref,
+        "t": r.t, "q_meas": r.q_meas, "q_ref": r.q_ref, "probe_t": pt, "probe_q": pq,
         "stops": stop_and_go(r.t[upto], r.q_meas[upto]),
+        "stops_probe": stop_and_go(pt[pupto], pq[pupto]),
+        "reached": bool(r.reached_end),
         "samples": int(upto.sum()),
         "time_s": float(r.t_end if r.reached_end else float("nan")),
-        "error_at_end_deg": float(np.degrees(np.linalg.norm(r.error_at_end))),
-        "error_at_end_joints_deg": np.degrees(r.error_at_end).round(3).tolist(),
+        # not reached (stalled): the error when the run gave up
+        "error_at_end_deg": float(np.degrees(np.linalg.norm(r.error_at_end if r.reached_end else r.final_error))),
+        "error_at_end_joints_deg": np.degrees(r.error_at_end if r.reached_end else r.final_error).round(3).tolist(),
         "final_error_deg": float(np.degrees(np.linalg.norm(r.final_error))),
         "missed": r.missed,
     }
@@ -92,14 +111,17 @@ def run_threshold(path, threshold, rate, hold=2.0):
 def run_stream(robot, scene, path):
     traj, how = timed_trajectory(robot, scene, path)
     rec = ListRecorder()
-    with Emulator(initial_q=path[0]) as emu:
+    with Emulator(initial_q=path[0], controller=CONTROLLER) as emu:
         url = emu.start_pty()
-        with Transport(url) as tr:
+        with Transport(url) as tr, JointProbe(emu) as probe:
             res = stream(tr, traj, config=StreamConfig(), recorder=rec)
     t, qm, qc = np.array(rec.t), np.array(rec.meas), np.array(rec.cmd)
+    pt, pq = probe.t, probe.q
     return res, {
-        "t": t, "q_meas": qm, "q_ref": qc,
+        "t": t, "q_meas": qm, "q_ref": qc, "probe_t": pt, "probe_q": pq,
         "stops": stop_and_go(t, qm),
+        "stops_probe": stop_and_go(pt, pq),
+        "reached": True,
         "samples": len(t),
         "time_s": float(res.duration),
         "trajectory_s": float(traj.duration),
@@ -136,8 +158,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "thesis-reproduction" / "arm", help="output folder")
     ap.add_argument("--thresholds", type=float, nargs="+", default=[0.5, 2.0, 5.0], help="switching thresholds [deg]")
     ap.add_argument("--rates", type=float, nargs="+", default=[50.0, 10.0], help="threshold-drive loop rates [Hz]")
+    ap.add_argument("--controller", choices=("ideal", "motor"), default="ideal",
+                    help="the emulator's position loop (motor: deadband with hysteresis, stiction)")
+    ap.add_argument("--timeout", type=float, default=180.0, help="longest threshold run [s]")
     ap.add_argument("--quick", action="store_true", help="free path only, first threshold and rate")
     args = ap.parse_args(argv)
+    global CONTROLLER, TIMEOUT
+    CONTROLLER, TIMEOUT = args.controller, args.timeout
+    if args.controller == "motor" and args.out == ap.get_default("out"):
+        args.out = args.out / "motor"
     robot = load_robot()
     args.out.mkdir(parents=True, exist_ok=True)
     from alpha5_planner.thesis_plots import plot_arm_run
@@ -167,7 +196,7 @@ def main(argv=None) -> int:
         row["attempts"] = attempt + 1
         runs[name][label] = row
         rows.append({"path": name, "set_points": len(planned[name]), "driver": label,
-                     **{k: v for k, v in row.items() if k not in ("t", "q_meas", "q_ref")}})
+                     **{k: v for k, v in row.items() if k not in ("t", "q_meas", "q_ref", "probe_t", "probe_q")}})
     for name, (scene, slug) in paths.items():
         goal = planned[name][-1]
         chosen = {k: v for k, v in runs[name].items() if "10 Hz" not in k}
@@ -176,7 +205,7 @@ def main(argv=None) -> int:
         if slow:
             plot_arm_run(slow, args.out / f"{slug}-10hz.png", goal=goal, title=f"{name}: threshold drive at 10 Hz")
     # the joint-reference test of section 3.1
-    with Emulator(initial_q=np.full(4, math.pi / 2)) as emu:
+    with Emulator(initial_q=np.full(4, math.pi / 2), controller=CONTROLLER) as emu:
         with Transport(emu.start_pty()) as tr:
             jt = joint_reference_test(tr)
     plot_arm_run({"section 3.1 joint references": {"t": jt.t, "q_meas": jt.q_meas, "q_ref": jt.q_ref,
@@ -184,11 +213,13 @@ def main(argv=None) -> int:
                  args.out / "joint-reference-test.png", goal=np.full(4, math.pi), title="section 3.1: one joint at a time from pi/2 to pi")
     joint_test = {"reached": bool(jt.reached_end), "time_s": float(jt.t_end),
                   "final_error_deg": np.degrees(jt.final_error).round(4).tolist()}
-    lines = ["| path | set points | driver | time to the last set point [s] | error when the loop ended [deg] (per joint) | error after holding 2 s [deg] | stop-and-go | samples |",
+    lines = [f"Emulator position loop: {CONTROLLER}.", "",
+             "| path | set points | driver | time to the last set point [s] | error when the loop ended [deg] (per joint) | error after holding 2 s [deg] | stop-and-go (driver's samples / joints at 200 Hz) | samples |",
              "|---|---:|---|---:|---|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['path']} | {r['set_points']} | {r['driver']} | {r['time_s']:.2f} | {r['error_at_end_deg']:.2f} "
-                     f"({', '.join(f'{x:.2f}' for x in r['error_at_end_joints_deg'])}) | {r['final_error_deg']:.3f} | {r['stops']} | {r['samples']} |")
+        when = f"{r['time_s']:.2f}" if r["reached"] else f"not reached in {TIMEOUT:g}"
+        lines.append(f"| {r['path']} | {r['set_points']} | {r['driver']} | {when} | {r['error_at_end_deg']:.2f} "
+                     f"({', '.join(f'{x:.2f}' for x in r['error_at_end_joints_deg'])}) | {r['final_error_deg']:.3f} | {r['stops']} / {r['stops_probe']} | {r['samples']} |")
     lines.append("")
     lines.append(f"Section 3.1 joint-reference test: reached {joint_test['reached']}, {joint_test['time_s']:.2f} s, "
                  f"final error {joint_test['final_error_deg']} deg.")
