@@ -210,8 +210,11 @@ def joint_speed(t, q) -> tuple[np.ndarray, np.ndarray]:
     return (t[1:] + t[:-1]) / 2, np.linalg.norm(np.diff(q, axis=0), axis=1) / dt
 
 
-def stop_and_go(t, q, *, low: float = 0.3, high: float = 0.6) -> int:
-    """Stop-and-go cycles: the speed falls below ``low`` x its moving median and rises above ``high`` x again."""
+def stop_and_go(t, q, *, low: float = 0.3, high: float = 0.6, stopped: float | None = None) -> int:
+    """Stop-and-go cycles: the speed falls below ``low`` x its moving median and rises above ``high`` x again.
+
+    With ``stopped`` [rad/s] a stop is the speed falling below that instead (an arm standing
+    still, not a deep ripple of a moving one)."""
     _, v = joint_speed(t, q)
     if len(v) < 3:
         return 0
@@ -221,11 +224,12 @@ def stop_and_go(t, q, *, low: float = 0.3, high: float = 0.6) -> int:
     if len(moving) == 0:
         return 0
     ref = float(np.median(moving))
+    floor = low * ref if stopped is None else float(stopped)
     count, state = 0, "moving" if v[0] > high * ref else "start"
     for x in v:
         if state in ("start",) and x > high * ref:
             state = "moving"
-        elif state == "moving" and x < low * ref:
+        elif state == "moving" and x < floor:
             state = "stopped"
         elif state == "stopped" and x > high * ref:
             state = "moving"

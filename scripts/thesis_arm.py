@@ -23,7 +23,8 @@ With ``--controller motor`` the emulator's rotary joints run the motor-like posi
 proportional one, and the results go to docs/thesis-reproduction/arm/motor/. Every run also
 samples the emulator's joints directly at 200 Hz (``thesis_drive.JointProbe``): the stop-and-go
 count is given from the driver's own samples (one a tick, what the thesis recorded) and from
-those (what the arm did between the driver's ticks).
+those (what the arm did between the driver's ticks; there a stop is the speed below 0.5 deg/s,
+the arm standing still, not a deep ripple).
 
 Usage: python scripts/thesis_arm.py [--out DIR] [--thresholds DEG ...] [--rates HZ ...]
                                     [--controller ideal|motor] [--timeout S] [--quick]
@@ -82,6 +83,8 @@ class ListRecorder:
 
 CONTROLLER = "ideal"  # set by --controller
 TIMEOUT = 180.0  # set by --timeout
+#: At 200 Hz a stop is the joint speed (norm, over 15 ms) below this [rad/s]: standing, not rippling.
+STOPPED = math.radians(0.5)
 
 
 def run_threshold(path, threshold, rate, hold=2.0):
@@ -96,7 +99,7 @@ def run_threshold(path, threshold, rate, hold=2.0):
     return r, {
         "t": r.t, "q_meas": r.q_meas, "q_ref": r.q_ref, "probe_t": pt, "probe_q": pq,
         "stops": stop_and_go(r.t[upto], r.q_meas[upto]),
-        "stops_probe": stop_and_go(pt[pupto], pq[pupto]),
+        "stops_probe": stop_and_go(pt[pupto], pq[pupto], stopped=STOPPED),
         "reached": bool(r.reached_end),
         "samples": int(upto.sum()),
         "time_s": float(r.t_end if r.reached_end else float("nan")),
@@ -120,7 +123,7 @@ def run_stream(robot, scene, path):
     return res, {
         "t": t, "q_meas": qm, "q_ref": qc, "probe_t": pt, "probe_q": pq,
         "stops": stop_and_go(t, qm),
-        "stops_probe": stop_and_go(pt, pq),
+        "stops_probe": stop_and_go(pt, pq, stopped=STOPPED),
         "reached": True,
         "samples": len(t),
         "time_s": float(res.duration),
@@ -205,9 +208,16 @@ def main(argv=None) -> int:
         if slow:
             plot_arm_run(slow, args.out / f"{slug}-10hz.png", goal=goal, title=f"{name}: threshold drive at 10 Hz")
     # the joint-reference test of section 3.1
-    with Emulator(initial_q=np.full(4, math.pi / 2), controller=CONTROLLER) as emu:
-        with Transport(emu.start_pty()) as tr:
-            jt = joint_reference_test(tr)
+    for attempt in range(3):  # as above: a loaded host can starve the link
+        try:
+            with Emulator(initial_q=np.full(4, math.pi / 2), controller=CONTROLLER) as emu:
+                with Transport(emu.start_pty()) as tr:
+                    jt = joint_reference_test(tr)
+            break
+        except FeedbackLostError as e:
+            tqdm.write(f"joint-reference test: {e} (attempt {attempt + 1} of 3)")
+    else:
+        raise SystemExit("joint-reference test: feedback lost three times; the machine is too loaded for real-time runs")
     plot_arm_run({"section 3.1 joint references": {"t": jt.t, "q_meas": jt.q_meas, "q_ref": jt.q_ref,
                                                   "stops": stop_and_go(jt.t, jt.q_meas)}},
                  args.out / "joint-reference-test.png", goal=np.full(4, math.pi), title="section 3.1: one joint at a time from pi/2 to pi")

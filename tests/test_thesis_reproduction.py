@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from alpha5_planner.bridge.emulator import Emulator
+from alpha5_planner.bridge.emulator import Emulator, MotorController
 from alpha5_planner.bridge.protocol import PacketID
 from alpha5_planner.bridge.transport import Transport
 from alpha5_planner.collision import CollisionModel
@@ -206,6 +206,38 @@ def test_joint_reference_test_of_section_3_1():
     assert list(np.unique(r.index)) == [0, 1, 2, 3, 4]
 
 
+def test_threshold_drive_stops_and_goes_on_the_motor_model_where_streaming_does_not(robot):
+    """Chapter 5.5's jagged motion: on the motor-like position loop (deadband, stiction) the
+    thesis's driver at 10 Hz makes the arm reach each reference and stand still until the next
+    tick; the project's streaming of the same path at 50 Hz does not stop. Counted from the
+    emulator's own joints sampled at 200 Hz; the ideal loop does not stop under the same driver."""
+    from alpha5_planner.bridge.streamer import StreamConfig, stream
+    from alpha5_planner.planning import timed_trajectory
+    from alpha5_planner.scene import Scene
+    from alpha5_planner.thesis_drive import JointProbe
+
+    q0, move = D([5, 90, 125, 0]), D([0, 20, -10, 0])
+    path = q0 + np.outer(np.linspace(0, 1, 41), move)  # the thesis's spacing: 0.01 rad a step
+    counts = {}
+    for controller in ("motor", "ideal"):
+        with Emulator(initial_q=q0, controller=controller) as emu:
+            with Transport(emu.start_pty()) as tr, JointProbe(emu) as probe:
+                r = threshold_drive(tr, path, D(2.0), rate_hz=10.0, hold=0.3, timeout=20.0)
+        assert r.reached_end
+        counts[controller] = stop_and_go(probe.t, probe.q, stopped=D(0.5))
+    traj, _ = timed_trajectory(robot, Scene(), path)
+    with Emulator(initial_q=q0, controller="motor") as emu:
+        with Transport(emu.start_pty()) as tr, JointProbe(emu) as probe:
+            res = stream(tr, traj, config=StreamConfig(settle_timeout=0.5))
+        arm = emu.joint_positions()
+    streamed = stop_and_go(probe.t, probe.q, stopped=D(0.5))
+    # about 9 stops on an idle machine (one a tick of the 2 s run); a loaded one blurs a few
+    assert counts["motor"] >= 4, counts
+    assert counts["ideal"] == 0 and streamed == 0, (counts, streamed)
+    # the streamed arm ends at the goal within the motor's restart error (its deadband's hysteresis)
+    assert np.all(np.abs(arm - path[-1]) <= MotorController().restart + 1e-6) and res.duration > 0
+
+
 def test_stop_and_go_counts_speed_dips():
     t = np.linspace(0, 6, 601)
     v = 1.0 + 0.0 * t
@@ -215,6 +247,13 @@ def test_stop_and_go_counts_speed_dips():
     q[:, 1] = np.concatenate([[0], np.cumsum(v[1:] * np.diff(t))])
     assert stop_and_go(t, q) == 3
     assert stop_and_go(t, np.outer(t, [0, 1, 0, 0])) == 0
+    # a ripple down to 20 % of the speed is a stop by the relative test, not with an absolute floor
+    v2 = 1.0 + 0.0 * t
+    v2[(t % 1.0) < 0.2] = 0.2
+    q2 = np.zeros((len(t), 4))
+    q2[:, 1] = np.concatenate([[0], np.cumsum(v2[1:] * np.diff(t))])
+    assert stop_and_go(t, q2) >= 4
+    assert stop_and_go(t, q2, stopped=0.05) == 0 and stop_and_go(t, q, stopped=0.05) == 3
 
 
 # -- the committed table is what the code gives ----------------------------------------------------
