@@ -53,6 +53,7 @@ sys.path.insert(0, str(ROOT))
 
 from alpha5_planner.bridge.emulator import Emulator  # noqa: E402
 from alpha5_planner.bridge.streamer import StreamConfig, stream  # noqa: E402
+from alpha5_planner.execution import checker  # noqa: E402
 from alpha5_planner.bridge.transport import Transport  # noqa: E402
 from alpha5_planner.exceptions import FeedbackLostError  # noqa: E402
 from alpha5_planner.planning import plan, timed_trajectory  # noqa: E402
@@ -117,7 +118,7 @@ def run_stream(robot, scene, path):
     with Emulator(initial_q=path[0], controller=CONTROLLER) as emu:
         url = emu.start_pty()
         with Transport(url) as tr, JointProbe(emu) as probe:
-            res = stream(tr, traj, config=StreamConfig(), recorder=rec)
+            res = stream(tr, traj, config=StreamConfig(), recorder=rec, check=checker(robot, scene))
     t, qm, qc = np.array(rec.t), np.array(rec.meas), np.array(rec.cmd)
     pt, pq = probe.t, probe.q
     return res, {

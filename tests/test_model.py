@@ -56,7 +56,7 @@ def test_inertias_are_the_datasheet(robot):
 
 
 def test_yourdfpy_loads_the_same_geometry():
-    yourdfpy = pytest.importorskip("yourdfpy")
+    import yourdfpy  # a dependency: missing, the test fails
     u = yourdfpy.URDF.load(str(urdf_path()), build_scene_graph=True, load_meshes=False)
     assert u.actuated_joint_names == [*P.JOINT_NAMES, "jaws"]
     q = np.radians([40.0, 120.0, 70.0, 30.0])
@@ -83,7 +83,7 @@ def test_geometry_follows_the_real_arm_not_dh_chords():
 
 def test_urdf_ships_inside_the_wheel(tmp_path):
     """A built wheel carries alpha5_planner/urdf/alpha5.urdf and the benchmark's scenes, identical to the committed files."""
-    pytest.importorskip("hatchling")
+    import hatchling  # noqa: F401  (the dev extra installs it: missing, the test fails)
     r = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path), str(ROOT)],
         capture_output=True,
@@ -93,6 +93,7 @@ def test_urdf_ships_inside_the_wheel(tmp_path):
     (wheel,) = tmp_path.glob("alpha5_planner-*.whl")
     with zipfile.ZipFile(wheel) as z:
         assert z.read("alpha5_planner/urdf/alpha5.urdf").decode() == urdf_text()
+        assert z.read("alpha5_planner/urdf/alpha5.srdf") == (ROOT / "urdf" / "alpha5.srdf").read_bytes()
         # the benchmark's package data: its scenes and fixed queries, byte for byte
         data = ROOT / "alpha5_planner" / "benchmark" / "scenes"
         for name in ("free.toml", "tank_corner.toml", "clutter.toml", "queries.json"):

@@ -212,6 +212,7 @@ def test_threshold_drive_stops_and_goes_on_the_motor_model_where_streaming_does_
     tick; the project's streaming of the same path at 50 Hz does not stop. Counted from the
     emulator's own joints sampled at 200 Hz; the ideal loop does not stop under the same driver."""
     from alpha5_planner.bridge.streamer import StreamConfig, stream
+    from alpha5_planner.execution import checker
     from alpha5_planner.planning import timed_trajectory
     from alpha5_planner.scene import Scene
     from alpha5_planner.thesis_drive import JointProbe
@@ -228,7 +229,7 @@ def test_threshold_drive_stops_and_goes_on_the_motor_model_where_streaming_does_
     traj, _ = timed_trajectory(robot, Scene(), path)
     with Emulator(initial_q=q0, controller="motor") as emu:
         with Transport(emu.start_pty()) as tr, JointProbe(emu) as probe:
-            res = stream(tr, traj, config=StreamConfig(settle_timeout=0.5))
+            res = stream(tr, traj, config=StreamConfig(settle_timeout=0.5), check=checker(robot, Scene()))
         arm = emu.joint_positions()
     streamed = stop_and_go(probe.t, probe.q, stopped=D(0.5))
     # about 9 stops on an idle machine (one a tick of the 2 s run); a loaded one blurs a few

@@ -1,0 +1,305 @@
+"""What the arm executes: the exact setpoint sequence the streamer sends, and its check.
+
+A planner's path is certified collision-free by :func:`~alpha5_planner.planning.plan`; what
+reaches the arm is something else: a sequence of POSITION setpoints, one per tick, at the
+streamer's rate and lead. This module makes that sequence (:func:`build_schedule`, a pure
+function of the trajectory, the rate, the lead and where the arm was measured) and checks it
+(:func:`check_execution`) with the same independent dense check ``plan()`` uses. The streamer
+iterates the very :class:`Schedule` that was checked, tick by tick, so the two cannot diverge.
+
+The sequence. With period ``dt = 1 / rate_hz`` and the trajectory's clock ``tau`` starting at its
+first sample, tick ``k`` sends
+
+    setpoint[k] = q_ref(min(tau_0 + k dt + lead, tau_end))
+
+the reference ``lead`` seconds *ahead along the trajectory* (velocity feed-forward: a position
+loop lags a moving setpoint by its time constant; leading along the curve rather than along its
+tangent keeps every setpoint on the checked curve, inside the limits, and the feed-forward
+vanishes as the trajectory comes to rest at its goal). Ticks go on until the setpoint is the goal
+(``lead`` before the end of the trajectory) and the reference has ended; after that the goal is
+held. The clock of the schedule is the tick index, never the wall clock: a late tick sends the
+next setpoint of the sequence, never a later one (the trajectory's clock pauses with the host).
+
+The check (before the first byte): every setpoint inside the model's joint limits and the arm's
+own (as read from it); every step, the first from the arm's measured position included, within
+the joint speeds (the lower of the rated and the arm's own) over one period; the accelerations of
+the sequence (second differences) within the acceleration limits; and the motion densely against
+the scene and the arm itself (self pairs): the straight joint segments between consecutive
+setpoints (the arm moves between them), from the measured start to the first setpoint, and the
+reference from the start up to the first setpoint (where the arm's lag puts it), sampled so that
+no arm point moves more than ``resolution`` between checks. :class:`ExecutionError` names the
+joint or the pair, the limit and the first time it is broken.
+
+While streaming, :func:`plausible_reply` is the per-reading plausibility predicate (finite,
+inside the travel plus a tolerance, consistent with the last reading and the rated speed) and
+:func:`tracking_error` measures the arm against the band the schedule expects it in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import params as P
+from .bridge.schedule import (  # noqa: F401  (the public names of the sequence live here too)
+    CSV_SWING_TOL,
+    LEAD_RANGE,
+    LOOP_LAG,
+    RATE_RANGE,
+    REL_TOL,
+    TRAVEL_TOL,
+    Schedule,
+    build_schedule,
+    check_csv_curve,
+    check_rate_lead,
+    plausible_reply,
+    tracking_error,
+)
+from .exceptions import ExecutionError
+
+@dataclass(frozen=True)
+class ExecutionCheck:
+    """The outcome of :func:`check_execution` (when it passes; a failure raises).
+
+    Attributes:
+        ok: True (a failed check raises ExecutionError).
+        ticks: setpoints checked.
+        configurations: configurations checked for collision.
+        min_clearance: smallest distance over the checked motion [m] (inf without pairs).
+        closest: "arm shape - other" of that smallest distance.
+        max_speed_ratio: largest setpoint speed over its limit [-].
+        max_accel_ratio: largest setpoint acceleration over its limit [-] (nan if unchecked).
+    """
+
+    ok: bool
+    ticks: int
+    configurations: int
+    min_clearance: float
+    closest: str
+    max_speed_ratio: float
+    max_accel_ratio: float
+
+    def summary(self) -> str:
+        acc = "" if math.isnan(self.max_accel_ratio) else f", acceleration {100 * self.max_accel_ratio:.0f} %"
+        return (f"checked {self.ticks} setpoints ({self.configurations} configurations): min clearance "
+                f"{1000 * self.min_clearance:.1f} mm ({self.closest}); peak speed {100 * self.max_speed_ratio:.0f} % "
+                f"of the limit{acc}")
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(x):.2f} deg"
+
+
+def _limits(robot, arm_position_limits, arm_velocity_limits):
+    lo = np.asarray(robot.q_min, float).copy()
+    hi = np.asarray(robot.q_max, float).copy()
+    src_lo = ["the model's"] * P.NQ
+    src_hi = ["the model's"] * P.NQ
+    if arm_position_limits is not None:
+        alo, ahi = (np.broadcast_to(np.asarray(a, float), (P.NQ,)) for a in arm_position_limits)
+        for j in range(P.NQ):
+            if alo[j] > lo[j]:
+                lo[j], src_lo[j] = alo[j], "the arm's own"
+            if ahi[j] < hi[j]:
+                hi[j], src_hi[j] = ahi[j], "the arm's own"
+    v = np.asarray(robot.v_max, float).copy()
+    src_v = ["rated"] * P.NQ
+    if arm_velocity_limits is not None:
+        av = np.broadcast_to(np.abs(np.asarray(arm_velocity_limits, float)), (P.NQ,))
+        for j in range(P.NQ):
+            if av[j] < v[j]:
+                v[j], src_v[j] = av[j], "the arm's own"
+    return lo, hi, src_lo, src_hi, v, src_v
+
+
+def check_execution(
+    robot,
+    scene,
+    schedule: Schedule,
+    *,
+    arm_position_limits=None,
+    arm_velocity_limits=None,
+    a_max=None,
+    margin: float = 0.0,
+    resolution: float = 0.002,
+    collision=None,
+) -> ExecutionCheck:
+    """Check the setpoints ``schedule`` will send, as they will be sent; raise ExecutionError if not safe.
+
+    Args:
+        robot: the arm model (its ``q_min``, ``q_max``, ``v_max``, ``a_max``).
+        scene: the obstacles (None: free space; the arm's self pairs are checked either way).
+        schedule: from :func:`build_schedule`.
+        arm_position_limits: ``(lower, upper)`` arrays in q order [rad], as read from the arm
+            (narrower than the model's: the arm ignores setpoints outside them).
+        arm_velocity_limits: max |qd| per joint [rad/s], as read from the arm.
+        a_max: acceleration limits [rad/s^2] (default ``robot.a_max``; False: unchecked).
+        margin: clearance every pair must keep [m].
+        resolution: no arm point moves more than this between collision checks [m].
+        collision: a CollisionModel of ``robot`` and ``scene`` to reuse (default: a fresh one).
+    """
+    from .collision import REACH_BOUND, CollisionModel
+
+    names = P.JOINT_NAMES
+    q, t, q0, dt = schedule.q, schedule.t, schedule.q_start, schedule.period
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q0))):
+        raise ExecutionError("the setpoints or the measured start are not all finite")
+    lo, hi, src_lo, src_hi, v, src_v = _limits(robot, arm_position_limits, arm_velocity_limits)
+    # -- positions -------------------------------------------------------------------------------
+    tol = 1e-6
+    bad = (q < lo - tol) | (q > hi + tol)
+    if bad.any():
+        k = int(np.argmax(bad.any(axis=1)))
+        j = int(np.argmax(bad[k]))
+        below = q[k, j] < lo[j]
+        raise ExecutionError(
+            f"setpoint of joint '{names[j]}' at t = {t[k]:.3f} s is {_deg(q[k, j])}, "
+            f"{'below' if below else 'above'} {src_lo[j] if below else src_hi[j]} "
+            f"{'lower' if below else 'upper'} limit {_deg(lo[j] if below else hi[j])} "
+            f"(allowed [{math.degrees(lo[j]):.2f}, {math.degrees(hi[j]):.2f}] deg)"
+        )
+    # -- speeds: every step over one period, the first from the measured start -------------------
+    steps = np.diff(np.vstack([q0, q]), axis=0)  # step k arrives with tick k
+    speed = np.abs(steps) / dt
+    ratio = speed / v
+    if np.any(ratio > 1 + REL_TOL):
+        k = int(np.argmax((ratio > 1 + REL_TOL).any(axis=1)))
+        j = int(np.argmax(ratio[k]))
+        what = "from the measured start to the first setpoint" if k == 0 else f"at t = {t[k]:.3f} s"
+        raise ExecutionError(
+            f"joint '{names[j]}' setpoint step {what} is {_deg(abs(steps[k, j]))} in {dt * 1000:.1f} ms, "
+            f"{math.degrees(speed[k, j]):.1f} deg/s, over {src_v[j]} speed limit {math.degrees(v[j]):.1f} deg/s "
+            f"by {100 * (ratio[k, j] - 1):.1f} %"
+        )
+    max_speed = float(ratio.max()) if ratio.size else 0.0
+    # -- accelerations of the sequence (the first step from the measured start excluded) ----------
+    acc_ratio = float("nan")
+    amax = robot.a_max if a_max is None else a_max
+    if amax is not False and amax is not None and len(q) >= 3:
+        amax = np.broadcast_to(np.asarray(amax, float), (P.NQ,))
+        acc = np.abs(np.diff(q, n=2, axis=0)) / dt**2
+        r = acc / amax
+        acc_ratio = float(r.max())
+        if acc_ratio > 1 + REL_TOL + 0.02:  # second differences of the sampled curve: 2 % slack
+            k = int(np.argmax((r > 1 + REL_TOL + 0.02).any(axis=1)))
+            j = int(np.argmax(r[k]))
+            raise ExecutionError(
+                f"joint '{names[j]}' setpoint acceleration at t = {t[k + 1]:.3f} s is "
+                f"{math.degrees(acc[k, j]):.1f} deg/s^2, over the limit {math.degrees(amax[j]):.1f} deg/s^2 "
+                f"by {100 * (r[k, j] - 1):.1f} %"
+            )
+    # -- collision: the motion, densely ------------------------------------------------------------
+    cm = collision if collision is not None else CollisionModel(robot, scene)
+    # the reference from its start up to the first setpoint (the arm lags behind the setpoints)
+    traj = schedule.trajectory
+    n_pre = max(2, int(math.ceil(schedule.lead / dt)) + 1)
+    pre_t = np.linspace(0.0, min(schedule.lead, traj.duration), n_pre)
+    pre_q = np.atleast_2d(traj.evaluate(pre_t)[0])
+    polylines = [
+        (np.vstack([q0, q]), np.concatenate([[-dt], t])),  # measured start, then every setpoint
+        (np.vstack([q0, pre_q]), np.concatenate([[-dt], pre_t])),  # the reference before the first setpoint
+    ]
+    worst, closest, checked = float("inf"), "", 0
+    margins = cm.pair_margins(margin)
+    for pts, times in polylines:
+        for i in range(len(pts) - 1):
+            a, b = pts[i], pts[i + 1]
+            m = max(1, int(math.ceil(np.abs(b - a).sum() * REACH_BOUND / resolution)))
+            start = 0 if (i == 0 and pts is polylines[0][0]) else 1
+            for s in np.linspace(0.0, 1.0, m + 1)[start:]:
+                qs = a + s * (b - a)
+                dv = cm.distance_values(qs)
+                checked += 1
+                if not len(dv):
+                    continue
+                kmin = int(np.argmin(dv))
+                if dv[kmin] < worst:
+                    worst = float(dv[kmin])
+                    p = cm.pairs[kmin]
+                    closest = f"{p.arm_name} - {p.other_name}"
+                over = dv <= margins
+                if over.any():
+                    p = cm.pairs[int(np.argmin(np.where(over, dv - margins, np.inf)))]
+                    when = times[i] + s * (times[i + 1] - times[i])
+                    what = "the arm itself" if p.kind == "self" else f"obstacle '{p.other_name}'"
+                    phase = ("at the measured start" if when <= -dt else "on the way from the measured start") if when < 0 else f"at t = {max(when, 0.0):.3f} s"
+                    raise ExecutionError(
+                        f"the arm would touch {what}: {p.arm_name} - {p.other_name} at "
+                        f"{1000 * float(dv[cm.pairs.index(p)]):.1f} mm (allowed: more than {1000 * margin:.1f} mm) "
+                        f"{phase}, at q = {np.degrees(qs).round(2).tolist()} deg"
+                    )
+    return ExecutionCheck(True, len(schedule), checked, worst, closest, max_speed, acc_ratio)
+
+
+
+
+def checker(robot, scene, *, margin: float = 0.0, resolution: float = 0.002):
+    """``check(schedule, arm_position_limits=None, arm_velocity_limits=None) -> ExecutionCheck``:
+    :func:`check_execution` against ``robot`` and ``scene`` with one collision model, for
+    :func:`alpha5_planner.bridge.streamer.stream`'s ``check``."""
+    from .collision import CollisionModel
+
+    cm = CollisionModel(robot, scene)
+
+    def check(schedule, arm_position_limits=None, arm_velocity_limits=None):
+        return check_execution(robot, scene, schedule, arm_position_limits=arm_position_limits,
+                               arm_velocity_limits=arm_velocity_limits, margin=margin, resolution=resolution,
+                               collision=cm)
+
+    return check
+
+
+# -- the plan file's scene ------------------------------------------------------------------------
+
+def scene_fingerprint(path) -> dict | None:
+    """``{"path": ..., "sha256": ...}`` of a scene file (None: planned in free space)."""
+    if path is None:
+        return None
+    p = Path(path)
+    return {"path": str(p.resolve()), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+
+
+def check_plan_scene(doc: dict, scene_path, *, no_scene_check: bool = False, plan_name: str = "the plan") -> str:
+    """Check that a plan is replayed in the scene it was planned in; returns a one-line account.
+
+    ``doc``: the plan JSON; ``scene_path``: the ``--scene`` given (None: none). Raises
+    ExecutionError when no scene is given for a plan that records one, when the content differs,
+    or when the plan records no scene at all, unless ``no_scene_check``.
+    """
+    recorded = doc.get("scene", "absent") if isinstance(doc, dict) else "absent"
+    given = scene_fingerprint(scene_path) if scene_path is not None else None
+    if no_scene_check:
+        return "scene check skipped (--no-scene-check)"
+    if recorded == "absent":
+        raise ExecutionError(
+            f"{plan_name} does not record the scene it was planned in (written before plan files did); "
+            "re-plan it with alpha5 plan --out, or give --no-scene-check to replay it anyway"
+        )
+    if recorded is None:
+        if given is None:
+            return "planned and replayed in free space"
+        raise ExecutionError(
+            f"{plan_name} was planned in free space, but --scene {scene_path} was given; "
+            "re-plan it in that scene, or give --no-scene-check"
+        )
+    if given is None:
+        raise ExecutionError(
+            f"{plan_name} was planned in the scene {recorded.get('path')} (sha256 {str(recorded.get('sha256'))[:12]}...); "
+            "give it with --scene, or --no-scene-check to replay without one"
+        )
+    if given["sha256"] != recorded.get("sha256"):
+        raise ExecutionError(
+            f"--scene {scene_path} (sha256 {given['sha256'][:12]}...) is not the scene {plan_name} was planned in "
+            f"({recorded.get('path')}, sha256 {str(recorded.get('sha256'))[:12]}...); re-plan, or give --no-scene-check"
+        )
+    return f"planned in this scene ({given['path']}, sha256 {given['sha256'][:12]}...)"
+
+
+__all__ = [
+    "RATE_RANGE", "LEAD_RANGE", "Schedule", "ExecutionCheck", "build_schedule", "check_execution", "checker",
+    "check_rate_lead", "check_csv_curve", "scene_fingerprint", "check_plan_scene", "plausible_reply", "tracking_error",
+]
