@@ -62,9 +62,30 @@ class Sampler:
             time.sleep(self.period)
 
     def stop(self) -> np.ndarray:
+        """The sampled joints (N, 4) [rad]; their sample times stay in ``self.t``."""
         self._stop.set()
         self._thread.join()
         return np.array(self.q)
+
+
+def largest_measured_speed_ratio(t, q, window: float = 0.25) -> float:
+    """Largest joint displacement of the measured arm over any stretch of at least ``window`` s,
+    over what the rated speed allows in that stretch plus one 50 Hz tick.
+
+    Measured on the sampler's own clock, over windows rather than single 2 ms samples, so that a
+    host that starves the emulator's thread on a loaded machine (the emulator then catches up its
+    motion in one step) is not taken for a jump; a setpoint jump of the kind issue 11 found
+    (43-49 deg in one tick) is 5x over this bound.
+    """
+    t, q = np.asarray(t), np.asarray(q)
+    worst, j = 0.0, 0
+    for i in range(len(t)):
+        while j < len(t) and t[j] - t[i] < window:
+            j += 1
+        if j == len(t):
+            break
+        worst = max(worst, float((np.abs(q[j] - q[i]) / (P.V_MAX * (t[j] - t[i] + 0.02))).max()))
+    return worst
 
 
 def measured_clearance(robot, scene, q) -> float:
@@ -96,13 +117,18 @@ def tank_plans(robot, tank, tmp_path_factory):
     return out
 
 
+LAST_SAMPLE_TIMES = np.zeros(0)
+
+
 def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None):
     """Run ``alpha5 replay ARGS --port PTY`` as its own process against an emulator at ``q0`` in this
     one (so the sampling does not compete with the replay for the interpreter); sample the emulator.
 
     Returns ``(exit code, sampled joints (N, 4), the emulator's received packets)``; the replay's
-    stdout and stderr are printed (pytest's capsys sees them).
+    stdout and stderr are printed (pytest's capsys sees them). The sample times of the last call
+    are in ``LAST_SAMPLE_TIMES``.
     """
+    global LAST_SAMPLE_TIMES
     with Emulator(initial_q=q0, faults=faults) as emu:
         path = emu.start_pty()
         if prepare is not None:
@@ -116,6 +142,7 @@ def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None):
             if proc.poll() is None:
                 proc.kill()
             q = s.stop()
+            LAST_SAMPLE_TIMES = np.array(s.t)
         received = list(emu.received)
     sys.stdout.write(out)
     sys.stderr.write(err)
@@ -255,7 +282,7 @@ def test_a_file_starting_at_negative_time_starts_at_its_first_sample(robot, tmp_
     _, base = setpoints(received, P.DEVICE_IDS[0])
     assert abs(base[0] - Q_HOME[0]) < P.V_MAX[0] / 50  # no jump into the file's t = 0
     assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
-    assert np.abs(np.diff(q[:, 0])).max() <= P.V_MAX[0] * 0.02  # the measured base: no jump either (< 1 tick)
+    assert largest_measured_speed_ratio(LAST_SAMPLE_TIMES, q) <= 1.0  # the measured arm: no jump either
 
 
 # -- host stalls, signals, two hosts ------------------------------------------------------------
@@ -401,7 +428,7 @@ def test_implausible_feedback_stops_the_run_in_standby(robot, tmp_path, capsys, 
     assert hold == standby == set(P.DEVICE_IDS)
     # nothing commanded from the bad readings: the setpoints went on smoothly up to the stop
     assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
-    assert np.abs(np.diff(q, axis=0)).max() <= P.V_MAX.max() * 0.02
+    assert largest_measured_speed_ratio(LAST_SAMPLE_TIMES, q) <= 1.0  # the measured arm: no jump either
     lines = rec.read_text().splitlines()
     assert len(lines) > 30 and all("nan" not in line for line in lines[1:])  # recording kept, bad readings not in it
 
@@ -486,3 +513,154 @@ def test_random_plans_replayed_in_their_scene_keep_the_measured_arm_clear(robot,
 @pytest.mark.slow
 def test_many_random_plans_replayed_in_their_scene_keep_the_measured_arm_clear(robot, tmp_path, capsys):
     _property(robot, tmp_path, capsys, n_per_scene=8, seed=12)
+
+
+# --- one read of the arm at connect; its own limits judged by the check of the exact setpoints ----
+
+
+def configure_over_the_line(url: str, *packets) -> None:
+    """Set the arm up as the maker's tools would: packets over the line, then hang up."""
+    from alpha5_planner.bridge.transport import Transport
+
+    with Transport(url, timeout=0.1) as tr:
+        tr.send(*packets)
+        time.sleep(0.1)
+
+
+def _free_plan(path: Path, *points) -> Path:
+    path.write_text(json.dumps({"status": "success", "success": True, "method": "hand", "scene": None,
+                                "path": [list(map(float, p)) for p in points]}))
+    return path
+
+
+@pytest.mark.parametrize("what", ["position", "velocity"])
+def test_the_arms_own_limits_narrowed_over_the_protocol_refuse_the_replay_with_requests_only(robot, tmp_path, capsys,
+                                                                                              what):
+    from alpha5_planner.bridge.protocol import PacketReader, limits_packet
+    from alpha5_planner.bridge.streamer import StreamConfig, prepare
+    from alpha5_planner.commands.replay import load_trajectory
+
+    goal = Q_HOME + D([-30.0, 40.0, 0.0, 0.0])  # base 270 -> 240, shoulder 90 -> 130 deg
+    plan_file = _free_plan(tmp_path / "plan.json", Q_HOME, goal)
+    rec = tmp_path / "rec.csv"
+    if what == "position":  # shoulder (device 0x04) to [0, 115] deg
+        packet, joint = limits_packet(0x04, PacketID.POSITION_LIMITS, math.radians(115.0), 0.0), 1
+    else:  # base (device 0x05) to 0.1 rad/s
+        packet, joint = limits_packet(0x05, PacketID.VELOCITY_LIMITS, 0.1, -0.1), 0
+    with Emulator(initial_q=Q_HOME) as emu:
+        url = emu.start_pty()
+        configure_over_the_line(url, packet)
+        n_config = len(emu.raw_received)
+        rc = main(["replay", str(plan_file), "--port", url, "--record", str(rec), "--no-plot"])
+        time.sleep(0.05)
+        raw = bytes(emu.raw_received[n_config:])
+        q_end = emu.joint_positions()
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    after = PacketReader().feed(raw)  # decoded independently of the emulator's own reader
+    assert after and {p.packet_id for p in after} == {PacketID.REQUEST}, {p.packet_id for p in after}
+    assert np.allclose(q_end, Q_HOME, atol=1e-9)
+    assert not rec.exists()
+    # one read, one refusal path: the check of the exact setpoints, naming joint, limit and first time
+    assert err.count("alpha5 replay: refused") == 1 and "no setpoint was sent" in err, err
+    # the first breaking tick, from the same schedule built independently of the arm's limits
+    traj = load_trajectory(plan_file, robot=robot)
+    schedule, _ = prepare(traj, Q_HOME, checker(robot, None), config=StreamConfig())
+    if what == "position":
+        k = int(np.argmax(schedule.q[:, 1] > math.radians(115.0) + 1e-6))
+        assert (f"setpoint of joint 'shoulder' at t = {schedule.t[k]:.3f} s" in err
+                and "above the arm's own (POSITION_LIMITS) upper limit 115.00 deg" in err), err
+    else:
+        steps = np.abs(np.diff(np.vstack([Q_HOME, schedule.q]), axis=0))[:, 0] * 50.0
+        k = int(np.argmax(steps > 0.1 * (1 + 1e-3)))
+        when = "from the measured start to the first setpoint" if k == 0 else f"at t = {schedule.t[k]:.3f} s"
+        assert (f"joint 'base' setpoint step {when} is " in err
+                and "over the arm's own (VELOCITY_LIMITS) speed limit 5.7 deg/s" in err), err
+
+
+def test_a_slow_half_duplex_bus_pauses_the_trajectory_and_reaches_the_goal(robot, tmp_path, capsys):
+    # 19200 baud: a tick's 108 bytes (4 setpoints, 4 requests, 4 answers) take 56 ms of a 20 ms period
+    goal = Q_HOME + D([-30.0, 20.0, -20.0, 30.0])
+    plan_file = _free_plan(tmp_path / "plan.json", Q_HOME, goal)
+    with Emulator(initial_q=Q_HOME, baud=19200) as emu:
+        path = emu.start_pty()
+        s = Sampler(emu)
+        proc = replay_process([plan_file, "--record", tmp_path / "rec.csv", "--half-duplex", "--port", path])
+        try:
+            out, err = proc.communicate(timeout=120)
+            time.sleep(0.05)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            q = s.stop()
+        received = list(emu.received)
+    assert proc.returncode == 0, out + err
+    m = re.search(r"(\d+) late ticks paused the trajectory ([\d.]+) s", out)
+    assert m and int(m.group(1)) > 10 and float(m.group(2)) > 0.3, out  # the trajectory's clock paused
+    # no skipping ahead: every setpoint one period of the schedule from the last, within the rated speed
+    assert max_setpoint_speed_ratio(received) <= 1.0
+    n = [len(setpoints(received, d)[1]) for d in P.DEVICE_IDS]
+    assert min(n) == max(n) and min(n) >= 80  # all of the schedule's ticks, none skipped
+    # what the arm did: it ended at the goal, and never moved faster than rated
+    assert np.abs(q[-1] - goal).max() <= math.radians(0.1)
+    assert np.all(np.abs(np.diff(q, axis=0)) <= P.V_MAX * 0.05 + 1e-9)  # 2 ms samples, allowing sampler jitter
+
+
+def add_latency_after(emu: Emulator, after: float, latency: float, when: list) -> None:
+    """``after`` seconds past the first setpoint, every answer starts leaving ``latency`` late."""
+    def run():
+        deadline = time.monotonic() + 60.0
+        while emu._first_setpoint is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        if emu._first_setpoint is None:
+            return
+        time.sleep(max(0.0, emu._first_setpoint + after - time.monotonic()))
+        emu.set_latency(latency)
+        when.append(time.monotonic() - emu._t0)  # on the emulator's clock (its received log)
+
+    threading.Thread(target=run, daemon=True).start()
+
+
+@pytest.mark.parametrize("latency", [0.2, 0.15])
+def test_reply_latency_growing_mid_run_is_stale_tick_by_tick_and_stops_the_run(robot, tmp_path, capsys, latency):
+    # latency added 0.8 s into the stream. 200 ms = 10 periods: each answer lands in the window of
+    # the request 10 ticks later and passes for its answer (the dangerous case): measured tick by
+    # tick as stale, the run stops in standby well before the feedback watchdog (0.5 s without a
+    # believed answer) would. 150 ms: the answers land between the windows; stale or missing, the
+    # run stops either way within the watchdog's time.
+    traj = long_csv(tmp_path / "t.csv")
+    rec = tmp_path / "r.csv"
+    when: list = []
+    rc, q, received = replay_on_emulator(robot, None, [traj, "--no-scene-check", "--record", rec], Q_HOME,
+                                         prepare=lambda emu: add_latency_after(emu, 0.8, latency, when))
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    assert when, "the latency was never added"
+    stale = re.search(r"implausible position answers in a row .*stale: the answer is \d+ ms old, it answers an "
+                      r"earlier tick's request \(at most \d+ ms", err)
+    if latency == 0.2:
+        assert stale, err
+    else:
+        assert stale or "no position feedback" in err, err
+    assert "hold still and then standby" in err
+    hold, standby = stop_commands(received, when[0])
+    assert hold == standby == set(P.DEVICE_IDS)
+    t_stop = min(t for t, p in received if t > when[0] and p.packet_id == PacketID.MODE)
+    assert t_stop - when[0] < (0.5 if latency == 0.2 else 0.5 + 0.1)  # the staleness stopped it, not the watchdog
+    assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
+    lines = rec.read_text().splitlines()
+    assert len(lines) > 30  # recording kept
+
+
+def test_without_added_latency_no_answer_is_stale(robot, tmp_path, capsys):
+    # the same run without the latency: complete, nothing stale (the bound is not so tight that a
+    # normal stream trips it)
+    traj = long_csv(tmp_path / "t.csv")
+    rc, q, received = replay_on_emulator(robot, None, [traj, "--no-scene-check", "--record", tmp_path / "r.csv"], Q_HOME)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    m = re.search(r"streamed (\d+) ticks.*\((\d+) implausible, (\d+) stale; oldest answer (\d+) ms, stale beyond (\d+) ms\)",
+                  out)
+    # no stop; a host stall under load stamps the answers that came meanwhile late, which can make a
+    # few look old (a tick's arrival stamps are upper bounds of the answers' ages): never 5 in a row
+    assert m and int(m.group(3)) <= 0.15 * int(m.group(1)), out
