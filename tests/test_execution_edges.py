@@ -272,7 +272,7 @@ def test_limits_name_their_source_the_arm_only_where_it_is_narrower(robot):
     s = _hold(q)
     lo, hi = robot.q_min.copy(), robot.q_max.copy()
     lo[0] = D(10.0)
-    with pytest.raises(ExecutionError, match=r"'base' .* below the arm's own lower limit 10\.00 deg"):
+    with pytest.raises(ExecutionError, match=r"'base' .* below the arm's own \(POSITION_LIMITS\) lower limit 10\.00 deg"):
         check_execution(robot, None, s, arm_position_limits=(lo, hi))
     # the arm reporting exactly the model's limits: the model's are named
     q[0] = D(-1.0)
@@ -341,7 +341,7 @@ def test_checker_checks_against_its_scene_with_its_margin(robot):
     checker(robot, tank, margin=ref.min_clearance - 0.001)(s)
     lo, hi = robot.q_min.copy(), robot.q_max.copy()
     hi[3] = Q_HOME[3] + D(10.0)
-    with pytest.raises(ExecutionError, match=r"'wrist' .* the arm's own upper limit"):
+    with pytest.raises(ExecutionError, match=r"'wrist' .* the arm's own \(POSITION_LIMITS\) upper limit"):
         checker(robot, tank)(s, arm_position_limits=(lo, hi))
     with pytest.raises(ExecutionError, match=r"the arm's own speed limit"):
         checker(robot, tank)(s, arm_velocity_limits=np.full(4, 0.05))
