@@ -293,7 +293,7 @@ def test_limits_name_their_source_the_arm_only_where_it_is_narrower(robot):
         check_execution(robot, None, fast, a_max=False, arm_velocity_limits=robot.v_max.copy())
     with pytest.raises(ExecutionError, match=r"over rated speed limit 30\.0 deg/s"):
         check_execution(robot, None, fast, a_max=False, arm_velocity_limits=-2 * robot.v_max)
-    with pytest.raises(ExecutionError, match=r"over the arm's own speed limit 17\.2 deg/s"):
+    with pytest.raises(ExecutionError, match=r"over the arm's own \(VELOCITY_LIMITS\) speed limit 17\.2 deg/s"):
         check_execution(robot, None, s, a_max=False, arm_velocity_limits=-0.3 * np.ones(4))
 
 
@@ -343,7 +343,7 @@ def test_checker_checks_against_its_scene_with_its_margin(robot):
     hi[3] = Q_HOME[3] + D(10.0)
     with pytest.raises(ExecutionError, match=r"'wrist' .* the arm's own \(POSITION_LIMITS\) upper limit"):
         checker(robot, tank)(s, arm_position_limits=(lo, hi))
-    with pytest.raises(ExecutionError, match=r"the arm's own speed limit"):
+    with pytest.raises(ExecutionError, match=r"the arm's own \(VELOCITY_LIMITS\) speed limit"):
         checker(robot, tank)(s, arm_velocity_limits=np.full(4, 0.05))
     assert checker(robot, None)(s).min_clearance >= ref.min_clearance  # free space: only the arm itself
 
