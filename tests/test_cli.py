@@ -42,7 +42,7 @@ def test_plan_writes_json_and_trajectory(tmp_path, robot):
     assert r.returncode == 0, r.stderr
     assert "auto: success" in r.stdout
     j = json.loads(out.read_text())
-    assert j["status"] == "success" and j["success"] and j["iterations"] > 0 and j["time_s"] > 0
+    assert j["status"] == "success" and j["success"] and j["iterations"] >= 0 and j["time_s"] > 0  # a clear straight line: 0 descent steps
     path = np.array(j["path"])
     np.testing.assert_allclose(path[0], np.radians([5, 90, 125, 0]), atol=1e-12)  # radians in the file
     np.testing.assert_allclose(path[-1], np.radians([5, 195, 66, 0]), atol=1e-9)

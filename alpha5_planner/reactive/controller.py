@@ -26,6 +26,7 @@ from .options import (
     _PARKED,
     CLOSING_SPEED,
     PLAN_EXTRA_MARGIN,
+    REPLAN_PARTIAL_SHORTCUTS,
     SOFT_RANGE,
     Command,
     ReactiveError,
@@ -294,8 +295,12 @@ class ReactiveController(EscapeCheck):
 
         o = self.options
         q = self.robot.clip(q)
+        # A replanned path is followed by the field controller, where a joint left wandering by too
+        # few one-joint shortcuts becomes a detour it can get stuck on (the point-cloud test found
+        # one with auto's faster default of 8); replans run in their own thread, so spend 20.
         return plan(self.robot, frozen, q, self.q_goal, method="auto",
-                    options=AutoOptions(pf=o.pf, time_limit=o.replan_time_limit, margin=o.margin + PLAN_EXTRA_MARGIN),
+                    options=AutoOptions(pf=o.pf, time_limit=o.replan_time_limit, margin=o.margin + PLAN_EXTRA_MARGIN,
+                                        partial_iterations=REPLAN_PARTIAL_SHORTCUTS),
                     seed=o.seed + self.replans, on_invalid="status")
 
     def _start_replan(self, t: float, q: np.ndarray) -> bool:

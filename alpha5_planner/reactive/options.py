@@ -16,6 +16,8 @@ from ..planners.pf import PFOptions
 
 #: Replanned paths keep this much more than the filter's margin [m], so the filter never blocks them.
 PLAN_EXTRA_MARGIN = 0.015
+#: One-joint shortcut attempts of a replan (``AutoOptions.partial_iterations``; auto's default is 8).
+REPLAN_PARTIAL_SHORTCUTS = 20
 #: Swept volumes further than this beyond the margin give no soft row [m].
 SOFT_RANGE = 0.15
 #: A pair's obstacle approaching faster than this counts as closing in [m/s].
