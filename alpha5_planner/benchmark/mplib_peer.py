@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import atexit
 import json
-import math
 import os
 import subprocess
 import sys
@@ -33,9 +32,9 @@ import numpy as np
 
 from ..exceptions import PlanningError
 from ..planning import PlanResult, Problem, Status, resolve_options
+from ..planners.roboplan_rrt import obstacle_specs
 
 MPLIB_VERSION = "0.2.1"
-_HALF_SPACE_BOX = 20.0  # [m]
 _WORKER = Path(__file__).with_name("_mplib_worker.py")
 
 
@@ -145,49 +144,6 @@ def model_files(kind: str, margin: float = 0.003) -> tuple[str, str]:
             u = urdf_path()
             _files[key] = (str(u), str(u.parent / "alpha5.srdf"))
     return _files[key]
-
-
-def obstacle_specs(scene, inflate: float) -> list[dict]:
-    """The scene's obstacles as primitives for the worker, each grown by ``inflate`` [m]
-    (capsules as a cylinder and two spheres, half-spaces as 20 m boxes)."""
-    import coal
-
-    out = []
-    for o in scene:
-        p, R = scene.pose(o.name)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, p
-        g, h, nm = o.geometry, inflate, f"obstacle_{o.name}"
-        if isinstance(g, coal.Sphere):
-            out.append({"name": nm, "type": "sphere", "size": [g.radius + h], "T": T.tolist()})
-        elif isinstance(g, coal.Box):
-            out.append({"name": nm, "type": "box", "size": (2 * np.asarray(g.halfSide) + 2 * h).tolist(), "T": T.tolist()})
-        elif isinstance(g, coal.Cylinder):
-            out.append({"name": nm, "type": "cylinder", "size": [g.radius + h, 2 * g.halfLength + 2 * h], "T": T.tolist()})
-        elif isinstance(g, coal.Capsule):
-            out.append({"name": nm, "type": "cylinder", "size": [g.radius + h, 2 * g.halfLength], "T": T.tolist()})
-            for k, sgn in enumerate((-1, 1)):
-                Ts = T.copy()
-                Ts[:3, 3] = p + sgn * R[:, 2] * g.halfLength
-                out.append({"name": f"{nm}_cap{k}", "type": "sphere", "size": [g.radius + h], "T": Ts.tolist()})
-        elif isinstance(g, coal.Halfspace):
-            import pinocchio as pin
-
-            n = np.asarray(g.n, dtype=float)
-            n = n / np.linalg.norm(n)
-            z = np.array([0.0, 0.0, 1.0])
-            axis = np.cross(z, n)
-            if np.linalg.norm(axis) < 1e-9:
-                Rb = np.eye(3) if n[2] > 0 else np.diag([1.0, -1.0, -1.0])
-            else:
-                Rb = pin.exp3(axis / np.linalg.norm(axis) * math.acos(float(np.clip(z @ n, -1, 1))))
-            Tb = np.eye(4)
-            Tb[:3, :3] = R @ Rb
-            Tb[:3, 3] = R @ (n * (g.d + h - _HALF_SPACE_BOX / 2)) + p
-            out.append({"name": nm, "type": "box", "size": [_HALF_SPACE_BOX] * 3, "T": Tb.tolist()})
-        else:
-            raise PlanningError(f"obstacle {o.name!r}: the mplib peer supports spheres, boxes, cylinders, capsules and half-spaces, not {type(g).__name__}")
-    return out
 
 
 def collides(scene, qs, kind: str = "equivalent", margin: float = 0.003) -> list[bool]:

@@ -151,58 +151,70 @@ def _base_scene(kind: str, margin: float):
     return desc, srdf
 
 
-def roboplan_scene(scene, kind: str = "equivalent", margin: float = 0.003, only=None):
-    """A roboplan ``Scene`` of the arm (``kind``: "equivalent" or "as-is") and ``scene``'s obstacles
-    (only those named in ``only``, if given)."""
+def obstacle_specs(scene, inflate: float, only=None) -> list[dict]:
+    """The scene's obstacles (only those named in ``only``, if given) as the primitives the peers
+    take, each grown by ``inflate`` [m]: capsules as a cylinder and two spheres, half-spaces as
+    20 m boxes. Each is ``{"name", "type": sphere | box | cylinder, "size", "T" (4 x 4)}``; the
+    roboplan scene and the mplib worker are both built from these."""
     import coal
 
-    rc, _ = _roboplan()
-    desc, srdf = _base_scene(kind, margin if kind == "equivalent" else 0.0)
-    rs = rc.Scene("alpha5", desc)
-    rs.importSrdf(srdf)
-    h = margin / 2 if kind == "equivalent" else 0.0
-    colour = np.array([0.8, 0.2, 0.2, 1.0])
-    names = []
+    out = []
     for o in scene if only is None else (scene.obstacle(n) for n in only):
         p, R = scene.pose(o.name)
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, p
-        g = o.geometry
-        nm = f"obstacle_{o.name}"
+        g, h, nm = o.geometry, inflate, f"obstacle_{o.name}"
         if isinstance(g, coal.Sphere):
-            rs.addSphereGeometry(nm, "universe", rc.Sphere(g.radius + h), np.asfortranarray(T), colour)
+            out.append({"name": nm, "type": "sphere", "size": [g.radius + h], "T": T.tolist()})
         elif isinstance(g, coal.Box):
-            x, y, z = 2 * np.asarray(g.halfSide) + 2 * h
-            rs.addBoxGeometry(nm, "universe", rc.Box(x, y, z), np.asfortranarray(T), colour)
+            out.append({"name": nm, "type": "box", "size": (2 * np.asarray(g.halfSide) + 2 * h).tolist(), "T": T.tolist()})
         elif isinstance(g, coal.Cylinder):
-            rs.addCylinderGeometry(nm, "universe", rc.Cylinder(g.radius + h, 2 * g.halfLength + 2 * h), np.asfortranarray(T), colour)
+            out.append({"name": nm, "type": "cylinder", "size": [g.radius + h, 2 * g.halfLength + 2 * h], "T": T.tolist()})
         elif isinstance(g, coal.Capsule):
-            rs.addCylinderGeometry(nm, "universe", rc.Cylinder(g.radius + h, 2 * g.halfLength), np.asfortranarray(T), colour)
+            out.append({"name": nm, "type": "cylinder", "size": [g.radius + h, 2 * g.halfLength], "T": T.tolist()})
             for k, sgn in enumerate((-1, 1)):
                 Ts = T.copy()
                 Ts[:3, 3] = p + sgn * R[:, 2] * g.halfLength
-                rs.addSphereGeometry(f"{nm}_cap{k}", "universe", rc.Sphere(g.radius + h), np.asfortranarray(Ts), colour)
-                names.append(f"{nm}_cap{k}")
+                out.append({"name": f"{nm}_cap{k}", "type": "sphere", "size": [g.radius + h], "T": Ts.tolist()})
         elif isinstance(g, coal.Halfspace):
+            import pinocchio as pin
+
             n = np.asarray(g.n, dtype=float)
             n = n / np.linalg.norm(n)
-            # {x : n.x <= d} in the obstacle frame: a box whose top face is the plane (+h)
             z = np.array([0.0, 0.0, 1.0])
             axis = np.cross(z, n)
             if np.linalg.norm(axis) < 1e-9:
                 Rb = np.eye(3) if n[2] > 0 else np.diag([1.0, -1.0, -1.0])
             else:
-                ang = math.acos(float(np.clip(z @ n, -1, 1)))
-                import pinocchio as pin
-
-                Rb = pin.exp3(axis / np.linalg.norm(axis) * ang)
+                Rb = pin.exp3(axis / np.linalg.norm(axis) * math.acos(float(np.clip(z @ n, -1, 1))))
             Tb = np.eye(4)
             Tb[:3, :3] = R @ Rb
             Tb[:3, 3] = R @ (n * (g.d + h - _HALF_SPACE_BOX / 2)) + p
-            rs.addBoxGeometry(nm, "universe", rc.Box(_HALF_SPACE_BOX, _HALF_SPACE_BOX, _HALF_SPACE_BOX), np.asfortranarray(Tb), colour)
+            out.append({"name": nm, "type": "box", "size": [_HALF_SPACE_BOX] * 3, "T": Tb.tolist()})
         else:
-            raise PlanningError(f"obstacle {o.name!r}: roboplan peer supports spheres, boxes, cylinders, capsules and half-spaces, not {type(g).__name__}")
-        names.append(nm)
+            raise PlanningError(f"obstacle {o.name!r}: the peer planners support spheres, boxes, cylinders, capsules and half-spaces, not {type(g).__name__}")
+    return out
+
+
+
+def roboplan_scene(scene, kind: str = "equivalent", margin: float = 0.003, only=None):
+    """A roboplan ``Scene`` of the arm (``kind``: "equivalent" or "as-is") and ``scene``'s obstacles
+    (only those named in ``only``, if given), as :func:`obstacle_specs` describes them."""
+    rc, _ = _roboplan()
+    desc, srdf = _base_scene(kind, margin if kind == "equivalent" else 0.0)
+    rs = rc.Scene("alpha5", desc)
+    rs.importSrdf(srdf)
+    colour = np.array([0.8, 0.2, 0.2, 1.0])
+    specs = obstacle_specs(scene, margin / 2 if kind == "equivalent" else 0.0, only)
+    for s in specs:
+        T = np.asfortranarray(np.asarray(s["T"], dtype=float))
+        if s["type"] == "sphere":
+            rs.addSphereGeometry(s["name"], "universe", rc.Sphere(*s["size"]), T, colour)
+        elif s["type"] == "box":
+            rs.addBoxGeometry(s["name"], "universe", rc.Box(*s["size"]), T, colour)
+        else:  # cylinder
+            rs.addCylinderGeometry(s["name"], "universe", rc.Cylinder(*s["size"]), T, colour)
+    names = [s["name"] for s in specs]
     pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :]]
     if pairs:
         rs.setCollisions(pairs, False)  # obstacle-obstacle pairs off
