@@ -120,7 +120,7 @@ def tank_plans(robot, tank, tmp_path_factory):
 LAST_SAMPLE_TIMES = np.zeros(0)
 
 
-def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None):
+def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None, baud=115200.0):
     """Run ``alpha5 replay ARGS --port PTY`` as its own process against an emulator at ``q0`` in this
     one (so the sampling does not compete with the replay for the interpreter); sample the emulator.
 
@@ -129,7 +129,7 @@ def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None):
     are in ``LAST_SAMPLE_TIMES``.
     """
     global LAST_SAMPLE_TIMES
-    with Emulator(initial_q=q0, faults=faults) as emu:
+    with Emulator(initial_q=q0, faults=faults, baud=baud) as emu:
         path = emu.start_pty()
         if prepare is not None:
             prepare(emu)
@@ -582,19 +582,10 @@ def test_a_slow_half_duplex_bus_pauses_the_trajectory_and_reaches_the_goal(robot
     # 19200 baud: a tick's 108 bytes (4 setpoints, 4 requests, 4 answers) take 56 ms of a 20 ms period
     goal = Q_HOME + D([-30.0, 20.0, -20.0, 30.0])
     plan_file = _free_plan(tmp_path / "plan.json", Q_HOME, goal)
-    with Emulator(initial_q=Q_HOME, baud=19200) as emu:
-        path = emu.start_pty()
-        s = Sampler(emu)
-        proc = replay_process([plan_file, "--record", tmp_path / "rec.csv", "--half-duplex", "--port", path])
-        try:
-            out, err = proc.communicate(timeout=120)
-            time.sleep(0.05)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            q = s.stop()
-        received = list(emu.received)
-    assert proc.returncode == 0, out + err
+    rc, q, received = replay_on_emulator(robot, None, [plan_file, "--record", tmp_path / "rec.csv", "--half-duplex"],
+                                         Q_HOME, baud=19200)
+    out, err = capsys.readouterr()
+    assert rc == 0, out + err
     m = re.search(r"(\d+) late ticks paused the trajectory ([\d.]+) s", out)
     assert m and int(m.group(1)) > 10 and float(m.group(2)) > 0.3, out  # the trajectory's clock paused
     # no skipping ahead: every setpoint one period of the schedule from the last, within the rated speed
