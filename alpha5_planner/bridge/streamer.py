@@ -277,6 +277,9 @@ def stream(
             setpoint = schedule.q[i]
             got, arrived = arm.exchange([position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)])
             ticks += 1
+            spent = time.monotonic() - now
+            if spent > period:  # the host was stopped inside the exchange (its reply wait is < a period)
+                last_feedback += spent - period  # that time is the host's, not the arm's silence
             if got is not None:
                 meas = got
                 last_feedback = time.monotonic()
