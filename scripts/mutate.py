@@ -50,6 +50,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "tests/test_culling.py::test_segment_clear_against_a_dense_check",
         "tests/test_culling.py::test_check_path_carries_slack_across_vertices",
         "tests/test_culling.py::test_next_due_compiled_matches_numpy",
+        "tests/test_culling.py::test_scan_compiled_matches_numpy",
         "tests/test_culling.py::test_margin_beyond_the_culling_distance_is_refused",
     ]),
 }
@@ -62,6 +63,9 @@ FUNCTIONS: dict[str, list[str]] = {
         "alpha5_planner.collision.x*CollisionModel*check_path__mutmut_*",
         "alpha5_planner.collision.x_densify__mutmut_*",
         "alpha5_planner.collision.x__next_due_py__mutmut_*",
+        # the numpy twin of the compiled bookkeeping (_scan, what runs with numba): its mutants run
+        # in the twin comparisons and in the tests that force it into _advance
+        "alpha5_planner.collision.x__scan_py__mutmut_*",
     ],
 }
 
