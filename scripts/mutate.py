@@ -32,7 +32,7 @@ OUT = ROOT / "out" / "mutate"
 #: key -> (module file, the fast test files that guard it)
 MODULES: dict[str, tuple[str, list[str]]] = {
     "protocol": ("alpha5_planner/bridge/protocol.py", ["tests/test_protocol.py", "tests/test_protocol_edges.py"]),
-    "linesearch": ("alpha5_planner/search/linesearch.py", ["tests/test_search.py", "tests/test_closed_forms.py"]),
+    "linesearch": ("alpha5_planner/search/linesearch.py", ["tests/test_search.py", "tests/test_closed_forms.py", "tests/test_linesearch_mutants.py"]),
     "repulsive": ("alpha5_planner/fields/repulsive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "attractive": ("alpha5_planner/fields/attractive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "scene": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py"]),
@@ -47,6 +47,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "collision_paths": ("alpha5_planner/collision.py", [
         "tests/test_collision.py",
         "tests/test_collision_paths.py",
+        "tests/test_collision_mutants.py",
         "tests/test_culling.py::test_segment_clear_against_a_dense_check",
         "tests/test_culling.py::test_check_path_carries_slack_across_vertices",
         "tests/test_culling.py::test_next_due_compiled_matches_numpy",

@@ -1,0 +1,409 @@
+"""The certified advancement step by step, and the path checks' edges (issue 16, key ``collision_paths``).
+
+Most tests use a one-ball arm: a small sphere on the base joint at ``C`` from its axis, whose lever
+bound ``C + R_BALL`` is within 0.1 % of how fast its distance to a point can really shrink, so the
+advancement's certificate is tight. Against balls on the ball's circle the distance along the path
+is a closed form, and the configurations where the advancement evaluates a pair are fixed by its
+rule (advance to where some pair could first reach its margin, at least ``min_step`` of arm travel,
+carry each pair's slack across vertices): they are recomputed here from the closed form
+(``_expected_walk``) and compared with the ones the model evaluates, read off the geometry at each
+pair computation. A walk that steps further than a certificate skips a thin obstacle; one that
+steps shorter, or floors its step at another ``min_step``, evaluates elsewhere. The real arm's
+tests check the verdict against the independent dense check of ``tests/independent.py``.
+
+Every advancement test runs twice: with the compiled bookkeeping (``_scan``, numba) and with its
+numpy twin forced into ``_advance`` (``_scan_py``, what runs without numba).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import alpha5_planner.collision as collision
+from alpha5_planner.collision import REACH_BOUND, CollisionModel, densify
+from alpha5_planner.exceptions import ConfigurationError
+from alpha5_planner.kinematics import Kinematics
+from alpha5_planner.scene import Obstacle, Scene
+from independent import path_clearance
+
+C = 0.3  # the ball's centre from the base axis [m]
+R_BALL = 0.00025  # its radius [m]
+LEVER = C + R_BALL  # its lever bound for the base joint [m/rad]
+MIN_STEP = 5e-4  # the advancement's default smallest advance [m of arm travel]
+Q_REST = np.array([0.0, 1.5, 1.5, 1.0])  # the other joints (the ball's arm ignores them) [rad]
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def scan(request, monkeypatch):
+    """The advancement's bookkeeping: numba's ``_scan``, or the numpy twin put in its place."""
+    if request.param == "numpy":
+        monkeypatch.setattr(collision, "_scan", collision._scan_py)
+    else:
+        assert hasattr(collision._scan, "py_func")  # numba is installed (dev extra): the compiled one
+    return request.param
+
+
+def _ball_arm(robot) -> pin.GeometryModel:
+    gm = pin.GeometryModel()
+    gm.addGeometryObject(pin.GeometryObject("ball", 1, robot.model.getFrameId("turret_link"),
+                                            pin.SE3(np.eye(3), np.array([C, 0.0, 0.0])), coal.Sphere(R_BALL)))
+    return gm
+
+
+def centre(theta: float) -> np.ndarray:
+    """The ball's centre at base angle theta (the base frame is the world turned by pi about z)."""
+    return -C * np.array([np.cos(theta), np.sin(theta), 0.0])
+
+
+def q_at(theta: float) -> np.ndarray:
+    q = Q_REST.copy()
+    q[0] = theta
+    return q
+
+
+def _ball_model(robot, pins):
+    """The one-ball arm against balls ``pins = [(base angle or position, radius), ...]``."""
+    obs = []
+    for i, (where, r) in enumerate(pins):
+        pos = centre(where) if np.isscalar(where) else np.asarray(where, float)
+        obs.append(Obstacle.sphere(f"pin{i}", pos, r))
+    cm = CollisionModel(robot, Scene(obs), arm_geometry=_ball_arm(robot))
+    assert len(cm.pairs) == len(pins)
+    np.testing.assert_allclose(cm.lever_bounds(), [[LEVER, 0, 0, 0]] * len(pins), rtol=1e-12)  # the setup
+    return cm, [(np.asarray(o.position, float), o.geometry.radius) for o in obs]
+
+
+def _slacks(theta, balls, margin):
+    """Each pair's closed-form slack at base angle theta: |centre - ball| - r_ball - r - margin."""
+    c = centre(theta)
+    return np.array([np.linalg.norm(c - p) - R_BALL - r - margin for p, r in balls])
+
+
+def _expected_walk(thetas, balls, margin, min_step=MIN_STEP):
+    """Where the certified advancement evaluates which pairs along the base-only path ``thetas``,
+    from the closed-form slacks: ``(ok, bad angle, [(angle, pair), ...])``."""
+    lb = _slacks(thetas[0], balls, margin)
+    if lb.min() <= 0:
+        return False, thetas[0], []
+    walk = []
+    for t0, t1 in zip(thetas[:-1], thetas[1:]):
+        D = abs(t1 - t0)
+        if D == 0:
+            continue  # a segment that does not move: every slack carried unchanged
+        rate, ds = LEVER * D, min_step / (D * REACH_BOUND)  # slack lost per unit s; the floor in s
+        due, s = lb / rate, 0.0  # where each pair's certificate ends on this segment
+        while due.min() <= 1.0:
+            s = min(1.0, max(due.min(), s + ds))
+            th = t0 + s * (t1 - t0)
+            sl = _slacks(th, balls, margin)
+            for k in np.flatnonzero(due <= s):
+                walk.append((th, int(k)))
+                if sl[k] <= 0:
+                    return False, th, walk
+                due[k] = s + sl[k] / rate
+        lb = rate * (due - 1.0)  # slack at the vertex, certified
+    return True, None, walk
+
+
+def _recording(cm):
+    """Record (base angle, pair) at every single-pair computation of the advancement."""
+    seen = []
+    real = cm._compute_pair
+
+    def compute(gm, gd, k):
+        x, y, _ = gd.oMg[cm.pairs[k].arm].translation
+        seen.append((float(np.arctan2(-y, -x)) % (2 * np.pi), int(k)))
+        return real(gm, gd, k)
+
+    cm._compute_pair = compute
+    return seen
+
+
+def _assert_walk(seen, walk):
+    assert [k for _, k in seen] == [k for _, k in walk]
+    np.testing.assert_allclose([t for t, _ in seen], [t for t, _ in walk], rtol=0, atol=1e-9)
+
+
+def _dense_min(thetas, balls, margin, step=1e-5):
+    """The closed form sampled every 1e-5 rad (3 um of the ball's travel): the independent verdict."""
+    out = np.inf
+    for t0, t1 in zip(thetas[:-1], thetas[1:]):
+        th = np.linspace(t0, t1, max(1, int(np.ceil(abs(t1 - t0) / step))) + 1)
+        c = -C * np.stack([np.cos(th), np.sin(th), np.zeros_like(th)], axis=1)
+        for p, r in balls:
+            out = min(out, float((np.linalg.norm(c - p, axis=1) - R_BALL - r - margin).min()))
+    return out
+
+
+def test_the_ball_arm_is_where_its_closed_form_says(robot):
+    cm, _ = _ball_model(robot, [(np.array([1.0, 1.0, 1.0]), 0.01)])
+    kin = Kinematics(robot)
+    for th in (0.0, 1.0, 2.5, 5.0):
+        M = kin.update(q_at(th)).joint_placement(1)
+        np.testing.assert_allclose(M.act(np.array([C, 0, 0])), centre(th), atol=1e-12)
+        d = np.linalg.norm(centre(th) - np.ones(3)) - R_BALL - 0.01
+        assert cm.min_distance(q_at(th)) == pytest.approx(d, abs=1e-12)
+
+
+@pytest.mark.parametrize("t0, t1", [(0.5, 5.5), (2.0, 3.0), (5.5, 0.5)])
+def test_a_thin_pin_met_only_between_evaluations_is_found_where_the_walk_says(robot, scan, t0, t1):
+    """A 0.25 mm pin on the ball's circle 30 % of the way along a 5 rad (or 1 rad) sweep: the
+    contact lasts 1 mm of the ball's 1.5 m (0.3 m) travel, far from the midpoint query. A step past
+    a certificate, or a floor coarser than 0.5 mm of arm travel (the ball moves 0.33 mm per floor
+    step), jumps over it."""
+    th_pin = t0 + 0.3 * (t1 - t0)
+    cm, balls = _ball_model(robot, [(th_pin, 0.00025)])
+    thetas = [t0, t1]
+    assert _dense_min(thetas, balls, 0.0) < -0.0004  # the pin is met ...
+    assert _slacks((t0 + t1) / 2, balls, 0.0).min() > 0.05  # ... not at the midpoint
+    ok_want, th_bad, walk = _expected_walk(thetas, balls, 0.0)
+    assert not ok_want and len(walk) >= 3 and abs(th_bad - th_pin) < 0.5e-3 / C
+    seen = _recording(cm)
+    ok, bad = cm.segment_clear(q_at(t0), q_at(t1))
+    assert not ok and bad[0] == pytest.approx(th_bad, abs=1e-9) and np.array_equal(bad[1:], Q_REST[1:])
+    _assert_walk(seen, walk)
+    assert cm.min_distance(bad) <= 0.0
+    seen.clear()
+    r = cm.check_path([q_at(t0), q_at(t1)])
+    assert not r.ok and r.reason == "collision" and np.array_equal(r.first_invalid, bad)
+    _assert_walk(seen, walk)
+
+
+@pytest.mark.parametrize("t0, t1", [(0.5, 5.5), (2.0, 3.0)])
+def test_a_pin_just_off_the_circle_is_certified_clear_with_the_floor_step(robot, scan, t0, t1):
+    """The same pin 0.1 mm outside the ball's reach: clear (closed form) and certified clear; where
+    the certificate gets shorter than the floor the walk samples at 0.5 mm of arm travel."""
+    th_pin = t0 + 0.3 * (t1 - t0)
+    where = centre(th_pin) * (C + R_BALL + 0.00025 + 0.0001) / C
+    cm, balls = _ball_model(robot, [(where, 0.00025)])
+    thetas = [t0, t1]
+    assert 0.0000999 < _dense_min(thetas, balls, 0.0) < 0.00011
+    ok_want, _, walk = _expected_walk(thetas, balls, 0.0)
+    floor = MIN_STEP / REACH_BOUND
+    gaps = np.diff([t0] + [t for t, _ in walk]) * np.sign(t1 - t0)
+    assert ok_want and np.sum(np.isclose(gaps, floor, rtol=1e-9)) >= 3  # the floor binds near the pin
+    seen = _recording(cm)
+    assert cm.segment_clear(q_at(t0), q_at(t1)) == (True, None)
+    _assert_walk(seen, walk)
+    seen.clear()
+    assert cm.check_path([q_at(t0), q_at(t1)]).ok
+    _assert_walk(seen, walk)
+
+
+@pytest.mark.parametrize("min_step", [2e-4, 2e-3])
+def test_segment_clear_floors_its_steps_at_the_min_step_it_is_given(robot, scan, min_step):
+    """``min_step`` reaches the walk: near a pin 0.1 mm off the circle the steps are that long."""
+    cm, balls = _ball_model(robot, [(centre(2.0) * (C + 0.0006) / C, 0.00025)])
+    thetas = [1.0, 4.0]
+    ok_want, _, walk = _expected_walk(thetas, balls, 0.0, min_step)
+    gaps = np.diff([1.0] + [t for t, _ in walk])
+    assert ok_want and np.sum(np.isclose(gaps, min_step / REACH_BOUND, rtol=1e-9)) >= 2
+    seen = _recording(cm)
+    assert cm.segment_clear(q_at(1.0), q_at(4.0), min_step=min_step) == (True, None)
+    _assert_walk(seen, walk)
+
+
+def test_slack_carried_across_vertices_keeps_the_walk_of_one_segment(robot, scan):
+    """A sweep cut into segments of different lengths, one of them standing still, and a turn back:
+    each pair's certificate continues across a vertex (its slack there is rate * (due - 1)), no pair
+    is evaluated at a vertex it is certified past, and the pins are found or passed as the closed
+    form says; three pins make three pairs, evaluated each when its own certificate ends."""
+    pins = [(1.3, 0.00025), (3.9, 0.00025), (centre(2.6) * 1.2, 0.01)]  # the last one 6 cm off the circle
+    cm, balls = _ball_model(robot, pins)
+    clear = [0.2, 0.9, 1.25, 1.25, 0.4, 1.0]  # up to 1.25, short of pin0 (at 1.3), and back
+    ok_want, _, walk = _expected_walk(clear, balls, 0.0)
+    assert ok_want and _dense_min(clear, balls, 0.0) > 0.01
+    assert {k for _, k in walk} >= {0, 1}
+    seen = _recording(cm)
+    assert cm.check_path([q_at(t) for t in clear]).ok
+    _assert_walk(seen, walk)
+    through = [0.2, 0.9, 1.25, 1.25, 1.6, 2.0, 3.0, 3.5, 4.5]  # through pin0 (between vertices 1.25 and 1.6)
+    ok_want, th_bad, walk = _expected_walk(through, balls, 0.0)
+    assert not ok_want and abs(th_bad - 1.3) < 0.5e-3 / C
+    seen.clear()
+    r = cm.check_path([q_at(t) for t in through])
+    assert not r.ok and r.first_invalid[0] == pytest.approx(th_bad, abs=1e-9)
+    _assert_walk(seen, walk)
+
+
+def test_the_margin_moves_the_certificate_ends(robot, scan):
+    """With a margin of 2 cm every slack is 2 cm smaller: the walk ends where the closed form says,
+    at the pin's 2 cm shell (the contact is not reached)."""
+    cm, balls = _ball_model(robot, [(3.0, 0.00025)])
+    thetas = [1.0, 4.5]
+    ok_want, th_bad, walk = _expected_walk(thetas, balls, 0.02)
+    assert not ok_want and _slacks(th_bad, balls, 0.0).min() > 0.019
+    seen = _recording(cm)
+    ok, bad = cm.segment_clear(q_at(1.0), q_at(4.5), margin=0.02)
+    assert not ok and bad[0] == pytest.approx(th_bad, abs=1e-9)
+    _assert_walk(seen, walk)
+
+
+def test_segment_clear_defaults_to_margin_zero(robot, scan):
+    cm, balls = _ball_model(robot, [(3.0, 0.00025)])
+    assert _dense_min([1.0, 2.9], balls, 0.0) > 0.025
+    assert cm.segment_clear(q_at(1.0), q_at(2.9)) == (True, None)
+
+
+def test_a_configuration_exactly_at_the_margin_is_refused_in_every_mode(robot, scan):
+    """Keeping a margin means distance > margin: a start exactly at it, the advancement's first
+    (floor) evaluation exactly at it, and a dense sample exactly at it are each the violation."""
+    cm, _ = _ball_model(robot, [(2.0, 0.00025)])
+    a, b = q_at(1.9), q_at(1.9 + 0.005)  # towards the pin; 2.3 mm of arm travel: no midpoint query
+    assert np.abs(b - a).sum() * REACH_BOUND <= 8 * MIN_STEP
+    m = cm.min_distance(a)
+    ok, bad = cm.segment_clear(a, b, margin=m)
+    assert not ok and np.array_equal(bad, a)
+    dq = b - a
+    s1 = MIN_STEP / (np.abs(dq).sum() * REACH_BOUND)  # the first evaluation: the floor (the slack is tiny)
+    q1 = a + s1 * dq
+    m1 = cm.min_distance(q1)
+    assert m1 < m and (m - m1) / (LEVER * abs(dq[0])) < s1  # the start's certificate ends before the floor
+    ok, bad = cm.segment_clear(a, b, margin=m1)
+    assert not ok and np.array_equal(bad, q1)
+    r = cm.check_path([a, b], margin=m, distances=True)  # the dense mode: the first sample is the start
+    assert not r.ok and r.checked == 1 and np.array_equal(r.first_invalid, a)
+
+
+def test_a_dense_sample_exactly_at_the_margin_is_refused_under_a_self_margin_cap(robot):
+    """The per-pair branch of the dense check (margin above the self cap) treats equality the same."""
+    kin = Kinematics(robot)
+    q = np.radians([5, 90, 125, 0])
+    fish = Scene([Obstacle.point("fish", kin.update(q).frame_position("jaw_tip") + [0, 0, 0.008])])
+    cm = CollisionModel(robot, fish, self_margin_cap=0.002)
+    obst = [i for i, p in enumerate(cm.pairs) if p.kind == "obstacle"]
+    m = float(cm.distance_values(q)[obst].min())
+    assert m > 0.002
+    away = q + np.radians([0, -3, 0, 0])
+    assert cm.distance_values(away)[obst].min() > m
+    r = cm.check_path([q, away], margin=m, distances=True)
+    assert not r.ok and r.checked == 1 and np.array_equal(r.first_invalid, q)
+
+
+def test_models_without_pairs_pass_every_path(robot, scan):
+    """No pairs (no obstacles, no self pairs): nothing can collide, in either mode, with or without a
+    self cap."""
+    for cm in (CollisionModel(robot, Scene(), self_collision=False),
+               CollisionModel(robot, Scene(), self_collision=False, self_margin_cap=0.001)):
+        assert len(cm.pairs) == 0
+        a, b = q_at(0.5), q_at(3.0)
+        assert cm.segment_clear(a, b, margin=0.01) == (True, None)
+        assert cm.check_path([a, b], margin=0.01).ok
+        r = cm.check_path([a, b], margin=0.01, distances=True)
+        assert r.ok and r.min_distance == np.inf and r.checked == len(densify(np.array([a, b])))
+
+
+def test_the_coarse_pass_reports_the_first_colliding_midpoint(robot, scan):
+    """Before the certified pass, every long segment's midpoint is queried, in order: a path whose
+    first segment is clear and whose second has its midpoint on the pin is refused at that midpoint
+    (not at the first contact of the walk)."""
+    cm, balls = _ball_model(robot, [(3.0, 0.005)])
+    path = [q_at(t) for t in (1.0, 2.0, 4.0)]  # the second segment's midpoint is the pin
+    r = cm.check_path(path)
+    assert not r.ok and np.array_equal(r.first_invalid, 0.5 * (path[1] + path[2]))
+    assert _slacks(1.5, balls, 0.0).min() > 0.1  # the first segment's midpoint is clear
+
+
+@pytest.mark.parametrize("travel_in_min_steps, at_midpoint", [(8.5, True), (7.5, False)])
+def test_segments_longer_than_eight_min_steps_get_the_midpoint_query(robot, scan, travel_in_min_steps, at_midpoint):
+    """A start inside the margin on a segment towards the pin: a segment longer than 8 min_steps of
+    arm travel is refused at its midpoint (queried first), a shorter one at its start."""
+    cm, _ = _ball_model(robot, [(2.0, 0.00025)])
+    a = q_at(1.9)
+    b = q_at(1.9 + travel_in_min_steps * MIN_STEP / REACH_BOUND)
+    m = cm.min_distance(a) + 1e-6
+    assert cm.in_collision(0.5 * (a + b), m)
+    ok, bad = cm.segment_clear(a, b, margin=m)
+    assert not ok and np.array_equal(bad, 0.5 * (a + b) if at_midpoint else a)
+
+
+def test_real_arm_thin_pin_met_between_evaluations_agrees_with_the_independent_check(robot, scan):
+    """The real arm swept 4.5 rad about its base: a 0.5 mm pin where the jaw tip passes 30 % of the
+    way (far from the midpoint); and the same pin 2 mm farther out, clear. Verdicts against the
+    independent dense check (a fresh model, every pair at 1 mm of arm travel or less)."""
+    kin = Kinematics(robot)
+    a = np.array([0.8, 1.2, 1.6, 1.0])
+    b = a + np.array([4.5, 0, 0, 0])
+    tip = kin.update(a + 0.3 * (b - a)).frame_position("jaw_tip")
+    hit = Scene([Obstacle.sphere("pin", tip, 0.0005)])
+    assert path_clearance(robot, hit, [a, b], 0.0005) < -0.0002
+    cm = CollisionModel(robot, hit)
+    ok, bad = cm.segment_clear(a, b)
+    assert not ok and CollisionModel(robot, hit).min_distance(bad) <= 0.0
+    s = (bad[0] - a[0]) / 4.5
+    assert abs(s - 0.3) < 0.05 and np.allclose(bad, a + s * (b - a), atol=1e-12)
+    radial = tip * np.array([1, 1, 0]) / np.linalg.norm(tip[:2])
+    miss = Scene([Obstacle.sphere("pin", tip + radial * 0.03, 0.0005)])
+    want = path_clearance(robot, miss, [a, b], 0.0005)
+    assert 0.001 < want
+    assert CollisionModel(robot, miss).segment_clear(a, b) == (True, None)
+
+
+# -- the numpy twin of the bookkeeping, on exact cases ------------------------------------------
+
+
+def test_the_twins_evaluate_a_pair_certified_exactly_to_the_segment_end_there():
+    """due == 1.0 exactly: the certificate covers [s, 1) only (at 1 the bound allows the margin
+    itself), so the pair is evaluated at the segment's end; and a floor step past the end stops at
+    1.0. Both twins, with no floating-point warnings from pairs that do not move."""
+    from alpha5_planner.collision import _next_due, _next_due_py, _scan, _scan_py
+
+    for f in (_next_due, _next_due_py):
+        idx = np.empty(2, np.int64)
+        assert f(np.array([1.0, 3.0]), 0.5, 0.1, idx) == (1.0, 1) and idx[0] == 0
+        assert f(np.array([0.97, 0.99]), 0.95, 0.1, idx) == (1.0, 2) and sorted(idx[:2]) == [0, 1]
+        assert f(np.array([1.0 + 1e-12, np.inf]), 0.5, 0.1, idx) == (-1.0, 0)
+    for f in (_scan, _scan_py):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            rates = np.array([[0.01, 0.0], [0.02, 0.0]])  # pair 1 does not move
+            lb, due, idx = np.array([0.01, 0.05]), np.empty(2), np.empty(2, np.int64)
+            assert f(lb, due, rates, np.array([0.1, 0.1]), 0, 0.0, True, idx) == (0, 1.0, 1)
+            assert idx[0] == 0 and due[0] == 1.0 and due[1] == np.inf
+            due[0] = 1.5  # evaluated with slack 0.005: carried to the next segment as 0.01 * 0.5
+            seg, s, n = f(lb, due, rates, np.array([0.1, 0.1]), 0, 1.0, False, idx)
+            assert (seg, n) == (1, 1) and lb[0] == pytest.approx(0.005, rel=1e-12) and lb[1] == 0.05
+            assert s == pytest.approx(0.25, rel=1e-12)  # 0.005 / 0.02
+
+
+# -- inputs -------------------------------------------------------------------------------------
+
+
+def test_integer_paths_are_checked_as_radians_and_answered_as_floats(robot):
+    """A path of integers is a path of radians; the violating configuration comes back as floats."""
+    kin = Kinematics(robot)
+    q = [3, 1, 1, 1]
+    scene = Scene([Obstacle.sphere("s", kin.update(np.array(q, float)).frame_position("jaw_tip"), 0.02)])
+    cm = CollisionModel(robot, scene)
+    r = cm.check_path([q, q])  # a standing path (no midpoint query): the start is the violation
+    assert not r.ok and r.first_invalid.dtype == np.float64 and np.array_equal(r.first_invalid, q)
+    ok, bad = cm.segment_clear(q, q)
+    assert not ok and bad.dtype == np.float64 and np.array_equal(bad, q)
+    assert densify(np.array(q)).dtype == np.float64 and densify([q, [3, 1, 1, 2]]).dtype == np.float64
+
+
+def test_densify_defaults_to_two_millimetres(robot):
+    path = np.array([[0.5, 1.0, 1.0, 1.0], [2.0, 1.5, 1.0, 0.5]])
+    n = int(np.ceil(np.abs(path[1] - path[0]).sum() * REACH_BOUND / 0.002))
+    assert len(densify(path)) == n + 1 == len(densify(path, 0.002))
+
+
+def test_check_path_says_what_was_wrong_with_a_path_that_is_not_numbers(robot):
+    cm = CollisionModel(robot, Scene())
+    with pytest.raises(ConfigurationError, match=r"q must be 4 numbers \(base, shoulder, elbow, wrist\) in radians, got 'abc'"):
+        cm.check_path("abc")
+    with pytest.raises(ConfigurationError, match=r"q must be 4 numbers .* got \[\[1, 2, 'x', 4\]\]"):
+        cm.check_path([[1, 2, "x", 4]])
+
+
+def test_a_path_outside_the_limits_is_refused_with_ok_false(robot):
+    cm = CollisionModel(robot, Scene())
+    out = np.array([0.5, 1.0, 1.0, robot.q_max[3] + 0.01])
+    for distances in (False, True):
+        r = cm.check_path([q_at(0.5), out], distances=distances)
+        assert r.ok is False and r.reason == "outside joint limits"
