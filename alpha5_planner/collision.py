@@ -22,6 +22,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .motion_bounds import LeverModel
 from .robot import Robot
 from .scene import Scene
 
@@ -250,6 +251,8 @@ class CollisionModel:
         #: pairs whose Coal result has its nearest points the other way round (an octree second)
         self._swap = np.array([isinstance(objs[p.other].geometry, coal.OcTree) for p in pairs], dtype=bool)
         self._levers = None
+        self._lever_model = None
+        self._pair_idx = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._scene_version = self.scene.version
         self._scene_names = self.scene.names
@@ -320,44 +323,28 @@ class CollisionModel:
         return out
 
     # -- motion bounds -----------------------------------------------------------------------
+    def lever_model(self) -> LeverModel:
+        """The lever bounds of every shape of this model (:class:`~alpha5_planner.motion_bounds.LeverModel`;
+        obstacles are on the world and get none), and the pair index arrays, built on first use."""
+        gm = self.geom_model
+        if self._lever_model is None or self._lever_model.n_shapes != gm.ngeoms or self._pair_idx[0].shape[0] != len(self.pairs):
+            self._lever_model = LeverModel(self.model, gm, gm.ngeoms)
+            self._pair_idx = (np.array([p.arm for p in self.pairs], dtype=np.int64).reshape(-1),
+                              np.array([p.other for p in self.pairs], dtype=np.int64).reshape(-1))
+        return self._lever_model
+
     def lever_bounds(self) -> np.ndarray:
-        """(P, nq) Lipschitz constants of the pair distances [m/rad].
+        """(P, nq) Lipschitz constants of the pair distances over the whole joint range [m/rad].
 
-        ``|d_k(q') - d_k(q)| <= sum_j L[k, j] |q'_j - q_j|``: a joint-j rotation moves a point of a
-        shape on body b (b >= j) by at most its distance from joint j's axis, which is at most the
-        sum of the (rigid, constant) distances between consecutive joint origins from j to b plus
-        the shape's extent around body b's origin. A self pair adds both shapes' bounds.
+        ``|d_k(q') - d_k(q)| <= sum_j L[k, j] |q'_j - q_j|``: a joint-j rotation moves a point at
+        the speed of its distance from joint j's axis, which :class:`~alpha5_planner.motion_bounds.LeverModel`
+        bounds per shape (exactly for the shape's own joint, along the chain of joint origins for
+        the joints before it). A self pair adds both shapes' bounds. Along a given segment
+        :meth:`segment_clear` uses tighter, configuration-dependent bounds.
         """
-        model = self.model
-        data = model.createData()
-        pin.forwardKinematics(model, data, (self.robot.q_min + self.robot.q_max) / 2)
-        nq = model.nq
-        hop = [0.0] * (model.njoints + 1)  # hop[i] = |o_{i+1} - o_i| (i >= 1)
-        for i in range(1, model.njoints - 1):
-            hop[i] = float(np.linalg.norm(data.oMi[i + 1].translation - data.oMi[i].translation))
-        objs = self.geom_model.geometryObjects
-
-        def shape_levers(g) -> np.ndarray:
-            b = g.parentJoint
-            out = np.zeros(nq)
-            if b == 0:
-                return out
-            c = np.linalg.norm(g.placement.translation)
-            shape = g.geometry
-            if isinstance(shape, coal.Capsule):
-                ext = c + shape.halfLength + shape.radius
-            elif isinstance(shape, coal.Box):
-                ext = c + float(np.linalg.norm(shape.halfSide))
-            elif isinstance(shape, coal.Sphere):
-                ext = c + shape.radius
-            else:  # a conservative fallback: the whole arm's reach
-                ext = REACH_BOUND
-            for j in range(1, b + 1):
-                out[j - 1] = sum(hop[j:b]) + ext
-            return out
-
-        levers = [shape_levers(g) for g in objs]
-        return np.array([levers[p.arm] + levers[p.other] for p in self.pairs]).reshape(len(self.pairs), nq)
+        C = self.lever_model().constant
+        a, b = self._pair_idx
+        return (C[a] + C[b]).reshape(len(self.pairs), self.model.nq)
 
     # -- scene sync ------------------------------------------------------------------------
     def sync(self) -> None:
@@ -512,8 +499,7 @@ class CollisionModel:
         P = len(self.pairs)
         if not P:
             return True, None
-        if self._levers is None:
-            self._levers = self.lever_bounds()
+        levers = self.lever_model()
         margins = self.pair_margins(margin)
         model, data, gm, gd = self.model, self.data, self.geom_model, self.geom_data
         compute, results = self._compute_pair, self._results
@@ -533,7 +519,7 @@ class CollisionModel:
         # loop (_scan) that returns only where a pair is due
         dqs = np.diff(path, axis=0)
         absdq = np.abs(dqs)
-        rates = np.ascontiguousarray(absdq @ self._levers.T)  # (S, P) [m] per unit of s
+        rates = levers.pair_rates(path, *self._pair_idx)  # (S, P) [m] per unit of s, configuration-dependent
         travel = absdq.sum(axis=1) * REACH_BOUND
         with np.errstate(divide="ignore"):
             ds_min = np.where(travel > 0, min_step / np.where(travel > 0, travel, 1.0), np.inf)

@@ -18,7 +18,7 @@ PKG = Path(__file__).resolve().parents[1] / "alpha5_planner"
 
 #: The planning core: the model, the scene, collision, fields, search, planners, planning,
 #: trajectories, plots. It imports none of the rooms built on top of it.
-CORE = {"params", "urdf", "robot", "kinematics", "scene", "collision", "fields", "search", "planners",
+CORE = {"params", "urdf", "robot", "kinematics", "scene", "motion_bounds", "collision", "fields", "search", "planners",
         "planning", "trajectory", "exceptions", "plots"}
 #: Rooms on top of the core, which the core never imports.
 ABOVE_CORE = {"bridge", "reactive", "viewer", "benchmark", "batch", "commands", "cli"}

@@ -103,3 +103,34 @@ def test_partial_shortcut_removes_a_wandering_joint_and_never_collides(robot, rn
     r = plan(robot, scene, *PATH_44, method="auto", seed=0)
     cm = CollisionModel(robot, scene)
     assert cm.check_path(partial_shortcut(r.path, cm, rng, iterations=20, margin=0.003), margin=0.003, distances=True).ok
+
+
+def test_the_thesis_obstacle_case_takes_the_short_way_for_every_seed(robot):
+    """Test 4.4 (the demo): the descent sticks at the point obstacle and the bridge can swing the
+    base half a turn round it (5.8 rad where 2.1 rad will do; seeds 0, 1 and 4 did). Smoothing
+    cannot undo that; the rival bridged from the start can, and the shorter path is kept."""
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    straight = float(np.linalg.norm(PATH_44[1] - PATH_44[0]))
+    for seed in range(6):
+        r = plan(robot, scene, *PATH_44, method="auto", seed=seed)
+        assert r.success and r.extras["escapes"]
+        independent_check(robot, scene, r.path, *PATH_44)
+        assert r.path_length() < 1.25 * straight, (seed, r.path_length(), r.extras["escapes"])
+        base_travel = float(np.abs(np.diff(r.path[:, 0])).sum())
+        assert base_travel < np.radians(20.0), seed
+
+
+def test_a_detour_gets_a_rival_and_the_shorter_path_is_kept(robot):
+    """Seed 1 of test 4.4 bridges the long way round: without the rival (detour_factor None) the
+    path is more than twice the straight distance; with it, the rival is recorded and kept."""
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    straight = float(np.linalg.norm(PATH_44[1] - PATH_44[0]))
+    without = plan(robot, scene, *PATH_44, method="auto", seed=1, options={"detour_factor": None})
+    assert without.success and without.path_length() > 2.0 * straight
+    assert not any(e.get("rival") for e in without.extras["escapes"])
+    with_ = plan(robot, scene, *PATH_44, method="auto", seed=1)
+    rivals = [e for e in with_.extras["escapes"] if e.get("rival")]
+    assert len(rivals) == 1 and rivals[0]["message"].endswith(", kept")
+    assert with_.path_length() < without.path_length() and with_.extras["path_check_ok"]
+    with pytest.raises(Exception, match="escape_tries"):
+        plan(robot, scene, *PATH_44, method="auto", seed=1, options={"escape_tries": 0})

@@ -132,3 +132,19 @@ def test_bench_skips_mplib_without_its_venv_saying_how(monkeypatch, tmp_path):
     assert ok == ["pf"]
     assert set(skipped) == {"mplib", "mplib-as-is"}
     assert all("--setup-mplib" in why and "ALPHA5_MPLIB_PYTHON" in why for why in skipped.values())
+
+
+def test_roboplan_bridge_with_more_tries_is_never_longer_and_stays_certified(robot):
+    """bridge(tries=k) runs the first try with the same seed as tries=1 and keeps the shortest
+    certified path: never longer; and a try it keeps passes the project's check."""
+    from alpha5_planner.planners.roboplan_rrt import bridge
+
+    scene = load_scene("clutter")
+    cm = CollisionModel(robot, scene)
+    for q in [q for q in load_queries() if q.scene == "clutter"][:4]:
+        one, _ = bridge(cm, q.start, q.goal, 1.0, np.random.default_rng(5), tries=1)
+        three, msg = bridge(cm, q.start, q.goal, 1.0, np.random.default_rng(5), tries=3, good_enough=0.0)
+        assert one is not None and three is not None, msg
+        L = lambda p: float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())  # noqa: E731
+        assert L(three) <= L(one) + 1e-12
+        assert cm.check_path(three, margin=0.001).ok and f"{L(three):.2f} rad" in msg

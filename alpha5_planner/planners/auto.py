@@ -56,6 +56,13 @@ class AutoOptions:
             ``margin`` and return it if it is clear (what smoothing would return for it).
         escape: "roboplan" (C++ RRT-Connect, certified by the project's check, OMPL as the
             fallback) or "ompl" (OMPL's RRT-Connect on the project's collision model only).
+        escape_tries: roboplan runs per escape at most: a bridge that goes the long way round
+            (longer than 1.3 times the straight distance + 0.2 rad) is planned again with another
+            seed, and the shortest certified one is kept.
+        escape_shortcut: run roboplan's own shortcutter on its bridge before the project's smoothing.
+        detour_factor: a bridged path that smoothing leaves longer than ``detour_factor`` times the
+            straight distance start -> goal (+ 0.5 rad) gets a rival bridged from the start and
+            smoothed the same way, and the shorter of the two is kept (None: never).
     """
 
     pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=15))
@@ -67,6 +74,9 @@ class AutoOptions:
     corner_rounds: int = 2
     partial_iterations: int = 8
     escape: str = "roboplan"
+    escape_tries: int = 1
+    escape_shortcut: bool = True
+    detour_factor: float | None = 1.5
     straight_first: bool = True
 
     def __post_init__(self):
@@ -74,6 +84,8 @@ class AutoOptions:
             object.__setattr__(self, "pf", PFOptions(**self.pf))
         if not (self.time_limit > 0 and self.margin >= 0 and self.resolution > 0):
             raise ValueError("AutoOptions: time_limit and resolution must be > 0, margin >= 0")
+        if not (isinstance(self.escape_tries, int) and self.escape_tries >= 1):
+            raise ValueError(f"AutoOptions: escape_tries must be a whole number >= 1, got {self.escape_tries!r}")
         if self.escape not in ("roboplan", "ompl"):
             raise ValueError(f"AutoOptions: escape must be 'roboplan' or 'ompl', got {self.escape!r}")
 
@@ -113,6 +125,25 @@ def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margi
         if i2 - i1 >= 2:
             p = attempt(p, int(rng.integers(p.shape[1])), int(i1), int(i2))
     return p
+
+
+def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: float):
+    """A whole path start -> goal bridged by roboplan and smoothed as ``auto`` smooths, or None."""
+    from .roboplan_rrt import bridge as rp_bridge
+    from .smoothing import smooth
+
+    if budget <= 0:
+        return None
+    try:
+        p, _ = rp_bridge(collision, problem.q_start, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng), margin=o.margin,
+                         certify_margin=max(o.margin - o.resolution / 2, 0.0), tries=o.escape_tries)
+    except PlanningError:
+        return None
+    if p is None:
+        return None
+    p = partial_shortcut(p, collision, rng, iterations=o.partial_iterations, margin=o.margin)
+    return smooth(p, collision, rng, shortcut_iterations=o.shortcut_iterations, corner_rounds=o.corner_rounds,
+                  resolution=o.resolution, margin=o.margin)
 
 
 def _have_roboplan() -> bool:
@@ -168,7 +199,8 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
                 # or not roboplan runs, so a failed roboplan attempt changes nothing downstream
                 try:
                     rp_path, rp_msg = rp_bridge(collision, q_from, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng),
-                                                margin=o.margin, certify_margin=max(o.margin - o.resolution / 2, 0.0))
+                                                margin=o.margin, certify_margin=max(o.margin - o.resolution / 2, 0.0),
+                                                tries=o.escape_tries, shortcut=o.escape_shortcut)
                 except PlanningError as e:  # a scene roboplan cannot model (e.g. a point cloud): OMPL below
                     rp_path, rp_msg = None, str(e)
                 escapes.append({"from": origin, "status": "success" if rp_path is not None else "no path found",
@@ -208,6 +240,23 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
         path = smooth(path, collision, rng, shortcut_iterations=o.shortcut_iterations, corner_rounds=o.corner_rounds,
                       resolution=o.resolution, margin=o.margin)
         timings["smoothing"] = time.perf_counter() - t2
+        straight = float(np.linalg.norm(problem.q_goal - problem.q_start))
+        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        if (escapes and o.detour_factor is not None and length > o.detour_factor * straight + 0.5
+                and o.escape == "roboplan" and _have_roboplan() and time.perf_counter() < t0 + o.time_limit):
+            # smoothing cannot change which way round an obstacle a path goes: a bridged path that
+            # ended far longer than the straight distance (the base swung round a point obstacle,
+            # say) gets one rival, bridged from the start, smoothed the same way; the shorter is kept
+            t3 = time.perf_counter()
+            alt = _rival_from_start(problem, o, rng, collision, t0 + o.time_limit - t3)
+            if alt is not None:
+                alt_len = float(np.linalg.norm(np.diff(alt, axis=0), axis=1).sum())
+                escapes.append({"from": "start", "status": "success", "planner": "roboplan", "rival": True,
+                                "message": f"rival of a {length:.2f} rad path, certified bridge from the start, smoothed: {alt_len:.2f} rad"
+                                + (", kept" if alt_len < length else ", not kept")})
+                if alt_len < length:
+                    path = alt
+            timings["rival"] = time.perf_counter() - t3
     potential = np.array([field_.value(q) for q in path])
     return PlanResult(
         status=Status.SUCCESS,

@@ -265,32 +265,65 @@ def plan_roboplan_as_is(problem: Problem, options, rng) -> PlanResult:
 
 
 def bridge(collision, q_a, q_b, time_limit: float, rng, *, margin: float = 0.003, certify_margin: float = 0.001,
-           step: float = 0.02, shortcut: bool = True):
+           step: float = 0.02, shortcut: bool = True, tries: int = 1, good_enough: float = 1.3,
+           connection: float = 1.0, shortcut_iterations: int = 30):
     """A path ``q_a -> q_b`` from roboplan's C++ RRT-Connect on the project-equivalent model of
     ``collision.scene`` (margin ``margin`` [m]), **certified by the project's own check** before it
     is returned: :meth:`CollisionModel.check_path` (conservative advancement, every pair farther
     than ``certify_margin`` [m] along every edge). Returns ``(path or None, message)``; None when
     roboplan finds nothing within ``time_limit`` [s] or its path fails the certification (the
-    caller then falls back to OMPL on the project's model)."""
+    caller then falls back to OMPL on the project's model).
+
+    RRT-Connect's first path can go the long way round (the base has almost a whole turn of
+    travel): up to ``tries`` runs, each with its own seed from ``rng``, stop at the first certified
+    path no longer than ``good_enough`` times the straight distance ``|q_b - q_a|`` (+ 0.2 rad) and
+    otherwise return the shortest certified one. ``connection``: RRT-Connect's longest extension
+    [rad] (roboplan's default 3 rad makes wide detours: measured on the benchmark's stuck
+    configurations, the 90th percentile of length / straight distance is 8.3 with it, 4.4 with
+    1 rad, for the same median time); ``shortcut_iterations``: of roboplan's ``PathShortcutter``
+    (its default 100; 30 cut the slowest escapes' time by a third)."""
     rc, rr = _roboplan()
+    if tries < 1:
+        raise PlanningError(f"tries must be >= 1, got {tries}")
+    t_end = time.perf_counter() + time_limit
     # only the obstacles the collision model kept: the others provably never come within its
     # culling distance (> margin) of the arm, and the path is certified by the project's check anyway
     rs = roboplan_scene(collision.scene, "equivalent", margin, only=tuple(collision._obstacle_geom))
-    seed = int(rng.integers(1, 2**31 - 1))
-    rs.setRngSeed(seed)
-    opts = rr.RRTOptions(group_name="arm", rrt_connect=True, max_planning_time=float(time_limit),
-                         collision_check_step_size=float(step), max_nodes=100000)
-    planner = rr.RRT(rs, opts)
-    planner.setRngSeed(seed)
-    try:
-        jp = planner.plan(rc.JointConfiguration(list(JOINTS), np.asarray(q_a, float)), rc.JointConfiguration(list(JOINTS), np.asarray(q_b, float)))
-    except Exception as e:  # roboplan raises when it finds no path
-        return None, f"roboplan RRT-Connect: {e}"
-    if shortcut:
-        jp = rc.PathShortcutter(rs, rc.PathShortcuttingOptions(group_name="arm", max_step_size=float(step), seed=seed)).shortcut(jp)
-    path = np.array(jp.positions, dtype=float)
-    path[0], path[-1] = q_a, q_b
-    pc = collision.check_path(path, margin=certify_margin)
-    if not pc.ok:
-        return None, f"roboplan's path failed the project's check ({pc.reason})"
-    return path, f"roboplan RRT-Connect: {len(path)} states, certified at {certify_margin * 1000:.1f} mm"
+    q_a, q_b = np.asarray(q_a, float), np.asarray(q_b, float)
+    enough = good_enough * float(np.linalg.norm(q_b - q_a)) + 0.2
+    best, best_len, why = None, math.inf, ""
+    for k in range(tries):
+        left = t_end - time.perf_counter()
+        if left <= 0:
+            why = why or "roboplan RRT-Connect: no time left"
+            break
+        seed = int(rng.integers(1, 2**31 - 1))
+        rs.setRngSeed(seed)
+        opts = rr.RRTOptions(group_name="arm", rrt_connect=True, max_planning_time=float(left),
+                             collision_check_step_size=float(step), max_nodes=100000,
+                             max_connection_distance=float(connection))
+        planner = rr.RRT(rs, opts)
+        planner.setRngSeed(seed)
+        try:
+            jp = planner.plan(rc.JointConfiguration(list(JOINTS), q_a), rc.JointConfiguration(list(JOINTS), q_b))
+        except Exception as e:  # roboplan raises when it finds no path
+            why = f"roboplan RRT-Connect: {e}"
+            continue
+        if shortcut:
+            jp = rc.PathShortcutter(rs, rc.PathShortcuttingOptions(group_name="arm", max_step_size=float(step), seed=seed,
+                                                                   max_iters=int(shortcut_iterations))).shortcut(jp)
+        path = np.array(jp.positions, dtype=float)
+        path[0], path[-1] = q_a, q_b
+        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        if length >= best_len:
+            continue
+        pc = collision.check_path(path, margin=certify_margin)
+        if not pc.ok:
+            why = f"roboplan's path failed the project's check ({pc.reason})"
+            continue
+        best, best_len = path, length
+        if length <= enough:
+            break
+    if best is None:
+        return None, why
+    return best, f"roboplan RRT-Connect: {len(best)} states, {best_len:.2f} rad, certified at {certify_margin * 1000:.1f} mm"

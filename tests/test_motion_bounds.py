@@ -1,0 +1,157 @@
+"""The lever bounds of conservative advancement (alpha5_planner.motion_bounds), against the arm itself.
+
+Every bound is compared with what the real Pinocchio model and Coal distances do: the exact axis
+distances with forward kinematics written out here, the segment bounds with the largest axis
+distance found by sampling the segment finely, and the pair rates with the largest change of a
+pair's Coal distance between two close configurations of the segment.
+"""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from alpha5_planner.collision import CollisionModel
+from alpha5_planner.motion_bounds import LeverModel, _axis_profile_py, _pair_rates_py
+from alpha5_planner.robot import load_robot
+from alpha5_planner.benchmark.queries import load_scene
+from alpha5_planner.scene import Obstacle, Scene
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def model(robot):
+    return CollisionModel(robot)
+
+
+def _extreme_world_points(model, g, data, gdata):
+    """The shape's points the bound is about, placed by Pinocchio (not by the module under test)."""
+    obj = model.geom_model.geometryObjects[g]
+    M = gdata.oMg[g]
+    s = obj.geometry
+    if isinstance(s, coal.Capsule):
+        return [M.act(np.array([0, 0, z])) for z in (-s.halfLength, s.halfLength)], s.radius
+    if isinstance(s, coal.Box):
+        h = np.asarray(s.halfSide)
+        return [M.act(h * np.array([a, b, c])) for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], 0.0
+    raise AssertionError(type(s))
+
+
+def _axis_distance(model, q, g, j):
+    """Shape g's largest distance from joint j's axis at q [m], by Pinocchio's forward kinematics."""
+    data = model.model.createData()
+    gdata = pin.GeometryData(model.geom_model)
+    pin.updateGeometryPlacements(model.model, data, model.geom_model, gdata, q)
+    o, z = data.oMi[j].translation, data.oMi[j].rotation[:, 2]
+    pts, r = _extreme_world_points(model, g, data, gdata)
+    return max(np.linalg.norm(np.cross(p - o, z)) for p in pts) + r
+
+
+def test_profile_is_the_exact_axis_distance(robot, model):
+    lm = model.lever_model()
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(robot.q_min, robot.q_max, size=(12, 4))
+    D = lm.profile(Q)
+    for v, q in enumerate(Q):
+        for g in range(model.n_arm):
+            b = model.geom_model.geometryObjects[g].parentJoint
+            for j in range(1, 5):
+                expect = _axis_distance(model, q, g, j) if 1 <= j <= b else 0.0
+                assert D[v, g, j - 1] == pytest.approx(expect, abs=1e-9), (g, j)
+
+
+def test_the_python_twin_gives_the_compiled_answer(robot, model):
+    lm = model.lever_model()
+    rng = np.random.default_rng(4)
+    path = rng.uniform(robot.q_min, robot.q_max, size=(7, 4))
+    out = np.zeros((7, lm.n_shapes, 4))
+    _axis_profile_py(path, lm._jR, lm._jp, lm._parents, lm._pts, lm._pt_body, lm._pt_shape, lm._radius, lm._body, out)
+    np.testing.assert_allclose(out, lm.profile(path), atol=1e-12)
+    a, b = model._pair_idx
+    rates = np.zeros((6, len(a)))
+    _pair_rates_py(out, path, lm.constant, a, b, rates)
+    np.testing.assert_allclose(rates, lm.pair_rates(path, a, b), atol=1e-12)
+
+
+def test_constant_levers_hold_over_the_joint_range_and_are_exact_for_the_own_joint(robot, model):
+    lm = model.lever_model()
+    rng = np.random.default_rng(5)
+    D = lm.profile(rng.uniform(robot.q_min, robot.q_max, size=(3000, 4)))
+    assert np.all(D <= lm.constant[None] + 1e-12)
+    # the wrist rolls the forearm and jaws about their own axis: their wrist lever is their
+    # distance from it, a few centimetres, and every configuration attains it
+    objs = model.geom_model.geometryObjects
+    for g in range(model.n_arm):
+        if objs[g].parentJoint == 4:
+            assert lm.constant[g, 3] < 0.03
+            np.testing.assert_allclose(D[:, g, 3], lm.constant[g, 3], atol=1e-9)
+    # never looser than the chain bound from the joint origins it replaced
+    old = np.zeros_like(lm.constant)
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, (robot.q_min + robot.q_max) / 2)
+    hop = [0.0] + [np.linalg.norm(data.oMi[i + 1].translation - data.oMi[i].translation) for i in range(1, 4)] + [0.0]
+    for g in range(model.n_arm):
+        b = objs[g].parentJoint
+        sh = objs[g].geometry
+        ext = np.linalg.norm(objs[g].placement.translation) + (sh.halfLength + sh.radius if isinstance(sh, coal.Capsule) else np.linalg.norm(sh.halfSide))
+        for j in range(1, b + 1):
+            old[g, j - 1] = sum(hop[j:b]) + ext
+    assert np.all(lm.constant <= old + 1e-12)
+    assert lm.constant[6:, 3].max() < 0.2 * old[6:, 3].min()  # the wrist: ten times tighter
+
+
+def test_segment_levers_bound_the_axis_distance_everywhere_on_the_segment(robot, model):
+    lm = model.lever_model()
+    rng = np.random.default_rng(6)
+    for _ in range(25):
+        a = rng.uniform(robot.q_min, robot.q_max)
+        b = np.clip(a + rng.normal(0.0, 0.6, 4), robot.q_min, robot.q_max)
+        bound = lm.segment_levers(np.array([a, b]))[0]
+        s = np.linspace(0.0, 1.0, 201)
+        D = lm.profile(a + s[:, None] * (b - a))
+        assert np.all(D.max(axis=0) <= bound + 1e-12)
+        assert np.all(bound <= lm.constant + 1e-15)
+
+
+def test_pair_rates_bound_how_fast_every_coal_distance_changes(robot):
+    scene = load_scene("clutter")
+    cm = CollisionModel(robot, scene)
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for _ in range(30):
+        a = rng.uniform(robot.q_min, robot.q_max)
+        b = np.clip(a + rng.normal(0.0, 0.5, 4), robot.q_min, robot.q_max)
+        rate = cm.lever_model().pair_rates(np.array([a, b]), *cm._pair_idx)[0]  # [m per unit s]
+        s = np.linspace(0.0, 1.0, 101)
+        d = np.array([cm.distance_values(a + t * (b - a)) for t in s])
+        step = np.abs(np.diff(d, axis=0)).max(axis=0)  # [m] between neighbouring samples
+        # Coal's GJK answers to about a micrometre: a fixed pair (the mounting tube and an
+        # obstacle) wobbles by that much from one configuration to the next
+        assert np.all(step <= rate * (s[1] - s[0]) + 2e-6)
+        observed = step / (s[1] - s[0])
+        worst = max(worst, float((observed / np.maximum(rate, 1e-12)).max()))
+    assert worst > 0.2  # a bound that is not absurdly loose either
+
+
+def test_segment_clear_still_finds_a_thin_obstacle_between_two_evaluations(robot):
+    """With the tighter levers the advancement takes longer steps: a 2 mm sphere placed on the
+    swept path of the jaws, found by a dense check, must still be found."""
+    a, b = np.radians([20.0, 120.0, 60.0, 0.0]), np.radians([120.0, 120.0, 60.0, 90.0])
+    # a point the jaw tip passes at mid-way
+    mid = 0.5 * (a + b)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, mid)
+    p = data.oMf[robot.frame_id("jaw_tip")].translation.copy()
+    scene = Scene()
+    scene.add(Obstacle.sphere("thin", tuple(p), 0.002))
+    cm = CollisionModel(robot, scene)
+    dense = cm.check_path(np.array([a, b]), resolution=0.0005, distances=True)
+    assert not dense.ok
+    ok, bad = cm.segment_clear(a, b)
+    assert not ok and bad is not None
