@@ -27,23 +27,27 @@ from .robot import Robot
 from .scene import Scene
 
 
-def _next_due_py(due_at, s, ds_min, idx):
-    nxt = float(due_at.min())
-    if nxt > 1.0:
-        return -1.0, 0
-    s = min(1.0, max(nxt, s + ds_min))
-    due = np.flatnonzero(due_at <= s)
-    idx[: len(due)] = due
-    return s, len(due)
+def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q):
+    """One stop of the advancement along a polyline: ``(seg, s, n)``.
 
-
-def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx):
-    """The advancement's bookkeeping along a polyline, up to the next configuration where some
-    pair is due: ``(seg, s, n)``, the due pairs in ``idx[:n]``; ``n = 0`` once the last segment is
-    certified. ``lb`` (P,) is each pair's certified slack at the start of segment ``seg``
-    (updated in place as segments are passed), ``due_at`` (P,) where each pair is certified to on
-    the current segment, ``rates`` (S, P) each pair's rate bound per segment, ``ds_min`` (S,) the
-    smallest advance per segment (inf: a segment that does not move). ``fresh``: ``seg`` starts now."""
+    First the ``n`` pairs just computed at ``(seg, s)`` (indices ``idx[:n]``, signed distances
+    ``dist[:n]``) are settled: one within its margin ends the walk (``n = -1``, the configuration
+    still in ``q``); each other is certified up to ``s + slack / rate``. Then the walk goes on to
+    the next configuration where some pair is due, writes it into ``q`` and the due pairs into
+    ``idx[:n]``; ``n = 0`` once the last segment is certified. ``lb`` (P,) is each pair's certified
+    slack at the start of segment ``seg`` (updated in place as segments are passed), ``due_at``
+    (P,) where each pair is certified to on the current segment, ``rates`` (S, P) each pair's rate
+    bound per segment, ``ds_min`` (S,) the smallest advance per segment (inf: a segment that does
+    not move), ``margins`` (P,) what each pair must keep, ``path`` (S + 1, nq) and ``dqs`` (S, nq)
+    the polyline and its steps. ``fresh``: ``seg`` starts now."""
+    if n:
+        k = idx[:n]
+        sl = dist[:n] - margins[k]
+        if np.any(sl <= 0.0):
+            return seg, s, -1
+        r = rates[seg, k]
+        with np.errstate(divide="ignore"):
+            due_at[k] = np.where(r > 0, s + sl / np.where(r > 0, r, 1.0), np.inf)
     S = rates.shape[0]
     while seg < S:
         if fresh:
@@ -66,6 +70,7 @@ def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx):
         s = min(1.0, max(nxt, s + ds_min[seg]))
         due = np.flatnonzero(due_at <= s)
         idx[: len(due)] = due
+        q[:] = path[seg] + s * dqs[seg]
         return seg, s, len(due)
     return seg, s, 0
 
@@ -74,9 +79,17 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
     from numba import njit
 
     @njit(cache=True, nogil=True)
-    def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx):  # pragma: no cover - compiled
+    def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q):  # pragma: no cover - compiled
         """Compiled :func:`_scan_py` (same arguments, same result)."""
         S, P = rates.shape
+        for i in range(n):
+            sl = dist[i] - margins[idx[i]]
+            if sl <= 0.0:
+                return seg, s, -1
+        for i in range(n):
+            k = idx[i]
+            r = rates[seg, k]
+            due_at[k] = s + (dist[i] - margins[k]) / r if r > 0 else np.inf
         while seg < S:
             if fresh:
                 if not np.isfinite(ds_min[seg]):
@@ -100,33 +113,16 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
                 fresh = True
                 continue
             s = min(1.0, max(nxt, s + ds_min[seg]))
-            n = 0
+            m = 0
             for k in range(P):
                 if due_at[k] <= s:
-                    idx[n] = k
-                    n += 1
-            return seg, s, n
+                    idx[m] = k
+                    m += 1
+            for j in range(q.shape[0]):
+                q[j] = path[seg, j] + s * dqs[seg, j]
+            return seg, s, m
         return seg, s, 0
-
-    @njit(cache=True, nogil=True)
-    def _next_due(due_at, s, ds_min, idx):  # pragma: no cover - compiled
-        """Where the advancement goes next and which pairs are due there: ``(s, n)``, the due
-        pairs in ``idx[:n]``; ``(-1, 0)`` once every pair is certified past the segment's end."""
-        nxt = np.inf
-        for k in range(due_at.shape[0]):
-            if due_at[k] < nxt:
-                nxt = due_at[k]
-        if nxt > 1.0:
-            return -1.0, 0
-        s = min(1.0, max(nxt, s + ds_min))
-        n = 0
-        for k in range(due_at.shape[0]):
-            if due_at[k] <= s:
-                idx[n] = k
-                n += 1
-        return s, n
 except ImportError:  # pragma: no cover - exercised where numba is absent
-    _next_due = _next_due_py
     _scan = _scan_py
 
 
@@ -209,6 +205,7 @@ class CollisionModel:
         if cull_beyond is not None and not (np.isfinite(cull_beyond) and cull_beyond >= 0):
             raise ValueError(f"cull_beyond must be None or a finite distance >= 0 m, got {cull_beyond!r}")
         self.cull_beyond = cull_beyond
+        self.self_collision = bool(self_collision) and not custom
         self._obstacle_geom: dict[str, int] = {}
         self._culled: tuple[str, ...] = ()
         self._partial: dict[str, np.ndarray] = {}
@@ -475,7 +472,9 @@ class CollisionModel:
         """Whether the straight joint segment q_a -> q_b keeps every pair farther than its margin.
 
         Conservative advancement, per pair: a pair's distance can shrink by at most
-        ``L_k . |dq|`` per unit of the segment parameter (its lever bounds, :meth:`lever_bounds`),
+        ``L_k . |dq|`` per unit of the segment parameter (its lever bounds along this segment,
+        :meth:`~alpha5_planner.motion_bounds.LeverModel.pair_rates`: each shape's distance from
+        each joint axis, from forward kinematics at the segment's ends),
         so after an evaluation at ``s`` with slack ``d_k - margin_k`` the pair is certified up to
         ``s + slack / (L_k . |dq|)`` and is not computed again before that. The segment advances to
         the first place where some pair *could* reach its margin and computes only the pairs due
@@ -483,8 +482,9 @@ class CollisionModel:
         ``min_step`` [m] of arm-point motion is the smallest advance (where a pair is within a hair
         of its margin the check degrades to sampling at that step).
 
-        Coarse first: before the certified pass, the segment's midpoint gets a boolean query with
-        the same margins (a colliding shortcut is usually rejected there, at the cost of one query).
+        Coarse first: before the certified pass, the segment's midpoint (and, on a long segment,
+        its quarters) gets a boolean query with the same margins (a colliding shortcut is usually
+        rejected there, at the cost of a query or three: :data:`COARSE_FRACTIONS`).
         Returns ``(ok, bad)``: ``bad`` is a configuration on the segment that violates a margin
         (the first one met by the advancement, or the midpoint), None if ``ok``.
         """
@@ -506,12 +506,17 @@ class CollisionModel:
         update = pin.updateGeometryPlacements
         idx = np.empty(P, dtype=np.int64)
         scan = _scan
-        # coarse first: the midpoints of the long segments (a colliding shortcut usually fails there)
-        for q_a, q_b in zip(path[:-1], path[1:]):
-            if float(np.abs(q_b - q_a).sum()) * REACH_BOUND > 8 * min_step:
-                q_mid = 0.5 * (q_a + q_b)
-                if self.in_collision(q_mid, margin):
-                    return False, q_mid
+        # coarse first: boolean queries at the midpoints of the long segments, then at their
+        # quarters for the longer ones (a colliding shortcut usually fails at one of them, for a
+        # query that costs about one step of the certified pass)
+        for fractions in COARSE_FRACTIONS:
+            for q_a, q_b in zip(path[:-1], path[1:]):
+                travel = float(np.abs(q_b - q_a).sum()) * REACH_BOUND
+                if travel > fractions[0] * min_step:
+                    for f in fractions[1]:
+                        q_mid = q_a + f * (q_b - q_a)
+                        if self.in_collision(q_mid, margin):
+                            return False, q_mid
         lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
         if lb.min() <= 0.0:
             return False, path[0].copy()
@@ -524,21 +529,20 @@ class CollisionModel:
         with np.errstate(divide="ignore"):
             ds_min = np.where(travel > 0, min_step / np.where(travel > 0, travel, 1.0), np.inf)
         due_at = np.empty(P)
-        seg, s, fresh = 0, 0.0, True
+        dist = np.empty(P)
+        q = np.empty(path.shape[1])
+        seg, s, fresh, n = 0, 0.0, True, 0
         while True:
-            seg, s, n = scan(lb, due_at, rates, ds_min, seg, s, fresh, idx)
-            if n == 0:
+            seg, s, n = scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q)
+            if n <= 0:
                 break
             fresh = False
-            q = path[seg] + s * dqs[seg]
             update(model, data, gm, gd, q)
-            r = rates[seg]
-            for k in idx[:n].tolist():
+            for i, k in enumerate(idx[:n].tolist()):
                 compute(gm, gd, k)
-                sl = results[k].min_distance - margins[k]
-                if sl <= 0.0:
-                    return False, q
-                due_at[k] = s + sl / r[k]
+                dist[i] = results[k].min_distance
+        if n < 0:
+            return False, q.copy()
         return True, None
 
     def check_path(self, path, resolution: float = 0.002, margin: float = 0.0, distances: bool = False) -> "PathCheck":
@@ -610,6 +614,10 @@ def _bad_q(q, nq: int):
         return ConfigurationError(f"q must be {nq} numbers (base, shoulder, elbow, wrist) in radians, got {q!r}")
     return ConfigurationError(f"q must have {nq} values (base, shoulder, elbow, wrist) in radians, got shape {shape}")
 
+
+#: The coarse pass of :meth:`CollisionModel.segment_clear`: (segments whose arm-point travel
+#: exceeds this many minimum steps, the fractions of them queried), in the order they are tried.
+COARSE_FRACTIONS = ((8.0, (0.5,)), (40.0, (0.25, 0.75)))
 
 #: An upper bound on the distance of any point of the arm from any joint axis [m]: a joint step
 #: of dq moves no point of the arm more than sum(|dq|) * REACH_BOUND.

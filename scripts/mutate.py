@@ -49,7 +49,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "tests/test_collision_paths.py",
         "tests/test_culling.py::test_segment_clear_against_a_dense_check",
         "tests/test_culling.py::test_check_path_carries_slack_across_vertices",
-        "tests/test_culling.py::test_next_due_compiled_matches_numpy",
+        "tests/test_culling.py::test_scan_compiled_matches_numpy",
         "tests/test_culling.py::test_margin_beyond_the_culling_distance_is_refused",
     ]),
 }
@@ -61,7 +61,7 @@ FUNCTIONS: dict[str, list[str]] = {
         "alpha5_planner.collision.x*CollisionModel*_advance__mutmut_*",
         "alpha5_planner.collision.x*CollisionModel*check_path__mutmut_*",
         "alpha5_planner.collision.x_densify__mutmut_*",
-        "alpha5_planner.collision.x__next_due_py__mutmut_*",
+        "alpha5_planner.collision.x__scan_py__mutmut_*",
     ],
 }
 

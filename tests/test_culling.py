@@ -144,50 +144,49 @@ def test_check_path_carries_slack_across_vertices(robot, rng):
     assert tested >= 8 and agree == tested
 
 
-def test_next_due_compiled_matches_numpy(rng):
-    from alpha5_planner.collision import _next_due, _next_due_py
-
-    for _ in range(50):
-        due = rng.uniform(0.0, 1.5, size=int(rng.integers(1, 40)))
-        s, ds = float(rng.uniform(0, 0.5)), float(rng.uniform(0, 0.2))
-        i1, i2 = np.empty(len(due), np.int64), np.empty(len(due), np.int64)
-        (s1, n1), (s2, n2) = _next_due(due, s, ds, i1), _next_due_py(due, s, ds, i2)
-        assert s1 == s2 and n1 == n2 and np.array_equal(i1[:n1], i2[:n2])
-        assert n1 == 0 or np.all(due[i1[:n1]] <= s1)
-
-
 def test_scan_compiled_matches_numpy(rng):
     """The advancement's compiled polyline bookkeeping and its numpy twin walk the same way: the
-    same stops (segment, s, due pairs) and the same slack carried across segments, also over
-    segments that do not move (skipped) and pairs that do not move (rate 0)."""
+    same stops (segment, s, due pairs, the configuration written to q), the same slack carried
+    across segments, also over segments that do not move (skipped) and pairs that do not move
+    (rate 0), and the same verdict when a computed pair is within its margin."""
     from alpha5_planner.collision import _scan, _scan_py
 
-    for _ in range(40):
+    for trial in range(40):
         S, P = int(rng.integers(1, 8)), int(rng.integers(1, 30))
         rates = rng.uniform(0.0, 0.02, size=(S, P)) * (rng.uniform(size=(S, P)) > 0.2)
         ds_min = rng.uniform(0.01, 0.3, size=S)
         ds_min[rng.uniform(size=S) < 0.2] = np.inf
+        path = rng.uniform(-1, 1, size=(S + 1, 4))
+        dqs = np.diff(path, axis=0)
+        margins = rng.uniform(0.0, 0.004, size=P)
         lbs = [rng.uniform(0.001, 0.05, size=P)]
         lbs.append(lbs[0].copy())
         dues, idxs = [np.empty(P), np.empty(P)], [np.empty(P, np.int64), np.empty(P, np.int64)]
-        state = [(0, 0.0, True), (0, 0.0, True)]
-        for _ in range(200):
+        qs = [np.empty(4), np.empty(4)]
+        state = [(0, 0.0, True, 0), (0, 0.0, True, 0)]
+        dist = np.empty(P)
+        for step in range(200):
             out = []
             for j, f in enumerate((_scan, _scan_py)):
-                seg, s, fresh = state[j]
-                out.append(f(lbs[j], dues[j], rates, ds_min, seg, s, fresh, idxs[j]))
+                seg, s, fresh, n = state[j]
+                out.append(f(lbs[j], dues[j], rates, ds_min, seg, s, fresh, idxs[j], n, dist, margins, path, dqs, qs[j]))
             (g1, s1, n1), (g2, s2, n2) = out
             assert (g1, n1) == (g2, n2) and s1 == pytest.approx(s2, abs=1e-12)
-            assert np.array_equal(np.sort(idxs[0][:n1]), np.sort(idxs[1][:n2]))
             np.testing.assert_allclose(lbs[0], lbs[1], rtol=1e-12, atol=1e-15)
-            if n1 == 0:
-                assert g1 == S
+            if n1 <= 0:
+                assert n1 == -1 or g1 == S
                 break
+            assert np.array_equal(np.sort(idxs[0][:n1]), np.sort(idxs[1][:n2]))
+            np.testing.assert_allclose(qs[0], path[g1] + s1 * dqs[g1], atol=1e-12)
+            np.testing.assert_allclose(qs[1], qs[0], atol=1e-12)
+            idxs[1][:n1] = idxs[0][:n1]
+            # the pairs' distances at the stop: their margin plus a random slack, now and then
+            # one within its margin (the walk must end there, n = -1)
+            dist[:n1] = margins[idxs[0][:n1]] + rng.uniform(0.0005, 0.01, size=n1)
+            if trial % 5 == 0 and step == 3:
+                dist[0] = margins[idxs[0][0]] - 1e-4
             assert np.all(dues[0][idxs[0][:n1]] <= s1)
-            for j in (0, 1):  # as the advancement does: the due pairs get a fresh slack
-                for k in idxs[j][:n1]:
-                    dues[j][k] = (s1 if j == 0 else s2) + 0.003 / rates[g1, k]
-                state[j] = (g1, s1 if j == 0 else s2, False)
+            state = [(g1, s1, False, n1), (g2, s2, False, n2)]
 
 
 def test_path_clearance_with_culling_equals_the_unculled_minimum(robot, rng):

@@ -148,3 +148,27 @@ def test_roboplan_bridge_with_more_tries_is_never_longer_and_stays_certified(rob
         L = lambda p: float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())  # noqa: E731
         assert L(three) <= L(one) + 1e-12
         assert cm.check_path(three, margin=0.001).ok and f"{L(three):.2f} rad" in msg
+
+
+def test_the_roboplan_scene_is_reused_only_while_the_scene_is_unchanged(robot):
+    """A second escape on the same scene reuses its roboplan scene; a moved obstacle (a new scene
+    version) or another margin builds a new one, and the escape then avoids the obstacle where it is."""
+    from alpha5_planner.planners.roboplan_rrt import _cached_scene, bridge
+
+    scene = load_scene("clutter")
+    only = tuple(CollisionModel(robot, scene, cull_beyond=0.05)._obstacle_geom)
+    a = _cached_scene(scene, 0.003, only)
+    assert _cached_scene(scene, 0.003, only) is a
+    assert _cached_scene(scene, 0.004, only) is not a
+    assert _cached_scene(load_scene("clutter"), 0.003, only) is not a  # an equal scene, another object
+    name = only[0]
+    p, _ = scene.pose(name)
+    scene.move(name, np.asarray(p) + [0.0, 0.0, 0.01])
+    b = _cached_scene(scene, 0.003, only)
+    assert b is not a
+    cm = CollisionModel(robot, scene, cull_beyond=0.05)
+    q = [q for q in load_queries() if q.scene == "clutter"][1]
+    if cm.is_valid(q.start, 0.003) and cm.is_valid(q.goal, 0.003):
+        path, msg = bridge(cm, q.start, q.goal, 1.0, np.random.default_rng(2))
+        assert path is not None, msg
+        assert CollisionModel(robot, scene).check_path(path, resolution=0.002, distances=True).ok

@@ -150,15 +150,23 @@ def thesis_field(
     return PotentialField(collision, terms, exact=exact)
 
 
-def pf_field(robot: Robot, scene: Scene | None, q_goal, options, *, exact: bool = False, cull: bool = False) -> PotentialField:
+def pf_field(robot: Robot, scene: Scene | None, q_goal, options, *, exact: bool = False, cull: bool = False,
+             collision: CollisionModel | None = None) -> PotentialField:
     """The project's field on the real link geometry (options: :class:`~alpha5_planner.planners.pf.PFOptions`).
 
     ``cull``: leave out the obstacle pairs that never come within the repulsive cutoff over the
     whole joint range (they add exactly nothing to the field); only for a scene whose obstacles do
     not move while the field is used (a planning query), since a culled obstacle moved into reach
-    makes the next query raise."""
-    collision = CollisionModel(robot, scene, self_collision=options.d0_self > 0,
-                               cull_beyond=max(float(options.d0), 0.0) if cull else None)
+    makes the next query raise.
+
+    ``collision``: a model of the same arm and scene to reuse (a planning query's own, which
+    ``plan()`` has just built); used only if it is exactly the model this field would build
+    (plain arm, same culling distance, self pairs as the options ask), otherwise a new one is built."""
+    cull_beyond = max(float(options.d0), 0.0) if cull else None
+    if not (type(collision) is CollisionModel and collision.scene is scene and collision.robot is robot
+            and collision.cull_beyond == cull_beyond and collision.self_collision == (options.d0_self > 0)
+            and collision.self_margin_cap is None and collision.geom_model_arm is robot.collision_model):
+        collision = CollisionModel(robot, scene, self_collision=options.d0_self > 0, cull_beyond=cull_beyond)
     terms: list[FieldTerm] = [
         JointAttraction(
             q_goal=np.asarray(q_goal, dtype=float),

@@ -167,7 +167,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
         line = np.array([problem.q_start, problem.q_goal], dtype=float)
         if collision.check_path(line, margin=o.margin).ok:
             timings["straight"] = time.perf_counter() - t0
-            field_ = pf_field(problem.robot, problem.scene, problem.q_goal, o.pf, cull=True)
+            field_ = pf_field(problem.robot, problem.scene, problem.q_goal, o.pf, cull=True, collision=collision)
             return PlanResult(
                 status=Status.SUCCESS,
                 path=line,

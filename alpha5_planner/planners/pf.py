@@ -114,7 +114,8 @@ def descent_settings(o: PFOptions) -> DescentSettings:
 
 def run_pf(problem: Problem, o: PFOptions, rng, q_start=None):
     """The descent itself (``auto`` calls it from intermediate configurations)."""
-    field = pf_field(problem.robot, problem.scene, problem.q_goal, o, cull=True)  # a planning query: static scene
+    # a planning query: static scene; plan()'s own model is reused when it is the one the field needs
+    field = pf_field(problem.robot, problem.scene, problem.q_goal, o, cull=True, collision=problem.collision)
     q0 = problem.q_start if q_start is None else q_start
     out = descend(field, q0, problem.q_goal, problem.robot.q_min, problem.robot.q_max, descent_settings(o), rng,
                   segment_checker=field.collision)

@@ -19,8 +19,10 @@ gets status ``invalid path``, which the benchmark counts per method.
 
 from __future__ import annotations
 
+import collections
 import math
 import time
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -264,6 +266,25 @@ def plan_roboplan_as_is(problem: Problem, options, rng) -> PlanResult:
     return _plan(problem, options, rng, "as-is", "roboplan-as-is")
 
 
+_SCENES: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
+
+
+def _cached_scene(scene, margin: float, only: tuple):
+    """:func:`roboplan_scene` (equivalent model) of ``scene``, built once per scene state: the
+    same scene object at the same version (its obstacles not moved, added or removed) with the
+    same margin and obstacles reuses the roboplan scene (building one costs 1-4 ms)."""
+    key = (id(scene), scene.version, float(margin), only)
+    hit = _SCENES.get(key)
+    if hit is not None and hit[0]() is scene:
+        _SCENES.move_to_end(key)
+        return hit[1]
+    rs = roboplan_scene(scene, "equivalent", margin, only=only)
+    _SCENES[key] = (weakref.ref(scene), rs)
+    while len(_SCENES) > 8:
+        _SCENES.popitem(last=False)
+    return rs
+
+
 def bridge(collision, q_a, q_b, time_limit: float, rng, *, margin: float = 0.003, certify_margin: float = 0.001,
            step: float = 0.02, shortcut: bool = True, tries: int = 1, good_enough: float = 1.3,
            connection: float = 1.0, shortcut_iterations: int = 30):
@@ -288,7 +309,7 @@ def bridge(collision, q_a, q_b, time_limit: float, rng, *, margin: float = 0.003
     t_end = time.perf_counter() + time_limit
     # only the obstacles the collision model kept: the others provably never come within its
     # culling distance (> margin) of the arm, and the path is certified by the project's check anyway
-    rs = roboplan_scene(collision.scene, "equivalent", margin, only=tuple(collision._obstacle_geom))
+    rs = _cached_scene(collision.scene, margin, tuple(collision._obstacle_geom))
     q_a, q_b = np.asarray(q_a, float), np.asarray(q_b, float)
     enough = good_enough * float(np.linalg.norm(q_b - q_a)) + 0.2
     best, best_len, why = None, math.inf, ""
