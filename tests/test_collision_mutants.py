@@ -101,11 +101,11 @@ def _expected_walk(thetas, balls, margin, min_step=MIN_STEP):
             s = min(1.0, max(due.min(), s + ds))
             th = t0 + s * (t1 - t0)
             sl = _slacks(th, balls, margin)
-            for k in np.flatnonzero(due <= s):
-                walk.append((th, int(k)))
-                if sl[k] <= 0:
-                    return False, th, walk
-                due[k] = s + sl[k] / rate
+            now = np.flatnonzero(due <= s)  # every pair due here is computed, then settled
+            walk += [(th, int(k)) for k in now]
+            if np.any(sl[now] <= 0):
+                return False, th, walk
+            due[now] = s + sl[now] / rate
         lb = rate * (due - 1.0)  # slack at the vertex, certified
     return True, None, walk
 
@@ -309,6 +309,40 @@ def test_the_coarse_pass_reports_the_first_colliding_midpoint(robot, scan):
     assert _slacks(1.5, balls, 0.0).min() > 0.1  # the first segment's midpoint is clear
 
 
+def test_the_coarse_pass_queries_the_quarters_of_long_segments_after_every_midpoint(robot, scan):
+    """Segments longer than 40 min_steps of arm travel also get their quarters queried, after the
+    midpoints of every segment: a pin at the second segment's 3/4 point is found there, one at the
+    first segment's 1/4 point there even with a pin on a later vertex, and of pins at two
+    segments' midpoints the first one."""
+    for pins, path, want in [
+        ([(3.5, 0.005)], (1.0, 2.0, 4.0), (2.0, 4.0, 0.75)),
+        ([(1.5, 0.005), (3.0, 0.005)], (1.0, 3.0, 4.0), (1.0, 3.0, 0.25)),
+        ([(3.5, 0.005), (1.5, 0.005)], (1.0, 2.0, 3.0, 4.0), (1.0, 2.0, 0.5)),
+    ]:
+        cm, _ = _ball_model(robot, pins)
+        q_a, q_b = q_at(want[0]), q_at(want[1])
+        r = cm.check_path([q_at(t) for t in path])
+        assert not r.ok and np.array_equal(r.first_invalid, q_a + want[2] * (q_b - q_a)), (pins, path)
+
+
+@pytest.mark.parametrize("travel_in_min_steps, at_quarter", [(40.5, True), (39.5, False)])
+def test_segments_longer_than_forty_min_steps_get_the_quarter_queries(robot, scan, travel_in_min_steps, at_quarter):
+    """A pin at the quarter point of a short sweep, clear of its midpoint: a segment longer than 40
+    min_steps of arm travel is refused at the quarter (queried), a shorter one where the walk first
+    meets the pin (before the quarter)."""
+    a = q_at(2.0)
+    b = q_at(2.0 + travel_in_min_steps * MIN_STEP / REACH_BOUND)
+    quarter = a + 0.25 * (b - a)
+    cm, balls = _ball_model(robot, [(quarter[0], 0.00025)])
+    assert _slacks(0.5 * (a[0] + b[0]), balls, 0.0).min() > 0.002 and cm.in_collision(quarter)
+    ok, bad = cm.segment_clear(a, b)
+    assert not ok and cm.min_distance(bad) <= 0.0
+    if at_quarter:
+        assert np.array_equal(bad, quarter)
+    else:
+        assert bad[0] < quarter[0]
+
+
 @pytest.mark.parametrize("travel_in_min_steps, at_midpoint", [(8.5, True), (7.5, False)])
 def test_segments_longer_than_eight_min_steps_get_the_midpoint_query(robot, scan, travel_in_min_steps, at_midpoint):
     """A start inside the margin on a segment towards the pin: a segment longer than 8 min_steps of
@@ -347,28 +381,37 @@ def test_real_arm_thin_pin_met_between_evaluations_agrees_with_the_independent_c
 # -- the numpy twin of the bookkeeping, on exact cases ------------------------------------------
 
 
-def test_the_twins_evaluate_a_pair_certified_exactly_to_the_segment_end_there():
-    """due == 1.0 exactly: the certificate covers [s, 1) only (at 1 the bound allows the margin
-    itself), so the pair is evaluated at the segment's end; and a floor step past the end stops at
-    1.0. Both twins, with no floating-point warnings from pairs that do not move."""
-    from alpha5_planner.collision import _next_due, _next_due_py, _scan, _scan_py
+def test_the_twins_settle_and_walk_the_exact_cases_alike():
+    """Both twins of the bookkeeping, step by step on a one-joint polyline 0 -> 1 -> 3 with two
+    pairs, one of which does not move (rate 0), with no floating-point warnings:
 
-    for f in (_next_due, _next_due_py):
-        idx = np.empty(2, np.int64)
-        assert f(np.array([1.0, 3.0]), 0.5, 0.1, idx) == (1.0, 1) and idx[0] == 0
-        assert f(np.array([0.97, 0.99]), 0.95, 0.1, idx) == (1.0, 2) and sorted(idx[:2]) == [0, 1]
-        assert f(np.array([1.0 + 1e-12, np.inf]), 0.5, 0.1, idx) == (-1.0, 0)
+    - a pair certified to exactly the segment's end (due == 1.0) is computed there (the bound
+      allows the margin itself at 1, and distance == margin is a violation);
+    - settled with slack 0.005 at a rate of 0.01 it is certified to s = 1.5: past the vertex, where
+      its slack 0.01 * 0.5 is carried to the next segment (rate 0.02: due at 0.25, q = 1.5);
+    - a floor step past the segment's end stops at 1.0 and computes every pair due by then;
+    - a computed pair exactly at its margin ends the walk (n = -1)."""
+    from alpha5_planner.collision import _scan, _scan_py
+
+    path = np.array([[0.0], [1.0], [3.0]])
+    dqs = np.diff(path, axis=0)
+    rates = np.array([[0.01, 0.0], [0.02, 0.0]])
+    ds_min = np.array([0.1, 0.1])
+    margins = np.array([0.002, 0.002])
     for f in (_scan, _scan_py):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            rates = np.array([[0.01, 0.0], [0.02, 0.0]])  # pair 1 does not move
-            lb, due, idx = np.array([0.01, 0.05]), np.empty(2), np.empty(2, np.int64)
-            assert f(lb, due, rates, np.array([0.1, 0.1]), 0, 0.0, True, idx) == (0, 1.0, 1)
-            assert idx[0] == 0 and due[0] == 1.0 and due[1] == np.inf
-            due[0] = 1.5  # evaluated with slack 0.005: carried to the next segment as 0.01 * 0.5
-            seg, s, n = f(lb, due, rates, np.array([0.1, 0.1]), 0, 1.0, False, idx)
-            assert (seg, n) == (1, 1) and lb[0] == pytest.approx(0.005, rel=1e-12) and lb[1] == 0.05
-            assert s == pytest.approx(0.25, rel=1e-12)  # 0.005 / 0.02
+            lb, due, idx, dist, q = np.array([0.01, 0.05]), np.empty(2), np.empty(2, np.int64), np.empty(2), np.empty(1)
+            assert f(lb, due, rates, ds_min, 0, 0.0, True, idx, 0, dist, margins, path, dqs, q) == (0, 1.0, 1)
+            assert idx[0] == 0 and due[0] == 1.0 and due[1] == np.inf and q[0] == 1.0
+            dist[0] = 0.002 + 0.005
+            assert f(lb, due, rates, ds_min, 0, 1.0, False, idx, 1, dist, margins, path, dqs, q) == (1, 0.25, 1)
+            assert due[0] == 0.25 and lb[0] == pytest.approx(0.005, rel=1e-12) and lb[1] == 0.05 and q[0] == 1.5
+            due[:] = [0.97, 0.99]
+            assert f(lb, due, rates, ds_min, 0, 0.95, False, idx, 0, dist, margins, path, dqs, q) == (0, 1.0, 2)
+            assert sorted(idx[:2]) == [0, 1] and q[0] == 1.0
+            dist[:2] = [0.01, 0.002]
+            assert f(lb, due, rates, ds_min, 0, 1.0, False, idx, 2, dist, margins, path, dqs, q)[2] == -1
 
 
 # -- inputs -------------------------------------------------------------------------------------
