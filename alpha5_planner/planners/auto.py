@@ -13,8 +13,13 @@
    project's collision model (the escape respects obstacles, unlike
    the thesis's random walk). If the stuck configuration sits in a pocket that RRT-Connect cannot
    leave within its budget, bridge from the start instead.
-3. **Shorten and smooth** the whole path: greedy vertex reduction, random shortcuts and corner
-   rounding, every change checked densely against the collision model with a margin.
+3. **Shorten and smooth** the whole path: greedy vertex reduction, one-joint (partial) shortcuts on
+   a bridged path, random shortcuts and corner rounding, every change certified against the
+   collision model with a margin.
+4. **No detours**: smoothing cannot change which way round an obstacle a path goes. A bridged path
+   that ends more than twice the straight distance long gets a rival, bridged from the start and
+   smoothed the same way, and the shorter is kept (the thesis's test 4.4 could otherwise swing the
+   base half a turn round its point obstacle).
 
 Completeness: RRT-Connect is probabilistically complete, so on a feasible query ``auto`` finds a
 path given time; a query it cannot solve within ``time_limit`` returns ``no path found`` (or
@@ -41,7 +46,7 @@ class AutoOptions:
 
     Attributes:
         pf: options of the descent (see :class:`~alpha5_planner.planners.pf.PFOptions`); ``auto``
-            declares the descent stuck sooner than ``pf`` alone (15 iterations without progress),
+            declares the descent stuck sooner than ``pf`` alone (8 iterations without progress),
             since it has an escape.
         time_limit: total budget of the escapes [s].
         margin: clearance every bridge and smoothing change keeps [m] (3 mm, as the OMPL peer).
@@ -65,7 +70,7 @@ class AutoOptions:
             smoothed the same way, and the shorter of the two is kept (None: never).
     """
 
-    pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=15))
+    pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=8))
     time_limit: float = 10.0
     margin: float = 0.003
     resolution: float = 0.004
@@ -76,7 +81,7 @@ class AutoOptions:
     escape: str = "roboplan"
     escape_tries: int = 1
     escape_shortcut: bool = True
-    detour_factor: float | None = 1.5
+    detour_factor: float | None = 2.0
     straight_first: bool = True
 
     def __post_init__(self):
@@ -128,19 +133,21 @@ def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margi
 
 
 def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: float):
-    """A whole path start -> goal bridged by roboplan and smoothed as ``auto`` smooths, or None."""
+    """A whole path start -> goal bridged by roboplan (up to three tries for one that does not go
+    the long way round) and smoothed as ``auto`` smooths, or None."""
     from .roboplan_rrt import bridge as rp_bridge
-    from .smoothing import smooth
+    from .smoothing import shortcut_vertices, smooth
 
     if budget <= 0:
         return None
     try:
         p, _ = rp_bridge(collision, problem.q_start, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng), margin=o.margin,
-                         certify_margin=max(o.margin - o.resolution / 2, 0.0), tries=o.escape_tries)
+                         certify_margin=max(o.margin - o.resolution / 2, 0.0), tries=max(o.escape_tries, 3))
     except PlanningError:
         return None
     if p is None:
         return None
+    p = shortcut_vertices(p, collision, resolution=o.resolution, margin=o.margin)
     p = partial_shortcut(p, collision, rng, iterations=o.partial_iterations, margin=o.margin)
     return smooth(p, collision, rng, shortcut_iterations=o.shortcut_iterations, corner_rounds=o.corner_rounds,
                   resolution=o.resolution, margin=o.margin)
@@ -154,7 +161,7 @@ def _have_roboplan() -> bool:
 
 def plan_auto(problem: Problem, options, rng) -> PlanResult:
     from .ompl_rrt import connect_result
-    from .smoothing import smooth
+    from .smoothing import shortcut_vertices, smooth
 
     o = resolve_options(AutoOptions, options)
     t0 = time.perf_counter()
@@ -183,6 +190,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
     timings["descent"] = time.perf_counter() - t0
     path = out.path
     escapes: list[dict] = []
+    bridged_from = ""
     if out.status != "success":
         deadline = t0 + o.time_limit
         t1 = time.perf_counter()
@@ -206,14 +214,14 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
                 escapes.append({"from": origin, "status": "success" if rp_path is not None else "no path found",
                                 "message": rp_msg, "planner": "roboplan"})
                 if rp_path is not None:
-                    bridge = rp_path
+                    bridge, bridged_from = rp_path, origin
                     path = np.vstack([path, bridge[1:]]) if origin == "stuck" else bridge
                     break
             res = connect_result(collision, q_from, problem.q_goal, budget if origin == "start" else budget / 2, rng,
                                  margin=o.margin, resolution=o.resolution)
             escapes.append({"from": origin, "status": str(res.status), "message": res.message})
             if res.path is not None:
-                bridge = res.path
+                bridge, bridged_from = res.path, origin
                 path = np.vstack([path, bridge[1:]]) if origin == "stuck" else bridge
                 break
         timings["escape"] = time.perf_counter() - t1
@@ -235,7 +243,8 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
     raw_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     if o.smooth and len(path) > 2:
         t2 = time.perf_counter()
-        if escapes:  # a bridged path: first take out the joints that wander
+        if escapes:  # a bridged path: fewer vertices first, then take out the joints that wander
+            path = shortcut_vertices(path, collision, resolution=o.resolution, margin=o.margin)
             path = partial_shortcut(path, collision, rng, iterations=o.partial_iterations, margin=o.margin)
         path = smooth(path, collision, rng, shortcut_iterations=o.shortcut_iterations, corner_rounds=o.corner_rounds,
                       resolution=o.resolution, margin=o.margin)
@@ -255,7 +264,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
                                 "message": f"rival of a {length:.2f} rad path, certified bridge from the start, smoothed: {alt_len:.2f} rad"
                                 + (", kept" if alt_len < length else ", not kept")})
                 if alt_len < length:
-                    path = alt
+                    path, bridged_from = alt, "start"
             timings["rival"] = time.perf_counter() - t3
     potential = np.array([field_.value(q) for q in path])
     return PlanResult(
@@ -265,7 +274,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
         time_s=time.perf_counter() - t0,
         method="auto",
         potential=potential,
-        message=("reached the goal by descent" if not escapes else f"descent stuck after {out.iterations} steps; bridged from the {escapes[-1]['from']} by RRT-Connect")
+        message=("reached the goal by descent" if not escapes else f"descent stuck after {out.iterations} steps; bridged from the {bridged_from} by RRT-Connect")
         + (f"; smoothed {raw_length:.2f} -> {float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()):.2f} rad" if o.smooth else ""),
         timings=timings,
         extras={"escapes": escapes, "descent_status": out.status, "raw_length": raw_length},
