@@ -180,3 +180,65 @@ def test_compiled_bookkeeping_equals_the_numpy_path(robot, rng):
         assert Uc == Up and np.array_equal(gc, gp)
         assert compiled.state.computed == plain.state.computed
         np.testing.assert_allclose(compiled.pair_bounds(), plain.pair_bounds(), rtol=0, atol=1e-15)  # summation order
+
+
+def _active_configurations(robot, field, rng, n_each=30):
+    """Configurations along random segments where the field has active obstacle and self pairs."""
+    out, seen = [], {"obstacle": 0, "self": 0}
+    for _ in range(2000):
+        a, b = robot.random_q(rng, 2)
+        for s in np.linspace(0, 1, 40):
+            q = a + s * (b - a)
+            field.evaluate(q)
+            kinds = {field.collision.pairs[k].kind for k in field.state.active.tolist()}
+            for k in kinds:
+                seen[k] += 1
+            if kinds:
+                out.append(q)
+        if min(seen.values()) >= n_each:
+            break
+    return out
+
+
+def test_compiled_repulsion_and_gradient_equal_the_numpy_path_where_pairs_are_active(robot, rng):
+    """The repulsion and the gradient assembly run compiled (``_kernels.repulse``,
+    ``_kernels.joint_gradient``) when numba is there: at configurations with active obstacle and
+    self pairs, and at penetration (Coal's normal), they equal the numpy path to rounding."""
+    import pinocchio as pin
+
+    from alpha5_planner.benchmark.queries import load_scene
+    from alpha5_planner.fields import _kernels
+
+    assert _kernels.AVAILABLE
+    scene = load_scene("clutter")
+    q_touch = np.radians([40.0, 120.0, 70.0, 30.0])
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q_touch)
+    scene.add(Obstacle.sphere("touch", tuple(data.oMf[robot.frame_id("jaw_tip")].translation), 0.01))
+    opts = PFOptions(d0_self=0.03, delta_self=1e-5)
+    field = pf_field(robot, scene, Q_GOAL, opts)
+    st = field.state
+    assert st.compiled
+    qs = [q_touch] + _active_configurations(robot, field, rng)
+    kinds = set()
+    touching = 0
+
+    def terms(compiled, gradient=True):
+        # the same state (the same Coal answers): only the terms and the assembly differ
+        st.compiled = compiled
+        st.reset_gradient()
+        U = sum(t.evaluate(st, gradient) for t in field.terms)
+        g = st.joint_gradient().copy() if gradient else None
+        st.compiled = True
+        return U, g
+
+    for q in qs:
+        st.update(q)
+        kinds |= {field.collision.pairs[k].kind for k in st.active.tolist()}
+        touching += bool(len(st.distance)) and float(st.distance.min()) <= 1e-9
+        (Uc, gc), (Up, gp) = terms(True), terms(False)
+        assert Uc == pytest.approx(Up, rel=1e-13, abs=1e-15)
+        np.testing.assert_allclose(gc, gp, rtol=1e-11, atol=1e-13 * max(1.0, float(np.abs(gp).max())))
+        assert terms(True, gradient=False)[0] == pytest.approx(Up, rel=1e-13, abs=1e-15)  # the value-only path
+    assert kinds == {"obstacle", "self"}
+    assert touching >= 1, "no configuration in contact was met: the contact normal branch went unchecked"

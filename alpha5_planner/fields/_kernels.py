@@ -2,13 +2,17 @@
 
 With numba installed (``pip install alpha5_planner[fast]``) the two bookkeeping steps of a field
 update, choosing the candidate pairs from their lever bounds and settling the bounds after the
-Coal call, run as two compiled loops instead of about fifteen small numpy calls. The arithmetic
+Coal call, run as two compiled loops instead of about fifteen small numpy calls; so do the
+repulsion's value and wrenches (:func:`repulse`) and the gradient's assembly from the wrenches
+(:func:`joint_gradient`). The arithmetic
 is the numpy path's (bounds agree to the last bit or two, from summation order; the field values and
 gradients are identical, which the tests check). Without numba,
 ``AVAILABLE`` is False and the numpy path runs.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 try:
     from numba import njit
@@ -74,3 +78,60 @@ if AVAILABLE:
                 out_inside[m] = i
                 m += 1
         return budget, m
+
+    @njit(cache=True, nogil=True)
+    def repulse(dist, pa, po, aj, oj, is_self, normals, d0_o, d0_s, dl_o, dl_s, rho_min, gradient, wrench):
+        """The repulsion of the active pairs (see :class:`~alpha5_planner.fields.repulsive.Repulsion`):
+        returns U and, with ``gradient``, adds each pair's wrench ``(g, p x g)`` at its arm point to
+        ``wrench[aj]`` (and the opposite at the other point of a self pair to ``wrench[oj]``).
+        ``normals[i]`` is used for a pair in contact (distance <= 1e-9), where the witness points
+        say nothing."""
+        value = 0.0
+        for i in range(dist.shape[0]):
+            if is_self[i]:
+                d0, dl = d0_s, dl_s
+            else:
+                d0, dl = d0_o, dl_o
+            rho = dist[i] if dist[i] > rho_min else rho_min
+            inv = 1.0 / rho - 1.0 / d0
+            value += 0.5 * dl * inv * inv
+            if not gradient:
+                continue
+            if dist[i] <= 1e-9:
+                nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+            else:
+                nx, ny, nz = pa[i, 0] - po[i, 0], pa[i, 1] - po[i, 1], pa[i, 2] - po[i, 2]
+                norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+                if norm > 0:
+                    nx, ny, nz = nx / norm, ny / norm, nz / norm
+            coef = -dl * inv / (rho * rho)
+            gx, gy, gz = coef * nx, coef * ny, coef * nz
+            for side in range(2 if is_self[i] else 1):
+                if side == 0:
+                    j, px, py, pz, sg = aj[i], pa[i, 0], pa[i, 1], pa[i, 2], 1.0
+                else:
+                    j, px, py, pz, sg = oj[i], po[i, 0], po[i, 1], po[i, 2], -1.0
+                hx, hy, hz = sg * gx, sg * gy, sg * gz
+                wrench[j, 0] += hx
+                wrench[j, 1] += hy
+                wrench[j, 2] += hz
+                wrench[j, 3] += py * hz - pz * hy
+                wrench[j, 4] += pz * hx - px * hz
+                wrench[j, 5] += px * hy - py * hx
+        return value
+
+    @njit(cache=True, nogil=True)
+    def joint_gradient(wrench, J, grad_q, out):
+        """``out = grad_q + sum_j>=i+1 J[:, i] . wrench[j]`` (column i of the world Jacobian moves
+        every body from joint i + 1 on)."""
+        nq = out.shape[0]
+        acc = np.zeros(6)
+        for i in range(wrench.shape[0] - 1, 0, -1):
+            for r in range(6):
+                acc[r] += wrench[i, r]
+            if i - 1 < nq:
+                v = grad_q[i - 1]
+                for r in range(6):
+                    v += J[r, i - 1] * acc[r]
+                out[i - 1] = v
+        return out

@@ -55,6 +55,8 @@ class FieldState:
         self._lever_norm = np.maximum(self._lever.sum(axis=1), 1e-12)
         self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
         self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
+        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
+        self._normals0 = np.zeros((self.n_pairs, 3))
         self._results = list(self.geom_data.distanceResults)
         self._compute = pin.computeDistance
         self._bound = np.full(self.n_pairs, -np.inf)  # lower bounds on the distances
@@ -249,11 +251,17 @@ class FieldState:
     def add_joint_gradient(self, g: np.ndarray) -> None:
         self._grad_q = g if self._grad_q is None else self._grad_q + g
 
+    def _no_normals(self, m: int) -> np.ndarray:
+        """(m, 3) zeros: the contact normals of pairs none of which is in contact."""
+        return self._normals0[:m]
+
     def joint_gradient(self) -> np.ndarray:
         """The assembled ``dU/dq`` (4,)."""
         grad_q = self._grad_q if self._grad_q is not None else np.zeros(self.nq)
         if not self._has_wrench:
             return grad_q
+        if self.compiled:
+            return _kernels.joint_gradient(self._wrench, self.data.J, np.asarray(grad_q, dtype=float), np.empty(self.nq))
         # column i of J moves every body from joint i+1 on: sum the wrenches of those bodies
         S = np.cumsum(self._wrench[::-1], axis=0)[::-1]  # S[j] = sum of wrenches of joints >= j
         J = self.data.J  # 6 x nv, WORLD convention

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..collision import CollisionModel
+from . import _kernels
 from .base import FieldState, FieldTerm
 
 
@@ -49,8 +50,21 @@ class Repulsion(FieldTerm):
         k = state.active
         if len(k) == 0:
             return 0.0
+        if state.compiled:
+            dist = state.distance
+            normals = state._no_normals(len(k))
+            if gradient and float(dist.min()) <= 1e-9:  # touching: Coal's normal, not the witness points
+                normals = np.zeros((len(k), 3))
+                for i in np.flatnonzero(dist <= 1e-9).tolist():
+                    normals[i] = _normal(state, int(k[i]))
+            value = _kernels.repulse(dist, state.point_arm, state.point_other, state._arm_joint[k], state._other_joint[k],
+                                     state._is_self[k], normals, self.d0_obstacle, self.d0_self, self.delta_obstacle,
+                                     self.delta_self, self.rho_min, gradient, state._wrench)
+            if gradient:
+                state._has_wrench = True
+            return float(value)
         other = state._other_joint[k]
-        is_self = other != 0
+        is_self = state._is_self[k]
         any_self = bool(is_self.any())
         if any_self:
             d0 = np.where(is_self, self.d0_self, self.d0_obstacle)
