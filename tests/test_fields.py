@@ -242,3 +242,27 @@ def test_compiled_repulsion_and_gradient_equal_the_numpy_path_where_pairs_are_ac
         assert terms(True, gradient=False)[0] == pytest.approx(Up, rel=1e-13, abs=1e-15)  # the value-only path
     assert kinds == {"obstacle", "self"}
     assert touching >= 1, "no configuration in contact was met: the contact normal branch went unchecked"
+
+
+def test_compiled_segment_certificate_equals_the_numpy_one(robot, rng):
+    """The descent's certificate of a step from the pair bounds at its ends (compiled with numba)
+    gives the numpy path's verdict, both ways, on steps of every size near obstacles."""
+    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
+    field = pf_field(robot, scene, Q_GOAL, PFOptions())
+    st = field.state
+    verdicts = set()
+    for _ in range(300):
+        a = robot.random_q(rng)
+        b = np.clip(a + rng.normal(0.0, 10 ** rng.uniform(-3, -0.5), 4), robot.q_min, robot.q_max)
+        field.evaluate(a)
+        ba = field.pair_bounds()
+        field.evaluate(b)
+        bb = field.pair_bounds()
+        st.compiled = False
+        plain_bb = field.pair_bounds()
+        plain = st.segment_certified(ba, a, bb, b)
+        st.compiled = True
+        np.testing.assert_allclose(bb, plain_bb, rtol=0, atol=1e-15)
+        assert st.segment_certified(ba, a, bb, b) == plain
+        verdicts.add(plain)
+    assert verdicts == {True, False}

@@ -135,3 +135,28 @@ if AVAILABLE:
                     v += J[r, i - 1] * acc[r]
                 out[i - 1] = v
         return out
+
+    @njit(cache=True, nogil=True)
+    def shifted_bounds(bound, lever, q, q_bound, out):
+        """``out = bound - lever @ |q - q_bound|``: every pair's distance bound moved to ``q``."""
+        nq = q.shape[0]
+        for k in range(bound.shape[0]):
+            shift = 0.0
+            for j in range(nq):
+                shift += lever[k, j] * abs(q[j] - q_bound[j])
+            out[k] = bound[k] - shift
+        return out
+
+    @njit(cache=True, nogil=True)
+    def segment_certified(bounds_a, bounds_b, lever, q_a, q_b):
+        """Whether every pair keeps ``bounds_a + bounds_b > lever @ |q_b - q_a|`` with both bounds positive."""
+        nq = q_a.shape[0]
+        for k in range(bounds_a.shape[0]):
+            if not (bounds_a[k] > 0.0 and bounds_b[k] > 0.0):
+                return False
+            need = 0.0
+            for j in range(nq):
+                need += lever[k, j] * abs(q_b[j] - q_a[j])
+            if not (bounds_a[k] + bounds_b[k] > need):
+                return False
+        return True

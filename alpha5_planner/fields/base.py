@@ -204,6 +204,9 @@ class FieldState:
         """(P,) lower bounds on every pair's distance at the last updated q (exact where computed)."""
         if self._q_bound is None:
             return np.full(self.n_pairs, -np.inf)
+        if self.compiled:
+            return _kernels.shifted_bounds(self._bound, self._lever, np.asarray(self.q, dtype=float), self._q_bound,
+                                           np.empty(self.n_pairs))
         return self._bound - self._lever @ np.abs(self.q - self._q_bound)
 
     def min_distance(self) -> float:
@@ -218,6 +221,9 @@ class FieldState:
         """
         if not self.n_pairs:
             return True
+        if self.compiled:
+            return bool(_kernels.segment_certified(bounds_a, bounds_b, self._lever, np.asarray(q_a, dtype=float),
+                                                   np.asarray(q_b, dtype=float)))
         need = self._lever @ np.abs(q_b - q_a)
         return bool(np.all((bounds_a > 0) & (bounds_b > 0) & (bounds_a + bounds_b > need)))
 

@@ -67,10 +67,14 @@ class DescentOutcome:
 
 
 def _max_step_in_box(q, p, lo, hi) -> float:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_hi = np.where(p > 0, (hi - q) / p, np.inf)
-        t_lo = np.where(p < 0, (lo - q) / p, np.inf)
-    return float(max(0.0, min(t_hi.min(), t_lo.min())))
+    """The longest step ``t >= 0`` along ``p`` from ``q`` that stays inside ``[lo, hi]``."""
+    t = math.inf
+    for qi, pi, li, hi_ in zip(q.tolist(), p.tolist(), lo.tolist(), hi.tolist()):
+        if pi > 0.0:
+            t = min(t, (hi_ - qi) / pi)
+        elif pi < 0.0:
+            t = min(t, (li - qi) / pi)
+    return max(0.0, t)
 
 
 def descend(
@@ -103,7 +107,8 @@ def descend(
     it = 0
     bounds = field.pair_bounds()
     for it in range(1, s.max_iterations + 1):
-        if np.linalg.norm(q - q_goal) < s.tolerance:
+        e = q - q_goal
+        if math.sqrt(float(e @ e)) < s.tolerance:
             status = "success"
             it -= 1
             break
