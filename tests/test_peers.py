@@ -151,8 +151,8 @@ def test_roboplan_bridge_with_more_tries_is_never_longer_and_stays_certified(rob
 
 
 def test_the_roboplan_scene_is_reused_only_while_the_scene_is_unchanged(robot):
-    """A second escape on the same scene reuses its roboplan scene; a moved obstacle (a new scene
-    version) or another margin builds a new one, and the escape then avoids the obstacle where it is."""
+    """A second escape among the same obstacles reuses their roboplan scene; a moved obstacle or
+    another margin builds a new one, and the escape then avoids the obstacle where it is."""
     from alpha5_planner.planners.roboplan_rrt import _cached_scene, bridge
 
     scene = load_scene("clutter")
@@ -160,7 +160,7 @@ def test_the_roboplan_scene_is_reused_only_while_the_scene_is_unchanged(robot):
     a = _cached_scene(scene, 0.003, only)
     assert _cached_scene(scene, 0.003, only) is a
     assert _cached_scene(scene, 0.004, only) is not a
-    assert _cached_scene(load_scene("clutter"), 0.003, only) is not a  # an equal scene, another object
+    assert _cached_scene(load_scene("clutter"), 0.003, only) is a  # an equal scene (another object, same content)
     name = only[0]
     p, _ = scene.pose(name)
     scene.move(name, np.asarray(p) + [0.0, 0.0, 0.01])

@@ -29,6 +29,7 @@ path given time; a query it cannot solve within ``time_limit`` returns ``no path
 from __future__ import annotations
 
 import copy
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -153,7 +154,9 @@ def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: 
                   resolution=o.resolution, margin=o.margin)
 
 
+@functools.lru_cache(maxsize=1)
 def _have_roboplan() -> bool:
+    """Whether roboplan is importable (looked up once: a search of sys.path costs milliseconds)."""
     import importlib.util
 
     return importlib.util.find_spec("roboplan") is not None

@@ -22,7 +22,6 @@ from __future__ import annotations
 import collections
 import math
 import time
-import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -266,20 +265,22 @@ def plan_roboplan_as_is(problem: Problem, options, rng) -> PlanResult:
     return _plan(problem, options, rng, "as-is", "roboplan-as-is")
 
 
-_SCENES: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
+_SCENES: "collections.OrderedDict[str, object]" = collections.OrderedDict()
 
 
 def _cached_scene(scene, margin: float, only: tuple):
-    """:func:`roboplan_scene` (equivalent model) of ``scene``, built once per scene state: the
-    same scene object at the same version (its obstacles not moved, added or removed) with the
-    same margin and obstacles reuses the roboplan scene (building one costs 1-4 ms)."""
-    key = (id(scene), scene.version, float(margin), only)
-    hit = _SCENES.get(key)
-    if hit is not None and hit[0]() is scene:
+    """:func:`roboplan_scene` (equivalent model) of ``scene``'s obstacles ``only`` as they are now,
+    built once per content: the key is the primitives the roboplan scene is made of
+    (:func:`obstacle_specs`: names, shapes, sizes, poses) and the margin, so the same obstacles
+    where they were reuse it (building one costs 1-4 ms) and a moved one builds a new one."""
+    specs = obstacle_specs(scene, margin / 2, only)
+    key = repr((float(margin), [(s["name"], s["type"], s["size"], s["T"]) for s in specs]))
+    rs = _SCENES.get(key)
+    if rs is not None:
         _SCENES.move_to_end(key)
-        return hit[1]
+        return rs
     rs = roboplan_scene(scene, "equivalent", margin, only=only)
-    _SCENES[key] = (weakref.ref(scene), rs)
+    _SCENES[key] = rs
     while len(_SCENES) > 8:
         _SCENES.popitem(last=False)
     return rs
