@@ -40,8 +40,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "streamer": ("alpha5_planner/bridge/streamer.py", ["tests/test_bridge_streaming.py", "tests/test_bridge_faults.py", "tests/test_wire.py"]),
     "collision": ("alpha5_planner/collision.py", ["tests/test_collision.py", "tests/test_closed_forms.py"]),
     # the execution check and the setpoint schedule (issue 11): what reaches the arm. Pure, no pty.
-    "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py"]),
-    "schedule": ("alpha5_planner/bridge/schedule.py", ["tests/test_execution.py", "tests/test_execution_edges.py"]),
+    "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
+    "schedule": ("alpha5_planner/bridge/schedule.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
     # collision.py's path checks only (conservative advancement, the dense check, densify): the
     # pty-free tests that check them against an independent dense sampling
     "collision_paths": ("alpha5_planner/collision.py", [
