@@ -23,7 +23,7 @@ import pytest
 from alpha5_planner import params as P
 from alpha5_planner.collision import REACH_BOUND, CollisionModel
 from alpha5_planner.exceptions import ExecutionError
-from alpha5_planner.execution import ExecutionCheck, build_schedule, check_execution, checker
+from alpha5_planner.execution import REL_TOL, ExecutionCheck, build_schedule, check_execution, checker
 from alpha5_planner.kinematics import Kinematics
 from alpha5_planner.payload import Payload, PayloadCollisionModel, fish_capsule
 from alpha5_planner.scene import Obstacle, Scene
@@ -221,9 +221,9 @@ def test_the_check_visits_every_setpoint_and_reference_tick_once_at_the_resoluti
 # -- margins -------------------------------------------------------------------------------------
 
 def test_the_pair_named_is_the_one_deepest_inside_its_own_margin(robot, ball):
-    q = M - 1.875 * DQ
+    q = M - 1.9 * DQ
     d = _ball_distance(robot, ball, q)
-    assert 0.040 < d < 0.050
+    assert 0.040 < d < 0.050  # 45.6 mm: shown to 0.1 mm (a 0.1 % scale error would show as 45.7)
     hold = build_schedule(_traj([0.0, 0.3], [q, q]), RATE, 0.0)
     cm = CollisionModel(robot, ball, self_margin_cap=0.025)
     self_d = min(x for x, p in zip(cm.distances(q).distance, cm.pairs) if p.kind == "self")
@@ -280,23 +280,70 @@ def test_steps_within_the_relative_tolerance_pass_and_the_first_step_beyond_it_i
         check_execution(robot, None, dataclasses.replace(_hold(q, 5), q=rows, q_start=q - rows[1] + q), a_max=False)
 
 
-def _accel_rows(q, ratios, rate=50.0):
-    """Setpoints on the base whose second differences are ``ratios`` times its acceleration limit."""
-    a = P.A_MAX[0] / rate**2
+def test_a_step_exactly_at_the_speed_tolerance_passes_and_the_next_float_beyond_is_refused(robot):
+    # the base from its lower limit, 0 rad: each step is exactly the float given
+    q = M.copy()
+    q[0] = 0.0
+    dt = 1.0 / RATE
+    x = (1 + REL_TOL) * robot.v_max[0] * dt
+    assert (x / dt) / robot.v_max[0] == 1 + REL_TOL  # exactly at the tolerance
+    hold = _hold(q, 4)
+    rows = np.tile(q, (4, 1))
+    rows[:, 0] = x
+    check_execution(robot, None, dataclasses.replace(hold, q=rows, q_start=q), a_max=False)
+    beyond = x
+    while (beyond / dt) / robot.v_max[0] <= 1 + REL_TOL:  # the first float whose speed is over the tolerance
+        beyond = np.nextafter(beyond, 1.0)
+    assert beyond - x < 1e-15
+    rows[:, 0] = beyond
+    with pytest.raises(ExecutionError, match="from the measured start to the first setpoint"):
+        check_execution(robot, None, dataclasses.replace(hold, q=rows, q_start=q), a_max=False)
+    # a step exactly at the tolerance, then one over: the one over is named
+    rows[:, 0] = x
+    rows[1:, 0] = x + 1.1 * robot.v_max[0] * dt
+    with pytest.raises(ExecutionError, match=r"^joint 'base' setpoint step at t = 0\.100 s .* by 10\.0 %$"):
+        check_execution(robot, None, dataclasses.replace(hold, q=rows, q_start=q), a_max=False)
+
+
+def test_an_acceleration_exactly_at_its_tolerance_passes_and_the_next_float_beyond_is_refused(robot):
+    q = M.copy()
+    q[0] = 0.0
+    dt = 1.0 / 50.0
+    lim = 1 + REL_TOL + 0.02  # the check's 2 % slack for second differences of a sampled curve
+    y = lim * robot.a_max[0] * dt**2
+    hold = _hold(q, 3, rate=50.0)
+    rows = np.tile(q, (3, 1))
+    rows[2, 0] = y
+    assert check_execution(robot, None, dataclasses.replace(hold, q=rows)).max_accel_ratio == lim
+    rows[2, 0] = np.nextafter(y, 1.0)
+    with pytest.raises(ExecutionError, match=r"acceleration at t = 0\.020 s"):
+        check_execution(robot, None, dataclasses.replace(hold, q=rows))
+    # exactly at the tolerance, then over it: the tick over it is named
+    hold = _hold(q, 4, rate=50.0)
+    rows = np.tile(q, (4, 1))
+    rows[2, 0] = y
+    rows[3, 0] = 2 * y + 1.5 * robot.a_max[0] * dt**2
+    with pytest.raises(ExecutionError, match=r"^joint 'base' setpoint acceleration at t = 0\.040 s"):
+        check_execution(robot, None, dataclasses.replace(hold, q=rows))
+
+
+def _accel_rows(q, ratios, rate=50.0, joint=0):
+    """Setpoints moving one joint, whose second differences are ``ratios`` times its acceleration limit."""
+    a = P.A_MAX[joint] / rate**2
     x = [0.0, 0.0]
     for r in ratios:
         x.append(2 * x[-1] - x[-2] + r * a)
-    return q + np.outer(x, [1, 0, 0, 0])
+    return q + np.outer(x, np.eye(4)[joint])
 
 
 def test_an_acceleration_over_the_limit_in_three_ticks_is_refused_with_its_numbers(robot):
     q = M - 2 * DQ
     s = _hold(q, 3, rate=50.0)
-    s = dataclasses.replace(s, q=_accel_rows(q, [1.5]))
+    s = dataclasses.replace(s, q=_accel_rows(q, [1.5], joint=1))
     with pytest.raises(ExecutionError) as e:
         check_execution(robot, None, s)
-    lim = math.degrees(P.A_MAX[0])
-    assert str(e.value) == (f"joint 'base' setpoint acceleration at t = 0.020 s is {1.5 * lim:.1f} deg/s^2, over the "
+    lim = math.degrees(P.A_MAX[1])
+    assert str(e.value) == (f"joint 'shoulder' setpoint acceleration at t = 0.020 s is {1.5 * lim:.1f} deg/s^2, over the "
                             f"limit {lim:.1f} deg/s^2 by 50.0 %")
     assert np.isnan(check_execution(robot, None, s, a_max=False).max_accel_ratio)
 
@@ -408,7 +455,7 @@ def test_a_fish_pressed_into_its_shelf_is_refused_with_the_depth_and_time(robot,
     with pytest.raises(ExecutionError, match=r"^the carried payload:fish would press into obstacle 'shelf' it rests on: "):
         check_execution(robot, shelf, _move(Q_LIFT, Q_LIFT - 3 * SHOULDER), payload=payload, resting_contact=0.002)
     # up 0.1 deg (still in contact), then down 0.15 deg: refused at the tick that presses, vertices only
-    rows = [Q_LIFT, Q_LIFT, Q_LIFT + 0.1 * SHOULDER, Q_LIFT - 0.05 * SHOULDER, Q_LIFT - 0.05 * SHOULDER]
+    rows = [Q_LIFT, Q_LIFT, Q_LIFT + 0.1 * SHOULDER, Q_LIFT - 0.0537 * SHOULDER, Q_LIFT - 0.0537 * SHOULDER]
     s = build_schedule(_traj(np.arange(5) / RATE, rows), RATE, 0.0)
     assert np.allclose(s.q, rows)
     q = rows[3]
@@ -418,6 +465,7 @@ def test_a_fish_pressed_into_its_shelf_is_refused_with_the_depth_and_time(robot,
         check_execution(robot, shelf, s, payload=payload, resting_contact=0.002, resolution=COARSE, a_max=False)
     assert str(e.value) == (f"the carried payload:fish would press into obstacle 'shelf' it rests on: {1000 * d:.1f} mm "
                             f"at t = 0.300 s, at q = {np.degrees(q).round(2).tolist()} deg (it must lift clear)")
+    assert np.degrees(q).round(2).tolist() != np.degrees(q).round(3).tolist()  # the q shown is to 0.01 deg
 
 
 def test_a_fish_lifted_clear_is_an_ordinary_pair_again(robot, fish):
@@ -454,3 +502,71 @@ def test_a_payload_within_the_margin_at_the_start_is_not_resting_without_a_resti
     with pytest.raises(ExecutionError, match=r"payload:fish - shelf at \d\.\d mm \(allowed: more than 5\.0 mm\) at the measured start"):
         check_execution(robot, shelf, _move(q, Q_LIFT + 3 * SHOULDER), payload=payload, margin=0.005)
 
+
+
+# -- the schedule (alpha5_planner.bridge.schedule) -----------------------------------------------
+
+def test_a_file_starting_at_one_second_is_rebased_like_any_other():
+    from alpha5_planner.execution import build_schedule as build
+
+    base = _traj([0.0, 1.0, 2.0], [M, M + DQ, M + 2 * DQ])
+    for t0 in (1.0, 0.5, 3.0):
+        shifted = _traj(base.t + t0, base.q)
+        s = build(shifted, RATE, 0.1)
+        assert s.trajectory.t[0] == 0.0 and np.array_equal(s.q, build(base, RATE, 0.1).q), t0
+
+
+def test_a_sampled_monotone_motion_is_no_swing_however_coarse_its_samples():
+    # a smooth motion sampled at 10 Hz: each segment is well inside its two samples' positions
+    from alpha5_planner.execution import check_csv_curve
+
+    q = np.vstack([M - 2 * DQ, M + 2 * DQ])
+    fine = build_schedule(_traj([0.0, 1.0], q), 50.0, 0.0).trajectory
+    samples = Trajectory(t=np.linspace(0, 1, 11), q=fine.evaluate(np.linspace(0, 1, 11))[0],
+                         qd=fine.evaluate(np.linspace(0, 1, 11))[1])
+    assert np.abs(np.diff(samples.q, axis=0)).max() > D(1.0)  # a degree and more between samples
+    check_csv_curve(samples, tol=D(0.01))
+
+
+@pytest.mark.parametrize("where", ["start", "end"])
+def test_a_swing_just_after_a_sample_or_just_before_the_next_is_found(where):
+    # 90 deg on the base in 3 s with the velocity column's sign wrong at one end: the curve first
+    # dips below the start (or overshoots the end) by about 0.85 deg, within the first (last)
+    # sixteenth of the segment, then is inside the samples' positions
+    from alpha5_planner.execution import check_csv_curve
+
+    q = np.vstack([M, M + D([90.0, 0, 0, 0])])
+    qd = np.zeros((2, 4))
+    qd[0 if where == "start" else 1, 0] = -0.375 * D(90.0) / 3.0
+    traj = Trajectory(t=np.array([0.0, 3.0]), q=q, qd=qd)
+    s = np.linspace(0.0, 1.0, 4001)
+    fine = traj.evaluate(3.0 * s)[0][:, 0]
+    swing = np.maximum(q[0, 0] - fine, fine - q[1, 0])
+    peak = s[int(np.argmax(swing))]
+    assert (peak < 1 / 8) if where == "start" else (peak > 7 / 8)
+    assert D(0.7) < swing.max() < D(1.0) and swing[(s > 1 / 8) & (s < 7 / 8)].max() <= 0.0
+    with pytest.raises(ExecutionError) as e:
+        check_csv_curve(traj)
+    msg = str(e.value)
+    assert "between samples 0 (t = 0.000 s) and 1 (t = 3.000 s)" in msg and "joint 'base'" in msg
+    shown = float(msg.split(" swings ")[1].split(" deg")[0])
+    assert 0.9 * math.degrees(swing.max()) <= shown <= math.degrees(swing.max()) + 0.005
+
+
+def test_a_swing_above_a_held_sample_after_a_higher_first_sample_is_found_and_named():
+    # the mirror of test_execution_edges' dip: down 10 deg, held, and the held segment bulges up
+    from alpha5_planner.execution import check_csv_curve
+
+    q = np.vstack([M + D([10, 0, 0, 0]), M, M])
+    qd = np.zeros((3, 4))
+    qd[2, 0] = -D(3.0) / 0.148  # arrives at the last sample moving down: bulges about 3 deg above sample 1
+    traj = Trajectory(t=np.array([0.0, 1.0, 2.0]), q=q, qd=qd)
+    fine = traj.evaluate(np.linspace(1.0, 2.0, 2001))[0][:, 0]
+    true_swing = fine.max() - q[1, 0]
+    assert D(2.5) < true_swing < D(3.5) and fine.max() < q[0, 0]  # below the first sample
+    with pytest.raises(ExecutionError) as e:
+        check_csv_curve(traj)
+    msg = str(e.value)
+    assert "between samples 1 (t = 1.000 s) and 2 (t = 2.000 s)" in msg and "joint 'base'" in msg
+    shown = float(msg.split(" swings ")[1].split(" deg")[0])
+    assert abs(D(shown) - true_swing) < 0.02 * true_swing
