@@ -216,6 +216,9 @@ def test_the_check_visits_every_setpoint_and_reference_tick_once_at_the_resoluti
     none = check_execution(robot, None, s, resolution=resolution, collision=CollisionModel(robot, None, self_collision=False))
     assert none.configurations == c.configurations
     assert none.min_clearance == math.inf and none.closest == "" and none.ok
+    rest = check_execution(robot, None, s, resolution=resolution, resting_contact=0.001,
+                           collision=CollisionModel(robot, None, self_collision=False))
+    assert rest.ok and rest.configurations == c.configurations  # nothing can rest on anything
 
 
 # -- margins -------------------------------------------------------------------------------------
