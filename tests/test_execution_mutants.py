@@ -13,6 +13,7 @@ test is asked. Pure and fast (no pty): part of the mutation-testing selection of
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 
@@ -70,7 +71,7 @@ def _traj(t, q):
 
 
 def _msg_q(msg) -> np.ndarray:
-    return np.radians(np.array(eval(re.search(r"at q = (\[[^\]]*\]) deg", msg).group(1))))  # noqa: S307
+    return np.radians(np.array(json.loads(re.search(r"at q = (\[[^\]]*\]) deg", msg).group(1))))
 
 
 def test_the_premises_the_ball_touches_the_jaws_only_near_m(robot, ball):
