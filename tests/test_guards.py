@@ -86,3 +86,33 @@ def test_descent_halves_a_step_whose_segment_is_not_free(robot):
     assert np.all((np.round(k) >= 1) & (np.round(k) <= 6))
     assert out.status == "blocked"
     assert path_is_free(robot, scene, out.path)
+
+
+def test_the_descent_steps_onto_the_goal_once_it_is_in_certified_sight(robot):
+    """With ``goal_check_every = k`` the descent checks the straight segment to the goal every k
+    iterations and, when it keeps the margin, ends along it: fewer iterations than the plain
+    descent, the goal reached exactly, the last segment independently at least the margin clear.
+    Off (0, pf's and the thesis's default) the descent walks all the way."""
+    from alpha5_planner.planners.pf import PFOptions, descent_settings
+    from alpha5_planner.fields.potential import pf_field
+    from alpha5_planner.benchmark.queries import load_queries, load_scene
+
+    q = {q.id: q for q in load_queries()}["tank_corner-058"]  # the descent reaches it (3.8 rad of walking)
+    scene, a, b = load_scene(q.scene), q.start, q.goal
+    cm = CollisionModel(robot, scene)
+    runs = {}
+    for every in (0, 10):
+        o = PFOptions(goal_check_every=every)
+        field = pf_field(robot, scene, b, o)
+        runs[every] = descend(field, a, b, robot.q_min, robot.q_max, descent_settings(o), np.random.default_rng(0),
+                              segment_checker=cm)
+        assert runs[every].status == "success"
+        assert path_is_free(robot, scene, runs[every].path)
+    plain, jump = runs[0], runs[10]
+    assert jump.iterations < plain.iterations and jump.iterations % 10 == 0
+    np.testing.assert_array_equal(jump.path[-1], b)
+    assert path_clearance(robot, scene, jump.path[-2:]) >= 0.003
+    assert not CollisionModel(robot, scene).check_path(np.array([plain.path[jump.iterations - 10], b]), margin=0.003).ok \
+        or jump.iterations == 10  # it jumped at the first check that could see the goal
+    with pytest.raises(ValueError, match="goal_check_every"):
+        PFOptions(goal_check_every=-1)

@@ -48,7 +48,8 @@ class AutoOptions:
     Attributes:
         pf: options of the descent (see :class:`~alpha5_planner.planners.pf.PFOptions`); ``auto``
             declares the descent stuck sooner than ``pf`` alone (8 iterations without progress),
-            since it has an escape.
+            since it has an escape, and every 10 iterations checks whether the goal is in certified
+            straight sight (then it steps onto it: what smoothing would make of the rest).
         time_limit: total budget of the escapes [s].
         margin: clearance every bridge and smoothing change keeps [m] (3 mm, as the OMPL peer).
         resolution: arm-point motion between collision checks of bridges and shortcuts [m].
@@ -71,7 +72,7 @@ class AutoOptions:
             smoothed the same way, and the shorter of the two is kept (None: never).
     """
 
-    pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=8))
+    pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=8, goal_check_every=10))
     time_limit: float = 10.0
     margin: float = 0.003
     resolution: float = 0.004

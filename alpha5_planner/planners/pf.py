@@ -51,6 +51,9 @@ class PFOptions:
         tolerance: success when |q - q_goal| < tolerance [rad] (the thesis's 2 deg).
         progress_window: iterations without progress before the descent is declared stuck.
         progress_min_travel: travel over the window below which it is stuck [rad].
+        goal_check_every: every this many iterations, check the straight segment to the goal
+            (certified, with ``goal_check_margin`` [m]) and, if it is clear, step onto the goal
+            along it (0: never, the thesis's descent; ``auto`` checks every 10).
     """
 
     joint_gain: float = 1.0
@@ -71,6 +74,8 @@ class PFOptions:
     tolerance: float = float(np.radians(2.0))
     progress_window: int = 30
     progress_min_travel: float = 0.03
+    goal_check_every: int = 0
+    goal_check_margin: float = 0.003
 
     def __post_init__(self):
         checks = {
@@ -84,6 +89,8 @@ class PFOptions:
             "alpha0": self.alpha0 > 0,
             "max_iterations": self.max_iterations > 0,
             "tolerance": self.tolerance > 0,
+            "goal_check_every": isinstance(self.goal_check_every, int) and self.goal_check_every >= 0,
+            "goal_check_margin": self.goal_check_margin >= 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -109,6 +116,8 @@ def descent_settings(o: PFOptions) -> DescentSettings:
         finish_at_goal=True,
         progress_window=o.progress_window,
         progress_min_travel=o.progress_min_travel,
+        goal_check_every=o.goal_check_every,
+        goal_check_margin=o.goal_check_margin,
     )
 
 

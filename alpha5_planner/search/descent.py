@@ -49,6 +49,10 @@ class DescentSettings:
     finish_at_goal: bool = False  # once within tolerance, step exactly onto the goal if free
     progress_window: int = 40
     progress_min_travel: float = 0.02  # [rad]
+    # every this many iterations, if the straight segment to the goal keeps ``goal_check_margin``
+    # [m] (the segment checker's certified check), step onto the goal along it (0: never)
+    goal_check_every: int = 0
+    goal_check_margin: float = 0.003
 
 
 @dataclass
@@ -181,6 +185,17 @@ def descend(
         path.append(q.copy())
         pot.append(U)
         alphas.append(a)
+        if (s.goal_check_every and segment_checker is not None and it % s.goal_check_every == 0
+                and segment_checker.check_path(np.array([q, q_goal]), margin=s.goal_check_margin).ok):
+            # the goal is in certified straight sight: the rest of the descent would only curve towards it
+            gap = float(np.linalg.norm(q_goal - q))
+            q = np.array(q_goal, dtype=float)
+            U, g = field.evaluate(q)
+            path.append(q.copy())
+            pot.append(U)
+            alphas.append(gap)
+            status = "success"
+            break
         stuck = monitor.update(U, q)
         if stuck and first_minimum is None:
             first_minimum = it
