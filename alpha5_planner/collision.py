@@ -520,6 +520,10 @@ class CollisionModel:
         lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
         if lb.min() <= 0.0:
             return False, path[0].copy()
+        # long segments in pieces of at most SUBSEGMENT rad (sum over the joints): the rate bounds
+        # come from forward kinematics at the pieces' ends, so they follow the arm as it folds
+        # and stretches along the segment instead of holding its worst for the whole of it
+        path = _subdivide(path, SUBSEGMENT)
         # every segment's rate bounds at once; the bookkeeping between evaluations is one compiled
         # loop (_scan) that returns only where a pair is due
         dqs = np.diff(path, axis=0)
@@ -563,9 +567,10 @@ class CollisionModel:
 
             raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {self.model.nq}) [rad], got shape {path.shape}")
         distances = distances or not np.isfinite(margin)
-        for q in path:
-            if not self.robot.within_limits(q):  # the box is convex: vertices inside keep segments inside
-                return PathCheck(False, float("nan"), q, 0, "outside joint limits")
+        # the box is convex: vertices inside keep segments inside (Robot.within_limits, all at once)
+        inside = np.all(path >= self.robot.q_min - 1e-9, axis=1) & np.all(path <= self.robot.q_max + 1e-9, axis=1)
+        if not inside.all():
+            return PathCheck(False, float("nan"), path[int(np.argmin(inside))], 0, "outside joint limits")
         if not distances:
             checked = 0
             if len(path) == 1:
@@ -618,6 +623,25 @@ def _bad_q(q, nq: int):
 #: The coarse pass of :meth:`CollisionModel.segment_clear`: (segments whose arm-point travel
 #: exceeds this many minimum steps, the fractions of them queried), in the order they are tried.
 COARSE_FRACTIONS = ((8.0, (0.5,)), (40.0, (0.25, 0.75)))
+
+#: The longest piece [rad, sum over the joints] the certified pass bounds the rates over at once.
+SUBSEGMENT = 0.5
+
+
+def _subdivide(path: np.ndarray, longest: float) -> np.ndarray:
+    """The polyline with every segment longer than ``longest`` (sum of |dq|) cut into equal pieces."""
+    steps = np.abs(np.diff(path, axis=0)).sum(axis=1)
+    n = np.maximum(1, np.ceil(steps / longest)).astype(int)
+    if int(n.max()) == 1:
+        return path
+    out = [path[:1]]
+    for a, b, k in zip(path[:-1], path[1:], n.tolist()):
+        t = np.arange(1, k + 1)[:, None] / k
+        out.append(a + t * (b - a))
+    res = np.vstack(out)
+    res[-1] = path[-1]
+    return res
+
 
 #: An upper bound on the distance of any point of the arm from any joint axis [m]: a joint step
 #: of dq moves no point of the arm more than sum(|dq|) * REACH_BOUND.

@@ -155,3 +155,21 @@ def test_segment_clear_still_finds_a_thin_obstacle_between_two_evaluations(robot
     assert not dense.ok
     ok, bad = cm.segment_clear(a, b)
     assert not ok and bad is not None
+
+
+def test_subdivide_cuts_long_segments_into_equal_pieces_and_keeps_the_vertices(rng):
+    from alpha5_planner.collision import _subdivide
+
+    path = np.cumsum(rng.normal(0.0, 0.4, size=(6, 4)), axis=0)
+    out = _subdivide(path, 0.5)
+    steps = np.abs(np.diff(out, axis=0)).sum(axis=1)
+    assert steps.max() <= 0.5 + 1e-12
+    for v in path:  # every vertex is kept, in order
+        assert np.min(np.abs(out - v).sum(axis=1)) < 1e-12
+    np.testing.assert_array_equal(out[0], path[0])
+    np.testing.assert_array_equal(out[-1], path[-1])
+    # the pieces lie on the original segments: the same polyline, so the same length
+    L = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1).sum()  # noqa: E731
+    assert L(out) == pytest.approx(L(path), rel=1e-12)
+    short = path[:2] * 0 + np.array([[0, 0, 0, 0], [0.1, 0, 0, 0]])
+    assert _subdivide(short, 0.5) is short
