@@ -134,9 +134,11 @@ def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margi
     return p
 
 
-def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: float):
-    """A whole path start -> goal bridged by roboplan (up to three tries for one that does not go
-    the long way round) and smoothed as ``auto`` smooths, or None."""
+def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: float, to_beat: float):
+    """A whole path start -> goal bridged by roboplan (up to two tries for one that does not go the
+    long way round) and smoothed as ``auto`` smooths, or None; also None, unsmoothed, when the
+    bridge is so long (over twice ``to_beat`` [rad]) that smoothing would not bring it under the
+    path it is to beat (smoothing takes 20-40 % off a bridge, not half)."""
     from .roboplan_rrt import bridge as rp_bridge
     from .smoothing import shortcut_vertices, smooth
 
@@ -144,10 +146,10 @@ def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: 
         return None
     try:
         p, _ = rp_bridge(collision, problem.q_start, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng), margin=o.margin,
-                         certify_margin=max(o.margin - o.resolution / 2, 0.0), tries=max(o.escape_tries, 3))
+                         certify_margin=max(o.margin - o.resolution / 2, 0.0), tries=max(o.escape_tries, 2))
     except PlanningError:
         return None
-    if p is None:
+    if p is None or float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) > 2.0 * to_beat:
         return None
     p = shortcut_vertices(p, collision, resolution=o.resolution, margin=o.margin)
     p = partial_shortcut(p, collision, rng, iterations=o.partial_iterations, margin=o.margin)
@@ -261,7 +263,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
             # ended far longer than the straight distance (the base swung round a point obstacle,
             # say) gets one rival, bridged from the start, smoothed the same way; the shorter is kept
             t3 = time.perf_counter()
-            alt = _rival_from_start(problem, o, rng, collision, t0 + o.time_limit - t3)
+            alt = _rival_from_start(problem, o, rng, collision, t0 + o.time_limit - t3, length)
             if alt is not None:
                 alt_len = float(np.linalg.norm(np.diff(alt, axis=0), axis=1).sum())
                 escapes.append({"from": "start", "status": "success", "planner": "roboplan", "rival": True,
