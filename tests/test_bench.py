@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -84,3 +85,33 @@ def test_unknown_method_is_refused():
 
     with pytest.raises(PlanningError, match="unknown method"):
         run_benchmark(load_queries(quick=True)[:1], ["rrt-star-please"], progress=False, micro=False)
+
+
+def test_bench_runs_table_gives_ranges_and_same_run_ratios(tmp_path, capsys):
+    """scripts/bench_runs.py over two real (quick) bench reports: a row per method, the plan-time
+    medians as the min-max of the two runs, auto's median over each method's from the same run."""
+    import importlib.util
+
+    from alpha5_planner.cli import main
+
+    files = []
+    for k in range(2):
+        f = tmp_path / f"r{k}.json"
+        assert main(["bench", "--quick", "--limit", "2", "--methods", "auto", "pf", "--out", str(f), "--no-progress",
+                     "--no-micro", "--no-docs"]) == 0
+        files.append(f)
+    capsys.readouterr()
+    spec = importlib.util.spec_from_file_location("bench_runs", Path(__file__).resolve().parents[1] / "scripts" / "bench_runs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main([str(f) for f in files]) == 0
+    text = capsys.readouterr().out
+    reps = [json.loads(f.read_text()) for f in files]
+    rows = {line.split("|")[1].strip(): line for line in text.splitlines() if line.startswith("| auto") or line.startswith("| pf")}
+    assert set(rows) == {"auto", "pf"}
+    lo = min(r["pf"]["plan_time_ms_p50"] for r in reps)
+    hi = max(r["pf"]["plan_time_ms_p50"] for r in reps)
+    assert (f"{lo:.1f}-{hi:.1f}" if f"{lo:.1f}" != f"{hi:.1f}" else f"{lo:.1f}") in rows["pf"]
+    ratios = sorted(r["auto"]["plan_time_ms_p50"] / r["pf"]["plan_time_ms_p50"] for r in reps)
+    assert f"{ratios[0]:.2f}" in rows["pf"] and "| 1.00 |" in rows["auto"]
+    assert mod.main([str(tmp_path / "missing.json")]) == 2
