@@ -25,7 +25,7 @@ import pinocchio as pin
 import pytest
 
 import alpha5_planner.collision as collision
-from alpha5_planner.collision import REACH_BOUND, CollisionModel, densify
+from alpha5_planner.collision import REACH_BOUND, SUBSEGMENT, CollisionModel, densify
 from alpha5_planner.exceptions import ConfigurationError
 from alpha5_planner.kinematics import Kinematics
 from alpha5_planner.scene import Obstacle, Scene
@@ -84,6 +84,16 @@ def _slacks(theta, balls, margin):
     return np.array([np.linalg.norm(c - p) - R_BALL - r - margin for p, r in balls])
 
 
+def _pieces(thetas):
+    """The base-only path with every segment longer than SUBSEGMENT rad cut into equal pieces (the
+    certified pass bounds its rates per piece; a piece's vertex is no evaluation)."""
+    out = [float(thetas[0])]
+    for a, b in zip(thetas[:-1], thetas[1:]):
+        k = max(1, int(np.ceil(abs(b - a) / SUBSEGMENT)))
+        out += [a + (i / k) * (b - a) for i in range(1, k)] + [float(b)]
+    return out
+
+
 def _expected_walk(thetas, balls, margin, min_step=MIN_STEP):
     """Where the certified advancement evaluates which pairs along the base-only path ``thetas``,
     from the closed-form slacks: ``(ok, bad angle, [(angle, pair), ...])``."""
@@ -91,7 +101,8 @@ def _expected_walk(thetas, balls, margin, min_step=MIN_STEP):
     if lb.min() <= 0:
         return False, thetas[0], []
     walk = []
-    for t0, t1 in zip(thetas[:-1], thetas[1:]):
+    pieces = _pieces(thetas)
+    for t0, t1 in zip(pieces[:-1], pieces[1:]):
         D = abs(t1 - t0)
         if D == 0:
             continue  # a segment that does not move: every slack carried unchanged
@@ -197,8 +208,8 @@ def test_a_pin_just_off_the_circle_is_certified_clear_with_the_floor_step(robot,
 
 @pytest.mark.parametrize("min_step", [2e-4, 2e-3])
 def test_segment_clear_floors_its_steps_at_the_min_step_it_is_given(robot, scan, min_step):
-    """``min_step`` reaches the walk: near a pin 0.1 mm off the circle the steps are that long."""
-    cm, balls = _ball_model(robot, [(centre(2.0) * (C + 0.0006) / C, 0.00025)])
+    """``min_step`` reaches the walk: near a pin 0.05 mm off the ball's reach the steps are that long."""
+    cm, balls = _ball_model(robot, [(centre(2.0) * (C + 0.00055) / C, 0.00025)])
     thetas = [1.0, 4.0]
     ok_want, _, walk = _expected_walk(thetas, balls, 0.0, min_step)
     gaps = np.diff([1.0] + [t for t, _ in walk])
