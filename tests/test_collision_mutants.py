@@ -206,6 +206,36 @@ def test_a_pin_just_off_the_circle_is_certified_clear_with_the_floor_step(robot,
     _assert_walk(seen, walk)
 
 
+@pytest.mark.parametrize("thetas", [(2.3, 2.7), (2.0, 3.0), (1.0, 4.0)])
+def test_the_walk_restarts_at_every_piece_of_a_long_segment(robot, scan, thetas):
+    """The certified pass cuts a segment into pieces of at most SUBSEGMENT rad (0.5) and bounds the
+    rates per piece: a pin 0.05 mm off the ball's reach at 2.5, where the walk samples at the floor
+    step, is passed with an evaluation at the vertex of two pieces when there is one (2.0 -> 3.0:
+    two pieces; 1.0 -> 4.0: six), none on a segment of one piece (2.3 -> 2.7)."""
+    cm, balls = _ball_model(robot, [(centre(2.5) * (C + 0.00055) / C, 0.00025)])
+    ok_want, _, walk = _expected_walk(list(thetas), balls, 0.0)
+    at_vertex = any(abs(t - 2.5) < 1e-12 for t, _ in walk)
+    assert ok_want and at_vertex == (thetas != (2.3, 2.7))
+    seen = _recording(cm)
+    assert cm.segment_clear(q_at(thetas[0]), q_at(thetas[1])) == (True, None)
+    _assert_walk(seen, walk)
+
+
+@pytest.mark.parametrize("thetas, th_pin", [((0.2, 3.0, 2.7), 2.9), ((0.2, 3.0, 3.4), 3.37)])
+def test_a_path_cut_into_pieces_is_the_same_path(robot, scan, thetas, th_pin):
+    """A long segment (cut into six pieces) and a short one after it: the pieces end where the
+    path does and its last vertex stays in its place (a thin pin only the path's own vertices
+    reach, 2.9 before turning back to 2.7, 3.37 after going on to 3.4, is found where the walk says)."""
+    cm, balls = _ball_model(robot, [(th_pin, 0.00025)])
+    assert _dense_min(list(thetas), balls, 0.0) < -0.0004
+    ok_want, th_bad, walk = _expected_walk(list(thetas), balls, 0.0)
+    assert not ok_want and abs(th_bad - th_pin) < 0.5e-3 / C
+    seen = _recording(cm)
+    r = cm.check_path([q_at(t) for t in thetas])
+    assert not r.ok and r.first_invalid[0] == pytest.approx(th_bad, abs=1e-9)
+    _assert_walk(seen, walk)
+
+
 @pytest.mark.parametrize("min_step", [2e-4, 2e-3])
 def test_segment_clear_floors_its_steps_at_the_min_step_it_is_given(robot, scan, min_step):
     """``min_step`` reaches the walk: near a pin 0.05 mm off the ball's reach the steps are that long."""
@@ -461,3 +491,23 @@ def test_a_path_outside_the_limits_is_refused_with_ok_false(robot):
     for distances in (False, True):
         r = cm.check_path([q_at(0.5), out], distances=distances)
         assert r.ok is False and r.reason == "outside joint limits"
+
+
+def test_a_vertex_below_a_lower_limit_is_the_one_named(robot):
+    """The lower limits are checked as the upper ones are: a later vertex 0.01 rad below the
+    shoulder's lower limit is refused and named (not the first vertex); up to 1e-9 rad beyond a
+    limit (a rounding's worth) is inside, both ends included."""
+    cm = CollisionModel(robot, Scene())
+    below = np.array([0.5, robot.q_min[1] - 0.01, 1.5, 1.0])
+    for distances in (False, True):
+        r = cm.check_path([q_at(0.5), q_at(1.0), below], distances=distances)
+        assert r.ok is False and r.reason == "outside joint limits" and np.array_equal(r.first_invalid, below)
+    edge = np.array([0.5, robot.q_min[1] - 1e-10, 1.5, 1.0])
+    assert cm.check_path([edge, q_at(0.5)]).reason != "outside joint limits"
+    low, high = q_at(0.5), q_at(0.5)
+    low[1] = robot.q_min[1] - 1e-9  # the same float the check computes
+    high[2] = robot.q_max[2] + 1e-9
+    for q in (low, high):
+        assert cm.check_path([q_at(0.5), q], distances=True).reason != "outside joint limits"
+    low[1] = np.nextafter(low[1], -np.inf)
+    assert cm.check_path([q_at(0.5), low]).reason == "outside joint limits"
