@@ -518,8 +518,11 @@ class CollisionModel:
                         if self.in_collision(q_mid, margin):
                             return False, q_mid
         lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
-        if lb.min() <= 0.0:
+        least = float(lb.min())
+        if least <= 0.0:
             return False, path[0].copy()
+        if float(np.abs(np.diff(path, axis=0)).sum()) * REACH_BOUND < least:
+            return True, None  # no arm point moves as far as the smallest slack: certified as it stands
         # long segments in pieces of at most SUBSEGMENT rad (sum over the joints): the rate bounds
         # come from forward kinematics at the pieces' ends, so they follow the arm as it folds
         # and stretches along the segment instead of holding its worst for the whole of it

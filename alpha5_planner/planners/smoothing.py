@@ -112,11 +112,13 @@ def shortcut(
     p = _dedupe(_as_path(path))
     if iterations < 0:
         raise PlanningError(f"iterations must be >= 0, got {iterations}")
+    seg = s = None
     for _ in range(iterations):
         if len(p) < 3:
             break
-        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-        s = np.r_[0.0, np.cumsum(seg)]
+        if seg is None:  # the arc lengths change only when a shortcut is taken
+            seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+            s = np.r_[0.0, np.cumsum(seg)]
         t1, t2 = np.sort(rng.uniform(0.0, s[-1], size=2))
         i1 = min(int(np.searchsorted(s, t1, side="right")) - 1, len(seg) - 1)
         i2 = min(int(np.searchsorted(s, t2, side="right")) - 1, len(seg) - 1)
@@ -129,6 +131,7 @@ def shortcut(
         if not _segment_ok(collision, a, b, resolution, margin):
             continue
         p = _dedupe(np.vstack([p[: i1 + 1], a, b, p[i2 + 1 :]]))
+        seg = None
     out = p
     out[0], out[-1] = _as_path(path)[0], _as_path(path)[-1]
     return out
