@@ -521,8 +521,11 @@ class CollisionModel:
         least = float(lb.min())
         if least <= 0.0:
             return False, path[0].copy()
-        if float(np.abs(np.diff(path, axis=0)).sum()) * REACH_BOUND < least:
-            return True, None  # no arm point moves as far as the smallest slack: certified as it stands
+        # no point of any shape moves further than sum_j |dq_j| C_j (the constant levers, payloads
+        # included); a pair's distance changes by at most twice that (a self pair: both move)
+        reach = float((levers.constant @ np.abs(np.diff(path, axis=0)).sum(axis=0)).max())
+        if 2.0 * reach < least:
+            return True, None  # no pair can close its smallest slack: certified as it stands
         # long segments in pieces of at most SUBSEGMENT rad (sum over the joints): the rate bounds
         # come from forward kinematics at the pieces' ends, so they follow the arm as it folds
         # and stretches along the segment instead of holding its worst for the whole of it

@@ -173,3 +173,31 @@ def test_subdivide_cuts_long_segments_into_equal_pieces_and_keeps_the_vertices(r
     assert L(out) == pytest.approx(L(path), rel=1e-12)
     short = path[:2] * 0 + np.array([[0, 0, 0, 0], [0.1, 0, 0, 0]])
     assert _subdivide(short, 0.5) is short
+
+
+def test_short_moves_near_contact_are_never_passed_when_a_dense_check_fails(robot, rng):
+    """The advancement's cheapest answers (a move shorter than half the smallest slack is clear at
+    once; a move too short for the coarse pass goes straight to the certified steps) on moves of a
+    few millimetres that start within 1.5 mm of the margin to an obstacle or another link: every
+    move a dense check (0.25 mm of arm motion) finds closing on the margin is refused, and every
+    move passed is clear. Both kinds are met."""
+    from alpha5_planner.collision import REACH_BOUND, CollisionModel
+
+    cm = CollisionModel(robot, load_scene("clutter"))
+    fresh = CollisionModel(robot, load_scene("clutter"))
+    closing = clear = 0
+    for _ in range(40000):
+        q = robot.random_q(rng)
+        if not (0.003 < cm.min_distance(q) < 0.0045):
+            continue
+        dq = rng.normal(size=4)
+        dq *= rng.uniform(0.001, 0.0035) / (np.abs(dq).sum() * REACH_BOUND)  # under the coarse pass's 4 mm
+        b = np.clip(q + dq, robot.q_min, robot.q_max)
+        ok = cm.check_path(np.array([q, b]), margin=0.003).ok
+        dense = fresh.check_path(np.array([q, b]), resolution=0.00025, margin=0.003, distances=True)
+        assert ok == dense.ok or (ok is False and dense.min_distance < 0.0031), (q, b, dense.min_distance)
+        closing += not dense.ok
+        clear += dense.ok
+        if closing >= 25 and clear >= 25:
+            break
+    assert closing >= 25 and clear >= 25
