@@ -518,8 +518,14 @@ class CollisionModel:
                         if self.in_collision(q_mid, margin):
                             return False, q_mid
         lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
-        if lb.min() <= 0.0:
+        least = float(lb.min())
+        if least <= 0.0:
             return False, path[0].copy()
+        # no point of any shape moves further than sum_j |dq_j| C_j (the constant levers, payloads
+        # included); a pair's distance changes by at most twice that (a self pair: both move)
+        reach = float((levers.constant @ np.abs(np.diff(path, axis=0)).sum(axis=0)).max())
+        if 2.0 * reach < least:
+            return True, None  # no pair can close its smallest slack: certified as it stands
         # long segments in pieces of at most SUBSEGMENT rad (sum over the joints): the rate bounds
         # come from forward kinematics at the pieces' ends, so they follow the arm as it folds
         # and stretches along the segment instead of holding its worst for the whole of it
