@@ -100,6 +100,8 @@ def _expected_walk(thetas, balls, margin, min_step=MIN_STEP):
     lb = _slacks(thetas[0], balls, margin)
     if lb.min() <= 0:
         return False, thetas[0], []
+    if 2 * LEVER * np.abs(np.diff(thetas)).sum() < lb.min():
+        return True, None, []  # no point moves half the smallest slack: certified at once
     walk = []
     pieces = _pieces(thetas)
     for t0, t1 in zip(pieces[:-1], pieces[1:]):
@@ -233,6 +235,22 @@ def test_a_path_cut_into_pieces_is_the_same_path(robot, scan, thetas, th_pin):
     seen = _recording(cm)
     r = cm.check_path([q_at(t) for t in thetas])
     assert not r.ok and r.first_invalid[0] == pytest.approx(th_bad, abs=1e-9)
+    _assert_walk(seen, walk)
+
+
+@pytest.mark.parametrize("ratio", [1.25, 0.4])
+def test_a_move_shorter_than_half_the_smallest_slack_is_certified_without_a_walk(robot, scan, ratio):
+    """No point of the ball moves more than LEVER * |dtheta|, and a pair's distance changes by at
+    most twice its shapes' travel: a move with 2 LEVER |dtheta| = least slack / 1.25 is certified
+    with no pair computed; one with 2 LEVER |dtheta| = 2.5 x the least slack is walked (its
+    certificate ends at 0.8 of the way: one evaluation)."""
+    cm, balls = _ball_model(robot, [(2.0, 0.00025)])
+    least = _slacks(1.0, balls, 0.0).min()
+    thetas = [1.0, 1.0 + least / (2 * LEVER * ratio)]
+    ok_want, _, walk = _expected_walk(thetas, balls, 0.0)
+    assert ok_want and len(walk) == (0 if ratio > 1 else 1)
+    seen = _recording(cm)
+    assert cm.segment_clear(q_at(thetas[0]), q_at(thetas[1])) == (True, None)
     _assert_walk(seen, walk)
 
 
