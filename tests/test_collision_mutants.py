@@ -245,8 +245,8 @@ def test_a_move_shorter_than_half_the_smallest_slack_is_certified_without_a_walk
     with no pair computed; one with 2 LEVER |dtheta| = 2.5 x the least slack is walked (its
     certificate ends at 0.8 of the way: one evaluation)."""
     cm, balls = _ball_model(robot, [(2.0, 0.00025)])
-    least = _slacks(1.0, balls, 0.0).min()
-    thetas = [1.0, 1.0 + least / (2 * LEVER * ratio)]
+    least = _slacks(3.0, balls, 0.0).min()
+    thetas = [3.0, 3.0 + least / (2 * LEVER * ratio)]  # away from the pin
     ok_want, _, walk = _expected_walk(thetas, balls, 0.0)
     assert ok_want and len(walk) == (0 if ratio > 1 else 1)
     seen = _recording(cm)
