@@ -117,3 +117,30 @@ def test_bad_paths_raise(robot):
         S.shortcut(np.zeros((3, 3)), cm, np.random.default_rng(0))
     with pytest.raises(PlanningError, match="cut"):
         S.round_corners(np.zeros((3, 4)), cm, cut=0.7)
+
+
+def test_vertex_reduction_certifies_the_jump_its_cheap_look_chose(robot, monkeypatch):
+    """shortcut_vertices searches with cheap boolean looks along each candidate segment and
+    certifies only the jump it settles on. Whatever the look says (here forced to "clear" and to
+    "blocked" everywhere), the path it returns keeps the margin: a wrong "clear" on a segment
+    through an obstacle is caught by the certified check and the detour is kept."""
+    from alpha5_planner.scene import thesis_scene
+
+    scene = thesis_scene()
+    cm = CollisionModel(robot, scene)
+    a, b = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([5.0, 195.0, 66.0, 0.0])  # test 4.4
+    assert not cm.check_path(np.array([a, b]), margin=0.003).ok
+    from alpha5_planner.planning import plan
+
+    path = S.resample(plan(robot, scene, a, b, method="auto", seed=2).path, 0.05)  # certified at 3 mm, dense
+    assert cm.check_path(path, margin=0.003).ok
+    honest = S.shortcut_vertices(path, cm, margin=0.003)
+    for look in (True, False):
+        monkeypatch.setattr(S, "_probably_ok", lambda *args, look=look: look)
+        out = S.shortcut_vertices(path, cm, margin=0.003)
+        assert len(out) >= 3  # never the straight line through the obstacle
+        assert path_is_free(robot, scene, out, margin=0.003)
+        np.testing.assert_array_equal(out[0], a)
+        np.testing.assert_array_equal(out[-1], b)
+    monkeypatch.undo()
+    assert S.path_length(honest) <= S.path_length(path) + 1e-9 and path_is_free(robot, scene, honest, margin=0.003)

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from ..collision import CollisionModel
+from ..collision import REACH_BOUND, CollisionModel
 from ..exceptions import PlanningError
 
 DEFAULT_MARGIN = 0.0025  # [m]
@@ -137,6 +137,14 @@ def shortcut(
     return out
 
 
+def _probably_ok(collision: CollisionModel, a: np.ndarray, b: np.ndarray, margin: float, spacing: float = 0.02) -> bool:
+    """A cheap look at the segment ``a -> b``: boolean queries with ``margin`` every ``spacing`` [m]
+    of arm-point travel (at most 32). False means it surely touches; True is only likely."""
+    travel = float(np.abs(b - a).sum()) * REACH_BOUND
+    n = min(32, max(2, int(math.ceil(travel / spacing))))
+    return not any(collision.in_collision(a + t * (b - a), margin) for t in np.linspace(0.0, 1.0, n + 1)[1:-1])
+
+
 def shortcut_vertices(
     path,
     collision: CollisionModel,
@@ -146,8 +154,11 @@ def shortcut_vertices(
 ) -> np.ndarray:
     """Greedy vertex reduction: from each kept vertex, jump to the farthest vertex in straight sight.
 
-    Deterministic; O(N log N) segment checks with a binary search per jump (the farthest visible
-    vertex is found by bisection, then confirmed, so visibility need not be monotone).
+    Deterministic; O(N log N) segment checks with a binary search per jump. The search itself
+    looks with cheap boolean queries along each candidate segment (:func:`_probably_ok`); only the
+    jump it settles on is certified (:meth:`CollisionModel.check_path`), and if that fails the
+    search goes on below it with certified checks. Visibility need not be monotone: every jump
+    taken is certified.
     """
     p = _dedupe(_as_path(path))
     out = [p[0]]
@@ -155,15 +166,25 @@ def shortcut_vertices(
     n = len(p)
     while i < n - 1:
         j = n - 1
-        # try the goal first, then bisect down to the farthest visible vertex
-        if not _segment_ok(collision, p[i], p[j], resolution, margin):
+        # try the goal first, then bisect down to the farthest vertex that probably is in sight
+        if not (_probably_ok(collision, p[i], p[j], margin) and _segment_ok(collision, p[i], p[j], resolution, margin)):
             lo, hi = i + 1, n - 1
             while hi - lo > 1:
                 mid = (lo + hi) // 2
-                if _segment_ok(collision, p[i], p[mid], resolution, margin):
+                if _probably_ok(collision, p[i], p[mid], margin):
                     lo = mid
                 else:
                     hi = mid
+            # certify the jump; where the look was wrong, bisect again below it, certified
+            if lo > i + 1 and not _segment_ok(collision, p[i], p[lo], resolution, margin):
+                hi = lo
+                lo = i + 1
+                while hi - lo > 1:
+                    mid = (lo + hi) // 2
+                    if _segment_ok(collision, p[i], p[mid], resolution, margin):
+                        lo = mid
+                    else:
+                        hi = mid
             j = lo
         out.append(p[j])
         i = j
