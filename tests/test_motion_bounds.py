@@ -201,3 +201,47 @@ def test_short_moves_near_contact_are_never_passed_when_a_dense_check_fails(robo
         if closing >= 25 and clear >= 25:
             break
     assert closing >= 25 and clear >= 25
+
+
+def test_pair_rates_are_the_segment_levers_summed_over_the_joints_and_never_above_the_constant_bound(robot, model, rng):
+    """The compiled pair rates (``pair_rates``) are ``sum_j |dq_j| (R_j(a) + R_j(b))`` with the
+    bounds of ``segment_levers`` (numpy, written separately), and never above the constant levers'
+    ``|dq| . (C(a) + C(b))``: along polylines of random and of one-joint moves."""
+    lm = model.lever_model()
+    a_idx, b_idx = model._pair_idx
+    for trial in range(20):
+        if trial < 4:  # one joint at a time (the wrist's lever is its own, a few centimetres)
+            path = np.repeat(robot.random_q(rng)[None, :], 4, axis=0)
+            path[1:, trial] += np.cumsum(rng.uniform(0.1, 0.6, 3))
+            path = np.clip(path, robot.q_min, robot.q_max)
+        else:
+            path = np.clip(np.cumsum(rng.normal(0.0, 0.3, size=(5, 4)), axis=0) + robot.random_q(rng), robot.q_min, robot.q_max)
+        rates = lm.pair_rates(path, a_idx, b_idx)
+        L = lm.segment_levers(path)
+        adq = np.abs(np.diff(path, axis=0))
+        lev = (L * adq[:, None, :]).sum(axis=2)
+        expect = lev[:, a_idx] + np.where(b_idx >= 0, lev[:, np.maximum(b_idx, 0)], 0.0)
+        np.testing.assert_allclose(rates, expect, rtol=1e-12, atol=1e-15)
+        C = lm.constant
+        assert np.all(rates <= adq @ (C[a_idx] + C[b_idx]).T + 1e-12)
+
+
+@pytest.mark.parametrize("joint", [0, 1, 2, 3])
+def test_pair_rates_bound_a_one_joint_move(robot, joint, rng):
+    """A move of one joint alone (the wrist rolling the jaws, say): the rate bound still holds for
+    every pair's Coal distance, and it is not zero for the shapes that joint moves."""
+    cm = CollisionModel(robot, load_scene("clutter"))
+    lm = cm.lever_model()
+    moved = 0
+    for _ in range(12):
+        a = robot.random_q(rng)
+        b = a.copy()
+        b[joint] = np.clip(a[joint] + rng.uniform(0.2, 1.0) * rng.choice([-1, 1]), robot.q_min[joint], robot.q_max[joint])
+        rate = lm.pair_rates(np.array([a, b]), *cm._pair_idx)[0]
+        s = np.linspace(0.0, 1.0, 81)
+        d = np.array([cm.distance_values(a + t * (b - a)) for t in s])
+        step = np.abs(np.diff(d, axis=0)).max(axis=0)
+        assert np.all(step <= rate * (s[1] - s[0]) + 2e-6)
+        moved += int((step > 1e-5).sum())
+        assert np.all(rate[step > 1e-5] > 0)
+    assert moved > 0
