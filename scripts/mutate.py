@@ -42,6 +42,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     # the execution check and the setpoint schedule (issue 11): what reaches the arm. Pure, no pty.
     "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
     "schedule": ("alpha5_planner/bridge/schedule.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
+    # the compiled field kernels (candidate pairs, bounds, the repulsion and the gradient assembly)
+    "field_kernels": ("alpha5_planner/fields/_kernels.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
+    # the lever bounds the certified advancement steps by (issue 17): an unsound bound is a missed contact
+    "motion_bounds": ("alpha5_planner/motion_bounds.py", ["tests/test_motion_bounds.py", "tests/test_collision_paths.py"]),
     # collision.py's path checks only (conservative advancement, the dense check, densify): the
     # pty-free tests that check them against an independent dense sampling
     "collision_paths": ("alpha5_planner/collision.py", [
@@ -63,6 +67,15 @@ FUNCTIONS: dict[str, list[str]] = {
         "alpha5_planner.collision.x_densify__mutmut_*",
         "alpha5_planner.collision.x__scan_py__mutmut_*",
     ],
+}
+
+
+#: key -> environment of its test runs. Code compiled with numba from the mutated source would
+#: compile mutmut's trampolines and fail for every mutant (false kills): these keys run their
+#: tests with the JIT off, the same loops in Python.
+ENV: dict[str, dict[str, str]] = {
+    "motion_bounds": {"NUMBA_DISABLE_JIT": "1"},
+    "field_kernels": {"NUMBA_DISABLE_JIT": "1"},
 }
 
 
@@ -117,6 +130,7 @@ def run(key: str, max_children: int) -> dict:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(work)
     env.setdefault("MPLBACKEND", "Agg")
+    env.update(ENV.get(key, {}))
     t0 = time.monotonic()
     patterns = FUNCTIONS.get(key, [])
     proc = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(max_children), *patterns], cwd=work, env=env, capture_output=True, text=True)
