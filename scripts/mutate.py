@@ -36,8 +36,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "repulsive": ("alpha5_planner/fields/repulsive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "attractive": ("alpha5_planner/fields/attractive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "scene": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py"]),
-    "safety": ("alpha5_planner/bridge/safety.py", ["tests/test_bridge_faults.py", "tests/test_bridge_streaming.py", "tests/test_wire.py"]),
-    "streamer": ("alpha5_planner/bridge/streamer.py", ["tests/test_bridge_streaming.py", "tests/test_bridge_faults.py", "tests/test_wire.py"]),
+    # the safety and streaming code (issue 16): their own fast tests, the in-process emulator on a
+    # real pty, a few seconds a mutant (test_bridge_faults/_streaming/test_wire stream over a pty
+    # to an emulator process, ~30 s a mutant: hours for these modules; they are not selected)
+    "safety": ("alpha5_planner/bridge/safety.py", ["tests/test_safety_mutants.py"]),
+    "streamer": ("alpha5_planner/bridge/streamer.py", ["tests/test_streamer_mutants.py"]),
     "collision": ("alpha5_planner/collision.py", ["tests/test_collision.py", "tests/test_closed_forms.py"]),
     # the execution check and the setpoint schedule (issue 11): what reaches the arm. Pure, no pty.
     "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py"]),
