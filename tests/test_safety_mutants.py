@@ -206,10 +206,15 @@ def test_uninterruptible_off_the_main_thread_runs_the_block_and_changes_nothing(
         except Exception as e:  # signal.signal off the main thread raises ValueError
             errors.append(e)
 
-    t = threading.Thread(target=worker)
-    t.start()
-    t.join()
-    assert errors == [] and ran == [signal.getsignal(signal.SIGINT)] and ran[0] is not signal.SIG_IGN
+    handler = lambda s, f: None  # noqa: E731  (not SIG_IGN: a background shell may start us with SIGINT ignored)
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        t = threading.Thread(target=worker)
+        t.start()
+        t.join()
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert errors == [] and ran == [handler]
 
 
 # -- port_lock ----------------------------------------------------------------------------------
