@@ -1,0 +1,500 @@
+"""bridge/streamer.py, piece by piece, fast enough to be the mutation-test selection of
+``scripts/mutate.py streamer`` (seconds, not the minutes of the pty tests against an emulator
+process).
+
+The arm is the emulator in this process, served on a real pseudo-terminal (the same code as
+``alpha5 emulate --pty``, on a thread): what the bridge sent is read from the emulator's own list of
+received packets, what the arm did from its joints; times are the emulator's clock. The setpoints
+expected are the schedule built independently here from the same trajectory (``build_schedule``,
+``bridge/schedule.py``, not the module under test). The check of the setpoints is the real one
+(``execution.checker`` on the real model, free space).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+
+import numpy as np
+import pytest
+
+from alpha5_planner import params as P
+from alpha5_planner.bridge.emulator import Emulator, Faults, read_log
+from alpha5_planner.bridge.protocol import PacketID
+from alpha5_planner.bridge.safety import SafetyGuard
+from alpha5_planner.bridge.schedule import build_schedule, tracking_error
+from alpha5_planner.bridge.streamer import StreamConfig, StreamResult, move_jaws, prepare, stream, with_approach
+from alpha5_planner.bridge.transport import Transport
+from alpha5_planner.exceptions import (
+    BridgeError,
+    BridgeTimeoutError,
+    ExecutionError,
+    FeedbackLostError,
+    ImplausibleFeedbackError,
+    TrackingLostError,
+    TrajectoryError,
+)
+from alpha5_planner.execution import ExecutionCheck, checker
+from alpha5_planner.trajectory import JointLimits, Trajectory, time_parameterize
+
+START = np.radians([100.0, 100.0, 100.0, 100.0])
+#: a short move (about 0.45 s at 0.8 of the rated speeds); the shoulder stays where it is
+DELTA = np.radians([3.0, 0.0, -2.0, 3.0])
+RATE = 50.0
+PERIOD = 1 / RATE
+
+
+@pytest.fixture(scope="module")
+def check():
+    from alpha5_planner.robot import load_robot
+
+    return checker(load_robot(), None)
+
+
+def _traj(delta=DELTA, speed=0.8, start=START):
+    return time_parameterize([start, start + delta], v_max=P.V_MAX * speed)
+
+
+def _schedule(traj, cfg=StreamConfig()):
+    return build_schedule(traj, cfg.rate_hz, cfg.lead)
+
+
+class Recorder:
+    """A recording (what ``CsvRecorder`` gets): ``append(t, cmd, meas)``; ``then`` runs after sample ``at``."""
+
+    def __init__(self, at=None, then=None):
+        self.rows: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self.at, self.then = at, then
+
+    @property
+    def samples(self) -> int:
+        return len(self.rows)
+
+    def append(self, t, cmd, meas):
+        self.rows.append((t, np.array(cmd), np.array(meas)))
+        if self.then is not None and len(self.rows) == self.at:
+            self.then()
+
+
+def _packets(emu, name):
+    return [(t, p) for t, p in list(emu.received) if PacketID(p.packet_id).name == name]
+
+
+def _setpoints(emu):
+    """(ticks, 4) the POSITION setpoints the arm received, tick by tick, in q order, and their times."""
+    per = {d: [(t, p.floats()[0]) for t, p in _packets(emu, "POSITION") if p.device_id == d] for d in P.DEVICE_IDS}
+    n = min(len(v) for v in per.values())
+    assert all(len(v) == n for v in per.values()), {d: len(v) for d, v in per.items()}
+    q = np.array([[per[d][k][1] for d in P.DEVICE_IDS] for k in range(n)]).reshape(n, P.NQ)
+    t = np.array([per[P.DEVICE_IDS[0]][k][0] for k in range(n)])
+    return q, t
+
+
+def _stops(emu, after=-math.inf):
+    hold = {p.device_id: t for t, p in _packets(emu, "VELOCITY") if t >= after and p.floats() == (0.0,)}
+    standby = {p.device_id: t for t, p in _packets(emu, "MODE") if t >= after and tuple(p.data) == (0,)}
+    return hold, standby
+
+
+def _counts(msg):
+    """(ticks sent, ticks without a complete answer) from a FeedbackLostError's message."""
+    m = re.search(r"; (\d+) ticks sent, (\d+) without a complete answer", msg)
+    assert m, msg
+    return int(m.group(1)), int(m.group(2))
+
+
+def _expected(schedule, ticks):
+    """The setpoint of each tick: the schedule in order, then the goal held."""
+    return schedule.q[np.minimum(np.arange(ticks), len(schedule) - 1)]
+
+
+# -- StreamConfig -------------------------------------------------------------------------------
+
+BAD = [
+    ("feedback_timeout", 0.0, "positive seconds"),
+    ("settle_tolerance", 0.0, "positive radians"),
+    ("settle_timeout", -0.1, "0 or more seconds"),
+    ("start_tolerance", 0.0, "positive radians"),
+    ("approach_speed", 0.0, "in (0, 1]"),
+    ("approach_speed", 1.01, "in (0, 1]"),
+    ("tracking_tolerance", 0.0, "positive radians"),
+    ("tracking_ticks", 0, "1 or more"),
+    ("max_reply_age", 0.0, "positive seconds"),
+    ("max_implausible", 0, "1 or more"),
+    ("margin", -1e-3, "0 or more metres"),
+    ("reply_timeout", 0.0, "positive, below one period"),
+    ("reply_timeout", 0.02, "positive, below one period"),
+]
+
+
+@pytest.mark.parametrize("name, value, allowed", BAD)
+def test_a_bad_stream_setting_is_refused_naming_it_and_what_is_allowed(name, value, allowed):
+    with pytest.raises(BridgeError) as e:
+        StreamConfig(**{name: value})
+    assert str(e.value) == f"stream setting {name} = {value!r} is not allowed; it must be {allowed}"
+
+
+def test_the_edges_of_the_allowed_stream_settings_are_accepted():
+    cfg = StreamConfig(settle_timeout=0.0, approach_speed=1.0, tracking_ticks=1, max_implausible=1, margin=0.0,
+                       reply_timeout=0.0199, rate_hz=50.0)
+    assert cfg.period == pytest.approx(0.02)
+    assert StreamConfig(rate_hz=40.0).period == pytest.approx(0.025)
+    with pytest.raises(BridgeError, match=r"^stream setting: rate 5.0 Hz is outside the allowed range \[10, 60\] Hz$"):
+        StreamConfig(rate_hz=5.0)
+    with pytest.raises(BridgeError, match=r"^stream setting: lead 0.5 s is outside"):
+        StreamConfig(lead=0.5)
+
+
+def test_the_default_stream_settings_are_the_documented_ones():
+    cfg = StreamConfig()
+    assert (cfg.rate_hz, cfg.lead, cfg.reply_timeout, cfg.feedback_timeout) == (50.0, 0.1, None, 0.5)
+    assert cfg.settle_tolerance == pytest.approx(math.radians(0.1)) and cfg.settle_timeout == 3.0
+    assert cfg.start_tolerance == pytest.approx(math.radians(2.0)) and cfg.approach_speed == 0.5
+    assert cfg.tracking_tolerance == pytest.approx(math.radians(3.0)) and cfg.tracking_ticks == 3
+    assert (cfg.max_reply_age, cfg.max_implausible, cfg.margin) == (0.08, 5, 0.0)
+    r = StreamResult(samples=1, ticks=1, missed=0, duration=0.0, settled=True, final_measured=START,
+                     final_error=np.zeros(4))
+    assert (r.late, r.paused, r.max_tracking_error, r.implausible, r.check, r.stale) == (0, 0.0, 0.0, 0, None, 0)
+    assert math.isnan(r.worst_reply_age) and math.isnan(r.stale_age)
+
+
+# -- with_approach and prepare (pure: no arm) ---------------------------------------------------
+
+def test_with_approach_is_a_rest_to_rest_move_to_the_start_then_the_trajectory_unchanged():
+    traj = _traj()
+    here = START + np.radians([-6.0, 4.0, 0.0, 2.0])
+    for fraction in (0.5, 1.0):
+        out = with_approach(traj, here, fraction)
+        k = int(np.argmin(np.abs(out.t - (out.t[-1] - traj.duration))))  # where the trajectory begins
+        np.testing.assert_allclose(out.q[0], here)
+        np.testing.assert_allclose(out.q[k], traj.start)
+        np.testing.assert_allclose(out.qd[0], 0.0, atol=1e-12)
+        np.testing.assert_allclose(out.qd[k], 0.0, atol=1e-12)
+        np.testing.assert_allclose(out.t[k:] - out.t[k], traj.t - traj.t[0], atol=1e-12)
+        np.testing.assert_allclose(out.q[k:], traj.q)
+        np.testing.assert_allclose(out.qd[k + 1:], traj.qd[1:])
+        # the approach keeps to the fraction of the rated speeds (and uses it: a trapezoid)
+        tt = np.linspace(0.0, out.t[k], 400)
+        _, qd = out.evaluate(tt)
+        peak = np.abs(qd).max(axis=0) / P.V_MAX
+        assert peak.max() <= fraction * (1 + 1e-6) and peak.max() >= 0.5 * fraction
+        assert np.all(np.diff(out.t) > 0)
+    assert with_approach(traj, traj.start) is traj  # already there: nothing added
+
+
+def test_prepare_builds_the_schedule_from_the_measured_arm_at_the_configured_rate_and_lead(check):
+    traj = _traj()
+    q_now = START + np.radians([0.5, -0.5, 0.3, 0.0])  # within the 2 deg start tolerance
+    cfg = StreamConfig(rate_hz=40.0, lead=0.05)
+    schedule, result = prepare(traj, q_now, check, config=cfg)
+    want = build_schedule(traj, 40.0, 0.05, q_start=q_now)
+    assert schedule.rate_hz == 40.0 and schedule.lead == 0.05
+    np.testing.assert_array_equal(schedule.q, want.q)
+    np.testing.assert_array_equal(schedule.q_start, q_now)
+    assert isinstance(result, ExecutionCheck) and result.ok and result.ticks == len(want)
+    with pytest.raises(BridgeError, match="streaming needs a check of its setpoints"):
+        prepare(traj, q_now, None)
+
+
+def test_prepare_refuses_an_arm_away_from_the_start_naming_the_furthest_joint(check):
+    traj = _traj()
+    away = START + np.radians([3.0, 0.0, -5.0, 1.0])
+    with pytest.raises(BridgeError) as e:
+        prepare(traj, away, check)
+    msg = str(e.value)
+    assert msg == (f"the arm is at {np.degrees(away).round(2).tolist()} deg, 5.00 deg from the trajectory's start on "
+                   "joint 'elbow' (allowed 2.00 deg); move it to the start first, or ask for an approach move")
+    # a wider start tolerance lets it past the start check, to the check of the setpoints (which
+    # refuses the 5 deg step from the measured start); an approach move starts from where the arm is
+    with pytest.raises(ExecutionError, match="from the measured start to the first setpoint"):
+        prepare(traj, away, check, config=StreamConfig(start_tolerance=math.radians(5.1)))
+    schedule, _ = prepare(traj, away, check, approach=True)
+    np.testing.assert_allclose(schedule.ref[0], away, atol=1e-12)
+    np.testing.assert_allclose(schedule.goal, traj.goal)
+    assert schedule.duration > traj.duration + 0.2  # the approach came first
+    # at the configured approach speed: slower approach, longer schedule
+    slow, _ = prepare(traj, away, check, approach=True, config=StreamConfig(approach_speed=0.25))
+    assert slow.duration - traj.duration > 1.3 * (schedule.duration - traj.duration)  # d / v + v / a, v and a halved
+
+
+def test_prepare_checks_the_trajectory_and_the_approach_against_the_limits_given(check):
+    traj = _traj()
+    lim = JointLimits.of(None)
+    narrow = JointLimits(q_min=lim.q_min, q_max=np.where(np.arange(4) == 0, START[0] + np.radians(1.0), lim.q_max),
+                         v_max=lim.v_max)
+    with pytest.raises(TrajectoryError, match="joint 'base' position"):
+        prepare(traj, START, check, limits=narrow)
+    # the trajectory keeps the base at START[0]; the arm is 5 deg beyond the narrowed base limit, so
+    # only the approach move from there leaves the limits
+    flat = _traj(delta=np.radians([0.0, 3.0, -2.0, 3.0]))
+    beyond = START + np.radians([6.0, 0.0, 0.0, 0.0])
+    prepare(flat, START, check, limits=narrow)
+    with pytest.raises(TrajectoryError, match="joint 'base' position"):
+        prepare(flat, beyond, check, limits=narrow, approach=True)
+    # the arm's own limits, as read from it, reach the check of the setpoints
+    lo, hi = P.Q_MIN.copy(), P.Q_MAX.copy()
+    hi[3] = START[3] + np.radians(1.0)
+    with pytest.raises(ExecutionError, match="wrist"):
+        prepare(traj, START, check, arm_position_limits=(lo, hi))
+    with pytest.raises(ExecutionError, match="wrist"):
+        prepare(traj, START, check, arm_velocity_limits=np.where(np.arange(4) == 3, 0.05, P.V_MAX))
+
+
+# -- stream, against the emulator on a pty ------------------------------------------------------
+
+def test_a_stream_sends_every_setpoint_in_order_and_reports_what_the_arm_did(check):
+    traj = _traj()
+    cfg = StreamConfig()
+    schedule = _schedule(traj, cfg)
+    n = len(schedule)
+    seen = []
+    rec = Recorder()
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            t_call = time.monotonic()
+            r = stream(tr, traj, config=cfg, recorder=rec, check=check, on_check=seen.append)
+            t_call = time.monotonic() - t_call
+            time.sleep(0.05)
+            sent, _ = _setpoints(emu)
+            arm = emu.joint_positions()
+    # what went over the line: exactly the schedule, in order, nothing skipped, then the goal held
+    assert r.ticks == len(sent) >= n
+    np.testing.assert_allclose(sent, _expected(schedule, r.ticks), atol=2e-6)  # float32 on the wire
+    assert r.ticks <= n + 25  # it settled within half a second of the schedule's end
+    assert not _packets(emu, "MODE") and not _packets(emu, "VELOCITY")  # left holding the goal, in position mode
+    # it settled: every joint within the tolerance, as reported and as the arm is
+    assert r.settled
+    assert np.all(np.abs(r.final_error) <= cfg.settle_tolerance)
+    np.testing.assert_allclose(r.final_error, r.final_measured - schedule.goal, atol=1e-12)
+    assert np.all(np.abs(arm - schedule.goal) <= cfg.settle_tolerance + 1e-4)
+    # the recording: every answered tick, with its reference, stamped from the first tick
+    assert r.samples == rec.samples and r.samples + r.missed == r.ticks
+    t = np.array([row[0] for row in rec.rows])
+    assert 0 <= t[0] < 2 * PERIOD and np.all(np.diff(t) > 0) and t[-1] <= r.duration
+    idx = [int(np.argmin(np.abs(schedule.ref - cmd).max(axis=1))) for _, cmd, _ in rec.rows]
+    for i, (_, cmd, _) in zip(idx, rec.rows):
+        np.testing.assert_array_equal(cmd, schedule.ref[i])
+    assert np.all(np.diff(idx) >= 0) and idx[-1] == n - 1
+    np.testing.assert_array_equal(rec.rows[-1][2], r.final_measured)
+    worst = max(float(tracking_error(schedule, i, meas).max()) for i, (_, _, meas) in zip(idx, rec.rows))
+    assert r.max_tracking_error == pytest.approx(worst, abs=1e-12) and worst < cfg.tracking_tolerance
+    # the clock: the run took at least its ticks' periods plus its pauses, and no longer than the call
+    assert (r.ticks - 1) * PERIOD + r.paused <= r.duration <= t_call
+    assert r.paused >= r.late * PERIOD and (r.late == 0) == (r.paused == 0.0) and r.late <= r.ticks
+    # the rest of the report
+    assert seen == [r.check] and isinstance(r.check, ExecutionCheck) and r.check.ticks == n
+    assert r.implausible == 0 and r.stale == 0
+    assert 0 < r.worst_reply_age <= r.stale_age < 2 * PERIOD
+
+
+def test_an_arm_that_cannot_follow_is_given_exactly_the_settle_timeout_and_left_holding(check):
+    traj = _traj()
+    schedule = _schedule(traj)
+    n = len(schedule)
+    for settle_timeout, extra in ((0.2, 10), (0.0, 0)):  # 10 periods of 0.02 s are 0.2 s exactly in floats
+        cfg = StreamConfig(settle_timeout=settle_timeout, tracking_tolerance=3.0)  # 3 rad: no tracking guard
+        with Emulator(initial_q=START, position_gain=0.3) as emu:
+            with Transport(emu.start_pty(), timeout=0.1) as tr:
+                r = stream(tr, traj, config=cfg, check=check)
+                time.sleep(0.05)
+                sent, _ = _setpoints(emu)
+        assert not r.settled and np.abs(r.final_error).max() > cfg.settle_tolerance
+        assert r.ticks == len(sent) == n + extra
+        np.testing.assert_allclose(sent, _expected(schedule, r.ticks), atol=2e-6)
+        assert not _packets(emu, "MODE") and not _packets(emu, "VELOCITY")
+
+
+def test_the_tracking_guard_stops_after_exactly_its_ticks_beyond_the_band_and_names_the_joint(check):
+    traj = _traj(delta=np.radians([3.0, 2.0, -2.0, 8.0]))
+    cfg = StreamConfig(tracking_tolerance=math.radians(1.0), tracking_ticks=3)
+    schedule = _schedule(traj, cfg)
+    rec = Recorder()
+    # the arm's wrist is set (over the protocol's VELOCITY_LIMITS, unknown to the check) to crawl
+    with Emulator(initial_q=START, velocity_limits={0x02: (-0.02, 0.02)}) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            guard = SafetyGuard(tr)
+            with pytest.raises(TrackingLostError) as e:
+                stream(tr, traj, config=cfg, recorder=rec, check=check, guard=guard)
+            time.sleep(0.15)
+            _, times = _setpoints(emu)
+            hold, standby = _stops(emu, after=times[-1])
+    msg = str(e.value)
+    assert msg.startswith("tracking: joint 'wrist' measured ") and "for 3 ticks" in msg
+    assert msg.endswith("allowed 1.00 deg for 3 ticks")
+    # what the arm reported: the wrist out of its band on the last 3 recorded ticks, not on the one before
+    idx = [int(np.argmin(np.abs(schedule.ref - cmd).max(axis=1))) for _, cmd, _ in rec.rows]
+    err = np.array([tracking_error(schedule, i, meas) for i, (_, _, meas) in zip(idx, rec.rows)])
+    assert np.all(err[-3:, 3] > cfg.tracking_tolerance) and err[-4, 3] <= cfg.tracking_tolerance
+    assert np.all(err[:, :3] <= cfg.tracking_tolerance)
+    # and it was stopped: hold, then standby, on every joint after the last setpoint
+    assert guard.stopped and set(hold) == set(standby) == set(P.DEVICE_IDS)
+    assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
+
+
+def test_the_watchdog_stops_a_silent_arm_after_its_timeout_ticking_at_the_rate(check, tmp_path):
+    """The emulator goes silent at ``muted`` (its clock). The stop arrives between ``timeout - 0.1 s``
+    and ``1.5 x timeout`` after (docs/testing.md, "The watchdog bound"); one at twice its timeout
+    cannot arrive before ``2 x timeout - 0.1 s``. The silent ticks keep the rate: a tick waits 80 %
+    of a period for its answers, then the next one is due."""
+    timeout = 0.4
+    traj = _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0]))  # ~1.2 s
+    log = tmp_path / "emu.jsonl"
+    rec = Recorder()
+    with Emulator(initial_q=START, faults=Faults(stop_answering_after=0.3), log_path=log) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            with pytest.raises(FeedbackLostError) as e:
+                stream(tr, traj, config=StreamConfig(feedback_timeout=timeout), recorder=rec, check=check)
+            time.sleep(0.15)
+            sent, times = _setpoints(emu)
+            (muted,) = [ev["t"] for ev in read_log(log) if ev.get("event") == "muted"]
+            hold, standby = _stops(emu, after=muted)
+    msg = str(e.value)
+    assert msg.startswith("no position feedback from device(s) 0x05, 0x04, 0x03, 0x02 for ")
+    assert "(timeout 0.40 s)" in msg and "none plausible: 0 dropped" in msg
+    ticks, missed = _counts(msg)
+    assert ticks == len(sent) and missed == ticks - rec.samples and missed >= 1
+    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    first_hold = min(hold.values())
+    assert timeout - 0.1 <= first_hold - muted <= 1.5 * timeout
+    silent = times[times > muted]
+    assert np.median(np.diff(silent)) < 1.4 * PERIOD  # a silent tick does not wait longer than its period
+
+
+def test_a_reply_wait_too_short_for_the_line_misses_every_answer(check):
+    # 2 ms: the four answers alone take 3 ms on the line at 115200 baud
+    cfg = StreamConfig(reply_timeout=0.002, feedback_timeout=0.1)
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            rec = Recorder()
+            with pytest.raises(FeedbackLostError, match=r"without a complete answer"):
+                stream(tr, _traj(), config=cfg, recorder=rec, check=check)
+    assert rec.samples == 0
+
+
+def test_a_stalled_host_pauses_the_schedule_and_skips_nothing(check):
+    traj = _traj()
+    schedule = _schedule(traj)
+    stall = 0.3
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            rec = Recorder(at=8, then=lambda: time.sleep(stall))  # the host stalls after its 8th sample
+            r = stream(tr, traj, recorder=rec, check=check)
+            time.sleep(0.05)
+            sent, times = _setpoints(emu)
+    assert r.late >= 1 and stall - PERIOD <= r.paused and (r.ticks - 1) * PERIOD + r.paused <= r.duration
+    assert r.paused >= r.late * PERIOD
+    assert np.diff(times).max() >= stall  # the arm saw the pause ...
+    np.testing.assert_allclose(sent, _expected(schedule, r.ticks), atol=2e-6)  # ... and every setpoint
+    assert r.settled and r.ticks == len(sent)
+
+
+def test_time_the_host_was_stalled_is_not_counted_as_the_arms_silence(check):
+    """The arm goes silent while the host is stalled (0.5 s, longer than the 0.3 s feedback
+    timeout): the watchdog counts the silence from when the host came back, so it stops the arm
+    after a timeout's worth of unanswered ticks, not at the first one."""
+    timeout = 0.3
+    traj = _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0]))
+    with Emulator(initial_q=START, faults=Faults(stop_answering_after=0.3)) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            rec = Recorder(at=5, then=lambda: time.sleep(0.5))
+            with pytest.raises(FeedbackLostError) as e:
+                stream(tr, traj, config=StreamConfig(feedback_timeout=timeout), recorder=rec, check=check)
+    _, missed = _counts(str(e.value))
+    assert missed >= 5, str(e.value)  # ~15 unanswered ticks of 20 ms (a watchdog counting the stall: 1)
+
+
+def test_implausible_answers_stop_the_run_after_the_configured_count(check):
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            def go_far():
+                with emu._lock:  # the base is knocked 17 deg off (within its travel): its reading jumps
+                    emu.model.devices[0x05].position += 0.3
+
+            rec = Recorder(at=5, then=go_far)
+            guard = SafetyGuard(tr)
+            with pytest.raises(ImplausibleFeedbackError, match=r"^2 implausible position answers in a row \(2 in all\)"):
+                stream(tr, _traj(), config=StreamConfig(max_implausible=2), recorder=rec, check=check, guard=guard)
+    assert rec.samples == 5 and guard.stopped
+
+
+def test_an_arm_answering_later_than_max_reply_age_is_refused_before_a_setpoint(check):
+    with Emulator(initial_q=START, faults=Faults(latency=0.03)) as emu:
+        with Transport(emu.start_pty(), timeout=0.2) as tr:
+            with pytest.raises(ImplausibleFeedbackError, match="at most 20 ms"):
+                stream(tr, _traj(), config=StreamConfig(max_reply_age=0.02), check=check)
+            assert not _packets(emu, "POSITION")
+
+
+def test_stream_passes_the_limits_the_start_check_and_the_approach_on(check):
+    traj = _traj()
+    away = START + np.radians([4.0, 0.0, 0.0, 0.0])
+    lo, hi = P.Q_MIN.copy(), P.Q_MAX.copy()
+    hi[3] = START[3] + np.radians(1.0)
+    lim = JointLimits.of(None)
+    narrow = JointLimits(q_min=lim.q_min, q_max=np.where(np.arange(4) == 0, START[0] + np.radians(1.0), lim.q_max),
+                         v_max=lim.v_max)
+    with Emulator(initial_q=away) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            with pytest.raises(BridgeError, match="4.00 deg from the trajectory's start on joint 'base'"):
+                stream(tr, traj, check=check)
+            # with the approach move from where the arm is: the limits given, the arm's own limits
+            with pytest.raises(TrajectoryError, match="joint 'base' position"):
+                stream(tr, traj, check=check, limits=narrow, approach=True)
+            with pytest.raises(ExecutionError, match="wrist"):
+                stream(tr, traj, check=check, arm_position_limits=(lo, hi), approach=True)
+            with pytest.raises(ExecutionError, match="wrist"):
+                stream(tr, traj, check=check, approach=True, arm_velocity_limits=np.where(np.arange(4) == 3, 0.05, P.V_MAX))
+            assert not _packets(emu, "POSITION")  # nothing sent for any of these
+            r = stream(tr, traj, check=check, approach=True, config=StreamConfig(rate_hz=40.0))
+            time.sleep(0.05)
+            sent, times = _setpoints(emu)
+            arm = emu.joint_positions()
+    assert r.settled and np.all(np.abs(arm - traj.goal) < math.radians(0.2))
+    assert abs(sent[0, 0] - away[0]) < math.radians(0.5)  # from where the arm was
+    assert np.median(np.diff(times)) == pytest.approx(1 / 40, rel=0.2)  # at the configured rate
+    np.testing.assert_allclose(sent[-1], traj.goal, atol=2e-6)
+
+
+# -- move_jaws ----------------------------------------------------------------------------------
+
+def test_move_jaws_drives_the_jaws_there_polling_at_its_rate():
+    samples = []
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            got = move_jaws(tr, 0.4e-3, poll_hz=25.0, on_sample=lambda *s: samples.append(s))
+            jaws = emu.state(P.JAW_DEVICE_ID).position  # [mm]
+            commanded = {p.floats()[0] for t, p in _packets(emu, "POSITION") if p.device_id == P.JAW_DEVICE_ID}
+    assert abs(got - 0.4e-3) <= 0.1e-3 and abs(jaws - 0.4) <= 0.1 + 0.05
+    assert commanded and all(abs(c - 0.4) < 1e-6 for c in commanded)  # millimetres on the wire
+    t = np.array([s[0] for s in samples])
+    assert all(s[1] == 0.4e-3 for s in samples) and samples[-1][2] == got
+    assert len(samples) >= 3 and np.all(np.diff(t) >= 1 / 25.0) and np.median(np.diff(t)) < 1.6 / 25.0
+    measured = np.array([s[2] for s in samples])
+    assert measured[0] < 0.3e-3 and np.all(np.diff(measured) >= -1e-9)  # it moved there
+
+
+def test_move_jaws_tolerance_and_timeouts():
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            with pytest.raises(BridgeError, match=r"^jaw opening 23.00 mm is outside \[0, 22\] mm$"):
+                move_jaws(tr, 23e-3)
+            with pytest.raises(BridgeError, match="outside"):
+                move_jaws(tr, -0.1e-3)
+            assert not _packets(emu, "POSITION")
+            # a wide tolerance returns as soon as the jaws are that close
+            got = move_jaws(tr, 2.0e-3, tolerance=1.5e-3)
+            assert 0.5e-3 - 0.05e-3 <= got < 2.0e-3 - 0.3e-3
+            with pytest.raises(BridgeTimeoutError) as e:
+                move_jaws(tr, 10e-3, timeout=0.2)
+    msg = str(e.value)
+    assert msg.startswith("the jaws are at ") and ", not 10.00 mm, after 0.2 s (allowed 0.2 s at the rated 3 mm/s)" in msg
+
+
+def test_move_jaws_default_timeout_is_the_travel_at_the_rated_speed_times_1_5_plus_2_s():
+    # jaws set (over the protocol) to crawl at 0.01 mm/s: a 0.15 mm move cannot finish in time
+    with Emulator(initial_q=START, velocity_limits={P.JAW_DEVICE_ID: (-0.01, 0.01)}) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            with pytest.raises(BridgeTimeoutError) as e:
+                move_jaws(tr, 0.15e-3, tolerance=0.01e-3)
+    assert "(allowed 2.1 s at the rated 3 mm/s)" in str(e.value)  # 0.15 / 3 * 1.5 + 2 = 2.075
