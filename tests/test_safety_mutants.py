@@ -115,7 +115,7 @@ def test_hold_and_standby_on_a_dead_link_never_raises_and_names_each_problem_onc
 def test_safety_guard_stops_the_arm_on_an_exception_and_lets_it_go_on(link):
     emu, tr = link
     guard = SafetyGuard(tr)
-    assert guard.device_ids == tuple(P.DEVICE_IDS) and not guard.stopped and guard.problems == []
+    assert guard.device_ids == tuple(P.DEVICE_IDS) and guard.stopped is False and guard.problems == []  # a bool
     with pytest.raises(ZeroDivisionError):
         with guard as g:
             assert g is guard
@@ -132,7 +132,7 @@ def test_safety_guard_sends_nothing_when_the_block_ends_normally(link):
     emu, tr = link
     with SafetyGuard(tr) as guard:
         tr.send(position_packet(0x05, float(START[0])))
-    assert not guard.stopped
+    assert guard.stopped is False
     got = _wait_for(emu, 2, timeout=0.3)
     assert [name for _, _, name, _ in got] == ["POSITION"]
 

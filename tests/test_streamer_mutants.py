@@ -361,6 +361,25 @@ def test_the_watchdog_stops_a_silent_arm_after_its_timeout_ticking_at_the_rate(c
     assert np.median(np.diff(silent)) < 1.4 * PERIOD  # a silent tick does not wait longer than its period
 
 
+def test_the_watchdog_stops_a_silent_arm_on_a_half_duplex_bus_too(check, tmp_path):
+    """Half duplex, a silent tick waits for each device in turn (a reply timeout each): several
+    periods. That wait is the arm's silence, not a stalled host's; the watchdog stops the arm
+    within the same bound as in full duplex (the streamer once took it all off as the host's time,
+    and a half-duplex run whose arm went silent streamed on to its end, never stopped)."""
+    timeout = 0.4
+    traj = _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0]))  # ~1.2 s
+    log = tmp_path / "emu.jsonl"
+    with Emulator(initial_q=START, faults=Faults(stop_answering_after=0.3), log_path=log) as emu:
+        with Transport(emu.start_pty(), timeout=0.1, half_duplex=True) as tr:
+            with pytest.raises(FeedbackLostError, match=r"\(timeout 0.40 s\)"):
+                stream(tr, traj, config=StreamConfig(feedback_timeout=timeout), check=check)
+            time.sleep(0.15)
+            (muted,) = [ev["t"] for ev in read_log(log) if ev.get("event") == "muted"]
+            hold, standby = _stops(emu, after=muted)
+    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    assert timeout - 0.1 <= min(hold.values()) - muted <= 1.5 * timeout
+
+
 def test_a_reply_wait_too_short_for_the_line_misses_every_answer(check):
     # 2 ms: the four answers alone take 3 ms on the line at 115200 baud
     cfg = StreamConfig(reply_timeout=0.002, feedback_timeout=0.1)

@@ -258,28 +258,40 @@ def stream(
     over = np.zeros(P.NQ, dtype=int)
     meas = q_now
     settled = False
+    # The watchdog counts the arm's silence, not the host's: time the host spent away (stopped,
+    # stalled) between two exchanges, or inside one beyond the longest the exchange itself waits
+    # for answers, is taken off. The exchange's own waiting is the arm's: a half-duplex exchange
+    # waits for each device in turn, up to one reply timeout each, and may take several periods.
+    half_duplex = bool(getattr(transport, "half_duplex", False))
+    exchange_allowed = period + len(arm.device_ids) * arm.reply_timeout if half_duplex else period
     with arm.guard:
         t0 = time.monotonic()
         t_next = t0
         last_feedback = t0
+        t_done = t0  # when the last exchange returned
         k = 0
         while True:
             now = time.monotonic()
+            slept = 0.0
             if now < t_next:
                 time.sleep(t_next - now)
+                slept = t_next - now
                 now = time.monotonic()
             elif now - t_next > period:  # fell behind: the schedule's clock pauses, nothing is skipped
                 late += 1
                 paused += now - t_next
-                last_feedback += now - t_next  # the host was away, not the arm's answers
                 t_next = now
+            away = now - t_done - slept  # the host's own time since the last exchange returned
+            if away > period:
+                last_feedback += away - period  # the host was away, not the arm's answers
             i = min(k, n - 1)
             setpoint = schedule.q[i]
             got, arrived = arm.exchange([position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)])
             ticks += 1
-            spent = time.monotonic() - now
-            if spent > period:  # the host was stopped inside the exchange (its reply wait is < a period)
-                last_feedback += spent - period  # that time is the host's, not the arm's silence
+            t_done = time.monotonic()
+            spent = t_done - now
+            if spent > exchange_allowed:  # the host was stopped inside the exchange
+                last_feedback += spent - exchange_allowed  # that time is the host's, not the arm's silence
             if got is not None:
                 meas = got
                 last_feedback = time.monotonic()
