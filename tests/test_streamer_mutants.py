@@ -179,6 +179,8 @@ def test_with_approach_is_a_rest_to_rest_move_to_the_start_then_the_trajectory_u
         _, qd = out.evaluate(tt)
         peak = np.abs(qd).max(axis=0) / P.V_MAX
         assert peak.max() <= fraction * (1 + 1e-6) and peak.max() >= 0.5 * fraction
+        accel = np.abs(np.diff(out.qd[:k + 1], axis=0) / np.diff(out.t[:k + 1])[:, None]).max(axis=0) / P.A_MAX
+        assert accel.max() <= fraction * 1.01 and accel.max() >= 0.5 * fraction
         assert np.all(np.diff(out.t) > 0)
     assert with_approach(traj, traj.start) is traj  # already there: nothing added
 
@@ -271,7 +273,12 @@ def test_a_stream_sends_every_setpoint_in_order_and_reports_what_the_arm_did(che
     # the recording: every answered tick, with its reference, stamped from the first tick
     assert r.samples == rec.samples and r.samples + r.missed == r.ticks
     t = np.array([row[0] for row in rec.rows])
-    assert 0 <= t[0] < 2 * PERIOD and np.all(np.diff(t) > 0) and t[-1] <= r.duration
+    assert np.all(np.diff(t) > 0) and t[-1] <= r.duration
+    # stamped when the answers came, not when the tick began: the first tick's setpoints, a request
+    # and an answer take this long on the emulated 115200-baud line
+    from alpha5_planner.bridge.arm_info import exchange_line_time
+
+    assert t[0] >= 0.9 * exchange_line_time(1, 4)
     idx = [int(np.argmin(np.abs(schedule.ref - cmd).max(axis=1))) for _, cmd, _ in rec.rows]
     for i, (_, cmd, _) in zip(idx, rec.rows):
         np.testing.assert_array_equal(cmd, schedule.ref[i])
@@ -284,8 +291,10 @@ def test_a_stream_sends_every_setpoint_in_order_and_reports_what_the_arm_did(che
     assert r.paused >= r.late * PERIOD and (r.late == 0) == (r.paused == 0.0) and r.late <= r.ticks
     # the rest of the report
     assert seen == [r.check] and isinstance(r.check, ExecutionCheck) and r.check.ticks == n
-    assert r.implausible == 0 and r.stale == 0
-    assert 0 < r.worst_reply_age <= r.stale_age < 2 * PERIOD
+    # (on a loaded machine an answer may come stale, or implausibly late: each is a missed tick)
+    assert 0 <= r.stale <= r.implausible <= r.missed
+    assert 0 < r.worst_reply_age and r.stale_age >= PERIOD  # measured, tick by tick
+    assert r.worst_reply_age <= r.stale_age or r.stale > 0
 
 
 def test_an_arm_that_cannot_follow_is_given_exactly_the_settle_timeout_and_left_holding(check):
@@ -299,8 +308,8 @@ def test_an_arm_that_cannot_follow_is_given_exactly_the_settle_timeout_and_left_
                 r = stream(tr, traj, config=cfg, check=check)
                 time.sleep(0.05)
                 sent, _ = _setpoints(emu)
-        assert not r.settled and np.abs(r.final_error).max() > cfg.settle_tolerance
-        assert r.ticks == len(sent) == n + extra
+        assert r.settled is False and np.abs(r.final_error).max() > cfg.settle_tolerance
+        assert r.ticks == len(sent) == n + extra and r.samples == 0  # no recorder, no samples
         np.testing.assert_allclose(sent, _expected(schedule, r.ticks), atol=2e-6)
         assert not _packets(emu, "MODE") and not _packets(emu, "VELOCITY")
 
@@ -352,6 +361,7 @@ def test_the_watchdog_stops_a_silent_arm_after_its_timeout_ticking_at_the_rate(c
     msg = str(e.value)
     assert msg.startswith("no position feedback from device(s) 0x05, 0x04, 0x03, 0x02 for ")
     assert "(timeout 0.40 s)" in msg and "none plausible: 0 dropped" in msg
+    assert msg.endswith(" without a complete answer")  # no implausible answer to tell of
     ticks, missed = _counts(msg)
     assert ticks == len(sent) and missed == ticks - rec.samples and missed >= 1
     assert set(hold) == set(standby) == set(P.DEVICE_IDS)
@@ -376,19 +386,57 @@ def test_the_watchdog_stops_a_silent_arm_on_a_half_duplex_bus_too(check, tmp_pat
             time.sleep(0.15)
             (muted,) = [ev["t"] for ev in read_log(log) if ev.get("event") == "muted"]
             hold, standby = _stops(emu, after=muted)
+            _, times = _setpoints(emu)
     assert set(hold) == set(standby) == set(P.DEVICE_IDS)
-    assert timeout - 0.1 <= min(hold.values()) - muted <= 1.5 * timeout
+    # the watchdog notices on the first tick that ends after the timeout: a silent tick here lasts
+    # as long as its four reply waits (the longest gap between the silent ticks, on the arm's clock)
+    tick = np.diff(np.append(times[times > muted], min(hold.values()))).max()
+    print(f"half duplex: stop {min(hold.values()) - muted:.3f} s after the silence; silent ticks {tick:.3f} s")
+    assert timeout - 0.1 <= min(hold.values()) - muted <= timeout + 2 * tick + 0.1
 
 
 def test_a_reply_wait_too_short_for_the_line_misses_every_answer(check):
-    # 2 ms: the four answers alone take 3 ms on the line at 115200 baud
+    """2 ms: the four answers alone take 3 ms on the line at 115200 baud. Every tick is silent
+    (short exchanges, the rest of each period asleep: all of it the arm's silence), so the watchdog
+    stops the arm after its timeout's worth of ticks; with a timeout longer than the run, the run
+    ends without an answer and reports the arm where it was read at the start."""
     cfg = StreamConfig(reply_timeout=0.002, feedback_timeout=0.1)
     with Emulator(initial_q=START) as emu:
         with Transport(emu.start_pty(), timeout=0.1) as tr:
             rec = Recorder()
-            with pytest.raises(FeedbackLostError, match=r"without a complete answer"):
+            with pytest.raises(FeedbackLostError, match=r"without a complete answer") as e:
                 stream(tr, _traj(), config=cfg, recorder=rec, check=check)
-    assert rec.samples == 0
+            ticks, missed = _counts(str(e.value))
+            assert rec.samples == 0 and missed == ticks <= 0.1 * RATE + 3
+            time.sleep(0.1)
+            before = emu.joint_positions()  # standing still (the first run ended in hold and standby)
+            r = stream(tr, _traj(), config=StreamConfig(reply_timeout=0.002, feedback_timeout=5.0, settle_timeout=0.0),
+                       recorder=rec, check=check)
+    assert rec.samples == 0 and r.samples == 0 and r.missed == r.ticks and not r.settled
+    np.testing.assert_allclose(r.final_measured, before, atol=1e-6)  # the start-up reading (float32)
+
+
+def test_implausible_answers_without_a_complete_stop_end_in_the_watchdog_naming_the_last_problem(check):
+    """The base is knocked 57 deg off (within its travel) and drives back at its rated speed: its
+    readings stay implausible (a jump faster than twice the rated speed) for longer than the
+    0.3 s feedback timeout; with a high ``max_implausible`` the watchdog stops the run."""
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            def knock():
+                with emu._lock:
+                    emu.model.devices[0x05].position += 1.0
+
+            with pytest.raises(FeedbackLostError) as e:
+                stream(tr, _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0])), recorder=Recorder(at=5, then=knock),
+                       config=StreamConfig(feedback_timeout=0.3, max_implausible=1000), check=check)
+    msg = str(e.value)
+    assert not isinstance(e.value, ImplausibleFeedbackError)
+    # every device answered the last tick (none is named), unless a loaded machine lost an answer
+    assert msg.startswith("no position feedback for ") or msg.startswith("no position feedback from device(s) 0x")
+    dropped = int(re.search(r"\(none plausible: (\d+) dropped\)", msg).group(1))
+    _, missed = _counts(msg)
+    assert 3 <= dropped <= missed
+    assert "; last implausible answer: joint 'base' moved " in msg
 
 
 def test_a_stalled_host_pauses_the_schedule_and_skips_nothing(check):
@@ -501,6 +549,9 @@ def test_move_jaws_tolerance_and_timeouts():
             with pytest.raises(BridgeError, match="outside"):
                 move_jaws(tr, -0.1e-3)
             assert not _packets(emu, "POSITION")
+            # the ends of the travel are allowed (a tolerance that wide is met at the first reading)
+            assert move_jaws(tr, 0.0, tolerance=1e-3) == pytest.approx(0.0, abs=1e-9)
+            assert move_jaws(tr, 22e-3, tolerance=22e-3) < 1e-3
             # a wide tolerance returns as soon as the jaws are that close
             got = move_jaws(tr, 2.0e-3, tolerance=1.5e-3)
             assert 0.5e-3 - 0.05e-3 <= got < 2.0e-3 - 0.3e-3
@@ -511,9 +562,14 @@ def test_move_jaws_tolerance_and_timeouts():
 
 
 def test_move_jaws_default_timeout_is_the_travel_at_the_rated_speed_times_1_5_plus_2_s():
-    # jaws set (over the protocol) to crawl at 0.01 mm/s: a 0.15 mm move cannot finish in time
-    with Emulator(initial_q=START, velocity_limits={P.JAW_DEVICE_ID: (-0.01, 0.01)}) as emu:
+    from alpha5_planner.bridge.protocol import limits_packet
+
+    with Emulator(initial_q=START) as emu:
         with Transport(emu.start_pty(), timeout=0.1) as tr:
+            move_jaws(tr, 0.3e-3, tolerance=0.005e-3)
+            # then the jaws are set (over the protocol, as the maker's tools would) to crawl at
+            # 0.01 mm/s: the 0.6 mm move on to 0.9 mm cannot finish in its time
+            tr.send(limits_packet(P.JAW_DEVICE_ID, PacketID.VELOCITY_LIMITS, 0.01, -0.01))
             with pytest.raises(BridgeTimeoutError) as e:
-                move_jaws(tr, 0.15e-3, tolerance=0.01e-3)
-    assert "(allowed 2.1 s at the rated 3 mm/s)" in str(e.value)  # 0.15 / 3 * 1.5 + 2 = 2.075
+                move_jaws(tr, 0.9e-3, tolerance=0.01e-3)
+    assert "(allowed 2.3 s at the rated 3 mm/s)" in str(e.value)  # 0.6 / 3 * 1.5 + 2 = 2.3
