@@ -162,8 +162,11 @@ def test_the_default_stream_settings_are_the_documented_ones():
 # -- with_approach and prepare (pure: no arm) ---------------------------------------------------
 
 def test_with_approach_is_a_rest_to_rest_move_to_the_start_then_the_trajectory_unchanged():
-    traj = _traj()
-    here = START + np.radians([-6.0, 4.0, 0.0, 2.0])
+    # a trajectory whose clock starts at 5 s (a CSV may start anywhere), and an approach long
+    # enough to reach its speed limit
+    t = _traj()
+    traj = Trajectory(t=t.t + 5.0, q=t.q, qd=t.qd)
+    here = START + np.radians([-40.0, 20.0, 0.0, 10.0])
     for fraction in (0.5, 1.0):
         out = with_approach(traj, here, fraction)
         k = int(np.argmin(np.abs(out.t - (out.t[-1] - traj.duration))))  # where the trajectory begins
@@ -178,7 +181,7 @@ def test_with_approach_is_a_rest_to_rest_move_to_the_start_then_the_trajectory_u
         tt = np.linspace(0.0, out.t[k], 400)
         _, qd = out.evaluate(tt)
         peak = np.abs(qd).max(axis=0) / P.V_MAX
-        assert peak.max() <= fraction * (1 + 1e-6) and peak.max() >= 0.5 * fraction
+        assert peak.max() == pytest.approx(fraction, rel=1e-3)
         accel = np.abs(np.diff(out.qd[:k + 1], axis=0) / np.diff(out.t[:k + 1])[:, None]).max(axis=0) / P.A_MAX
         assert accel.max() <= fraction * 1.01 and accel.max() >= 0.5 * fraction
         assert np.all(np.diff(out.t) > 0)
@@ -195,8 +198,10 @@ def test_prepare_builds_the_schedule_from_the_measured_arm_at_the_configured_rat
     np.testing.assert_array_equal(schedule.q, want.q)
     np.testing.assert_array_equal(schedule.q_start, q_now)
     assert isinstance(result, ExecutionCheck) and result.ok and result.ticks == len(want)
-    with pytest.raises(BridgeError, match="streaming needs a check of its setpoints"):
+    with pytest.raises(BridgeError) as e:
         prepare(traj, q_now, None)
+    assert str(e.value) == ("streaming needs a check of its setpoints against the scene and the arm itself: "
+                            "pass check=alpha5_planner.execution.checker(robot, scene)")
 
 
 def test_prepare_refuses_an_arm_away_from_the_start_naming_the_furthest_joint(check):
@@ -557,8 +562,18 @@ def test_move_jaws_tolerance_and_timeouts():
             assert 0.5e-3 - 0.05e-3 <= got < 2.0e-3 - 0.3e-3
             with pytest.raises(BridgeTimeoutError) as e:
                 move_jaws(tr, 10e-3, timeout=0.2)
+            jaws = emu.state(P.JAW_DEVICE_ID).position  # [mm]
     msg = str(e.value)
     assert msg.startswith("the jaws are at ") and ", not 10.00 mm, after 0.2 s (allowed 0.2 s at the rated 3 mm/s)" in msg
+    at = float(msg.split("the jaws are at ")[1].split(" mm")[0])
+    assert 0.3 < at <= jaws + 0.01  # where they were at the last reading, in mm
+
+
+def test_move_jaws_waits_up_to_four_tenths_of_a_second_for_each_reading():
+    # answers 0.25 s late: four tries of 0.1 s wait that long; the transport's own 50 ms would not
+    with Emulator(initial_q=START, faults=Faults(latency=0.25)) as emu:
+        with Transport(emu.start_pty(), timeout=0.05, retries=0) as tr:
+            assert move_jaws(tr, 0.2e-3) == pytest.approx(0.2e-3, abs=0.1e-3)
 
 
 def test_move_jaws_default_timeout_is_the_travel_at_the_rated_speed_times_1_5_plus_2_s():
