@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import re
+import signal
 import time
 
 import numpy as np
@@ -43,6 +44,27 @@ START = np.radians([100.0, 100.0, 100.0, 100.0])
 DELTA = np.radians([3.0, 0.0, -2.0, 3.0])
 RATE = 50.0
 PERIOD = 1 / RATE
+
+
+class Hung(Exception):
+    """A test ran far longer than it can (every test here takes a few seconds)."""
+
+
+@pytest.fixture(autouse=True)
+def _no_test_hangs():
+    """A stream that never ends (under mutation testing, a sleep of hours) fails its test after 30 s
+    of wall time instead of hanging the run (mutmut's own limit is on CPU time, which a sleep never
+    uses)."""
+    def hung(signum, frame):
+        raise Hung("the test ran 30 s: the stream never ended")
+
+    old = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(30)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
 
 
 @pytest.fixture(scope="module")
