@@ -157,14 +157,15 @@ def test_a_ctrl_c_during_the_stop_does_not_cut_it_short(link):
     guard = SafetyGuard(tr)
     seen = []
     old = signal.signal(signal.SIGINT, lambda *a: seen.append("SIGINT"))
+    # a real SIGINT to this process while the stop pauses between hold and standby
+    timer = threading.Timer(safety.HOLD_SETTLE / 2, os.kill, (os.getpid(), signal.SIGINT))
     try:
-        # a real SIGINT to this process while the stop pauses between hold and standby
-        timer = threading.Timer(safety.HOLD_SETTLE / 2, os.kill, (os.getpid(), signal.SIGINT))
         timer.start()
         guard.stop()
         timer.join()
         assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN  # restored afterwards
     finally:
+        timer.join()  # never a stray SIGINT after this test, whatever happened in it
         signal.signal(signal.SIGINT, old)
     assert seen == []  # ignored while stopping
     got = _wait_for(emu, 16)
