@@ -363,6 +363,19 @@ def test_the_tracking_guard_stops_after_exactly_its_ticks_beyond_the_band_and_na
     err = np.array([tracking_error(schedule, i, meas) for i, (_, _, meas) in zip(idx, rec.rows)])
     assert np.all(err[-3:, 3] > cfg.tracking_tolerance) and err[-4, 3] <= cfg.tracking_tolerance
     assert np.all(err[:, :3] <= cfg.tracking_tolerance)
+    # the numbers in the message are those of the last recorded tick
+    m = re.fullmatch(r"tracking: joint 'wrist' measured (\S+) deg is (\S+) deg outside where the setpoints put it "
+                     r"\[(\S+), (\S+)\] deg\) for 3 ticks, at t = (\S+) s \(schedule t = (\S+) s of (\S+) s\); "
+                     r"allowed 1.00 deg for 3 ticks", msg.replace("([", "["))
+    assert m, msg
+    meas_deg, err_deg, lo_deg, hi_deg, t_run, t_sched, duration = (float(x) for x in m.groups())
+    i = idx[-1]
+    lo, hi = schedule.band(i)
+    assert meas_deg == pytest.approx(math.degrees(rec.rows[-1][2][3]), abs=0.006)
+    assert err_deg == pytest.approx(math.degrees(err[-1, 3]), abs=0.006)
+    assert (lo_deg, hi_deg) == (pytest.approx(math.degrees(lo[3]), abs=0.006), pytest.approx(math.degrees(hi[3]), abs=0.006))
+    assert t_sched == pytest.approx(schedule.t[i], abs=0.006) and duration == pytest.approx(schedule.duration, abs=0.006)
+    assert rec.rows[-1][0] - 2 * PERIOD - 0.006 <= t_run <= rec.rows[-1][0] + 0.006  # the tick began before its answers
     # and it was stopped: hold, then standby, on every joint after the last setpoint
     assert guard.stopped and set(hold) == set(standby) == set(P.DEVICE_IDS)
     assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
@@ -391,6 +404,13 @@ def test_the_watchdog_stops_a_silent_arm_after_its_timeout_ticking_at_the_rate(c
     assert msg.endswith(" without a complete answer")  # no implausible answer to tell of
     ticks, missed = _counts(msg)
     assert ticks == len(sent) and missed == ticks - rec.samples and missed >= 1
+    # how long it was silent, and where in the schedule (the last tick's)
+    m = re.search(r" for (\S+) s \(none plausible.* at schedule t = (\S+) s of (\S+) s;", msg)
+    schedule = _schedule(traj)
+    silent = float(m.group(1))
+    assert timeout <= silent + 0.005 and silent < timeout + 0.3
+    assert float(m.group(2)) == pytest.approx(schedule.t[min(ticks - 1, len(schedule) - 1)], abs=0.006)
+    assert float(m.group(3)) == pytest.approx(schedule.duration, abs=0.006)
     assert set(hold) == set(standby) == set(P.DEVICE_IDS)
     first_hold = min(hold.values())
     assert timeout - 0.1 <= first_hold - muted <= 1.5 * timeout
