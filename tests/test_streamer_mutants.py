@@ -560,14 +560,18 @@ def test_stream_passes_the_limits_the_start_check_and_the_approach_on(check):
             with pytest.raises(ExecutionError, match="wrist"):
                 stream(tr, traj, check=check, approach=True, arm_velocity_limits=np.where(np.arange(4) == 3, 0.05, P.V_MAX))
             assert not _packets(emu, "POSITION")  # nothing sent for any of these
-            r = stream(tr, traj, check=check, approach=True, config=StreamConfig(rate_hz=40.0))
+            cfg = StreamConfig(rate_hz=40.0, lead=0.05)
+            q_read = emu.joint_positions().astype(np.float32).astype(float)  # what the arm will report
+            r = stream(tr, traj, check=check, approach=True, config=cfg)
             time.sleep(0.05)
             sent, times = _setpoints(emu)
             arm = emu.joint_positions()
     assert r.settled and np.all(np.abs(arm - traj.goal) < math.radians(0.2))
-    assert abs(sent[0, 0] - away[0]) < math.radians(0.5)  # from where the arm was
-    assert np.median(np.diff(times)) == pytest.approx(1 / 40, rel=0.2)  # at the configured rate
-    np.testing.assert_allclose(sent[-1], traj.goal, atol=2e-6)
+    # the approach from where the arm was, then the trajectory, at the configured rate and lead
+    want, _ = prepare(traj, q_read, check, config=cfg, approach=True)
+    assert want.rate_hz == 40.0 and want.lead == 0.05
+    np.testing.assert_allclose(sent, _expected(want, r.ticks), atol=2e-6)
+    assert np.median(np.diff(times)) == pytest.approx(1 / 40, rel=0.2)
 
 
 # -- move_jaws ----------------------------------------------------------------------------------
