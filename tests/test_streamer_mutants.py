@@ -532,6 +532,24 @@ def test_implausible_answers_stop_the_run_after_the_configured_count(check):
     assert rec.samples == 5 and guard.stopped
 
 
+def test_a_run_reports_the_stale_answers_it_dropped(check):
+    """For a tenth of a second every answer leaves 0.2 s late (ten periods): those answers pass for
+    the answers to later requests, and are dropped as stale tick by tick; the run goes on (a high
+    ``max_implausible``, the 0.5 s feedback timeout not reached) and reports them."""
+    import threading
+
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            def late_answers():
+                emu.set_latency(0.2)
+                threading.Timer(0.1, emu.set_latency, (0.0,)).start()
+
+            r = stream(tr, _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0])), recorder=Recorder(at=10, then=late_answers),
+                       config=StreamConfig(max_implausible=1000, tracking_tolerance=1.0), check=check)
+    assert r.stale >= 1 and r.implausible >= r.stale and r.missed >= r.implausible
+    assert r.worst_reply_age > r.stale_age  # the stale ones were measured too
+
+
 def test_an_arm_answering_later_than_max_reply_age_is_refused_before_a_setpoint(check):
     with Emulator(initial_q=START, faults=Faults(latency=0.03)) as emu:
         with Transport(emu.start_pty(), timeout=0.2) as tr:
