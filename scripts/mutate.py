@@ -43,8 +43,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "streamer": ("alpha5_planner/bridge/streamer.py", ["tests/test_streamer_mutants.py"]),
     "collision": ("alpha5_planner/collision.py", ["tests/test_collision.py", "tests/test_closed_forms.py"]),
     # the execution check and the setpoint schedule (issue 11): what reaches the arm. Pure, no pty.
-    "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py"]),
-    "schedule": ("alpha5_planner/bridge/schedule.py", ["tests/test_execution.py", "tests/test_execution_edges.py"]),
+    "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
+    "schedule": ("alpha5_planner/bridge/schedule.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
     # collision.py's path checks only (conservative advancement, the dense check, densify): the
     # pty-free tests that check them against an independent dense sampling
     "collision_paths": ("alpha5_planner/collision.py", [
@@ -52,7 +52,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "tests/test_collision_paths.py",
         "tests/test_culling.py::test_segment_clear_against_a_dense_check",
         "tests/test_culling.py::test_check_path_carries_slack_across_vertices",
-        "tests/test_culling.py::test_next_due_compiled_matches_numpy",
+        "tests/test_culling.py::test_scan_compiled_matches_numpy",
         "tests/test_culling.py::test_margin_beyond_the_culling_distance_is_refused",
     ]),
 }
@@ -64,7 +64,7 @@ FUNCTIONS: dict[str, list[str]] = {
         "alpha5_planner.collision.x*CollisionModel*_advance__mutmut_*",
         "alpha5_planner.collision.x*CollisionModel*check_path__mutmut_*",
         "alpha5_planner.collision.x_densify__mutmut_*",
-        "alpha5_planner.collision.x__next_due_py__mutmut_*",
+        "alpha5_planner.collision.x__scan_py__mutmut_*",
     ],
 }
 

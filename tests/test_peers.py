@@ -132,3 +132,43 @@ def test_bench_skips_mplib_without_its_venv_saying_how(monkeypatch, tmp_path):
     assert ok == ["pf"]
     assert set(skipped) == {"mplib", "mplib-as-is"}
     assert all("--setup-mplib" in why and "ALPHA5_MPLIB_PYTHON" in why for why in skipped.values())
+
+
+def test_roboplan_bridge_with_more_tries_is_never_longer_and_stays_certified(robot):
+    """bridge(tries=k) runs the first try with the same seed as tries=1 and keeps the shortest
+    certified path: never longer; and a try it keeps passes the project's check."""
+    from alpha5_planner.planners.roboplan_rrt import bridge
+
+    scene = load_scene("clutter")
+    cm = CollisionModel(robot, scene)
+    for q in [q for q in load_queries() if q.scene == "clutter"][:4]:
+        one, _ = bridge(cm, q.start, q.goal, 1.0, np.random.default_rng(5), tries=1)
+        three, msg = bridge(cm, q.start, q.goal, 1.0, np.random.default_rng(5), tries=3, good_enough=0.0)
+        assert one is not None and three is not None, msg
+        L = lambda p: float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())  # noqa: E731
+        assert L(three) <= L(one) + 1e-12
+        assert cm.check_path(three, margin=0.001).ok and f"{L(three):.2f} rad" in msg
+
+
+def test_the_roboplan_scene_is_reused_only_while_the_scene_is_unchanged(robot):
+    """A second escape among the same obstacles reuses their roboplan scene; a moved obstacle or
+    another margin builds a new one, and the escape then avoids the obstacle where it is."""
+    from alpha5_planner.planners.roboplan_rrt import _cached_scene, bridge
+
+    scene = load_scene("clutter")
+    only = tuple(CollisionModel(robot, scene, cull_beyond=0.05)._obstacle_geom)
+    a = _cached_scene(scene, 0.003, only)
+    assert _cached_scene(scene, 0.003, only) is a
+    assert _cached_scene(scene, 0.004, only) is not a
+    assert _cached_scene(load_scene("clutter"), 0.003, only) is a  # an equal scene (another object, same content)
+    name = only[0]
+    p, _ = scene.pose(name)
+    scene.move(name, np.asarray(p) + [0.0, 0.0, 0.01])
+    b = _cached_scene(scene, 0.003, only)
+    assert b is not a
+    cm = CollisionModel(robot, scene, cull_beyond=0.05)
+    q = [q for q in load_queries() if q.scene == "clutter"][1]
+    if cm.is_valid(q.start, 0.003) and cm.is_valid(q.goal, 0.003):
+        path, msg = bridge(cm, q.start, q.goal, 1.0, np.random.default_rng(2))
+        assert path is not None, msg
+        assert CollisionModel(robot, scene).check_path(path, resolution=0.002, distances=True).ok

@@ -55,6 +55,8 @@ class FieldState:
         self._lever_norm = np.maximum(self._lever.sum(axis=1), 1e-12)
         self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
         self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
+        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
+        self._normals0 = np.zeros((self.n_pairs, 3))
         self._results = list(self.geom_data.distanceResults)
         self._compute = pin.computeDistance
         self._bound = np.full(self.n_pairs, -np.inf)  # lower bounds on the distances
@@ -202,6 +204,9 @@ class FieldState:
         """(P,) lower bounds on every pair's distance at the last updated q (exact where computed)."""
         if self._q_bound is None:
             return np.full(self.n_pairs, -np.inf)
+        if self.compiled:
+            return _kernels.shifted_bounds(self._bound, self._lever, np.asarray(self.q, dtype=float), self._q_bound,
+                                           np.empty(self.n_pairs))
         return self._bound - self._lever @ np.abs(self.q - self._q_bound)
 
     def min_distance(self) -> float:
@@ -216,6 +221,9 @@ class FieldState:
         """
         if not self.n_pairs:
             return True
+        if self.compiled:
+            return bool(_kernels.segment_certified(bounds_a, bounds_b, self._lever, np.asarray(q_a, dtype=float),
+                                                   np.asarray(q_b, dtype=float)))
         need = self._lever @ np.abs(q_b - q_a)
         return bool(np.all((bounds_a > 0) & (bounds_b > 0) & (bounds_a + bounds_b > need)))
 
@@ -249,11 +257,17 @@ class FieldState:
     def add_joint_gradient(self, g: np.ndarray) -> None:
         self._grad_q = g if self._grad_q is None else self._grad_q + g
 
+    def _no_normals(self, m: int) -> np.ndarray:
+        """(m, 3) zeros: the contact normals of pairs none of which is in contact."""
+        return self._normals0[:m]
+
     def joint_gradient(self) -> np.ndarray:
         """The assembled ``dU/dq`` (4,)."""
         grad_q = self._grad_q if self._grad_q is not None else np.zeros(self.nq)
         if not self._has_wrench:
             return grad_q
+        if self.compiled:
+            return _kernels.joint_gradient(self._wrench, self.data.J, np.asarray(grad_q, dtype=float), np.empty(self.nq))
         # column i of J moves every body from joint i+1 on: sum the wrenches of those bodies
         S = np.cumsum(self._wrench[::-1], axis=0)[::-1]  # S[j] = sum of wrenches of joints >= j
         J = self.data.J  # 6 x nv, WORLD convention

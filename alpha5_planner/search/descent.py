@@ -49,6 +49,10 @@ class DescentSettings:
     finish_at_goal: bool = False  # once within tolerance, step exactly onto the goal if free
     progress_window: int = 40
     progress_min_travel: float = 0.02  # [rad]
+    # every this many iterations, if the straight segment to the goal keeps ``goal_check_margin``
+    # [m] (the segment checker's certified check), step onto the goal along it (0: never)
+    goal_check_every: int = 0
+    goal_check_margin: float = 0.003
 
 
 @dataclass
@@ -67,10 +71,14 @@ class DescentOutcome:
 
 
 def _max_step_in_box(q, p, lo, hi) -> float:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_hi = np.where(p > 0, (hi - q) / p, np.inf)
-        t_lo = np.where(p < 0, (lo - q) / p, np.inf)
-    return float(max(0.0, min(t_hi.min(), t_lo.min())))
+    """The longest step ``t >= 0`` along ``p`` from ``q`` that stays inside ``[lo, hi]``."""
+    t = math.inf
+    for qi, pi, li, hi_ in zip(q.tolist(), p.tolist(), lo.tolist(), hi.tolist()):
+        if pi > 0.0:
+            t = min(t, (hi_ - qi) / pi)
+        elif pi < 0.0:
+            t = min(t, (li - qi) / pi)
+    return max(0.0, t)
 
 
 def descend(
@@ -103,7 +111,8 @@ def descend(
     it = 0
     bounds = field.pair_bounds()
     for it in range(1, s.max_iterations + 1):
-        if np.linalg.norm(q - q_goal) < s.tolerance:
+        e = q - q_goal
+        if math.sqrt(float(e @ e)) < s.tolerance:
             status = "success"
             it -= 1
             break
@@ -176,6 +185,17 @@ def descend(
         path.append(q.copy())
         pot.append(U)
         alphas.append(a)
+        if (s.goal_check_every and segment_checker is not None and it % s.goal_check_every == 0
+                and segment_checker.check_path(np.array([q, q_goal]), margin=s.goal_check_margin).ok):
+            # the goal is in certified straight sight: the rest of the descent would only curve towards it
+            gap = float(np.linalg.norm(q_goal - q))
+            q = np.array(q_goal, dtype=float)
+            U, g = field.evaluate(q)
+            path.append(q.copy())
+            pot.append(U)
+            alphas.append(gap)
+            status = "success"
+            break
         stuck = monitor.update(U, q)
         if stuck and first_minimum is None:
             first_minimum = it
