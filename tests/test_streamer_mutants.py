@@ -208,6 +208,10 @@ def test_with_approach_is_a_rest_to_rest_move_to_the_start_then_the_trajectory_u
         assert accel.max() <= fraction * 1.01 and accel.max() >= 0.5 * fraction
         assert np.all(np.diff(out.t) > 0)
     assert with_approach(traj, traj.start) is traj  # already there: nothing added
+    # at half the rated speeds unless told otherwise
+    out = with_approach(traj, here)
+    _, qd = out.evaluate(np.linspace(0.0, out.t[-1] - traj.duration, 400))
+    assert (np.abs(qd).max(axis=0) / P.V_MAX).max() == pytest.approx(0.5, rel=1e-3)
 
 
 def test_prepare_builds_the_schedule_from_the_measured_arm_at_the_configured_rate_and_lead(check):
@@ -228,7 +232,7 @@ def test_prepare_builds_the_schedule_from_the_measured_arm_at_the_configured_rat
 
 def test_prepare_refuses_an_arm_away_from_the_start_naming_the_furthest_joint(check):
     traj = _traj()
-    away = START + np.radians([3.0, 0.0, -5.0, 1.0])
+    away = START + np.radians([3.1234, 0.0, -5.0, 1.0])
     with pytest.raises(BridgeError) as e:
         prepare(traj, away, check)
     msg = str(e.value)
