@@ -417,7 +417,7 @@ def test_segments_longer_than_eight_min_steps_get_the_midpoint_query(robot, scan
 
 def test_real_arm_thin_pin_met_between_evaluations_agrees_with_the_independent_check(robot, scan):
     """The real arm swept 4.5 rad about its base: a 0.5 mm pin where the jaw tip passes 30 % of the
-    way (far from the midpoint); and the same pin 2 mm farther out, clear. Verdicts against the
+    way (far from the midpoint); and the same pin 3 cm farther out, clear. Verdicts against the
     independent dense check (a fresh model, every pair at 1 mm of arm travel or less)."""
     kin = Kinematics(robot)
     a = np.array([0.8, 1.2, 1.6, 1.0])
