@@ -25,8 +25,10 @@ def robot():
     return load_robot()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def model(robot):
+    # built in each test (not once per module): the lever model is built inside the test that
+    # uses it, so a mutation tool that maps code to the tests running it sees every test
     return CollisionModel(robot)
 
 
