@@ -247,3 +247,73 @@ def test_pair_rates_bound_a_one_joint_move(robot, joint, rng):
         moved += int((step > 1e-5).sum())
         assert np.all(rate[step > 1e-5] > 0)
     assert moved > 0
+
+
+def test_cylinders_and_shapes_of_unknown_extent_get_sound_levers(robot, rng):
+    """Shapes the arm itself does not have but a payload or a custom geometry may: a cylinder's
+    bound is its end discs' centres plus its radius (never below the farthest rim point measured
+    here), and a shape of unknown extent (a convex mesh) gets the whole arm's reach for every joint
+    up to its own, in the constant and in the profile."""
+    from alpha5_planner.motion_bounds import FALLBACK_LEVER
+
+    gm = robot.collision_model.copy()
+    wrist = robot.model.getJointId("wrist")
+    cyl = coal.Cylinder(0.015, 0.12)
+    M = pin.SE3(pin.rpy.rpyToMatrix(0.3, 1.1, -0.4), np.array([0.02, 0.03, 0.05]))
+    k_cyl = gm.addGeometryObject(pin.GeometryObject("cyl", wrist, wrist, M, cyl))
+    verts = rng.normal(0.0, 0.02, size=(20, 3))
+    mesh = coal.BVHModelOBBRSS()
+    mesh.beginModel(0, len(verts))
+    mesh.addVertices(verts)
+    mesh.endModel()
+    mesh.buildConvexHull(True, "Qt")
+    k_unk = gm.addGeometryObject(pin.GeometryObject("blob", wrist, wrist, pin.SE3.Identity(), mesh.convex))
+    lm = LeverModel(robot.model, gm, gm.ngeoms)
+    assert np.all(lm.constant[k_unk] == FALLBACK_LEVER)
+    Q = rng.uniform(robot.q_min, robot.q_max, size=(40, 4))
+    D = lm.profile(Q)
+    assert np.all(D[:, k_unk, :] == FALLBACK_LEVER)
+    data = robot.model.createData()
+    # rim points of the cylinder, by angle around its axis, at both ends
+    ang = np.linspace(0.0, 2 * np.pi, 73)[:-1]
+    rim = np.array([[cyl.radius * np.cos(a), cyl.radius * np.sin(a), z] for a in ang for z in (-cyl.halfLength, cyl.halfLength)])
+    for v, q in enumerate(Q):
+        pin.forwardKinematics(robot.model, data, q)
+        Mw = data.oMi[wrist] * M
+        W = rim @ Mw.rotation.T + Mw.translation
+        for j in range(1, 5):
+            o, z = data.oMi[j].translation, data.oMi[j].rotation[:, 2]
+            farthest = max(np.linalg.norm(np.cross(w - o, z)) for w in W)
+            assert farthest <= D[v, k_cyl, j - 1] + 1e-9
+            assert D[v, k_cyl, j - 1] <= lm.constant[k_cyl, j - 1] + 1e-12
+            # and not looser than the disc centres' own distance plus the radius
+            c = [Mw.rotation @ np.array([0.0, 0.0, s * cyl.halfLength]) + Mw.translation for s in (-1, 1)]
+            assert D[v, k_cyl, j - 1] == pytest.approx(max(np.linalg.norm(np.cross(x - o, z)) for x in c) + cyl.radius, abs=1e-9)
+
+
+def test_a_chain_with_other_joint_axes_falls_back_to_the_origin_bounds(rng):
+    """The exact axis distances assume every joint turns about its z axis (the Alpha 5's). A chain
+    with an x-axis joint is refused that shortcut: its profile is the constant bound, which still
+    holds (the farthest capsule point from each joint's real axis, sampled, never exceeds it)."""
+    from alpha5_planner.motion_bounds import LeverModel
+
+    model = pin.Model()
+    j1 = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "a")
+    j2 = model.addJoint(j1, pin.JointModelRX(), pin.SE3(np.eye(3), np.array([0.1, 0.0, 0.05])), "b")
+    gm = pin.GeometryModel()
+    cap = coal.Capsule(0.02, 0.2)
+    place = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.12]))
+    gm.addGeometryObject(pin.GeometryObject("cap", j2, j2, place, cap))
+    lm = LeverModel(model, gm, 1)
+    assert not lm.exact
+    Q = rng.uniform(-np.pi, np.pi, size=(200, 2))
+    np.testing.assert_array_equal(lm.profile(Q), np.broadcast_to(lm.constant, (200, 1, 2)))
+    data = model.createData()
+    pts = [place.act(np.array([0.0, 0.0, z])) for z in np.linspace(-0.1, 0.1, 11)]
+    axes = {1: np.array([0.0, 0.0, 1.0]), 2: np.array([1.0, 0.0, 0.0])}
+    for q in Q:
+        pin.forwardKinematics(model, data, q)
+        for j in (1, 2):
+            o, z = data.oMi[j].translation, data.oMi[j].rotation @ axes[j]
+            far = max(np.linalg.norm(np.cross(data.oMi[j2].act(p) - o, z)) for p in pts) + cap.radius
+            assert far <= lm.constant[0, j - 1] + 1e-12
