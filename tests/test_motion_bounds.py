@@ -258,9 +258,6 @@ def test_cylinders_and_shapes_of_unknown_extent_get_sound_levers(robot, rng):
 
     gm = robot.collision_model.copy()
     wrist = robot.model.getJointId("wrist")
-    cyl = coal.Cylinder(0.015, 0.12)
-    M = pin.SE3(pin.rpy.rpyToMatrix(0.3, 1.1, -0.4), np.array([0.02, 0.03, 0.05]))
-    k_cyl = gm.addGeometryObject(pin.GeometryObject("cyl", wrist, wrist, M, cyl))
     verts = rng.normal(0.0, 0.02, size=(20, 3))
     mesh = coal.BVHModelOBBRSS()
     mesh.beginModel(0, len(verts))
@@ -268,6 +265,10 @@ def test_cylinders_and_shapes_of_unknown_extent_get_sound_levers(robot, rng):
     mesh.endModel()
     mesh.buildConvexHull(True, "Qt")
     k_unk = gm.addGeometryObject(pin.GeometryObject("blob", wrist, wrist, pin.SE3.Identity(), mesh.convex))
+    # the cylinder after the shape of unknown extent: its bounds must not depend on what came before
+    cyl = coal.Cylinder(0.015, 0.12)
+    M = pin.SE3(pin.rpy.rpyToMatrix(0.3, 1.1, -0.4), np.array([0.02, 0.03, 0.05]))
+    k_cyl = gm.addGeometryObject(pin.GeometryObject("cyl", wrist, wrist, M, cyl))
     lm = LeverModel(robot.model, gm, gm.ngeoms)
     assert np.all(lm.constant[k_unk] == FALLBACK_LEVER)
     Q = rng.uniform(robot.q_min, robot.q_max, size=(40, 4))
