@@ -266,3 +266,65 @@ def test_compiled_segment_certificate_equals_the_numpy_one(robot, rng):
         assert st.segment_certified(ba, a, bb, b) == plain
         verdicts.add(plain)
     assert verdicts == {True, False}
+
+
+def test_compiled_step_certificate_equals_the_numpy_one_on_bounds_of_every_sign(robot, rng):
+    """The step certificate is a function of two bound vectors and two configurations: on
+    synthetic bounds (negative, exactly zero, positive) the compiled and numpy verdicts agree."""
+    from alpha5_planner.benchmark.queries import load_scene
+
+    field = pf_field(robot, load_scene("clutter"), Q_GOAL, PFOptions())
+    st = field.state
+    P = st.n_pairs
+    verdicts = set()
+    for _ in range(400):
+        ba = rng.choice([-0.01, 0.0, 0.001, 0.02, 0.05], size=P) * (rng.uniform(size=P) < 0.9) + rng.uniform(0, 0.05, P) * (rng.uniform(size=P) < 0.5)
+        bb = rng.choice([-0.01, 0.0, 0.001, 0.02, 0.05], size=P) + rng.uniform(0, 0.05, P) * (rng.uniform(size=P) < 0.5)
+        if rng.uniform() < 0.3:
+            ba[rng.integers(P)] = 0.0
+        if rng.uniform() < 0.3:
+            bb[rng.integers(P)] = 0.0
+        if rng.uniform() < 0.5:
+            ba, bb = np.abs(ba) + 1e-3, np.abs(bb) + 1e-3
+        if rng.uniform() < 0.4:  # every pair far, but one: not positive at one end (zero or below)
+            ba, bb = rng.uniform(0.08, 0.1, P), rng.uniform(0.08, 0.1, P)
+            (ba if rng.uniform() < 0.5 else bb)[rng.integers(P)] = rng.choice([0.0, -0.002])
+        a = robot.random_q(rng)
+        b = a + rng.normal(0.0, 10 ** rng.uniform(-3, -1), 4)
+        st.compiled = False
+        plain = st.segment_certified(ba, a, bb, b)
+        st.compiled = True
+        assert st.segment_certified(ba, a, bb, b) == plain
+        verdicts.add(plain)
+    assert verdicts == {True, False}
+
+
+def test_compiled_field_follows_a_walk_in_and_out_of_the_cutoffs_as_the_numpy_one(robot, rng):
+    """Two fields on the clutter scene walked along the same small steps, one with the compiled
+    bookkeeping and one with the numpy path: the same values and gradients at every step (to
+    Coal's tolerance: each keeps its own warm-started queries) while pairs come inside their
+    cutoffs and leave them, and the same pairs active."""
+    from alpha5_planner.benchmark.queries import load_scene
+
+    scene = load_scene("clutter")
+    compiled = pf_field(robot, scene, Q_GOAL, PFOptions())
+    plain = pf_field(robot, scene, Q_GOAL, PFOptions())
+    plain.state.compiled = False
+    entered = left = 0
+    for _ in range(30):
+        a, b = robot.random_q(rng, 2)
+        before = 0
+        for s in np.linspace(0.0, 1.0, 120):
+            q = a + s * (b - a)
+            Uc, gc = compiled.evaluate(q)
+            Up, gp = plain.evaluate(q)
+            assert Uc == pytest.approx(Up, rel=1e-6, abs=1e-12)
+            np.testing.assert_allclose(gc, gp, rtol=1e-5, atol=1e-9 * max(1.0, float(np.abs(gp).max())))
+            assert sorted(compiled.state.active.tolist()) == sorted(plain.state.active.tolist())
+            now = len(compiled.state.active)
+            entered += now > before
+            left += now < before
+            before = now
+        if entered >= 10 and left >= 10:
+            break
+    assert entered >= 10 and left >= 10
