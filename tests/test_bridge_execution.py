@@ -245,6 +245,13 @@ def test_rate_and_lead_extremes_are_refused_by_the_check_or_stay_clear(robot, ta
     err = capsys.readouterr().err
     if rc == 2:  # refused by the check of the exact setpoints: before any byte
         assert "refused" in err and received == [], err
+    elif rc == 1:
+        # with no lead the arm trails its setpoints by its response time; where that exceeds the
+        # tracking tolerance (3 deg for 3 ticks, unchanged) the guard stops the run, which is the
+        # designed answer: it must say so, leave the arm holding, and the run must have stayed clear
+        assert opt == "--lead" and value == 0.0, err
+        assert "tracking:" in err and "commanded to hold still" in err, err
+        assert measured_clearance(robot, tank, q) > 0.0
     else:
         assert rc == 0, err
         assert measured_clearance(robot, tank, q) > 0.0
