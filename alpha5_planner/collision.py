@@ -336,12 +336,13 @@ class CollisionModel:
         ``|d_k(q') - d_k(q)| <= sum_j L[k, j] |q'_j - q_j|``: a joint-j rotation moves a point at
         the speed of its distance from joint j's axis, which :class:`~alpha5_planner.motion_bounds.LeverModel`
         bounds per shape (exactly for the shape's own joint, along the chain of joint origins for
-        the joints before it). A self pair adds both shapes' bounds. Along a given segment
+        the joints before it). A self pair's distance changes only with the joints between its
+        two bodies (:meth:`~alpha5_planner.motion_bounds.LeverModel.pair_constant`: the later
+        shape's bounds at those joints, 0 at the joints before). Along a given segment
         :meth:`segment_clear` uses tighter, configuration-dependent bounds.
         """
-        C = self.lever_model().constant
-        a, b = self._pair_idx
-        return (C[a] + C[b]).reshape(len(self.pairs), self.model.nq)
+        lm = self.lever_model()
+        return lm.pair_constant(*self._pair_idx).reshape(len(self.pairs), self.model.nq)
 
     # -- scene sync ------------------------------------------------------------------------
     def sync(self) -> None:

@@ -78,21 +78,26 @@ def _axis_profile_py(path, jR, jp, parents, pts, pt_body, pt_shape, radius, shap
     return out
 
 
-def _pair_rates_py(D, path, C, pair_a, pair_b, rates):
+def _pair_rates_py(D, path, C, body, serial, pair_a, pair_b, rates):
     """``rates[s, k]`` [m per unit of the segment parameter]: how fast pair ``k``'s distance can
-    change along segment ``s`` of ``path``, from the per-vertex axis distances ``D`` (V, G, nq) and
-    the constant levers ``C`` (G, nq); ``pair_b[k] < 0`` for an obstacle (it does not move)."""
+    change along segment ``s`` of ``path``, from the per-vertex axis distances ``D`` (V, G, nq), the
+    constant levers ``C`` (G, nq) and each shape's body ``body`` (G,) (0: the base or the world).
+
+    On a serial chain (``serial``) the distance of two shapes depends only on the joints between
+    their bodies: the joints up to the lower body move both rigidly. The pair's rate is then the
+    levers of the shape on the higher body summed over the joints after the lower body (for an
+    obstacle, on body 0, every joint of the arm shape; for two shapes on one body, nothing).
+    Otherwise the two shapes' levers over all joints are added."""
     S = path.shape[0] - 1
     nq = path.shape[1]
     G = C.shape[0]
-    lev = np.zeros((G,))
+    lev = np.zeros((G, nq))
     dq = np.zeros((nq,))
     for s in range(S):
         for i in range(nq):
             dq[i] = abs(path[s + 1, i] - path[s, i])
         for g in range(G):
             grow = 0.0  # sum over i > j of dq_i C[g, i], built from the last joint down
-            total = 0.0
             for j in range(nq - 1, -1, -1):
                 a, b = D[s, g, j], D[s + 1, g, j]
                 r = C[g, j]
@@ -102,13 +107,18 @@ def _pair_rates_py(D, path, C, pair_a, pair_b, rates):
                 m = (a + b + grow) / 2.0
                 if m < r:
                     r = m
-                total += dq[j] * r
+                lev[g, j] = dq[j] * r
                 grow += dq[j] * C[g, j]
-            lev[g] = total
         for k in range(pair_a.shape[0]):
-            v = lev[pair_a[k]]
-            if pair_b[k] >= 0:
-                v += lev[pair_b[k]]
+            a, b = pair_a[k], pair_b[k]
+            v = 0.0
+            if serial:
+                hi, lo = (a, body[b]) if body[a] >= body[b] else (b, body[a])
+                for j in range(lo, nq):  # joint j + 1 > lo: the joints after the lower body
+                    v += lev[hi, j]
+            else:
+                for j in range(nq):
+                    v += lev[a, j] + lev[b, j]
             rates[s, k] = v
     return rates
 
@@ -154,6 +164,9 @@ class LeverModel:
         self._jR = np.array([np.asarray(model.jointPlacements[i].rotation) for i in range(nj)])
         self._jp = np.array([np.asarray(model.jointPlacements[i].translation) for i in range(nj)])
         self._parents = np.array([max(int(model.parents[i]), 0) for i in range(nj)], dtype=np.int64)
+        #: every joint's parent is the joint before it (the arm: base, shoulder, elbow, wrist), so
+        #: a body's joints are the ones numbered up to it
+        self.serial = all(int(model.parents[i]) == i - 1 for i in range(1, nj)) and model.nq == nj - 1
         pts, pt_body, pt_shape = [], [], []
         self._radius = np.zeros(n_shapes)
         self._body = np.zeros(n_shapes, dtype=np.int64)
@@ -233,12 +246,29 @@ class LeverModel:
         return np.minimum(np.minimum(C, np.minimum(A, B) + G), (A + B + G) / 2)
 
     def pair_rates(self, path, pair_a: np.ndarray, pair_b: np.ndarray) -> np.ndarray:
-        """(S, P) for each segment of ``path`` and each pair (``pair_a[k]`` an arm shape,
-        ``pair_b[k]`` another arm shape or -1 for an obstacle): a bound on how fast the pair's
-        distance changes per unit of the segment parameter [m], ``sum_j |dq_j| (R_j(a) + R_j(b))``
-        with the bounds of :meth:`segment_levers`."""
+        """(S, P) for each segment of ``path`` and each pair of shapes (``pair_a[k]``, ``pair_b[k]``;
+        an obstacle is a shape on body 0 with no levers): a bound on how fast the pair's distance
+        changes per unit of the segment parameter [m]. On a serial chain, ``sum_j |dq_j| R_j(h)``
+        over the joints ``j`` after the lower body of the two, ``h`` the shape on the higher body
+        (the joints before move both shapes rigidly); otherwise ``sum_j |dq_j| (R_j(a) + R_j(b))``;
+        ``R_j`` the bounds of :meth:`segment_levers`."""
         path = np.ascontiguousarray(path, dtype=float)
         D = self.profile(path)
         rates = np.empty((max(len(path) - 1, 0), len(pair_a)))
-        _pair_rates(D, path, self.constant, pair_a, pair_b, rates)
+        _pair_rates(D, path, self.constant, self._body, self.serial, np.asarray(pair_a, dtype=np.int64),
+                    np.asarray(pair_b, dtype=np.int64), rates)
         return rates
+
+    def pair_constant(self, pair_a: np.ndarray, pair_b: np.ndarray) -> np.ndarray:
+        """(P, nq) the pairs' lever bounds over the whole joint range [m/rad], per joint: the
+        constant levers of the shape on the higher body at the joints after the lower body on a
+        serial chain (as :meth:`pair_rates`), both shapes' levers added otherwise."""
+        a = np.asarray(pair_a, dtype=np.int64).reshape(-1)
+        b = np.asarray(pair_b, dtype=np.int64).reshape(-1)
+        C = self.constant
+        if not self.serial:
+            return C[a] + C[b]
+        ba, bb = self._body[a], self._body[b]
+        hi = np.where(ba >= bb, a, b)
+        lo = np.minimum(ba, bb)
+        return np.where(np.arange(self.nq)[None, :] >= lo[:, None], C[hi], 0.0)

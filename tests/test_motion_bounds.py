@@ -77,7 +77,7 @@ def test_the_python_twin_gives_the_compiled_answer(robot, model):
     np.testing.assert_allclose(out, lm.profile(path), atol=1e-12)
     a, b = model._pair_idx
     rates = np.zeros((6, len(a)))
-    _pair_rates_py(out, path, lm.constant, a, b, rates)
+    _pair_rates_py(out, path, lm.constant, lm._body, lm.serial, a, b, rates)
     np.testing.assert_allclose(rates, lm.pair_rates(path, a, b), atol=1e-12)
 
 
@@ -206,9 +206,11 @@ def test_short_moves_near_contact_are_never_passed_when_a_dense_check_fails(robo
 
 
 def test_pair_rates_are_the_segment_levers_summed_over_the_joints_and_never_above_the_constant_bound(robot, model, rng):
-    """The compiled pair rates (``pair_rates``) are ``sum_j |dq_j| (R_j(a) + R_j(b))`` with the
-    bounds of ``segment_levers`` (numpy, written separately), and never above the constant levers'
-    ``|dq| . (C(a) + C(b))``: along polylines of random and of one-joint moves."""
+    """The compiled pair rates (``pair_rates``) are ``sum_j |dq_j| R_j(h)`` over the joints after
+    the lower of the pair's two bodies, ``h`` the shape on the higher body (an obstacle is on the
+    world: every joint of the arm shape), with the bounds of ``segment_levers`` (numpy, written
+    separately; the bodies read from Pinocchio's geometry objects), and never above the constant
+    levers' ``|dq| . (C(a) + C(b))``: along polylines of random and of one-joint moves."""
     lm = model.lever_model()
     a_idx, b_idx = model._pair_idx
     for trial in range(20):
@@ -221,11 +223,43 @@ def test_pair_rates_are_the_segment_levers_summed_over_the_joints_and_never_abov
         rates = lm.pair_rates(path, a_idx, b_idx)
         L = lm.segment_levers(path)
         adq = np.abs(np.diff(path, axis=0))
-        lev = (L * adq[:, None, :]).sum(axis=2)
-        expect = lev[:, a_idx] + np.where(b_idx >= 0, lev[:, np.maximum(b_idx, 0)], 0.0)
+        lev = L * adq[:, None, :]  # (S, shapes, joints)
+        objs = model.geom_model.geometryObjects
+        expect = np.zeros_like(rates)
+        for k, (a, b) in enumerate(zip(a_idx.tolist(), b_idx.tolist())):
+            ba, bb = objs[a].parentJoint, objs[b].parentJoint
+            hi, lo = (a, bb) if ba >= bb else (b, ba)
+            expect[:, k] = lev[:, hi, lo:].sum(axis=1)  # joint j + 1 > lo
         np.testing.assert_allclose(rates, expect, rtol=1e-12, atol=1e-15)
         C = lm.constant
         assert np.all(rates <= adq @ (C[a_idx] + C[b_idx]).T + 1e-12)
+
+
+def test_a_self_pair_moves_only_with_the_joints_between_its_bodies(robot, rng):
+    """The joints up to a self pair's lower body move both of its shapes rigidly: moving only them
+    leaves the pair's Coal distance unchanged (to GJK's micrometre), and its segment rate and its
+    whole-range lever bounds at those joints are 0; the joints between the bodies are not."""
+    cm = CollisionModel(robot)
+    objs = cm.geom_model.geometryObjects
+    lm = cm.lever_model()
+    L = cm.lever_bounds()
+    checked = 0
+    for k, p in enumerate(cm.pairs):
+        lo = min(objs[p.arm].parentJoint, objs[p.other].parentJoint)
+        hi = max(objs[p.arm].parentJoint, objs[p.other].parentJoint)
+        assert np.all(L[k, :lo] == 0.0) and np.all(L[k, lo:hi] > 0.0)
+        if lo == 0:
+            continue
+        for _ in range(5):
+            a = robot.random_q(rng)
+            b = robot.random_q(rng)
+            b[lo:] = a[lo:]  # only joints 1..lo move
+            rate = lm.pair_rates(np.array([a, b]), *cm._pair_idx)[0, k]
+            d = [cm.distance_values(a + t * (b - a))[k] for t in np.linspace(0.0, 1.0, 21)]
+            assert rate == 0.0
+            assert np.ptp(d) < 5e-6
+            checked += 1
+    assert checked >= 10
 
 
 @pytest.mark.parametrize("joint", [0, 1, 2, 3])
