@@ -22,32 +22,52 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .motion_bounds import LeverModel
+from .motion_bounds import GRAZE_COLUMNS, LeverModel, _graze_py
 from .robot import Robot
 from .scene import Scene
 
 
-def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q):
+#: a pair whose kept separating plane still holds at least this fraction of the slack it had when
+#: Coal gave it is certified on from that plane (no Coal query); below, Coal is asked again
+PLANE_REFRESH = 0.5
+
+
+def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
+             carry, nrm, graze, kin, pts, plane):
     """One stop of the advancement along a polyline: ``(seg, s, n)``.
 
     First the ``n`` pairs just computed at ``(seg, s)`` (indices ``idx[:n]``, signed distances
     ``dist[:n]``) are settled: one within its margin ends the walk (``n = -1``, the configuration
-    still in ``q``); each other is certified up to ``s + slack / rate``. Then the walk goes on to
-    the next configuration where some pair is due, writes it into ``q`` and the due pairs into
-    ``idx[:n]``; ``n = 0`` once the last segment is certified. ``lb`` (P,) is each pair's certified
-    slack at the start of segment ``seg`` (updated in place as segments are passed), ``due_at``
-    (P,) where each pair is certified to on the current segment, ``rates`` (S, P) each pair's rate
-    bound per segment, ``ds_min`` (S,) the smallest advance per segment (inf: a segment that does
-    not move), ``margins`` (P,) what each pair must keep, ``path`` (S + 1, nq) and ``dqs`` (S, nq)
-    the polyline and its steps. ``fresh``: ``seg`` starts now."""
+    still in ``q``); each other is certified up to ``s + slack / rate`` (first order), or further
+    where the second-order bound of the pair reaches further
+    (:func:`~alpha5_planner.motion_bounds._graze_py`, from Coal's contact normal ``nrm[:n]`` and
+    the pair's row of the grazing table ``graze``; the separating plane is kept in ``plane``).
+    Then the walk goes on to the next configuration where some pair is due; a due pair whose kept
+    plane still holds (:data:`PLANE_REFRESH`) is certified on from it here, without Coal; the
+    others are written into ``idx[:n]`` and the configuration into ``q``; ``n = 0`` once the last
+    segment is certified. ``lb`` (P,) is each pair's certified slack at the start of segment
+    ``seg`` (updated in place as segments are passed, from ``carry`` (P,): each pair's certified
+    slack at the current segment's end), ``due_at`` (P,) where each pair is certified to on the
+    current segment, ``rates`` (S, P) each pair's rate bound per segment, ``ds_min`` (S,) the
+    smallest advance per segment (inf: a segment that does not move), ``margins`` (P,) what each
+    pair must keep, ``path`` (S + 1, nq) and ``dqs`` (S, nq) the polyline and its steps, ``kin``
+    and ``pts`` the lever model's joint placements and extreme points. ``fresh``: ``seg`` starts
+    now."""
     if n:
         k = idx[:n]
         sl = dist[:n] - margins[k]
         if np.any(sl <= 0.0):
             return seg, s, -1
         r = rates[seg, k]
-        with np.errstate(divide="ignore"):
-            due_at[k] = np.where(r > 0, s + sl / np.where(r > 0, r, 1.0), np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(r > 0, sl / np.where(r > 0, r, 1.0), np.inf)
+        end = np.where(r > 0, sl - r * (1.0 - s), sl)
+        for i in np.flatnonzero((graze[k, 0] >= 0) & (r > 0)).tolist():
+            t2, e2, _ = _graze_py(q, dqs[seg], r[i], nrm[i], margins[k[i]], graze[k[i]], kin, pts, 1.0 - s, plane[k[i]], False)
+            t[i] = max(t[i], t2)
+            end[i] = max(end[i], e2)
+        due_at[k] = s + t
+        carry[k] = end
     S = rates.shape[0]
     while seg < S:
         if fresh:
@@ -57,29 +77,41 @@ def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, pa
             r = rates[seg]
             with np.errstate(divide="ignore"):
                 due_at[:] = np.where(r > 0, lb / np.where(r > 0, r, 1.0), np.inf)
+            carry[:] = np.where(r > 0, lb - r, lb)
             s = 0.0
             fresh = False
         nxt = float(due_at.min())
         if nxt > 1.0:
-            r = rates[seg]
-            with np.errstate(invalid="ignore"):
-                lb[:] = np.where(r > 0, r * (due_at - 1.0), lb)
+            lb[:] = carry
             seg += 1
             fresh = True
             continue
         s = min(1.0, max(nxt, s + ds_min[seg]))
-        due = np.flatnonzero(due_at <= s)
-        idx[: len(due)] = due
         q[:] = path[seg] + s * dqs[seg]
-        return seg, s, len(due)
+        m = 0
+        for k in np.flatnonzero(due_at <= s).tolist():
+            r = rates[seg, k]
+            if plane[k, 3] > 0.0 and r > 0.0:
+                t2, e2, g = _graze_py(q, dqs[seg], r, nrm[0], margins[k], graze[k], kin, pts, 1.0 - s, plane[k], True)
+                if t2 > 0.0 and g >= PLANE_REFRESH * plane[k, 3]:
+                    due_at[k] = s + t2
+                    carry[k] = max(e2, g - r * (1.0 - s))
+                    continue
+            idx[m] = k
+            m += 1
+        if m:
+            return seg, s, m
     return seg, s, 0
 
 
 try:  # the advancement's per-step bookkeeping as one compiled loop (numba, optional: ``[fast]``)
     from numba import njit
 
+    from .motion_bounds import _graze
+
     @njit(cache=True, nogil=True)
-    def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q):  # pragma: no cover - compiled
+    def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
+              carry, nrm, graze, kin, pts, plane):  # pragma: no cover - compiled
         """Compiled :func:`_scan_py` (same arguments, same result)."""
         S, P = rates.shape
         for i in range(n):
@@ -89,7 +121,21 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
         for i in range(n):
             k = idx[i]
             r = rates[seg, k]
-            due_at[k] = s + (dist[i] - margins[k]) / r if r > 0 else np.inf
+            sl = dist[i] - margins[k]
+            if r > 0:
+                t = sl / r
+                end = sl - r * (1.0 - s)
+                if graze[k, 0] >= 0:
+                    t2, e2, _ = _graze(q, dqs[seg], r, nrm[i], margins[k], graze[k], kin, pts, 1.0 - s, plane[k], False)
+                    if t2 > t:
+                        t = t2
+                    if e2 > end:
+                        end = e2
+                due_at[k] = s + t
+                carry[k] = end
+            else:
+                due_at[k] = np.inf
+                carry[k] = sl
         while seg < S:
             if fresh:
                 if not np.isfinite(ds_min[seg]):
@@ -97,7 +143,12 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
                     continue
                 for k in range(P):
                     r = rates[seg, k]
-                    due_at[k] = lb[k] / r if r > 0 else np.inf
+                    if r > 0:
+                        due_at[k] = lb[k] / r
+                        carry[k] = lb[k] - r
+                    else:
+                        due_at[k] = np.inf
+                        carry[k] = lb[k]
                 s = 0.0
                 fresh = False
             nxt = np.inf
@@ -106,21 +157,28 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
                     nxt = due_at[k]
             if nxt > 1.0:
                 for k in range(P):
-                    r = rates[seg, k]
-                    if r > 0:
-                        lb[k] = r * (due_at[k] - 1.0)
+                    lb[k] = carry[k]
                 seg += 1
                 fresh = True
                 continue
             s = min(1.0, max(nxt, s + ds_min[seg]))
+            for j in range(q.shape[0]):
+                q[j] = path[seg, j] + s * dqs[seg, j]
             m = 0
             for k in range(P):
                 if due_at[k] <= s:
+                    r = rates[seg, k]
+                    if plane[k, 3] > 0.0 and r > 0.0:
+                        t2, e2, g = _graze(q, dqs[seg], r, nrm[0], margins[k], graze[k], kin, pts, 1.0 - s, plane[k], True)
+                        if t2 > 0.0 and g >= PLANE_REFRESH * plane[k, 3]:
+                            due_at[k] = s + t2
+                            e1 = g - r * (1.0 - s)
+                            carry[k] = e2 if e2 > e1 else e1
+                            continue
                     idx[m] = k
                     m += 1
-            for j in range(q.shape[0]):
-                q[j] = path[seg, j] + s * dqs[seg, j]
-            return seg, s, m
+            if m:
+                return seg, s, m
         return seg, s, 0
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _scan = _scan_py
@@ -183,6 +241,10 @@ class CollisionModel:
             that has them is not computed); a margin above it is refused. If a left-out obstacle
             is moved to where the bound no longer holds, the next query raises ``RuntimeError``
             (build without culling for scenes whose obstacles move around).
+        second_order: certify arm-obstacle pairs along a path also with the second-order
+            (grazing) bound of :func:`~alpha5_planner.motion_bounds._graze_py`, which lets a pair
+            that slides past an obstacle at a small clearance be computed far less often; False:
+            the first-order bound alone (the same verdicts, more distance queries).
     """
 
     def __init__(
@@ -194,6 +256,7 @@ class CollisionModel:
         arm_geometry: pin.GeometryModel | None = None,
         self_margin_cap: float | None = None,
         cull_beyond: float | None = None,
+        second_order: bool = True,
     ):
         self.robot = robot
         self.model = robot.model
@@ -249,6 +312,8 @@ class CollisionModel:
         self._swap = np.array([isinstance(objs[p.other].geometry, coal.OcTree) for p in pairs], dtype=bool)
         self._levers = None
         self._lever_model = None
+        self._graze = None
+        self.second_order = bool(second_order)
         self._pair_idx = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._scene_version = self.scene.version
@@ -329,6 +394,21 @@ class CollisionModel:
             self._pair_idx = (np.array([p.arm for p in self.pairs], dtype=np.int64).reshape(-1),
                               np.array([p.other for p in self.pairs], dtype=np.int64).reshape(-1))
         return self._lever_model
+
+    def _graze_table(self) -> tuple[np.ndarray, list]:
+        """The second-order bound's table of this model's pairs (``LeverModel.graze_rows``: every
+        arm-obstacle pair with a convex primitive obstacle, and every self pair; octrees and
+        meshes get none), and which pairs have one, rebuilt when the obstacles move."""
+        self.sync()
+        key = self._scene_version
+        if self._graze is None or self._graze[0] != key:
+            objs = self.geom_model.geometryObjects
+            others = [None if (self._swap[k] or not self.second_order)
+                      else (p.other if p.kind == "self" else (objs[p.other].geometry, objs[p.other].placement))
+                      for k, p in enumerate(self.pairs)]
+            rows = self.lever_model().graze_rows([p.arm for p in self.pairs], others).reshape(len(self.pairs), GRAZE_COLUMNS)
+            self._graze = (key, rows, (rows[:, 0] >= 0).tolist())
+        return self._graze[1], self._graze[2]
 
     def lever_bounds(self) -> np.ndarray:
         """(P, nq) Lipschitz constants of the pair distances over the whole joint range [m/rad].
@@ -541,17 +621,25 @@ class CollisionModel:
             ds_min = np.where(travel > 0, min_step / np.where(travel > 0, travel, 1.0), np.inf)
         due_at = np.empty(P)
         dist = np.empty(P)
+        carry = np.empty(P)
+        nrm = np.zeros((P, 3))
+        plane = np.zeros((P, 4))  # each pair's separating plane (lower body's frame) and its slack then
+        graze, grazed = self._graze_table()
+        kin, pts = levers.kin, levers._pts
         q = np.empty(path.shape[1])
         seg, s, fresh, n = 0, 0.0, True, 0
         while True:
-            seg, s, n = scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q)
+            seg, s, n = scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
+                             carry, nrm, graze, kin, pts, plane)
             if n <= 0:
                 break
             fresh = False
             update(model, data, gm, gd, q)
             for i, k in enumerate(idx[:n].tolist()):
-                compute(gm, gd, k)
-                dist[i] = results[k].min_distance
+                res = compute(gm, gd, k)
+                dist[i] = res.min_distance
+                if grazed[k]:  # the contact normal, for the second-order bound
+                    nrm[i] = res.normal
         if n < 0:
             return False, q.copy()
         return True, None

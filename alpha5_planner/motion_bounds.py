@@ -123,14 +123,161 @@ def _pair_rates_py(D, path, C, body, serial, pair_a, pair_b, rates):
     return rates
 
 
+#: pair kinds of the second-order (grazing) bound, :func:`_graze_py`; -1: none (meshes,
+#: octrees, shapes of unknown extent): the first-order bound alone. ``GRAZE_SELF``: a self pair,
+#: bounded in the frame of the lower of its two bodies, where the shape on it stands still
+GRAZE_NONE, GRAZE_SPHERE, GRAZE_BOX, GRAZE_CAPSULE, GRAZE_CYLINDER, GRAZE_HALFSPACE, GRAZE_SELF = -1, 0, 1, 2, 3, 4, 5
+#: columns of a row of the grazing table (one row per pair): 0 kind; 1-3 the obstacle's centre
+#: (a half-space: its world normal; a self pair: column 1 the sign that turns Coal's normal into
+#: lower-to-higher); 4-12 its rotation (row-major; a self pair: column 4 the lower shape's
+#: radius); 13-15 its sizes (a sphere's radius; a box's half sides; a capsule's or cylinder's
+#: radius and half length; a half-space's offset; a self pair: the lower shape's first and last
+#: extreme point and its body); 16-19 the moving shape's first and last extreme point
+#: (``LeverModel`` order), its body and its radius
+GRAZE_COLUMNS = 20
+
+
+def _graze_py(q, dq, rate, nrm, margin, row, kin, pts, tau_end, plane, refresh):
+    """The second-order bound of one pair along one straight piece of a path, from ``q``.
+
+    For any unit vector ``n`` and convex shapes ``A`` (moving) and ``B``, their distance is at
+    least ``min over A's extreme points e of (n . e - radius_A) - h_B(n)``, ``h_B`` B's support
+    function (exact, from its primitive): A's distance from the half-space ``n . y <= h_B(n)``
+    that holds ``B``. For an obstacle everything is in the world; for a self pair in the frame of
+    the lower body, where its shape ``B`` stands still and only the joints after it move ``A``.
+    ``n`` is Coal's contact normal (``nrm``, turned to point from B to A), so the bound is tight
+    where Coal computed it; kept in ``plane[:3]`` (in the lower body's frame), the same plane is a
+    valid bound anywhere (``refresh``: from ``plane``, with no Coal query), only looser as the arm
+    moves on. Its validity does not depend on Coal's accuracy. Along the piece each extreme
+    point's height ``g(t)`` above the plane, less the margin, is at least
+    ``g(0) + g'(0) t - a t^2``: ``g'(0) = n . v`` (the point's velocity from forward kinematics,
+    the joints after the lower body) and ``a = (sum_j |dq_j|) * rate`` over the same joints (a
+    point's acceleration along a straight joint segment is at most
+    ``2 (sum_j |dq_j|) (sum_j |dq_j| R_j)``, ``R_j`` its distance from axis ``j``; ``rate`` bounds
+    the second sum). A pair sliding past at a constant clearance is so certified for
+    ``sqrt(g / a)`` of the piece instead of the first order's ``g / rate``.
+
+    Returns ``(t, end, g)``: certified for ``t`` more of the piece parameter, a lower bound of the
+    pair's slack at the piece's end (``tau_end`` ahead; ``-inf`` if not certified that far), and
+    the plane's slack here (the smallest ``g(0)``; ``plane[3]`` keeps it when Coal's normal is
+    taken). ``(0, -inf, -inf)`` when the bound gives nothing (no kind, a point already within the
+    margin of the plane, no motion)."""
+    kind = int(row[0])
+    first, last, body = int(row[16]), int(row[17]), int(row[18])
+    lo = int(row[15]) if kind == 5 else 0
+    if kind < 0 or last <= first or rate <= 0.0 or body <= lo:
+        return 0.0, -np.inf, -np.inf
+    adq1 = 0.0
+    for j in range(lo, dq.shape[0]):
+        adq1 += abs(dq[j])
+    if adq1 <= 0.0:
+        return 0.0, -np.inf, -np.inf
+    # forward kinematics up to the moving shape's body (every joint revolute about its z, serial)
+    R = np.zeros((body + 1, 3, 3))
+    p = np.zeros((body + 1, 3))
+    for r in range(3):
+        R[0, r, r] = 1.0
+    for i in range(1, body + 1):
+        c, sn = np.cos(q[i - 1]), np.sin(q[i - 1])
+        for r in range(3):
+            x = R[i - 1, r, 0] * kin[i, 0] + R[i - 1, r, 1] * kin[i, 3] + R[i - 1, r, 2] * kin[i, 6]
+            y = R[i - 1, r, 0] * kin[i, 1] + R[i - 1, r, 1] * kin[i, 4] + R[i - 1, r, 2] * kin[i, 7]
+            R[i, r, 2] = R[i - 1, r, 0] * kin[i, 2] + R[i - 1, r, 1] * kin[i, 5] + R[i - 1, r, 2] * kin[i, 8]
+            R[i, r, 0] = c * x + sn * y
+            R[i, r, 1] = -sn * x + c * y
+            p[i, r] = R[i - 1, r, 0] * kin[i, 9] + R[i - 1, r, 1] * kin[i, 10] + R[i - 1, r, 2] * kin[i, 11] + p[i - 1, r]
+    # the unit direction (B to A), in the world
+    if kind == 4:
+        n0, n1, n2 = row[1], row[2], row[3]
+    elif refresh:
+        n0 = R[lo, 0, 0] * plane[0] + R[lo, 0, 1] * plane[1] + R[lo, 0, 2] * plane[2]
+        n1 = R[lo, 1, 0] * plane[0] + R[lo, 1, 1] * plane[1] + R[lo, 1, 2] * plane[2]
+        n2 = R[lo, 2, 0] * plane[0] + R[lo, 2, 1] * plane[1] + R[lo, 2, 2] * plane[2]
+    else:
+        sg = row[1] if kind == 5 else -1.0
+        n0, n1, n2 = sg * nrm[0], sg * nrm[1], sg * nrm[2]
+        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        if nn < 0.5:
+            plane[3] = 0.0
+            return 0.0, -np.inf, -np.inf
+        n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
+        for r in range(3):  # kept in the lower body's frame: R[lo]^T n
+            plane[r] = R[lo, 0, r] * n0 + R[lo, 1, r] * n1 + R[lo, 2, r] * n2
+    # B's support along n
+    if kind == 4:
+        hb = row[13]
+    elif kind == 5:  # the lower shape's extreme points, placed by the same kinematics
+        hb = -np.inf
+        for k in range(int(row[13]), int(row[14])):
+            h = 0.0
+            for r in range(3):
+                w = R[lo, r, 0] * pts[k, 0] + R[lo, r, 1] * pts[k, 1] + R[lo, r, 2] * pts[k, 2] + p[lo, r]
+                h += (n0 if r == 0 else (n1 if r == 1 else n2)) * w
+            if h > hb:
+                hb = h
+        hb += row[4]
+    else:
+        hb = n0 * row[1] + n1 * row[2] + n2 * row[3]
+        if kind == 0:
+            hb += row[13]
+        elif kind == 1:
+            for i in range(3):
+                c = n0 * row[4 + i] + n1 * row[7 + i] + n2 * row[10 + i]  # n . column i of R
+                hb += row[13 + i] * abs(c)
+        else:
+            c = n0 * row[6] + n1 * row[9] + n2 * row[12]  # n . the axis (column 2 of R)
+            hb += row[14] * abs(c)
+            if kind == 2:
+                hb += row[13]
+            else:
+                hb += row[13] * np.sqrt(max(0.0, 1.0 - c * c))
+    a = adq1 * rate
+    t = np.inf
+    end = np.inf
+    gmin = np.inf
+    for k in range(first, last):
+        w0 = R[body, 0, 0] * pts[k, 0] + R[body, 0, 1] * pts[k, 1] + R[body, 0, 2] * pts[k, 2] + p[body, 0]
+        w1 = R[body, 1, 0] * pts[k, 0] + R[body, 1, 1] * pts[k, 1] + R[body, 1, 2] * pts[k, 2] + p[body, 1]
+        w2 = R[body, 2, 0] * pts[k, 0] + R[body, 2, 1] * pts[k, 1] + R[body, 2, 2] * pts[k, 2] + p[body, 2]
+        g0 = n0 * w0 + n1 * w1 + n2 * w2 - row[19] - hb - margin - 1e-9
+        if g0 < gmin:
+            gmin = g0
+        v0 = 0.0
+        v1 = 0.0
+        v2 = 0.0
+        for j in range(lo + 1, body + 1):  # dq_j z_j x (w - o_j), the joints after the lower body
+            e0, e1, e2 = w0 - p[j, 0], w1 - p[j, 1], w2 - p[j, 2]
+            z0, z1, z2 = R[j, 0, 2], R[j, 1, 2], R[j, 2, 2]
+            v0 += dq[j - 1] * (z1 * e2 - z2 * e1)
+            v1 += dq[j - 1] * (z2 * e0 - z0 * e2)
+            v2 += dq[j - 1] * (z0 * e1 - z1 * e0)
+        g1 = n0 * v0 + n1 * v1 + n2 * v2
+        disc = g1 * g1 + 4.0 * a * g0
+        tk = (g1 + np.sqrt(disc)) / (2.0 * a) if (g0 > 0.0 and disc > 0.0) else 0.0
+        if tk < t:
+            t = tk
+        ek = g0 + g1 * tau_end - a * tau_end * tau_end
+        if ek < end:
+            end = ek
+    if not refresh:
+        plane[3] = gmin if gmin > 0.0 else 0.0
+    if gmin <= 0.0:
+        return 0.0, -np.inf, gmin
+    if t < tau_end or end <= 0.0:
+        end = -np.inf
+    return t, end, gmin
+
+
 try:
     from numba import njit
 
     _axis_profile = njit(cache=True, nogil=True)(_axis_profile_py)
     _pair_rates = njit(cache=True, nogil=True)(_pair_rates_py)
+    _graze = njit(cache=True, nogil=True)(_graze_py)
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _axis_profile = _axis_profile_py
     _pair_rates = _pair_rates_py
+    _graze = _graze_py
 
 
 def _extreme_points(shape):
@@ -190,6 +337,11 @@ class LeverModel:
         self._pt_shape = np.array(pt_shape, dtype=np.int64)
         self._known = known
         self.constant = self._constant(model)
+        #: joint placements as rows (rotation row-major, translation) for :func:`_graze_py`
+        self.kin = np.hstack([self._jR.reshape(nj, 9), self._jp])
+        first = np.searchsorted(self._pt_shape, np.arange(n_shapes), side="left")
+        last = np.searchsorted(self._pt_shape, np.arange(n_shapes), side="right")
+        self._pt_range = np.stack([first, last], axis=1).astype(float)  # shapes' points are contiguous
 
     def _constant(self, model: pin.Model) -> np.ndarray:
         """(n_shapes, nq) bounds over the whole joint range [m] (see the module)."""
@@ -258,6 +410,54 @@ class LeverModel:
         _pair_rates(D, path, self.constant, self._body, self.serial, np.asarray(pair_a, dtype=np.int64),
                     np.asarray(pair_b, dtype=np.int64), rates)
         return rates
+
+    def graze_rows(self, shapes, others) -> np.ndarray:
+        """(P, GRAZE_COLUMNS) the grazing table of the pairs of arm shape ``shapes[k]`` and
+        ``others[k]``: an obstacle (its Coal shape and world ``pin.SE3``), another arm shape (an
+        int: a self pair; ``sign`` of Coal's normal taken from the pair's order, first = the lower
+        geometry index), or None (no second-order bound for that pair). Only on an exact serial
+        chain; other shapes or chains get kind -1."""
+        out = np.zeros((len(shapes), GRAZE_COLUMNS))
+        out[:, 0] = GRAZE_NONE
+        if not (self.exact and self.serial):
+            return out
+        for k, (g, ob) in enumerate(zip(shapes, others)):
+            if ob is None:
+                continue
+            row = out[k]
+            if isinstance(ob, (int, np.integer)):  # a self pair: the moving shape is the one on the higher body
+                h = int(ob)
+                if not (self._known[g] and self._known[h]) or self._body[g] == self._body[h]:
+                    continue
+                # Coal's normal points from the pair's first shape (the lower index) to its second
+                mov, low = (g, h) if self._body[g] > self._body[h] else (h, g)
+                first_is_low = min(g, h) == low
+                row[0], row[1], row[4] = GRAZE_SELF, (1.0 if first_is_low else -1.0), self._radius[low]
+                row[13:15], row[15] = self._pt_range[low], self._body[low]
+                row[16:18], row[18], row[19] = self._pt_range[mov], self._body[mov], self._radius[mov]
+                continue
+            if not self._known[g] or self._body[g] == 0:
+                continue
+            geom, M = ob
+            R, c = np.asarray(M.rotation, dtype=float), np.asarray(M.translation, dtype=float)
+            row[1:4], row[4:13] = c, R.reshape(9)
+            if isinstance(geom, coal.Sphere):
+                row[0], row[13] = GRAZE_SPHERE, geom.radius
+            elif isinstance(geom, coal.Box):
+                row[0], row[13:16] = GRAZE_BOX, np.asarray(geom.halfSide, dtype=float)
+            elif isinstance(geom, (coal.Capsule, coal.Cylinder)):
+                row[0] = GRAZE_CAPSULE if isinstance(geom, coal.Capsule) else GRAZE_CYLINDER
+                row[13], row[14] = geom.radius, geom.halfLength
+            elif isinstance(geom, coal.Halfspace):
+                nl = np.asarray(geom.n, dtype=float)
+                nl = nl / np.linalg.norm(nl)
+                nw = R @ nl
+                row[0], row[1:4], row[13] = GRAZE_HALFSPACE, nw, float(geom.d) + float(nw @ c)
+            else:
+                continue
+            row[16:18] = self._pt_range[g]
+            row[18], row[19] = self._body[g], self._radius[g]
+        return out
 
     def pair_constant(self, pair_a: np.ndarray, pair_b: np.ndarray) -> np.ndarray:
         """(P, nq) the pairs' lever bounds over the whole joint range [m/rad], per joint: the

@@ -72,7 +72,7 @@ def _ball_model(robot, pins):
     for i, (where, r) in enumerate(pins):
         pos = centre(where) if np.isscalar(where) else np.asarray(where, float)
         obs.append(Obstacle.sphere(f"pin{i}", pos, r))
-    cm = CollisionModel(robot, Scene(obs), arm_geometry=_ball_arm(robot))
+    cm = CollisionModel(robot, Scene(obs), arm_geometry=_ball_arm(robot), second_order=False)  # the first-order walk
     assert len(cm.pairs) == len(pins)
     np.testing.assert_allclose(cm.lever_bounds(), [[LEVER, 0, 0, 0]] * len(pins), rtol=1e-12)  # the setup
     return cm, [(np.asarray(o.position, float), o.geometry.radius) for o in obs]
@@ -451,26 +451,30 @@ def test_the_twins_settle_and_walk_the_exact_cases_alike():
     - a floor step past the segment's end stops at 1.0 and computes every pair due by then;
     - a computed pair exactly at its margin ends the walk (n = -1)."""
     from alpha5_planner.collision import _scan, _scan_py
+    from alpha5_planner.motion_bounds import GRAZE_COLUMNS
 
     path = np.array([[0.0], [1.0], [3.0]])
     dqs = np.diff(path, axis=0)
     rates = np.array([[0.01, 0.0], [0.02, 0.0]])
     ds_min = np.array([0.1, 0.1])
     margins = np.array([0.002, 0.002])
+    # no second-order bound (grazing kind -1): the first-order walk
+    extra = (np.zeros((2, 3)), np.full((2, GRAZE_COLUMNS), -1.0), np.zeros((2, 12)), np.zeros((0, 3)), np.zeros((2, 4)))
     for f in (_scan, _scan_py):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             lb, due, idx, dist, q = np.array([0.01, 0.05]), np.empty(2), np.empty(2, np.int64), np.empty(2), np.empty(1)
-            assert f(lb, due, rates, ds_min, 0, 0.0, True, idx, 0, dist, margins, path, dqs, q) == (0, 1.0, 1)
+            carry = np.empty(2)
+            assert f(lb, due, rates, ds_min, 0, 0.0, True, idx, 0, dist, margins, path, dqs, q, carry, *extra) == (0, 1.0, 1)
             assert idx[0] == 0 and due[0] == 1.0 and due[1] == np.inf and q[0] == 1.0
             dist[0] = 0.002 + 0.005
-            assert f(lb, due, rates, ds_min, 0, 1.0, False, idx, 1, dist, margins, path, dqs, q) == (1, 0.25, 1)
+            assert f(lb, due, rates, ds_min, 0, 1.0, False, idx, 1, dist, margins, path, dqs, q, carry, *extra) == (1, 0.25, 1)
             assert due[0] == 0.25 and lb[0] == pytest.approx(0.005, rel=1e-12) and lb[1] == 0.05 and q[0] == 1.5
             due[:] = [0.97, 0.99]
-            assert f(lb, due, rates, ds_min, 0, 0.95, False, idx, 0, dist, margins, path, dqs, q) == (0, 1.0, 2)
+            assert f(lb, due, rates, ds_min, 0, 0.95, False, idx, 0, dist, margins, path, dqs, q, carry, *extra) == (0, 1.0, 2)
             assert sorted(idx[:2]) == [0, 1] and q[0] == 1.0
             dist[:2] = [0.01, 0.002]
-            assert f(lb, due, rates, ds_min, 0, 1.0, False, idx, 2, dist, margins, path, dqs, q)[2] == -1
+            assert f(lb, due, rates, ds_min, 0, 1.0, False, idx, 2, dist, margins, path, dqs, q, carry, *extra)[2] == -1
 
 
 # -- inputs -------------------------------------------------------------------------------------

@@ -150,6 +150,7 @@ def test_scan_compiled_matches_numpy(rng):
     across segments, also over segments that do not move (skipped) and pairs that do not move
     (rate 0), and the same verdict when a computed pair is within its margin."""
     from alpha5_planner.collision import _scan, _scan_py
+    from alpha5_planner.motion_bounds import GRAZE_COLUMNS
 
     for trial in range(40):
         S, P = int(rng.integers(1, 8)), int(rng.integers(1, 30))
@@ -165,11 +166,14 @@ def test_scan_compiled_matches_numpy(rng):
         qs = [np.empty(4), np.empty(4)]
         state = [(0, 0.0, True, 0), (0, 0.0, True, 0)]
         dist = np.empty(P)
+        carries = [np.empty(P), np.empty(P)]
+        # no second-order bound here (every pair's grazing kind -1): the first-order walk
+        nograze = (np.zeros((P, 3)), np.full((P, GRAZE_COLUMNS), -1.0), np.zeros((5, 12)), np.zeros((0, 3)), np.zeros((P, 4)))
         for step in range(200):
             out = []
             for j, f in enumerate((_scan, _scan_py)):
                 seg, s, fresh, n = state[j]
-                out.append(f(lbs[j], dues[j], rates, ds_min, seg, s, fresh, idxs[j], n, dist, margins, path, dqs, qs[j]))
+                out.append(f(lbs[j], dues[j], rates, ds_min, seg, s, fresh, idxs[j], n, dist, margins, path, dqs, qs[j], carries[j], *nograze))
             (g1, s1, n1), (g2, s2, n2) = out
             assert (g1, n1) == (g2, n2) and s1 == pytest.approx(s2, abs=1e-12)
             np.testing.assert_allclose(lbs[0], lbs[1], rtol=1e-12, atol=1e-15)

@@ -287,7 +287,7 @@ def _cached_scene(scene, margin: float, only: tuple):
 
 
 def bridge(collision, q_a, q_b, time_limit: float, rng, *, margin: float = 0.003, certify_margin: float = 0.001,
-           step: float = 0.02, shortcut: bool = True, tries: int = 1, good_enough: float = 1.3,
+           step: float = 0.05, shortcut: bool = True, tries: int = 1, good_enough: float = 1.3,
            connection: float = 1.0, shortcut_iterations: int = 30):
     """A path ``q_a -> q_b`` from roboplan's C++ RRT-Connect on the project-equivalent model of
     ``collision.scene`` (margin ``margin`` [m]), **certified by the project's own check** before it
