@@ -352,3 +352,172 @@ def test_a_chain_with_other_joint_axes_falls_back_to_the_origin_bounds(rng):
             o, z = data.oMi[j].translation, data.oMi[j].rotation @ axes[j]
             far = max(np.linalg.norm(np.cross(data.oMi[j2].act(p) - o, z)) for p in pts) + cap.radius
             assert far <= lm.constant[0, j - 1] + 1e-12
+
+
+# -- the second-order (grazing) bound ---------------------------------------------------------
+
+
+def _grazing_model(robot):
+    """The arm (with its self pairs) in the clutter scene plus the tank's floor and walls and a
+    capsule: every kind of the grazing table (sphere, box, cylinder, capsule, half-space, self)."""
+    from alpha5_planner.motion_bounds import GRAZE_CAPSULE, GRAZE_HALFSPACE, GRAZE_SELF
+
+    obs = list(load_scene("clutter")) + list(load_scene("tank_corner"))
+    obs.append(Obstacle.capsule("bar", [0.15, -0.25, 0.1], 0.02, 0.3, rpy=[0.3, 1.2, 0.0]))
+    cm = CollisionModel(robot, Scene(obs))
+    rows, grazed = cm._graze_table()
+    kinds = set(rows[:, 0].astype(int).tolist())
+    assert {0, 1, GRAZE_CAPSULE, 3, GRAZE_HALFSPACE, GRAZE_SELF} <= kinds
+    objs = cm.geom_model.geometryObjects
+    moving = [p.kind == "self" or objs[p.arm].parentJoint > 0 for p in cm.pairs]
+    assert grazed == moving  # none only for a shape fixed to the base against an obstacle (both still)
+    return cm, rows
+
+
+def _normal(cm, q, k):
+    pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
+    r = cm.geom_data.distanceResults[k]
+    return float(r.min_distance), np.array(r.normal)
+
+
+def test_the_grazing_bound_never_promises_more_than_coal_measures(robot):
+    """For every kind of pair, from random configurations along random straight pieces: where the
+    second-order bound says a pair keeps its margin (``t`` of the piece), Coal's distance keeps it
+    at every one of 60 samples; its slack at the piece's end is at least the bound's ``end``; the
+    plane's slack ``g`` is no more than Coal's; and the same holds for the kept plane reused from
+    a later configuration (``refresh``), with no new normal."""
+    from alpha5_planner.motion_bounds import _graze_py
+
+    cm, rows = _grazing_model(robot)
+    lm = cm.lever_model()
+    a_idx, b_idx = cm._pair_idx
+    margin = 0.003
+    rng = np.random.default_rng(11)
+    used = {int(k): 0 for k in set(rows[:, 0].astype(int).tolist()) - {-1}}
+    tested = 0
+    while tested < 400:
+        q = robot.random_q(rng)
+        dq = rng.normal(0.0, 0.25, 4)
+        q1 = np.clip(q + dq, robot.q_min, robot.q_max)
+        dq = q1 - q
+        d_all = cm.distance_values(q)
+        rates = lm.pair_rates(np.array([q, q1]), a_idx, b_idx)[0]
+        for k in np.flatnonzero((d_all > margin) & (d_all < margin + 0.06)).tolist():
+            d, nrm = _normal(cm, q, k)
+            plane = np.zeros(4)
+            t, end, g = _graze_py(q, dq, rates[k], nrm, margin, rows[k], lm.kin, lm._pts, 1.0, plane, False)
+            assert g <= d - margin + 1e-6
+            if t <= 0:
+                continue
+            s = np.linspace(0.0, min(t, 1.0), 60)
+            slack = np.array([cm.distance_values(q + x * dq)[k] for x in s]) - margin
+            assert slack.min() > -2e-6, (rows[k, 0], k, t)
+            if np.isfinite(end):
+                assert slack[-1] >= end - 2e-6 and t >= 1.0
+            # the kept plane, reused half way along (no new normal)
+            x = min(t, 1.0) / 2
+            q2 = q + x * dq
+            t2, end2, g2 = _graze_py(q2, dq, rates[k], np.zeros(3), margin, rows[k], lm.kin, lm._pts, 1.0 - x, plane, True)
+            assert g2 <= cm.distance_values(q2)[k] - margin + 1e-6
+            if t2 > 0:
+                s2 = np.linspace(0.0, min(t2, 1.0 - x), 30)
+                slack2 = np.array([cm.distance_values(q2 + y * dq)[k] for y in s2]) - margin
+                assert slack2.min() > -2e-6
+            used[int(rows[k, 0])] += 1
+            tested += 1
+    assert min(used.values()) >= 5, used  # every kind was tried
+
+
+def test_the_grazing_bound_reaches_far_where_the_first_order_bound_does_not(robot):
+    """The arm swinging its base round at a constant height, 5 mm above the floor past its
+    margin: the first-order bound certifies ``slack / rate`` of the piece; the second order, whose
+    plane is the floor itself (the height does not change), certifies ``sqrt(slack / a)``, over five
+    times further here, and the whole swing is certified with a handful of Coal queries."""
+    from alpha5_planner.motion_bounds import _graze_py
+
+    def nearest_moving(cm, q):
+        objs = cm.geom_model.geometryObjects
+        moving = np.array([p.kind == "obstacle" and objs[p.arm].parentJoint > 0 for p in cm.pairs])
+        d = cm.distance_values(q)
+        return d, int(np.argmin(np.where(moving, d, np.inf)))
+
+    # a configuration whose nearest shape to the floor is far from the base axis (>= 0.15 m)
+    rng = np.random.default_rng(2)
+    cm0 = CollisionModel(robot, Scene([Obstacle.halfspace("floor", [0, 0, 1], -1.0)]))
+    for _ in range(500):
+        q = robot.random_q(rng)
+        d, k = nearest_moving(cm0, q)
+        dq = np.array([0.5, 0.0, 0.0, 0.0])
+        if cm0.lever_model().pair_rates(np.array([q, q + dq]), *cm0._pair_idx)[0, k] > 0.5 * 0.15:
+            break
+    d, k = nearest_moving(CollisionModel(robot, Scene([Obstacle.halfspace("floor", [0, 0, 1], 0.0)])), q)
+    # the floor 5 mm + the margin below the nearest moving shape
+    cm = CollisionModel(robot, Scene([Obstacle.halfspace("floor", [0, 0, 1], -(0.008 - d[k]))]))
+    lm = cm.lever_model()
+    rows, _ = cm._graze_table()
+    d, k = nearest_moving(cm, q)
+    assert d[k] == pytest.approx(0.008, abs=1e-6)
+    q1 = q + np.array([0.5, 0.0, 0.0, 0.0])
+    rate = lm.pair_rates(np.array([q, q1]), *cm._pair_idx)[0, k]
+    t, end, g = _graze_py(q, q1 - q, rate, _normal(cm, q, k)[1], 0.003, rows[k], lm.kin, lm._pts, 1.0, np.zeros(4), False)
+    first = (d[k] - 0.003) / rate
+    assert t > 5 * first and first < 0.2  # sqrt(rate / (slack |dq|_1)) = 8.7 times here
+    calls = []
+    real = cm._compute_pair
+    cm._compute_pair = lambda gm, gd, j: (calls.append(j), real(gm, gd, j))[1]
+    assert cm.segment_clear(q, q1, margin=0.003)[0]
+    assert calls.count(k) <= 3
+
+
+def test_the_compiled_grazing_bound_is_its_python_twin(robot):
+    from alpha5_planner.motion_bounds import _graze, _graze_py
+
+    assert hasattr(_graze, "py_func")
+    cm, rows = _grazing_model(robot)
+    lm = cm.lever_model()
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        k = int(rng.integers(len(cm.pairs)))
+        q = robot.random_q(rng)
+        dq = rng.normal(0.0, 0.3, 4)
+        nrm = rng.normal(size=3)
+        args = (q, dq, float(rng.uniform(0.01, 0.5)), nrm, 0.003, rows[k], lm.kin, lm._pts, float(rng.uniform(0, 1)))
+        p1, p2 = rng.normal(size=4), None
+        p1[3] = abs(p1[3])
+        p2 = p1.copy()
+        for refresh in (False, True):
+            a = _graze(*args, p1, refresh)
+            b = _graze_py(*args, p2, refresh)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(p1, p2, rtol=1e-12, atol=1e-15)
+
+
+def test_second_order_certificates_give_the_first_order_verdicts_with_fewer_queries(robot):
+    """The same 150 random edges in clutter and against the tank walls, checked with and without
+    the second-order bound: the same verdicts (and, where a first-order check finds a violation,
+    the second-order one finds one too), with fewer Coal queries in all."""
+    cm2, _ = _grazing_model(robot)
+    obs = list(cm2.scene)
+    cm1 = CollisionModel(robot, Scene(obs), second_order=False)
+    counts = [0, 0]
+    for j, cm in enumerate((cm1, cm2)):
+        real = cm._compute_pair
+
+        def counted(gm, gd, k, real=real, j=j):
+            counts[j] += 1
+            return real(gm, gd, k)
+
+        cm._compute_pair = counted
+    rng = np.random.default_rng(5)
+    n = ok = 0
+    while n < 150:
+        a = robot.random_q(rng)
+        b = np.clip(a + rng.normal(0.0, 0.5, 4), robot.q_min, robot.q_max)
+        if not (cm1.is_valid(a, 0.003) and cm1.is_valid(b, 0.003)):
+            continue
+        v1, v2 = cm1.segment_clear(a, b, 0.003)[0], cm2.segment_clear(a, b, 0.003)[0]
+        assert v1 == v2
+        n += 1
+        ok += v1
+    assert 20 <= ok <= 140
+    assert counts[1] < 0.8 * counts[0], counts
