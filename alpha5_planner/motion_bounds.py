@@ -336,6 +336,7 @@ class LeverModel:
         self._pt_body = np.array(pt_body, dtype=np.int64)
         self._pt_shape = np.array(pt_shape, dtype=np.int64)
         self._known = known
+        self._all_known = bool(known.all())
         self.constant = self._constant(model)
         #: joint placements as rows (rotation row-major, translation) for :func:`_graze_py`
         self.kin = np.hstack([self._jR.reshape(nj, 9), self._jp])
@@ -375,13 +376,14 @@ class LeverModel:
     def profile(self, path) -> np.ndarray:
         """(V, n_shapes, nq) each shape's exact distance from each joint's axis at each vertex [m]."""
         path = np.ascontiguousarray(path, dtype=float)
-        out = np.zeros((len(path), self.n_shapes, self.nq))
+        out = np.empty((len(path), self.n_shapes, self.nq))
         if not self.exact:
             out[:] = self.constant
             return out
         _axis_profile(path, self._jR, self._jp, self._parents, self._pts, self._pt_body, self._pt_shape,
-                      self._radius, self._body, out)
-        out[:, ~self._known, :] = self.constant[~self._known]
+                      self._radius, self._body, out)  # sets every entry
+        if not self._all_known:
+            out[:, ~self._known, :] = self.constant[~self._known]
         return out
 
     def segment_levers(self, path) -> np.ndarray:

@@ -116,3 +116,39 @@ def test_the_descent_steps_onto_the_goal_once_it_is_in_certified_sight(robot):
         or jump.iterations == 10  # it jumped at the first check that could see the goal
     with pytest.raises(ValueError, match="goal_check_every"):
         PFOptions(goal_check_every=-1)
+
+
+def test_a_descent_that_stops_getting_nearer_the_goal_is_stuck_sooner(robot):
+    """A clutter query whose descent slides along the obstacles (U still falling, the goal no
+    nearer) without reaching the goal: with ``approach_window = 15`` it is declared stuck at the
+    first iteration where its closest approach improved by no more than 0.03 rad over the last 15
+    (recomputed here from its path), on the same path as the plain descent up to there; a query the
+    descent reaches ends the same with the monitor as without it. Bad settings are refused."""
+    from alpha5_planner.planners.pf import PFOptions, descent_settings
+    from alpha5_planner.fields.potential import pf_field
+    from alpha5_planner.benchmark.queries import load_queries, load_scene
+
+    queries = {q.id: q for q in load_queries()}
+    for qid, reaches in (("clutter-000", False), ("free-049", True)):
+        q = queries[qid]
+        scene = load_scene(q.scene)
+        cm = CollisionModel(robot, scene)
+        runs = {}
+        for window in (0, 15):
+            o = PFOptions(approach_window=window, alpha_max=0.1, alpha0=0.1)
+            field = pf_field(robot, scene, q.goal, o)
+            runs[window] = descend(field, q.start, q.goal, robot.q_min, robot.q_max, descent_settings(o),
+                                   np.random.default_rng(0), segment_checker=cm)
+        plain, watched = runs[0], runs[15]
+        if reaches:
+            assert plain.status == watched.status == "success"
+            np.testing.assert_array_equal(plain.path, watched.path)
+            continue
+        assert watched.status == "local minimum" and watched.iterations < plain.iterations
+        n = len(watched.path)
+        np.testing.assert_allclose(watched.path, plain.path[:n], atol=1e-12)
+        closest = np.minimum.accumulate(np.linalg.norm(plain.path - q.goal, axis=1))
+        stop = next(i for i in range(15, len(closest)) if closest[i - 15] - closest[i] <= 0.03)
+        assert n - 1 == stop
+    with pytest.raises(ValueError, match="approach_window"):
+        PFOptions(approach_window=-1)

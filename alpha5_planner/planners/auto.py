@@ -14,7 +14,7 @@
    the thesis's random walk). If the stuck configuration sits in a pocket that RRT-Connect cannot
    leave within its budget, bridge from the start instead.
 3. **Shorten and smooth** the whole path: greedy vertex reduction, one-joint (partial) shortcuts on
-   a bridged path, random shortcuts and corner rounding, every change certified against the
+   a bridged path, corner rounding (random shortcuts if asked), every change certified against the
    collision model with a margin.
 4. **No detours**: smoothing cannot change which way round an obstacle a path goes. A bridged path
    that ends more than twice the straight distance long gets a rival, bridged from the start and
@@ -47,14 +47,18 @@ class AutoOptions:
 
     Attributes:
         pf: options of the descent (see :class:`~alpha5_planner.planners.pf.PFOptions`); ``auto``
-            declares the descent stuck sooner than ``pf`` alone (8 iterations without progress),
-            since it has an escape, and every 10 iterations checks whether the goal is in certified
-            straight sight (then it steps onto it: what smoothing would make of the rest).
+            declares the descent stuck sooner than ``pf`` alone (8 iterations without progress, or
+            15 that bring it no more than 0.03 rad nearer the goal), since it has an escape, steps
+            up to 0.1 rad (``pf``: 0.05; smoothing straightens the path anyway), and every 10
+            iterations checks whether the goal is in certified straight sight (then it steps onto
+            it: what smoothing would make of the rest).
         time_limit: total budget of the escapes [s].
         margin: clearance every bridge and smoothing change keeps [m] (3 mm, as the OMPL peer).
         resolution: arm-point motion between collision checks of bridges and shortcuts [m].
         smooth: shorten and smooth the path.
-        shortcut_iterations: random shortcut attempts.
+        shortcut_iterations: random shortcut attempts (0: none; the vertex reduction and three
+            rounds of corner rounding leave a path about 3 % longer than 30 random shortcuts do
+            and as smooth, for a third of the smoothing time).
         partial_iterations: random one-joint shortcut attempts on a bridged path (see
             :func:`partial_shortcut`).
         corner_rounds: rounds of Chaikin corner rounding (0: none; two make smoother paths for less
@@ -72,13 +76,14 @@ class AutoOptions:
             smoothed the same way, and the shorter of the two is kept (None: never).
     """
 
-    pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=8, goal_check_every=10))
+    pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=8, goal_check_every=10, alpha_max=0.1, alpha0=0.1,
+                                                            approach_window=15))
     time_limit: float = 10.0
     margin: float = 0.003
     resolution: float = 0.004
     smooth: bool = True
-    shortcut_iterations: int = 30
-    corner_rounds: int = 2
+    shortcut_iterations: int = 0
+    corner_rounds: int = 3
     partial_iterations: int = 8
     escape: str = "roboplan"
     escape_tries: int = 1

@@ -54,6 +54,10 @@ class PFOptions:
         goal_check_every: every this many iterations, check the straight segment to the goal
             (certified, with ``goal_check_margin`` [m]) and, if it is clear, step onto the goal
             along it (0: never, the thesis's descent; ``auto`` checks every 10).
+        approach_window, approach_min: the descent is also stuck when its closest approach to the
+            goal has improved by no more than ``approach_min`` [rad] over the last
+            ``approach_window`` iterations (0: never; ``auto`` uses 20 and 0.03 rad: a descent
+            sliding along an obstacle lowers U long after it stopped getting nearer the goal).
     """
 
     joint_gain: float = 1.0
@@ -76,6 +80,8 @@ class PFOptions:
     progress_min_travel: float = 0.03
     goal_check_every: int = 0
     goal_check_margin: float = 0.003
+    approach_window: int = 0
+    approach_min: float = 0.03
 
     def __post_init__(self):
         checks = {
@@ -91,6 +97,8 @@ class PFOptions:
             "tolerance": self.tolerance > 0,
             "goal_check_every": isinstance(self.goal_check_every, int) and self.goal_check_every >= 0,
             "goal_check_margin": self.goal_check_margin >= 0,
+            "approach_window": isinstance(self.approach_window, int) and self.approach_window >= 0,
+            "approach_min": self.approach_min >= 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -118,6 +126,8 @@ def descent_settings(o: PFOptions) -> DescentSettings:
         progress_min_travel=o.progress_min_travel,
         goal_check_every=o.goal_check_every,
         goal_check_margin=o.goal_check_margin,
+        approach_window=o.approach_window,
+        approach_min=o.approach_min,
     )
 
 

@@ -53,6 +53,11 @@ class DescentSettings:
     # [m] (the segment checker's certified check), step onto the goal along it (0: never)
     goal_check_every: int = 0
     goal_check_margin: float = 0.003
+    # stuck also when the closest approach to the goal [rad] has improved by no more than
+    # ``approach_min`` over the last ``approach_window`` iterations (0: never; a descent that slides
+    # along an obstacle keeps lowering U long after it stopped getting nearer the goal)
+    approach_window: int = 0
+    approach_min: float = 0.03
 
 
 @dataclass
@@ -110,12 +115,21 @@ def descend(
     status = "iteration limit"
     it = 0
     bounds = field.pair_bounds()
+    closest = [math.inf]  # the closest approach to the goal after each iteration [rad]
     for it in range(1, s.max_iterations + 1):
         e = q - q_goal
-        if math.sqrt(float(e @ e)) < s.tolerance:
+        gap = math.sqrt(float(e @ e))
+        if gap < s.tolerance:
             status = "success"
             it -= 1
             break
+        if s.approach_window:
+            closest.append(min(closest[-1], gap))
+            if len(closest) > s.approach_window + 1 and closest[-1 - s.approach_window] - closest[-1] <= s.approach_min:
+                status = "local minimum"  # no nearer the goal for a window: sliding, not descending
+                first_minimum = first_minimum or it
+                it -= 1
+                break
         d = -g
         if s.limits == "project" or s.step_rule == "wolfe":  # a line search needs a feasible direction
             d = np.where(((q <= q_min + 1e-12) & (d < 0)) | ((q >= q_max - 1e-12) & (d > 0)), 0.0, d)
