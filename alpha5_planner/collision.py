@@ -390,7 +390,7 @@ class CollisionModel:
         obstacles are on the world and get none), and the pair index arrays, built on first use."""
         gm = self.geom_model
         if self._lever_model is None or self._lever_model.n_shapes != gm.ngeoms or self._pair_idx[0].shape[0] != len(self.pairs):
-            self._lever_model = LeverModel(self.model, gm, gm.ngeoms)
+            self._lever_model = LeverModel.cached(self.model, gm, gm.ngeoms)
             self._pair_idx = (np.array([p.arm for p in self.pairs], dtype=np.int64).reshape(-1),
                               np.array([p.other for p in self.pairs], dtype=np.int64).reshape(-1))
         return self._lever_model
@@ -403,9 +403,17 @@ class CollisionModel:
         key = self._scene_version
         if self._graze is None or self._graze[0] != key:
             objs = self.geom_model.geometryObjects
-            others = [None if (self._swap[k] or not self.second_order)
-                      else (p.other if p.kind == "self" else (objs[p.other].geometry, objs[p.other].placement))
-                      for k, p in enumerate(self.pairs)]
+            placed: dict = {}  # each obstacle's shape and pose, read from Pinocchio once
+            others = []
+            for k, p in enumerate(self.pairs):
+                if self._swap[k] or not self.second_order:
+                    others.append(None)
+                elif p.kind == "self":
+                    others.append(p.other)
+                else:
+                    if p.other not in placed:
+                        placed[p.other] = (objs[p.other].geometry, objs[p.other].placement, p.other)
+                    others.append(placed[p.other])
             rows = self.lever_model().graze_rows([p.arm for p in self.pairs], others).reshape(len(self.pairs), GRAZE_COLUMNS)
             self._graze = (key, rows, (rows[:, 0] >= 0).tolist())
         return self._graze[1], self._graze[2]

@@ -215,6 +215,8 @@ def _graze_py(q, dq, rate, nrm, margin, row, kin, pts, tau_end, plane, refresh):
                 h += (n0 if r == 0 else (n1 if r == 1 else n2)) * w
             if h > hb:
                 hb = h
+        if not hb > -np.inf:  # no extreme point of the lower shape: no plane to bound by
+            return 0.0, -np.inf, -np.inf
         hb += row[4]
     else:
         hb = n0 * row[1] + n1 * row[2] + n2 * row[3]
@@ -297,6 +299,9 @@ def _extreme_points(shape):
     return None
 
 
+_LEVER_CACHE: dict = {}  # LeverModel.cached: key -> (the Pinocchio model, LeverModel)
+
+
 class LeverModel:
     """Lever bounds of the first ``n_shapes`` shapes of ``geom_model`` on ``model`` (see the module).
 
@@ -318,8 +323,9 @@ class LeverModel:
         self._radius = np.zeros(n_shapes)
         self._body = np.zeros(n_shapes, dtype=np.int64)
         known = np.ones(n_shapes, dtype=bool)
+        objs = geom_model.geometryObjects
         for g in range(n_shapes):
-            obj = geom_model.geometryObjects[g]
+            obj = objs[g]
             b = int(obj.parentJoint)
             self._body[g] = b
             local = _extreme_points(obj.geometry)
@@ -343,6 +349,29 @@ class LeverModel:
         first = np.searchsorted(self._pt_shape, np.arange(n_shapes), side="left")
         last = np.searchsorted(self._pt_shape, np.arange(n_shapes), side="right")
         self._pt_range = np.stack([first, last], axis=1).astype(float)  # shapes' points are contiguous
+
+    @classmethod
+    def cached(cls, model: pin.Model, geom_model: pin.GeometryModel, n_shapes: int) -> "LeverModel":
+        """The lever model of these shapes, shared by every collision model with the same shapes
+        (the same bodies, placements and primitives): building one costs 0.3-0.5 ms, and a
+        planning query builds a collision model each time."""
+        key = [id(model), n_shapes]
+        objs = geom_model.geometryObjects
+        for g in range(n_shapes):
+            obj = objs[g]
+            b = int(obj.parentJoint)
+            local = _extreme_points(obj.geometry)
+            key += [g, b, type(obj.geometry).__name__, np.asarray(obj.placement.homogeneous).tobytes(),
+                    None if local is None else (local[0].tobytes(), local[1])]
+        key = tuple(key)
+        hit = _LEVER_CACHE.get(key)
+        if hit is not None and hit[0] is model:
+            return hit[1]
+        lm = cls(model, geom_model, n_shapes)
+        _LEVER_CACHE[key] = (model, lm)
+        while len(_LEVER_CACHE) > 16:
+            _LEVER_CACHE.pop(next(iter(_LEVER_CACHE)))
+        return lm
 
     def _constant(self, model: pin.Model) -> np.ndarray:
         """(n_shapes, nq) bounds over the whole joint range [m] (see the module)."""
@@ -416,13 +445,14 @@ class LeverModel:
     def graze_rows(self, shapes, others) -> np.ndarray:
         """(P, GRAZE_COLUMNS) the grazing table of the pairs of arm shape ``shapes[k]`` and
         ``others[k]``: an obstacle (its Coal shape and world ``pin.SE3``), another arm shape (an
-        int: a self pair; ``sign`` of Coal's normal taken from the pair's order, first = the lower
-        geometry index), or None (no second-order bound for that pair). Only on an exact serial
-        chain; other shapes or chains get kind -1."""
+        int: a self pair; Coal's normal points from ``shapes[k]``, the pair's first, to it), or
+        None (no second-order bound for that pair). Only on an exact serial chain; other shapes
+        or chains get kind -1."""
         out = np.zeros((len(shapes), GRAZE_COLUMNS))
         out[:, 0] = GRAZE_NONE
         if not (self.exact and self.serial):
             return out
+        seen: dict = {}
         for k, (g, ob) in enumerate(zip(shapes, others)):
             if ob is None:
                 continue
@@ -433,14 +463,21 @@ class LeverModel:
                     continue
                 # Coal's normal points from the pair's first shape (the lower index) to its second
                 mov, low = (g, h) if self._body[g] > self._body[h] else (h, g)
-                first_is_low = min(g, h) == low
+                first_is_low = g == low  # a collision model's pair is (its arm shape, the other)
                 row[0], row[1], row[4] = GRAZE_SELF, (1.0 if first_is_low else -1.0), self._radius[low]
                 row[13:15], row[15] = self._pt_range[low], self._body[low]
                 row[16:18], row[18], row[19] = self._pt_range[mov], self._body[mov], self._radius[mov]
                 continue
             if not self._known[g] or self._body[g] == 0:
                 continue
-            geom, M = ob
+            geom, M = ob[:2]
+            key = ob[2] if len(ob) > 2 else None  # the same obstacle's columns, worked out once
+            if key is not None and key in seen:
+                row[:16] = seen[key]
+                if row[0] >= 0:
+                    row[16:18] = self._pt_range[g]
+                    row[18], row[19] = self._body[g], self._radius[g]
+                continue
             R, c = np.asarray(M.rotation, dtype=float), np.asarray(M.translation, dtype=float)
             row[1:4], row[4:13] = c, R.reshape(9)
             if isinstance(geom, coal.Sphere):
@@ -455,7 +492,9 @@ class LeverModel:
                 nl = nl / np.linalg.norm(nl)
                 nw = R @ nl
                 row[0], row[1:4], row[13] = GRAZE_HALFSPACE, nw, float(geom.d) + float(nw @ c)
-            else:
+            if key is not None:
+                seen[key] = row[:16].copy()
+            if row[0] < 0:
                 continue
             row[16:18] = self._pt_range[g]
             row[18], row[19] = self._body[g], self._radius[g]

@@ -521,3 +521,37 @@ def test_second_order_certificates_give_the_first_order_verdicts_with_fewer_quer
         ok += v1
     assert 20 <= ok <= 140
     assert counts[1] < 0.8 * counts[0], counts
+
+
+def test_lever_models_are_shared_only_between_the_same_shapes(robot):
+    """Collision models of the same arm and obstacles share one lever model (building it costs
+    more than the rest of a short query); another obstacle, or the arm carrying a payload, gets its
+    own, with its own bounds."""
+    from alpha5_planner.payload import Payload, PayloadCollisionModel, fish_capsule
+
+    a = CollisionModel(robot, load_scene("clutter")).lever_model()
+    b = CollisionModel(robot, load_scene("clutter")).lever_model()
+    assert a is b
+    moved = Scene([Obstacle.sphere("fish_a", [0.3, 0.1, 0.1], 0.03)])
+    c = CollisionModel(robot, moved).lever_model()
+    assert c is not a
+    fish = Payload("fish", fish_capsule(0.02, 0.15), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.05])))
+    d = PayloadCollisionModel(robot, load_scene("clutter"), fish).lever_model()
+    assert d is not a and d.n_shapes == a.n_shapes + 1
+    assert np.all(d.constant[-1, :4] > 0)  # the payload, on the jaws, moves with every joint
+
+
+def test_a_self_pair_whose_lower_shape_has_no_extreme_points_gets_no_grazing_bound(robot):
+    """The lower shape's support is the largest height of its extreme points: with none (an empty
+    range in the row), the bound gives nothing rather than an infinite clearance."""
+    from alpha5_planner.motion_bounds import GRAZE_SELF, _graze_py
+
+    cm = CollisionModel(robot)
+    lm = cm.lever_model()
+    rows, _ = cm._graze_table()
+    k = int(np.flatnonzero(rows[:, 0] == GRAZE_SELF)[0])
+    row = rows[k].copy()
+    row[14] = row[13]  # no points
+    q = robot.random_q(np.random.default_rng(0))
+    out = _graze_py(q, np.full(4, 0.1), 0.1, np.array([0.0, 0.0, 1.0]), 0.003, row, lm.kin, lm._pts, 1.0, np.zeros(4), False)
+    assert out[0] == 0.0 and out[1] == -np.inf
