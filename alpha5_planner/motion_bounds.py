@@ -299,6 +299,28 @@ def _extreme_points(shape):
     return None
 
 
+def _obstacle_columns(geom, M) -> np.ndarray:
+    """Columns 0-15 of an obstacle's grazing rows (see :data:`GRAZE_COLUMNS`): kind -1 for a
+    shape the bound does not know (meshes, octrees, ...)."""
+    row = np.zeros(16)
+    row[0] = GRAZE_NONE
+    R, c = np.asarray(M.rotation, dtype=float), np.asarray(M.translation, dtype=float)
+    row[1:4], row[4:13] = c, R.reshape(9)
+    if isinstance(geom, coal.Sphere):
+        row[0], row[13] = GRAZE_SPHERE, geom.radius
+    elif isinstance(geom, coal.Box):
+        row[0], row[13:16] = GRAZE_BOX, np.asarray(geom.halfSide, dtype=float)
+    elif isinstance(geom, (coal.Capsule, coal.Cylinder)):
+        row[0] = GRAZE_CAPSULE if isinstance(geom, coal.Capsule) else GRAZE_CYLINDER
+        row[13], row[14] = geom.radius, geom.halfLength
+    elif isinstance(geom, coal.Halfspace):
+        nl = np.asarray(geom.n, dtype=float)
+        nl = nl / np.linalg.norm(nl)
+        nw = R @ nl
+        row[0], row[1:4], row[13] = GRAZE_HALFSPACE, nw, float(geom.d) + float(nw @ c)
+    return row
+
+
 _LEVER_CACHE: dict = {}  # LeverModel.cached: key -> (the Pinocchio model, LeverModel)
 
 
@@ -444,60 +466,54 @@ class LeverModel:
 
     def graze_rows(self, shapes, others) -> np.ndarray:
         """(P, GRAZE_COLUMNS) the grazing table of the pairs of arm shape ``shapes[k]`` and
-        ``others[k]``: an obstacle (its Coal shape and world ``pin.SE3``), another arm shape (an
-        int: a self pair; Coal's normal points from ``shapes[k]``, the pair's first, to it), or
-        None (no second-order bound for that pair). Only on an exact serial chain; other shapes
-        or chains get kind -1."""
+        ``others[k]``: an obstacle (its Coal shape and world ``pin.SE3``, optionally a third item
+        naming it, so that its columns are worked out once), another arm shape (an int: a self
+        pair; Coal's normal points from ``shapes[k]``, the pair's first, to it), or None (no
+        second-order bound for that pair). Only on an exact serial chain; other shapes or chains
+        get kind -1."""
         out = np.zeros((len(shapes), GRAZE_COLUMNS))
         out[:, 0] = GRAZE_NONE
-        if not (self.exact and self.serial):
+        if not (self.exact and self.serial) or not len(shapes):
             return out
-        seen: dict = {}
-        for k, (g, ob) in enumerate(zip(shapes, others)):
+        shapes = np.asarray(shapes, dtype=np.int64).reshape(-1)
+        columns: dict = {}  # an obstacle's columns 0-15, once per obstacle
+        ob_rows, ob_keys, self_rows, self_other = [], [], [], []
+        for k, ob in enumerate(others):
             if ob is None:
                 continue
-            row = out[k]
-            if isinstance(ob, (int, np.integer)):  # a self pair: the moving shape is the one on the higher body
-                h = int(ob)
-                if not (self._known[g] and self._known[h]) or self._body[g] == self._body[h]:
-                    continue
-                # Coal's normal points from the pair's first shape (the lower index) to its second
-                mov, low = (g, h) if self._body[g] > self._body[h] else (h, g)
-                first_is_low = g == low  # a collision model's pair is (its arm shape, the other)
-                row[0], row[1], row[4] = GRAZE_SELF, (1.0 if first_is_low else -1.0), self._radius[low]
-                row[13:15], row[15] = self._pt_range[low], self._body[low]
-                row[16:18], row[18], row[19] = self._pt_range[mov], self._body[mov], self._radius[mov]
+            if isinstance(ob, (int, np.integer)):
+                self_rows.append(k)
+                self_other.append(int(ob))
                 continue
-            if not self._known[g] or self._body[g] == 0:
-                continue
-            geom, M = ob[:2]
-            key = ob[2] if len(ob) > 2 else None  # the same obstacle's columns, worked out once
-            if key is not None and key in seen:
-                row[:16] = seen[key]
-                if row[0] >= 0:
-                    row[16:18] = self._pt_range[g]
-                    row[18], row[19] = self._body[g], self._radius[g]
-                continue
-            R, c = np.asarray(M.rotation, dtype=float), np.asarray(M.translation, dtype=float)
-            row[1:4], row[4:13] = c, R.reshape(9)
-            if isinstance(geom, coal.Sphere):
-                row[0], row[13] = GRAZE_SPHERE, geom.radius
-            elif isinstance(geom, coal.Box):
-                row[0], row[13:16] = GRAZE_BOX, np.asarray(geom.halfSide, dtype=float)
-            elif isinstance(geom, (coal.Capsule, coal.Cylinder)):
-                row[0] = GRAZE_CAPSULE if isinstance(geom, coal.Capsule) else GRAZE_CYLINDER
-                row[13], row[14] = geom.radius, geom.halfLength
-            elif isinstance(geom, coal.Halfspace):
-                nl = np.asarray(geom.n, dtype=float)
-                nl = nl / np.linalg.norm(nl)
-                nw = R @ nl
-                row[0], row[1:4], row[13] = GRAZE_HALFSPACE, nw, float(geom.d) + float(nw @ c)
-            if key is not None:
-                seen[key] = row[:16].copy()
-            if row[0] < 0:
-                continue
-            row[16:18] = self._pt_range[g]
-            row[18], row[19] = self._body[g], self._radius[g]
+            key = ob[2] if len(ob) > 2 else k
+            if key not in columns:
+                columns[key] = _obstacle_columns(ob[0], ob[1])
+            ob_rows.append(k)
+            ob_keys.append(key)
+        known, body, radius, rng = self._known, self._body, self._radius, self._pt_range
+        if ob_rows:
+            k = np.array(ob_rows)
+            g = shapes[k]
+            cols = np.array([columns[key] for key in ob_keys])
+            ok = (cols[:, 0] >= 0) & known[g] & (body[g] > 0)
+            k, g, cols = k[ok], g[ok], cols[ok]
+            out[k, :16] = cols
+            out[k, 16:18] = rng[g]
+            out[k, 18], out[k, 19] = body[g], radius[g]
+        if self_rows:
+            k = np.array(self_rows)
+            g, h = shapes[k], np.array(self_other)
+            ok = known[g] & known[h] & (body[g] != body[h])
+            k, g, h = k[ok], g[ok], h[ok]
+            up = body[g] > body[h]
+            mov, low = np.where(up, g, h), np.where(up, h, g)
+            out[k, 0] = GRAZE_SELF
+            out[k, 1] = np.where(g == low, 1.0, -1.0)  # Coal's normal from the pair's first shape, g
+            out[k, 4] = radius[low]
+            out[k, 13:15] = rng[low]
+            out[k, 15] = body[low]
+            out[k, 16:18] = rng[mov]
+            out[k, 18], out[k, 19] = body[mov], radius[mov]
         return out
 
     def pair_constant(self, pair_a: np.ndarray, pair_b: np.ndarray) -> np.ndarray:

@@ -65,7 +65,8 @@ class PlanResult:
         status: why the planner stopped (:class:`Status`).
         path: (N, 4) joint path [rad], from the start; on failure, as far as the planner got.
         iterations: planner iterations (descent steps, tree extensions, ...).
-        potential: (N,) the potential U along the path, for field planners (else None).
+        potential: (N,) the potential U along the path, for field planners (else None; ``auto``: None
+            when it answers with the straight segment, which it checks without building a field).
         time_s: wall time of the planner [s] (without plan()'s own checks).
         method: the method name.
         message: a human-readable account of the outcome.

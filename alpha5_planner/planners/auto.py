@@ -185,14 +185,13 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
         line = np.array([problem.q_start, problem.q_goal], dtype=float)
         if collision.check_path(line, margin=o.margin).ok:
             timings["straight"] = time.perf_counter() - t0
-            field_ = pf_field(problem.robot, problem.scene, problem.q_goal, o.pf, cull=True, collision=collision)
             return PlanResult(
                 status=Status.SUCCESS,
                 path=line,
                 iterations=0,
                 time_s=time.perf_counter() - t0,
                 method="auto",
-                potential=np.array([field_.value(q) for q in line]),
+                potential=None,  # no field was built: the answer is the checked line
                 message="the straight segment to the goal is clear (checked with the margin): no descent needed",
                 timings=timings,
                 extras={"escapes": [], "descent_status": "not run", "raw_length": float(np.linalg.norm(line[1] - line[0]))},
