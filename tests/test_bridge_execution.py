@@ -5,10 +5,14 @@ Every test samples the emulator's joints every 2 ms while the replay runs and ch
 densely (2 mm of arm-point motion) with a fresh CollisionModel of the scene: the measured arm, not
 the plan. The emulator runs in this process (so it can be sampled); the replay runs in-process
 through ``alpha5 replay --port`` or, where it must be stopped or signalled, as its own process.
+While a replay runs in its own process, this process's garbage collector is off (see
+:func:`arm_not_frozen_by_our_gc`): the emulated arm is the one thing here that must keep time.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import math
 import os
@@ -120,6 +124,30 @@ def tank_plans(robot, tank, tmp_path_factory):
 LAST_SAMPLE_TIMES = np.zeros(0)
 
 
+@contextlib.contextmanager
+def arm_not_frozen_by_our_gc():
+    """This process's automatic garbage collection off while the emulated arm runs in it.
+
+    The emulator runs here and the replay in its own process, so a pause of this process stops the
+    arm and nothing else: it takes no setpoint until the pause ends, then the queued ones at once,
+    and really trails them. Full (generation-2) collections of this process took 166, 257 and
+    187 ms during one replay once the suite had grown its heap (measured with a gc callback over
+    test_architecture..test_bridge_execution); with ``--lead 0`` the arm normally sits at the
+    trailing edge of its tracking band (the reference one loop lag behind), and from a freeze of
+    about 150 ms at the base's 26 deg/s it trails that edge by more than the 3 deg tolerance, which
+    the guard rightly stops (see test_an_arm_that_takes_no_setpoint_for_a_while_is_stopped_by_the_guard).
+    A real arm is never paused by the host's garbage collector; the replay process keeps its own
+    collector (its pauses are host stalls, which the streamer's clock absorbs by design).
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None, baud=115200.0):
     """Run ``alpha5 replay ARGS --port PTY`` as its own process against an emulator at ``q0`` in this
     one (so the sampling does not compete with the replay for the interpreter); sample the emulator.
@@ -129,7 +157,7 @@ def replay_on_emulator(robot, scene, args, q0, *, faults=None, prepare=None, bau
     are in ``LAST_SAMPLE_TIMES``.
     """
     global LAST_SAMPLE_TIMES
-    with Emulator(initial_q=q0, faults=faults, baud=baud) as emu:
+    with Emulator(initial_q=q0, faults=faults, baud=baud) as emu, arm_not_frozen_by_our_gc():
         path = emu.start_pty()
         if prepare is not None:
             prepare(emu)
@@ -245,14 +273,7 @@ def test_rate_and_lead_extremes_are_refused_by_the_check_or_stay_clear(robot, ta
     err = capsys.readouterr().err
     if rc == 2:  # refused by the check of the exact setpoints: before any byte
         assert "refused" in err and received == [], err
-    elif rc == 1:
-        # with no lead the arm trails its setpoints by its response time; where that exceeds the
-        # tracking tolerance (3 deg for 3 ticks, unchanged) the guard stops the run, which is the
-        # designed answer: it must say so, leave the arm holding, and the run must have stayed clear
-        assert opt == "--lead" and value == 0.0, err
-        assert "tracking:" in err and "commanded to hold still" in err, err
-        assert measured_clearance(robot, tank, q) > 0.0
-    else:
+    else:  # with no lead too: the arm lags one loop time constant, inside its tracking band
         assert rc == 0, err
         assert measured_clearance(robot, tank, q) > 0.0
 
@@ -313,7 +334,7 @@ def wait_for_setpoints(emu: Emulator, n: int, timeout: float = 30.0) -> None:
 def test_a_stalled_host_pauses_the_trajectory_instead_of_jumping(robot, tank, tank_plans, tmp_path):
     plan_file = tank_plans[TANK_QUERIES[2]]
     q0 = np.array(json.loads(plan_file.read_text())["path"][0])
-    with Emulator(initial_q=q0) as emu:
+    with Emulator(initial_q=q0) as emu, arm_not_frozen_by_our_gc():
         port = emu.start_pty()
         s = Sampler(emu)
         proc = replay_process([plan_file, "--scene", TANK, "--port", port, "--record", tmp_path / "r.csv"])
@@ -475,6 +496,50 @@ def test_the_tracking_guard_stops_an_arm_that_falls_behind(robot, tmp_path):
     assert 3.0 < err < 6.0  # stopped soon after the bound was passed
     assert guard.stopped and set(modes.values()) == {Mode.STANDBY}
     assert len(load_recording(tmp_path / "r.csv")) > 5  # the recording is kept
+
+
+@pytest.mark.parametrize("freeze", [0.0, 0.3])
+def test_an_arm_that_takes_no_setpoint_for_a_while_is_stopped_by_the_guard(robot, freeze):
+    # --lead 0: the arm sits at the trailing edge of its band (the reference one loop lag behind)
+    # and keeps inside it; an arm that takes no setpoint for 0.3 s (the emulator's thread held, as a
+    # long garbage collection of its process does) trails that edge by several degrees: stopped
+    from alpha5_planner.bridge.safety import SafetyGuard
+    from alpha5_planner.bridge.streamer import StreamConfig, stream
+    from alpha5_planner.bridge.transport import Transport
+    from alpha5_planner.exceptions import TrackingLostError
+
+    traj = time_parameterize([Q_HOME, Q_HOME + D([-60.0, 0.0, 0.0, 0.0])], v_max=P.V_MAX * 0.9)
+    cfg = StreamConfig(lead=0.0)
+    with Emulator(initial_q=Q_HOME) as emu:
+        port = emu.start_pty()
+
+        def hold_the_arm():
+            wait_for_setpoints(emu, 4 * 40)  # 0.8 s in: cruising at 27 deg/s
+            with emu._lock:  # the emulator's thread takes no byte and answers nothing meanwhile
+                time.sleep(freeze)
+
+        holder = threading.Thread(target=hold_the_arm, daemon=True)
+        holder.start()
+        with Transport(port) as tr:
+            guard = SafetyGuard(tr)
+            if freeze == 0.0:
+                r = stream(tr, traj, config=cfg, guard=guard, check=checker(robot, None))
+            else:
+                with pytest.raises(TrackingLostError) as e:
+                    stream(tr, traj, config=cfg, guard=guard, check=checker(robot, None))
+        holder.join()
+        time.sleep(0.05)
+        modes = {d: emu.state(d).mode for d in P.DEVICE_IDS}
+    if freeze == 0.0:
+        print(f"largest tracking error {np.degrees(r.max_tracking_error):.2f} deg")
+        assert r.settled and r.max_tracking_error < cfg.tracking_tolerance / 2, np.degrees(r.max_tracking_error)
+        assert not guard.stopped
+    else:
+        msg = str(e.value)
+        assert "joint 'base'" in msg and "allowed 3.00 deg for 3 ticks" in msg, msg
+        t_stop = float(re.search(r"schedule t = (\d+\.\d+) s", msg).group(1))
+        assert 0.8 < t_stop < traj.duration - 0.5, msg  # after the freeze began, long before the goal
+        assert guard.stopped and set(modes.values()) == {Mode.STANDBY}
 
 
 # -- the property: random successful plans in every benchmark scene ------------------------------
