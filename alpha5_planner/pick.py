@@ -319,7 +319,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         find_base_offset: for an unreachable fish, search the nearest base offset from which it
             would be reachable (:func:`alpha5_planner.reach.nearest_base_offset`).
     """
-    from .planning import plan, resolve_options
+    from .planning import resolve_options
 
     t_begin = time.perf_counter()
     o = resolve_options(PickOptions, options)
@@ -399,12 +399,9 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     # -- the moves --------------------------------------------------------------------------------
     if o.start_jaws != P.JAW_MAX:
         phases.append(Phase("open", _jaw_path(q_start, o.start_jaws, P.JAW_MAX), "jaws", False))
-    to_pre = plan(r_open, with_fish, q_start, q_pre, method=o.method, seed=seed, on_invalid="status", collision=cm_open)
-    if not to_pre.success:
-        return fail(PickStatus.NO_PATH, f"no path to the pre-grasp: {to_pre.status}: {to_pre.message}", to_pre.status)
-    to_pre_path = _end_at(to_pre.path, q_pre, cm_open)
+    to_pre_path, why, status = _plan_to(r_open, with_fish, q_start, q_pre, cm_open, methods=(o.method,), seed=seed)
     if to_pre_path is None:
-        return fail(PickStatus.NO_PATH, "the planned path ends short of the pre-grasp and the last step is blocked")
+        return fail(PickStatus.NO_PATH, f"no path to the pre-grasp: {why}", status)
     phases.append(Phase("to pre-grasp", _with_jaws(to_pre_path, P.JAW_MAX), "move", False))
     phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", False))
     phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", False))
@@ -415,27 +412,20 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=o.lift_clearance)
     if not dres.success:
         return fail(PickStatus.NO_DROP, f"the drop point: {dres.status}: {dres.message}", dres.status)
-    carry = None
     carry_path = None
+    why, status = "the open jaws touch the scene at every drop configuration", ""
     cm_drop_open = CollisionModel(r_open, base)
     for jg in dres.goals[:3]:
         if cm_drop_open.min_distance(jg.q) <= 0:
             continue
-        for method in dict.fromkeys((o.method, "ompl-rrtconnect")):
-            carry = plan(r_closed, base, q_lift, jg.q, method=method, seed=seed, on_invalid="status",
-                         collision=PayloadCollisionModel(r_closed, base, payload))
-            if carry.success:
-                carry_path = _end_at(carry.path, jg.q, cm_carry)
-                if carry_path is not None:
-                    break
+        carry_path, why, status = _plan_to(r_closed, base, q_lift, jg.q, cm_carry, methods=(o.method, "ompl-rrtconnect"),
+                                           seed=seed)
         if carry_path is not None:
             break
     if carry_path is None:
-        why = f"{carry.status}: {carry.message}" if carry is not None else "the open jaws touch the scene at every drop configuration"
-        return fail(PickStatus.NO_PATH, f"no path carrying the fish to the drop: {why}", carry.status if carry else "")
-    carry = dataclasses.replace(carry, path=carry_path)
-    q_drop = carry.path[-1]
-    phases.append(Phase("carry", _with_jaws(carry.path, closed), "move", True))
+        return fail(PickStatus.NO_PATH, f"no path carrying the fish to the drop: {why}", status)
+    q_drop = carry_path[-1]
+    phases.append(Phase("carry", _with_jaws(carry_path, closed), "move", True))
     phases.append(Phase("release", _jaw_path(q_drop, closed, P.JAW_MAX), "jaws", False))
     _, back = approach_line(r_open, q_drop, o.drop_retreat_distance)
     dret = cartesian_path(r_open, cm_drop_open, q_drop, back)
@@ -444,12 +434,9 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         phases.append(Phase("drop retreat", _with_jaws(dret.path, P.JAW_MAX), "line", False))
         q_after = dret.path[-1]
     if o.return_to_start:
-        home = plan(r_open, base, q_after, q_start, method=o.method, seed=seed, on_invalid="status", collision=cm_drop_open)
-        if not home.success:
-            return fail(PickStatus.NO_PATH, f"no path back to the start: {home.status}: {home.message}", home.status)
-        home_path = _end_at(home.path, q_start, cm_drop_open)
+        home_path, why, status = _plan_to(r_open, base, q_after, q_start, cm_drop_open, methods=(o.method,), seed=seed)
         if home_path is None:
-            return fail(PickStatus.NO_PATH, "the path back ends short of the start and the last step is blocked")
+            return fail(PickStatus.NO_PATH, f"no path back to the start: {why}", status)
         phases.append(Phase("return", _with_jaws(home_path, P.JAW_MAX), "move", False))
     # -- one timed trajectory ----------------------------------------------------------------------
     traj = time_task(phases, fish=fish, scene=base, payload=payload, rate_hz=o.rate_hz)
@@ -480,6 +467,29 @@ def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
         if d < -RESTING_CONTACT:
             out.append(o.name)
     return out
+
+
+def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed):
+    """A planned path from ``q_from`` ending exactly at ``q_to`` (:func:`_end_at`), planned and
+    checked against ``cm``, by the first of ``methods`` that finds one.
+
+    Returns ``(path, "", "")``, or ``(None, why, status)`` for the last method's failure: ``why``
+    the planner's status and message, or that its path ends short and the last step is blocked
+    (``status`` then empty: the planner succeeded).
+    """
+    from .planning import plan
+
+    why, status = "", ""
+    for method in dict.fromkeys(methods):
+        r = plan(robot, scene, q_from, q_to, method=method, seed=seed, on_invalid="status", collision=cm)
+        if not r.success:
+            why, status = f"{r.status}: {r.message}", r.status
+            continue
+        path = _end_at(r.path, q_to, cm)
+        if path is not None:
+            return path, "", ""
+        why, status = "the planned path ends short of it and the last step is blocked", ""
+    return None, why, status
 
 
 def _end_at(path, q, cm):

@@ -272,3 +272,25 @@ def test_the_viewer_moves_the_finger_with_the_jaw_column(picked, pipes, robot):
     for k in np.linspace(0, len(t) - 1, 7).astype(int):
         w = Viewer(robot_with_jaws(float(jaws[k])), pipes, server=False).set_configuration(q4[k])
         assert np.allclose(w.objects[path].transform, T[k], atol=1e-6), k
+
+
+def test_each_planned_move_ends_exactly_at_its_goal_or_says_why(robot):
+    # the one helper behind the moves to the pre-grasp, to the drop and back to the start
+    from alpha5_planner.pick import REST_Q, _plan_to
+    from alpha5_planner.planning import Status
+    from alpha5_planner.scene import Obstacle
+
+    r_open = robot_with_jaws(P.JAW_MAX)
+    q_to = np.radians([60.0, 70.0, 100.0, 30.0])
+    free = Scene()
+    cm = CollisionModel(r_open, free)
+    path, why, status = _plan_to(r_open, free, REST_Q, q_to, cm, methods=("auto",), seed=0)
+    assert (why, status) == ("", "")
+    assert np.array_equal(path[0], REST_Q) and np.array_equal(path[-1], q_to)  # exactly, not within a tolerance
+    assert CollisionModel(r_open, free).check_path(path, resolution=0.002).ok  # an independent model
+    # a goal inside an obstacle: every method tried, the last one's status and message given
+    tip = Kinematics(r_open).update(q_to).frame_position("jaw_tip")
+    blocked = Scene([Obstacle.sphere("rock", tip, 0.03)])
+    path, why, status = _plan_to(r_open, blocked, REST_Q, q_to, CollisionModel(r_open, blocked),
+                                 methods=("auto", "ompl-rrtconnect", "auto"), seed=0)
+    assert path is None and status == Status.INVALID_GOAL and why.startswith("invalid goal: "), why
