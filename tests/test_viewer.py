@@ -381,6 +381,46 @@ def test_bad_recording_says_which_columns_it_needs(robot, tmp_path):
         v.animate_recording(tmp_path / "missing.csv")
 
 
+def test_every_recording_is_read_by_the_bridges_one_reader(robot, tmp_path):
+    # the viewer reads recordings with bridge.recording.load_recording: the bridge's CSV, a reactive
+    # run's (its '# status' trailer and a last line cut short skipped), a task replay's (by name)
+    from alpha5_planner.bridge.recording import CsvRecorder, load_recording
+    from alpha5_planner.exceptions import BridgeError
+    from alpha5_planner.pick_replay import TaskRecorder
+    from alpha5_planner.viewer import read_recording
+
+    t = np.linspace(0.0, 1.0, 11)
+    cmd = Q_START + np.outer(t, Q_GOAL - Q_START)
+    meas = cmd - 0.01
+    with CsvRecorder(tmp_path / "react.csv") as rec:
+        for i in range(t.size):
+            rec.append(t[i], cmd[i], meas[i])
+    with open(tmp_path / "react.csv", "a") as f:
+        f.write("# status: reached\n# message: at the goal, 0.3 mm, held\n1.1,0.5,0.5\n")
+    task = TaskRecorder(tmp_path / "task.csv")
+    for i in range(t.size):
+        task.phase = "carry"
+        task.arm(0.0).append(t[i], cmd[i], meas[i])
+    task.close()
+    for f in ("react.csv", "task.csv"):
+        r = load_recording(tmp_path / f)
+        np.testing.assert_allclose(r.t, t, atol=1e-6)
+        np.testing.assert_allclose(r.cmd, cmd, atol=1e-8)
+        np.testing.assert_allclose(r.meas, meas, atol=1e-8)
+        vt, vmeas, vcmd = read_recording(tmp_path / f)
+        assert np.array_equal(vt, r.t) and np.array_equal(vmeas, r.meas) and np.array_equal(vcmd, r.cmd)
+    anim = Viewer(robot, server=False).animate_recording(tmp_path / "react.csv", fps=20)
+    np.testing.assert_allclose(anim.q[-1], meas[-1], atol=1e-8)
+    # measured only: the viewer shows it without a commanded arm; the bridge needs the commands
+    lines = (tmp_path / "react.csv").read_text().splitlines()
+    only = [",".join([c[0], *c[5:9]]) for c in (line.split(",") for line in lines[: t.size + 1])]
+    (tmp_path / "meas.csv").write_text("\n".join(only) + "\n")
+    vt, vmeas, vcmd = read_recording(tmp_path / "meas.csv")
+    assert vcmd is None and np.allclose(vmeas, meas)
+    with pytest.raises(BridgeError, match="lacks the column.s. cmd_base, cmd_shoulder"):
+        load_recording(tmp_path / "meas.csv")
+
+
 # -- a live server ------------------------------------------------------------------------------------
 
 

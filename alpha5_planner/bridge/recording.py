@@ -23,11 +23,11 @@ import numpy as np
 from .. import params as P
 from ..exceptions import BridgeError
 
-COLUMNS: tuple[str, ...] = (
-    "t",
-    *(f"cmd_{n}" for n in P.JOINT_NAMES),
-    *(f"meas_{n}" for n in P.JOINT_NAMES),
-)
+#: The commanded and the measured joints' columns, in q order.
+CMD_COLUMNS: tuple[str, ...] = tuple(f"cmd_{n}" for n in P.JOINT_NAMES)
+MEAS_COLUMNS: tuple[str, ...] = tuple(f"meas_{n}" for n in P.JOINT_NAMES)
+#: A recording's columns, as :class:`CsvRecorder` writes them.
+COLUMNS: tuple[str, ...] = ("t", *CMD_COLUMNS, *MEAS_COLUMNS)
 
 
 class CsvRecorder:
@@ -67,20 +67,28 @@ class Recording:
 
     Attributes:
         t: sample times, shape (N,) [s].
-        cmd: commanded (reference) joints, shape (N, 4) [rad].
+        cmd: commanded (reference) joints, shape (N, 4) [rad]; None only when read with
+            ``commanded=False`` from a file without ``cmd_*`` columns.
         meas: measured joints, shape (N, 4) [rad].
     """
 
     t: np.ndarray
-    cmd: np.ndarray
+    cmd: np.ndarray | None
     meas: np.ndarray
 
     def __len__(self) -> int:
         return int(self.t.size)
 
 
-def load_recording(path: str | Path) -> Recording:
-    """Read a recording CSV; a last line cut short by an interruption is skipped."""
+def load_recording(path: str | Path, *, commanded: bool = True) -> Recording:
+    """Read a recording CSV: the one reader of the format (the viewer's uses it too).
+
+    Columns are found by name in the header: ``t`` and ``meas_*`` always, ``cmd_*`` too unless
+    ``commanded=False`` (then ``cmd`` is None for a file without them); other columns are ignored
+    (a task replay's ``phase`` and jaws). A line that is not a sample (a last line cut short by an
+    interruption, the reactive controller's ``# status`` trailer) is skipped. Raises BridgeError for
+    a file that cannot be read or lacks a needed column.
+    """
     path = Path(path)
     try:
         with open(path, newline="") as f:
@@ -89,18 +97,26 @@ def load_recording(path: str | Path) -> Recording:
         raise BridgeError(f"cannot read the recording {path}: {e}") from e
     except UnicodeDecodeError as e:
         raise BridgeError(f"the recording {path} is not UTF-8 text (byte {e.start}); a recording is a CSV") from None
-    if not rows or [c.strip() for c in rows[0]] != list(COLUMNS):
-        raise BridgeError(f"{path} is not a recording: its header must be {','.join(COLUMNS)}")
+    header = [c.strip() for c in rows[0]] if rows else []
+    has_cmd = all(c in header for c in CMD_COLUMNS)
+    needed = ("t", *MEAS_COLUMNS, *(CMD_COLUMNS if commanded else ()))
+    missing = [c for c in needed if c not in header]
+    if missing:
+        optional = "" if commanded else f" (and optionally {','.join(CMD_COLUMNS)})"
+        raise BridgeError(f"{path} is not a recording: it lacks the column(s) {', '.join(missing)}; it needs "
+                          f"{','.join(needed)}{optional}; its header is {','.join(header) or '(empty)'}")
+    wanted = [header.index(c) for c in ("t", *MEAS_COLUMNS, *(CMD_COLUMNS if has_cmd else ()))]
     data = []
     for r in rows[1:]:
+        if len(r) != len(header):
+            continue
         try:
-            vals = [float(c) for c in r]
+            data.append([float(r[i]) for i in wanted])
         except ValueError:
             continue
-        if len(vals) == len(COLUMNS):
-            data.append(vals)
-    a = np.array(data, dtype=float).reshape(-1, len(COLUMNS))
-    return Recording(t=a[:, 0], cmd=a[:, 1:5], meas=a[:, 5:9])
+    a = np.array(data, dtype=float).reshape(-1, len(wanted))
+    n = P.NQ
+    return Recording(t=a[:, 0], cmd=a[:, 1 + n:1 + 2 * n] if has_cmd else None, meas=a[:, 1:1 + n])
 
 
 def save_npz(rec: Recording, path: str | Path) -> None:

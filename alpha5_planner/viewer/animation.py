@@ -13,15 +13,17 @@ from typing import Any
 import numpy as np
 
 from .. import params as P
-from ..exceptions import ConfigurationError
+from ..bridge.recording import CMD_COLUMNS, MEAS_COLUMNS, load_recording
+from ..exceptions import BridgeError, ConfigurationError
 from ..scene import Scene
 from .tree import ARM, COLORS, COMMANDED, OBSTACLES, TRACE, ViewerError, _Y_TO_Z, _safe
 
 
-#: Recording CSV columns (the reactive controller's format): ``t``, then ``cmd_<joint>`` and
-#: ``meas_<joint>`` for each joint of ``q = (base, shoulder, elbow, wrist)``, radians.
-RECORDING_COMMANDED = tuple(f"cmd_{n}" for n in P.JOINT_NAMES)
-RECORDING_MEASURED = tuple(f"meas_{n}" for n in P.JOINT_NAMES)
+#: Recording CSV columns (the bridge's and the reactive controller's format, see
+#: :mod:`alpha5_planner.bridge.recording`): ``t``, then ``cmd_<joint>`` and ``meas_<joint>`` for
+#: each joint of ``q = (base, shoulder, elbow, wrist)``, radians.
+RECORDING_COMMANDED = CMD_COLUMNS
+RECORDING_MEASURED = MEAS_COLUMNS
 
 
 @dataclass(frozen=True)
@@ -65,49 +67,28 @@ def path_timing(path: np.ndarray, v_max: np.ndarray) -> np.ndarray:
 def read_recording(csv_path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """``(t, measured, commanded)`` from a recorded run's CSV.
 
-    The CSV has a header with ``t``, ``meas_base, ..., meas_wrist`` and optionally
-    ``cmd_base, ..., cmd_wrist`` (other columns are ignored); times in seconds, angles in
-    radians. ``commanded`` is None if the file has no ``cmd_`` columns.
+    Read by the bridge's :func:`~alpha5_planner.bridge.recording.load_recording` (the one reader
+    of the format): the header names ``t``, ``meas_base, ..., meas_wrist`` and optionally
+    ``cmd_base, ..., cmd_wrist`` (other columns are ignored); times in seconds, angles in radians;
+    lines that are not samples (a reactive run's ``# status`` trailer, a last line cut short) are
+    skipped. ``commanded`` is None if the file has no ``cmd_`` columns. Raises ViewerError for a
+    file that cannot be read, lacks a column, has no samples, or whose times do not increase.
     """
-    path = Path(csv_path)
     try:
-        with open(path, newline="") as f:
-            rows = [r for r in csv.reader(f) if r and any(c.strip() for c in r)]
-    except OSError as e:
-        raise ViewerError(f"cannot read recording CSV {str(path)!r}: {e}") from e
-    except UnicodeDecodeError as e:
-        raise ViewerError(f"recording CSV {str(path)!r} is not UTF-8 text (byte {e.start})") from None
-    if not rows:
-        raise ViewerError(f"recording CSV {str(path)!r} is empty; expected a header t,cmd_base,...,meas_base,...")
-    header = [h.strip() for h in rows[0]]
-    needed = ("t", *RECORDING_MEASURED)
-    missing = [c for c in needed if c not in header]
-    if missing:
-        raise ViewerError(
-            f"recording CSV {str(path)!r} lacks the column(s) {', '.join(missing)}; it needs "
-            f"{', '.join(needed)} (and optionally {', '.join(RECORDING_COMMANDED)}); its header is {','.join(header)}"
-        )
-    if len(rows) < 2:
-        raise ViewerError(f"recording CSV {str(path)!r} has a header but no samples")
-    try:
-        data = np.array([[float(c) for c in r] for r in rows[1:]], dtype=float)
-    except ValueError as e:
-        raise ViewerError(f"recording CSV {str(path)!r} has a non-numeric value: {e}") from e
-    if data.ndim != 2 or data.shape[1] != len(header):
-        raise ViewerError(f"recording CSV {str(path)!r}: every row must have {len(header)} values like its header")
-    col = {h: i for i, h in enumerate(header)}
-    t = data[:, col["t"]]
-    if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(data)):
-        raise ViewerError(f"recording CSV {str(path)!r}: times must increase strictly and every value be finite")
-    meas = data[:, [col[c] for c in RECORDING_MEASURED]]
-    cmd = data[:, [col[c] for c in RECORDING_COMMANDED]] if all(c in col for c in RECORDING_COMMANDED) else None
-    return t, meas, cmd
+        rec = load_recording(csv_path, commanded=False)
+    except BridgeError as e:
+        raise ViewerError(str(e)) from None
+    path = str(Path(csv_path))
+    if len(rec) == 0:
+        raise ViewerError(f"recording CSV {path!r} has a header but no samples")
+    values = [rec.t, rec.meas] + ([rec.cmd] if rec.cmd is not None else [])
+    if np.any(np.diff(rec.t) <= 0) or not all(np.all(np.isfinite(v)) for v in values):
+        raise ViewerError(f"recording CSV {path!r}: times must increase strictly and every value be finite")
+    return rec.t, rec.meas, rec.cmd
 
 
 def read_obstacle_log(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """``REC.obstacles.csv`` (``t,<name>_x,<name>_y,<name>_z,...``) as ``{name: (t, positions)}``."""
-    import csv
-
     try:
         with open(path, newline="") as f:
             rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
