@@ -41,7 +41,7 @@ _EXPORTS = {
 #: Public modules, importable as attributes (``a5.planning.timed_trajectory``), also loaded lazily.
 SUBMODULES = (
     "batch", "benchmark", "bridge", "cli", "collision", "exceptions", "fields", "kinematics", "params",
-    "planners", "planning", "plots", "reactive", "robot", "scene", "search", "trajectory", "urdf", "viewer",
+    "planners", "planning", "plots", "queries", "reactive", "robot", "scene", "search", "trajectory", "urdf", "viewer",
 )
 
 __all__ = ["__version__", *_EXPORTS, *SUBMODULES]

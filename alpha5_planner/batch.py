@@ -129,7 +129,7 @@ def _robot():
 
 def load_task_scene(spec: str):
     """The :class:`Scene` of a task's ``scene`` field (a fresh object each call)."""
-    from .benchmark.queries import SCENE_NAMES, load_scene
+    from .queries import SCENE_NAMES, load_scene
     from .scene import Scene
 
     if spec.lstrip().startswith("{"):

@@ -1,4 +1,6 @@
-"""The benchmark's scenes and its fixed set of feasible queries.
+"""The packaged scenes and the fixed set of feasible queries: a room of their own, used by
+:mod:`~alpha5_planner.batch` (a task's scene by name) and :mod:`~alpha5_planner.benchmark` (the
+queries it plans); ``alpha5_planner.benchmark.queries`` re-exports it.
 
 Three scenes ship with the package (``alpha5_planner/benchmark/scenes/*.toml``):
 
@@ -26,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..exceptions import PlanningError, SceneError
-from ..scene import Scene
+from .exceptions import PlanningError, SceneError
+from .scene import Scene
 
 SCENE_NAMES: tuple[str, ...] = ("free", "tank_corner", "clutter")
 QUERIES_FILE = "queries.json"
@@ -37,7 +39,8 @@ QUICK_PER_SCENE = 10
 
 def scenes_dir() -> Path:
     """The package folder holding the scene TOML files and the query set."""
-    return Path(str(importlib.resources.files("alpha5_planner.benchmark") / "scenes"))
+    # the files stay in the benchmark's folder; found from the top package, without importing the benchmark
+    return Path(str(importlib.resources.files("alpha5_planner") / "benchmark" / "scenes"))
 
 
 def scene_path(name: str) -> Path:
@@ -210,9 +213,9 @@ def generate_queries(
     """
     from tqdm import tqdm
 
-    from ..collision import CollisionModel
-    from ..planners.ompl_rrt import connect_result
-    from ..robot import load_robot
+    from .collision import CollisionModel
+    from .planners.ompl_rrt import connect_result
+    from .robot import load_robot
 
     robot = load_robot()
     out: list[BenchmarkQuery] = []

@@ -21,7 +21,7 @@ PKG = Path(__file__).resolve().parents[1] / "alpha5_planner"
 CORE = {"params", "urdf", "robot", "kinematics", "scene", "motion_bounds", "collision", "fields", "search", "planners",
         "planning", "trajectory", "exceptions", "plots"}
 #: Rooms on top of the core, which the core never imports.
-ABOVE_CORE = {"bridge", "reactive", "viewer", "benchmark", "batch", "commands", "cli"}
+ABOVE_CORE = {"bridge", "reactive", "viewer", "benchmark", "batch", "queries", "commands", "cli"}
 
 
 def _room(dotted: str) -> str:
@@ -105,17 +105,25 @@ def test_the_viewer_is_a_leaf_only_commands_import_it():
     assert not bad, "the viewer is imported from inside the package:\n" + _fmt(bad)
 
 
+def test_the_viewer_imports_only_what_its_row_names():
+    """Its row of docs/architecture.md: the model, the scene, collision, trajectories, the jaws'
+    shapes of ``pick``, and of the bridge only ``bridge.recording`` (the recording format's reader)."""
+    rooms = {"params", "robot", "kinematics", "scene", "collision", "trajectory", "exceptions", "pick"}
+    bad = [e for e in _edges(src={"viewer"}) if _room(e[3]) not in rooms and e[3] != "alpha5_planner.bridge.recording"]
+    assert not bad, "the viewer imports beyond its row:\n" + _fmt(bad)
+
+
 def test_only_the_cli_side_imports_the_benchmark():
-    """commands/ and cli/ may; batch may only for the packaged scene names (``benchmark.queries``)."""
-    bad = []
-    for e in _edges(src=None, dst={"benchmark"}):
-        room, _, _, target = e
-        if room in {"commands", "cli"}:
-            continue
-        if room == "batch" and target == "alpha5_planner.benchmark.queries":
-            continue
-        bad.append(e)
+    """commands/ and cli/ only: batch names its packaged scenes through ``queries``, a room below both."""
+    bad = [e for e in _edges(src=None, dst={"benchmark"}) if e[0] not in {"commands", "cli"}]
     assert not bad, "the benchmark is imported from below it:\n" + _fmt(bad)
+
+
+def test_the_packaged_scenes_and_queries_stand_on_the_core_alone():
+    """``queries`` (the packaged scenes, the fixed queries and their generator) imports the core only,
+    so batch and the benchmark can both use it."""
+    bad = [e for e in _edges(src={"queries"}) if _room(e[3]) not in CORE]
+    assert not bad, "queries imports beyond the core:\n" + _fmt(bad)
 
 
 def test_reactive_is_driven_only_from_the_commands():

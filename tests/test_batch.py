@@ -8,12 +8,14 @@ import os
 import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import pytest
 
+import alpha5_planner
 from alpha5_planner.batch import SerialExecutor, Task, canonical, read_results, run_batch, scene_spec
-from alpha5_planner.benchmark.queries import load_queries
 from alpha5_planner.exceptions import PlanningError
+from alpha5_planner.queries import load_queries
 from alpha5_planner.scene import thesis_scene
 
 import ompl  # noqa: E402,F401  (the dev extra installs it: a missing OMPL fails, never skips)
@@ -146,3 +148,18 @@ def test_sweep_script_writes_results_and_a_heat_map(tmp_path):
     before = out.read_text()
     assert sweep.main(argv) == 0
     assert out.read_text() == before  # resumed: nothing ran again
+
+
+def test_a_task_names_a_packaged_scene_without_loading_the_benchmark():
+    # the packaged scenes and queries are a room of their own (alpha5_planner.queries); the
+    # benchmark's old module re-exports the very same objects
+    code = ("import sys\n"
+            "from alpha5_planner.batch import load_task_scene\n"
+            "s = load_task_scene('tank_corner')\n"
+            "assert len(s) == 3 and 'alpha5_planner.benchmark' not in sys.modules, (len(s), sorted(sys.modules))\n"
+            "import alpha5_planner.benchmark.queries as old, alpha5_planner.queries as new\n"
+            "assert old.load_queries is new.load_queries and old.scenes_dir() == new.scenes_dir()\n"
+            "assert len(new.load_queries(scenes=['tank_corner'])) == 70\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": str(Path(alpha5_planner.__file__).resolve().parents[1])})
+    assert r.returncode == 0, r.stderr

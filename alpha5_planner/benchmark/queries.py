@@ -1,0 +1,22 @@
+"""The benchmark's scenes and queries: :mod:`alpha5_planner.queries`, re-exported here.
+
+They are a room of their own (``batch`` names its scenes with them too); this module keeps
+``alpha5_planner.benchmark.queries`` working for the benchmark's code, the scripts and notebooks.
+"""
+
+from __future__ import annotations
+
+from ..queries import (  # noqa: F401
+    QUERIES_FILE,
+    QUICK_PER_SCENE,
+    SCENE_NAMES,
+    BenchmarkQuery,
+    generate_queries,
+    load_queries,
+    load_scene,
+    queries_path,
+    query_stats,
+    scene_path,
+    scenes_dir,
+    write_queries,
+)
