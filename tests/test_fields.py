@@ -131,6 +131,19 @@ def test_whole_fields_gradients(robot, rng):
     assert n == 5
 
 
+def side_by_side(reference, other, a, b, n, *, rel_u, rel_g, abs_g=lambda g: 1e-12):
+    """Both fields evaluated at ``n`` evenly spaced points of the straight joint segment ``a`` -> ``b``
+    (the reference first): the same value (to ``rel_u``, 1e-12 absolute) and gradient (to ``rel_g``,
+    ``abs_g(reference gradient)`` absolute) at each; yields each q after its check."""
+    for s in np.linspace(0.0, 1.0, n):
+        q = a + s * (b - a)
+        U_ref, g_ref = reference.evaluate(q)
+        U, g = other.evaluate(q)
+        assert U == pytest.approx(U_ref, rel=rel_u, abs=1e-12)
+        np.testing.assert_allclose(g, g_ref, rtol=rel_g, atol=abs_g(g_ref))
+        yield q
+
+
 def test_pruned_field_equals_exact_field(robot, rng):
     """Skipping pairs by the distance bound changes nothing: same value and gradient along a path."""
     scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
@@ -138,13 +151,8 @@ def test_pruned_field_equals_exact_field(robot, rng):
     pruned = pf_field(robot, scene, Q_GOAL, PFOptions())
     a, b = robot.random_q(rng, 2)
     skipped = 0
-    for s in np.linspace(0, 1, 300):
-        q = a + s * (b - a)
-        Ue, ge = exact.evaluate(q)
-        Up, gp = pruned.evaluate(q)
+    for q in side_by_side(exact, pruned, a, b, 300, rel_u=1e-9, rel_g=1e-9):
         skipped += pruned.state.computed < len(pruned.collision.pairs)
-        assert Up == pytest.approx(Ue, rel=1e-9, abs=1e-12)
-        np.testing.assert_allclose(gp, ge, rtol=1e-9, atol=1e-12)
         assert pruned.clearance() <= exact.collision.min_distance(q) + 1e-9  # a true lower bound
     assert skipped > 100
 
@@ -206,7 +214,7 @@ def test_compiled_repulsion_and_gradient_equal_the_numpy_path_where_pairs_are_ac
     self pairs, and at penetration (Coal's normal), they equal the numpy path to rounding."""
     import pinocchio as pin
 
-    from alpha5_planner.benchmark.queries import load_scene
+    from alpha5_planner.queries import load_scene
     from alpha5_planner.fields import _kernels
 
     assert _kernels.AVAILABLE
@@ -271,7 +279,7 @@ def test_compiled_segment_certificate_equals_the_numpy_one(robot, rng):
 def test_compiled_step_certificate_equals_the_numpy_one_on_bounds_of_every_sign(robot, rng):
     """The step certificate is a function of two bound vectors and two configurations: on
     synthetic bounds (negative, exactly zero, positive) the compiled and numpy verdicts agree."""
-    from alpha5_planner.benchmark.queries import load_scene
+    from alpha5_planner.queries import load_scene
 
     field = pf_field(robot, load_scene("clutter"), Q_GOAL, PFOptions())
     st = field.state
@@ -304,7 +312,7 @@ def test_compiled_field_follows_a_walk_in_and_out_of_the_cutoffs_as_the_numpy_on
     bookkeeping and one with the numpy path: the same values and gradients at every step (to
     Coal's tolerance: each keeps its own warm-started queries) while pairs come inside their
     cutoffs and leave them, and the same pairs active."""
-    from alpha5_planner.benchmark.queries import load_scene
+    from alpha5_planner.queries import load_scene
 
     scene = load_scene("clutter")
     compiled = pf_field(robot, scene, Q_GOAL, PFOptions())
@@ -314,12 +322,8 @@ def test_compiled_field_follows_a_walk_in_and_out_of_the_cutoffs_as_the_numpy_on
     for _ in range(30):
         a, b = robot.random_q(rng, 2)
         before = 0
-        for s in np.linspace(0.0, 1.0, 120):
-            q = a + s * (b - a)
-            Uc, gc = compiled.evaluate(q)
-            Up, gp = plain.evaluate(q)
-            assert Uc == pytest.approx(Up, rel=1e-6, abs=1e-12)
-            np.testing.assert_allclose(gc, gp, rtol=1e-5, atol=1e-9 * max(1.0, float(np.abs(gp).max())))
+        for _q in side_by_side(plain, compiled, a, b, 120, rel_u=1e-6, rel_g=1e-5,
+                               abs_g=lambda g: 1e-9 * max(1.0, float(np.abs(g).max()))):
             assert sorted(compiled.state.active.tolist()) == sorted(plain.state.active.tolist())
             now = len(compiled.state.active)
             entered += now > before
