@@ -29,7 +29,7 @@ import pytest
 
 import alpha5_planner
 from alpha5_planner import params as P
-from alpha5_planner.benchmark.queries import load_queries, scenes_dir
+from alpha5_planner.queries import load_queries, scenes_dir
 from alpha5_planner.bridge.emulator import Emulator, Faults
 from alpha5_planner.bridge.protocol import Mode, PacketID, encode_floats
 from alpha5_planner.cli import main
