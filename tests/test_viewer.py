@@ -486,6 +486,27 @@ def test_view_command_errors(tmp_path, capsys):
     assert not (tmp_path / "o.html").exists()
 
 
+def test_a_plan_file_is_read_by_the_planners_one_reader(tmp_path):
+    # viewer.load_plan_path is planning.check_plan_file without the success requirement: a failed
+    # plan is shown, anything that is not a plan file is a ViewerError with the reader's message
+    from alpha5_planner.exceptions import TrajectoryError
+    from alpha5_planner.planning import check_plan_file
+    from alpha5_planner.viewer import load_plan_path
+
+    (tmp_path / "failed.json").write_text('{"success": false, "status": "local minimum", "path": [[0, 1, 2, 0.5]]}')
+    assert np.array_equal(load_plan_path(tmp_path / "failed.json"), [[0.0, 1.0, 2.0, 0.5]])
+    for bad, text in (("nan.json", '{"path": [[0, 1, 2, NaN]]}'), ("list.json", "[1, 2]"), ("folder", None)):
+        if text is None:
+            (tmp_path / bad).mkdir()
+        else:
+            (tmp_path / bad).write_text(text)
+        with pytest.raises(TrajectoryError) as expected:
+            check_plan_file(tmp_path / bad, require_success=False)
+        with pytest.raises(ViewerError) as e:
+            load_plan_path(tmp_path / bad)
+        assert str(e.value) == str(expected.value)
+
+
 def test_view_help_explains_every_option():
     from alpha5_planner.cli import build_parser
 

@@ -55,7 +55,6 @@ def run(args) -> int:
         raise ViewerError(f"--hold must be a number of seconds >= 0, got {args.hold}")
     if args.max_distance is not None and not args.distances:
         raise ViewerError("--max-distance needs --distances")
-    from ..planning import check_plan_file
     from ._common import check_output
 
     check_output(args.html, "--html")
@@ -64,8 +63,7 @@ def run(args) -> int:
     scene = Scene.from_toml(args.scene) if args.scene else Scene(name="no obstacles")
     motion = None
     if args.path:
-        check_plan_file(args.path, require_success=False)  # readable UTF-8 JSON with an (N, 4) path
-        motion = load_plan_path(args.path)
+        motion = load_plan_path(args.path)  # planning.check_plan_file: readable UTF-8 JSON with an (N, 4) path
     elif args.trajectory:
         from ..trajectory import Trajectory
 

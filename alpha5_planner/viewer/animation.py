@@ -102,29 +102,19 @@ def read_obstacle_log(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 
 def load_plan_path(plan_file) -> np.ndarray:
-    """The (N, 4) joint path [rad] of a plan file (``PlanResult.to_json()`` format)."""
-    import json
+    """The (N, 4) joint path [rad] of a plan file (``PlanResult.to_json()`` format).
 
-    path = Path(plan_file)
+    Read and checked by :func:`alpha5_planner.planning.check_plan_file` (the one reader of plan
+    files; a plan that did not succeed is shown too); ViewerError with its message if it is not one.
+    """
+    from ..exceptions import TrajectoryError
+    from ..planning import check_plan_file
+
     try:
-        data = json.loads(path.read_text())
-    except OSError as e:
-        raise ViewerError(f"cannot read plan file {str(path)!r}: {e}") from e
-    except UnicodeDecodeError as e:
-        raise ViewerError(f"plan file {str(path)!r} is not UTF-8 text (byte {e.start}); a plan file is JSON") from None
-    except json.JSONDecodeError as e:
-        raise ViewerError(f"plan file {str(path)!r} is not valid JSON: {e}") from e
-    if not isinstance(data, dict) or "path" not in data:
-        raise ViewerError(f"plan file {str(path)!r} has no 'path' (a list of [base, shoulder, elbow, wrist] in radians)")
-    try:
-        q = np.asarray(data["path"], dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ViewerError(f"plan file {str(path)!r}: 'path' must be a list of 4 numbers per waypoint") from e
-    if q.ndim != 2 or q.shape[1] != P.NQ or len(q) == 0 or not np.all(np.isfinite(q)):
-        raise ViewerError(
-            f"plan file {str(path)!r}: 'path' must be N >= 1 finite waypoints of 4 values (radians), got shape {q.shape}"
-        )
-    return q
+        doc = check_plan_file(plan_file, require_success=False)
+    except TrajectoryError as e:
+        raise ViewerError(str(e)) from None
+    return np.asarray(doc["path"], dtype=float)
 
 
 class Animations:
