@@ -14,7 +14,6 @@ joints it reported), never the controller's own plan:
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,15 +25,12 @@ from alpha5_planner.bridge.recording import load_recording
 from alpha5_planner.bridge.transport import Transport
 from alpha5_planner.cli import main
 from alpha5_planner.scene import Scene
+from emulator_log import received, stopped_after_silence, wait_for_standby
 from independent import run_clearance
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 START_DEG = ("60", "110", "100", "0")
 GOAL_DEG = ("130", "110", "100", "0")
-
-
-def _rx(events):
-    return [e for e in events if e.get("event") == "rx"]
 
 
 def _react(rec, port, scene="crossing_fish.toml", *extra):
@@ -50,26 +46,10 @@ def test_reactive_link_watchdog_stops_the_arm_when_it_goes_silent(tmp_path, caps
     with EmulatorProcess(["--pty", "--initial-q", *START_DEG, "--deg", "--stop-answering-after", "0.8",
                           "--log", str(log)]) as emu:
         rc = _react(rec, emu.path)
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline:
-            events = read_log(log)
-            if {e["device"] for e in _rx(events) if e["packet"] == "MODE" and e["data"] == [0]} >= set(P.DEVICE_IDS):
-                break
-            time.sleep(0.05)
-        time.sleep(0.15)
-        events = read_log(log)
+        events = wait_for_standby(log, timeout=5.0)
     err = capsys.readouterr().err
     assert rc == 1 and "no position feedback" in err and "recording kept" in err, err
-    (muted,) = [e["t"] for e in events if e.get("event") == "muted"]
-    after = [e for e in _rx(events) if e["t"] >= muted]
-    hold = {e["device"]: e["t"] for e in after if e["packet"] == "VELOCITY" and e["data"] == [0.0]}
-    standby = {e["device"]: e["t"] for e in after if e["packet"] == "MODE" and e["data"] == [0]}
-    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
-    first_hold = min(hold.values())
-    print(f"hold {first_hold - muted:.3f} s after the silence (timeout {timeout} s)")
-    assert timeout - 0.1 <= first_hold - muted <= 1.5 * timeout
-    assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
-    assert not [e for e in after if e["t"] > first_hold and e["packet"] == "POSITION"]  # nothing moves it after
+    stopped_after_silence(events, timeout, what="hold")
     trailer = R.read_trailer(rec)
     assert trailer["status"] == "fault" and "FeedbackLostError" in trailer["message"]
     r = load_recording(rec)
@@ -82,7 +62,7 @@ def test_velocity_command_mode_drives_the_joints_by_velocity_and_reaches_the_goa
         rc = _react(rec, emu.path, "crossing_fish.toml", "--command", "velocity")
     assert rc == 0, capsys.readouterr().err
     assert R.read_trailer(rec)["status"] == "reached"
-    rx = _rx(read_log(log))
+    rx = received(read_log(log))
     vel = [e for e in rx if e["packet"] == "VELOCITY"]
     pos = [e for e in rx if e["packet"] == "POSITION"]
     assert len(vel) >= 4 * 50  # at least half a second of velocity commands at 100 Hz

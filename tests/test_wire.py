@@ -12,7 +12,6 @@ No bound here is on the test's own wall clock: every time is the emulator's, fro
 from __future__ import annotations
 
 import re
-import time
 
 import numpy as np
 import pytest
@@ -22,6 +21,7 @@ from alpha5_planner.bridge.emulator import EmulatorProcess, read_log
 from alpha5_planner.bridge.recording import load_recording
 from alpha5_planner.cli import main
 from alpha5_planner.trajectory import time_parameterize
+from emulator_log import received, stopped_after_silence, wait_for_standby
 
 START = np.radians([100.0, 100.0, 100.0, 100.0])
 
@@ -33,21 +33,6 @@ def _trajectory_csv(path, delta_deg=(90.0, 20.0, -20.0, 60.0), speed=0.8):
 
 def _emulator(*extra):
     return ["--pty", "--initial-q", *map(str, START), *extra]
-
-
-def _rx(events):
-    return [e for e in events if e.get("event") == "rx"]
-
-
-def _wait_for_standby(log, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while True:
-        events = read_log(log)
-        standby = {e["device"] for e in _rx(events) if e["packet"] == "MODE" and e["data"] == [0]}
-        if standby >= set(P.DEVICE_IDS) or time.monotonic() > deadline:
-            time.sleep(0.15)  # the repeat of the stop commands
-            return read_log(log)
-        time.sleep(0.05)
 
 
 def test_the_watchdog_stops_the_arm_between_one_and_one_and_a_half_feedback_timeouts(tmp_path, capsys):
@@ -66,29 +51,20 @@ def test_the_watchdog_stops_the_arm_between_one_and_one_and_a_half_feedback_time
     with EmulatorProcess(_emulator("--stop-answering-after", "1.0", "--log", str(log))) as emu:
         rc = main(["replay", str(_trajectory_csv(tmp_path / "t.csv")), "--no-scene-check", "--port", emu.path, "--record",
                    str(tmp_path / "r.csv"), "--no-plot", "--feedback-timeout", str(timeout), "--rate", str(rate)])
-        events = _wait_for_standby(log)
+        events = wait_for_standby(log)
     err = capsys.readouterr().err
     assert rc == 1 and "no position feedback" in err, err
-    (muted,) = [e["t"] for e in events if e.get("event") == "muted"]
-    after = [e for e in _rx(events) if e["t"] >= muted]
-    hold = {e["device"]: e["t"] for e in after if e["packet"] == "VELOCITY" and e["data"] == [0.0]}
-    standby = {e["device"]: e["t"] for e in after if e["packet"] == "MODE" and e["data"] == [0]}
-    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
-    first_hold = min(hold.values())
-    print(f"stop {first_hold - muted:.3f} s after the arm went silent (timeout {timeout} s)")
-    assert timeout - 0.1 <= first_hold - muted <= 1.5 * timeout
+    # hold and standby on every joint in [timeout - 0.1, 1.5 timeout], and nothing after them
+    muted, first_hold, after = stopped_after_silence(events, timeout)
     # the same on the wire in ticks: setpoint bursts received between the silence and the stop
     ticks = sum(1 for e in after if e["t"] < first_hold and e["packet"] == "REQUEST") / len(P.DEVICE_IDS)
     assert ticks <= timeout * rate + 3
-    # the stop is the last thing: no setpoint after it, standby after hold on every joint
-    assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
-    assert not [e for e in after if e["t"] > first_hold and e["packet"] == "POSITION"]
 
 
 def _ticks(events):
     """Each streaming tick as the times of the REQUESTs that followed one burst of setpoints."""
     ticks, current, in_stream = [], None, False
-    for e in _rx(events):
+    for e in received(events):
         if e["packet"] == "POSITION":
             if current:
                 ticks.append(current)
@@ -130,9 +106,9 @@ def test_standby_at_end_holds_and_stands_every_joint_by_after_the_goal(tmp_path,
     with EmulatorProcess(_emulator("--log", str(log))) as emu:
         rc = main(["replay", str(csv), "--no-scene-check", "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot",
                    "--standby-at-end"])
-        events = _wait_for_standby(log)
+        events = wait_for_standby(log)
     assert rc == 0, capsys.readouterr().err
-    rx = _rx(events)
+    rx = received(events)
     last_setpoint = max(e["t"] for e in rx if e["packet"] == "POSITION")
     after = [e for e in rx if e["t"] >= last_setpoint]
     hold = {e["device"]: e["t"] for e in after if e["packet"] == "VELOCITY" and e["data"] == [0.0]}
@@ -163,7 +139,7 @@ def test_an_arm_that_cannot_follow_does_not_settle_exit_1_and_is_left_holding_th
     rec = load_recording(tmp_path / "r.csv")
     far = np.abs(np.degrees(rec.meas[-1] - goal))
     assert far.max() > float(m.group(1))  # what the arm reported: really not at the goal
-    rx = _rx(read_log(log))
+    rx = received(read_log(log))
     assert not [e for e in rx if e["packet"] in ("MODE", "VELOCITY")]  # left holding, not stopped
     last = {e["device"]: e["data"][0] for e in rx if e["packet"] == "POSITION"}
     np.testing.assert_allclose([last[d] for d in P.DEVICE_IDS], goal, atol=1e-6)
