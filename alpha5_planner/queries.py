@@ -268,3 +268,9 @@ def write_queries(queries, summary: dict, path=None) -> Path:
     path.write_text(json.dumps(data, indent=1) + "\n")
     _load_file.cache_clear()
     return path
+
+
+__all__ = [
+    "QUERIES_FILE", "QUICK_PER_SCENE", "SCENE_NAMES", "BenchmarkQuery", "generate_queries", "load_queries",
+    "load_scene", "queries_path", "query_stats", "scene_path", "scenes_dir", "write_queries",
+]

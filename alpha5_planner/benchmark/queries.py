@@ -6,17 +6,5 @@ They are a room of their own (``batch`` names its scenes with them too); this mo
 
 from __future__ import annotations
 
-from ..queries import (  # noqa: F401
-    QUERIES_FILE,
-    QUICK_PER_SCENE,
-    SCENE_NAMES,
-    BenchmarkQuery,
-    generate_queries,
-    load_queries,
-    load_scene,
-    queries_path,
-    query_stats,
-    scene_path,
-    scenes_dir,
-    write_queries,
-)
+from ..queries import *  # noqa: F401,F403
+from ..queries import __all__  # noqa: F401
