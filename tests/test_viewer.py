@@ -366,9 +366,20 @@ def test_a_recorded_run_replays_obstacles_from_its_obstacle_log(robot, tmp_path)
     for k in (0, len(rec.times) // 2, -1):
         expected = [np.interp(rec.times[k], t, track[:, j]) for j in range(3)]
         np.testing.assert_allclose(rec.obstacle_positions["fish"][k], expected, atol=1e-9)
-    (tmp_path / "run.obstacles.csv").write_text("time,fish\n0,1\n")
-    with pytest.raises(ViewerError, match="not an obstacle log"):
-        v.animate_recording(tmp_path / "run.csv", scene, fps=20)
+    # the reader is the bridge's (a reactive run's own): the same numbers, comment lines skipped
+    from alpha5_planner.bridge.recording import load_obstacle_log
+    from alpha5_planner.viewer import read_obstacle_log
+
+    with open(tmp_path / "run.obstacles.csv", "a") as f:
+        f.write("# a comment\n1.6,0.2\n")
+    lt, pos = load_obstacle_log(tmp_path / "run.obstacles.csv")
+    assert np.allclose(lt, t, atol=1e-9) and np.allclose(pos["fish"], track, atol=1e-9)
+    ((vt, vpos),) = read_obstacle_log(tmp_path / "run.obstacles.csv").values()
+    assert np.array_equal(vt, lt) and np.array_equal(vpos, pos["fish"])
+    for header in ("time,fish", "t,fish_x,fish_y", "t,a_x,b_y,c_z"):
+        (tmp_path / "run.obstacles.csv").write_text(f"{header}\n0,1,2,3\n")
+        with pytest.raises(ViewerError, match="not an obstacle log"):
+            v.animate_recording(tmp_path / "run.csv", scene, fps=20)
 
 
 def test_bad_recording_says_which_columns_it_needs(robot, tmp_path):

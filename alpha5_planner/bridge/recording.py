@@ -119,6 +119,45 @@ def load_recording(path: str | Path, *, commanded: bool = True) -> Recording:
     return Recording(t=a[:, 0], cmd=a[:, 1 + n:1 + 2 * n] if has_cmd else None, meas=a[:, 1:1 + n])
 
 
+def side_file(record: str | Path, kind: str) -> Path:
+    """``REC.<kind>.csv`` beside a recording ``REC.csv`` (a reactive run writes ``obstacles`` and ``ticks``)."""
+    stem = Path(record).with_suffix("")
+    return stem.with_name(f"{stem.name}.{kind}.csv")
+
+
+def load_obstacle_log(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Read an obstacle log, a reactive run's ``REC.obstacles.csv``: ``(t (N,), {name: (N, 3)})`` [s, m].
+
+    Its header is ``t,<name>_x,<name>_y,<name>_z,...``; comment lines and rows that are not
+    samples (cut short) are skipped. The one reader of the format (the reactive run's and the
+    viewer's). Raises BridgeError for a file that cannot be read or a header not of that form.
+    """
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    except OSError as e:
+        raise BridgeError(f"cannot read the obstacle log {path}: {e}") from e
+    except UnicodeDecodeError as e:
+        raise BridgeError(f"the obstacle log {path} is not UTF-8 text (byte {e.start}); an obstacle log is a CSV") from None
+    head = [c.strip() for c in rows[0]] if rows else []
+    n = (len(head) - 1) // 3
+    names = [head[1 + 3 * i][:-2] for i in range(n)]
+    if (not head or head[0] != "t" or (len(head) - 1) % 3
+            or head[1:] != [f"{name}_{axis}" for name in names for axis in "xyz"]):
+        raise BridgeError(f"{path} is not an obstacle log: its header must be t,<name>_x,<name>_y,<name>_z,...")
+    data = []
+    for r in rows[1:]:
+        if len(r) != len(head):
+            continue
+        try:
+            data.append([float(v) for v in r])
+        except ValueError:
+            continue
+    a = np.array(data, dtype=float).reshape(-1, len(head))
+    return a[:, 0], {name: a[:, 1 + 3 * i:4 + 3 * i] for i, name in enumerate(names)}
+
+
 def save_npz(rec: Recording, path: str | Path) -> None:
     """NumPy archive with arrays ``t`` (N,), ``cmd`` (N, 4), ``meas`` (N, 4) and ``joint_names``."""
     np.savez(path, t=rec.t, cmd=rec.cmd, meas=rec.meas, joint_names=np.array(P.JOINT_NAMES))

@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import params as P
 from ..bridge.arm import BridgeArm, SimulatedArm
+from ..bridge.recording import load_obstacle_log, side_file  # noqa: F401  (load_obstacle_log: re-exported)
 from ..exceptions import BridgeError, ConfigurationError
 from ..robot import Robot
 from ..scene import Scene
@@ -155,23 +156,11 @@ def sidecar_paths(record: str | Path) -> tuple[Path, Path]:
     """``(REC.obstacles.csv, REC.ticks.csv)`` beside a recording ``REC.csv``.
 
     ``REC.obstacles.csv``: ``t,<name>_x,<name>_y,<name>_z,...`` for every obstacle that has a
-    position (half-spaces have none), one row per tick, world frame [m], same ``t`` as REC.csv.
+    position (half-spaces have none), one row per tick, world frame [m], same ``t`` as REC.csv
+    (read by :func:`~alpha5_planner.bridge.recording.load_obstacle_log`, re-exported here).
     ``REC.ticks.csv``: :data:`TICK_COLUMNS`.
     """
-    record = Path(record)
-    stem = record.with_suffix("")
-    return stem.with_name(stem.name + ".obstacles.csv"), stem.with_name(stem.name + ".ticks.csv")
-
-
-def load_obstacle_log(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Read ``REC.obstacles.csv``: ``(t (N,), {name: (N, 3)})``."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows or rows[0][0] != "t":
-        raise BridgeError(f"{path} is not an obstacle log: its header must start with t,<name>_x,...")
-    names = [c[:-2] for c in rows[0][1::3]]
-    data = np.array([[float(v) for v in r] for r in rows[1:] if len(r) == len(rows[0])], dtype=float).reshape(-1, len(rows[0]))
-    return data[:, 0], {n: data[:, 1 + 3 * i: 4 + 3 * i] for i, n in enumerate(names)}
+    return side_file(record, "obstacles"), side_file(record, "ticks")
 
 
 def read_trailer(path: str | Path) -> dict[str, str]:

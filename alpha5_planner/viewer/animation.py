@@ -1,10 +1,9 @@
 """Animations: a path, a trajectory or a plan result played in meshcat, and recorded runs (the
-bridge's CSV, with their obstacle log), with the readers of those files.
+bridge's CSV, with their obstacle log: both read by :mod:`alpha5_planner.bridge.recording`).
 """
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .. import params as P
-from ..bridge.recording import CMD_COLUMNS, MEAS_COLUMNS, load_recording
+from ..bridge.recording import CMD_COLUMNS, MEAS_COLUMNS, load_obstacle_log, load_recording, side_file
 from ..exceptions import BridgeError, ConfigurationError
 from ..scene import Scene
 from .tree import ARM, COLORS, COMMANDED, OBSTACLES, TRACE, ViewerError, _Y_TO_Z, _safe
@@ -88,17 +87,13 @@ def read_recording(csv_path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]
 
 
 def read_obstacle_log(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``REC.obstacles.csv`` (``t,<name>_x,<name>_y,<name>_z,...``) as ``{name: (t, positions)}``."""
+    """``REC.obstacles.csv`` (``t,<name>_x,<name>_y,<name>_z,...``) as ``{name: (t, positions)}``,
+    read by the bridge's :func:`~alpha5_planner.bridge.recording.load_obstacle_log`."""
     try:
-        with open(path, newline="") as f:
-            rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
-    except (OSError, UnicodeDecodeError) as e:
-        raise ViewerError(f"cannot read the obstacle log {str(path)!r}: {e}") from None
-    head = rows[0] if rows else []
-    if not head or head[0] != "t" or (len(head) - 1) % 3:
-        raise ViewerError(f"{path} is not an obstacle log: its header must be t,<name>_x,<name>_y,<name>_z,...")
-    data = np.array([[float(v) for v in r] for r in rows[1:] if len(r) == len(head)], dtype=float).reshape(-1, len(head))
-    return {head[1 + 3 * i][:-2]: (data[:, 0], data[:, 1 + 3 * i : 4 + 3 * i]) for i in range((len(head) - 1) // 3)}
+        t, positions = load_obstacle_log(path)
+    except BridgeError as e:
+        raise ViewerError(str(e)) from None
+    return {name: (t, p) for name, p in positions.items()}
 
 
 def load_plan_path(plan_file) -> np.ndarray:
@@ -261,8 +256,7 @@ class Animations:
         t, meas, cmd = read_recording(csv_path)
         if scene is not None:
             self.draw_scene(scene)
-        log = Path(csv_path).with_suffix("")
-        log = log.with_name(log.name + ".obstacles.csv")
+        log = side_file(csv_path, "obstacles")
         if log.is_file() and "obstacle_tracks" not in kwargs:
             kwargs["obstacle_tracks"] = {k: v for k, v in read_obstacle_log(log).items() if k in self.scene}
         commanded = None
