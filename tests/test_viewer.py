@@ -366,9 +366,20 @@ def test_a_recorded_run_replays_obstacles_from_its_obstacle_log(robot, tmp_path)
     for k in (0, len(rec.times) // 2, -1):
         expected = [np.interp(rec.times[k], t, track[:, j]) for j in range(3)]
         np.testing.assert_allclose(rec.obstacle_positions["fish"][k], expected, atol=1e-9)
-    (tmp_path / "run.obstacles.csv").write_text("time,fish\n0,1\n")
-    with pytest.raises(ViewerError, match="not an obstacle log"):
-        v.animate_recording(tmp_path / "run.csv", scene, fps=20)
+    # the reader is the bridge's (a reactive run's own): the same numbers, comment lines skipped
+    from alpha5_planner.bridge.recording import load_obstacle_log
+    from alpha5_planner.viewer import read_obstacle_log
+
+    with open(tmp_path / "run.obstacles.csv", "a") as f:
+        f.write("# a comment\n1.6,0.2\n")
+    lt, pos = load_obstacle_log(tmp_path / "run.obstacles.csv")
+    assert np.allclose(lt, t, atol=1e-9) and np.allclose(pos["fish"], track, atol=1e-9)
+    ((vt, vpos),) = read_obstacle_log(tmp_path / "run.obstacles.csv").values()
+    assert np.array_equal(vt, lt) and np.array_equal(vpos, pos["fish"])
+    for header in ("time,fish", "t,fish_x,fish_y", "t,a_x,b_y,c_z"):
+        (tmp_path / "run.obstacles.csv").write_text(f"{header}\n0,1,2,3\n")
+        with pytest.raises(ViewerError, match="not an obstacle log"):
+            v.animate_recording(tmp_path / "run.csv", scene, fps=20)
 
 
 def test_bad_recording_says_which_columns_it_needs(robot, tmp_path):
@@ -379,6 +390,46 @@ def test_bad_recording_says_which_columns_it_needs(robot, tmp_path):
         v.animate_recording(bad)
     with pytest.raises(ViewerError, match="cannot read"):
         v.animate_recording(tmp_path / "missing.csv")
+
+
+def test_every_recording_is_read_by_the_bridges_one_reader(robot, tmp_path):
+    # the viewer reads recordings with bridge.recording.load_recording: the bridge's CSV, a reactive
+    # run's (its '# status' trailer and a last line cut short skipped), a task replay's (by name)
+    from alpha5_planner.bridge.recording import CsvRecorder, load_recording
+    from alpha5_planner.exceptions import BridgeError
+    from alpha5_planner.pick_replay import TaskRecorder
+    from alpha5_planner.viewer import read_recording
+
+    t = np.linspace(0.0, 1.0, 11)
+    cmd = Q_START + np.outer(t, Q_GOAL - Q_START)
+    meas = cmd - 0.01
+    with CsvRecorder(tmp_path / "react.csv") as rec:
+        for i in range(t.size):
+            rec.append(t[i], cmd[i], meas[i])
+    with open(tmp_path / "react.csv", "a") as f:
+        f.write("# status: reached\n# message: at the goal, 0.3 mm, held\n1.1,0.5,0.5\n")
+    task = TaskRecorder(tmp_path / "task.csv")
+    for i in range(t.size):
+        task.phase = "carry"
+        task.arm(0.0).append(t[i], cmd[i], meas[i])
+    task.close()
+    for f in ("react.csv", "task.csv"):
+        r = load_recording(tmp_path / f)
+        np.testing.assert_allclose(r.t, t, atol=1e-6)
+        np.testing.assert_allclose(r.cmd, cmd, atol=1e-8)
+        np.testing.assert_allclose(r.meas, meas, atol=1e-8)
+        vt, vmeas, vcmd = read_recording(tmp_path / f)
+        assert np.array_equal(vt, r.t) and np.array_equal(vmeas, r.meas) and np.array_equal(vcmd, r.cmd)
+    anim = Viewer(robot, server=False).animate_recording(tmp_path / "react.csv", fps=20)
+    np.testing.assert_allclose(anim.q[-1], meas[-1], atol=1e-8)
+    # measured only: the viewer shows it without a commanded arm; the bridge needs the commands
+    lines = (tmp_path / "react.csv").read_text().splitlines()
+    only = [",".join([c[0], *c[5:9]]) for c in (line.split(",") for line in lines[: t.size + 1])]
+    (tmp_path / "meas.csv").write_text("\n".join(only) + "\n")
+    vt, vmeas, vcmd = read_recording(tmp_path / "meas.csv")
+    assert vcmd is None and np.allclose(vmeas, meas)
+    with pytest.raises(BridgeError, match="lacks the column.s. cmd_base, cmd_shoulder"):
+        load_recording(tmp_path / "meas.csv")
 
 
 # -- a live server ------------------------------------------------------------------------------------
@@ -444,6 +495,27 @@ def test_view_command_errors(tmp_path, capsys):
     assert cli_main(["view", "--q", "400", "0", "0", "0", "--deg", "--html", str(tmp_path / "o.html")]) == 2
     assert "joint limits" in capsys.readouterr().err
     assert not (tmp_path / "o.html").exists()
+
+
+def test_a_plan_file_is_read_by_the_planners_one_reader(tmp_path):
+    # viewer.load_plan_path is planning.check_plan_file without the success requirement: a failed
+    # plan is shown, anything that is not a plan file is a ViewerError with the reader's message
+    from alpha5_planner.exceptions import TrajectoryError
+    from alpha5_planner.planning import check_plan_file
+    from alpha5_planner.viewer import load_plan_path
+
+    (tmp_path / "failed.json").write_text('{"success": false, "status": "local minimum", "path": [[0, 1, 2, 0.5]]}')
+    assert np.array_equal(load_plan_path(tmp_path / "failed.json"), [[0.0, 1.0, 2.0, 0.5]])
+    for bad, text in (("nan.json", '{"path": [[0, 1, 2, NaN]]}'), ("list.json", "[1, 2]"), ("folder", None)):
+        if text is None:
+            (tmp_path / bad).mkdir()
+        else:
+            (tmp_path / bad).write_text(text)
+        with pytest.raises(TrajectoryError) as expected:
+            check_plan_file(tmp_path / bad, require_success=False)
+        with pytest.raises(ViewerError) as e:
+            load_plan_path(tmp_path / bad)
+        assert str(e.value) == str(expected.value)
 
 
 def test_view_help_explains_every_option():
