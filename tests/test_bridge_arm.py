@@ -89,6 +89,28 @@ def test_bridge_arm_read_reuses_the_last_joints_then_raises_when_feedback_stops(
         arm.read()
 
 
+def test_a_host_that_did_not_ask_for_a_while_is_not_an_arm_gone_silent(link):
+    """The host pauses longer than the feedback timeout between two reads (a long controller tick,
+    a garbage collection) while the arm keeps answering; the arm then goes quiet. The watchdog
+    counts the silence from the first unanswered request: no fault at the first silent read, the
+    fault once the arm has not answered for the timeout, after about the timeout of reads."""
+    emu, transport = link
+    arm = BridgeArm(transport, reply_timeout=0.03, feedback_timeout=0.2)
+    q = arm.read()
+    time.sleep(0.3)  # the host away, longer than the timeout; the arm was not asked
+    emu.muted = True
+    t0 = time.monotonic()
+    np.testing.assert_allclose(arm.read(), q)  # silent, but not for 0.2 s yet: the last joints
+    with pytest.raises(FeedbackLostError, match="no position feedback from device") as e:
+        while time.monotonic() - t0 < 2.0:
+            arm.read()
+            time.sleep(0.01)
+    waited = time.monotonic() - t0
+    assert 0.2 <= waited < 0.2 + 0.15
+    silent = float(e.value.args[0].split(" for ")[1].split(" s ")[0])
+    assert 0.2 < silent < 0.2 + 0.1
+
+
 def test_simulated_arm_moves_like_the_emulator_on_its_clock():
     clock = SimClock()
     arm = SimulatedArm(Q0, clock)

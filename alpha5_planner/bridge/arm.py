@@ -113,8 +113,9 @@ class BridgeArm:
     reason in :attr:`last_problem`), and ``max_implausible`` of them in a row raise
     :class:`ImplausibleFeedbackError`. :attr:`fresh` tells whether the last exchange was believed.
     ``read()`` is an exchange without setpoints that reuses the last positions on an incomplete or
-    unbelieved answer, and after ``feedback_timeout`` [s] without a believed one raises
-    :class:`FeedbackLostError`. ``stop()`` is the bridge's hold and standby (:attr:`guard`, a
+    unbelieved answer, and once the arm has left ``feedback_timeout`` [s] of requests without a
+    believed answer (counted from the first unanswered request: the host's own pauses between
+    requests are not the arm's silence) raises :class:`FeedbackLostError`. ``stop()`` is the bridge's hold and standby (:attr:`guard`, a
     :class:`~.safety.SafetyGuard`, also usable as a context manager around a run).
     """
 
@@ -145,6 +146,7 @@ class BridgeArm:
             raise ImplausibleFeedbackError(f"the arm's first position reading is implausible: {why}; nothing was sent")
         self._last_time = time.monotonic()
         self._last_sent = self._last_time - 1.0  # the start-up reads: retried, up to a second ago
+        self._unanswered_since: float | None = None  # when the first request since the last believed answer went out
         #: the slowest answer to a lone request at connect [s]
         self.reply_age = self._measure_reply_age() if max_reply_age is not None else math.nan
         if getattr(transport, "half_duplex", False) and math.isfinite(self.reply_age):
@@ -284,6 +286,7 @@ class BridgeArm:
             self.missed += 1
             self.quiet = tuple(d for d, g in zip(self.device_ids, got) if g is None)
             self.fresh = False
+            self._note_unanswered(sent)
             return None, math.nan
         self.quiet = ()
         q = np.array([g.floats()[0] for g in got])
@@ -296,24 +299,34 @@ class BridgeArm:
                 self.stale += 1
                 return self._unbelieved(f"stale: the answer is {1000 * old:.0f} ms old, it answers an earlier "
                                         f"tick's request (at most {1000 * self.stale_age:.0f} ms: a period plus "
-                                        "the tick's line time)")
+                                        "the tick's line time)", sent)
             self.last_age = age
         # the last believed reading was measured no earlier than its request went out, this one no
         # later than it arrived: the joints moved for at most that long (a stalled host, whose
         # stamps come late, never makes a real motion look too fast)
         ok, why = plausible_reply(q, q_prev=self.last, dt=when - self._last_sent)
         if not ok:
-            return self._unbelieved(why)
+            return self._unbelieved(why, sent)
         self._implausible_run = 0
         self.fresh = True
         self.last = q
         self._last_time = when
         self._last_sent = sent
+        self._unanswered_since = None
         return self.last.copy(), float(np.mean(arrived))
 
-    def _unbelieved(self, why: str):
+    def _note_unanswered(self, sent: float) -> None:
+        """The first request since the last believed answer that got none (or none believable):
+        the arm has been silent at least since it was sent. The time before it, when the host did
+        not ask (a long tick, a pause of the process), is not the arm's silence."""
+        if self._unanswered_since is None:
+            self._unanswered_since = sent
+
+    def _unbelieved(self, why: str, sent: float | None = None):
         from ..exceptions import ImplausibleFeedbackError
 
+        if sent is not None:
+            self._note_unanswered(sent)
         self.implausible += 1
         self._implausible_run += 1
         self.last_problem = why
@@ -325,7 +338,10 @@ class BridgeArm:
 
     def read(self) -> np.ndarray:
         if self.exchange()[0] is None:
-            silent = time.monotonic() - self._last_time
+            # silent since the first unanswered request (not since the last answer: a host that did
+            # not ask for a while, a long controller tick, say, is not an arm that went quiet)
+            since = self._unanswered_since if self._unanswered_since is not None else self._last_time
+            silent = time.monotonic() - since
             if silent > self.feedback_timeout:
                 quiet = [f"0x{d:02X}" for d in self.quiet]
                 why = f"; last implausible answer: {self.last_problem}" if self.last_problem else ""
