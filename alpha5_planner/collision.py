@@ -310,7 +310,6 @@ class CollisionModel:
         self.self_margin_cap = self_margin_cap
         #: pairs whose Coal result has its nearest points the other way round (an octree second)
         self._swap = np.array([isinstance(objs[p.other].geometry, coal.OcTree) for p in pairs], dtype=bool)
-        self._levers = None
         self._lever_model = None
         self._graze = None
         self.second_order = bool(second_order)
@@ -460,21 +459,22 @@ class CollisionModel:
         self._scene_version = self.scene.version
 
     # -- queries ---------------------------------------------------------------------------
-    def update(self, q) -> None:
-        """Place every shape at configuration ``q`` (forward kinematics included)."""
+    def _at(self, query, q, *args):
+        """``query(model, data, geom_model, geom_data, q, *args)`` on the scene as it is now; a
+        configuration of the wrong size or not numbers is refused in this package's terms."""
         self.sync()
         try:
-            pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
+            return query(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), *args)
         except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
             raise _bad_q(q, self.model.nq) from None
 
+    def update(self, q) -> None:
+        """Place every shape at configuration ``q`` (forward kinematics included)."""
+        self._at(pin.updateGeometryPlacements, q)
+
     def distances(self, q) -> Distances:
         """Signed distance and nearest points of every active pair at ``q``."""
-        self.sync()
-        try:
-            pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
-        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
-            raise _bad_q(q, self.model.nq) from None
+        self._at(pin.computeDistances, q)
         n = len(self.pairs)
         d = np.empty(n)
         p1 = np.empty((n, 3))
@@ -490,23 +490,14 @@ class CollisionModel:
 
     def distance_values(self, q) -> np.ndarray:
         """Signed distances only (no nearest points copied out): the cheap query."""
-        self.sync()
-        try:
-            pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
-        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
-            raise _bad_q(q, self.model.nq) from None
+        self._at(pin.computeDistances, q)
         return np.fromiter((r.min_distance for r in self._results), float, len(self._results))
 
     def min_distance(self, q) -> float:
         """Smallest signed distance over every active pair [m] (inf with no pairs)."""
         if not len(self.pairs):
             return float("inf")
-        self.sync()
-        # computeDistances returns the index of the pair with the smallest distance
-        try:
-            k = pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float))
-        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
-            raise _bad_q(q, self.model.nq) from None
+        k = self._at(pin.computeDistances, q)  # the index of the pair with the smallest distance
         return float(self._results[k].min_distance)
 
     def in_collision(self, q, margin: float = 0.0) -> bool:
@@ -517,16 +508,12 @@ class CollisionModel:
         """
         if not len(self.pairs):
             return False
-        self.sync()
         if margin != self._margin:
             margins = self.pair_margins(margin)
             for req, m in zip(self.geom_data.collisionRequests, margins.tolist()):
                 req.security_margin = m
             self._margin = margin
-        try:
-            return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, np.asarray(q, dtype=float), True))
-        except (TypeError, ValueError):  # Pinocchio's size error, or not numbers: say it in our terms
-            raise _bad_q(q, self.model.nq) from None
+        return bool(self._at(pin.computeCollisions, q, True))
 
     def pair_margins(self, margin: float) -> np.ndarray:
         """(P,) the margin each pair must keep: ``margin``, capped for self pairs if asked."""

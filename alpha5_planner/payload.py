@@ -82,7 +82,6 @@ class PayloadCollisionModel(CollisionModel):
             req.enable_signed_distance = True
         self._results = list(self.geom_data.distanceResults)
         self._margin = None
-        self._levers = None
         self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._swap = np.array([isinstance(objs[p.other].geometry, coal.OcTree) for p in pairs], dtype=bool)
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)

@@ -251,30 +251,26 @@ def write_plots(report: dict, records: list[dict], out_dir) -> list[Path]:
     by_m = {m: [r for r in records if r["task"]["method"] == m] for m in methods}
     paths = []
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.boxplot([[1000 * r["timing"]["plan_s"] for r in by_m[m]] for m in methods], whis=(5, 95))
-    ax.set_xticks(np.arange(1, len(methods) + 1), methods)
-    ax.set_yscale("log")
-    ax.set_ylabel("plan time [ms] (all queries)")
-    ax.set_title("Plan time per method (box: quartiles, whiskers: 5th-95th percentile)")
-    ax.tick_params(axis="x", rotation=20)
-    fig.tight_layout()
-    p = out_dir / "benchmark_plan_time.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    def box(values, name, ylabel, title, log=False):
+        """One box per method (quartiles, whiskers at the 5th and 95th percentiles), saved as ``name``."""
+        fig, ax = plt.subplots(figsize=(7, 3.6))
+        ax.boxplot(values, whis=(5, 95))
+        ax.set_xticks(np.arange(1, len(methods) + 1), methods)
+        if log:
+            ax.set_yscale("log")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.tick_params(axis="x", rotation=20)
+        fig.tight_layout()
+        p = out_dir / name
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.boxplot([[r["path_length"] for r in by_m[m] if r["success"]] or [np.nan] for m in methods], whis=(5, 95))
-    ax.set_xticks(np.arange(1, len(methods) + 1), methods)
-    ax.set_ylabel("path length [rad] (successes)")
-    ax.set_title("Joint-space path length per method")
-    ax.tick_params(axis="x", rotation=20)
-    fig.tight_layout()
-    p = out_dir / "benchmark_path_length.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    box([[1000 * r["timing"]["plan_s"] for r in by_m[m]] for m in methods], "benchmark_plan_time.png",
+        "plan time [ms] (all queries)", "Plan time per method (box: quartiles, whiskers: 5th-95th percentile)", log=True)
+    box([[r["path_length"] for r in by_m[m] if r["success"]] or [np.nan] for m in methods], "benchmark_path_length.png",
+        "path length [rad] (successes)", "Joint-space path length per method")
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for m in methods:

@@ -139,19 +139,29 @@ def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margi
     return p
 
 
+def _roboplan_bridge(collision, q_from, q_goal, budget: float, rng, o: AutoOptions, tries: int):
+    """roboplan's certified bridge ``q_from -> q_goal`` (:func:`.roboplan_rrt.bridge`) with ``auto``'s
+    margins: planned with ``margin``, certified at ``margin - resolution / 2`` (what OMPL's bridge
+    guarantees), at most half the budget and a second; a copy of the generator, so the caller's
+    stream (OMPL's seed, smoothing) is the same whether or not roboplan runs. ``(path or None,
+    message)``; raises :class:`PlanningError` for a scene roboplan cannot model."""
+    from .roboplan_rrt import bridge as rp_bridge
+
+    return rp_bridge(collision, q_from, q_goal, min(budget / 2, 1.0), copy.deepcopy(rng), margin=o.margin,
+                     certify_margin=max(o.margin - o.resolution / 2, 0.0), tries=tries, shortcut=o.escape_shortcut)
+
+
 def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: float, to_beat: float):
     """A whole path start -> goal bridged by roboplan (up to two tries for one that does not go the
     long way round) and smoothed as ``auto`` smooths, or None; also None, unsmoothed, when the
     bridge is so long (over twice ``to_beat`` [rad]) that smoothing would not bring it under the
     path it is to beat (smoothing takes 20-40 % off a bridge, not half)."""
-    from .roboplan_rrt import bridge as rp_bridge
     from .smoothing import shortcut_vertices, smooth
 
     if budget <= 0:
         return None
     try:
-        p, _ = rp_bridge(collision, problem.q_start, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng), margin=o.margin,
-                         certify_margin=max(o.margin - o.resolution / 2, 0.0), tries=max(o.escape_tries, 2))
+        p, _ = _roboplan_bridge(collision, problem.q_start, problem.q_goal, budget, rng, o, max(o.escape_tries, 2))
     except PlanningError:
         return None
     if p is None or float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) > 2.0 * to_beat:
@@ -210,15 +220,8 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
             if budget <= 0:
                 break
             if o.escape == "roboplan" and _have_roboplan():
-                from .roboplan_rrt import bridge as rp_bridge
-
-                # certified as OMPL's bridge is: every pair farther than margin - resolution / 2
-                # a copy of the generator: the caller's stream (OMPL's seed, smoothing) is the same whether
-                # or not roboplan runs, so a failed roboplan attempt changes nothing downstream
                 try:
-                    rp_path, rp_msg = rp_bridge(collision, q_from, problem.q_goal, min(budget / 2, 1.0), copy.deepcopy(rng),
-                                                margin=o.margin, certify_margin=max(o.margin - o.resolution / 2, 0.0),
-                                                tries=o.escape_tries, shortcut=o.escape_shortcut)
+                    rp_path, rp_msg = _roboplan_bridge(collision, q_from, problem.q_goal, budget, rng, o, o.escape_tries)
                 except PlanningError as e:  # a scene roboplan cannot model (e.g. a point cloud): OMPL below
                     rp_path, rp_msg = None, str(e)
                 escapes.append({"from": origin, "status": "success" if rp_path is not None else "no path found",
