@@ -472,6 +472,49 @@ def test_a_fish_pressed_into_its_shelf_is_refused_with_the_depth_and_time(robot,
     assert np.degrees(q).round(2).tolist() != np.degrees(q).round(3).tolist()  # the q shown is to 0.01 deg
 
 
+def _fish_on_shelf_depth(robot, payload, shelf, q) -> float:
+    """The fish's signed distance to the shelf's top face at ``q`` [m], in closed form: the fish is
+    a capsule lying over the middle of the top face (its segment's lowest end, less its radius,
+    against the face's height); the fish's pose from Pinocchio's joint placement, not the model's
+    collision objects."""
+    from alpha5_planner.payload import JAW_BODY_FRAME
+
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, np.asarray(q, float))
+    joint = robot.model.frames[robot.frame_id(JAW_BODY_FRAME)].parentJoint
+    pose = data.oMi[joint] * payload.placement
+    h, r = payload.geometry.halfLength, payload.geometry.radius
+    lowest = min(pose.act(np.array([0.0, 0.0, s * h]))[2] for s in (-1.0, 1.0))
+    (box,) = shelf.obstacles
+    top = box.position[2] + box.spec["size"][2] / 2
+    return float(lowest - r - top)
+
+
+def test_the_press_in_depth_shown_is_the_fish_depth_rounded_not_scaled(robot, fish):
+    """The depth in the message is the distance, in millimetres, rounded to 0.1 mm. A depth a few
+    tenths of a micrometre short of a rounding edge (1.2494 mm: 1.25 mm would round the other way)
+    shows a scale error of 0.1 % in the message; it is found by bisection on the closed-form depth,
+    and the model's own distance there agrees with it to 0.1 um."""
+    payload, shelf, _ = fish
+    up = Q_LIFT + 0.1 * SHOULDER
+    lo, hi = 0.0, 0.1  # how far down the shoulder goes, in degrees: 1.0 mm and 1.57 mm deep
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if _fish_on_shelf_depth(robot, payload, shelf, Q_LIFT - mid * SHOULDER) > -1.2494e-3 else (lo, mid)
+    rows = [Q_LIFT, Q_LIFT, up, Q_LIFT - lo * SHOULDER, Q_LIFT - lo * SHOULDER]
+    s = build_schedule(_traj(np.arange(5) / RATE, rows), RATE, 0.0)
+    q = s.q[3]  # the tick that presses in (vertices only)
+    depth = _fish_on_shelf_depth(robot, payload, shelf, q)
+    assert depth == pytest.approx(-1.2494e-3, abs=1e-9)
+    model = _fish_shelf(robot, shelf, payload, q)["payload:fish - shelf"]
+    assert model == pytest.approx(depth, abs=1e-7)
+    assert (f"{1000 * depth:.1f}", f"{1001 * depth:.1f}") == ("-1.2", "-1.3")  # a depth 0.1 % off would show
+    with pytest.raises(ExecutionError) as e:
+        check_execution(robot, shelf, s, payload=payload, resting_contact=0.002, resolution=COARSE, a_max=False)
+    assert str(e.value) == ("the carried payload:fish would press into obstacle 'shelf' it rests on: -1.2 mm "
+                            f"at t = 0.300 s, at q = {np.degrees(q).round(2).tolist()} deg (it must lift clear)")
+
+
 def test_a_fish_lifted_clear_is_an_ordinary_pair_again(robot, fish):
     payload, shelf, _ = fish
     # up clear of the shelf and back down onto it: touching again is refused as a touch
