@@ -656,3 +656,211 @@ def test_move_jaws_default_timeout_is_the_travel_at_the_rated_speed_times_1_5_pl
             with pytest.raises(BridgeTimeoutError) as e:
                 move_jaws(tr, 0.9e-3, tolerance=0.01e-3)
     assert "(allowed 2.3 s at the rated 3 mm/s)" in str(e.value)  # 0.6 / 3 * 1.5 + 2 = 2.3
+
+
+# -- a host that stops: what the watchdog forgives, what it counts -------------------------------
+
+class StallingTransport(Transport):
+    """The real pty transport on a host that stops right after writing a tick's setpoints (and, full
+    duplex, its requests), before their answers are read: it sleeps ``stall`` [s] there whenever
+    ``stall_now()`` says so. Each stall is recorded as ``(start, end)`` on ``time.monotonic``."""
+
+    def __init__(self, url, *, stall, stall_now=lambda: True, **kw):
+        super().__init__(url, **kw)
+        self.stall, self.stall_now = stall, stall_now
+        self.stalls: list[tuple[float, float]] = []
+
+    def send(self, *packets):
+        super().send(*packets)
+        if any(p.packet_id == PacketID.POSITION for p in packets) and self.stall_now():
+            t = time.monotonic()
+            time.sleep(self.stall)
+            self.stalls.append((t, time.monotonic()))
+
+
+class OversleepingClock:
+    """``time`` as the streamer sees it: the real clock, and a ``sleep`` that really sleeps, then
+    ``extra`` [s] longer whenever ``when()`` says so (a host descheduled while it waited for its next
+    tick). Each oversleep is recorded as ``(start, end)`` on ``time.monotonic``."""
+
+    monotonic = staticmethod(time.monotonic)
+
+    def __init__(self, extra, when):
+        self.extra, self.when = extra, when
+        self.oversleeps: list[tuple[float, float]] = []
+
+    def sleep(self, seconds):
+        time.sleep(seconds)
+        if self.when():
+            t = time.monotonic()
+            time.sleep(self.extra)
+            self.oversleeps.append((t, time.monotonic()))
+
+
+def _last_answered_tick(schedule, rec):
+    """The index of the last tick with a plausible answer (its recorded reference is that tick's)."""
+    (i,) = np.flatnonzero(np.all(schedule.ref == rec.rows[-1][1], axis=1))[:1]
+    assert i < len(schedule) - 1  # still moving: the tick index is the schedule's
+    return int(i)
+
+
+@pytest.mark.parametrize("where", ["exchange", "exchange, half duplex", "sleep"])
+def test_a_host_stopped_once_is_not_taken_for_the_arms_silence(check, tmp_path, monkeypatch, where):
+    """The arm goes silent; at the next tick the host stops for twice the feedback timeout: inside
+    the exchange (between writing the setpoints and reading their answers), in full or half duplex,
+    or in the sleep before the tick. Not counting the stop, the watchdog stops the arm within the
+    usual bound after the silence began (``timeout - 0.1 s`` to ``1.5 x timeout``; half duplex, the
+    silent ticks are longer: up to two of them more), several ticks after the host came back;
+    never at the tick the host stopped in."""
+    import alpha5_planner.bridge.streamer as streamer
+
+    timeout, stall = 0.4, 0.8
+    traj = _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0]))  # ~1.2 s
+    log = tmp_path / "emu.jsonl"
+    with Emulator(initial_q=START, faults=Faults(stop_answering_after=0.2), log_path=log) as emu:
+        url = emu.start_pty()
+        if where == "sleep":
+            clock = OversleepingClock(stall, when=lambda: emu.muted and not clock.oversleeps)
+            monkeypatch.setattr(streamer, "time", clock)
+            tr = Transport(url, timeout=0.1)
+        else:
+            tr = StallingTransport(url, timeout=0.1, half_duplex=where.endswith("half duplex"), stall=stall,
+                                   stall_now=lambda: emu.muted and not tr.stalls)
+        with tr:
+            # (asleep: a reply wait of half a period, so that the host sleeps before every silent tick)
+            cfg = StreamConfig(feedback_timeout=timeout, reply_timeout=0.5 * PERIOD if where == "sleep" else None)
+            with pytest.raises(FeedbackLostError, match=r"\(timeout 0.40 s\)"):
+                stream(tr, traj, config=cfg, check=check)
+            monkeypatch.undo()
+            time.sleep(0.15)
+            (muted,) = [ev["t"] for ev in read_log(log) if ev.get("event") == "muted"]
+            hold, standby = _stops(emu, after=muted)
+            _, times = _setpoints(emu)
+            (start, end), = clock.oversleeps if where == "sleep" else tr.stalls
+    assert end - start >= stall
+    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    stop = min(hold.values())
+    back = end - emu._t0  # when the host came back, on the arm's clock
+    after = times[times > back]
+    assert len(after) >= 2, f"stopped {len(after)} ticks after the host came back"
+    gaps = np.diff(np.append(after, stop))
+    longest = 1.5 * timeout if where != "exchange, half duplex" else timeout + 2 * gaps.max() + 0.1
+    print(f"{where}: stall {end - start:.3f} s; stop {stop - muted - (end - start):.3f} s after the silence, "
+          f"not counting it; {len(after)} ticks after the host came back, each {gaps.max():.3f} s at most")
+    assert timeout - 0.1 <= stop - muted - (end - start) <= longest
+
+
+def test_a_host_too_slow_for_the_rate_still_stops_a_silent_arm_after_its_timeout(check):
+    """Every exchange of this host takes 0.1 s (five periods) longer than it waits for answers: it
+    stops after writing each tick's setpoints and requests. That time is the host's; of each silent
+    tick the watchdog counts what the exchange itself may wait (full duplex: one period) and the
+    host's time between exchanges up to a period, so a silent arm is stopped after between
+    ``timeout / (2 x period)`` and ``timeout / period + 1`` silent ticks, 0.12 s each, whatever
+    the stops add up to. (Counting the whole exchange would stop it after 3; counting none of it,
+    never.)"""
+    timeout = 0.3
+    cfg = StreamConfig(feedback_timeout=timeout, settle_timeout=0.4)
+    traj = _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0]))
+    schedule = _schedule(traj, cfg)
+    rec = Recorder()
+    with Emulator(initial_q=START, faults=Faults(stop_answering_after=0.15)) as emu:
+        with StallingTransport(emu.start_pty(), timeout=0.1, stall=0.1) as tr:
+            t_call = time.monotonic()
+            with pytest.raises(FeedbackLostError) as e:
+                stream(tr, traj, config=cfg, recorder=rec, check=check)
+            t_call = time.monotonic() - t_call
+    msg = str(e.value)
+    ticks, missed = _counts(msg)
+    assert rec.samples >= 1 and len(tr.stalls) == ticks
+    silent_ticks = ticks - 1 - _last_answered_tick(schedule, rec)
+    print(f"slow host: {silent_ticks} silent ticks, {t_call:.2f} s")
+    assert timeout / (2 * PERIOD) - 1 <= silent_ticks <= timeout / PERIOD + 1
+    silent = float(re.search(r" for (\S+) s \(none plausible", msg).group(1))
+    assert timeout < silent + 0.005 and silent <= timeout + 2 * PERIOD + 0.01
+    assert t_call >= silent_ticks * 0.1  # the host's stops were not counted
+
+
+def test_a_host_that_oversleeps_every_tick_forgives_only_what_is_beyond_a_period(check, monkeypatch):
+    """Once the arm is silent, every sleep of the host before a tick lasts 30 ms longer (1.5
+    periods). Of such a tick the watchdog still counts a period of the host's time away, and of
+    every silent tick at least its reply wait (60 % of a period here): before the tick that stops the arm,
+    ``(ticks - 1) x reply wait + (oversleeps - 1) x period`` cannot exceed the timeout (taking off
+    more than the oversleep beyond a period, the watchdog would never fire: the schedule keeps its
+    pace)."""
+    import alpha5_planner.bridge.streamer as streamer
+
+    timeout = 0.3
+    reply_wait = 0.6 * PERIOD  # short enough that the host sleeps before every silent tick, even on a busy machine
+    cfg = StreamConfig(feedback_timeout=timeout, settle_timeout=1.0, reply_timeout=reply_wait)
+    traj = _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0]))
+    schedule = _schedule(traj, cfg)
+    rec = Recorder()
+    with Emulator(initial_q=START, faults=Faults(stop_answering_after=0.2)) as emu:
+        clock = OversleepingClock(0.03, when=lambda: emu.muted)
+        monkeypatch.setattr(streamer, "time", clock)
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            with pytest.raises(FeedbackLostError) as e:
+                stream(tr, traj, config=cfg, recorder=rec, check=check)
+        monkeypatch.undo()
+    ticks, _ = _counts(str(e.value))
+    silent_ticks = ticks - 1 - _last_answered_tick(schedule, rec)
+    k = len(clock.oversleeps)  # every one before a silent tick (the arm was muted when it began)
+    print(f"oversleeping host: {silent_ticks} silent ticks, {k} oversleeps")
+    assert k >= 1 and silent_ticks >= k
+    assert (silent_ticks - 1) * reply_wait + (k - 1) * PERIOD <= timeout + 1e-3
+
+
+def test_late_ticks_and_the_paused_time_count_every_stall(check):
+    """Five times the host stalls between two answered ticks (20 Hz), each time for just over two
+    periods: the next tick is then more than a period late (``stall - period`` at least), so it
+    counts as late and its lateness is added to the paused time. Each lateness is under two periods
+    (the stall and a reply, less a period), so ``paused >= late x period`` also fails for a count
+    of late ticks that adds two per stall, or for a paused time that keeps only the last one."""
+    cfg = StreamConfig(rate_hz=20.0, max_implausible=1000)
+    period = cfg.period
+    traj = _traj(delta=np.radians([20.0, 10.0, -10.0, 20.0]))
+    schedule = _schedule(traj, cfg)
+    stall = 2 * period + 0.0005
+    stalls: list[float] = []
+
+    class Stalling(Recorder):
+        def append(self, t, cmd, meas):
+            super().append(t, cmd, meas)
+            if self.samples in (3, 6, 9, 12, 15):
+                t0 = time.monotonic()
+                time.sleep(stall)
+                stalls.append(time.monotonic() - t0)
+
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            r = stream(tr, traj, recorder=Stalling(), config=cfg, check=check)
+            time.sleep(0.05)
+            sent, _ = _setpoints(emu)
+    print(f"late {r.late}, paused {r.paused:.4f} s after stalls of {sum(stalls):.4f} s")
+    assert len(stalls) == 5
+    assert r.late >= 5 and r.paused >= sum(s - period for s in stalls)
+    assert r.paused >= r.late * period and (r.ticks - 1) * period + r.paused <= r.duration
+    np.testing.assert_allclose(sent, _expected(schedule, r.ticks), atol=2e-6)  # every setpoint, in order
+    assert r.settled and r.ticks == len(sent)
+
+
+def test_move_jaws_polls_at_20_hz_unless_told():
+    """Each poll's answer is followed by a sleep of ``1 / poll_hz`` before the next setpoint is
+    written: on the arm's clock the next setpoint comes off the line at least that long after the
+    answer was seen (plus its own bytes' line time)."""
+    from alpha5_planner.bridge.protocol import position_packet
+    from alpha5_planner.bridge.transport import BAUDRATE
+
+    seen = []
+    with Emulator(initial_q=START) as emu:
+        with Transport(emu.start_pty(), timeout=0.1) as tr:
+            with pytest.raises(BridgeTimeoutError):
+                move_jaws(tr, 10e-3, timeout=1.0, on_sample=lambda *s: seen.append(time.monotonic()))
+            time.sleep(0.05)
+            sent = np.array([emu._t0 + t for t, p in _packets(emu, "POSITION") if p.device_id == P.JAW_DEVICE_ID])
+    line = len(position_packet(P.JAW_DEVICE_ID, 10.0).encode()) * 10 / BAUDRATE
+    gaps = np.array([sent[sent > s].min() - s for s in seen[:-1]])
+    print(f"jaw polls: {len(gaps)}, gaps {gaps.min():.4f} .. {np.median(gaps):.4f} s (median)")
+    assert len(gaps) >= 10
+    assert gaps.min() >= 1 / 20 + line - 1e-4
+    assert np.median(gaps) < 2 / 20  # and it does poll, at about that rate
