@@ -389,7 +389,7 @@ class CollisionModel:
         obstacles are on the world and get none), and the pair index arrays, built on first use."""
         gm = self.geom_model
         if self._lever_model is None or self._lever_model.n_shapes != gm.ngeoms or self._pair_idx[0].shape[0] != len(self.pairs):
-            self._lever_model = LeverModel.cached(self.model, gm, gm.ngeoms)
+            self._lever_model = LeverModel.cached(self.model, gm, gm.ngeoms, self.n_arm)
             self._pair_idx = (np.array([p.arm for p in self.pairs], dtype=np.int64).reshape(-1),
                               np.array([p.other for p in self.pairs], dtype=np.int64).reshape(-1))
         return self._lever_model
@@ -593,7 +593,8 @@ class CollisionModel:
                         q_mid = q_a + f * (q_b - q_a)
                         if self.in_collision(q_mid, margin):
                             return False, q_mid
-        lb = self.distance_values(path[0]) - margins  # certified slack of every pair at the current vertex
+        d0 = self.distance_values(path[0])
+        lb = d0 - margins  # certified slack of every pair at the current vertex
         least = float(lb.min())
         if least <= 0.0:
             return False, path[0].copy()
@@ -621,8 +622,24 @@ class CollisionModel:
         plane = np.zeros((P, 4))  # each pair's separating plane (lower body's frame) and its slack then
         graze, grazed = self._graze_table()
         kin, pts = levers.kin, levers._pts
-        q = np.empty(path.shape[1])
-        seg, s, fresh, n = 0, 0.0, True, 0
+        # the first piece's certificates from the start's distances (computed above): first order
+        # for every pair, and every pair with a grazing row handed to the scan as just computed,
+        # with Coal's normal, so that the second-order bound certifies it from the start and its
+        # separating plane is kept for the pieces after (a pair the arm only passes is then often
+        # never computed again: 73 -> 19 Coal calls a query among 1,000 far spheres, 20-30 % fewer
+        # on the benchmark queries)
+        r0 = rates[0]
+        with np.errstate(divide="ignore"):
+            due_at[:] = np.where(r0 > 0, lb / np.where(r0 > 0, r0, 1.0), np.inf)
+        carry[:] = np.where(r0 > 0, lb - r0, lb)
+        near = np.flatnonzero(graze[:, 0] >= 0)
+        n = len(near)
+        idx[:n] = near
+        dist[:n] = d0[near]
+        for i, k in enumerate(near.tolist()):
+            nrm[i] = results[k].normal
+        q = path[0].copy()
+        seg, s, fresh = 0, 0.0, False
         while True:
             seg, s, n = scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
                              carry, nrm, graze, kin, pts, plane)

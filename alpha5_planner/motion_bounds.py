@@ -373,15 +373,21 @@ class LeverModel:
         self._pt_range = np.stack([first, last], axis=1).astype(float)  # shapes' points are contiguous
 
     @classmethod
-    def cached(cls, model: pin.Model, geom_model: pin.GeometryModel, n_shapes: int) -> "LeverModel":
+    def cached(cls, model: pin.Model, geom_model: pin.GeometryModel, n_shapes: int, n_arm: int | None = None) -> "LeverModel":
         """The lever model of these shapes, shared by every collision model with the same shapes
         (the same bodies, placements and primitives): building one costs 0.3-0.5 ms, and a
-        planning query builds a collision model each time."""
-        key = [id(model), n_shapes]
+        planning query builds a collision model each time. Shapes from ``n_arm`` on that are fixed
+        in the world (obstacles, never in a self pair) count by their place only: no bound reads
+        their shape or pose (their levers are 0, their profile 0), so scenes with as many obstacles
+        share one model."""
+        key = [id(model), n_shapes, n_arm]
         objs = geom_model.geometryObjects
         for g in range(n_shapes):
             obj = objs[g]
             b = int(obj.parentJoint)
+            if b == 0 and n_arm is not None and g >= n_arm:
+                key.append(g)
+                continue
             local = _extreme_points(obj.geometry)
             key += [g, b, type(obj.geometry).__name__, np.asarray(obj.placement.homogeneous).tobytes(),
                     None if local is None else (local[0].tobytes(), local[1])]
