@@ -432,7 +432,7 @@ def test_the_grazing_bound_reaches_far_where_the_first_order_bound_does_not(robo
     """The arm swinging its base round at a constant height, 5 mm above the floor past its
     margin: the first-order bound certifies ``slack / rate`` of the piece; the second order, whose
     plane is the floor itself (the height does not change), certifies ``sqrt(slack / a)``, over five
-    times further here, and the whole swing is certified with a handful of Coal queries."""
+    times further here, and the whole swing is certified from the start's distances alone."""
     from alpha5_planner.motion_bounds import _graze_py
 
     def nearest_moving(cm, q):
@@ -466,7 +466,10 @@ def test_the_grazing_bound_reaches_far_where_the_first_order_bound_does_not(robo
     real = cm._compute_pair
     cm._compute_pair = lambda gm, gd, j: (calls.append(j), real(gm, gd, j))[1]
     assert cm.segment_clear(q, q1, margin=0.003)[0]
-    assert calls.count(k) <= 3
+    # the start's distances carry Coal's normals into the scan: the whole swing is certified from
+    # them, no pair computed again (8 Coal calls, one of the floor pair, when the scan began from
+    # the first-order bound alone)
+    assert calls == []
 
 
 def test_the_compiled_grazing_bound_is_its_python_twin(robot):
@@ -539,6 +542,29 @@ def test_lever_models_are_shared_only_between_the_same_shapes(robot):
     d = PayloadCollisionModel(robot, load_scene("clutter"), fish).lever_model()
     assert d is not a and d.n_shapes == a.n_shapes + 1
     assert np.all(d.constant[-1, :4] > 0)  # the payload, on the jaws, moves with every joint
+
+
+def test_scenes_with_as_many_obstacles_share_a_lever_model_with_the_bounds_of_their_own(robot, rng):
+    """Obstacles are fixed in the world: no lever bound reads their shape or pose, so a scene of
+    other obstacles, as many, shares the lever model, and its pairs' rate bounds are the ones of a
+    lever model built for it alone."""
+    from alpha5_planner.motion_bounds import LeverModel
+
+    def scene(seed):
+        r = np.random.default_rng(seed)
+        return Scene([Obstacle.sphere(f"s{i}", r.uniform(-0.4, 0.4, 3), 0.03) for i in range(4)]
+                     + [Obstacle.box("b", [0.3, 0.0, 0.1], [0.05, 0.05, 0.05])])
+
+    a, b = CollisionModel(robot, scene(1)), CollisionModel(robot, scene(2))
+    assert b.lever_model() is a.lever_model()
+    own = LeverModel(b.model, b.geom_model, b.geom_model.ngeoms)
+    for _ in range(20):
+        path = np.array([robot.random_q(rng) for _ in range(3)])
+        np.testing.assert_array_equal(b.lever_model().pair_rates(path, *b._pair_idx), own.pair_rates(path, *b._pair_idx))
+        np.testing.assert_array_equal(b.lever_model().profile(path), own.profile(path))
+    np.testing.assert_array_equal(b.lever_bounds(), own.pair_constant(*b._pair_idx).reshape(len(b.pairs), 4))
+    rows_b, _ = b._graze_table()
+    assert not np.array_equal(rows_b, a._graze_table()[0])  # the grazing rows are each scene's own
 
 
 def test_a_self_pair_whose_lower_shape_has_no_extreme_points_gets_no_grazing_bound(robot):
