@@ -840,38 +840,48 @@ def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 
 
         raise ConfigurationError(f"resolution must be a positive number of metres, got {resolution!r}")
     qs = densify(path, resolution)
-
-    def smallest(cm):
-        if not len(cm.pairs):
-            return float("inf"), None, None
-        best, best_k, best_i = float("inf"), 0, 0
-        for i, q in enumerate(qs):
-            cm.sync()
-            k = pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
-            d = cm._results[k].min_distance
-            if d < best:
-                best, best_k, best_i = d, k, i
-        p = cm.pairs[best_k]
-        return float(best), (p.arm_name, p.other_name), qs[best_i].copy()
-
-    # obstacles, exactly, without computing the pairs that cannot matter: pairs culled at c are
-    # farther than c everywhere, so a minimum <= c over the kept pairs is the minimum; if it is
-    # above c, cull again at that minimum (then it is exact); if nothing is kept, widen c
-    scene = scene if scene is not None else Scene()
-    obstacle = (float("inf"), None, None)
-    if len(scene):
-        c = 0.05
-        while True:
-            obstacle = smallest(CollisionModel(robot, scene, self_collision=False, cull_beyond=c))
-            if obstacle[0] <= c:
-                break
-            if np.isfinite(obstacle[0]):
-                obstacle = smallest(CollisionModel(robot, scene, self_collision=False, cull_beyond=obstacle[0]))
-                break
-            if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
-                obstacle = smallest(CollisionModel(robot, scene, self_collision=False))
-                break
-            c *= 4.0
-    out = [obstacle, smallest(CollisionModel(robot, Scene(), self_collision=True))]
-    (do, po, qo), (ds, ps, qself) = out
+    do, po, qo = obstacle_clearance(robot, scene, qs)
+    ds, ps, qself = smallest_distance(CollisionModel(robot, Scene(), self_collision=True), qs)
     return Clearance(do, po, ds, ps, qo, qself)
+
+
+def smallest_distance(cm: "CollisionModel", qs) -> tuple[float, tuple[str, str] | None, np.ndarray | None]:
+    """The smallest distance of ``cm``'s pairs over the configurations ``qs`` [m], its pair's
+    names and where it was found (inf, None, None without pairs)."""
+    if not len(cm.pairs):
+        return float("inf"), None, None
+    best, best_k, best_i = float("inf"), 0, 0
+    for i, q in enumerate(qs):
+        cm.sync()
+        k = pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
+        d = cm._results[k].min_distance
+        if d < best:
+            best, best_k, best_i = d, k, i
+    p = cm.pairs[best_k]
+    return float(best), (p.arm_name, p.other_name), qs[best_i].copy()
+
+
+def obstacle_clearance(robot: Robot, scene: Scene | None, qs, reached: float | None = None) -> tuple[float, tuple[str, str] | None, np.ndarray | None]:
+    """The real arm's smallest distance to the obstacles over the configurations ``qs`` [m], its
+    pair and where, exactly, without computing the pairs that cannot matter: pairs culled at c
+    are farther than c everywhere, so a minimum <= c over the kept pairs is the minimum; if it is
+    above c, cull again at that minimum (then it is exact); if nothing is kept, widen c.
+    ``reached``: a distance some obstacle pair is known to reach at one of ``qs`` (the minimum
+    is at most that): one pass culled just above it."""
+    scene = scene if scene is not None else Scene()
+    if not len(scene):
+        return float("inf"), None, None
+    if reached is not None and np.isfinite(reached) and reached >= 0.0:
+        found = smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=reached * (1 + 1e-9) + 1e-12), qs)
+        if found[0] <= reached * (1 + 1e-9) + 1e-12:
+            return found
+    c = 0.05
+    while True:
+        found = smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=c), qs)
+        if found[0] <= c:
+            return found
+        if np.isfinite(found[0]):
+            return smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=found[0]), qs)
+        if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
+            return smallest_distance(CollisionModel(robot, scene, self_collision=False), qs)
+        c *= 4.0

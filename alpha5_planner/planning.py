@@ -12,8 +12,12 @@ so adding a planner touches its own module and one line here. A planner function
 start or goal in collision: :class:`PlanningError` with the reason, or a result with status
 ``INVALID_START`` / ``INVALID_GOAL`` when ``on_invalid="status"``), and checks the planner's
 output after: the path must start at the start, stay inside the limits, and pass a dense
-collision check on the planner's collision model that is independent of the planner's own
-bookkeeping. A path that fails is never reported as a success (status ``INVALID_PATH``).
+collision check that is independent of the planner's own bookkeeping: every arm point moves at
+most ``check_resolution`` between samples, and at each sample fresh models of the real arm (its
+self pairs, and its pairs with the obstacles it can reach, by a crude bound of the check's own)
+give their smallest distance (:func:`_final_check`, which measures the path's clearance in the
+same sweep); a planner that plans on another model (the arm carrying a payload) is checked on
+that model. A path that fails is never reported as a success (status ``INVALID_PATH``).
 """
 
 from __future__ import annotations
@@ -28,7 +32,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .collision import CollisionModel, path_clearance
+import pinocchio as pin
+
+from .collision import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, path_clearance
 from .exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
 from .robot import Robot
 from .scene import Scene
@@ -300,15 +306,19 @@ def plan(
     # -- the independent check ----------------------------------------------------------------
     t1 = time.perf_counter()
     extras_in = dict(result.extras)
-    checker = extras_in.pop("_checker", None) or given_collision or CollisionModel(robot, _within_reach(robot, scene))
+    checker = extras_in.pop("_checker", None) or given_collision  # None: the check's own models
     margin = float(extras_in.pop("_check_margin", 0.0))
     path = np.atleast_2d(np.asarray(result.path, dtype=float))
     status, message = result.status, result.message
+    clearance = None
     if path.shape[1:] != (4,) or len(path) == 0 or not np.allclose(path[0], q_start, atol=1e-9):
         status, message = Status.INVALID_PATH, "the planner's path does not start at q_start"
         check_ok, min_clear = False, float("nan")
     else:
-        pc = checker.check_path(path, resolution=check_resolution, margin=margin, distances=True)
+        if checker is None:
+            pc, clearance = _final_check(robot, scene, path, check_resolution, margin)
+        else:
+            pc = checker.check_path(path, resolution=check_resolution, margin=margin, distances=True)
         check_ok, min_clear = pc.ok, pc.min_distance
         if not pc.ok and status is Status.SUCCESS:
             status = Status.INVALID_PATH
@@ -322,7 +332,7 @@ def plan(
     clear_fields = {}
     if path.shape[1:] == (4,) and len(path) and np.all(np.isfinite(path)):
         # on the real arm, obstacles and self apart, whatever model the planner checked on
-        c = path_clearance(robot, scene, path, check_resolution)
+        c = clearance if clearance is not None else path_clearance(robot, scene, path, check_resolution)
         min_clear = c.min_distance
         clear_fields = dict(obstacle_clearance=c.obstacle, obstacle_pair=c.obstacle_pair,
                             self_clearance=c.self_distance, self_pair=c.self_pair)
@@ -334,15 +344,124 @@ def plan(
     )
 
 
-def _within_reach(robot: Robot, scene: Scene, keep_within: float = 0.01) -> Scene:
+#: The final check leaves out the obstacles no point of the arm can come within this of [m].
+REACH_KEEP = 0.01
+
+
+def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float, margin: float) -> tuple[PathCheck, Clearance | None]:
+    """``plan()``'s dense check of a planner's path, and the path's clearance, from one sweep.
+
+    The path is sampled as ``check_path(distances=True)`` samples it (no arm point moves more
+    than ``resolution`` [m] between samples); at each sample two fresh models of the real arm
+    give their smallest distance: its self pairs (a :class:`CollisionModel` of the arm alone) and
+    its pairs with the obstacles, built here with a deliberately crude bound of its own instead
+    of the planners' culling (:func:`_near_pairs`: a pair is left out only if the arm shape's
+    ball about the world origin stays farther than :data:`REACH_KEEP`, and the margin, from
+    the obstacle). The path fails at the first sample where either is within ``margin``. The self
+    minimum is the self clearance; the obstacle minimum is the obstacle clearance where nothing
+    nearer was left out (it is no larger than the least ball distance of a left-out pair),
+    otherwise it is measured again over every obstacle (exact culling, on the same samples).
+    Outside the limits or in collision: the verdict and no clearance (``plan()`` then measures it
+    over the whole path)."""
+    keep = max(REACH_KEEP, margin + 1e-3)
+    inside = np.all(path >= robot.q_min - 1e-9, axis=1) & np.all(path <= robot.q_max + 1e-9, axis=1)
+    if not inside.all():
+        return CollisionModel(robot, _within_reach(robot, scene, keep)).check_path(path, resolution=resolution, margin=margin, distances=True), None
+    qs = densify(path, resolution)
+    arm = CollisionModel(robot, Scene())  # the self pairs
+    arm.sync()
+    sweeps = [(arm.model, arm.data, arm.geom_model, arm.geom_data, [(p.arm_name, p.other_name) for p in arm.pairs])]
+    obstacles, dropped_lb = _near_pairs(robot, scene, keep)
+    sweeps.append(obstacles)
+    best = [(float("inf"), 0, 0), (float("inf"), 0, 0)]  # (distance, pair, sample) of each sweep
+    for i, q in enumerate(qs):
+        for j, (model, data, gm, gd, names) in enumerate(sweeps):
+            if not names:
+                continue
+            k = pin.computeDistances(model, data, gm, gd, q)
+            d = gd.distanceResults[k].min_distance
+            if d < best[j][0]:
+                best[j] = (d, k, i)
+            if d <= margin:
+                return PathCheck(False, min(b[0] for b in best), q.copy(), i + 1, "collision"), None
+
+    def found(j):
+        d, k, i = best[j]
+        if not np.isfinite(d):
+            return float("inf"), None, None
+        return float(d), sweeps[j][4][k], qs[i].copy()
+
+    (ds, ps, qself), (do, po, qo) = found(0), found(1)
+    if len(scene) and not do <= dropped_lb:
+        do, po, qo = obstacle_clearance(robot, scene, qs, reached=do)
+    return PathCheck(True, min(ds, do), None, len(qs), ""), Clearance(do, po, ds, ps, qo, qself)
+
+
+def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
+    """The final check's model of the real arm against the obstacles, built without the planners'
+    culling: ``((model, data, geometry model, geometry data, [(arm shape, obstacle)] of each pair),
+    the least ball distance of a left-out pair [m], inf if none)``. Each arm shape's points stay
+    within ``sum |joint placement offsets| (its joint and those before) + its placement offset +
+    the reach of its Coal bounding box`` of the world origin; a pair is kept if the obstacle comes
+    within ``keep_within`` of that ball (:func:`_within_reach`'s ball of the whole arm first)."""
+    import coal
+
+    model = robot.model
+    base = robot.collision_model
+    gm = base.copy()
+    names: list[tuple[str, str]] = []
+    if not len(scene):
+        return (model, model.createData(), gm, pin.GeometryData(gm), names), float("inf")
+    kept, dropped_lb = _reach_split(robot, scene, keep_within)
+    radii = []
+    for g in base.geometryObjects:
+        j, chain = int(g.parentJoint), 0.0
+        while j > 0:
+            chain += float(np.linalg.norm(model.jointPlacements[j].translation))
+            j = int(model.parents[j])
+        g.geometry.computeLocalAABB()
+        radii.append(chain + float(np.linalg.norm(g.placement.translation) + np.linalg.norm(g.geometry.aabb_center) + g.geometry.aabb_radius))
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    rows = []
+    for o in kept:
+        p, R = kept.pose(o.name)
+        M = coal.Transform3s(np.asarray(R, float), np.asarray(p, float))
+        near = []
+        for i, r in enumerate(radii):
+            res.clear()
+            d = float(coal.distance(coal.Sphere(r), coal.Transform3s(), o.geometry, M, req, res))
+            if d <= keep_within:
+                near.append(i)
+            else:
+                dropped_lb = min(dropped_lb, d)
+        if near:
+            idx = gm.addGeometryObject(pin.GeometryObject(f"obstacle:{o.name}", 0, 0, pin.SE3(np.asarray(R, float), np.asarray(p, float)), o.geometry))
+            rows.append((o.name, idx, near))
+    objs = gm.geometryObjects
+    for i in range(base.ngeoms):  # arm shape first, then the obstacles, as CollisionModel orders its pairs
+        for name, idx, near in rows:
+            if i in near:
+                gm.addCollisionPair(pin.CollisionPair(i, idx))
+                names.append((objs[i].name, name))
+    return (model, model.createData(), gm, pin.GeometryData(gm), names), dropped_lb
+
+
+def _within_reach(robot: Robot, scene: Scene, keep_within: float = REACH_KEEP) -> Scene:
     """The scene without the obstacles that no point of the arm can come within ``keep_within`` [m]
     of, by a deliberately crude bound of its own (not the planners' culling): every arm point
     stays within ``sum |joint placement offsets| + max shape reach`` of the world origin, the shape
     reach taken from Coal's bounding boxes. The independent check runs on what is left."""
+    return _reach_split(robot, scene, keep_within)[0]
+
+
+def _reach_split(robot: Robot, scene: Scene, keep_within: float) -> tuple[Scene, float]:
+    """(:func:`_within_reach`'s scene, the least distance from the arm's reach ball to an
+    obstacle it left out [m], inf if none): no point of the arm comes nearer than that to a
+    left-out obstacle."""
     import coal
 
     if not len(scene):
-        return scene
+        return scene, float("inf")
     radius = float(sum(np.linalg.norm(robot.model.jointPlacements[i].translation) for i in range(1, robot.model.njoints)))
     reach = 0.0
     for g in robot.collision_model.geometryObjects:
@@ -350,18 +469,21 @@ def _within_reach(robot: Robot, scene: Scene, keep_within: float = 0.01) -> Scen
         reach = max(reach, float(np.linalg.norm(g.placement.translation) + np.linalg.norm(g.geometry.aabb_center) + g.geometry.aabb_radius))
     ball = coal.Sphere(radius + reach)
     req, res = coal.DistanceRequest(), coal.DistanceResult()
-    kept = []
+    kept, dropped_lb = [], float("inf")
     for o in scene:
         p, R = scene.pose(o.name)
         res.clear()
-        if coal.distance(ball, coal.Transform3s(), o.geometry, coal.Transform3s(np.asarray(R, float), np.asarray(p, float)), req, res) <= keep_within:
+        d = coal.distance(ball, coal.Transform3s(), o.geometry, coal.Transform3s(np.asarray(R, float), np.asarray(p, float)), req, res)
+        if d <= keep_within:
             kept.append(o)
+        else:
+            dropped_lb = min(dropped_lb, float(d))
     if len(kept) == len(scene):
-        return scene
+        return scene, dropped_lb
     sub = Scene(kept, name=scene.name)
     sub.time = scene.time
     sub._poses = {o.name: scene.pose(o.name) for o in kept}  # where they are now
-    return sub
+    return sub, dropped_lb
 
 
 # -- input checks shared by plan() and timed_trajectory() --------------------------------------

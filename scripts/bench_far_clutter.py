@@ -5,11 +5,12 @@ The spheres are placed uniformly at random in the shell between ``--r-min`` (0.4
 ``--r-max`` (1.2 m) from the base, where no configuration of the arm reaches them. For each N the
 script times one distance query (``CollisionModel.min_distance`` and ``distance_values``) at random
 configurations and ``plan(method="auto")`` on 8 random free queries (the same queries for every N,
-so the curve shows only the obstacles' cost), and prints and records (JSON) the p50 of each
+so the curve shows only the obstacles' cost; each query planned ``--repeats`` times, its median
+kept), and prints and records (JSON) the p50 of each
 against the empty scene. Time is wall time on a possibly shared machine: the ratio to N = 0,
 measured in the same run, is what to read.
 
-Usage: python scripts/bench_far_clutter.py [--counts 0,10,100,1000,10000] [--queries 8] [--seed 0]
+Usage: python scripts/bench_far_clutter.py [--counts 0,10,100,1000,10000] [--queries 8] [--repeats 5] [--seed 0]
        [--out docs/far-clutter-benchmark.json]
 """
 
@@ -50,6 +51,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--counts", default="0,10,100,1000,10000", help="obstacle counts N, comma-separated (default 0,10,100,1000,10000)")
     p.add_argument("--queries", type=int, default=8, help="random auto queries per N (default 8)")
+    p.add_argument("--repeats", type=int, default=5, help="plans of each query, its time the median (default 5: a plan here takes 1-2 ms, one is noise)")
     p.add_argument("--configs", type=int, default=200, help="random configurations for the distance query timing (default 200)")
     p.add_argument("--r-min", type=float, default=0.45, help="inner radius of the clutter shell around the base [m] (default 0.45)")
     p.add_argument("--r-max", type=float, default=1.2, help="outer radius of the clutter shell [m] (default 1.2)")
@@ -92,18 +94,22 @@ def main(argv=None) -> int:
                 col_full.min_distance(q)
                 full.append(time.perf_counter() - t)
         times, waits, ok = [], [], 0
-        for k, (a, b) in enumerate(queries):
-            t = time.perf_counter()
-            r = plan(robot, scene, a, b, method="auto", seed=k, on_invalid="status")
-            waits.append(time.perf_counter() - t)
-            times.append(r.time_s)
+        for k, (a, b) in enumerate(queries):  # each query's median of --repeats plans (the same seed, the same path)
+            tk, wk = [], []
+            for _ in range(args.repeats):
+                t = time.perf_counter()
+                r = plan(robot, scene, a, b, method="auto", seed=k, on_invalid="status")
+                wk.append(time.perf_counter() - t)
+                tk.append(r.time_s)
+            waits.append(float(np.median(wk)))
+            times.append(float(np.median(tk)))
             ok += r.success
         row = {
             "n": n, "pairs": len(col.pairs), "build_ms": build_ms,
             "min_distance_us_p50": float(np.median(md) * 1e6), "distance_values_us_p50": float(np.median(dv) * 1e6),
             "min_distance_unculled_us_p50": float(np.median(full) * 1e6) if full else None,
             "auto_ms_p50": float(np.median(times) * 1e3), "auto_wait_ms_p50": float(np.median(waits) * 1e3),
-            "auto_success": ok, "queries": len(queries),
+            "auto_success": ok, "queries": len(queries), "repeats": args.repeats,
         }
         rows.append(row)
         base = rows[0]

@@ -115,3 +115,32 @@ def test_bench_runs_table_gives_ranges_and_same_run_ratios(tmp_path, capsys):
     ratios = sorted(r["auto"]["plan_time_ms_p50"] / r["pf"]["plan_time_ms_p50"] for r in reps)
     assert f"{ratios[0]:.2f}" in rows["pf"] and "| 1.00 |" in rows["auto"]
     assert mod.main([str(tmp_path / "missing.json")]) == 2
+
+
+def test_far_clutter_script_records_the_curve_and_the_bench_docs_show_it(tmp_path):
+    """scripts/bench_far_clutter.py on a tiny curve (N = 0, 60): the far spheres are culled (few of
+    the N x arm pairs kept), every query succeeds; the bench's docs then carry the curve with each
+    row's ratio to the empty scene."""
+    import importlib.util
+
+    from alpha5_planner.cli import main
+
+    spec = importlib.util.spec_from_file_location("bench_far_clutter", Path(__file__).resolve().parents[1] / "scripts" / "bench_far_clutter.py")
+    far = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(far)
+    docs = tmp_path / "docs"
+    out = docs / "far-clutter-benchmark.json"
+    assert far.main(["--counts", "0,60", "--queries", "2", "--repeats", "2", "--configs", "5", "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["n"] for r in rows] == [0, 60]
+    assert all(r["auto_success"] == r["queries"] == 2 and r["repeats"] == 2 for r in rows)
+    n_arm = rows[0]["pairs"]
+    assert rows[1]["pairs"] < n_arm + 60  # of 60 x 9 arm-sphere pairs, most are culled
+    assert rows[0]["auto_ms_p50"] > 0 and rows[1]["auto_wait_ms_p50"] >= rows[1]["auto_ms_p50"]
+    assert main(["bench", "--quick", "--limit", "1", "--methods", "ompl-rrtconnect", "--docs", str(docs),
+                 "--no-progress", "--no-micro"]) == 0
+    md = (docs / "benchmark.md").read_text()
+    assert "## Far clutter" in md and "| 0 | " in md
+    line = next(ln for ln in md.splitlines() if ln.startswith("| 60 | "))
+    ratio = rows[1]["auto_ms_p50"] / rows[0]["auto_ms_p50"]
+    assert f"({ratio:.2f})" in line

@@ -204,3 +204,93 @@ def test_path_clearance_with_culling_equals_the_unculled_minimum(robot, rng):
         want = min(full.min_distance(q) for q in densify(path, 0.004))
         got = path_clearance(robot, scene, path, 0.004)
         assert got.obstacle == pytest.approx(want, abs=1e-5)
+
+
+def _reference_check(robot, scene, path, resolution, margin):
+    """The final check as it was, on unculled models: every pair of the arm against every obstacle
+    and itself at every sample, and the clearances of each kind."""
+    full = CollisionModel(robot, scene)
+    pc = full.check_path(path, resolution=resolution, margin=margin, distances=True)
+    qs = densify(path, resolution)
+    obstacles = CollisionModel(robot, scene, self_collision=False)
+    self_only = CollisionModel(robot, Scene())
+    do = min(obstacles.min_distance(q) for q in qs) if len(scene) else np.inf
+    ds = min(self_only.min_distance(q) for q in qs)
+    return pc, do, ds
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.003, 0.02])
+def test_final_check_gives_the_unculled_verdict_and_clearances(robot, rng, margin):
+    """plan()'s final check (two fresh models, the arm's pairs with the obstacles kept by its own
+    crude per-shape bound, and its self pairs) against one unculled model of everything: the same
+    verdict at the same first sample, the same smallest distance, and, for a free path, the same
+    obstacle and self clearance (to Coal's tolerance: its GJK starts from each model's own last
+    answer, 1e-7 m apart at most here); in a shell of clutter (obstacles near and far, paths that collide
+    and paths that do not) and in a scene where every obstacle is far (clearance measured again)."""
+    from alpha5_planner.planning import _final_check
+
+    near, far = _shell_scene(rng, n=90), _shell_scene(rng, n=40, r_min=0.7, r_max=1.0)
+    outcomes = set()
+    for scene in (near, far, Scene()):
+        full = CollisionModel(robot, scene)
+        for k in range(8):
+            if k % 2:  # across the joint space
+                path = np.array([robot.random_q(rng) for _ in range(3)])
+            else:  # short steps from a free start
+                a = robot.random_q(rng)
+                while full.min_distance(a) <= margin + 0.01:
+                    a = robot.random_q(rng)
+                path = np.clip(a + np.cumsum(rng.normal(0.0, 0.15, (3, 4)), axis=0) * [[0], [1], [1]], robot.q_min, robot.q_max)
+            pc, clear = _final_check(robot, scene, path, 0.004, margin)
+            want, do, ds = _reference_check(robot, scene, path, 0.004, margin)
+            assert pc.ok == want.ok and pc.checked == want.checked
+            assert pc.min_distance == pytest.approx(want.min_distance, abs=1e-6)
+            outcomes.add((scene is near, pc.ok))
+            if not pc.ok:
+                np.testing.assert_allclose(pc.first_invalid, want.first_invalid, atol=1e-12)
+                assert clear is None
+                continue
+            assert clear.obstacle == pytest.approx(do, abs=1e-6) and clear.self_distance == pytest.approx(ds, abs=1e-6)
+            if len(scene):
+                arm, other = clear.obstacle_pair
+                assert other in scene
+                qo = clear.obstacle_q
+                one = CollisionModel(robot, Scene([scene.obstacle(other)]), self_collision=False)
+                got = {p.arm_name: d for p, d in zip(one.pairs, one.distance_values(qo))}
+                assert got[arm] == pytest.approx(do, abs=1e-6)  # the pair named has that distance there
+            else:
+                assert clear.obstacle == np.inf and clear.obstacle_pair is None
+    assert {(True, True), (True, False)} <= outcomes  # both verdicts among the cluttered paths
+
+
+def test_final_check_leaves_out_only_pairs_that_stay_beyond_its_bound(robot, rng):
+    """The final check's own obstacle model keeps, per arm shape, every obstacle the shape can come
+    within the bound of: over random configurations, every pair it leaves out stays farther than
+    the bound and than the least ball distance it reports; and it does leave pairs out."""
+    from alpha5_planner.planning import _near_pairs
+
+    scene = _shell_scene(rng, n=120)
+    (_, _, gm, _, names), dropped_lb = _near_pairs(robot, scene, 0.01)
+    kept = set(names)
+    full = CollisionModel(robot, scene, self_collision=False)
+    out = [k for k, p in enumerate(full.pairs) if (p.arm_name, p.other_name) not in kept]
+    assert out and len(kept) + len(out) == len(full.pairs)
+    assert gm.ngeoms > robot.collision_model.ngeoms  # obstacles of its own, in its own geometry model
+    least = min(float(full.distance_values(robot.random_q(rng))[out].min()) for _ in range(300))
+    assert least > dropped_lb > 0.01
+
+
+def test_final_check_keeps_every_pair_that_could_break_a_margin_above_its_bound(robot, rng, monkeypatch):
+    """A margin larger than the final check's reach bound widens the bound past the margin: no pair
+    that could come within the margin is left out (its own bound is 1 cm)."""
+    from alpha5_planner import planning
+
+    asked = []
+    real = planning._near_pairs
+    monkeypatch.setattr(planning, "_near_pairs", lambda robot, scene, keep: (asked.append(keep), real(robot, scene, keep))[1])
+    scene = _shell_scene(rng, n=30)
+    path = np.array([robot.random_q(rng) for _ in range(2)])
+    for margin in (0.0, 0.003, 0.02, 0.04):
+        planning._final_check(robot, scene, path, 0.004, margin)
+    assert asked[:2] == [planning.REACH_KEEP] * 2
+    assert asked[2] > 0.02 and asked[3] > 0.04

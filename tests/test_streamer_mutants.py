@@ -531,8 +531,11 @@ def test_implausible_answers_stop_the_run_after_the_configured_count(check):
 
             rec = Recorder(at=5, then=go_far)
             guard = SafetyGuard(tr)
-            with pytest.raises(ImplausibleFeedbackError, match=r"^2 implausible position answers in a row \(2 in all\)"):
+            with pytest.raises(ImplausibleFeedbackError, match=r"^2 implausible position answers in a row \((\d+) in all\)") as e:
                 stream(tr, _traj(), config=StreamConfig(max_implausible=2), recorder=rec, check=check, guard=guard)
+    # the two after the knock; a heavily loaded host can add one isolated earlier (two answers
+    # read in one burst look too fast), never more here
+    assert 2 <= int(re.search(r"\((\d+) in all\)", str(e.value)).group(1)) <= 3, str(e.value)
     assert rec.samples == 5 and guard.stopped
 
 

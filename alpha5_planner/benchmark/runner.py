@@ -364,15 +364,17 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         fc = json.loads(far.read_text())
         lines += ["", "## Far clutter", "",
                   f"N spheres of 2 cm, {fc['r_min']} to {fc['r_max']} m from the base (out of the arm's reach), "
-                  f"{fc['rows'][0]['queries']} random free queries each, written by `scripts/bench_far_clutter.py` on {fc['date']} "
+                  f"{fc['rows'][0]['queries']} random free queries each (each planned {fc['rows'][0].get('repeats', 1)} times, its median kept), written by `scripts/bench_far_clutter.py` on {fc['date']} "
                   f"(load average {', '.join(f'{x:.1f}' for x in fc['load_avg'])} on {fc['cpus']} CPUs). Pairs left after exact culling "
                   "(`CollisionModel(cull_beyond=...)`), one distance query with culling (as `plan()` builds the model) and without, "
                   "`auto`'s plan time and the caller's wait:", "",
-                  "| N | pairs kept | min_distance [us] | unculled [us] | auto p50 [ms] | caller waits p50 [ms] | success |",
+                  "| N | pairs kept | min_distance [us] (x N = 0) | unculled [us] | auto p50 [ms] (x N = 0) | caller waits p50 [ms] (x N = 0) | success |",
                   "|---|---|---|---|---|---|---|"]
+        b0 = fc["rows"][0]
         for r in fc["rows"]:
-            lines.append(f"| {r['n']} | {r['pairs']} | {r['min_distance_us_p50']:.1f} | {_f(r.get('min_distance_unculled_us_p50'), '.1f')} | "
-                         f"{r['auto_ms_p50']:.1f} | {r['auto_wait_ms_p50']:.1f} | {r['auto_success']}/{r['queries']} |")
+            lines.append(f"| {r['n']} | {r['pairs']} | {r['min_distance_us_p50']:.1f} ({r['min_distance_us_p50'] / b0['min_distance_us_p50']:.2f}) | "
+                         f"{_f(r.get('min_distance_unculled_us_p50'), '.1f')} | {r['auto_ms_p50']:.2f} ({r['auto_ms_p50'] / b0['auto_ms_p50']:.2f}) | "
+                         f"{r['auto_wait_ms_p50']:.1f} ({r['auto_wait_ms_p50'] / b0['auto_wait_ms_p50']:.2f}) | {r['auto_success']}/{r['queries']} |")
     lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots] + [""]
     lines += [
         "## How the peers are set up",
