@@ -134,3 +134,13 @@ def test_a_detour_gets_a_rival_and_the_shorter_path_is_kept(robot):
     assert with_.path_length() < without.path_length() and with_.extras["path_check_ok"]
     with pytest.raises(Exception, match="escape_tries"):
         plan(robot, scene, *PATH_44, method="auto", seed=1, options={"escape_tries": 0})
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_escape_and_rival_tries_must_be_whole_numbers_of_at_least_one(bad):
+    from alpha5_planner.planners.auto import AutoOptions
+
+    for name in ("escape_tries", "rival_tries"):
+        with pytest.raises(ValueError, match=f"AutoOptions: {name} must be a whole number >= 1, got {bad!r}"):
+            AutoOptions(**{name: bad})
+    assert AutoOptions(rival_tries=3).rival_tries == 3

@@ -74,6 +74,9 @@ class AutoOptions:
         detour_factor: a bridged path that smoothing leaves longer than ``detour_factor`` times the
             straight distance start -> goal (+ 0.5 rad) gets a rival bridged from the start and
             smoothed the same way, and the shorter of the two is kept (None: never).
+        rival_tries: roboplan runs for that rival at most, the next only while its bridges go the
+            long way round (one run: 13 % off the benchmark's p95 plan time, but test 4.4 then
+            swings the base half a turn for seed 3).
     """
 
     pf: PFOptions = field(default_factory=lambda: PFOptions(progress_window=8, goal_check_every=10, alpha_max=0.1, alpha0=0.1,
@@ -89,6 +92,7 @@ class AutoOptions:
     escape_tries: int = 1
     escape_shortcut: bool = True
     detour_factor: float | None = 2.0
+    rival_tries: int = 2
     straight_first: bool = True
 
     def __post_init__(self):
@@ -96,8 +100,10 @@ class AutoOptions:
             object.__setattr__(self, "pf", PFOptions(**self.pf))
         if not (self.time_limit > 0 and self.margin >= 0 and self.resolution > 0):
             raise ValueError("AutoOptions: time_limit and resolution must be > 0, margin >= 0")
-        if not (isinstance(self.escape_tries, int) and self.escape_tries >= 1):
-            raise ValueError(f"AutoOptions: escape_tries must be a whole number >= 1, got {self.escape_tries!r}")
+        for name in ("escape_tries", "rival_tries"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ValueError(f"AutoOptions: {name} must be a whole number >= 1, got {v!r}")
         if self.escape not in ("roboplan", "ompl"):
             raise ValueError(f"AutoOptions: escape must be 'roboplan' or 'ompl', got {self.escape!r}")
 
@@ -152,8 +158,8 @@ def _roboplan_bridge(collision, q_from, q_goal, budget: float, rng, o: AutoOptio
 
 
 def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: float, to_beat: float):
-    """A whole path start -> goal bridged by roboplan (up to two tries for one that does not go the
-    long way round) and smoothed as ``auto`` smooths, or None; also None, unsmoothed, when the
+    """A whole path start -> goal bridged by roboplan (``rival_tries`` runs at most, for one that does
+    not go the long way round) and smoothed as ``auto`` smooths, or None; also None, unsmoothed, when the
     bridge is so long (over twice ``to_beat`` [rad]) that smoothing would not bring it under the
     path it is to beat (smoothing takes 20-40 % off a bridge, not half)."""
     from .smoothing import shortcut_vertices, smooth
@@ -161,7 +167,7 @@ def _rival_from_start(problem: Problem, o: AutoOptions, rng, collision, budget: 
     if budget <= 0:
         return None
     try:
-        p, _ = _roboplan_bridge(collision, problem.q_start, problem.q_goal, budget, rng, o, max(o.escape_tries, 2))
+        p, _ = _roboplan_bridge(collision, problem.q_start, problem.q_goal, budget, rng, o, o.rival_tries)
     except PlanningError:
         return None
     if p is None or float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) > 2.0 * to_beat:
