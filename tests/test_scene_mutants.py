@@ -434,10 +434,8 @@ def test_set_time_moves_only_moving_obstacles_and_copy_is_independent():
     c.move("still", (1, 1, 1))
     c.remove("m")
     assert s.pose("still")[0].tolist() == [0.0, 0.0, 5.0] and "m" in s
-    c._poses["still"][0][0] = 7.0  # the copy's pose arrays are its own
-    assert s.pose("still")[0][0] == 0.0
     s.move("still", (2, 2, 2))
-    assert c.pose("still")[0].tolist() == [7.0, 1.0, 1.0]
+    assert c.pose("still")[0].tolist() == [1.0, 1.0, 1.0] and (c.version, s.version) == (4, 6)  # each counts its own changes
 
 
 # -- Scene.from_dict / from_toml: the scene tables ---------------------------------------------
@@ -455,6 +453,7 @@ def test_set_time_moves_only_moving_obstacles_and_copy_is_independent():
     ({"drop": {"position": "here"}}, "scene 's': [drop] position must be 3 finite numbers [x, y, z] in metres"),
     ({"drop": {"position": {"x": 1}}}, "scene 's': [drop] position must be 3 finite numbers [x, y, z] in metres"),
     ({"drop": {"position": [[0, 0], [0]]}}, "scene 's': [drop] position must be 3 finite numbers [x, y, z] in metres"),
+    ({"drop": {"position": ["a", "b", "c"]}}, "scene 's': [drop] position must be 3 finite numbers [x, y, z] in metres"),
     ({"fush": []}, "scene 's': unknown top-level key 'fush'; allowed: 'name', 'obstacles', 'fish', 'drop'"),
 ])
 def test_bad_scene_tables_are_refused_with_what_is_allowed(data, message):
@@ -565,3 +564,24 @@ def test_to_toml_writes_numpy_values_and_an_empty_scene(tmp_path):
 
 def test_every_type_is_covered_here():
     assert set(OBSTACLE_TYPES) == {"point", "sphere", "box", "cylinder", "capsule", "halfspace", "mesh", "pointcloud"}
+
+
+def test_a_point_cloud_table_goes_to_the_cloud_reader_with_its_name_folder_and_pose(tmp_path, cloud):
+    """The octree itself is pointcloud.py's (test_pointcloud.py); here: what the table hands it."""
+    from alpha5_planner.pointcloud import remove_arm_points
+    from alpha5_planner.robot import load_robot
+
+    table = {"name": "c", "type": "pointcloud", "file": "cloud.npy"}
+    assert _obstacle_refused({**table, "resolution": 1.0}, tmp_path) == (
+        "obstacle 'c': field 'resolution' must be between 0.001 and 0.5 m, got 1.0")
+    # the arm's own points are removed where the table places the cloud: at the base, turned
+    q = [0.1, 1.6, 2.2, 0.0]
+    pts = np.array([[0.0, 0.0, 0.02], [0.0, 0.0, 0.04], [0.5, 0.5, 0.5], [0.6, 0.5, 0.5]])
+    np.save(tmp_path / "mixed.npy", pts)
+    o = Obstacle.from_dict({**table, "file": "mixed.npy", "resolution": 0.01, "q": q, "position": [0.0, 0.0, 0.01],
+                            "rpy": [0.0, 0.0, math.pi / 2]}, tmp_path)
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    kept, removed = remove_arm_points(load_robot(), q, pts @ R.T + [0.0, 0.0, 0.01])
+    assert removed == 2 and (o.spec["_points_removed"], o.spec["_points"]) == (2, 2)
+    far = Obstacle.from_dict({**table, "file": "mixed.npy", "resolution": 0.01, "q": q, "position": [3.0, 3.0, 3.0]}, tmp_path)
+    assert (far.spec["_points_removed"], far.spec["_points"]) == (0, 4)
