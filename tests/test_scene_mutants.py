@@ -553,10 +553,13 @@ def test_to_toml_writes_each_obstacle_type_and_option_exactly(tmp_path, cube, cl
 
 def test_to_toml_writes_numpy_values_and_an_empty_scene(tmp_path):
     o = Obstacle("n", "sphere", coal.Sphere(0.5), np.array([0.1, 0.2, 0.3]),
-                 spec={"name": "n", "type": "sphere", "radius": np.float64(0.5), "rpy": np.array([0.0, 0.1, np.float32(0.5)])})
+                 spec={"name": "n", "type": "sphere", "radius": np.float64(0.5), "rpy": np.array([0.0, 0.1, 0.5]),
+                       "until": np.float32(0.1), "velocity": (np.int64(1), 0, 0)})
     Scene([o], name="np").to_toml(tmp_path / "np.toml")
+    # every float exactly (repr of the double: a float32 0.1 is not written as "0.1"), integers as integers
     assert (tmp_path / "np.toml").read_text() == (
-        'name = "np"\n\n[[obstacles]]\nname = "n"\ntype = "sphere"\nradius = 0.5\nrpy = [0.0, 0.1, 0.5]\nposition = [0.1, 0.2, 0.3]\n')
+        'name = "np"\n\n[[obstacles]]\nname = "n"\ntype = "sphere"\nradius = 0.5\nrpy = [0.0, 0.1, 0.5]\n'
+        'until = 0.10000000149011612\nvelocity = [1, 0, 0]\nposition = [0.1, 0.2, 0.3]\n')
     Scene(name="e").to_toml(tmp_path / "e.toml")
     assert (tmp_path / "e.toml").read_text() == 'name = "e"\n'
     assert Scene.from_toml(tmp_path / "e.toml").name == "e"
