@@ -35,7 +35,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "linesearch": ("alpha5_planner/search/linesearch.py", ["tests/test_search.py", "tests/test_closed_forms.py", "tests/test_linesearch_mutants.py"]),
     "repulsive": ("alpha5_planner/fields/repulsive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "attractive": ("alpha5_planner/fields/attractive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
-    "scene": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py"]),
+    "scene": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
     # scene.py's reading and writing of scene files (issue 16): the parsers, validators and writers,
     # the Scene methods a file's round trip goes through, and the editing methods and shape
     # shortcuts (cheap to test exactly); not the pose queries of the collision models

@@ -588,3 +588,15 @@ def test_a_point_cloud_table_goes_to_the_cloud_reader_with_its_name_folder_and_p
     assert removed == 2 and (o.spec["_points_removed"], o.spec["_points"]) == (2, 2)
     far = Obstacle.from_dict({**table, "file": "mixed.npy", "resolution": 0.01, "q": q, "position": [3.0, 3.0, 3.0]}, tmp_path)
     assert (far.spec["_points_removed"], far.spec["_points"]) == (0, 4)
+
+
+def test_repr_and_the_thesis_scene():
+    from alpha5_planner.scene import thesis_scene
+
+    assert repr(Scene([Obstacle.point("a", (0, 0, 0)), Obstacle.floor(0.0)], name="t")) == "Scene('t', obstacles=[a:point, floor:halfspace])"
+    assert repr(Scene()) == "Scene('scene', obstacles=[])"
+    s = thesis_scene()
+    assert (s.name, s.names, s.obstacle("obstacle").kind) == ("thesis-4.4", ("obstacle",), "point")
+    assert s.obstacle("obstacle").position.tolist() == [0.0, -0.02, 0.293]
+    s = thesis_scene((0.1, 0.2, 0.3), name="pellet")
+    assert s.names == ("pellet",) and s.pose("pellet")[0].tolist() == [0.1, 0.2, 0.3]
