@@ -362,7 +362,9 @@ def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_spee
     assert math.degrees(x[-1]) == pytest.approx(130.0, abs=2.0)
     k = 10  # 0.2 s windows: the emulator integrates up to a packet's arrival, a few ms ahead at most
     speed = np.abs(x[k:] - x[:-k]) / (t[k:] - t[:-k])
-    assert speed.max() <= slow * 1.02 and speed.max() > 0.8 * slow  # kept to the arm's own speed, and used it
+    # kept to the arm's own speed, and used it: the controller commands 0.9 of it; a 0.2 s window
+    # on a loaded host (late ticks) measured 0.80 at worst, a controller at half the limit 0.5
+    assert speed.max() <= slow * 1.02 and speed.max() > 0.7 * slow
     # the controller itself kept within it (the emulator would clamp any faster demand, so look at
     # what was commanded): without the arm's limits it commands the base at up to 0.32 rad/s here
     from alpha5_planner.bridge.recording import load_recording
