@@ -59,6 +59,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "tests/test_collision.py",
         "tests/test_collision_paths.py",
         "tests/test_collision_mutants.py",
+        "tests/test_motion_bounds.py",  # the second-order certificate's walks (how many Coal calls, the same verdicts)
         "tests/test_culling.py::test_segment_clear_against_a_dense_check",
         "tests/test_culling.py::test_check_path_carries_slack_across_vertices",
         "tests/test_culling.py::test_scan_compiled_matches_numpy",

@@ -533,3 +533,62 @@ def test_a_vertex_below_a_lower_limit_is_the_one_named(robot):
         assert cm.check_path([q_at(0.5), q], distances=True).reason != "outside joint limits"
     low[1] = np.nextafter(low[1], -np.inf)
     assert cm.check_path([q_at(0.5), low]).reason == "outside joint limits"
+
+
+def _shape_centre(cm: CollisionModel, q, name: str) -> np.ndarray:
+    """World position of an arm shape's frame origin at ``q`` (from Pinocchio's placements)."""
+    k = cm.geom_model.getGeometryId(name)
+    cm.update(q)
+    return np.array(cm.geom_data.oMg[k].translation)
+
+
+# a configuration with the upper arm out from the base axis, and the two moves of the tests below
+Q_UA = np.array([0.3, 1.9, 2.0, 0.5])
+WRIST = np.array([0.0, 0.0, 0.0, 0.4])  # moves the forearm and the jaws, nothing before them
+BASE = np.array([3.0, 0.0, 0.0, 0.0])  # swings everything round the base axis
+
+
+def test_a_pair_that_does_not_move_on_a_piece_is_not_computed_on_it(robot, scan):
+    """A move of the wrist alone: the pairs of the shapes before it (upper arm, elbow) with the
+    obstacles have rate 0 there (their distance cannot change), so they are certified for the whole
+    piece from the start's distance and never computed on it, however near (slack under 1 m: a
+    first-order due of slack / 1 would fall inside the piece); the jaws' pair, 6 mm from its
+    sphere, is walked."""
+    probe = CollisionModel(robot)
+    ua = _shape_centre(probe, Q_UA, "upper_arm_long")
+    jaw = _shape_centre(probe, Q_UA + WRIST / 2, "jaw_fixed")
+    out = np.array([jaw[0], jaw[1], 0.0]) / np.hypot(jaw[0], jaw[1])
+    scene = Scene([Obstacle.sphere("by_upper_arm", ua + np.array([0.0, 0.0, 0.08]), 0.01),
+                   Obstacle.sphere("by_jaws", jaw + 0.04 * out, 0.01)])
+    cm = CollisionModel(robot, scene, second_order=False)
+    rates = cm.lever_model().pair_rates(np.array([Q_UA, Q_UA + WRIST]), *cm._pair_idx)[0]
+    still = {k for k, p in enumerate(cm.pairs) if p.kind == "obstacle" and rates[k] == 0.0}
+    assert {"upper_arm_long", "elbow_housing"} <= {cm.pairs[k].arm_name for k in still}
+    slack = cm.distance_values(Q_UA) - 0.003
+    assert all(0.0 < slack[k] < 1.0 for k in still)
+    calls = []
+    real = cm._compute_pair
+    cm._compute_pair = lambda gm, gd, k: (calls.append(k), real(gm, gd, k))[1]
+    ok, _ = cm.segment_clear(Q_UA, Q_UA + WRIST, margin=0.003)
+    assert ok and path_clearance(robot, scene, [Q_UA, Q_UA + WRIST], 0.0005) > 0.003
+    assert calls and not still & set(calls), [cm.pairs[k].arm_name for k in calls]
+
+
+def test_a_pair_still_on_the_first_piece_is_watched_on_the_next(robot, scan):
+    """The wrist moves first (the upper arm's pairs stand still: rate 0, slack carried unchanged),
+    then the base swings the upper arm through a small sphere at 0.87 of the swing (within the
+    margin from 0.78 to 0.96: between the coarse pass's quarter points, and only for the upper
+    arm). The slack carried from the first piece must start the second: the walk finds the sphere,
+    as the independent dense check does."""
+    q1 = Q_UA + WRIST
+    probe = CollisionModel(robot)
+    scene = Scene([Obstacle.sphere("on_the_arc", _shape_centre(probe, q1 + 0.87 * BASE, "upper_arm_long"), 0.003)])
+    path = np.array([Q_UA, q1, q1 + BASE])
+    assert path_clearance(robot, scene, path, 0.0005) < 0.0
+    cm = CollisionModel(robot, scene, second_order=False)
+    for q in (Q_UA, q1, *(q1 + f * BASE for f in (0.25, 0.5, 0.75, 1.0))):  # what the coarse pass sees
+        assert not cm.in_collision(q, 0.003), q
+    ok, bad = cm._advance(path, 0.003)
+    assert not ok
+    s = float((bad - q1)[0]) / BASE[0]  # where on the swing
+    assert 0.75 < s < 0.97 and cm.min_distance(bad) <= 0.003 + 1e-9
