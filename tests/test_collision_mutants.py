@@ -592,3 +592,23 @@ def test_a_pair_still_on_the_first_piece_is_watched_on_the_next(robot, scan):
     assert not ok
     s = float((bad - q1)[0]) / BASE[0]  # where on the swing
     assert 0.75 < s < 0.97 and cm.min_distance(bad) <= 0.003 + 1e-9
+
+
+@pytest.mark.parametrize("at", [0.38, 0.62])
+def test_the_second_order_start_is_taken_where_the_path_starts(robot, scan, at):
+    """A base swing whose jaws pass through a small sphere at 0.38 or 0.62 of the swing, both ends
+    well clear: the certificates handed to the walk from the start's distances (second order
+    included) must be those of the start configuration; evaluated anywhere else (the end, say,
+    where the jaws move away from the sphere) they would certify past it. The walk finds it, as the
+    independent dense check does."""
+    probe = CollisionModel(robot)
+    swing = np.array([2.0, 0.0, 0.0, 0.0])
+    q0 = Q_UA
+    scene = Scene([Obstacle.sphere("on_the_arc", _shape_centre(probe, q0 + at * swing, "jaw_fixed"), 0.003)])
+    path = np.array([q0, q0 + swing])
+    assert path_clearance(robot, scene, path, 0.0005) < 0.0
+    cm = CollisionModel(robot, scene)
+    for f in (0.0, 0.25, 0.5, 0.75, 1.0):  # the ends and what the coarse pass sees
+        assert not cm.in_collision(q0 + f * swing, 0.003), f
+    ok, bad = cm.segment_clear(q0, q0 + swing, margin=0.003)
+    assert not ok and abs(float(bad[0] - q0[0]) / swing[0] - at) < 0.1
