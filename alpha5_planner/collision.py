@@ -632,7 +632,7 @@ class CollisionModel:
         with np.errstate(divide="ignore"):
             due_at[:] = np.where(r0 > 0, lb / np.where(r0 > 0, r0, 1.0), np.inf)
         carry[:] = np.where(r0 > 0, lb - r0, lb)
-        near = np.flatnonzero(graze[:, 0] >= 0)
+        near = np.flatnonzero(grazed)
         n = len(near)
         idx[:n] = near
         dist[:n] = d0[near]
@@ -674,10 +674,9 @@ class CollisionModel:
 
             raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {self.model.nq}) [rad], got shape {path.shape}")
         distances = distances or not np.isfinite(margin)
-        # the box is convex: vertices inside keep segments inside (Robot.within_limits, all at once)
-        inside = np.all(path >= self.robot.q_min - 1e-9, axis=1) & np.all(path <= self.robot.q_max + 1e-9, axis=1)
-        if not inside.all():
-            return PathCheck(False, float("nan"), path[int(np.argmin(inside))], 0, "outside joint limits")
+        outside = outside_limits(self.robot, path)
+        if outside is not None:
+            return outside
         if not distances:
             checked = 0
             if len(path) == 1:
@@ -702,6 +701,16 @@ class CollisionModel:
             if bad:
                 return PathCheck(False, worst, q, checked, "collision")
         return PathCheck(True, worst, None, checked, "")
+
+
+def outside_limits(robot: Robot, path: np.ndarray) -> "PathCheck | None":
+    """The failed :class:`PathCheck` of a polyline with a vertex outside the joint limits (the
+    first such vertex), or None: the box is convex, so vertices inside keep segments inside
+    (``Robot.within_limits``' 1e-9 rad of tolerance, all vertices at once)."""
+    inside = np.all(path >= robot.q_min - 1e-9, axis=1) & np.all(path <= robot.q_max + 1e-9, axis=1)
+    if inside.all():
+        return None
+    return PathCheck(False, float("nan"), path[int(np.argmin(inside))], 0, "outside joint limits")
 
 
 def _extent(shape) -> float:

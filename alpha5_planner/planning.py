@@ -34,7 +34,7 @@ import numpy as np
 
 import pinocchio as pin
 
-from .collision import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, path_clearance
+from .collision import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
 from .exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
 from .robot import Robot
 from .scene import Scene
@@ -364,9 +364,9 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     Outside the limits or in collision: the verdict and no clearance (``plan()`` then measures it
     over the whole path)."""
     keep = max(REACH_KEEP, margin + 1e-3)
-    inside = np.all(path >= robot.q_min - 1e-9, axis=1) & np.all(path <= robot.q_max + 1e-9, axis=1)
-    if not inside.all():
-        return CollisionModel(robot, _within_reach(robot, scene, keep)).check_path(path, resolution=resolution, margin=margin, distances=True), None
+    outside = outside_limits(robot, path)
+    if outside is not None:
+        return outside, None
     qs = densify(path, resolution)
     arm = CollisionModel(robot, Scene())  # the self pairs
     arm.sync()
@@ -403,7 +403,7 @@ def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
     the least ball distance of a left-out pair [m], inf if none)``. Each arm shape's points stay
     within ``sum |joint placement offsets| (its joint and those before) + its placement offset +
     the reach of its Coal bounding box`` of the world origin; a pair is kept if the obstacle comes
-    within ``keep_within`` of that ball (:func:`_within_reach`'s ball of the whole arm first)."""
+    within ``keep_within`` of that ball (:func:`_reach_split`'s ball of the whole arm first)."""
     import coal
 
     model = robot.model
@@ -419,8 +419,7 @@ def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
         while j > 0:
             chain += float(np.linalg.norm(model.jointPlacements[j].translation))
             j = int(model.parents[j])
-        g.geometry.computeLocalAABB()
-        radii.append(chain + float(np.linalg.norm(g.placement.translation) + np.linalg.norm(g.geometry.aabb_center) + g.geometry.aabb_radius))
+        radii.append(chain + _shape_reach(g))
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     rows = []
     for o in kept:
@@ -446,27 +445,25 @@ def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
     return (model, model.createData(), gm, pin.GeometryData(gm), names), dropped_lb
 
 
-def _within_reach(robot: Robot, scene: Scene, keep_within: float = REACH_KEEP) -> Scene:
-    """The scene without the obstacles that no point of the arm can come within ``keep_within`` [m]
-    of, by a deliberately crude bound of its own (not the planners' culling): every arm point
-    stays within ``sum |joint placement offsets| + max shape reach`` of the world origin, the shape
-    reach taken from Coal's bounding boxes. The independent check runs on what is left."""
-    return _reach_split(robot, scene, keep_within)[0]
+def _shape_reach(g: pin.GeometryObject) -> float:
+    """How far from its joint's origin a point of the arm shape ``g`` can be [m]: its placement
+    offset plus the reach of its Coal bounding box (the final check's crude bounds)."""
+    g.geometry.computeLocalAABB()
+    return float(np.linalg.norm(g.placement.translation) + np.linalg.norm(g.geometry.aabb_center) + g.geometry.aabb_radius)
 
 
 def _reach_split(robot: Robot, scene: Scene, keep_within: float) -> tuple[Scene, float]:
-    """(:func:`_within_reach`'s scene, the least distance from the arm's reach ball to an
-    obstacle it left out [m], inf if none): no point of the arm comes nearer than that to a
-    left-out obstacle."""
+    """``(the scene without the obstacles no point of the arm can come within keep_within [m] of,
+    the least distance from the arm's reach ball to an obstacle it left out [m], inf if none)``,
+    by a deliberately crude bound of its own (not the planners' culling): every arm point stays
+    within ``sum |joint placement offsets| + max shape reach`` (:func:`_shape_reach`) of the world
+    origin, so no point of the arm comes nearer than that least distance to a left-out obstacle."""
     import coal
 
     if not len(scene):
         return scene, float("inf")
     radius = float(sum(np.linalg.norm(robot.model.jointPlacements[i].translation) for i in range(1, robot.model.njoints)))
-    reach = 0.0
-    for g in robot.collision_model.geometryObjects:
-        g.geometry.computeLocalAABB()
-        reach = max(reach, float(np.linalg.norm(g.placement.translation) + np.linalg.norm(g.geometry.aabb_center) + g.geometry.aabb_radius))
+    reach = max((_shape_reach(g) for g in robot.collision_model.geometryObjects), default=0.0)
     ball = coal.Sphere(radius + reach)
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     kept, dropped_lb = [], float("inf")

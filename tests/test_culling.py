@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from alpha5_planner.collision import CollisionModel, densify
-from alpha5_planner.planning import PLAN_CULL_BEYOND, _within_reach, plan
+from alpha5_planner.planning import PLAN_CULL_BEYOND, REACH_KEEP, _reach_split, plan
 from alpha5_planner.scene import Obstacle, Scene
 
 
@@ -91,10 +91,10 @@ def test_segment_clear_against_a_dense_check(robot, rng, clutter_scene=None):
 
 
 def test_final_check_reach_filter_keeps_everything_the_arm_can_touch(robot, rng):
-    """_within_reach (the final check's own bound) drops only obstacles the arm never gets within 1 cm of."""
+    """_reach_split (the final check's own whole-arm bound) drops only obstacles the arm never gets within 1 cm of."""
     scene = _shell_scene(rng)
     scene.move("s0", [0.21, 0.0, 0.05])  # moved: the filtered scene must keep the current pose
-    sub = _within_reach(robot, scene)
+    sub = _reach_split(robot, scene, REACH_KEEP)[0]
     assert "s0" in sub and np.allclose(sub.pose("s0")[0], [0.21, 0.0, 0.05])
     gone = [o.name for o in scene if o.name not in sub]
     assert gone  # the bound does drop far obstacles

@@ -23,15 +23,7 @@ from alpha5_planner.exceptions import ObstacleNotFoundError, SceneError
 from alpha5_planner.pick import Fish
 from alpha5_planner.scene import MAX_MESH_BYTES, OBSTACLE_TYPES, Obstacle, Scene, _finite, _mesh_scale, _positive, _vec
 
-#: The unit cube, corner at the origin, as an ASCII STL (12 triangles).
-CUBE_STL = "solid cube\n" + "".join(
-    f"facet normal 0 0 0\n outer loop\n  vertex {a}\n  vertex {b}\n  vertex {c}\n endloop\nendfacet\n"
-    for a, b, c in [
-        ("0 0 0", "1 0 0", "1 1 0"), ("0 0 0", "1 1 0", "0 1 0"), ("0 0 1", "1 1 1", "1 0 1"), ("0 0 1", "0 1 1", "1 1 1"),
-        ("0 0 0", "1 0 1", "1 0 0"), ("0 0 0", "0 0 1", "1 0 1"), ("0 1 0", "1 1 0", "1 1 1"), ("0 1 0", "1 1 1", "0 1 1"),
-        ("0 0 0", "0 1 0", "0 1 1"), ("0 0 0", "0 1 1", "0 0 1"), ("1 0 0", "1 1 1", "1 1 0"), ("1 0 0", "1 0 1", "1 1 1"),
-    ]
-) + "endsolid cube\n"
+from test_scene import CUBE_STL  # the unit cube, corner at the origin, as an ASCII STL
 
 TYPES = "point, sphere, box, cylinder, capsule, halfspace, mesh, pointcloud"
 
