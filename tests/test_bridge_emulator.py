@@ -258,6 +258,14 @@ def test_custom_position_limits_narrow_the_factory_limits_never_widen(link):
     assert _read_limits(tr, sh, PacketID.POSITION_LIMITS) == pytest.approx((math.radians(10), math.radians(115)), abs=1e-6)
 
 
+def _speed(emu, dev, over):
+    """The device's mean speed over the next ``over`` seconds, timed by the emulator's own clock."""
+    t0, s0 = emu.timed_state(dev)
+    time.sleep(over)
+    t1, s1 = emu.timed_state(dev)
+    return (s1.position - s0.position) / (t1 - t0)
+
+
 def test_both_ends_of_velocity_limits_are_honoured_and_never_widened(link):
     emu, tr = link
     base = 0x05
@@ -266,21 +274,14 @@ def test_both_ends_of_velocity_limits_are_honoured_and_never_widened(link):
     assert _read_limits(tr, base, PacketID.VELOCITY_LIMITS) == pytest.approx((-0.1, P.V_MAX[0]), abs=1e-6)
     tr.send(pr.velocity_packet(base, -1.0))  # clamped to the minimum, -0.1 rad/s
     time.sleep(0.3)
-    x0, t0 = emu.state(base).position, time.monotonic()
-    time.sleep(0.4)
-    v = (emu.state(base).position - x0) / (time.monotonic() - t0)
-    assert v == pytest.approx(-0.1, rel=0.05)
+    assert _speed(emu, base, 0.4) == pytest.approx(-0.1, rel=0.05)
     # position mode: down at most 0.1 rad/s, up at the rated speed
     tr.send(pr.position_packet(base, Q0[0] + 1.0))
     time.sleep(0.5)
-    x0, t0 = emu.state(base).position, time.monotonic()
-    time.sleep(0.4)
-    assert (emu.state(base).position - x0) / (time.monotonic() - t0) == pytest.approx(P.V_MAX[0], rel=0.05)
+    assert _speed(emu, base, 0.4) == pytest.approx(P.V_MAX[0], rel=0.05)
     tr.send(pr.position_packet(base, Q0[0] - 1.0))
     time.sleep(0.5)
-    x0, t0 = emu.state(base).position, time.monotonic()
-    time.sleep(0.4)
-    assert (emu.state(base).position - x0) / (time.monotonic() - t0) == pytest.approx(-0.1, rel=0.05)
+    assert _speed(emu, base, 0.4) == pytest.approx(-0.1, rel=0.05)
 
 
 @pytest.mark.parametrize("mode", [Mode.DISABLE, Mode.PASSIVE])
@@ -395,10 +396,7 @@ def test_jaws_move_at_their_rated_speed_in_position_mode(link):
     assert emu.state(0x01).position == 0.0
     tr.send(pr.position_packet(0x01, 10.0))  # mm
     time.sleep(0.8)
-    x0, t0 = emu.state(0x01).position, time.monotonic()
-    time.sleep(1.0)
-    v = (emu.state(0x01).position - x0) / (time.monotonic() - t0)
-    assert v == pytest.approx(3.0, rel=0.03)  # mm/s, the manual's rated speed
+    assert _speed(emu, 0x01, 1.0) == pytest.approx(3.0, rel=0.03)  # mm/s, the manual's rated speed
     assert emu.state(0x01).mode == Mode.POSITION
     time.sleep(2.5)
     assert emu.state(0x01).position == pytest.approx(10.0, abs=0.01)

@@ -791,10 +791,20 @@ class Emulator:
 
     def state(self, device_id: int) -> DeviceState:
         """A copy of one device's state, integrated up to now."""
+        return self.timed_state(device_id)[1]
+
+    def timed_state(self, device_id: int) -> tuple[float, DeviceState]:
+        """``(t, state)``: a copy of one device's state and the ``time.monotonic()`` it holds at.
+
+        A speed measured from two of these is exact however late the caller's thread runs; one
+        measured from :meth:`state` and the caller's own clock is not (the thread may be descheduled
+        between the two).
+        """
         with self._lock:
-            self.model.advance(time.monotonic())
+            now = time.monotonic()
+            self.model.advance(now)
             d = self.model.devices[device_id]
-            return DeviceState(**{f: getattr(d, f) for f in d.__dataclass_fields__})
+            return now, DeviceState(**{f: getattr(d, f) for f in d.__dataclass_fields__})
 
     def joint_positions(self) -> np.ndarray:
         """The four planning joints' positions now [rad]."""
