@@ -144,3 +144,33 @@ def test_far_clutter_script_records_the_curve_and_the_bench_docs_show_it(tmp_pat
     line = next(ln for ln in md.splitlines() if ln.startswith("| 60 | "))
     ratio = rows[1]["auto_ms_p50"] / rows[0]["auto_ms_p50"]
     assert f"({ratio:.2f})" in line
+
+
+def test_iteration_script_measures_another_version_side_by_side(tmp_path, capsys):
+    """scripts/bench_iteration.py --against REF: the other version really runs from its own tree
+    (the code issue 17 was written on computed 6.85 pairs an iteration on these descents, this tree
+    fewer), this tree's figures are those of the package measured in this process, and the ratio is
+    this tree's median over the other's; a ref that is not one is refused with its name."""
+    import importlib.util
+    import subprocess
+
+    from alpha5_planner.benchmark.iteration import benchmark_iteration
+
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "-C", str(root), "cat-file", "-e", "8c4269c^{commit}"], capture_output=True).returncode:
+        pytest.skip("not a git clone with the project's history (8c4269c)")
+    spec = importlib.util.spec_from_file_location("bench_iteration", root / "scripts" / "bench_iteration.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "ab.json"
+    assert mod.main(["--against", "8c4269c", "--queries", "1", "--repeats", "1", "--rounds", "1", "--out", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    (r,) = rep["rounds"]
+    here = benchmark_iteration(queries=1, repeats=1)
+    assert r["this"]["computed_pairs_mean"] == pytest.approx(here["computed_pairs_mean"], rel=1e-12)
+    assert r["this"]["iterations"] == here["iterations"]
+    assert r["other"]["computed_pairs_mean"] > r["this"]["computed_pairs_mean"]
+    assert rep["ratio_p50"] == [pytest.approx(r["this"]["pf_iteration_us_p50"] / r["other"]["pf_iteration_us_p50"])]
+    assert f"{rep['ratio_p50'][0]:.2f}x" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="'no-such-ref': not a commit"):
+        mod.main(["--against", "no-such-ref", "--rounds", "1"])

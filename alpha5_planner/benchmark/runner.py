@@ -335,7 +335,8 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
     pf, fl = report.get("pf_iteration_us_p50"), report.get("floor_iteration_us_p50")
     lines.append(
         f"- One PF iteration: {_f(pf, '.1f')} us p50 against a floor of {_f(fl, '.1f')} us "
-        f"(target: at most 15 us and 3x the floor)" + (f"; {report['micro_note']}" if report.get("micro_note") else "") + "."
+        f"(targets: at most 3x the floor, and no slower than the code issue 17 was written on, measured side by side by "
+        f"`scripts/bench_iteration.py --against 8c4269c`; the 15 us of an earlier round was a machine's number)" + (f"; {report['micro_note']}" if report.get("micro_note") else "") + "."
     )
     if "auto" in report and ref is not None:
         a, pr = report["auto"], report["auto"].get("vs_" + REFERENCE) or {}
