@@ -105,19 +105,47 @@ def test_partial_shortcut_removes_a_wandering_joint_and_never_collides(robot, rn
     assert cm.check_path(partial_shortcut(r.path, cm, rng, iterations=20, margin=0.003), margin=0.003, distances=True).ok
 
 
-def test_the_thesis_obstacle_case_takes_the_short_way_for_every_seed(robot):
-    """Test 4.4 (the demo): the descent sticks at the point obstacle and the bridge can swing the
-    base half a turn round it (5.8 rad where 2.1 rad will do; seeds 0, 1 and 4 did). Smoothing
-    cannot undo that; the rival bridged from the start can, and the shorter path is kept."""
+@pytest.mark.parametrize("escape_from", ["start", "stuck"])
+def test_the_thesis_obstacle_case_takes_the_short_way_for_every_seed(robot, escape_from):
+    """Test 4.4 (the demo): the descent sticks at the point obstacle and a bridge can swing the
+    base half a turn round it (5.8 rad, 2.8 times the straight 2.1 rad; from the stuck point seeds
+    0, 1 and 4 did). Smoothing cannot undo that; the rival bridged from the start can, and the
+    shorter path is kept. With either origin of the escape no seed swings the base, and no path is
+    longer than 1.4 times the straight distance (the longest, seed 4 from the start, is 1.31)."""
     scene = thesis_scene((0.0, -0.02, 0.293))
     straight = float(np.linalg.norm(PATH_44[1] - PATH_44[0]))
     for seed in range(6):
-        r = plan(robot, scene, *PATH_44, method="auto", seed=seed)
-        assert r.success and r.extras["escapes"]
+        r = plan(robot, scene, *PATH_44, method="auto", seed=seed, options={"escape_from": escape_from})
+        assert r.success and r.extras["escapes"][0]["from"] == escape_from
         independent_check(robot, scene, r.path, *PATH_44)
-        assert r.path_length() < 1.25 * straight, (seed, r.path_length(), r.extras["escapes"])
+        assert r.path_length() < 1.4 * straight, (seed, r.path_length(), r.extras["escapes"])
         base_travel = float(np.abs(np.diff(r.path[:, 0])).sum())
         assert base_travel < np.radians(20.0), seed
+
+
+def test_a_stuck_descent_is_bridged_from_the_start_unless_asked_otherwise(robot):
+    """Unsmoothed, the path shows where the bridge began: from the start (the default) it is
+    roboplan's bridge alone, the descent's 41 steps dropped; with ``escape_from="stuck"`` it is the
+    descent's path up to where it stuck, then the bridge from there. Both end at the goal and pass
+    a fresh model's dense check; another origin is refused with the two allowed."""
+    from alpha5_planner.planners.auto import AutoOptions
+
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    start = plan(robot, scene, *PATH_44, method="auto", seed=0, options={"smooth": False})
+    stuck = plan(robot, scene, *PATH_44, method="auto", seed=0, options={"smooth": False, "escape_from": "stuck"})
+    assert start.extras["descent_status"] == stuck.extras["descent_status"] == "local minimum"
+    assert start.iterations == stuck.iterations > 10
+    assert [e["from"] for e in start.extras["escapes"]] == ["start"]
+    assert [e["from"] for e in stuck.extras["escapes"]] == ["stuck"]
+    assert len(start.path) < start.iterations  # a few roboplan states, no descent steps
+    assert len(stuck.path) > stuck.iterations  # every descent step, then the bridge
+    # the descent's steps are at most its alpha_max (0.1 rad); roboplan's edges are longer
+    assert np.linalg.norm(np.diff(stuck.path[: stuck.iterations + 1], axis=0), axis=1).max() <= 0.1 + 1e-9
+    assert np.linalg.norm(np.diff(start.path, axis=0), axis=1).max() > 0.1
+    for r in (start, stuck):
+        independent_check(robot, scene, r.path, *PATH_44)
+    with pytest.raises(ValueError, match="escape_from must be 'start' or 'stuck', got 'goal'"):
+        AutoOptions(escape_from="goal")
 
 
 def test_a_detour_gets_a_rival_and_the_shorter_path_is_kept(robot):

@@ -5,21 +5,24 @@
 1. **Descend** with ``pf`` (joint-space attraction, repulsion on the real geometry, strong-Wolfe
    steps). In free space and around most obstacles this alone reaches the goal, on a short path
    that keeps its distance from obstacles.
-2. **Escape** when the descent reports a local minimum: bridge the stuck configuration to the goal
-   with roboplan's C++ RRT-Connect on the project-equivalent model, its path accepted only once the
+2. **Escape** when the descent reports a local minimum: bridge the start to the goal with
+   roboplan's C++ RRT-Connect on the project-equivalent model, its path accepted only once the
    project's own check certifies every edge (``margin - resolution / 2`` of clearance, 1 mm by
-   default, what OMPL's bridge guarantees); if
-   roboplan is missing, finds nothing or its path fails the check, with OMPL's RRT-Connect on this
-   project's collision model (the escape respects obstacles, unlike
-   the thesis's random walk). If the stuck configuration sits in a pocket that RRT-Connect cannot
-   leave within its budget, bridge from the start instead.
+   default, what OMPL's bridge guarantees); if roboplan is missing, finds nothing or its path fails
+   the check, with OMPL's RRT-Connect on this project's collision model (the escape respects
+   obstacles, unlike the thesis's random walk). The bridge starts from the start, not from where
+   the descent stuck (``escape_from="stuck"``: the thesis's idea, the stuck configuration first
+   and the start if that fails): a stuck descent has usually gone round the wrong side of an
+   obstacle, and a bridge from there keeps its detour, which smoothing cannot undo. Measured on
+   the 210 benchmark queries (interleaved, CPU time of the planner): p95 62 against 77 ms, path
+   length p50 2.77 against 2.81 rad, 8 rivals (step 4) instead of 18.
 3. **Shorten and smooth** the whole path: greedy vertex reduction, one-joint (partial) shortcuts on
    a bridged path, corner rounding (random shortcuts if asked), every change certified against the
    collision model with a margin.
 4. **No detours**: smoothing cannot change which way round an obstacle a path goes. A bridged path
-   that ends more than twice the straight distance long gets a rival, bridged from the start and
-   smoothed the same way, and the shorter is kept (the thesis's test 4.4 could otherwise swing the
-   base half a turn round its point obstacle).
+   that ends more than twice the straight distance long gets a rival, bridged from the start again
+   with other seeds and smoothed the same way, and the shorter is kept (the thesis's test 4.4
+   could otherwise swing the base half a turn round its point obstacle).
 
 Completeness: RRT-Connect is probabilistically complete, so on a feasible query ``auto`` finds a
 path given time; a query it cannot solve within ``time_limit`` returns ``no path found`` (or
@@ -67,6 +70,10 @@ class AutoOptions:
             ``margin`` and return it if it is clear (what smoothing would return for it).
         escape: "roboplan" (C++ RRT-Connect, certified by the project's check, OMPL as the
             fallback) or "ompl" (OMPL's RRT-Connect on the project's collision model only).
+        escape_from: where the escape's bridge starts: "start" (the query's start; the descent's
+            path is dropped) or "stuck" (where the descent stuck, then the start if no bridge is
+            found from there; the thesis's escape from the local minimum, which keeps the
+            descent's detours: on the benchmark a slower tail and longer paths).
         escape_tries: roboplan runs per escape at most: a bridge that goes the long way round
             (longer than 1.3 times the straight distance + 0.2 rad) is planned again with another
             seed, and the shortest certified one is kept.
@@ -89,6 +96,7 @@ class AutoOptions:
     corner_rounds: int = 3
     partial_iterations: int = 8
     escape: str = "roboplan"
+    escape_from: str = "start"
     escape_tries: int = 1
     escape_shortcut: bool = True
     detour_factor: float | None = 2.0
@@ -106,6 +114,8 @@ class AutoOptions:
                 raise ValueError(f"AutoOptions: {name} must be a whole number >= 1, got {v!r}")
         if self.escape not in ("roboplan", "ompl"):
             raise ValueError(f"AutoOptions: escape must be 'roboplan' or 'ompl', got {self.escape!r}")
+        if self.escape_from not in ("start", "stuck"):
+            raise ValueError(f"AutoOptions: escape_from must be 'start' or 'stuck', got {self.escape_from!r}")
 
 
 def partial_shortcut(path: np.ndarray, collision, rng, *, iterations: int, margin: float) -> np.ndarray:
@@ -221,7 +231,8 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
         deadline = t0 + o.time_limit
         t1 = time.perf_counter()
         bridge = None
-        for origin, q_from in (("stuck", path[-1]), ("start", problem.q_start)):
+        origins = (("stuck", path[-1]),) if o.escape_from == "stuck" else ()
+        for origin, q_from in origins + (("start", problem.q_start),):
             budget = deadline - time.perf_counter()
             if budget <= 0:
                 break
