@@ -23,7 +23,6 @@ moving finger's inner face is at y = -opening. The point between the finger tips
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from enum import Enum
@@ -372,7 +371,7 @@ def plan_to_position(robot: Robot, scene, q_start, goal: PositionGoal, *, plan_f
     if not res.success:
         out = _invalid(kw.get("method", "auto"), Status.INVALID_GOAL, q_start, f"{res.status}: {res.message}",
                        kw.get("on_invalid", "raise"))
-        return dataclasses.replace(out, extras={"goal": res, "goal_status": res.status})
+        return out.replace(extras={"goal": res, "goal_status": res.status})
     result = None
     for jg in res.goals[:max_goals]:
         result = plan_fn(robot, scene, q_start, jg.q, **kw)
@@ -380,7 +379,7 @@ def plan_to_position(robot: Robot, scene, q_start, goal: PositionGoal, *, plan_f
             break
     extras = dict(result.extras)
     extras["goal"], extras["goal_status"] = res, res.status
-    return dataclasses.replace(result, extras=extras)
+    return result.replace(extras=extras)
 
 
 __all__ = ["PositionGoal", "JointGoal", "GoalResolution", "GoalStatus", "resolve_goal", "axis_ik", "grip_point",

@@ -73,6 +73,9 @@ class PlanResult:
         iterations: planner iterations (descent steps, tree extensions, ...).
         potential: (N,) the potential U along the path, for field planners (else None; ``auto``: None
             when it answers with the straight segment, which it checks without building a field).
+            A planner may give a function instead, evaluated on first access (``auto`` does: one
+            field evaluation per point of the smoothed path, 1-2 ms a plan, paid only by a caller
+            who reads it).
         time_s: wall time of the planner [s] (without plan()'s own checks).
         method: the method name.
         message: a human-readable account of the outcome.
@@ -116,6 +119,11 @@ class PlanResult:
         goal = self.extras.get("q_goal")
         return float(np.linalg.norm(self.path[-1] - goal)) if goal is not None and len(self.path) else float("nan")
 
+    def replace(self, **changes) -> "PlanResult":
+        """A copy with ``changes`` (``dataclasses.replace``), a deferred potential left deferred."""
+        changes.setdefault("potential", self.__dict__.get("_potential"))
+        return dataclasses.replace(self, **changes)
+
     def path_length(self) -> float:
         """Length of the path in joint space [rad] (sum of segment norms)."""
         return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum()) if len(self.path) > 1 else 0.0
@@ -150,6 +158,21 @@ class PlanResult:
             **clear,
             "message": self.message,
         }
+
+
+def _potential_get(self: PlanResult):
+    v = self.__dict__.get("_potential")
+    if callable(v):  # a planner's deferred trace (see the docstring): evaluated once, kept
+        v = np.asarray(v(), dtype=float)
+        self.__dict__["_potential"] = v
+    return v
+
+
+def _potential_set(self: PlanResult, value) -> None:
+    self.__dict__["_potential"] = value
+
+
+PlanResult.potential = property(_potential_get, _potential_set, doc="(N,) the potential U along the path, or None (see the class).")
 
 
 @dataclass(frozen=True)
@@ -338,8 +361,8 @@ def plan(
                             self_clearance=c.self_distance, self_pair=c.self_pair)
     timings = dict(result.timings)
     timings["check"] = time.perf_counter() - t1
-    return dataclasses.replace(
-        result, status=status, message=message, path=path, time_s=elapsed, min_clearance=min_clear,
+    return result.replace(
+        status=status, message=message, path=path, time_s=elapsed, min_clearance=min_clear,
         timings=timings, extras=extras, method=method, wait_s=time.perf_counter() - t_call, **clear_fields,
     )
 

@@ -171,3 +171,27 @@ def test_plan_json(robot):
     j = r.to_json()
     assert j["status"] == "success" and j["success"] is True and j["iterations"] == r.iterations
     assert np.array(j["path"]).shape == r.path.shape and j["time_s"] >= 0
+
+
+def test_auto_gives_its_potential_trace_when_it_is_read(robot):
+    """``auto`` hands PlanResult a function for the potential along its smoothed path, evaluated on
+    first access and kept: the values are the descent's field at each path point (a field built
+    here with auto's own options), a second read returns the same array, and an array or None
+    given to PlanResult stay what they are."""
+    from alpha5_planner.fields.potential import pf_field
+    from alpha5_planner.planners.auto import AutoOptions
+    from alpha5_planner.planning import PlanResult, Status
+    from alpha5_planner.scene import thesis_scene
+
+    scene = thesis_scene((0.0, -0.02, 0.293))
+    a, b = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([5.0, 195.0, 66.0, 0.0])
+    r = plan(robot, scene, a, b, method="auto", seed=0)
+    assert callable(r.__dict__["_potential"])  # not evaluated by planning
+    assert callable(r.replace(message="copied").__dict__["_potential"])  # nor by a copy
+    U = r.potential
+    assert U.shape == (len(r.path),) and r.potential is U and not callable(r.__dict__["_potential"])
+    field = pf_field(robot, scene, b, AutoOptions().pf)
+    np.testing.assert_allclose(U, [field.value(q) for q in r.path], rtol=1e-12, atol=1e-12)
+    given = np.arange(3.0)
+    assert PlanResult(Status.SUCCESS, r.path[:3], 0, 0.0, "x", potential=given).potential is given
+    assert PlanResult(Status.SUCCESS, r.path[:3], 0, 0.0, "x").potential is None

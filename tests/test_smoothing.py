@@ -144,3 +144,47 @@ def test_vertex_reduction_certifies_the_jump_its_cheap_look_chose(robot, monkeyp
         np.testing.assert_array_equal(out[-1], b)
     monkeypatch.undo()
     assert S.path_length(honest) <= S.path_length(path) + 1e-9 and path_is_free(robot, scene, honest, margin=0.003)
+
+
+def test_the_cheap_look_queries_midpoints_first_with_the_same_answer(robot, clutter_case):
+    """``_probably_ok`` asks the same points as a walk along the segment (every i/n, 0 < i < n),
+    midpoints first: on 200 random clutter segments its answer is the walk's, and over the
+    segments that touch it needs fewer queries in all than the walk would."""
+    scene, _ = clutter_case
+    cm = CollisionModel(robot, scene)
+    for n in (2, 3, 7, 32):
+        t = S._coarse_to_fine(n)
+        assert sorted(np.rint(t * n).astype(int).tolist()) == list(range(1, n))
+        assert n < 3 or t[0] == (n // 2) / n
+    rng = np.random.default_rng(5)
+    calls = {"look": 0, "walk": 0}
+    real = cm.in_collision
+
+    def counting(key):
+        def f(q, margin=0.0):
+            calls[key] += 1
+            return real(q, margin)
+        return f
+
+    touching = 0
+    for _ in range(200):
+        a, b = robot.random_q(rng, 2)
+        cm.in_collision = counting("look")
+        before = calls["look"]
+        look = S._probably_ok(cm, a, b, 0.003)
+        used = calls["look"] - before
+        n = min(32, max(2, int(math.ceil(float(np.abs(b - a).sum()) * S.REACH_BOUND / 0.08))))
+        walk, steps = True, 0
+        for t in np.linspace(0.0, 1.0, n + 1)[1:-1]:
+            steps += 1
+            if real(a + t * (b - a), 0.003):
+                walk = False
+                break
+        cm.in_collision = real
+        assert look == walk
+        if not walk:
+            touching += 1
+            calls["walk"] += steps
+            calls["look_touching"] = calls.get("look_touching", 0) + used
+    assert touching > 50
+    assert calls["look_touching"] < calls["walk"]

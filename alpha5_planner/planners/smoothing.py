@@ -20,6 +20,8 @@ Metrics used by the benchmark: :func:`path_length` [rad], :func:`smoothness` (be
 
 from __future__ import annotations
 
+import collections
+import functools
 import math
 
 import numpy as np
@@ -137,14 +139,31 @@ def shortcut(
     return out
 
 
+@functools.lru_cache(maxsize=None)
+def _coarse_to_fine(n: int) -> np.ndarray:
+    """The interior points ``i / n`` (0 < i < n) of the unit interval, midpoints first: the middle,
+    then the middles of the two halves, and so on (breadth first). Every point exactly once."""
+    order, queue = [], collections.deque([(0, n)])
+    while queue:
+        lo, hi = queue.popleft()
+        if hi - lo > 1:
+            mid = (lo + hi) // 2
+            order.append(mid)
+            queue += [(lo, mid), (mid, hi)]
+    return np.array(order, dtype=float) / n
+
+
 def _probably_ok(collision: CollisionModel, a: np.ndarray, b: np.ndarray, margin: float, spacing: float = 0.08) -> bool:
     """A cheap look at the segment ``a -> b``: boolean queries with ``margin`` every ``spacing`` [m]
     of arm-point travel (at most 32). False means it surely touches; True is only likely (the jump
     chosen is certified; measured on the benchmark queries, 8 cm finds the same paths as 2 cm for
-    7 % less planning time)."""
+    7 % less planning time). The points are queried midpoints first (:func:`_coarse_to_fine`):
+    the answer is the same as in order along the segment, and a segment that touches is usually
+    found out at its first or second query (an obstacle blocks a stretch of it, rarely its start)."""
     travel = float(np.abs(b - a).sum()) * REACH_BOUND
     n = min(32, max(2, int(math.ceil(travel / spacing))))
-    return not any(collision.in_collision(a + t * (b - a), margin) for t in np.linspace(0.0, 1.0, n + 1)[1:-1])
+    d = b - a
+    return not any(collision.in_collision(a + t * d, margin) for t in _coarse_to_fine(n).tolist())
 
 
 def shortcut_vertices(
