@@ -14,7 +14,7 @@ TOML::
     # normal = [0, 0, 1]       # halfspace: the solid is normal . x <= offset
     # offset = -0.25
     # file = "tank.stl"        # mesh, relative to the scene file
-    # scale = 1.0              # mesh: metres per file unit (e.g. 0.001 for a file in mm)
+    # scale = 1.0              # mesh, pointcloud: metres per file unit (e.g. 0.001 for mm)
     # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see pointcloud.py)
     # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
     # until = 4.0              # optional: stops moving after this time [s]
@@ -51,9 +51,9 @@ REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
     "mesh": ("file",),
     "pointcloud": ("file", "resolution"),  # alpha5_planner.pointcloud: a Coal octree of the file's points
 }
-#: Fields only some types take.
-KIND_OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {"pointcloud": ("q", "self_margin")}
-OPTIONAL_FIELDS = ("rpy", "velocity", "until", "scale")
+#: Fields only some types take (``scale``: metres per file unit, so only types read from a file).
+KIND_OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {"pointcloud": ("q", "self_margin", "scale"), "mesh": ("scale",)}
+OPTIONAL_FIELDS = ("rpy", "velocity", "until")
 OBSTACLE_TYPES = tuple(REQUIRED_FIELDS)
 
 

@@ -143,13 +143,18 @@ def test_a_missing_field_is_named_with_what_the_type_needs(table, message):
 
 @pytest.mark.parametrize("table, message", [
     ({"type": "point", "position": [0, 0, 0], "radius": 1.0},
-     "obstacle 'o' (point): unknown field 'radius'; allowed: name, position, rpy, scale, type, until, velocity"),
+     "obstacle 'o' (point): unknown field 'radius'; allowed: name, position, rpy, type, until, velocity"),
     ({"type": "sphere", "position": [0, 0, 0], "radius": 0.1, "zeta": 1, "colour": "red"},
-     "obstacle 'o' (sphere): unknown field 'colour'; allowed: name, position, radius, rpy, scale, type, until, velocity"),
+     "obstacle 'o' (sphere): unknown field 'colour'; allowed: name, position, radius, rpy, type, until, velocity"),
     ({"type": "box", "position": [0, 0, 0], "size": [1, 1, 1], "q": [0, 0, 0, 0]},
-     "obstacle 'o' (box): unknown field 'q'; allowed: name, position, rpy, scale, size, type, until, velocity"),
+     "obstacle 'o' (box): unknown field 'q'; allowed: name, position, rpy, size, type, until, velocity"),
     ({"type": "halfspace", "normal": [0, 0, 1], "offset": 0.0, "length": 1.0},
-     "obstacle 'o' (halfspace): unknown field 'length'; allowed: name, normal, offset, position, rpy, scale, type, until, velocity"),
+     "obstacle 'o' (halfspace): unknown field 'length'; allowed: name, normal, offset, position, rpy, type, until, velocity"),
+    # scale is metres per file unit: only the types read from a file take it (a sphere ignored it)
+    ({"type": "sphere", "position": [0, 0, 0], "radius": 0.1, "scale": 0.001},
+     "obstacle 'o' (sphere): unknown field 'scale'; allowed: name, position, radius, rpy, type, until, velocity"),
+    ({"type": "capsule", "position": [0, 0, 0], "radius": 0.1, "length": 0.2, "scale": 1.0},
+     "obstacle 'o' (capsule): unknown field 'scale'; allowed: length, name, position, radius, rpy, type, until, velocity"),
     ({"type": "pointcloud", "file": "c.npy", "resolution": 0.01, "radius": 1.0},
      "obstacle 'o' (pointcloud): unknown field 'radius'; allowed: file, name, position, q, resolution, rpy, scale, self_margin, type, until, velocity"),
 ])
