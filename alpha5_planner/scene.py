@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 import coal
 import numpy as np
@@ -299,7 +299,6 @@ class Scene:
         self._poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.version = 0
         self.time = 0.0
-        self._listeners: list[Callable[["Scene"], None]] = []
         for o in obstacles:
             self.add(o)
 
