@@ -276,6 +276,36 @@ def test_compiled_segment_certificate_equals_the_numpy_one(robot, rng):
     assert verdicts == {True, False}
 
 
+def test_a_step_certified_by_its_own_lever_bounds_is_free(robot, rng):
+    """When the whole-range levers cannot certify a descent step from the pair bounds at its ends,
+    the step's own lever bounds (the advancement's configuration-dependent rates) may: every step
+    so certified, among 600 of every size near two obstacles, is free under an independent dense
+    check (tests/independent.py), and that second certificate certifies steps the first does not."""
+    from alpha5_planner.fields import _kernels
+    from independent import path_is_free
+
+    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
+    field = pf_field(robot, scene, Q_GOAL, PFOptions())
+    st = field.state
+    by_rates = refused = 0
+    for _ in range(600):
+        a = robot.random_q(rng)
+        b = np.clip(a + rng.normal(0.0, 10 ** rng.uniform(-2.5, -0.7), 4), robot.q_min, robot.q_max)
+        field.evaluate(a)
+        ba = field.pair_bounds()
+        field.evaluate(b)
+        bb = field.pair_bounds()
+        whole_range = bool(_kernels.segment_certified(ba, bb, st._lever, a, b))
+        ok = st.segment_certified(ba, a, bb, b)
+        assert ok or not whole_range  # the second certificate only adds
+        if ok:
+            assert path_is_free(robot, scene, np.array([a, b]), resolution=0.0005)
+            by_rates += not whole_range
+        else:
+            refused += 1
+    assert by_rates >= 5 and refused >= 20, (by_rates, refused)  # 9 and 257 with the seeded generator
+
+
 def test_compiled_step_certificate_equals_the_numpy_one_on_bounds_of_every_sign(robot, rng):
     """The step certificate is a function of two bound vectors and two configurations: on
     synthetic bounds (negative, exactly zero, positive) the compiled and numpy verdicts agree."""

@@ -222,10 +222,24 @@ class FieldState:
         if not self.n_pairs:
             return True
         if self.compiled:
-            return bool(_kernels.segment_certified(bounds_a, bounds_b, self._lever, np.asarray(q_a, dtype=float),
-                                                   np.asarray(q_b, dtype=float)))
-        need = self._lever @ np.abs(q_b - q_a)
-        return bool(np.all((bounds_a > 0) & (bounds_b > 0) & (bounds_a + bounds_b > need)))
+            if _kernels.segment_certified(bounds_a, bounds_b, self._lever, np.asarray(q_a, dtype=float),
+                                          np.asarray(q_b, dtype=float)):
+                return True
+        else:
+            need = self._lever @ np.abs(q_b - q_a)
+            if np.all((bounds_a > 0) & (bounds_b > 0) & (bounds_a + bounds_b > need)):
+                return True
+        if not (np.all(bounds_a > 0) and np.all(bounds_b > 0)):
+            return False
+        # the whole-range levers did not certify it: the segment's own lever bounds (the rates the
+        # certified advancement walks by, from the arm's configuration along this segment) are
+        # tighter, and the same argument holds with them; about 20 us against a check's 400
+        col = self.collision
+        lm = col.lever_model()
+        if col._pair_idx[0].shape[0] != self.n_pairs:
+            return False  # the model's pairs changed since this state was built
+        rate = lm.pair_rates(np.array([q_a, q_b], dtype=float), *col._pair_idx)[0]
+        return bool(np.all(bounds_a + bounds_b > rate))
 
     # -- accessors --------------------------------------------------------------------------
     def frame_position(self, frame_id: int) -> np.ndarray:
