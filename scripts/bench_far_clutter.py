@@ -8,9 +8,10 @@ configurations and ``plan(method="auto")`` on 8 random free queries (the same qu
 so the curve shows only the obstacles' cost; each query planned ``--repeats`` times, its median
 kept), and prints and records (JSON) the p50 of each
 against the empty scene. Time is wall time on a possibly shared machine: the ratio to N = 0,
-measured in the same run, is what to read.
+measured in the same run, is what to read; the measurements run in ``--rounds`` rounds that each
+visit every N in turn (all scenes are built first), so that a change of load lands on every row.
 
-Usage: python scripts/bench_far_clutter.py [--counts 0,10,100,1000,10000] [--queries 8] [--repeats 5] [--seed 0]
+Usage: python scripts/bench_far_clutter.py [--counts 0,10,100,1000,10000] [--queries 8] [--repeats 5] [--rounds 3] [--seed 0]
        [--out docs/far-clutter-benchmark.json]
 """
 
@@ -52,6 +53,8 @@ def main(argv=None) -> int:
     p.add_argument("--counts", default="0,10,100,1000,10000", help="obstacle counts N, comma-separated (default 0,10,100,1000,10000)")
     p.add_argument("--queries", type=int, default=8, help="random auto queries per N (default 8)")
     p.add_argument("--repeats", type=int, default=5, help="plans of each query, its time the median (default 5: a plan here takes 1-2 ms, one is noise)")
+    p.add_argument("--rounds", type=int, default=3,
+                   help="rounds of measurements, each visiting every N in turn (default 3; medians over all rounds)")
     p.add_argument("--configs", type=int, default=200, help="random configurations for the distance query timing (default 200)")
     p.add_argument("--r-min", type=float, default=0.45, help="inner radius of the clutter shell around the base [m] (default 0.45)")
     p.add_argument("--r-max", type=float, default=1.2, help="outer radius of the clutter shell [m] (default 1.2)")
@@ -59,6 +62,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "far-clutter-benchmark.json"),
                    help="JSON file to write (default docs/far-clutter-benchmark.json)")
     args = p.parse_args(argv)
+    for name in ("queries", "repeats", "rounds", "configs"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name} must be at least 1, got {getattr(args, name)}")
     from alpha5_planner.collision import CollisionModel
     from alpha5_planner.planning import PLAN_CULL_BEYOND, plan
     from alpha5_planner.robot import load_robot
@@ -71,52 +77,62 @@ def main(argv=None) -> int:
     queries = random_queries(robot, empty, args.queries, rng)
     configs = rng.uniform(robot.q_min, robot.q_max, size=(args.configs, 4))
     plan(robot, Scene(), *queries[0], method="auto", seed=0)  # warm up (compiled kernels, imports)
-    rows = []
+    # every scene and model first, then the measurements in rounds that visit every N in turn: a
+    # load change on a shared machine then lands on all the N alike, not on one row's ratio
+    setups = []
     for n in counts:
         scene = far_scene(n, np.random.default_rng(args.seed + 1 + n), args.r_min, args.r_max)
         t = time.perf_counter()
         col = CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND)  # as plan() builds it
         build_ms = (time.perf_counter() - t) * 1e3
         col.min_distance(configs[0])
-        md, dv = [], []
-        for q in configs:
-            t = time.perf_counter()
-            col.min_distance(q)
-            md.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            col.distance_values(q)
-            dv.append(time.perf_counter() - t)
-        full = []  # the same query without culling, for reference (skipped above 1,000 obstacles: slow to build)
-        if n <= 1000:
-            col_full = CollisionModel(robot, scene)
-            for q in configs[:50]:
+        # the same query without culling, for reference (skipped above 1,000 obstacles: slow to build)
+        col_full = CollisionModel(robot, scene) if n <= 1000 else None
+        setups.append((n, scene, col, col_full, build_ms))
+    md = {n: [] for n in counts}
+    dv = {n: [] for n in counts}
+    full = {n: [] for n in counts}
+    plans = {n: [[] for _ in queries] for n in counts}
+    waits = {n: [[] for _ in queries] for n in counts}
+    ok = {n: [True] * len(queries) for n in counts}
+    for _ in range(args.rounds):
+        for n, scene, col, col_full, _build in setups:
+            for q in configs:
                 t = time.perf_counter()
-                col_full.min_distance(q)
-                full.append(time.perf_counter() - t)
-        times, waits, ok = [], [], 0
-        for k, (a, b) in enumerate(queries):  # each query's median of --repeats plans (the same seed, the same path)
-            tk, wk = [], []
-            for _ in range(args.repeats):
+                col.min_distance(q)
+                md[n].append(time.perf_counter() - t)
                 t = time.perf_counter()
-                r = plan(robot, scene, a, b, method="auto", seed=k, on_invalid="status")
-                wk.append(time.perf_counter() - t)
-                tk.append(r.time_s)
-            waits.append(float(np.median(wk)))
-            times.append(float(np.median(tk)))
-            ok += r.success
+                col.distance_values(q)
+                dv[n].append(time.perf_counter() - t)
+            if col_full is not None:
+                for q in configs[:50]:
+                    t = time.perf_counter()
+                    col_full.min_distance(q)
+                    full[n].append(time.perf_counter() - t)
+            for k, (a, b) in enumerate(queries):  # each query's median of its plans (the same seed, the same path)
+                for _ in range(args.repeats):
+                    t = time.perf_counter()
+                    r = plan(robot, scene, a, b, method="auto", seed=k, on_invalid="status")
+                    waits[n][k].append(time.perf_counter() - t)
+                    plans[n][k].append(r.time_s)
+                    ok[n][k] = ok[n][k] and r.success
+    rows = []
+    for n, scene, col, col_full, build_ms in setups:
+        times = [float(np.median(x)) for x in plans[n]]
+        wait = [float(np.median(x)) for x in waits[n]]
         row = {
             "n": n, "pairs": len(col.pairs), "build_ms": build_ms,
-            "min_distance_us_p50": float(np.median(md) * 1e6), "distance_values_us_p50": float(np.median(dv) * 1e6),
-            "min_distance_unculled_us_p50": float(np.median(full) * 1e6) if full else None,
-            "auto_ms_p50": float(np.median(times) * 1e3), "auto_wait_ms_p50": float(np.median(waits) * 1e3),
-            "auto_success": ok, "queries": len(queries), "repeats": args.repeats,
+            "min_distance_us_p50": float(np.median(md[n]) * 1e6), "distance_values_us_p50": float(np.median(dv[n]) * 1e6),
+            "min_distance_unculled_us_p50": float(np.median(full[n]) * 1e6) if full[n] else None,
+            "auto_ms_p50": float(np.median(times) * 1e3), "auto_wait_ms_p50": float(np.median(wait) * 1e3),
+            "auto_success": int(sum(ok[n])), "queries": len(queries), "repeats": args.repeats, "rounds": args.rounds,
         }
         rows.append(row)
         base = rows[0]
         print(f"N = {n:6d}  pairs {row['pairs']:6d} (of {n * col.n_arm + len(empty.pairs)})  build {build_ms:8.1f} ms  min_distance {row['min_distance_us_p50']:8.1f} us "
               f"({row['min_distance_us_p50'] / base['min_distance_us_p50']:.2f}x)  auto p50 {row['auto_ms_p50']:7.1f} ms "
               f"({row['auto_ms_p50'] / base['auto_ms_p50']:.2f}x), caller waits {row['auto_wait_ms_p50']:7.1f} ms  "
-              f"success {ok}/{len(queries)}", flush=True)
+              f"success {row['auto_success']}/{len(queries)}", flush=True)
     out = {"rows": rows, "seed": args.seed, "r_min": args.r_min, "r_max": args.r_max, "sphere_radius": 0.02,
            "machine": platform.machine(), "cpus": os.cpu_count(), "load_avg": os.getloadavg(), "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

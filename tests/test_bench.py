@@ -130,10 +130,12 @@ def test_far_clutter_script_records_the_curve_and_the_bench_docs_show_it(tmp_pat
     spec.loader.exec_module(far)
     docs = tmp_path / "docs"
     out = docs / "far-clutter-benchmark.json"
-    assert far.main(["--counts", "0,60", "--queries", "2", "--repeats", "2", "--configs", "5", "--out", str(out)]) == 0
+    assert far.main(["--counts", "0,60", "--queries", "2", "--repeats", "2", "--rounds", "2", "--configs", "5", "--out", str(out)]) == 0
     rows = json.loads(out.read_text())["rows"]
     assert [r["n"] for r in rows] == [0, 60]
-    assert all(r["auto_success"] == r["queries"] == 2 and r["repeats"] == 2 for r in rows)
+    assert all(r["auto_success"] == r["queries"] == 2 and r["repeats"] == 2 and r["rounds"] == 2 for r in rows)
+    with pytest.raises(SystemExit):
+        far.main(["--rounds", "0"])
     n_arm = rows[0]["pairs"]
     assert rows[1]["pairs"] < n_arm + 60  # of 60 x 9 arm-sphere pairs, most are culled
     assert rows[0]["auto_ms_p50"] > 0 and rows[1]["auto_wait_ms_p50"] >= rows[1]["auto_ms_p50"]

@@ -365,7 +365,9 @@ def write_docs(report: dict, records: list[dict], docs_dir, command: str = "alph
         fc = json.loads(far.read_text())
         lines += ["", "## Far clutter", "",
                   f"N spheres of 2 cm, {fc['r_min']} to {fc['r_max']} m from the base (out of the arm's reach), "
-                  f"{fc['rows'][0]['queries']} random free queries each (each planned {fc['rows'][0].get('repeats', 1)} times, its median kept), written by `scripts/bench_far_clutter.py` on {fc['date']} "
+                  f"{fc['rows'][0]['queries']} random free queries each (each planned {fc['rows'][0].get('repeats', 1)} times"
+                  + (f" in each of {fc['rows'][0]['rounds']} rounds that visit every N in turn" if fc['rows'][0].get('rounds') else "")
+                  + f", its median kept), written by `scripts/bench_far_clutter.py` on {fc['date']} "
                   f"(load average {', '.join(f'{x:.1f}' for x in fc['load_avg'])} on {fc['cpus']} CPUs). Pairs left after exact culling "
                   "(`CollisionModel(cull_beyond=...)`), one distance query with culling (as `plan()` builds the model) and without, "
                   "`auto`'s plan time and the caller's wait:", "",
