@@ -13,6 +13,20 @@ def robot():
     return load_robot()
 
 
+@pytest.fixture(params=["compiled", "numpy"])
+def scan(request, monkeypatch):
+    """The certified advancement's bookkeeping: numba's ``collision._scan``, or its numpy twin
+    ``_scan_py`` put in its place (what runs without numba, and what mutation testing can mutate:
+    the compiled one is built from the source once). A test taking this fixture runs twice."""
+    import alpha5_planner.collision as collision
+
+    if request.param == "numpy":
+        monkeypatch.setattr(collision, "_scan", collision._scan_py)
+    else:
+        assert hasattr(collision._scan, "py_func")  # numba is installed (dev extra): the compiled one
+    return request.param
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

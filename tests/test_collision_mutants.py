@@ -12,7 +12,8 @@ steps shorter, or floors its step at another ``min_step``, evaluates elsewhere. 
 tests check the verdict against the independent dense check of ``tests/independent.py``.
 
 Every advancement test runs twice: with the compiled bookkeeping (``_scan``, numba) and with its
-numpy twin forced into ``_advance`` (``_scan_py``, what runs without numba).
+numpy twin forced into ``_advance`` (``_scan_py``, what runs without numba): the ``scan`` fixture
+of ``conftest.py``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import alpha5_planner.collision as collision
 from alpha5_planner.collision import REACH_BOUND, SUBSEGMENT, CollisionModel, densify
 from alpha5_planner.exceptions import ConfigurationError
 from alpha5_planner.kinematics import Kinematics
+from alpha5_planner.benchmark.queries import load_scene
 from alpha5_planner.scene import Obstacle, Scene
 from independent import path_clearance
 
@@ -36,16 +38,6 @@ R_BALL = 0.00025  # its radius [m]
 LEVER = C + R_BALL  # its lever bound for the base joint [m/rad]
 MIN_STEP = 5e-4  # the advancement's default smallest advance [m of arm travel]
 Q_REST = np.array([0.0, 1.5, 1.5, 1.0])  # the other joints (the ball's arm ignores them) [rad]
-
-
-@pytest.fixture(params=["compiled", "numpy"])
-def scan(request, monkeypatch):
-    """The advancement's bookkeeping: numba's ``_scan``, or the numpy twin put in its place."""
-    if request.param == "numpy":
-        monkeypatch.setattr(collision, "_scan", collision._scan_py)
-    else:
-        assert hasattr(collision._scan, "py_func")  # numba is installed (dev extra): the compiled one
-    return request.param
 
 
 def _ball_arm(robot) -> pin.GeometryModel:
@@ -548,19 +540,22 @@ WRIST = np.array([0.0, 0.0, 0.0, 0.4])  # moves the forearm and the jaws, nothin
 BASE = np.array([3.0, 0.0, 0.0, 0.0])  # swings everything round the base axis
 
 
-def test_a_pair_that_does_not_move_on_a_piece_is_not_computed_on_it(robot, scan):
+@pytest.mark.parametrize("second_order", [False, True])
+def test_a_pair_that_does_not_move_on_a_piece_is_not_computed_on_it(robot, scan, second_order):
     """A move of the wrist alone: the pairs of the shapes before it (upper arm, elbow) with the
     obstacles have rate 0 there (their distance cannot change), so they are certified for the whole
     piece from the start's distance and never computed on it, however near (slack under 1 m: a
     first-order due of slack / 1 would fall inside the piece); the jaws' pair, 6 mm from its
-    sphere, is walked."""
+    sphere, is walked (with the second order it is certified from the start). With the second order
+    the start hands every pair, the still ones included, to the bookkeeping as just computed: they
+    are settled there with their rate 0."""
     probe = CollisionModel(robot)
     ua = _shape_centre(probe, Q_UA, "upper_arm_long")
     jaw = _shape_centre(probe, Q_UA + WRIST / 2, "jaw_fixed")
     out = np.array([jaw[0], jaw[1], 0.0]) / np.hypot(jaw[0], jaw[1])
     scene = Scene([Obstacle.sphere("by_upper_arm", ua + np.array([0.0, 0.0, 0.08]), 0.01),
                    Obstacle.sphere("by_jaws", jaw + 0.04 * out, 0.01)])
-    cm = CollisionModel(robot, scene, second_order=False)
+    cm = CollisionModel(robot, scene, second_order=second_order)
     rates = cm.lever_model().pair_rates(np.array([Q_UA, Q_UA + WRIST]), *cm._pair_idx)[0]
     still = {k for k, p in enumerate(cm.pairs) if p.kind == "obstacle" and rates[k] == 0.0}
     assert {"upper_arm_long", "elbow_housing"} <= {cm.pairs[k].arm_name for k in still}
@@ -571,21 +566,28 @@ def test_a_pair_that_does_not_move_on_a_piece_is_not_computed_on_it(robot, scan)
     cm._compute_pair = lambda gm, gd, k: (calls.append(k), real(gm, gd, k))[1]
     ok, _ = cm.segment_clear(Q_UA, Q_UA + WRIST, margin=0.003)
     assert ok and path_clearance(robot, scene, [Q_UA, Q_UA + WRIST], 0.0005) > 0.003
-    assert calls and not still & set(calls), [cm.pairs[k].arm_name for k in calls]
+    assert not still & set(calls), [cm.pairs[k].arm_name for k in calls]
+    if second_order:  # the still pairs are settled at the start with the others (rate 0 there)
+        on_arm = {k for k in still if cm.pairs[k].arm_name in ("upper_arm_long", "elbow_housing")}
+        assert on_arm and on_arm <= set(np.flatnonzero(cm._graze_table()[1]).tolist())
+    else:
+        assert calls
 
 
-def test_a_pair_still_on_the_first_piece_is_watched_on_the_next(robot, scan):
+@pytest.mark.parametrize("second_order", [False, True])
+def test_a_pair_still_on_the_first_piece_is_watched_on_the_next(robot, scan, second_order):
     """The wrist moves first (the upper arm's pairs stand still: rate 0, slack carried unchanged),
     then the base swings the upper arm through a small sphere at 0.87 of the swing (within the
     margin from 0.78 to 0.96: between the coarse pass's quarter points, and only for the upper
     arm). The slack carried from the first piece must start the second: the walk finds the sphere,
-    as the independent dense check does."""
+    as the independent dense check does. With the second order the still pairs are settled at the
+    start (rate 0: their slack carried unchanged, whatever the second-order bound)."""
     q1 = Q_UA + WRIST
     probe = CollisionModel(robot)
     scene = Scene([Obstacle.sphere("on_the_arc", _shape_centre(probe, q1 + 0.87 * BASE, "upper_arm_long"), 0.003)])
     path = np.array([Q_UA, q1, q1 + BASE])
     assert path_clearance(robot, scene, path, 0.0005) < 0.0
-    cm = CollisionModel(robot, scene, second_order=False)
+    cm = CollisionModel(robot, scene, second_order=second_order)
     for q in (Q_UA, q1, *(q1 + f * BASE for f in (0.25, 0.5, 0.75, 1.0))):  # what the coarse pass sees
         assert not cm.in_collision(q, 0.003), q
     ok, bad = cm._advance(path, 0.003)
@@ -612,3 +614,149 @@ def test_the_second_order_start_is_taken_where_the_path_starts(robot, scan, at):
         assert not cm.in_collision(q0 + f * swing, 0.003), f
     ok, bad = cm.segment_clear(q0, q0 + swing, margin=0.003)
     assert not ok and abs(float(bad[0] - q0[0]) / swing[0] - at) < 0.1
+
+
+# -- the second-order certificate on the one-ball arm -------------------------------------------
+
+
+def _ball_second_order(robot, obstacles):
+    """The one-ball arm with the second-order (grazing) bound, against ``obstacles``."""
+    cm = CollisionModel(robot, Scene(list(obstacles)), arm_geometry=_ball_arm(robot))
+    rows, grazed = cm._graze_table()
+    assert all(grazed)  # the ball moves with the base joint: every pair has a grazing row
+    return cm
+
+
+def _core(gap: float) -> Obstacle:
+    """A sphere on the base axis at the ball's height, ``gap`` inside the ball's circle: the ball
+    stays exactly ``gap`` from it at every base angle."""
+    return Obstacle.sphere("core", [0.0, 0.0, centre(0.0)[2]], C - R_BALL - gap)
+
+
+@pytest.mark.parametrize("gap", [0.001, 0.002])
+def test_a_ball_sliding_round_a_sphere_is_certified_by_the_second_order_from_every_computation(robot, scan, gap):
+    """The ball swung 3 rad (six pieces) round a sphere it stays ``gap`` from: its height above
+    the tangent plane at the last computed point falls as ``gap - a t^2`` (no first-order term:
+    the ball moves along the plane), so each Coal computation, and the start's distance with its
+    normal, certifies at least ``sqrt(gap / LEVER)`` rad of the swing (0.058 rad for 1 mm) where
+    the first-order bound certifies ``gap / LEVER`` (0.0033 rad): every computation, the first
+    included, is that far from the last, and the swing costs about 3 / 0.058 computations, not
+    the 900 of the first-order walk. A start whose pairs lose their normal, or a pair computed on
+    the way that loses its own, is walked at the first-order pace."""
+    t0, t1 = 0.2, 3.2
+    cm = _ball_second_order(robot, [_core(gap)])
+    cm1 = CollisionModel(robot, Scene([_core(gap)]), arm_geometry=_ball_arm(robot), second_order=False)
+    for th in (t0, 1.0, t1):
+        assert cm.distance_values(q_at(th))[0] == pytest.approx(gap, abs=1e-9)  # the closed form
+    seen, seen1 = _recording(cm), _recording(cm1)
+    assert cm.check_path([q_at(t0), q_at(t1)]).ok and cm1.check_path([q_at(t0), q_at(t1)]).ok
+    reach = np.sqrt((gap - 1e-9) / LEVER)  # the second-order certificate of one computation [rad]
+    steps = np.diff([t0] + [t for t, _ in seen])
+    assert steps.min() >= 0.99 * reach, steps.min()
+    assert len(seen) <= (t1 - t0) / reach + 1
+    assert len(seen1) >= 0.95 * (t1 - t0) / (gap / LEVER) and len(seen1) > 15 * len(seen)
+
+
+@pytest.mark.parametrize("t0, D, at", [(1.0, 0.5, 0.15), (1.0, -0.5, 0.15), (2.0, 0.4, 0.13)])
+def test_the_second_order_start_is_that_of_the_start_configuration(robot, scan, t0, D, at):
+    """A wall (half-space) the ball's circle dips 0.2 mm into just after the start (deepest at 13 or
+    15 % of a one-piece swing, in it from about 4 % to 22 %: clear of the coarse pass's quarter
+    points), the ball 0.3-0.6 mm from it at the start and moving towards it, and far from it,
+    moving away, at the swing's end. The
+    start's second-order certificate is that of the start: the walk meets the wall within one
+    floor step of where the closed form enters it. (Taken at the swing's end, with the start's
+    distance and the end's motion, it would certify the whole swing.)"""
+    mu = t0 + at * D  # the ball is deepest in the wall here
+    delta = 0.0002
+    m = np.array([np.cos(mu), np.sin(mu), 0.0])  # m . centre(theta) = -C cos(theta - mu)
+    cm = _ball_second_order(robot, [Obstacle.halfspace("wall", m, -C - R_BALL + delta)])
+    th = np.linspace(t0, t0 + D, 40001)
+    dist = C * (1.0 - np.cos(th - mu)) - delta  # the closed form
+    for x in (t0, mu, t0 + D):
+        assert cm.distance_values(q_at(x))[0] == pytest.approx(C * (1.0 - np.cos(x - mu)) - delta, abs=1e-9)
+    entry = th[np.argmax(dist <= 0.0)]
+    inside = (th[dist <= 0.0] - t0) / D
+    assert dist[0] > 0.0001 and 0.02 < inside.min() and inside.max() < 0.23
+    ok, bad = cm.segment_clear(q_at(t0), q_at(t0 + D))
+    assert not ok and C * (1.0 - np.cos(bad[0] - mu)) - delta <= 0.0
+    assert 0.0 <= (bad[0] - entry) * np.sign(D) <= MIN_STEP / REACH_BOUND + 1e-4
+
+
+# -- the numpy twin walks the second-order paths as the compiled bookkeeping --------------------
+
+
+def _scan_record(cm, path, margin, f):
+    """Run ``cm._advance(path, margin)`` with the bookkeeping ``f`` and record, after each of its
+    calls, what it returned and every array it updates in place (the certificates, the slack
+    carried, the separating planes, the due pairs and the configuration)."""
+    calls = []
+
+    def recorded(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
+                 carry, nrm, graze, kin, pts, plane):
+        out = f(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
+                carry, nrm, graze, kin, pts, plane)
+        m = max(out[2], 0)
+        calls.append((out[0], float(out[1]), out[2], np.sort(idx[:m]).tolist(),
+                      *(np.array(a, dtype=float) for a in (lb, due_at, carry, plane, q))))
+        return out
+
+    real = collision._scan
+    collision._scan = recorded
+    try:
+        verdict = cm._advance(np.asarray(path, dtype=float), margin)
+    finally:
+        collision._scan = real
+    return verdict, calls
+
+
+def _second_order_walks(robot):
+    """(model factory, path, margin): second-order walks of every kind the advancement meets."""
+    probe = CollisionModel(robot)
+    ua = _shape_centre(probe, Q_UA, "upper_arm_long")
+    jaw = _shape_centre(probe, Q_UA + WRIST / 2, "jaw_fixed")
+    out = np.array([jaw[0], jaw[1], 0.0]) / np.hypot(jaw[0], jaw[1])
+    near = Scene([Obstacle.sphere("by_upper_arm", ua + np.array([0.0, 0.0, 0.08]), 0.01),
+                  Obstacle.sphere("by_jaws", jaw + 0.04 * out, 0.01),
+                  Obstacle.sphere("on_the_arc", _shape_centre(probe, Q_UA + WRIST + 0.87 * BASE, "upper_arm_long"), 0.003)])
+    mu = 1.15
+    wall = Obstacle.halfspace("wall", [np.cos(mu), np.sin(mu), 0.0], -C - R_BALL + 0.0002)
+    walks = [
+        (lambda: _ball_second_order(robot, [_core(0.001)]), [q_at(0.2), q_at(3.2)], 0.0),
+        (lambda: _ball_second_order(robot, [_core(0.002), Obstacle.sphere("pin", centre(2.9), 0.00025)]), [q_at(0.2), q_at(1.4), q_at(3.4)], 0.0),
+        (lambda: _ball_second_order(robot, [wall]), [q_at(1.0), q_at(1.5)], 0.0),
+        # the wrist alone first (the upper arm's pairs stand still, rate 0), then the base
+        (lambda: CollisionModel(robot, near), [Q_UA, Q_UA + WRIST, Q_UA + WRIST + BASE], 0.003),
+    ]
+    rng = np.random.default_rng(7)
+    clutter = Scene(list(load_scene("clutter")) + list(load_scene("tank_corner")))
+    cm = CollisionModel(robot, clutter)
+    while len(walks) < 16:  # edges in clutter and against the tank's walls, valid at both ends
+        a = robot.random_q(rng)
+        b = np.clip(a + rng.normal(0.0, 0.5, 4), robot.q_min, robot.q_max)
+        if cm.is_valid(a, 0.003) and cm.is_valid(b, 0.003):
+            walks.append((lambda: CollisionModel(robot, clutter), [a, b], 0.003))
+    return walks
+
+
+def test_the_numpy_twin_walks_the_second_order_paths_as_the_compiled_bookkeeping(robot):
+    """``_scan_py`` is ``_scan`` without numba: on second-order walks (the ball round a sphere and
+    past a pin, the ball dipping into a wall, the real arm's wrist then base move past spheres,
+    edges in clutter and against the tank's walls) the two stop at the same places, compute the
+    same pairs, and leave the same certificates, carried slack and separating planes after every
+    stop, with the same verdicts; the walks use the second order (pairs certified from kept planes
+    or the second-order bound) and meet both verdicts."""
+    assert hasattr(collision._scan, "py_func")
+    verdicts = []
+    for make, path, margin in _second_order_walks(robot):
+        (ok_c, bad_c), rec_c = _scan_record(make(), path, margin, collision._scan)
+        (ok_p, bad_p), rec_p = _scan_record(make(), path, margin, collision._scan_py)
+        assert ok_c == ok_p and (bad_c is None) == (bad_p is None)
+        if bad_c is not None:
+            np.testing.assert_allclose(bad_p, bad_c, rtol=0, atol=1e-12)
+        assert len(rec_c) == len(rec_p)
+        for c, p in zip(rec_c, rec_p):
+            assert c[:4] == p[:4] or (c[0], c[2], c[3]) == (p[0], p[2], p[3]) and c[1] == pytest.approx(p[1], abs=1e-12)
+            for x, y in zip(c[4:], p[4:]):
+                np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-15)
+        verdicts.append(ok_c)
+    assert True in verdicts and False in verdicts

@@ -428,11 +428,12 @@ def test_the_grazing_bound_never_promises_more_than_coal_measures(robot):
     assert min(used.values()) >= 5, used  # every kind was tried
 
 
-def test_the_grazing_bound_reaches_far_where_the_first_order_bound_does_not(robot):
+def test_the_grazing_bound_reaches_far_where_the_first_order_bound_does_not(robot, scan):
     """The arm swinging its base round at a constant height, 5 mm above the floor past its
     margin: the first-order bound certifies ``slack / rate`` of the piece; the second order, whose
     plane is the floor itself (the height does not change), certifies ``sqrt(slack / a)``, over five
-    times further here, and the whole swing is certified from the start's distances alone."""
+    times further here, and the whole swing is certified from the start's distances alone (with the
+    compiled bookkeeping and with its numpy twin, ``scan``)."""
     from alpha5_planner.motion_bounds import _graze_py
 
     def nearest_moving(cm, q):
@@ -495,10 +496,15 @@ def test_the_compiled_grazing_bound_is_its_python_twin(robot):
             np.testing.assert_allclose(p1, p2, rtol=1e-12, atol=1e-15)
 
 
-def test_second_order_certificates_give_the_first_order_verdicts_with_fewer_queries(robot):
+def test_second_order_certificates_give_the_first_order_verdicts_with_fewer_queries(robot, scan):
     """The same 150 random edges in clutter and against the tank walls, checked with and without
     the second-order bound: the same verdicts (and, where a first-order check finds a violation,
-    the second-order one finds one too), with fewer Coal queries in all."""
+    the second-order one finds one too), with fewer Coal queries in all; with the compiled
+    bookkeeping and with its numpy twin (``scan``). Each verdict is also checked independently: a
+    refused edge's configuration is within the margin for a fresh model, and the first 8 edges
+    passed keep the margin at every sample of the dense check of ``tests/independent.py``."""
+    from independent import path_clearance
+
     cm2, _ = _grazing_model(robot)
     obs = list(cm2.scene)
     cm1 = CollisionModel(robot, Scene(obs), second_order=False)
@@ -513,16 +519,21 @@ def test_second_order_certificates_give_the_first_order_verdicts_with_fewer_quer
         cm._compute_pair = counted
     rng = np.random.default_rng(5)
     n = ok = 0
-    while n < 150:
+    edges = 150 if scan == "compiled" else 60  # the numpy twin is slower: the first 60 edges
+    while n < edges:
         a = robot.random_q(rng)
         b = np.clip(a + rng.normal(0.0, 0.5, 4), robot.q_min, robot.q_max)
         if not (cm1.is_valid(a, 0.003) and cm1.is_valid(b, 0.003)):
             continue
-        v1, v2 = cm1.segment_clear(a, b, 0.003)[0], cm2.segment_clear(a, b, 0.003)[0]
+        (v1, _), (v2, bad) = cm1.segment_clear(a, b, 0.003), cm2.segment_clear(a, b, 0.003)
         assert v1 == v2
+        if not v2:
+            assert CollisionModel(robot, Scene(obs)).min_distance(bad) <= 0.003
+        elif ok < 8:
+            assert path_clearance(robot, Scene(obs), [a, b], 0.002) > 0.003
         n += 1
         ok += v1
-    assert 20 <= ok <= 140
+    assert 0.13 * edges <= ok <= 0.93 * edges, ok
     assert counts[1] < 0.8 * counts[0], counts
 
 
