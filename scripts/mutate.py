@@ -53,6 +53,17 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "field_kernels": ("alpha5_planner/fields/_kernels.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     # the lever bounds the certified advancement steps by (issue 17): an unsound bound is a missed contact
     "motion_bounds": ("alpha5_planner/motion_bounds.py", ["tests/test_motion_bounds.py", "tests/test_collision_paths.py"]),
+    # plan()'s own final check of a planner's path (one sweep over two fresh models of the real
+    # arm, its crude reach bounds, the clearances): the fast tests of those functions
+    "final_check": ("alpha5_planner/planning.py", [
+        "tests/test_final_check_mutants.py",
+        "tests/test_culling.py::test_final_check_reach_filter_keeps_everything_the_arm_can_touch",
+        "tests/test_culling.py::test_final_check_leaves_out_only_pairs_that_stay_beyond_its_bound",
+        "tests/test_culling.py::test_final_check_keeps_every_pair_that_could_break_a_margin_above_its_bound",
+        "tests/test_guards.py::test_plan_refuses_a_planners_bad_result",
+        "tests/test_guards.py::test_plan_keeps_an_honest_failure_and_still_checks_its_path",
+        "tests/test_clearance.py::test_free_space_has_no_obstacle_clearance_and_says_so",
+    ]),
     # collision.py's path checks only (conservative advancement, the dense check, densify): the
     # pty-free tests that check them against an independent dense sampling
     "collision_paths": ("alpha5_planner/collision.py", [
@@ -78,6 +89,9 @@ FUNCTIONS: dict[str, list[str]] = {
         *(f"alpha5_planner.scene.x\u01c1Scene\u01c1{m}__mutmut_*" for m in (
             "__init__", "add", "obstacle", "pose", "from_dict", "from_toml", "to_dict", "to_toml",
             "move", "copy", "remove", "set_time")),
+    ],
+    "final_check": [
+        f"alpha5_planner.planning.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_reach_split", "_shape_reach")
     ],
     "collision_paths": [
         "alpha5_planner.collision.x*CollisionModel*segment_clear__mutmut_*",
