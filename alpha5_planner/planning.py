@@ -447,7 +447,7 @@ def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
     rows = []
     for o in kept:
         p, R = kept.pose(o.name)
-        M = coal.Transform3s(np.asarray(R, float), np.asarray(p, float))
+        M = coal.Transform3s(R, p)  # Scene.pose: float copies
         near = []
         for i, r in enumerate(radii):
             res.clear()
@@ -457,7 +457,7 @@ def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
             else:
                 dropped_lb = min(dropped_lb, d)
         if near:
-            idx = gm.addGeometryObject(pin.GeometryObject(f"obstacle:{o.name}", 0, 0, pin.SE3(np.asarray(R, float), np.asarray(p, float)), o.geometry))
+            idx = gm.addGeometryObject(pin.GeometryObject(f"obstacle:{o.name}", 0, 0, pin.SE3(R, p), o.geometry))
             rows.append((o.name, idx, near))
     objs = gm.geometryObjects
     for i in range(base.ngeoms):  # arm shape first, then the obstacles, as CollisionModel orders its pairs
@@ -493,7 +493,7 @@ def _reach_split(robot: Robot, scene: Scene, keep_within: float) -> tuple[Scene,
     for o in scene:
         p, R = scene.pose(o.name)
         res.clear()
-        d = coal.distance(ball, coal.Transform3s(), o.geometry, coal.Transform3s(np.asarray(R, float), np.asarray(p, float)), req, res)
+        d = coal.distance(ball, coal.Transform3s(), o.geometry, coal.Transform3s(R, p), req, res)
         if d <= keep_within:
             kept.append(o)
         else:

@@ -260,3 +260,20 @@ def test_a_margin_above_the_reach_bound_widens_it_by_a_millimetre(robot, monkeyp
     for margin in (0.0, 0.005, 0.009, 0.02):
         _final_check(robot, _scene(robot), np.array([Q0]), RES, margin)
     assert asked == [REACH_KEEP, REACH_KEEP, REACH_KEEP, pytest.approx(0.021, abs=1e-15)]
+
+
+def test_a_rotated_obstacle_is_measured_where_it_lies(robot):
+    """A beam 0.8 m long, 0.8 m from the base: along x it stays beyond the arm's reach ball and
+    every shape's ball, turned a quarter about z it points at the base and comes within them. The
+    reach split and the near pairs must both use its rotation: turned, it is kept and paired with
+    some arm shapes; along x, it is left out (with the bound it was left out at)."""
+    along = Scene([Obstacle.box("beam", (0.0, 0.8, 0.1), (0.8, 0.02, 0.02))])
+    turned = Scene([Obstacle.box("beam", (0.0, 0.8, 0.1), (0.8, 0.02, 0.02), rpy=(0.0, 0.0, np.pi / 2))])
+    kept, dropped = _reach_split(robot, along, REACH_KEEP)
+    assert [o.name for o in kept] == [] and 0.3 < dropped < 0.4
+    kept, dropped = _reach_split(robot, turned, REACH_KEEP)
+    assert [o.name for o in kept] == ["beam"] and dropped == float("inf")
+    (_, _, _, _, names), _ = _near_pairs(robot, along, REACH_KEEP)
+    assert names == []
+    (_, _, _, _, names), _ = _near_pairs(robot, turned, REACH_KEEP)
+    assert names and {n[1] for n in names} == {"beam"}
