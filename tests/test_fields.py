@@ -252,20 +252,29 @@ def test_compiled_repulsion_and_gradient_equal_the_numpy_path_where_pairs_are_ac
     assert touching >= 1, "no configuration in contact was met: the contact normal branch went unchecked"
 
 
-def test_compiled_segment_certificate_equals_the_numpy_one(robot, rng):
-    """The descent's certificate of a step from the pair bounds at its ends (compiled with numba)
-    gives the numpy path's verdict, both ways, on steps of every size near obstacles."""
-    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
-    field = pf_field(robot, scene, Q_GOAL, PFOptions())
-    st = field.state
-    verdicts = set()
-    for _ in range(300):
+def _two_obstacles() -> Scene:
+    return Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
+
+
+def _bounded_steps(robot, rng, field, n: int, lo: float, hi: float):
+    """``n`` random steps ``a -> b`` of 10**U(lo, hi) rad per joint (clipped to the limits), each
+    with the field's pair bounds at both ends: ``(a, bounds at a, b, bounds at b)``."""
+    for _ in range(n):
         a = robot.random_q(rng)
-        b = np.clip(a + rng.normal(0.0, 10 ** rng.uniform(-3, -0.5), 4), robot.q_min, robot.q_max)
+        b = np.clip(a + rng.normal(0.0, 10 ** rng.uniform(lo, hi), 4), robot.q_min, robot.q_max)
         field.evaluate(a)
         ba = field.pair_bounds()
         field.evaluate(b)
-        bb = field.pair_bounds()
+        yield a, ba, b, field.pair_bounds()
+
+
+def test_compiled_segment_certificate_equals_the_numpy_one(robot, rng):
+    """The descent's certificate of a step from the pair bounds at its ends (compiled with numba)
+    gives the numpy path's verdict, both ways, on steps of every size near obstacles."""
+    field = pf_field(robot, _two_obstacles(), Q_GOAL, PFOptions())
+    st = field.state
+    verdicts = set()
+    for a, ba, b, bb in _bounded_steps(robot, rng, field, 300, -3, -0.5):
         st.compiled = False
         plain_bb = field.pair_bounds()
         plain = st.segment_certified(ba, a, bb, b)
@@ -284,17 +293,11 @@ def test_a_step_certified_by_its_own_lever_bounds_is_free(robot, rng):
     from alpha5_planner.fields import _kernels
     from independent import path_is_free
 
-    scene = Scene([Obstacle.sphere("s", (0.2, 0.0, 0.25), 0.04), Obstacle.box("b", (-0.1, 0.2, 0.1), (0.1, 0.1, 0.1))])
+    scene = _two_obstacles()
     field = pf_field(robot, scene, Q_GOAL, PFOptions())
     st = field.state
     by_rates = refused = 0
-    for _ in range(600):
-        a = robot.random_q(rng)
-        b = np.clip(a + rng.normal(0.0, 10 ** rng.uniform(-2.5, -0.7), 4), robot.q_min, robot.q_max)
-        field.evaluate(a)
-        ba = field.pair_bounds()
-        field.evaluate(b)
-        bb = field.pair_bounds()
+    for a, ba, b, bb in _bounded_steps(robot, rng, field, 600, -2.5, -0.7):
         whole_range = bool(_kernels.segment_certified(ba, bb, st._lever, a, b))
         ok = st.segment_certified(ba, a, bb, b)
         assert ok or not whole_range  # the second certificate only adds

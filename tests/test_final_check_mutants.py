@@ -27,18 +27,14 @@ RES = 0.004  # [m] the check's resolution in these tests
 
 
 def _ball_radii(robot) -> np.ndarray:
-    """Each arm shape's reach from the world origin, as the docstring of ``_near_pairs`` says."""
-    model = robot.model
+    """Each arm shape's reach from the world origin, as the docstring of ``_near_pairs`` says: its
+    joint chain (:func:`_chains`), its placement offset and its bounding box."""
     out = []
     for g in robot.collision_model.geometryObjects:
-        j, chain = int(g.parentJoint), 0.0
-        while j != 0:
-            chain += float(np.linalg.norm(model.jointPlacements[j].translation))
-            j = int(model.parents[j])
         g.geometry.computeLocalAABB()
         box = float(np.linalg.norm(g.geometry.aabb_center)) + float(g.geometry.aabb_radius)
-        out.append(chain + float(np.linalg.norm(g.placement.translation)) + box)
-    return np.array(out)
+        out.append(float(np.linalg.norm(g.placement.translation)) + box)
+    return _chains(robot) + np.array(out)
 
 
 def _arm_radius(robot) -> float:
