@@ -296,10 +296,8 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
                 if alt_len < length:
                     path, bridged_from = alt, "start"
             timings["rival"] = time.perf_counter() - t3
-    final = path
-
     def potential():  # deferred: PlanResult evaluates it when it is first read
-        return np.array([field_.value(q) for q in final])
+        return np.array([field_.value(q) for q in path])
 
     return PlanResult(
         status=Status.SUCCESS,
