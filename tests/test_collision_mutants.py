@@ -760,3 +760,81 @@ def test_the_numpy_twin_walks_the_second_order_paths_as_the_compiled_bookkeeping
                 np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-15)
         verdicts.append(ok_c)
     assert True in verdicts and False in verdicts
+
+
+def _refreshes(make, path, margin):
+    """Walk ``path`` with the numpy twin and return, for each of its calls, its inputs (copies) and
+    the pairs refreshed from their kept planes in it: ``(seg, s, k)`` of every refresh that held."""
+    cm, calls, cur = make(), [], {}
+    real_graze = collision._graze_py
+
+    def graze(q, dq, r, nrm, mg, row, kin, pts, rest, plane_k, refresh):
+        out = real_graze(q, dq, r, nrm, mg, row, kin, pts, rest, plane_k, refresh)
+        if refresh and out[0] > 0.0 and out[2] >= collision.PLANE_REFRESH * plane_k[3]:
+            plane, seg = cur["plane"], cur["seg"]
+            k = (plane_k.__array_interface__["data"][0] - plane.__array_interface__["data"][0]) // plane.strides[0]
+            calls[-1][1].append((seg, 1.0 - rest, int(k)))
+        return out
+
+    def recorded(*args):
+        calls.append(([a.copy() if isinstance(a, np.ndarray) else a for a in args], []))
+        cur["plane"], cur["seg"] = args[19], args[4]
+        return collision._scan_py(*args)
+
+    collision._graze_py, real_scan = graze, collision._scan
+    collision._scan = recorded
+    try:
+        cm._advance(np.asarray(path, dtype=float), margin)
+    finally:
+        collision._scan, collision._graze_py = real_scan, real_graze
+    return calls
+
+
+def test_a_pair_due_where_another_is_refreshed_from_its_plane_is_computed_there(robot):
+    """At a stop where a pair is certified on from its kept separating plane (no Coal call), every
+    other pair due there is still looked at there: one without a plane is computed at that stop,
+    not a floor step later. The stops are those of real walks (the wrist-then-base move past three
+    spheres, and edges in clutter) where a refresh held; a later pair without a kept plane is given
+    the refreshed pair's certificate (shortened to end where that one ends: still a valid
+    certificate, and the walk stops where it stopped), and the bookkeeping, compiled and numpy twin,
+    must stop there and return that pair among those to compute, with the same state after. (No
+    walk of the tests meets this by itself.)"""
+    assert hasattr(collision._scan, "py_func")
+    walks = _second_order_walks(robot)
+    cases = 0
+    for make, path, margin in [walks[3], *walks[5:12]]:
+        for args, refreshed in _refreshes(make, path, margin):
+            seg0, fresh, n = args[4], args[6], args[8]
+            if fresh:  # a segment set up in the call resets every certificate: no shortening survives
+                continue
+            rates, plane, idx = args[2], args[19], args[7]
+            computed, seen = idx[:n].tolist(), set()
+            for seg, s, k in refreshed:
+                if seg != seg0:
+                    break
+                again = k in seen
+                seen.add(k)
+                if again or k in computed:  # k's certificate at its stop is not the one it came in with
+                    continue
+                later = [j for j in range(k + 1, len(rates[seg])) if plane[j, 3] <= 0.0 and rates[seg, j] > 0.0
+                         and j not in computed and args[1][j] > args[1][k]]
+                if not later:
+                    continue
+                j = later[-1]
+                outs = []
+                for f in (collision._scan, collision._scan_py):
+                    a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+                    a[1][j] = a[1][k]  # due where k is due: the same stops, and both due at k's refresh
+                    out = f(*a)
+                    outs.append((out, a))
+                for (seg_r, s_r, m), a in outs:
+                    assert (seg_r, m > 0) == (seg, True) and s_r == pytest.approx(s, abs=1e-9), (seg_r, s_r, m, s)
+                    assert j in a[7][:m].tolist() and k not in a[7][:m].tolist()
+                (oc, ac), (op, ap) = outs
+                assert (oc[0], oc[2]) == (op[0], op[2]) and oc[1] == pytest.approx(op[1], abs=1e-12)
+                assert sorted(ac[7][:oc[2]].tolist()) == sorted(ap[7][:op[2]].tolist())
+                for x, y in zip((ac[0], ac[1], ac[14], ac[19], ac[13]), (ap[0], ap[1], ap[14], ap[19], ap[13])):
+                    np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-15)
+                cases += 1
+                break  # one case a call
+    assert cases >= 5, cases
