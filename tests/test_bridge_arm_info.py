@@ -350,9 +350,9 @@ def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_spee
         samples, done = [], threading.Event()
 
         def sample():  # what the arm did: the emulator's base, position and time taken together
-            while not done.wait(0.02):
-                s = emu.state(0x05)
-                samples.append((time.monotonic(), s.position))
+            while not done.wait(0.02):  # (under its lock: exact however late this thread runs)
+                t_s, s = emu.timed_state(0x05)
+                samples.append((t_s, s.position))
 
         threading.Thread(target=sample, daemon=True).start()
         rc = main([*args, "--record", str(tmp_path / "b.csv"), "--port", emu.start_pty()])

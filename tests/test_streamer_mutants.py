@@ -447,12 +447,14 @@ def test_the_watchdog_stops_a_silent_arm_on_a_half_duplex_bus_too(check, tmp_pat
 
 
 def test_a_reply_wait_too_short_for_the_line_misses_every_answer(check):
-    """2 ms: the four answers alone take 3 ms on the line at 115200 baud. Every tick is silent
-    (short exchanges, the rest of each period asleep: all of it the arm's silence), so the watchdog
-    stops the arm after its timeout's worth of ticks; with a timeout longer than the run, the run
-    ends without an answer and reports the arm where it was read at the start."""
+    """2 ms: the arm answers 5 ms after a request (its latency here), and the four answers take
+    3 ms more on the line at 115200 baud. Every tick is silent (short exchanges, the rest of each
+    period asleep: all of it the arm's silence), so the watchdog stops the arm after its timeout's
+    worth of ticks; with a timeout longer than the run, the run ends without an answer and reports
+    the arm where it was read at the start. (Without the latency a host thread descheduled for
+    1 ms between its request and its wait would see a complete answer: a loaded machine did.)"""
     cfg = StreamConfig(reply_timeout=0.002, feedback_timeout=0.1)
-    with Emulator(initial_q=START) as emu:
+    with Emulator(initial_q=START, faults=Faults(latency=0.005)) as emu:
         with Transport(emu.start_pty(), timeout=0.1) as tr:
             rec = Recorder()
             with pytest.raises(FeedbackLostError, match=r"without a complete answer") as e:
