@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import json
+import math
 import os
 import re
 import shutil
@@ -114,14 +115,44 @@ ENV: dict[str, dict[str, str]] = {
     "field_kernels": {"NUMBA_DISABLE_JIT": "1"},
 }
 
+#: mutmut's default ``timeout_multiplier``: a mutant's tests get ``(estimate + 1 s) x multiplier``
+#: of wall time (twice that of CPU time) before they count as a timeout (killed), where
+#: ``estimate`` is what the same tests took in mutmut's clean run
+TIMEOUT_MULTIPLIER = 15.0
+#: key -> its own multiplier. The path checks' walks have many mutants that loop (a certificate
+#: that never advances the walk): at mutmut's 15x each of them holds the run for 1.5-6 minutes
+#: (their tests take 6-23 s), about two hours in all; at 4x a normal mutant still has four times
+#: its clean run's time, and the key runs in about an hour. Pausing a run (SIGSTOP) counts as wall
+#: time: give such a run ``--timeout-multiplier 60``.
+TIMEOUT_MULTIPLIERS: dict[str, float] = {
+    "collision_paths": 4.0,
+}
+
 
 def _tracked_files() -> list[str]:
     out = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     return [f for f in out.splitlines() if not f.startswith(("notebooks/", "docs/")) or f.endswith(".md")]
 
 
-def _prepare(key: str) -> Path:
+def mutmut_config(key: str, timeout_multiplier: float | None = None) -> str:
+    """The ``[tool.mutmut]`` table of ``key``'s scratch copy (its module, its tests, its timeout)."""
     module, tests = MODULES[key]
+    if timeout_multiplier is None:
+        timeout_multiplier = TIMEOUT_MULTIPLIERS.get(key, TIMEOUT_MULTIPLIER)
+    # the repository's own addopts stay (-m "not slow": slow tests are never selected)
+    return (
+        "\n[tool.mutmut]\n"
+        'source_paths = ["alpha5_planner"]\n'
+        'also_copy = ["urdf/", "scripts/", "examples/", "docs/", "README.md", "Makefile"]\n'
+        f'only_mutate = ["{module}"]\n'
+        f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
+        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-x", "-q"]\n'
+        "use_git_change_detection = false\n"
+        f"timeout_multiplier = {float(timeout_multiplier)!r}\n"
+    )
+
+
+def _prepare(key: str, timeout_multiplier: float | None = None) -> Path:
     work = OUT / key
     if work.exists():
         shutil.rmtree(work)
@@ -137,17 +168,7 @@ def _prepare(key: str) -> Path:
             shutil.copy2(ROOT / f, work / f)
     text = (work / "pyproject.toml").read_text()
     text = re.sub(r"\n\[tool\.mutmut\][^\[]*", "\n", text)
-    # drop the repository's own addopts (-m "not slow" stays: slow tests are never selected)
-    text += (
-        "\n[tool.mutmut]\n"
-        'source_paths = ["alpha5_planner"]\n'
-        'also_copy = ["urdf/", "scripts/", "examples/", "docs/", "README.md", "Makefile"]\n'
-        f'only_mutate = ["{module}"]\n'
-        f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
-        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-x", "-q"]\n'
-        "use_git_change_detection = false\n"
-    )
-    (work / "pyproject.toml").write_text(text)
+    (work / "pyproject.toml").write_text(text + mutmut_config(key, timeout_multiplier))
     return work
 
 
@@ -161,8 +182,8 @@ def _results(work: Path, env, patterns=()) -> dict[str, list[str]]:
     return by
 
 
-def run(key: str, max_children: int) -> dict:
-    work = _prepare(key)
+def run(key: str, max_children: int, timeout_multiplier: float | None = None) -> dict:
+    work = _prepare(key, timeout_multiplier)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(work)
     env.setdefault("MPLBACKEND", "Agg")
@@ -197,7 +218,16 @@ def main(argv=None) -> int:
     ap.add_argument("modules", nargs="*", help=f"module keys (default: all): {', '.join(MODULES)}")
     ap.add_argument("--list", action="store_true", help="print the modules and their tests, then exit")
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutant runs (default 1: a shared machine)")
+    ap.add_argument("--timeout-multiplier", type=float, default=None, metavar="X",
+                    help="a mutant's tests get (their clean run's time + 1 s) x X of wall time before they count "
+                         f"as a timeout (killed); default {TIMEOUT_MULTIPLIER:g} (mutmut's), "
+                         + ", ".join(f"{k} {v:g}" for k, v in TIMEOUT_MULTIPLIERS.items())
+                         + "; raise it for a run that will be paused (SIGSTOP counts as wall time)")
     a = ap.parse_args(argv)
+    if a.timeout_multiplier is not None and not (math.isfinite(a.timeout_multiplier) and a.timeout_multiplier >= 1.0):
+        ap.error(f"--timeout-multiplier must be a number of at least 1 (a mutant needs at least its clean run's time), got {a.timeout_multiplier!r}")
+    if a.max_children < 1:
+        ap.error(f"--max-children must be at least 1, got {a.max_children}")
     if a.list:
         for k, (m, t) in MODULES.items():
             print(f"{k:16s} {m:45s} {' '.join(t)}" + (f"  (only {' '.join(FUNCTIONS[k])})" if k in FUNCTIONS else ""))
@@ -211,7 +241,7 @@ def main(argv=None) -> int:
     scores_file = OUT / "scores.json"
     for k in keys:
         print(f"[mutate] {k}: {MODULES[k][0]} against {' '.join(MODULES[k][1])}", flush=True)
-        r = run(k, a.max_children)
+        r = run(k, a.max_children, a.timeout_multiplier)
         scores = json.loads(scores_file.read_text()) if scores_file.exists() else {}  # another run may have written
         scores[k] = r
         scores_file.write_text(json.dumps(scores, indent=1))
