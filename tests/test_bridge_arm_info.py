@@ -355,7 +355,9 @@ def test_alpha5_react_refuses_a_goal_beyond_the_arms_limit_and_keeps_to_its_spee
                 samples.append((t_s, s.position))
 
         threading.Thread(target=sample, daemon=True).start()
-        rc = main([*args, "--record", str(tmp_path / "b.csv"), "--port", emu.start_pty()])
+        # the emulator shares this process (and its interpreter lock) with the controller: a loaded
+        # host starved its answers for the default 0.3 s once; this test is not about the watchdog
+        rc = main([*args, "--record", str(tmp_path / "b.csv"), "--port", emu.start_pty(), "--feedback-timeout", "1.0"])
         done.set()
     assert rc == 0, capsys.readouterr()
     t, x = np.array([s[0] for s in samples]), np.array([s[1] for s in samples])

@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from alpha5_planner import params as P
 from alpha5_planner import reactive as R
@@ -38,14 +39,16 @@ def _react(rec, port, scene="crossing_fish.toml", *extra):
                  "--record", str(rec), "--port", port, "--quiet", *extra])
 
 
-def test_reactive_link_watchdog_stops_the_arm_when_it_goes_silent(tmp_path, capsys):
+@pytest.mark.parametrize("timeout, extra", [(0.3, ()), (0.7, ("--feedback-timeout", "0.7"))])
+def test_reactive_link_watchdog_stops_the_arm_when_it_goes_silent(tmp_path, capsys, timeout, extra):
     """Bounds as for the streamer (tests/test_wire.py): the stop cannot arrive before the feedback
-    timeout minus a tick and a pass of the emulator's loop, and must arrive before 1.5 x it."""
-    timeout = 0.3  # BridgeArm's feedback timeout [s]
+    timeout minus a tick and a pass of the emulator's loop, and must arrive before 1.5 x it: the
+    default (the bridge arm's 0.3 s) and ``--feedback-timeout 0.7`` (a stop at 0.3 s is too early
+    for it, one at 0.7 s too late for the default)."""
     log, rec = tmp_path / "emu.jsonl", tmp_path / "r.csv"
     with EmulatorProcess(["--pty", "--initial-q", *START_DEG, "--deg", "--stop-answering-after", "0.8",
                           "--log", str(log)]) as emu:
-        rc = _react(rec, emu.path)
+        rc = _react(rec, emu.path, "crossing_fish.toml", *extra)
         events = wait_for_standby(log, timeout=5.0)
     err = capsys.readouterr().err
     assert rc == 1 and "no position feedback" in err and "recording kept" in err, err
@@ -54,6 +57,14 @@ def test_reactive_link_watchdog_stops_the_arm_when_it_goes_silent(tmp_path, caps
     assert trailer["status"] == "fault" and "FeedbackLostError" in trailer["message"]
     r = load_recording(rec)
     assert r.t[-1] >= 0.6 and np.all(np.diff(r.t) > 0)  # every tick up to the fault kept
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf"])
+def test_a_feedback_timeout_that_is_not_a_positive_time_is_refused_before_connecting(tmp_path, capsys, value):
+    rc = _react(tmp_path / "r.csv", "/dev/nonexistent-port", "crossing_fish.toml", "--feedback-timeout", value)
+    err = capsys.readouterr().err
+    assert rc == 2 and "refused, nothing was sent: --feedback-timeout must be a positive number of seconds" in err, err
+    assert not (tmp_path / "r.csv").exists()
 
 
 def test_velocity_command_mode_drives_the_joints_by_velocity_and_reaches_the_goal(robot, tmp_path, capsys):

@@ -66,6 +66,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--start-tolerance", type=float, default=None, metavar="ANGLE",
                         help="--port: refuse to start if the arm is further than this from --start "
                         "(default 2 deg; radians, or degrees with --deg)")
+    parser.add_argument("--feedback-timeout", type=float, default=0.3, metavar="S",
+                        help="with --emulator or --port: stop the arm (hold, standby) when no believed position "
+                             "feedback has come for S seconds (default 0.3)")
     parser.add_argument("--half-duplex", action="store_true", help="RS-485 bus: one request at a time, own echo discarded")
     parser.add_argument("--seed", type=int, default=0, help="seed of the replanner (default 0)")
     parser.add_argument("--quiet", action="store_true", help="print only the outcome")
@@ -110,7 +113,7 @@ def _within_arm(robot, transport, q_start, q_goal, options, args):
 
 def run(args) -> int:
     from .. import reactive as R
-    from ..exceptions import Alpha5Error
+    from ..exceptions import Alpha5Error, ConfigurationError
     from ..robot import load_robot
     from ..scene import Scene
 
@@ -121,6 +124,8 @@ def run(args) -> int:
         scene = Scene.from_toml(args.scene)
         from ._common import check_output
         check_output(args.record, "--record")
+        if not (math.isfinite(args.feedback_timeout) and args.feedback_timeout > 0):
+            raise ConfigurationError(f"--feedback-timeout must be a positive number of seconds, got {args.feedback_timeout!r}")
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,
                                     lookahead=args.lookahead, hold_timeout=args.hold_timeout,
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,
@@ -157,7 +162,7 @@ def run(args) -> int:
             with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:  # one host per port
                 robot = _within_arm(robot, transport, q_start, q_goal, options, args)  # before a setpoint
                 result = R.run_bridge(robot, scene, transport, q_goal, options, q_start=q_start,
-                                      start_tolerance=tol, record=record)
+                                      start_tolerance=tol, record=record, feedback_timeout=args.feedback_timeout)
     except _Refused as e:
         print(f"alpha5 react: refused, nothing was sent: {e}", file=sys.stderr)
         return 2

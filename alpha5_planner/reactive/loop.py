@@ -359,13 +359,22 @@ def simulate(robot: Robot, scene: Scene, q_start, q_goal, options: ReactiveOptio
 
 def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveOptions | None = None, *,
                q_start=None, start_tolerance: float = math.radians(2.0), source=None, record=None,
-               progress=None) -> ReactiveResult:
+               progress=None, feedback_timeout: float = 0.3) -> ReactiveResult:
     """A reactive run through the serial bridge (emulator or arm) in real time.
 
     Refuses (BridgeError, nothing sent) if the arm is further than ``start_tolerance`` [rad] from
-    ``q_start`` on any joint, or if its measured start is in collision.
+    ``q_start`` on any joint, or if its measured start is in collision. The run stops the arm
+    (hold, standby; :class:`~alpha5_planner.exceptions.FeedbackLostError`) once no believed
+    position answer has come for ``feedback_timeout`` [s]. The compiled kernels are loaded first
+    (:func:`~alpha5_planner.warmup.warm_up`, before the arm is read): their first call mid-run
+    would be a tick of up to seconds without a setpoint.
     """
-    arm = BridgeArm(transport)
+    from ..warmup import warm_up
+
+    if not (math.isfinite(feedback_timeout) and feedback_timeout > 0):
+        raise ConfigurationError(f"feedback_timeout must be a positive number of seconds, got {feedback_timeout!r}")
+    warm_up(robot)
+    arm = BridgeArm(transport, feedback_timeout=feedback_timeout)
     q_now = arm.last
     if q_start is not None:
         q_start = robot.check_q(q_start, name="q_start")

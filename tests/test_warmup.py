@@ -1,0 +1,101 @@
+"""The compiled kernels are loaded before a real-time loop, never inside it (alpha5_planner.warmup).
+
+Each check runs in a fresh interpreter: in the test process other tests have long since loaded
+every kernel. numba records each kernel's compiled (or cache-loaded) signatures on its dispatcher;
+a kernel that gains one while the loop runs was compiled or loaded by a tick, which then sent
+nothing to the arm for 0.3-0.5 s (seconds after an install).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fresh(code: str, **env) -> dict:
+    """Run ``code`` in a new interpreter; it prints one JSON line last."""
+    e = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    e.update(env)
+    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, cwd=ROOT, env=e,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_warm_up_loads_every_kernel_once():
+    out = _fresh("""
+        import json
+        from alpha5_planner import warmup
+        ks = warmup.kernels()
+        before = {k: len(f.signatures) for k, f in ks.items()}
+        first = warmup.warm_up()
+        after = {k: len(f.signatures) for k, f in ks.items()}
+        print(json.dumps({"before": before, "after": after, "first": first, "second": warmup.warm_up()}))
+    """)
+    assert set(out["before"]) == {"_kernels.candidates", "_kernels.settle", "_kernels.repulse", "_kernels.joint_gradient",
+                                  "_kernels.shifted_bounds", "_kernels.segment_certified", "motion_bounds._axis_profile",
+                                  "motion_bounds._pair_rates", "collision._scan"}
+    assert not any(out["before"].values())  # a fresh process: nothing loaded yet
+    assert all(n >= 1 for n in out["after"].values()), out["after"]
+    assert out["first"] > 0.0 and out["second"] == 0.0
+
+
+def test_without_numba_there_is_nothing_to_warm_up():
+    out = _fresh("""
+        import json
+        from alpha5_planner import warmup
+        print(json.dumps({"kernels": list(warmup.kernels()), "t": warmup.warm_up()}))
+    """, NUMBA_DISABLE_JIT="1")
+    assert out["kernels"] == [] and out["t"] >= 0.0
+
+
+@pytest.mark.parametrize("case", ["crossing_fish", "static_trap"])
+def test_a_reactive_run_on_a_link_loads_every_kernel_before_it_reads_the_arm_and_none_while_it_runs(case):
+    """``run_bridge`` to the emulator on a pty: the fish crossing the arm's way (repulsion from the
+    first approach on) and the thesis's trap (stuck, a replan in its worker thread: the descent,
+    the advancement and plan()'s final check). Every kernel is loaded when the bridge first reads
+    the arm, and no kernel gains a signature during the run."""
+    out = _fresh(f"""
+        import json
+        import numpy as np
+        import alpha5_planner.reactive.loop as loop
+        from alpha5_planner import reactive as R, warmup
+        from alpha5_planner.bridge.emulator import Emulator
+        from alpha5_planner.bridge.transport import Transport
+        from alpha5_planner.robot import load_robot
+        from alpha5_planner.scene import Scene
+
+        ks = warmup.kernels()
+        seen = {{}}
+
+        class Watched(loop.BridgeArm):
+            def __init__(self, *a, **kw):
+                seen["connect"] = {{k: len(f.signatures) for k, f in ks.items()}}
+                super().__init__(*a, **kw)
+
+        loop.BridgeArm = Watched
+        robot = load_robot()
+        if "{case}" == "static_trap":
+            start, goal = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([5.0, 195.0, 66.0, 0.0])
+        else:
+            start, goal = np.radians([60.0, 110.0, 100.0, 0.0]), np.radians([130.0, 110.0, 100.0, 0.0])
+        scene = Scene.from_toml("examples/{case}.toml")
+        with Emulator(initial_q=start) as emu:
+            with Transport(emu.start_pty()) as tr:
+                res = R.run_bridge(robot, scene, tr, goal, R.ReactiveOptions(), q_start=start, feedback_timeout=2.0)
+        end = {{k: len(f.signatures) for k, f in ks.items()}}
+        print(json.dumps({{"connect": seen["connect"], "end": end, "outcome": str(res.outcome), "replans": res.replans}}))
+    """)
+    assert out["outcome"] == "reached", out
+    if case == "static_trap":
+        assert out["replans"] >= 1
+    assert all(n >= 1 for n in out["connect"].values()), out["connect"]
+    assert out["end"] == out["connect"]
