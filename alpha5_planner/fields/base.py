@@ -52,13 +52,11 @@ class FieldState:
         self.exact = exact
         self._lever = collision.lever_bounds()  # (P, nq) [m/rad]
         self._lever_max = self._lever.max(axis=0) if self.n_pairs else np.zeros(self.nq)
-        self._lever_norm = np.maximum(self._lever.sum(axis=1), 1e-12)
         self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
         self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
         self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._normals0 = np.zeros((self.n_pairs, 3))
         self._results = list(self.geom_data.distanceResults)
-        self._compute = pin.computeDistance
         self._bound = np.full(self.n_pairs, -np.inf)  # lower bounds on the distances
         self._q_bound = None
         self._scene_version = None
@@ -235,9 +233,7 @@ class FieldState:
         # certified advancement walks by, from the arm's configuration along this segment) are
         # tighter, and the same argument holds with them; about 20 us against a check's 400
         col = self.collision
-        lm = col.lever_model()
-        if col._pair_idx[0].shape[0] != self.n_pairs:
-            return False  # the model's pairs changed since this state was built
+        lm = col.lever_model()  # (its pairs are this state's: a collision model's pairs never change)
         rate = lm.pair_rates(np.array([q_a, q_b], dtype=float), *col._pair_idx)[0]
         return bool(np.all(bounds_a + bounds_b > rate))
 
@@ -302,5 +298,5 @@ class FieldTerm:
         """Per-pair distances this term needs computed exactly (None: it uses no pairs)."""
         return None
 
-    def evaluate(self, state: FieldState, gradient: bool = True) -> float:  # pragma: no cover - abstract
+    def evaluate(self, state: FieldState, gradient: bool = True) -> float:
         raise NotImplementedError
