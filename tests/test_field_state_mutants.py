@@ -121,6 +121,17 @@ def test_a_scene_change_is_seen_at_the_same_configuration(robot, path):
         assert k in f.state.active.tolist()
 
 
+def test_a_state_is_lazy_unless_asked_to_be_exact(robot):
+    from alpha5_planner.fields.base import FieldState
+
+    cm = CollisionModel(robot, Scene([_ball_near(robot, 0.02)]))
+    st = FieldState(cm, np.full(len(cm.pairs), 0.08))
+    assert st.exact is False and st.compiled  # numba is in the dev extra
+    st.update(Q0)
+    st.update(Q0 + 1e-7)
+    assert st.computed < st.n_pairs  # pairs far beyond their cutoff not computed again
+
+
 def test_an_exact_state_computes_every_pair_at_every_update(robot):
     f = pf_field(robot, Scene([_ball_near(robot, 0.02)]), GOAL, PFOptions(), exact=True)
     assert not f.state.compiled
@@ -133,8 +144,8 @@ def test_pairs_left_behind_are_no_longer_active(robot, path):
     """Near the ball, then turned away from it: no pair is active any more, the repulsion is 0,
     and the outputs are empty with their shapes."""
     f = _field(robot, Scene([_ball_near(robot, 0.02)]), path)
-    f.evaluate(Q0)
-    assert _pair(f, "ball") in f.state.active.tolist() and f.term_values(Q0)["repulsive"].value > 0
+    near = f.term_values(Q0)  # the first update (every pair computed), then straight to Q_FAR
+    assert _pair(f, "ball") in f.state.active.tolist() and near["repulsive"].value > 0
     for q, computed in ((Q_FAR, None), (Q_FAR + 1e-7, 0)):  # the second within the first's budget
         terms = f.term_values(q)
         st = f.state
@@ -152,10 +163,16 @@ def test_the_outputs_are_empty_with_their_shapes_when_no_pair_was_ever_near(robo
     _empty_outputs(st)
 
 
-def test_a_penetrating_pair_has_its_signed_distance(robot, path):
-    """The jaw tip 4 mm inside the ball: the state's distance of that pair is negative, Coal's
-    signed distance (as the collision model measures it), not 0."""
-    scene = Scene([_ball_near(robot, -0.004)])
+@pytest.mark.parametrize("shape", ["sphere", "box"])
+def test_a_penetrating_pair_has_its_signed_distance(robot, path, shape):
+    """The jaw tip 4 mm inside a ball, or 1 cm inside a 3 cm cube: the state's distance of that
+    pair is negative, Coal's signed distance (as the collision model measures it), not 0 (what
+    Coal's GJK gives a box when its request does not ask for the penetration depth)."""
+    if shape == "sphere":
+        ob = _ball_near(robot, -0.004)
+    else:
+        ob = Obstacle.box("ball", _tip(robot, Q0) + np.array([0.0, 0.0, 0.006]), (0.03, 0.03, 0.03))
+    scene = Scene([ob])
     f = _field(robot, scene, path)
     f.evaluate(Q0)
     k = _pair(f, "ball")

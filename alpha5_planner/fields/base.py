@@ -57,7 +57,7 @@ class FieldState:
         self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
         self._normals0 = np.zeros((self.n_pairs, 3))
         self._results = list(self.geom_data.distanceResults)
-        self._bound = np.full(self.n_pairs, -np.inf)  # lower bounds on the distances
+        self._bound = np.full(self.n_pairs, -np.inf)  # lower bounds on the distances (none known yet)
         self._q_bound = None
         self._scene_version = None
         self._budget = 0.0
@@ -104,7 +104,6 @@ class FieldState:
             return self._update_compiled(q)
         if fresh:
             mask = self._all_true
-            shift = 0.0
         else:
             dq = np.abs(q - self._q_bound)
             if float(self._lever_max @ dq) < self._budget:
@@ -199,12 +198,11 @@ class FieldState:
         self._n_active = 0
 
     def bounds(self) -> np.ndarray:
-        """(P,) lower bounds on every pair's distance at the last updated q (exact where computed)."""
+        """(P,) lower bounds on every pair's distance at the last updated q (exact where computed; -inf before any update)."""
         if self._q_bound is None:
-            return np.full(self.n_pairs, -np.inf)
+            return self._bound.copy()  # -inf: nothing known yet
         if self.compiled:
-            return _kernels.shifted_bounds(self._bound, self._lever, np.asarray(self.q, dtype=float), self._q_bound,
-                                           np.empty(self.n_pairs))
+            return _kernels.shifted_bounds(self._bound, self._lever, self.q, self._q_bound, np.empty(self.n_pairs))
         return self._bound - self._lever @ np.abs(self.q - self._q_bound)
 
     def min_distance(self) -> float:
@@ -219,9 +217,9 @@ class FieldState:
         """
         if not self.n_pairs:
             return True
+        q_a, q_b = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
         if self.compiled:
-            if _kernels.segment_certified(bounds_a, bounds_b, self._lever, np.asarray(q_a, dtype=float),
-                                          np.asarray(q_b, dtype=float)):
+            if _kernels.segment_certified(bounds_a, bounds_b, self._lever, q_a, q_b):
                 return True
         else:
             need = self._lever @ np.abs(q_b - q_a)
@@ -234,7 +232,7 @@ class FieldState:
         # tighter, and the same argument holds with them; about 20 us against a check's 400
         col = self.collision
         lm = col.lever_model()  # (its pairs are this state's: a collision model's pairs never change)
-        rate = lm.pair_rates(np.array([q_a, q_b], dtype=float), *col._pair_idx)[0]
+        rate = lm.pair_rates(np.array([q_a, q_b]), *col._pair_idx)[0]
         return bool(np.all(bounds_a + bounds_b > rate))
 
     # -- accessors --------------------------------------------------------------------------
