@@ -107,9 +107,8 @@ class FieldState:
         else:
             dq = np.abs(q - self._q_bound)
             if float(self._lever_max @ dq) < self._budget:
-                # no pair can have come within its cutoff since the bounds were set: nothing to compute
-                if self._n_active:
-                    self._clear_active()
+                # no pair can have come within its cutoff since the bounds were set: nothing to
+                # compute (and none was inside one: a budget is positive only when none is)
                 self.computed = 0
                 return self
             shift = self._lever @ dq
@@ -156,9 +155,7 @@ class FieldState:
         """The same update as the numpy path, its bookkeeping in two compiled loops."""
         n, t = _kernels.candidates(q, self._q_bound, self._lever, self._lever_max, self._bound, self.cutoffs,
                                    self._budget, self._flags, self._cand_buf, self._toggle_buf)
-        if n < 0:
-            if self._n_active:
-                self._clear_active()
+        if n < 0:  # within the budget: nothing to compute, none inside a cutoff
             self.computed = 0
             return self
         gd, results = self.geom_data, self._results
@@ -234,13 +231,6 @@ class FieldState:
         lm = col.lever_model()  # (its pairs are this state's: a collision model's pairs never change)
         rate = lm.pair_rates(np.array([q_a, q_b]), *col._pair_idx)[0]
         return bool(np.all(bounds_a + bounds_b > rate))
-
-    # -- accessors --------------------------------------------------------------------------
-    def frame_position(self, frame_id: int) -> np.ndarray:
-        return self.data.oMf[frame_id].translation
-
-    def frame_joint(self, frame_id: int) -> int:
-        return self.model.frames[frame_id].parentJoint
 
     # -- gradient assembly -----------------------------------------------------------------
     def reset_gradient(self) -> None:
