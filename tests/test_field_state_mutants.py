@@ -209,3 +209,20 @@ def test_a_term_must_say_how_it_evaluates():
     assert Incomplete().cutoff_for_pairs(None) is None  # a term that uses no pairs by default
     with pytest.raises(NotImplementedError):
         Incomplete().evaluate(None)
+
+
+def test_the_state_keeps_its_configuration_and_cutoffs_as_floats(robot, path):
+    """A configuration or cutoffs given as integers (lists, say) are held as floats: the terms and
+    a user reading ``state.q`` or ``state.cutoffs`` get the numbers the arm reports, not integers
+    that floor whatever is written into them."""
+    from alpha5_planner.fields.base import FieldState
+
+    cm = CollisionModel(robot, Scene([_ball_near(robot, 0.02)]))
+    st = FieldState(cm, [0] * len(cm.pairs))
+    assert st.cutoffs.dtype == float
+    f = _field(robot, Scene([_ball_near(robot, 0.02)]), path)
+    q_int = [1, 2, 2, 0]
+    U_i, g_i = f.evaluate(q_int)
+    assert f.state.q.dtype == float
+    U_f, g_f = _field(robot, Scene([_ball_near(robot, 0.02)]), path).evaluate(np.array(q_int, dtype=float))
+    assert U_i == U_f and np.array_equal(g_i, g_f)
