@@ -21,6 +21,7 @@ SAFETY_MODULES = [
     "alpha5_planner/bridge/schedule.py",
     "alpha5_planner/collision.py",
     "alpha5_planner/motion_bounds.py",
+    "alpha5_planner/fields/base.py",
     "alpha5_planner/fields/repulsive.py",
     "alpha5_planner/fields/attractive.py",
     "alpha5_planner/fields/_kernels.py",
