@@ -8,9 +8,10 @@ kernel when an obstacle first comes within its cutoff, and its replanner first c
 advancement when it first gets stuck, both mid-run, and the tick that does it sends nothing to the
 arm for as long (measured: 0.3-0.5 s with a warm cache, the watchdog then stopping a healthy run).
 :func:`warm_up` calls every kernel through the code that calls it in a loop, once per process,
-with the argument types it will be called with: a field with an obstacle and a self pair within
-their cutoffs, evaluated with its gradient, and a short plan past the obstacle (the descent's
-step certificates, the advancement, its second-order bound, plan()'s final check).
+with the argument types it will be called with: a field with the jaws within the repulsive cutoff
+of a ball, evaluated with its gradient (self pairs go through the same kernels with the same
+types), and a short plan past the ball (the descent's step certificates, the advancement, its
+second-order bound, plan()'s final check).
 :func:`~alpha5_planner.reactive.run_bridge` calls it before it connects to the arm.
 """
 

@@ -47,11 +47,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "safety": ("alpha5_planner/bridge/safety.py", ["tests/test_safety_mutants.py"]),
     "streamer": ("alpha5_planner/bridge/streamer.py", ["tests/test_streamer_mutants.py"]),
     "collision": ("alpha5_planner/collision.py", ["tests/test_collision.py", "tests/test_closed_forms.py"]),
-    # the execution check and the setpoint schedule (issue 11): what reaches the arm. Pure, no pty.
     # the fields' pair bookkeeping (issue 16's "the fields"): FieldState's lazy update from its
     # lever bounds, the bounds it gives the descent, the descent's step certificate, the gradient
     # accumulation (the terms are keys repulsive/attractive, the compiled loops field_kernels)
     "field_state": ("alpha5_planner/fields/base.py", ["tests/test_fields.py", "tests/test_closed_forms.py", "tests/test_field_state_mutants.py"]),
+    # the execution check and the setpoint schedule (issue 11): what reaches the arm. Pure, no pty.
     "execution": ("alpha5_planner/execution.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
     "schedule": ("alpha5_planner/bridge/schedule.py", ["tests/test_execution.py", "tests/test_execution_edges.py", "tests/test_execution_mutants.py"]),
     # the compiled field kernels (candidate pairs, bounds, the repulsion and the gradient assembly)

@@ -50,8 +50,7 @@ def _ball_near(robot, gap: float) -> Obstacle:
 
 
 def _pair(field, name: str) -> int:
-    (k,) = [i for i, p in enumerate(field.collision.pairs) if p.other_name == name and p.arm_name.startswith("jaw")][:1]
-    return k
+    return next(i for i, p in enumerate(field.collision.pairs) if p.other_name == name and p.arm_name.startswith("jaw"))
 
 
 def test_before_any_update_nothing_is_known(robot, path):
@@ -113,9 +112,9 @@ def test_a_scene_change_is_seen_at_the_same_configuration(robot, path):
     k = _pair(f, "ball")
     assert k not in f.state.active.tolist()
     scene.move("ball", _tip(robot, Q0) + np.array([0.0, 0.0, 0.03]))
+    ref = pf_field(robot, scene, GOAL, PFOptions(), exact=True)  # built after the move; exact: every pair, every time
     for q in [Q0, *(Q0 + dq for dq in rng.normal(0.0, 0.005, (5, 4)))]:
         U, g = f.evaluate(q)
-        ref = pf_field(robot, scene, GOAL, PFOptions(), exact=True)
         U_ref, g_ref = ref.evaluate(q)
         assert U == pytest.approx(U_ref, rel=1e-9) and np.allclose(g, g_ref, rtol=1e-7, atol=1e-9)
         assert k in f.state.active.tolist()
