@@ -700,12 +700,9 @@ def _scan_record(cm, path, margin, f):
                       *(np.array(a, dtype=float) for a in (lb, due_at, carry, plane, q))))
         return out
 
-    real = collision._scan
-    collision._scan = recorded
-    try:
+    with pytest.MonkeyPatch.context() as mp:  # as the scan fixture puts its bookkeeping in place
+        mp.setattr(collision, "_scan", recorded)
         verdict = cm._advance(np.asarray(path, dtype=float), margin)
-    finally:
-        collision._scan = real
     return verdict, calls
 
 
@@ -781,12 +778,10 @@ def _refreshes(make, path, margin):
         cur["plane"], cur["seg"] = args[19], args[4]
         return collision._scan_py(*args)
 
-    collision._graze_py, real_scan = graze, collision._scan
-    collision._scan = recorded
-    try:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(collision, "_graze_py", graze)
+        mp.setattr(collision, "_scan", recorded)
         cm._advance(np.asarray(path, dtype=float), margin)
-    finally:
-        collision._scan, collision._graze_py = real_scan, real_graze
     return calls
 
 
