@@ -14,6 +14,9 @@ and benchmark peers load only when used.
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.machinery
+import sys
 
 __version__ = "0.1.0"
 
@@ -31,18 +34,67 @@ _EXPORTS = {
     "Status": "alpha5_planner.planning",
     "Trajectory": "alpha5_planner.trajectory",
     "time_parameterize": "alpha5_planner.trajectory",
-    "pick": "alpha5_planner.pick",
-    "Fish": "alpha5_planner.pick",
-    "PositionGoal": "alpha5_planner.goals",
-    "resolve_goal": "alpha5_planner.goals",
-    "cartesian_path": "alpha5_planner.cartesian",
+    "pick": "alpha5_planner.task.pick",
+    "Fish": "alpha5_planner.task.pick",
+    "PositionGoal": "alpha5_planner.task.goals",
+    "resolve_goal": "alpha5_planner.task.goals",
+    "cartesian_path": "alpha5_planner.task.cartesian",
 }
 
 #: Public modules, importable as attributes (``a5.planning.timed_trajectory``), also loaded lazily.
 SUBMODULES = (
     "batch", "benchmark", "bridge", "cli", "collision", "exceptions", "fields", "kinematics", "params",
-    "planners", "planning", "plots", "queries", "reactive", "robot", "scene", "search", "trajectory", "urdf", "viewer",
+    "planners", "planning", "plots", "queries", "reactive", "robot", "scene", "search", "task", "thesis", "trajectory",
+    "urdf", "viewer",
 )
+
+#: Old module paths (before the task, collision, planning and thesis rooms) -> their homes. ``import
+#: alpha5_planner.pick`` gives the very module object ``alpha5_planner.task.pick``: one module, two
+#: names, so a patch through one is seen through the other. Inside the package use the new paths.
+ALIASES = {
+    "alpha5_planner.goals": "alpha5_planner.task.goals",
+    "alpha5_planner.cartesian": "alpha5_planner.task.cartesian",
+    "alpha5_planner.reach": "alpha5_planner.task.reach",
+    "alpha5_planner.pick": "alpha5_planner.task.pick",
+    "alpha5_planner.pick_replay": "alpha5_planner.task.pick_replay",
+    "alpha5_planner.pick_batch": "alpha5_planner.task.pick_batch",
+    "alpha5_planner.payload": "alpha5_planner.collision.payload",
+    "alpha5_planner.pointcloud": "alpha5_planner.collision.pointcloud",
+    "alpha5_planner.motion_bounds": "alpha5_planner.collision.motion_bounds",
+    "alpha5_planner.thesis_drive": "alpha5_planner.thesis.drive",
+    "alpha5_planner.thesis_plots": "alpha5_planner.thesis.plots",
+}
+
+
+class _AliasLoader(importlib.abc.Loader):
+    """Loads an old path as the module already imported under its new one."""
+
+    def __init__(self, target: str):
+        self.target = target
+        self.own_spec = None
+
+    def create_module(self, spec):
+        module = importlib.import_module(self.target)
+        self.own_spec = module.__spec__
+        return module
+
+    def exec_module(self, module):
+        # the import system has just stamped the alias's spec on the shared module: give it back its own
+        module.__spec__ = self.own_spec
+
+
+class _AliasFinder(importlib.abc.MetaPathFinder):
+    """Finds the old paths of :data:`ALIASES` (and nothing else)."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        new = ALIASES.get(fullname)
+        if new is None:
+            return None
+        return importlib.machinery.ModuleSpec(fullname, _AliasLoader(new))
+
+
+if not any(isinstance(f, _AliasFinder) for f in sys.meta_path):
+    sys.meta_path.insert(0, _AliasFinder())
 
 __all__ = ["__version__", *_EXPORTS, *SUBMODULES]
 

@@ -152,7 +152,7 @@ def run_task(task: Task) -> dict:
     ``final_error`` [rad], optionally ``path``, and ``timing`` (``plan_s``, ``total_s``).
     """
     from .planners import smoothing
-    from .planning import plan
+    from .planning.core import plan
 
     t0 = time.perf_counter()
     robot = _robot()

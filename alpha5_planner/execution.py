@@ -151,7 +151,7 @@ def check_execution(
             measured start (lifting it off the floor): such a pair's distance must grow until
             clear, then stay clear (default 0: no contact at all).
     """
-    from .collision import REACH_BOUND, CollisionModel
+    from .collision.model import REACH_BOUND, CollisionModel
 
     names = P.JOINT_NAMES
     q, t, q0, dt = schedule.q, schedule.t, schedule.q_start, schedule.period
@@ -205,7 +205,7 @@ def check_execution(
     if collision is not None:
         cm = collision
     elif payload is not None:
-        from .payload import PayloadCollisionModel
+        from .collision.payload import PayloadCollisionModel
 
         cm = PayloadCollisionModel(robot, scene, payload)
     else:
@@ -281,10 +281,10 @@ def checker(robot, scene, *, margin: float = 0.0, resolution: float = 0.002, pay
     :func:`alpha5_planner.bridge.streamer.stream`'s ``check``; with ``payload`` (a
     :class:`~alpha5_planner.payload.Payload` in the jaws) the payload is checked too, and may start
     up to ``resting_contact`` [m] into what it rests on while lifting off (see :func:`check_execution`)."""
-    from .collision import CollisionModel
+    from .collision.model import CollisionModel
 
     if payload is not None:
-        from .payload import PayloadCollisionModel
+        from .collision.payload import PayloadCollisionModel
 
         cm = PayloadCollisionModel(robot, scene, payload)
     else:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .collision import densify
+from .collision.model import densify
 from .kinematics import Kinematics
 from .robot import Robot
 from .scene import Scene
@@ -224,7 +224,7 @@ def _save(plt, fig, out) -> Path:
 
 def clearance_profile(robot: Robot, scene: Scene | None, path, resolution: float = TRACE_RESOLUTION):
     """(s, obstacle [m], self [m]) along the densified path, s the fraction of samples travelled."""
-    from .collision import CollisionModel
+    from .collision.model import CollisionModel
 
     qs = densify(np.atleast_2d(np.asarray(path, dtype=float)), resolution)
     obs = CollisionModel(robot, scene, self_collision=False)

@@ -213,7 +213,7 @@ def generate_queries(
     """
     from tqdm import tqdm
 
-    from .collision import CollisionModel
+    from .collision.model import CollisionModel
     from .planners.ompl_rrt import connect_result
     from .robot import load_robot
 

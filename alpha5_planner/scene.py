@@ -203,7 +203,7 @@ class Obstacle:
             geometry = coal.Halfspace(normal, offset)
             spec["normal"], spec["offset"] = normal.tolist(), offset
         elif kind == "pointcloud":
-            from .pointcloud import pointcloud_geometry
+            from .collision.pointcloud import pointcloud_geometry
 
             if "velocity" in d:
                 raise SceneError(f"obstacle {name!r}: a point cloud is sensed where it is; it takes no 'velocity'")
@@ -454,7 +454,7 @@ def _task_from_dict(data: dict, name: str):
         raise SceneError(f"scene {name!r}: 'fish' must be an array of tables ([[fish]])")
     fish = []
     if fish_t:
-        from .pick import Fish
+        from .task.pick import Fish
 
         for k, d in enumerate(fish_t):
             if isinstance(d, dict) and "name" not in d:

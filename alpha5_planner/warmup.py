@@ -30,18 +30,18 @@ def kernels() -> dict[str, object]:
     """The package's compiled kernels called from Python, by name (numba dispatchers; empty without
     numba). The second-order bound ``motion_bounds._graze`` is called only from inside
     ``collision._scan`` and is compiled into it."""
-    from . import collision, motion_bounds
+    from .collision import model as collision, motion_bounds
     from .fields import _kernels
 
     out = {}
-    for mod, names in ((_kernels, ("candidates", "settle", "repulse", "joint_gradient", "shifted_bounds",
-                                   "segment_certified")),
-                       (motion_bounds, ("_axis_profile", "_pair_rates")),  # _graze: compiled into _scan
-                       (collision, ("_scan",))):
+    for mod, label, names in ((_kernels, "_kernels", ("candidates", "settle", "repulse", "joint_gradient", "shifted_bounds",
+                                                      "segment_certified")),
+                              (motion_bounds, "motion_bounds", ("_axis_profile", "_pair_rates")),  # _graze: compiled into _scan
+                              (collision, "collision", ("_scan",))):
         for n in names:
             f = getattr(mod, n, None)
             if f is not None and hasattr(f, "signatures"):  # a numba dispatcher, not a numpy fallback
-                out[f"{mod.__name__.rsplit('.', 1)[-1]}.{n}"] = f
+                out[f"{label}.{n}"] = f
     return out
 
 
@@ -66,7 +66,7 @@ def _exercise(robot) -> None:
     from .fields.potential import pf_field
     from .kinematics import Kinematics
     from .planners.pf import PFOptions
-    from .planning import plan
+    from .planning.core import plan
     from .robot import load_robot
     from .scene import Obstacle, Scene
 

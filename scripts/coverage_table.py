@@ -19,15 +19,15 @@ SAFETY_MODULES = [
     "alpha5_planner/bridge/streamer.py",
     "alpha5_planner/execution.py",
     "alpha5_planner/bridge/schedule.py",
-    "alpha5_planner/collision.py",
-    "alpha5_planner/motion_bounds.py",
+    "alpha5_planner/collision/model.py",
+    "alpha5_planner/collision/motion_bounds.py",
     "alpha5_planner/fields/base.py",
     "alpha5_planner/fields/repulsive.py",
     "alpha5_planner/fields/attractive.py",
     "alpha5_planner/fields/_kernels.py",
     "alpha5_planner/search/linesearch.py",
     "alpha5_planner/scene.py",
-    "alpha5_planner/planning.py",
+    "alpha5_planner/planning/core.py",
 ]
 
 

@@ -46,7 +46,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     # to an emulator process, ~30 s a mutant: hours for these modules; they are not selected)
     "safety": ("alpha5_planner/bridge/safety.py", ["tests/test_safety_mutants.py"]),
     "streamer": ("alpha5_planner/bridge/streamer.py", ["tests/test_streamer_mutants.py"]),
-    "collision": ("alpha5_planner/collision.py", ["tests/test_collision.py", "tests/test_closed_forms.py"]),
+    "collision": ("alpha5_planner/collision/model.py", ["tests/test_collision.py", "tests/test_closed_forms.py"]),
     # the fields' pair bookkeeping (issue 16's "the fields"): FieldState's lazy update from its
     # lever bounds, the bounds it gives the descent, the descent's step certificate, the gradient
     # accumulation (the terms are keys repulsive/attractive, the compiled loops field_kernels)
@@ -57,10 +57,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     # the compiled field kernels (candidate pairs, bounds, the repulsion and the gradient assembly)
     "field_kernels": ("alpha5_planner/fields/_kernels.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     # the lever bounds the certified advancement steps by (issue 17): an unsound bound is a missed contact
-    "motion_bounds": ("alpha5_planner/motion_bounds.py", ["tests/test_motion_bounds.py", "tests/test_collision_paths.py"]),
+    "motion_bounds": ("alpha5_planner/collision/motion_bounds.py", ["tests/test_motion_bounds.py", "tests/test_collision_paths.py"]),
     # plan()'s own final check of a planner's path (one sweep over two fresh models of the real
     # arm, its crude reach bounds, the clearances): the fast tests of those functions
-    "final_check": ("alpha5_planner/planning.py", [
+    "final_check": ("alpha5_planner/planning/core.py", [
         "tests/test_final_check_mutants.py",
         "tests/test_culling.py::test_final_check_reach_filter_keeps_everything_the_arm_can_touch",
         "tests/test_culling.py::test_final_check_leaves_out_only_pairs_that_stay_beyond_its_bound",
@@ -71,7 +71,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ]),
     # collision.py's path checks only (conservative advancement, the dense check, densify): the
     # pty-free tests that check them against an independent dense sampling
-    "collision_paths": ("alpha5_planner/collision.py", [
+    "collision_paths": ("alpha5_planner/collision/model.py", [
         "tests/test_collision.py",
         "tests/test_collision_paths.py",
         "tests/test_collision_mutants.py",
@@ -96,17 +96,17 @@ FUNCTIONS: dict[str, list[str]] = {
             "move", "copy", "remove", "set_time")),
     ],
     "final_check": [
-        f"alpha5_planner.planning.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_reach_split", "_shape_reach")
+        f"alpha5_planner.planning.core.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_reach_split", "_shape_reach")
     ],
     "collision_paths": [
-        "alpha5_planner.collision.x*CollisionModel*segment_clear__mutmut_*",
-        "alpha5_planner.collision.x*CollisionModel*_advance__mutmut_*",
-        "alpha5_planner.collision.x*CollisionModel*check_path__mutmut_*",
-        "alpha5_planner.collision.x_densify__mutmut_*",
-        "alpha5_planner.collision.x__subdivide__mutmut_*",
+        "alpha5_planner.collision.model.x*CollisionModel*segment_clear__mutmut_*",
+        "alpha5_planner.collision.model.x*CollisionModel*_advance__mutmut_*",
+        "alpha5_planner.collision.model.x*CollisionModel*check_path__mutmut_*",
+        "alpha5_planner.collision.model.x_densify__mutmut_*",
+        "alpha5_planner.collision.model.x__subdivide__mutmut_*",
         # the numpy twin of the compiled bookkeeping (_scan, what runs with numba): its mutants run
         # in the twin comparisons and in the tests that force it into _advance
-        "alpha5_planner.collision.x__scan_py__mutmut_*",
+        "alpha5_planner.collision.model.x__scan_py__mutmut_*",
     ],
 }
 

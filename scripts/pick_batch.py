@@ -4,7 +4,7 @@
 
 Fish lie on the floor (centre 1 mm above radius) where the jaw tip reaches (the reach map at the
 fish's height; in examples/tank.toml it reaches nowhere that low, so there they lie anywhere
-within the arm's reach). Every outcome is checked independently (alpha5_planner.pick_batch):
+within the arm's reach). Every outcome is checked independently (alpha5_planner.task.pick_batch):
 a fish with a collision-free grasp must be picked and dropped, with the whole timed trajectory
 passing the dense check (arm and carried fish), the grip point within 5 mm of the grasp point,
 the jaws open on the approach and closed on the carry; every other fish has its reason. Prints
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from alpha5_planner.pick_batch import random_floor_fish, run_batch
+from alpha5_planner.task.pick_batch import random_floor_fish, run_batch
 from alpha5_planner.robot import load_robot
 from alpha5_planner.scene import Scene
 

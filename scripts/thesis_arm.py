@@ -6,7 +6,7 @@ For the thesis's two paths that reached the goal (the free path of 4.3/4.4, 212 
 emulator (``alpha5_planner.bridge.emulator``) on a real pseudo-terminal with the arm at the path's
 start, and moves the arm along the path
 
-- the thesis's way (:func:`alpha5_planner.thesis_drive.threshold_drive`): each set point sent as
+- the thesis's way (:func:`alpha5_planner.thesis.drive.threshold_drive`): each set point sent as
   a POSITION reference, switched when the measured joints are within a threshold of it, for
   several thresholds (the thesis does not give its own) and loop rates;
 - the project's way (:func:`alpha5_planner.bridge.streamer.stream`): the timed trajectory
@@ -59,7 +59,7 @@ from alpha5_planner.exceptions import FeedbackLostError  # noqa: E402
 from alpha5_planner.planning import plan, timed_trajectory  # noqa: E402
 from alpha5_planner.robot import load_robot  # noqa: E402
 from alpha5_planner.scene import Scene, thesis_scene  # noqa: E402
-from alpha5_planner.thesis_drive import JointProbe, joint_reference_test, stop_and_go, threshold_drive  # noqa: E402
+from alpha5_planner.thesis.drive import JointProbe, joint_reference_test, stop_and_go, threshold_drive  # noqa: E402
 
 D = np.radians
 PATH_44 = ((5, 90, 125, 0), (5, 195, 66, 0))
@@ -173,7 +173,7 @@ def main(argv=None) -> int:
         args.out = args.out / "motor"
     robot = load_robot()
     args.out.mkdir(parents=True, exist_ok=True)
-    from alpha5_planner.thesis_plots import plot_arm_run
+    from alpha5_planner.thesis.plots import plot_arm_run
 
     paths = {"path 1 (free, figure 5.41)": (Scene(), "free"), "path 2 (moved obstacle, figure 5.46)": (thesis_scene(OBSTACLE_MOVED), "moved")}
     if args.quick:

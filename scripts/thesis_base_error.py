@@ -97,7 +97,7 @@ def twin(robot, label):
 
 
 def basin(robot, label, result, limits, out: Path):
-    from alpha5_planner.thesis_plots import plot_basin
+    from alpha5_planner.thesis.plots import plot_basin
 
     qs, qg = D(PATHS[label][0]), D(PATHS[label][1])
     field = thesis_field(robot, None, qg)

@@ -236,7 +236,7 @@ def main(argv=None) -> int:
         if not args.no_figures and case.seed == 0 and "walk 4" not in case.name:
             from alpha5_planner.plots import plot_plan
 
-            from alpha5_planner.thesis_plots import plot_descent, plot_front_view
+            from alpha5_planner.thesis.plots import plot_descent, plot_front_view
 
             slug = slug_of(case)
             what = f"test {case.test}, {case.name}: {case.method}" + (f", limits {row['limits']}" if row["limits"] != "-" else "")

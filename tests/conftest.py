@@ -18,7 +18,7 @@ def scan(request, monkeypatch):
     """The certified advancement's bookkeeping: numba's ``collision._scan``, or its numpy twin
     ``_scan_py`` put in its place (what runs without numba, and what mutation testing can mutate:
     the compiled one is built from the source once). A test taking this fixture runs twice."""
-    import alpha5_planner.collision as collision
+    import alpha5_planner.collision.model as collision
 
     if request.param == "numpy":
         monkeypatch.setattr(collision, "_scan", collision._scan_py)

@@ -109,7 +109,7 @@ def test_the_viewer_imports_only_what_its_row_names():
     """Its row of docs/architecture.md: the model, the scene, collision, trajectories, the jaws'
     shapes of ``pick``, the plan file's reader in ``planning``, and of the bridge only
     ``bridge.recording`` (the recording format's reader)."""
-    rooms = {"params", "robot", "kinematics", "scene", "collision", "trajectory", "exceptions", "pick", "planning"}
+    rooms = {"params", "robot", "kinematics", "scene", "collision", "trajectory", "exceptions", "task", "planning"}
     bad = [e for e in _edges(src={"viewer"}) if _room(e[3]) not in rooms and e[3] != "alpha5_planner.bridge.recording"]
     assert not bad, "the viewer imports beyond its row:\n" + _fmt(bad)
 

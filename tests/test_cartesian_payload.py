@@ -7,10 +7,10 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from alpha5_planner.cartesian import LineStatus, _line_distance, approach_line, cartesian_path
+from alpha5_planner.task.cartesian import LineStatus, _line_distance, approach_line, cartesian_path
 from alpha5_planner.collision import CollisionModel, densify
 from alpha5_planner.kinematics import Kinematics
-from alpha5_planner.payload import Payload, PayloadCollisionModel, fish_capsule
+from alpha5_planner.collision.payload import Payload, PayloadCollisionModel, fish_capsule
 from alpha5_planner.scene import Obstacle, Scene
 
 Q = np.radians([120.0, 60.0, 80.0, 40.0])

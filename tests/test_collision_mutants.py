@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import alpha5_planner.collision as collision
+import alpha5_planner.collision.model as collision
 from alpha5_planner.collision import REACH_BOUND, SUBSEGMENT, CollisionModel, densify
 from alpha5_planner.exceptions import ConfigurationError
 from alpha5_planner.kinematics import Kinematics
@@ -443,7 +443,7 @@ def test_the_twins_settle_and_walk_the_exact_cases_alike():
     - a floor step past the segment's end stops at 1.0 and computes every pair due by then;
     - a computed pair exactly at its margin ends the walk (n = -1)."""
     from alpha5_planner.collision import _scan, _scan_py
-    from alpha5_planner.motion_bounds import GRAZE_COLUMNS
+    from alpha5_planner.collision.motion_bounds import GRAZE_COLUMNS
 
     path = np.array([[0.0], [1.0], [3.0]])
     dqs = np.diff(path, axis=0)

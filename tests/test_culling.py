@@ -150,7 +150,7 @@ def test_scan_compiled_matches_numpy(rng):
     across segments, also over segments that do not move (skipped) and pairs that do not move
     (rate 0), and the same verdict when a computed pair is within its margin."""
     from alpha5_planner.collision import _scan, _scan_py
-    from alpha5_planner.motion_bounds import GRAZE_COLUMNS
+    from alpha5_planner.collision.motion_bounds import GRAZE_COLUMNS
 
     for trial in range(40):
         S, P = int(rng.integers(1, 8)), int(rng.integers(1, 30))
@@ -283,7 +283,7 @@ def test_final_check_leaves_out_only_pairs_that_stay_beyond_its_bound(robot, rng
 def test_final_check_keeps_every_pair_that_could_break_a_margin_above_its_bound(robot, rng, monkeypatch):
     """A margin larger than the final check's reach bound widens the bound past the margin: no pair
     that could come within the margin is left out (its own bound is 1 cm)."""
-    from alpha5_planner import planning
+    from alpha5_planner.planning import core as planning
 
     asked = []
     real = planning._near_pairs

@@ -26,7 +26,7 @@ from alpha5_planner.collision import REACH_BOUND, CollisionModel
 from alpha5_planner.exceptions import ExecutionError
 from alpha5_planner.execution import REL_TOL, ExecutionCheck, build_schedule, check_execution, checker
 from alpha5_planner.kinematics import Kinematics
-from alpha5_planner.payload import Payload, PayloadCollisionModel, fish_capsule
+from alpha5_planner.collision.payload import Payload, PayloadCollisionModel, fish_capsule
 from alpha5_planner.scene import Obstacle, Scene
 from alpha5_planner.trajectory import Trajectory
 
@@ -477,7 +477,7 @@ def _fish_on_shelf_depth(robot, payload, shelf, q) -> float:
     a capsule lying over the middle of the top face (its segment's lowest end, less its radius,
     against the face's height); the fish's pose from Pinocchio's joint placement, not the model's
     collision objects."""
-    from alpha5_planner.payload import JAW_BODY_FRAME
+    from alpha5_planner.collision.payload import JAW_BODY_FRAME
 
     data = robot.model.createData()
     pin.forwardKinematics(robot.model, data, np.asarray(q, float))

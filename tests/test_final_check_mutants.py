@@ -1,5 +1,5 @@
 """plan()'s own final check of a planner's path (issue 16, key ``final_check``): ``_final_check``,
-``_near_pairs``, ``_reach_split``, ``_shape_reach`` in ``alpha5_planner/planning.py``.
+``_near_pairs``, ``_reach_split``, ``_shape_reach`` in ``alpha5_planner/planning/core.py``.
 
 The references are written out here: the verdict, the first failing sample, the samples checked
 and the smallest distance of a fresh unculled :class:`CollisionModel` sampled with
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from alpha5_planner import planning
+from alpha5_planner.planning import core as planning
 from alpha5_planner.collision import CollisionModel, densify
 from alpha5_planner.kinematics import Kinematics
 from alpha5_planner.planning import REACH_KEEP, _final_check, _near_pairs, _reach_split, _shape_reach

@@ -9,7 +9,7 @@ import pytest
 from alpha5_planner import params as P
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import ConfigurationError
-from alpha5_planner.goals import GoalStatus, PositionGoal, axis_ik, grip_point, resolve_goal
+from alpha5_planner.task.goals import GoalStatus, PositionGoal, axis_ik, grip_point, resolve_goal
 from alpha5_planner.kinematics import Kinematics
 from alpha5_planner.planning import Status, plan
 from alpha5_planner.scene import Obstacle, Scene

@@ -1,4 +1,4 @@
-"""The lever bounds of conservative advancement (alpha5_planner.motion_bounds), against the arm itself.
+"""The lever bounds of conservative advancement (alpha5_planner.collision.motion_bounds), against the arm itself.
 
 Every bound is compared with what the real Pinocchio model and Coal distances do: the exact axis
 distances with forward kinematics written out here, the segment bounds with the largest axis
@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 
 from alpha5_planner.collision import CollisionModel
-from alpha5_planner.motion_bounds import LeverModel, _axis_profile_py, _pair_rates_py
+from alpha5_planner.collision.motion_bounds import LeverModel, _axis_profile_py, _pair_rates_py
 from alpha5_planner.robot import load_robot
 from alpha5_planner.benchmark.queries import load_scene
 from alpha5_planner.scene import Obstacle, Scene
@@ -288,7 +288,7 @@ def test_cylinders_and_shapes_of_unknown_extent_get_sound_levers(robot, rng):
     bound is its end discs' centres plus its radius (never below the farthest rim point measured
     here), and a shape of unknown extent (a convex mesh) gets the whole arm's reach for every joint
     up to its own, in the constant and in the profile."""
-    from alpha5_planner.motion_bounds import FALLBACK_LEVER
+    from alpha5_planner.collision.motion_bounds import FALLBACK_LEVER
 
     gm = robot.collision_model.copy()
     wrist = robot.model.getJointId("wrist")
@@ -330,7 +330,7 @@ def test_a_chain_with_other_joint_axes_falls_back_to_the_origin_bounds(rng):
     """The exact axis distances assume every joint turns about its z axis (the Alpha 5's). A chain
     with an x-axis joint is refused that shortcut: its profile is the constant bound, which still
     holds (the farthest capsule point from each joint's real axis, sampled, never exceeds it)."""
-    from alpha5_planner.motion_bounds import LeverModel
+    from alpha5_planner.collision.motion_bounds import LeverModel
 
     model = pin.Model()
     j1 = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "a")
@@ -360,7 +360,7 @@ def test_a_chain_with_other_joint_axes_falls_back_to_the_origin_bounds(rng):
 def _grazing_model(robot):
     """The arm (with its self pairs) in the clutter scene plus the tank's floor and walls and a
     capsule: every kind of the grazing table (sphere, box, cylinder, capsule, half-space, self)."""
-    from alpha5_planner.motion_bounds import GRAZE_CAPSULE, GRAZE_HALFSPACE, GRAZE_SELF
+    from alpha5_planner.collision.motion_bounds import GRAZE_CAPSULE, GRAZE_HALFSPACE, GRAZE_SELF
 
     obs = list(load_scene("clutter")) + list(load_scene("tank_corner"))
     obs.append(Obstacle.capsule("bar", [0.15, -0.25, 0.1], 0.02, 0.3, rpy=[0.3, 1.2, 0.0]))
@@ -386,7 +386,7 @@ def test_the_grazing_bound_never_promises_more_than_coal_measures(robot):
     at every one of 60 samples; its slack at the piece's end is at least the bound's ``end``; the
     plane's slack ``g`` is no more than Coal's; and the same holds for the kept plane reused from
     a later configuration (``refresh``), with no new normal."""
-    from alpha5_planner.motion_bounds import _graze_py
+    from alpha5_planner.collision.motion_bounds import _graze_py
 
     cm, rows = _grazing_model(robot)
     lm = cm.lever_model()
@@ -434,7 +434,7 @@ def test_the_grazing_bound_reaches_far_where_the_first_order_bound_does_not(robo
     plane is the floor itself (the height does not change), certifies ``sqrt(slack / a)``, over five
     times further here, and the whole swing is certified from the start's distances alone (with the
     compiled bookkeeping and with its numpy twin, ``scan``)."""
-    from alpha5_planner.motion_bounds import _graze_py
+    from alpha5_planner.collision.motion_bounds import _graze_py
 
     def nearest_moving(cm, q):
         objs = cm.geom_model.geometryObjects
@@ -474,7 +474,7 @@ def test_the_grazing_bound_reaches_far_where_the_first_order_bound_does_not(robo
 
 
 def test_the_compiled_grazing_bound_is_its_python_twin(robot):
-    from alpha5_planner.motion_bounds import _graze, _graze_py
+    from alpha5_planner.collision.motion_bounds import _graze, _graze_py
 
     assert hasattr(_graze, "py_func")
     cm, rows = _grazing_model(robot)
@@ -541,7 +541,7 @@ def test_lever_models_are_shared_only_between_the_same_shapes(robot):
     """Collision models of the same arm and obstacles share one lever model (building it costs
     more than the rest of a short query); another obstacle, or the arm carrying a payload, gets its
     own, with its own bounds."""
-    from alpha5_planner.payload import Payload, PayloadCollisionModel, fish_capsule
+    from alpha5_planner.collision.payload import Payload, PayloadCollisionModel, fish_capsule
 
     a = CollisionModel(robot, load_scene("clutter")).lever_model()
     b = CollisionModel(robot, load_scene("clutter")).lever_model()
@@ -559,7 +559,7 @@ def test_scenes_with_as_many_obstacles_share_a_lever_model_with_the_bounds_of_th
     """Obstacles are fixed in the world: no lever bound reads their shape or pose, so a scene of
     other obstacles, as many, shares the lever model, and its pairs' rate bounds are the ones of a
     lever model built for it alone."""
-    from alpha5_planner.motion_bounds import LeverModel
+    from alpha5_planner.collision.motion_bounds import LeverModel
 
     def scene(seed):
         r = np.random.default_rng(seed)
@@ -581,7 +581,7 @@ def test_scenes_with_as_many_obstacles_share_a_lever_model_with_the_bounds_of_th
 def test_a_self_pair_whose_lower_shape_has_no_extreme_points_gets_no_grazing_bound(robot):
     """The lower shape's support is the largest height of its extreme points: with none (an empty
     range in the row), the bound gives nothing rather than an infinite clearance."""
-    from alpha5_planner.motion_bounds import GRAZE_SELF, _graze_py
+    from alpha5_planner.collision.motion_bounds import GRAZE_SELF, _graze_py
 
     cm = CollisionModel(robot)
     lm = cm.lever_model()

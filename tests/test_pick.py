@@ -17,9 +17,9 @@ from alpha5_planner import params as P
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import ConfigurationError, SceneError
 from alpha5_planner.kinematics import Kinematics
-from alpha5_planner.pick import TASK_CSV_COLUMNS, Fish, PickStatus, TaskTrajectory, check_task, pick, robot_with_jaws
-from alpha5_planner.pick_batch import random_floor_fish, run_batch
-from alpha5_planner.reach import REACHABLE, grasp_reachable, reach_map, shifted_scene
+from alpha5_planner.task.pick import TASK_CSV_COLUMNS, Fish, PickStatus, TaskTrajectory, check_task, pick, robot_with_jaws
+from alpha5_planner.task.pick_batch import random_floor_fish, run_batch
+from alpha5_planner.task.reach import REACHABLE, grasp_reachable, reach_map, shifted_scene
 from alpha5_planner.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -193,7 +193,7 @@ def test_reach_map_finds_the_tank_ring(robot, tmp_path):
     assert 0.33 <= lo and hi <= 0.38  # the ring the issue describes: 1.5 cm above the floor
     p = m.points()[m.cls == REACHABLE]
     cm = CollisionModel(robot, tank)
-    from alpha5_planner.goals import PositionGoal, resolve_goal
+    from alpha5_planner.task.goals import PositionGoal, resolve_goal
 
     for x in p[:5]:  # every reachable cell really has a collision-free jaw-tip configuration
         assert resolve_goal(robot, PositionGoal(x, tolerance=0.001), cm).success
@@ -236,7 +236,7 @@ def test_the_viewer_carries_the_fish(picked, pipes, robot):
 
 
 def test_the_viewer_draws_a_point_cloud(robot):
-    from alpha5_planner.pointcloud import pointcloud_obstacle
+    from alpha5_planner.collision.pointcloud import pointcloud_obstacle
     from alpha5_planner.viewer import Viewer
 
     pts = np.random.default_rng(0).uniform([0.1, 0.1, 0.0], [0.2, 0.2, 0.1], (500, 3))
@@ -276,7 +276,7 @@ def test_the_viewer_moves_the_finger_with_the_jaw_column(picked, pipes, robot):
 
 def test_each_planned_move_ends_exactly_at_its_goal_or_says_why(robot):
     # the one helper behind the moves to the pre-grasp, to the drop and back to the start
-    from alpha5_planner.pick import REST_Q, _plan_to
+    from alpha5_planner.task.pick import REST_Q, _plan_to
     from alpha5_planner.planning import Status
     from alpha5_planner.scene import Obstacle
 

@@ -16,9 +16,9 @@ import pytest
 from alpha5_planner.bridge.emulator import Emulator
 from alpha5_planner.exceptions import ExecutionError
 from alpha5_planner.execution import build_schedule, check_execution, checker
-from alpha5_planner.payload import Payload, fish_capsule
-from alpha5_planner.pick import RESTING_CONTACT, _scene_without, pick, robot_with_jaws
-from alpha5_planner.pick_replay import _arm_trajectory, check_task_setpoints, replay_task
+from alpha5_planner.collision.payload import Payload, fish_capsule
+from alpha5_planner.task.pick import RESTING_CONTACT, _scene_without, pick, robot_with_jaws
+from alpha5_planner.task.pick_replay import _arm_trajectory, check_task_setpoints, replay_task
 from alpha5_planner.scene import Obstacle, Scene
 from alpha5_planner.trajectory import time_parameterize
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from alpha5_planner import params as P
-from alpha5_planner.pick import pick
-from alpha5_planner.pick_replay import TaskRecording, replay_task
+from alpha5_planner.task.pick import pick
+from alpha5_planner.task.pick_replay import TaskRecording, replay_task
 from alpha5_planner.scene import Scene
 
 #: max |measured - commanded| of a joint during the arm phases [rad] (the emulator with 0.1 s lead)
@@ -50,7 +50,7 @@ def test_the_task_on_the_emulator(robot, tmp_path):
 
 
 def test_an_arm_away_from_the_start_is_refused_before_anything_moves(robot, tmp_path):
-    from alpha5_planner.pick_replay import TaskRecording
+    from alpha5_planner.task.pick_replay import TaskRecording
 
     scene = Scene.from_toml("examples/pick_pipes.toml")
     res = pick(robot, scene, scene.fish[0], scene.drop)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from alpha5_planner import planning
+from alpha5_planner.planning import core as planning
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import ConfigurationError, PlanningError
 from alpha5_planner.planning import PlanResult, Status, plan

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from alpha5_planner.exceptions import ObstacleNotFoundError, SceneError
-from alpha5_planner.pick import Fish
+from alpha5_planner.task.pick import Fish
 from alpha5_planner.scene import MAX_MESH_BYTES, OBSTACLE_TYPES, Obstacle, Scene, _finite, _mesh_scale, _positive, _vec
 
 from test_scene import CUBE_STL  # the unit cube, corner at the origin, as an ASCII STL
@@ -568,7 +568,7 @@ def test_every_type_is_covered_here():
 
 def test_a_point_cloud_table_goes_to_the_cloud_reader_with_its_name_folder_and_pose(tmp_path, cloud):
     """The octree itself is pointcloud.py's (test_pointcloud.py); here: what the table hands it."""
-    from alpha5_planner.pointcloud import remove_arm_points
+    from alpha5_planner.collision.pointcloud import remove_arm_points
     from alpha5_planner.robot import load_robot
 
     table = {"name": "c", "type": "pointcloud", "file": "cloud.npy"}

@@ -22,7 +22,7 @@ from alpha5_planner.planning import Status, plan
 from alpha5_planner.scene import thesis_scene
 from alpha5_planner.search.linesearch import wolfe_line_search
 from alpha5_planner.search.published import correct_conditions, printed_conditions, published_line_search
-from alpha5_planner.thesis_drive import joint_reference_test, stop_and_go, threshold_drive
+from alpha5_planner.thesis.drive import joint_reference_test, stop_and_go, threshold_drive
 
 ROOT = Path(__file__).resolve().parents[1]
 D = np.radians
@@ -215,7 +215,7 @@ def test_threshold_drive_stops_and_goes_on_the_motor_model_where_streaming_does_
     from alpha5_planner.execution import checker
     from alpha5_planner.planning import timed_trajectory
     from alpha5_planner.scene import Scene
-    from alpha5_planner.thesis_drive import JointProbe
+    from alpha5_planner.thesis.drive import JointProbe
 
     q0, move = D([5, 90, 125, 0]), D([0, 20, -10, 0])
     path = q0 + np.outer(np.linspace(0, 1, 41), move)  # the thesis's spacing: 0.01 rad a step

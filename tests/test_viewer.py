@@ -72,7 +72,7 @@ endsolid tet
 
 @pytest.fixture
 def every_kind_scene(tmp_path):
-    from alpha5_planner.pointcloud import pointcloud_obstacle
+    from alpha5_planner.collision.pointcloud import pointcloud_obstacle
 
     (tmp_path / "tet.stl").write_text(STL)
     scene = Scene(
@@ -397,7 +397,7 @@ def test_every_recording_is_read_by_the_bridges_one_reader(robot, tmp_path):
     # run's (its '# status' trailer and a last line cut short skipped), a task replay's (by name)
     from alpha5_planner.bridge.recording import CsvRecorder, load_recording
     from alpha5_planner.exceptions import BridgeError
-    from alpha5_planner.pick_replay import TaskRecorder
+    from alpha5_planner.task.pick_replay import TaskRecorder
     from alpha5_planner.viewer import read_recording
 
     t = np.linspace(0.0, 1.0, 11)

@@ -33,8 +33,8 @@ def three_obstacle_scene() -> Scene:
 
 
 def _trajectory_configurations(robot: Robot, scene: Scene, rng, queries: int) -> list[np.ndarray]:
-    from ..collision import CollisionModel
-    from ..planning import plan
+    from ..collision.model import CollisionModel
+    from ..planning.core import plan
 
     cm = CollisionModel(robot, scene)
     runs = []

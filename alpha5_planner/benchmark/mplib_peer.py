@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import PlanningError
-from ..planning import PlanResult, Problem, Status, resolve_options
+from ..planning.core import PlanResult, Problem, Status, resolve_options
 from ..planners.roboplan_rrt import obstacle_specs
 
 MPLIB_VERSION = "0.2.1"

@@ -46,7 +46,7 @@ REFERENCE = "ompl-rrtconnect"
 
 def available_methods(methods: Sequence[str]) -> tuple[list[str], dict[str, str]]:
     """(methods that can run here, {method: why not} for the others)."""
-    from ..planning import PLANNERS, get_planner
+    from ..planning.core import PLANNERS, get_planner
 
     ok, skipped = [], {}
     for m in methods:

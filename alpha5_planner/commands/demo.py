@@ -21,7 +21,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..planning import plan, timed_trajectory
+    from ..planning.core import plan, timed_trajectory
     from ..plots import plot_plan, plot_traces
     from ..robot import load_robot
     from ..scene import thesis_scene

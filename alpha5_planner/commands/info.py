@@ -16,7 +16,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from .. import params as P
-    from ..collision import CollisionModel
+    from ..collision.model import CollisionModel
     from ..kinematics import Kinematics
     from ..robot import load_robot
     from ..scene import Scene, thesis_scene
@@ -29,8 +29,8 @@ def run(args) -> int:
             f"  {name:9s} device 0x{P.DEVICE_IDS[i]:02X}  limits [{np.degrees(robot.q_min[i]):5.0f}, "
             f"{np.degrees(robot.q_max[i]):5.0f}] deg  rated {np.degrees(robot.v_max[i]):4.0f} deg/s"
         )
-    from ..collision import path_clearance
-    from ..planning import check_q_hint
+    from ..collision.model import path_clearance
+    from ..planning.core import check_q_hint
 
     q = q_from_args(args.q, args.deg, "--q") if args.q is not None else np.radians([5.0, 90.0, 125.0, 0.0])
     scene = Scene.from_toml(args.scene) if args.scene else thesis_scene()

@@ -62,7 +62,7 @@ def _fail(msg: str) -> int:
 
 def run(args) -> int:
     from ..exceptions import Alpha5Error
-    from ..pick import Fish, PickOptions, pick
+    from ..task.pick import Fish, PickOptions, pick
     from ..robot import load_robot
     from ..scene import Scene
 
@@ -132,7 +132,7 @@ def run(args) -> int:
     if not result.success:
         return 3
     if args.emulator or args.port:
-        from ..pick_replay import replay_task
+        from ..task.pick_replay import replay_task
 
         return replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
                            deg=args.deg, scene=scene)

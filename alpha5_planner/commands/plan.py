@@ -42,7 +42,7 @@ def _options(args) -> dict | None:
 
 
 def run(args) -> int:
-    from ..planning import plan, timed_trajectory
+    from ..planning.core import plan, timed_trajectory
     from ..robot import load_robot
     from ..scene import Scene
 

@@ -26,7 +26,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..reach import fmt_offset, grasp_reachable, nearest_base_offset, plot_reach_map, reach_map
+    from ..task.reach import fmt_offset, grasp_reachable, nearest_base_offset, plot_reach_map, reach_map
     from ..robot import load_robot
     from ..scene import Scene
 

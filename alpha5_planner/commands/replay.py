@@ -103,7 +103,7 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
 
     from ..exceptions import ExecutionError, TrajectoryError
     from ..execution import check_csv_curve, check_plan_scene
-    from ..planning import timed_trajectory
+    from ..planning.core import timed_trajectory
     from ..robot import load_robot
     from ..trajectory import Trajectory, time_parameterize
 
@@ -117,7 +117,7 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
                                  "or --no-scene-check to check it against the arm itself only")
         check_csv_curve(traj)
         return traj
-    from ..planning import check_plan_file
+    from ..planning.core import check_plan_file
     check_plan_file(path)  # UTF-8 JSON, an (N, 4) finite path, and "success": true (a missing or "false" one is refused)
     try:
         doc = json.loads(path.read_text())

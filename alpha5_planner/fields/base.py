@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from . import _kernels
 
 

@@ -14,7 +14,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from ..kinematics import Kinematics
 from ..robot import Robot
 from ..scene import Scene

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from . import _kernels
 from .base import FieldState, FieldTerm
 

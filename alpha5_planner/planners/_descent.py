@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..planning import PlanResult, Status
+from ..planning.core import PlanResult, Status
 from ..search.descent import DescentOutcome
 
 STATUS = {

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..exceptions import PlanningError
-from ..planning import PlanResult, Problem, Status, resolve_options
+from ..planning.core import PlanResult, Problem, Status, resolve_options
 from ..fields.potential import pf_field
 from .pf import PFOptions, run_pf
 

@@ -57,9 +57,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..collision import REACH_BOUND, CollisionModel
+from ..collision.model import REACH_BOUND, CollisionModel
 from ..exceptions import PlanningError
-from ..planning import PlanResult, Problem, Status, resolve_options
+from ..planning.core import PlanResult, Problem, Status, resolve_options
 
 #: Smallest arm-point motion between motion checks we accept when the margin must be lowered [m].
 MIN_RESOLUTION = 0.001

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fields.potential import pf_field
-from ..planning import PlanResult, Problem, resolve_options
+from ..planning.core import PlanResult, Problem, resolve_options
 from ..search.descent import DescentSettings, descend
 from ._descent import descent_result
 

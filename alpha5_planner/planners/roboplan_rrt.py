@@ -28,7 +28,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..exceptions import PlanningError
-from ..planning import PlanResult, Problem, Status, resolve_options
+from ..planning.core import PlanResult, Problem, Status, resolve_options
 
 JOINTS = ("base", "shoulder", "elbow", "wrist")
 _HALF_SPACE_BOX = 20.0  # [m] edge of the box standing in for a half-space

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from ..collision import REACH_BOUND, CollisionModel
+from ..collision.model import REACH_BOUND, CollisionModel
 from ..exceptions import PlanningError
 
 DEFAULT_MARGIN = 0.0025  # [m]

@@ -28,10 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from ..fields.potential import thesis_field
 from ..params import LINK_RADIUS
-from ..planning import PlanResult, Problem, resolve_options
+from ..planning.core import PlanResult, Problem, resolve_options
 from ..search.descent import DescentSettings, descend
 from ._descent import descent_result
 

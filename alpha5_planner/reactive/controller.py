@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from .. import params as P
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from ..exceptions import Alpha5Error
 from ..kinematics import Kinematics
 from ..robot import Robot
@@ -291,7 +291,7 @@ class ReactiveController(EscapeCheck):
     # -- replanning ------------------------------------------------------------------------------
     def _plan(self, q: np.ndarray, frozen: Scene):
         from ..planners.auto import AutoOptions
-        from ..planning import plan
+        from ..planning.core import plan
 
         o = self.options
         q = self.robot.clip(q)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import params as P
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from ..kinematics import Kinematics
 from ..robot import Robot
 from ..scene import Obstacle, Scene
@@ -286,7 +286,7 @@ def recording_clearance(robot: Robot, scene: Scene, t, q, obstacle_log: tuple | 
     was at that instant: by the scene's straight-line motion, or from ``obstacle_log``
     (``(t, {name: (N, 3)})``, as :func:`load_obstacle_log` returns) for obstacles moved otherwise.
     """
-    from ..collision import REACH_BOUND
+    from ..collision.model import REACH_BOUND
 
     scene = scene.copy()
     cm = CollisionModel(robot, scene)

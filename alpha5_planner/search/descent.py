@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from ..fields.potential import PotentialField
 from .linesearch import wolfe_line_search
 from .minima import ProgressMonitor, RiseCounter

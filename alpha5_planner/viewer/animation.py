@@ -103,7 +103,7 @@ def load_plan_path(plan_file) -> np.ndarray:
     files; a plan that did not succeed is shown too); ViewerError with its message if it is not one.
     """
     from ..exceptions import TrajectoryError
-    from ..planning import check_plan_file
+    from ..planning.core import check_plan_file
 
     try:
         doc = check_plan_file(plan_file, require_success=False)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..collision import CollisionModel
+from ..collision.model import CollisionModel
 from ..kinematics import Kinematics
 from ..robot import Robot, load_robot
 from ..scene import Scene

@@ -10,7 +10,7 @@ from typing import Iterable, Mapping
 import coal
 import numpy as np
 
-from ..collision import CollisionModel, Distances
+from ..collision.model import CollisionModel, Distances
 from ..kinematics import Kinematics
 from .tree import (
     COLORS,

@@ -25,7 +25,7 @@ from .tree import ARM, OBSTACLES, _safe
 
 def fish_poses(result, times) -> np.ndarray:
     """(F, 4, 4) world poses of the fish at task times ``times`` [s] (see the module docstring)."""
-    from ..pick import robot_with_jaws
+    from ..task.pick import robot_with_jaws
 
     traj = result.trajectory
     names = traj.phase_names

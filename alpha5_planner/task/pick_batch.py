@@ -23,11 +23,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import params as P
+from .. import params as P
 from .pick import Fish, PickResult, check_task, pick
 from .reach import OUT_OF_REACH, REACHABLE, grasp_reachable, reach_map
-from .robot import Robot
-from .scene import Scene
+from ..robot import Robot
+from ..scene import Scene
 
 GRASP_BOUND = 0.005  # [m] grip point from the grasp point at the grasp
 
@@ -36,7 +36,7 @@ def floor_height(scene: Scene) -> float:
     """Height of the scene's floor (its highest upward half-space) [m]."""
     floors = [float(o.spec["offset"]) for o in scene if o.kind == "halfspace" and o.spec["normal"][2] > 0.99]
     if not floors:
-        from .exceptions import SceneError
+        from ..exceptions import SceneError
 
         raise SceneError(f"scene {scene.name!r} has no floor (a half-space with normal [0, 0, 1])")
     return max(floors)

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import params as P
-from .bridge.protocol import PacketID, position_packet
-from .exceptions import BridgeError, FeedbackLostError
+from .. import params as P
+from ..bridge.protocol import PacketID, position_packet
+from ..exceptions import BridgeError, FeedbackLostError
 
 
 @dataclass(frozen=True)

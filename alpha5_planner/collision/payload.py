@@ -17,10 +17,10 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .collision import CollisionModel, Pair
-from .kinematics import Kinematics
-from .robot import Robot
-from .scene import Scene
+from .model import CollisionModel, Pair
+from ..kinematics import Kinematics
+from ..robot import Robot
+from ..scene import Scene
 
 #: The body that holds the payload.
 JAW_BODY_FRAME = "jaw_tip"

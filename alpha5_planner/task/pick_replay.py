@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import params as P
+from .. import params as P
 
 REPLAY_COLUMNS = ("t", "phase", *(f"cmd_{n}" for n in (*P.JOINT_NAMES, "jaws")), *(f"meas_{n}" for n in (*P.JOINT_NAMES, "jaws")))
 
@@ -91,7 +91,7 @@ class TaskRecording:
     def read(cls, path) -> "TaskRecording":
         rows = list(csv.reader(open(path, newline="")))
         if not rows or tuple(rows[0]) != REPLAY_COLUMNS:
-            from .exceptions import BridgeError
+            from ..exceptions import BridgeError
 
             raise BridgeError(f"{path} is not a task recording (header {','.join(REPLAY_COLUMNS)})")
         body = [r for r in rows[1:] if r]
@@ -102,7 +102,7 @@ class TaskRecording:
 
 
 def _arm_trajectory(task, k):
-    from .trajectory import Trajectory
+    from ..trajectory import Trajectory
 
     idx = np.flatnonzero(task.phase == k)
     if k > 0 and len(idx):
@@ -116,10 +116,10 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                 scene=None) -> int:
     """Stream a successful :class:`~alpha5_planner.pick.PickResult`; returns an exit status
     (0 done and settled, 1 a fault, 2 refused before anything was sent, 130 interrupted)."""
-    from .bridge.safety import SafetyGuard, refuse_unsafe
-    from .bridge.streamer import StreamConfig, move_jaws, stream
-    from .bridge.transport import Transport
-    from .exceptions import Alpha5Error, BridgeError, ExecutionError, TrajectoryError
+    from ..bridge.safety import SafetyGuard, refuse_unsafe
+    from ..bridge.streamer import StreamConfig, move_jaws, stream
+    from ..bridge.transport import Transport
+    from ..exceptions import Alpha5Error, BridgeError, ExecutionError, TrajectoryError
 
     task = result.trajectory
     phases = result.phases
@@ -141,7 +141,7 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
     guard = None
     try:
         if emulator:
-            from .bridge.emulator import Emulator
+            from ..bridge.emulator import Emulator
 
             emu = Emulator(initial_q=task.q[0, :4] if emulator_q is None else emulator_q)
             if jaws_at_start is not None:  # an emulator whose jaws start elsewhere (tests)
@@ -154,7 +154,7 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
         with Transport(url) as transport:
             try:
                 guard = SafetyGuard(transport)
-                from .bridge.arm import read_positions
+                from ..bridge.arm import read_positions
 
                 q_now = read_positions(transport)  # before anything moves: the arm must be at the start
                 off = np.abs(q_now - task.q[0, :4])
@@ -226,16 +226,16 @@ def phase_checker(phase, result, scene):
     :class:`~alpha5_planner.payload.Payload` in the jaws, against the scene and the arm) from the
     close to the release, allowed to start on what it rests on only while the retreat lifts it
     off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
-    from .execution import checker
+    from ..execution import checker
     from .pick import RESTING_CONTACT, _scene_with, _scene_without, robot_with_jaws
-    from .scene import Scene
+    from ..scene import Scene
 
     base = _scene_without(scene if scene is not None else Scene(), result.fish.name)
     robot = robot_with_jaws(float(phase.path[0, 4]))
     if phase.carrying:
         payload = result.extras.get("payload")
         if payload is None:
-            from .exceptions import ExecutionError
+            from ..exceptions import ExecutionError
 
             raise ExecutionError(f"phase {phase.name!r} carries the fish, but the task has no payload to check it with")
         lifting = phase.kind == "line"
@@ -250,8 +250,8 @@ def check_task_setpoints(result, scene, *, rate_hz: float = 50.0, lead: float = 
     phase's start, where the previous phase settled), checked with :func:`phase_checker`; returns
     ``[(phase name, ExecutionCheck), ...]`` or raises ExecutionError naming the phase. Run before
     the first byte of the task, so a task is refused whole rather than stopped half way."""
-    from .exceptions import ExecutionError
-    from .execution import build_schedule
+    from ..exceptions import ExecutionError
+    from ..execution import build_schedule
 
     out = []
     for k, p in enumerate(result.phases):
@@ -266,7 +266,7 @@ def check_task_setpoints(result, scene, *, rate_hz: float = 50.0, lead: float = 
 
 
 def _hold_jaws(transport) -> None:
-    from .bridge.protocol import velocity_packet
+    from ..bridge.protocol import velocity_packet
 
     try:
         transport.send(velocity_packet(P.JAW_DEVICE_ID, 0.0))
@@ -275,7 +275,7 @@ def _hold_jaws(transport) -> None:
 
 
 def _read_jaws(transport) -> float:
-    from .bridge.protocol import PacketID
+    from ..bridge.protocol import PacketID
 
     (mm,) = transport.request(P.JAW_DEVICE_ID, PacketID.POSITION, timeout=0.1, retries=3)[PacketID.POSITION].floats()
     return mm * P.MM

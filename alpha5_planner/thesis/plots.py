@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .plots import _draw_scene, _mpl, _save, frame_traces
+from ..plots import _draw_scene, _mpl, _save, frame_traces
 
 
 def plot_descent(result, out, title: str = "", first_stuck: int | None = None) -> Path:

@@ -29,11 +29,11 @@ from enum import Enum
 
 import numpy as np
 
-from . import params as P
-from .collision import CollisionModel
-from .exceptions import ConfigurationError
-from .kinematics import Kinematics, axis_ik
-from .robot import Robot
+from .. import params as P
+from ..collision.model import CollisionModel
+from ..exceptions import ConfigurationError
+from ..kinematics import Kinematics, axis_ik
+from ..robot import Robot
 
 #: The frame whose axes define the jaws' directions (see the module docstring).
 JAW_FRAME = "jaw_tip"
@@ -363,7 +363,7 @@ def plan_to_position(robot: Robot, scene, q_start, goal: PositionGoal, *, plan_f
     Returns the first successful plan (its ``extras["goal"]`` holds the :class:`GoalResolution`),
     else the last failure; an unreachable goal gives ``INVALID_GOAL`` with the reason.
     """
-    from .planning import Status, _invalid
+    from ..planning.core import Status, _invalid
 
     collision = kw.get("collision") or CollisionModel(robot, scene)
     q_start = robot.check_q(q_start, name="q_start")

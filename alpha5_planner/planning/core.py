@@ -34,10 +34,10 @@ import numpy as np
 
 import pinocchio as pin
 
-from .collision import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
-from .exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
-from .robot import Robot
-from .scene import Scene
+from ..collision.model import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
+from ..exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
+from ..robot import Robot
+from ..scene import Scene
 
 #: Arm-obstacle pairs that provably stay farther apart than this over the whole joint range are
 #: left out of the planners' collision model (exact culling, ``CollisionModel(cull_beyond=...)``) [m].
@@ -135,7 +135,7 @@ class PlanResult:
         return self._clearance().describe()
 
     def _clearance(self):
-        from .collision import Clearance
+        from ..collision.model import Clearance
 
         return Clearance(self.obstacle_clearance, self.obstacle_pair, self.self_clearance, self.self_pair)
 
@@ -302,7 +302,7 @@ def plan(
     scene = _check_scene(scene)
     _check_seed(seed)
     _check_resolution(check_resolution, "check_resolution")
-    from .goals import PositionGoal, plan_to_position
+    from ..task.goals import PositionGoal, plan_to_position
 
     if isinstance(q_goal, PositionGoal):
         return plan_to_position(robot, scene, q_start, q_goal, plan_fn=plan, method=method, options=options, seed=seed,
@@ -640,7 +640,7 @@ def timed_trajectory(robot: Robot, scene: Scene | None, path, *, rate_hz: float 
         PlanningError: a bad ``resolution`` or ``margin``.
         TrajectoryError: the path is not collision-free, or no timing of it is (never silently).
     """
-    from .trajectory import time_parameterize
+    from ..trajectory import time_parameterize
 
     path = check_joint_path(robot, path, "path")
     scene = _check_scene(scene)

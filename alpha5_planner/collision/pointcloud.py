@@ -27,7 +27,7 @@ from pathlib import Path
 import coal
 import numpy as np
 
-from .exceptions import SceneError
+from ..exceptions import SceneError
 
 DEFAULT_SELF_MARGIN = 0.01  # [m]
 
@@ -172,7 +172,7 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
     pts = read_points(path) * float(spec.get("scale", 1.0))
     removed = 0
     if "q" in spec:
-        from .robot import load_robot
+        from ..robot import load_robot
 
         robot = load_robot()
         try:
@@ -196,13 +196,13 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
 def pointcloud_obstacle(name: str, points, resolution: float, *, robot=None, q=None, margin: float = DEFAULT_SELF_MARGIN):
     """An :class:`~alpha5_planner.scene.Obstacle` from world points [m]; with ``robot`` and ``q``
     the points on the arm (within its shapes plus ``margin``) are removed first."""
-    from .scene import Obstacle
+    from ..scene import Obstacle
 
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     removed = 0
     if q is not None:
         if robot is None:
-            from .robot import load_robot
+            from ..robot import load_robot
 
             robot = load_robot()
         pts, removed = remove_arm_points(robot, q, pts, margin)

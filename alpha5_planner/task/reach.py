@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import params as P
-from .collision import CollisionModel
+from .. import params as P
+from ..collision.model import CollisionModel
 from .goals import axis_ik
-from .robot import Robot
-from .scene import Obstacle, Scene
+from ..robot import Robot
+from ..scene import Obstacle, Scene
 
 #: Classes of a reach map's cells.
 REACHABLE, IN_COLLISION, OUTSIDE_LIMITS, OUT_OF_REACH = 0, 1, 2, 3
@@ -94,7 +94,7 @@ def reach_map(robot: Robot, scene: Scene | None = None, *, plane: str = "xy", at
         wrist_samples: wrist angles tried per branch (the wrist turns the fingers).
     """
     if plane not in ("xy", "xz", "yz"):
-        from .exceptions import ConfigurationError
+        from ..exceptions import ConfigurationError
 
         raise ConfigurationError(f"plane must be xy, xz or yz, got {plane!r}")
     collision = CollisionModel(robot, scene if scene is not None else Scene())

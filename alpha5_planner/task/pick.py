@@ -46,15 +46,15 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 
-from . import params as P
+from .. import params as P
 from .cartesian import approach_line, cartesian_path
-from .collision import CollisionModel, densify
-from .exceptions import ConfigurationError
+from ..collision.model import CollisionModel, densify
+from ..exceptions import ConfigurationError
 from .goals import PositionGoal, grip_point, resolve_goal
-from .kinematics import Kinematics
-from .payload import Payload, PayloadCollisionModel, fish_capsule
-from .robot import Robot, load_robot
-from .scene import Obstacle, Scene, rpy_matrix
+from ..kinematics import Kinematics
+from ..collision.payload import Payload, PayloadCollisionModel, fish_capsule
+from ..robot import Robot, load_robot
+from ..scene import Obstacle, Scene, rpy_matrix
 
 #: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``).
 TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws")
@@ -136,7 +136,7 @@ class Fish:
     @classmethod
     def from_dict(cls, d: dict) -> "Fish":
         """A fish from a scene's ``[[fish]]`` table: position, yaw (rad), length, radius, grasp, name."""
-        from .exceptions import SceneError
+        from ..exceptions import SceneError
 
         if not isinstance(d, dict):
             raise SceneError(f"a [[fish]] entry must be a table, got {d!r}")
@@ -319,7 +319,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         find_base_offset: for an unreachable fish, search the nearest base offset from which it
             would be reachable (:func:`alpha5_planner.reach.nearest_base_offset`).
     """
-    from .planning import resolve_options
+    from ..planning.core import resolve_options
 
     t_begin = time.perf_counter()
     o = resolve_options(PickOptions, options)
@@ -477,7 +477,7 @@ def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed):
     the planner's status and message, or that its path ends short and the last step is blocked
     (``status`` then empty: the planner succeeded).
     """
-    from .planning import plan
+    from ..planning.core import plan
 
     why, status = "", ""
     for method in dict.fromkeys(methods):
@@ -581,7 +581,7 @@ def _jaw_path(q, a: float, b: float) -> np.ndarray:
 
 
 def _jaw_profile(a: float, b: float, rate_hz: float, v: float = P.JAW_V_MAX, acc: float = P.JAW_V_MAX / 0.2):
-    from .trajectory import _trapezoid_profile
+    from ..trajectory import _trapezoid_profile
 
     d = b - a
     if abs(d) < 1e-12:
@@ -601,7 +601,7 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
     exact trapezoids along the straight segments. Jaw phases: the jaws alone, trapezoid at
     the rated jaw speed.
     """
-    from .trajectory import time_parameterize
+    from ..trajectory import time_parameterize
 
     ts, qs, qds, ph = [], [], [], []
     t0 = 0.0

@@ -23,8 +23,8 @@ import numpy as np
 import pinocchio as pin
 
 from .motion_bounds import GRAZE_COLUMNS, LeverModel, _graze_py
-from .robot import Robot
-from .scene import Scene
+from ..robot import Robot
+from ..scene import Scene
 
 
 #: a pair whose kept separating plane still holds at least this fraction of the slack it had when
@@ -670,7 +670,7 @@ class CollisionModel:
         except (TypeError, ValueError):
             raise _bad_q(path, self.model.nq) from None
         if path.ndim != 2 or path.shape[1] != self.model.nq or not np.all(np.isfinite(path)):
-            from .exceptions import ConfigurationError
+            from ..exceptions import ConfigurationError
 
             raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {self.model.nq}) [rad], got shape {path.shape}")
         distances = distances or not np.isfinite(margin)
@@ -727,7 +727,7 @@ def _extent(shape) -> float:
 
 
 def _bad_q(q, nq: int):
-    from .exceptions import ConfigurationError
+    from ..exceptions import ConfigurationError
 
     try:
         shape = np.shape(np.asarray(q, dtype=float))
@@ -841,11 +841,11 @@ def path_clearance(robot: Robot, scene: Scene | None, path, resolution: float = 
     """
     path = np.atleast_2d(np.asarray(path, dtype=float))
     if path.ndim != 2 or path.shape[1] != robot.model.nq or not np.all(np.isfinite(path)):
-        from .exceptions import ConfigurationError
+        from ..exceptions import ConfigurationError
 
         raise ConfigurationError(f"a path must be finite joint vectors of shape (N, {robot.model.nq}), got shape {path.shape}")
     if not (np.isfinite(resolution) and resolution > 0):
-        from .exceptions import ConfigurationError
+        from ..exceptions import ConfigurationError
 
         raise ConfigurationError(f"resolution must be a positive number of metres, got {resolution!r}")
     qs = densify(path, resolution)

@@ -16,10 +16,10 @@ from enum import Enum
 
 import numpy as np
 
-from .collision import CollisionModel, densify
-from .exceptions import ConfigurationError
+from ..collision.model import CollisionModel, densify
+from ..exceptions import ConfigurationError
 from .goals import _PointIK
-from .robot import Robot
+from ..robot import Robot
 
 
 class LineStatus(str, Enum):

@@ -1,0 +1,32 @@
+"""The collision room: the arm's collision model, motion bounds and certified advancement, point clouds
+and the carried payload.
+
+- :mod:`.model`: :class:`CollisionModel` (distances of the arm against itself and a scene), the
+  path checks (``densify``, ``path_clearance``, ``obstacle_clearance``, ``outside_limits``);
+- :mod:`.motion_bounds`: how far a shape can move for a joint step (certified advancement);
+- :mod:`.pointcloud`: point clouds read into octree obstacles;
+- :mod:`.payload`: a collision model that carries a fish in the jaws.
+
+``from alpha5_planner.collision import CollisionModel, densify, ...`` is the public path; every
+name of :mod:`.model` is also reachable here as an attribute (``collision.PLANE_REFRESH``).
+"""
+
+from __future__ import annotations
+
+from . import model
+from .model import (COARSE_FRACTIONS, PLANE_REFRESH, REACH_BOUND, SUBSEGMENT, Clearance, CollisionModel, Distances,
+                    Pair, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance, smallest_distance)
+
+__all__ = ["CollisionModel", "Pair", "Distances", "PathCheck", "Clearance", "densify", "path_clearance",
+           "obstacle_clearance", "smallest_distance", "outside_limits", "REACH_BOUND", "SUBSEGMENT",
+           "COARSE_FRACTIONS", "PLANE_REFRESH", "model"]
+
+
+def __getattr__(name: str):
+    """Any other name of :mod:`.model` (as ``alpha5_planner.collision.X`` gave it before the move)."""
+    if name.startswith("__"):
+        raise AttributeError(name)
+    try:
+        return getattr(model, name)
+    except AttributeError:
+        raise AttributeError(f"module 'alpha5_planner.collision' has no attribute {name!r}") from None
