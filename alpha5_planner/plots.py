@@ -30,7 +30,7 @@ OBSTACLE_COLORS = ("tab:red", "tab:orange", "tab:brown", "tab:pink", "tab:olive"
 HALFSPACE_COLOR = "lightsteelblue"
 
 
-def _mpl():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -119,7 +119,7 @@ def _halfspace_panel(normal, offset, lim):
     return out
 
 
-def _draw_scene(ax, scene: Scene | None, lim) -> list:
+def draw_scene(ax, scene: Scene | None, lim) -> list:
     """Draw every obstacle; returns legend handles (one per obstacle, naming it)."""
     from matplotlib.patches import Patch
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -207,12 +207,12 @@ def _draw_3d(ax, robot: Robot, traces: dict, scene, arms: dict):
         handles.append(_draw_arm(ax, arm, label=label, **kw))
     for label, (trace, color, style) in traces.items():
         handles.append(ax.plot(trace[:, 0], trace[:, 1], trace[:, 2], style, color=color, lw=1.5, label=label)[0])
-    handles += _draw_scene(ax, scene, lim)
+    handles += draw_scene(ax, scene, lim)
     _label_3d(ax, lim)
     return handles
 
 
-def _save(plt, fig, out) -> Path:
+def save_figure(plt, fig, out) -> Path:
     if fig.get_layout_engine() is None:
         fig.tight_layout()
     out = Path(out)
@@ -236,7 +236,7 @@ def clearance_profile(robot: Robot, scene: Scene | None, path, resolution: float
 
 def plot_plan(robot: Robot, result, scene: Scene | None, out: str | Path, title: str = "") -> Path:
     """The thesis's figures of one planned path, the clearances and the 3D view, in one PNG."""
-    plt = _mpl()
+    plt = pyplot()
     path = np.asarray(result.path)
     goal = np.asarray(result.extras.get("q_goal", path[-1]))
     fig = plt.figure(figsize=(20, 6), layout="constrained")
@@ -284,12 +284,12 @@ def plot_plan(robot: Robot, result, scene: Scene | None, out: str | Path, title:
     ax.set_title("3D: traces by forward kinematics")
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(-0.32, 1.0))
     fig.suptitle(title or f"{result.method}: {result.status.value} ({result.iterations} iterations)")
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)
 
 
 def plot_traces(robot: Robot, results: dict, scene: Scene | None, out: str | Path, title: str = "") -> Path:
     """End-effector traces of several planners around the same scene (by FK of the densified paths)."""
-    plt = _mpl()
+    plt = pyplot()
     fig = plt.figure(figsize=(8.5, 7), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     colors = ("tab:blue", "tab:green", "tab:purple", "tab:olive", "tab:cyan")
@@ -300,4 +300,4 @@ def plot_traces(robot: Robot, results: dict, scene: Scene | None, out: str | Pat
                                                   "goal arm": (first.extras.get("q_goal", first.path[-1]), {"color": "0.15"})})
     ax.legend(handles=handles, fontsize=8, loc="upper left")
     ax.set_title(title)
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)

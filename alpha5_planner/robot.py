@@ -24,29 +24,9 @@ import pinocchio as pin
 from . import params as P
 from .exceptions import ConfigurationError, FrameNotFoundError
 
-#: Pairs of arm shapes that are never checked against each other: adjacent bodies, plus pairs
-#: that the joint limits keep apart (see :data:`NEVER_CLOSE_PAIRS`).
-ADJACENT_BODIES = (
-    ("base_link", "turret_link"),
-    ("turret_link", "upper_arm_link"),
-    ("upper_arm_link", "elbow_link"),
-    ("elbow_link", "wrist_link"),
-    ("wrist_link", "jaw_link"),
-)
-#: Shape pairs on non-adjacent bodies that are never checked:
-#: - always touching: the upper arm's short leg and the forearm tube meet at the elbow housing
-#:   (their capsules overlap by 1.4 mm at every configuration);
-#: - never close: their distance never falls below 60 mm anywhere inside the joint limits
-#:   (sampled, and checked again by tests/test_collision.py), so they can neither touch nor enter
-#:   a repulsive field's reach.
-ALWAYS_TOUCHING_PAIRS: tuple[tuple[str, str], ...] = (("upper_arm_short", "forearm"),)
-NEVER_CLOSE_PAIRS: tuple[tuple[str, str], ...] = (
-    ("turret", "elbow_housing"),
-    ("shoulder_housing", "elbow_housing"),
-    ("elbow_housing", "jaw_moving"),
-    ("upper_arm_short", "jaw_fixed"),
-    ("upper_arm_short", "jaw_moving"),
-)
+#: The shape pairs never checked (defined with the shapes, in :mod:`alpha5_planner.urdf`, which also
+#: writes them into the SRDF); public here too.
+from .urdf import ADJACENT_BODIES, ALWAYS_TOUCHING_PAIRS, NEVER_CLOSE_PAIRS  # noqa: E402, F401
 
 
 def urdf_path() -> Path:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import coal
 import numpy as np
@@ -287,13 +287,27 @@ class Obstacle:
         return d
 
 
+#: Readers of the task's tables of a scene file, by top-level key (today ``fish``): ``key -> reader(table)``
+#: giving the object :attr:`Scene.fish` holds for one ``[[fish]]`` table. The scene does not interpret
+#: these tables: the task layer registers its reader when it is imported (``alpha5_planner.task.pick``
+#: registers :meth:`Fish.from_dict <alpha5_planner.task.pick.Fish.from_dict>`), so the scene imports
+#: nothing above it. A table read before its reader is registered is kept as read (a plain dict) and
+#: read on the first access of :attr:`Scene.fish` after the registration.
+TABLE_READERS: dict[str, Callable[[dict], Any]] = {}
+
+
+def register_table(key: str, reader: Callable[[dict], Any]) -> None:
+    """Register the reader of the scene file's ``[[key]]`` tables (the task layer's objects)."""
+    TABLE_READERS[key] = reader
+
+
 class Scene:
     """The obstacles around the arm. Obstacles move with :meth:`move`; nothing is rebuilt."""
 
     def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None):
         self.name = name
-        #: the task (``alpha5 pick``): fish to pick (:class:`alpha5_planner.pick.Fish`) and where to drop them [m]
-        self.fish = tuple(fish)
+        #: the task (``alpha5 pick``): fish to pick (:attr:`fish`) and where to drop them [m]
+        self._fish = tuple(fish)
         self.drop = None if drop is None else np.asarray(drop, dtype=float)
         self._obstacles: dict[str, Obstacle] = {}
         self._poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -370,6 +384,15 @@ class Scene:
             self.version += 1
 
     @property
+    def fish(self) -> tuple:
+        """The fish to pick (:class:`alpha5_planner.task.pick.Fish`), from the scene file's ``[[fish]]``
+        tables (read by the reader the task layer registered, see :data:`TABLE_READERS`) or as given."""
+        reader = TABLE_READERS.get("fish")
+        if reader is not None and any(isinstance(f, dict) for f in self._fish):
+            self._fish = tuple(reader(f) if isinstance(f, dict) else f for f in self._fish)
+        return self._fish
+
+    @property
     def has_moving(self) -> bool:
         return any(o.moving for o in self._obstacles.values())
 
@@ -414,7 +437,8 @@ class Scene:
     def to_dict(self) -> dict:
         d = {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
         if self.fish:
-            d["fish"] = [{k: v for k, v in f.to_json().items() if k != "grasp" or f.grasp is not None} for f in self.fish]
+            d["fish"] = [dict(f) if isinstance(f, dict) else {k: v for k, v in f.to_json().items() if k != "grasp" or f.grasp is not None}
+                         for f in self.fish]
         if self.drop is not None:
             d["drop"] = {"position": self.drop.tolist()}
         return d
@@ -448,18 +472,19 @@ class Scene:
 
 def _task_from_dict(data: dict, name: str):
     """The task tables of a scene file: ``[[fish]]`` (position, yaw, length, radius, grasp, name)
-    and ``[drop]`` (position), see :mod:`alpha5_planner.pick`."""
+    and ``[drop]`` (position), see :mod:`alpha5_planner.task.pick`. The fish tables are read by the
+    task layer's registered reader (:data:`TABLE_READERS`), or kept as read until it is registered."""
     fish_t = data.get("fish", [])
     if not isinstance(fish_t, list):
         raise SceneError(f"scene {name!r}: 'fish' must be an array of tables ([[fish]])")
     fish = []
-    if fish_t:
-        from .task.pick import Fish
-
-        for k, d in enumerate(fish_t):
-            if isinstance(d, dict) and "name" not in d:
-                d = {**d, "name": f"fish{k}"}
-            fish.append(Fish.from_dict(d))
+    reader = TABLE_READERS.get("fish")
+    for k, d in enumerate(fish_t):
+        if not isinstance(d, dict):
+            raise SceneError(f"a [[fish]] entry must be a table, got {d!r}")
+        if "name" not in d:
+            d = {**d, "name": f"fish{k}"}
+        fish.append(d if reader is None else reader(d))
     drop = data.get("drop")
     if drop is not None:
         if not isinstance(drop, dict) or set(drop) != {"position"}:

@@ -318,7 +318,7 @@ def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_h
     return Trajectory(t=ts, q=q, qd=qd, qdd=qdd)
 
 
-def _trapezoid_profile(vs: float, as_: float, ts: np.ndarray):
+def trapezoid_profile(vs: float, as_: float, ts: np.ndarray):
     """s(t), s'(t), s''(t) of a rest-to-rest trapezoid over s in [0, 1] with speed vs, accel as_."""
     if vs * vs / as_ >= 1.0:  # triangular: never reaches vs
         tb = np.sqrt(1.0 / as_)
@@ -350,10 +350,10 @@ def _trapezoid(pts: np.ndarray, v: np.ndarray, a: np.ndarray, rate_hz: float) ->
         moving = ad > 0
         vs = float(np.min(v[moving] / ad[moving]))  # [1/s] path speed that keeps every joint within v
         as_ = float(np.min(a[moving] / ad[moving]))
-        _, _, _, T = _trapezoid_profile(vs, as_, np.zeros(1))
+        _, _, _, T = trapezoid_profile(vs, as_, np.zeros(1))
         ts = np.arange(0.0, T, 1.0 / rate_hz)
         ts = np.append(ts, T)
-        s, sd, sdd, _ = _trapezoid_profile(vs, as_, ts)
+        s, sd, sdd, _ = trapezoid_profile(vs, as_, ts)
         sl = slice(0 if k == 0 else 1, None)  # the shared waypoint once
         t_all.append(t0 + ts[sl])
         q_all.append(pts[k] + s[sl, None] * d)

@@ -247,6 +247,31 @@ def urdf_text() -> str:
     return "\n".join(out) + "\n"
 
 
+#: Pairs of arm shapes that are never checked against each other: adjacent bodies, plus pairs
+#: that the joint limits keep apart (see :data:`NEVER_CLOSE_PAIRS`).
+ADJACENT_BODIES = (
+    ("base_link", "turret_link"),
+    ("turret_link", "upper_arm_link"),
+    ("upper_arm_link", "elbow_link"),
+    ("elbow_link", "wrist_link"),
+    ("wrist_link", "jaw_link"),
+)
+#: Shape pairs on non-adjacent bodies that are never checked:
+#: - always touching: the upper arm's short leg and the forearm tube meet at the elbow housing
+#:   (their capsules overlap by 1.4 mm at every configuration);
+#: - never close: their distance never falls below 60 mm anywhere inside the joint limits
+#:   (sampled, and checked again by tests/test_collision.py), so they can neither touch nor enter
+#:   a repulsive field's reach.
+ALWAYS_TOUCHING_PAIRS: tuple[tuple[str, str], ...] = (("upper_arm_short", "forearm"),)
+NEVER_CLOSE_PAIRS: tuple[tuple[str, str], ...] = (
+    ("turret", "elbow_housing"),
+    ("shoulder_housing", "elbow_housing"),
+    ("elbow_housing", "jaw_moving"),
+    ("upper_arm_short", "jaw_fixed"),
+    ("upper_arm_short", "jaw_moving"),
+)
+
+
 def srdf_pairs() -> list[tuple[str, str, str, str]]:
     """Every pair of URDF links with its collision status, from the collision model's own lists.
 
@@ -256,8 +281,6 @@ def srdf_pairs() -> list[tuple[str, str, str, str]]:
     one shape pair between them is checked; an SRDF cannot disable part of a link pair, so such a
     pair stays enabled, and ``why`` names the shape pairs the project itself leaves out).
     """
-    from .robot import ADJACENT_BODIES, ALWAYS_TOUCHING_PAIRS, NEVER_CLOSE_PAIRS
-
     shapes = link_shapes()
     by_link = {b: [s.name for s in shapes if s.link == b] for b in BODIES}
     adjacent = {frozenset(p) for p in ADJACENT_BODIES}

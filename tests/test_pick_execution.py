@@ -17,7 +17,7 @@ from alpha5_planner.bridge.emulator import Emulator
 from alpha5_planner.exceptions import ExecutionError
 from alpha5_planner.execution import build_schedule, check_execution, checker
 from alpha5_planner.collision.payload import Payload, fish_capsule
-from alpha5_planner.task.pick import RESTING_CONTACT, _scene_without, pick, robot_with_jaws
+from alpha5_planner.task.pick import RESTING_CONTACT, scene_without, pick, robot_with_jaws
 from alpha5_planner.task.pick_replay import _arm_trajectory, check_task_setpoints, replay_task
 from alpha5_planner.scene import Obstacle, Scene
 from alpha5_planner.trajectory import time_parameterize
@@ -47,7 +47,7 @@ def _arm_only(res, scene):
     the scene without the fish, the jaws at their opening (raises ExecutionError)."""
     for k, p in enumerate(res.phases):
         if p.kind != "jaws":
-            checker(robot_with_jaws(float(p.path[0, 4])), _scene_without(scene, res.fish.name))(
+            checker(robot_with_jaws(float(p.path[0, 4])), scene_without(scene, res.fish.name))(
                 build_schedule(_arm_trajectory(res.trajectory, k), 50.0, 0.1))
 
 
@@ -100,7 +100,7 @@ def test_the_good_task_s_setpoints_pass_with_the_fish(task, pipes):
     # the carry's check includes the fish (its pairs are in the model the check used)
     k, p = _phase(task, "carry")
     sched = build_schedule(_arm_trajectory(task.trajectory, k), 50.0, 0.1)
-    with_fish = check_execution(robot_with_jaws(float(p.path[0, 4])), _scene_without(pipes, task.fish.name), sched,
+    with_fish = check_execution(robot_with_jaws(float(p.path[0, 4])), scene_without(pipes, task.fish.name), sched,
                                 payload=task.extras["payload"])
     assert with_fish.min_clearance <= checks["carry"].min_clearance + 1e-12
 
@@ -113,7 +113,7 @@ def test_the_lift_off_is_allowed_only_while_the_fish_rises(robot, pipes):
     assert dict(check_task_setpoints(task, pipes))["retreat"].ok
     k, p = _phase(task, "retreat")
     robot = robot_with_jaws(float(p.path[0, 4]))
-    base = _scene_without(pipes, task.fish.name)
+    base = scene_without(pipes, task.fish.name)
     payload = task.extras["payload"]
     tr = _arm_trajectory(task.trajectory, k)
     sched = build_schedule(tr, 50.0, 0.1)

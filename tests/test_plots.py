@@ -49,10 +49,10 @@ def test_plot_plan_names_every_obstacle_and_keeps_walls_in_view(robot, tmp_path)
     lim = plots._limits(np.array([[0.0, 0.0, 0.3]]), scene)
     assert lim[0][1] >= 0.35 and lim[2][0] <= -0.12  # the floor and the wall are inside the view
     assert all(hi - lo == pytest.approx(lim[0][1] - lim[0][0]) for lo, hi in lim)  # equal axes
-    plt = plots._mpl()
+    plt = plots.pyplot()
     fig = plt.figure()
     ax = fig.add_subplot(projection="3d")
-    labels = [h.get_label() for h in plots._draw_scene(ax, scene, lim)]
+    labels = [h.get_label() for h in plots.draw_scene(ax, scene, lim)]
     plt.close(fig)
     assert labels == ["sphere 'fish'", "halfspace 'floor' (solid beyond)", "halfspace 'wall_x' (solid beyond)"]
     r = plan(robot, scene, np.radians([5, 90, 125, 0]), np.radians([35, 110, 100, 40]), seed=0)

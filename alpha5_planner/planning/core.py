@@ -256,7 +256,7 @@ def resolve_options(options_type: type, options: Any):
     raise PlanningError(f"options must be None, a dict or a {options_type.__name__}, got {type(options).__name__}")
 
 
-def _invalid(method: str, status: Status, q: np.ndarray, message: str, on_invalid: str) -> PlanResult:
+def invalid_result(method: str, status: Status, q: np.ndarray, message: str, on_invalid: str) -> PlanResult:
     if on_invalid == "raise":
         err = PlanningError(message)
         err.status = status
@@ -302,11 +302,10 @@ def plan(
     scene = _check_scene(scene)
     _check_seed(seed)
     _check_resolution(check_resolution, "check_resolution")
-    from ..task.goals import PositionGoal, plan_to_position
-
-    if isinstance(q_goal, PositionGoal):
-        return plan_to_position(robot, scene, q_start, q_goal, plan_fn=plan, method=method, options=options, seed=seed,
-                                on_invalid=on_invalid, check_resolution=check_resolution, collision=collision)
+    plan_with = getattr(q_goal, "plan_with", None)  # a workspace goal (task.goals.PositionGoal) plans itself
+    if callable(plan_with):
+        return plan_with(robot, scene, q_start, plan_fn=plan, method=method, options=options, seed=seed,
+                         on_invalid=on_invalid, check_resolution=check_resolution, collision=collision)
     q_start = check_q_hint(robot, q_start, "q_start")
     q_goal = check_q_hint(robot, q_goal, "q_goal")
     given_collision = collision
@@ -315,7 +314,7 @@ def plan(
         D = collision.distances(q)
         if D.min_distance <= 0.0:
             p = D.closest()
-            return _invalid(
+            return invalid_result(
                 method, status, q,
                 f"the {what} configuration is in collision: {p.arm_name} touches {p.other_name} "
                 f"({D.min_distance * 1000:.1f} mm)",

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..collision.model import CollisionModel, densify
 from ..exceptions import ConfigurationError
-from .goals import _PointIK
+from .goals import PointIK
 from ..robot import Robot
 
 
@@ -92,7 +92,7 @@ def cartesian_path(
         raise ConfigurationError(f"the line's target must be 3 finite coordinates in metres, got {target!r}")
     if not (step > 0 and line_tolerance > 0):
         raise ConfigurationError("step and line_tolerance must be positive numbers of metres")
-    ik = _PointIK(robot, frame, point)
+    ik = PointIK(robot, frame, point)
     a = ik.position(q_start)
     length = float(np.linalg.norm(target - a))
     n = max(1, int(np.ceil(length / step)))
@@ -101,9 +101,9 @@ def cartesian_path(
     q = q_start
     turn = None
     if across is not None:
-        from .goals import _direction_fn, PositionGoal
+        from .goals import direction_fn, PositionGoal
 
-        turn = _direction_fn(PositionGoal(target, across=across))
+        turn = direction_fn(PositionGoal(target, across=across))
     for k in range(1, n + 1):
         goal = a + (target - a) * (k / n)
         q_new, err = ik.solve(goal, q, hold_wrist=True, tol=1e-6)
@@ -147,7 +147,7 @@ def approach_line(robot: Robot, q, distance: float, *, frame: str = "jaw_tip", p
 
     Returns ``(at, back)``: the approach runs back -> at, the retreat at -> back.
     """
-    ik = _PointIK(robot, frame, point)
+    ik = PointIK(robot, frame, point)
     at = ik.position(q)
     x, _y, _w = ik.jaw_axes(q)
     return at, at - distance * x

@@ -107,6 +107,12 @@ class PositionGoal:
         object.__setattr__(self, "jaw_axis", _unit(self.jaw_axis, "jaw_axis"))
         object.__setattr__(self, "across", _unit(self.across, "across"))
 
+    def plan_with(self, robot: Robot, scene, q_start, *, plan_fn, **kw):
+        """``plan()``'s hook for a goal that is not a joint vector: resolve this goal and plan to it
+        (:func:`plan_to_position`). ``plan()`` calls it on any goal that has it, so planning never
+        imports the task layer."""
+        return plan_to_position(robot, scene, q_start, self, plan_fn=plan_fn, **kw)
+
 
 @dataclass(frozen=True)
 class JointGoal:
@@ -154,7 +160,7 @@ class GoalResolution:
 # numerical refinement
 
 
-class _PointIK:
+class PointIK:
     """Damped least squares for a point fixed on a frame, inside the limits, wrist optionally held."""
 
     def __init__(self, robot: Robot, frame: str, point):
@@ -216,7 +222,7 @@ class _PointIK:
         return [float((q[3] + phi) % (2 * math.pi)), float((q[3] + phi + math.pi) % (2 * math.pi))]
 
 
-def _direction_fn(goal: PositionGoal):
+def direction_fn(goal: PositionGoal):
     if goal.jaw_axis is not None:
         a = goal.jaw_axis
 
@@ -258,7 +264,7 @@ def resolve_goal(
             [rad] (room for a straight approach from it).
     """
     collision = collision if collision is not None else CollisionModel(robot)
-    ik = _PointIK(robot, goal.frame, goal.point)
+    ik = PointIK(robot, goal.frame, goal.point)
     target = goal.position
     # the point's distance along the forearm axis from DH frame 3 (its off-axis part is refined)
     kin0 = Kinematics(robot).update((robot.q_min + robot.q_max) / 2)
@@ -270,7 +276,7 @@ def resolve_goal(
     if not seeds:  # outside the torus: seeds from the nearest point of the reachable set's direction
         seeds = [(b, q, ins) for b, q, ins in axis_ik(_pull_in(target, length), length, robot)]
     q_lo, q_hi = float(robot.q_min[3]), float(robot.q_max[3])
-    direction = _direction_fn(goal)
+    direction = direction_fn(goal)
     candidates: list[JointGoal] = []
     for branch, q_seed, _inside in seeds:
         if goal.wrist is not None:
@@ -363,13 +369,13 @@ def plan_to_position(robot: Robot, scene, q_start, goal: PositionGoal, *, plan_f
     Returns the first successful plan (its ``extras["goal"]`` holds the :class:`GoalResolution`),
     else the last failure; an unreachable goal gives ``INVALID_GOAL`` with the reason.
     """
-    from ..planning.core import Status, _invalid
+    from ..planning.core import Status, invalid_result
 
     collision = kw.get("collision") or CollisionModel(robot, scene)
     q_start = robot.check_q(q_start, name="q_start")
     res = resolve_goal(robot, goal, collision, q_ref=q_start)
     if not res.success:
-        out = _invalid(kw.get("method", "auto"), Status.INVALID_GOAL, q_start, f"{res.status}: {res.message}",
+        out = invalid_result(kw.get("method", "auto"), Status.INVALID_GOAL, q_start, f"{res.status}: {res.message}",
                        kw.get("on_invalid", "raise"))
         return out.replace(extras={"goal": res, "goal_status": res.status})
     result = None

@@ -290,14 +290,14 @@ def _with_jaws(path4: np.ndarray, jaws: float) -> np.ndarray:
     return np.column_stack([path4, np.full(len(path4), jaws)])
 
 
-def _scene_without(scene: Scene, name: str) -> Scene:
+def scene_without(scene: Scene, name: str) -> Scene:
     s = scene.copy()
     if name in s:
         s.remove(name)
     return s
 
 
-def _scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
+def scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
     s = scene.copy()
     if obstacle.name in s:
         s.remove(obstacle.name)
@@ -330,8 +330,8 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     q_start = robot.check_q(REST_Q if q_start is None else q_start, name="q_start")
     if not (P.JAW_MIN <= o.start_jaws <= P.JAW_MAX):
         raise ConfigurationError(f"start_jaws must be in [{P.JAW_MIN}, {P.JAW_MAX}] m, got {o.start_jaws}")
-    base = _scene_without(scene, fish.name)
-    with_fish = _scene_with(base, fish.obstacle())
+    base = scene_without(scene, fish.name)
+    with_fish = scene_with(base, fish.obstacle())
     r_open = robot_with_jaws(P.JAW_MAX)
     closed = fish.thickness
     phases: list[Phase] = []
@@ -508,9 +508,9 @@ def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False, a
     straight up, back and up, up and out, up and in (from the base axis); each at the full
     ``distance``, then a half and a quarter of it. Returns the joint path (from
     the grasp), or the last failure's message."""
-    from .goals import _PointIK
+    from .goals import PointIK
 
-    ik = _PointIK(robot, "jaw_tip", point)
+    ik = PointIK(robot, "jaw_tip", point)
     at = ik.position(q_grasp)
     x = ik.jaw_axes(q_grasp)[0]
     last = ""
@@ -581,15 +581,15 @@ def _jaw_path(q, a: float, b: float) -> np.ndarray:
 
 
 def _jaw_profile(a: float, b: float, rate_hz: float, v: float = P.JAW_V_MAX, acc: float = P.JAW_V_MAX / 0.2):
-    from ..trajectory import _trapezoid_profile
+    from ..trajectory import trapezoid_profile
 
     d = b - a
     if abs(d) < 1e-12:
         return np.zeros(1), np.full(1, a), np.zeros(1)
     vs, as_ = v / abs(d), acc / abs(d)
-    _, _, _, T = _trapezoid_profile(vs, as_, np.zeros(1))
+    _, _, _, T = trapezoid_profile(vs, as_, np.zeros(1))
     ts = np.append(np.arange(0.0, T, 1.0 / rate_hz), T)
-    s, sd, _, _ = _trapezoid_profile(vs, as_, ts)
+    s, sd, _, _ = trapezoid_profile(vs, as_, ts)
     return ts, a + s * d, sd * d
 
 
@@ -644,11 +644,11 @@ def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload 
     an obstacle before it is grasped, carried while ``phase.carrying``, gone after the release."""
     jaws = float(np.asarray(phase.path)[0, 4])
     robot = robot_with_jaws(jaws)
-    base = _scene_without(scene, fish.name)
+    base = scene_without(scene, fish.name)
     if phase.carrying:
         return PayloadCollisionModel(robot, base, payload)
     if phase.name in ("open", "to pre-grasp", "approach", "close"):
-        return CollisionModel(robot, _scene_with(base, fish.obstacle()))
+        return CollisionModel(robot, scene_with(base, fish.obstacle()))
     return CollisionModel(robot, base)
 
 
@@ -682,13 +682,13 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
         if phase.kind == "jaws":
             # each end at its own opening: the fish an obstacle while the jaws are open around it,
             # held (not checked against the fingers) once they are closed on it
-            base = _scene_without(scene, result.fish.name)
+            base = scene_without(scene, result.fish.name)
             for jaws, held in ((samples[0, 4], phase.name == "release"), (samples[-1, 4], phase.name == "close")):
                 robot = robot_with_jaws(float(jaws))
                 if held:
                     cm = CollisionModel(robot, base)
                 elif phase.name in ("open", "close"):
-                    cm = CollisionModel(robot, _scene_with(base, result.fish.obstacle()))
+                    cm = CollisionModel(robot, scene_with(base, result.fish.obstacle()))
                 else:
                     cm = CollisionModel(robot, base)
                 d = cm.min_distance(samples[0, :4])

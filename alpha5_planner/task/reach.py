@@ -174,16 +174,16 @@ def grasp_reachable(robot: Robot, scene: Scene, fish) -> bool:
     """Whether ``fish`` has a collision-free grasp: open jaws around it, closed jaws clear, inside
     the joint limits by :data:`~alpha5_planner.pick.GRASP_LIMIT_MARGIN` (the same test as :func:`pick`)."""
     from .goals import PositionGoal, grip_point, resolve_goal
-    from .pick import GRASP_LIMIT_MARGIN, _scene_with, _scene_without, robot_with_jaws
+    from .pick import GRASP_LIMIT_MARGIN, scene_with, scene_without, robot_with_jaws
 
     from .pick import fish_overlaps
 
-    base = _scene_without(scene, fish.name)
+    base = scene_without(scene, fish.name)
     if fish_overlaps(fish, base):
         return False
     r_open = robot_with_jaws(P.JAW_MAX)
     goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), across=fish.axis)
-    res = resolve_goal(r_open, goal, CollisionModel(r_open, _scene_with(base, fish.obstacle())), limit_margin=GRASP_LIMIT_MARGIN)
+    res = resolve_goal(r_open, goal, CollisionModel(r_open, scene_with(base, fish.obstacle())), limit_margin=GRASP_LIMIT_MARGIN)
     if not res.success:
         return False
     closed = CollisionModel(robot_with_jaws(fish.thickness), base)

@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..plots import _draw_scene, _mpl, _save, frame_traces
+from ..plots import draw_scene, frame_traces, pyplot, save_figure
 
 
 def plot_descent(result, out, title: str = "", first_stuck: int | None = None) -> Path:
     """U, Delta U = U_i - U_(i-1) and the step alpha against iterations, in one PNG."""
-    plt = _mpl()
+    plt = pyplot()
     U = np.asarray(result.potential, dtype=float)
     alphas = np.asarray(result.extras.get("alphas", []), dtype=float)
     fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
@@ -42,12 +42,12 @@ def plot_descent(result, out, title: str = "", first_stuck: int | None = None) -
     if first_stuck:
         axes[0].legend(fontsize=8)
     fig.suptitle(title or f"{result.method}: {result.status.value}")
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)
 
 
 def plot_front_view(robot, result, scene, out, title: str = "") -> Path:
     """End-effector trace and the start and end arm seen from the front (looking along -x: y-z plane)."""
-    plt = _mpl()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 5.5))
     path = np.asarray(result.path)
     tr = frame_traces(robot, path, ("dh1", "dh2", "dh3", "dh4", "ee"))
@@ -67,13 +67,13 @@ def plot_front_view(robot, result, scene, out, title: str = "") -> Path:
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
     ax.set_title(title or "front view", fontsize=8)
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)
 
 
 def plot_basin(base_deg, shoulder_deg, U, out, paths: dict | None = None, marks: dict | None = None,
                title: str = "", limits=None) -> Path:
     """U on a grid (rows: shoulder, columns: base), log colour, with paths (deg) and marked points."""
-    plt = _mpl()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 6))
     Z = np.log10(np.maximum(U, 1e-12))
     cs = ax.contourf(base_deg, shoulder_deg, Z, levels=30, cmap="viridis")
@@ -90,12 +90,12 @@ def plot_basin(base_deg, shoulder_deg, U, out, paths: dict | None = None, marks:
     ax.set_ylabel("shoulder [deg]")
     ax.legend(fontsize=7, loc="lower left")
     ax.set_title(title)
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)
 
 
 def plot_arm_run(runs: dict, out, goal=None, joint_names=("base", "shoulder", "elbow", "wrist"), title: str = "") -> Path:
     """For each run (name -> dict with t, q_meas, q_ref arrays): joints against the reference, and speed."""
-    plt = _mpl()
+    plt = pyplot()
     n = len(runs)
     fig, axes = plt.subplots(2, n, figsize=(6 * n, 7), squeeze=False)
     for k, (name, r) in enumerate(runs.items()):
@@ -125,4 +125,4 @@ def plot_arm_run(runs: dict, out, goal=None, joint_names=("base", "shoulder", "e
         if "probe_t" in r:
             ax.legend(fontsize=7)
     fig.suptitle((title + "\n" if title else "") + "joints measured (solid), reference in force (dotted), goal (dashed)", fontsize=10)
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)
