@@ -31,7 +31,7 @@ def kernels() -> dict[str, object]:
     numba). The second-order bound ``motion_bounds._graze`` is called only from inside
     ``collision._scan`` and is compiled into it."""
     from .collision import model as collision, motion_bounds
-    from .fields import _kernels
+    from .fields import kernels as _kernels
 
     out = {}
     for mod, label, names in ((_kernels, "_kernels", ("candidates", "settle", "repulse", "joint_gradient", "shifted_bounds",

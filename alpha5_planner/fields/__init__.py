@@ -4,8 +4,11 @@
 - :mod:`.attractive`: control points to their goal positions (thesis eq. 3.1-3.2), joints to the goal;
 - :mod:`.repulsive`: links away from obstacles and each other (thesis eq. 3.12-3.13);
 - :mod:`.potential`: :class:`PotentialField` and the presets :func:`thesis_field`, :func:`pf_field`.
+
+``kernels`` is the room's compiled kernels (numba, :mod:`._kernels`), public for the warm-up.
 """
 
+from . import _kernels as kernels
 from .attractive import JointAttraction, PointAttraction
 from .base import FieldState, FieldTerm
 from .potential import PotentialField, TermValue, pf_field, thesis_arm_geometry, thesis_field
@@ -13,5 +16,5 @@ from .repulsive import Repulsion
 
 __all__ = [
     "FieldState", "FieldTerm", "JointAttraction", "PointAttraction", "PotentialField", "Repulsion",
-    "TermValue", "pf_field", "thesis_arm_geometry", "thesis_field",
+    "TermValue", "pf_field", "thesis_arm_geometry", "thesis_field", "kernels",
 ]
