@@ -15,7 +15,7 @@ TOML::
     # offset = -0.25
     # file = "tank.stl"        # mesh, relative to the scene file
     # scale = 1.0              # mesh, pointcloud: metres per file unit (e.g. 0.001 for mm)
-    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see pointcloud.py)
+    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see collision/pointcloud.py)
     # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
     # until = 4.0              # optional: stops moving after this time [s]
 
@@ -49,7 +49,7 @@ REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
     "capsule": ("radius", "length"),
     "halfspace": ("normal", "offset"),
     "mesh": ("file",),
-    "pointcloud": ("file", "resolution"),  # alpha5_planner.pointcloud: a Coal octree of the file's points
+    "pointcloud": ("file", "resolution"),  # alpha5_planner.collision.pointcloud: a Coal octree of the file's points
 }
 #: Fields only some types take (``scale``: metres per file unit, so only types read from a file).
 KIND_OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {"pointcloud": ("q", "self_margin", "scale"), "mesh": ("scale",)}
@@ -289,8 +289,8 @@ class Obstacle:
 
 #: Readers of the task's tables of a scene file, by top-level key (today ``fish``): ``key -> reader(table)``
 #: giving the object :attr:`Scene.fish` holds for one ``[[fish]]`` table. The scene does not interpret
-#: these tables: the task layer registers its reader when it is imported (``alpha5_planner.task.pick``
-#: registers :meth:`Fish.from_dict <alpha5_planner.task.pick.Fish.from_dict>`), so the scene imports
+#: these tables: the task room registers its reader when any of its modules is imported
+#: (:func:`alpha5_planner.task.read_fish`, :meth:`Fish.from_dict <alpha5_planner.task.pick.Fish.from_dict>`), so the scene imports
 #: nothing above it. A table read before its reader is registered is kept as read (a plain dict) and
 #: read on the first access of :attr:`Scene.fish` after the registration.
 TABLE_READERS: dict[str, Callable[[dict], Any]] = {}
