@@ -38,7 +38,7 @@ def stopped_after_silence(events, timeout: float, what: str = "stop") -> tuple[f
     after = [e for e in received(events) if e["t"] >= muted]
     hold = {e["device"]: e["t"] for e in after if e["packet"] == "VELOCITY" and e["data"] == [0.0]}
     standby = {e["device"]: e["t"] for e in after if e["packet"] == "MODE" and e["data"] == [0]}
-    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    assert set(hold) == set(standby) == {*P.DEVICE_IDS, P.JAW_DEVICE_ID}  # the jaws too (issue 29)
     first_hold = min(hold.values())
     print(f"{what} {first_hold - muted:.3f} s after the arm went silent (timeout {timeout} s)")
     assert timeout - 0.1 <= first_hold - muted <= 1.5 * timeout

@@ -392,11 +392,11 @@ def test_a_double_sigterm_still_ends_in_standby_and_says_so(tmp_path):
         time.sleep(0.1)
         received = list(emu.received)
         modes = {d: emu.state(d).mode for d in P.DEVICE_IDS}
-    assert proc.returncode == 130, err
-    assert "interrupted; the arm was commanded to hold still and then standby" in err
+    assert proc.returncode == 143, err  # 128 + SIGTERM
+    assert "interrupted (SIGTERM); the arm was commanded to hold still and then standby" in err
     assert "Traceback" not in err
     hold, standby = stop_commands(received, t_sig - 0.05)
-    assert hold == standby == set(P.DEVICE_IDS)
+    assert hold == standby == {*P.DEVICE_IDS, P.JAW_DEVICE_ID}  # the jaws too (issue 29)
     assert set(modes.values()) == {Mode.STANDBY}
 
 
@@ -409,7 +409,7 @@ def test_a_second_host_on_the_same_port_is_refused(robot, tmp_path, capsys):
             wait_for_setpoints(emu, 4 * 10)
             n_before = len(emu.received)
             rc = main(["replay", str(traj), "--no-scene-check", "--port", port, "--record", str(tmp_path / "b.csv"),
-                       "--no-plot", "--approach"])
+                       "--no-plot", "--approach", "--yes"])
             err = capsys.readouterr().err
             out, err_a = proc.communicate(timeout=60)
         finally:
@@ -453,7 +453,7 @@ def test_implausible_feedback_stops_the_run_in_standby(robot, tmp_path, capsys, 
     assert "hold still and then standby" in err
     t_first = min(t for t, p in received if p.packet_id == PacketID.POSITION)
     hold, standby = stop_commands(received, t_first + 0.8)
-    assert hold == standby == set(P.DEVICE_IDS)
+    assert hold == standby == {*P.DEVICE_IDS, P.JAW_DEVICE_ID}  # the jaws too (issue 29)
     # nothing commanded from the bad readings: the setpoints went on smoothly up to the stop
     assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3
     assert largest_measured_speed_ratio(LAST_SAMPLE_TIMES, q) <= 1.0  # the measured arm: no jump either
@@ -707,7 +707,7 @@ def test_reply_latency_growing_mid_run_is_stale_tick_by_tick_and_stops_the_run(r
         assert stale or "no position feedback" in err, err
     assert "hold still and then standby" in err
     hold, standby = stop_commands(received, when[0])
-    assert hold == standby == set(P.DEVICE_IDS)
+    assert hold == standby == {*P.DEVICE_IDS, P.JAW_DEVICE_ID}  # the jaws too (issue 29)
     t_stop = min(t for t, p in received if t > when[0] and p.packet_id == PacketID.MODE)
     assert t_stop - when[0] < (0.5 if latency == 0.2 else 0.5 + 0.1)  # the staleness stopped it, not the watchdog
     assert max_setpoint_speed_ratio(received) <= 1.0 + 1e-3

@@ -99,7 +99,7 @@ def test_emulator_stops_answering_mid_stream(tmp_path, capsys):
 
     (muted,) = [e["t"] for e in events if e.get("event") == "muted"]
     hold, standby = stop_commands_after(events, muted)
-    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    assert set(hold) == set(standby) == {*P.DEVICE_IDS, P.JAW_DEVICE_ID}  # the jaws too (issue 29)
     # within the feedback timeout (plus a tick and scheduling slack on a shared machine)
     assert max(standby.values()) - muted <= timeout + 0.4
     assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
@@ -152,7 +152,7 @@ def test_sigint_during_a_replay_holds_and_stands_by(tmp_path):
 
     last_setpoint = max(e["t"] for e in events if e["packet"] == "POSITION")
     hold, standby = stop_commands_after(events, last_setpoint)
-    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    assert set(hold) == set(standby) == {*P.DEVICE_IDS, P.JAW_DEVICE_ID}  # the jaws too (issue 29)
     rec = load_recording(rec_file)
     samples = int(re.search(r"(\d+) samples kept in", err).group(1))
     assert samples > 25

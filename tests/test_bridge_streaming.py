@@ -120,7 +120,7 @@ def test_arm_away_from_the_start_is_refused_unless_approach_is_asked(tmp_path, c
         assert "10.00 deg from the trajectory's start on joint 'base'" in err and "no setpoint had been sent" in err
         assert {e["packet"] for e in read_log(log)} == {"REQUEST"}
         rc = main(["replay", str(plan), "--port", emu.path, "--record", str(tmp_path / "b.csv"), "--no-plot",
-                   "--approach"])
+                   "--approach", "--yes"])
         assert rc == 0, capsys.readouterr().err
     rec = load_recording(tmp_path / "b.csv")
     assert rec.cmd[0, 0] == pytest.approx(math.radians(15.0), abs=1e-4)  # starts with the approach

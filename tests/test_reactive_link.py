@@ -63,7 +63,8 @@ def test_reactive_link_watchdog_stops_the_arm_when_it_goes_silent(tmp_path, caps
 def test_a_feedback_timeout_that_is_not_a_positive_time_is_refused_before_connecting(tmp_path, capsys, value):
     rc = _react(tmp_path / "r.csv", "/dev/nonexistent-port", "crossing_fish.toml", "--feedback-timeout", value)
     err = capsys.readouterr().err
-    assert rc == 2 and "refused, nothing was sent: --feedback-timeout must be a positive number of seconds" in err, err
+    assert rc == 2 and f"refused, nothing was sent: --feedback-timeout {value} s is outside the allowed range [0.05, 1] s" \
+        in err, err
     assert not (tmp_path / "r.csv").exists()
 
 

@@ -247,10 +247,18 @@ def test_port_lock_refuses_a_second_host_on_the_same_serial_device_until_the_fir
         os.close(slave)
 
 
-def test_port_lock_is_a_no_op_for_urls_and_missing_paths_and_names_a_port_it_cannot_open(tmp_path):
+def test_port_lock_holds_socket_urls_too_and_names_a_port_it_cannot_open(tmp_path, monkeypatch):
+    """Issue 29: the lock was a no-op for socket:// (two hosts drove one emulator over TCP)."""
+    monkeypatch.setenv("ALPHA5_LOCK_DIR", str(tmp_path / "locks"))
     with port_lock("socket://127.0.0.1:1"):
-        with port_lock("socket://127.0.0.1:1"):  # no lock for a URL: nested is fine
+        for same in ("socket://127.0.0.1:1", "socket://LOCALHOST:1", "socket://localhost:1/"):
+            with pytest.raises(BridgeError, match="port socket://.* is in use by another program"):
+                with port_lock(same):
+                    pass
+        with port_lock("socket://127.0.0.1:2"):  # another port: free
             pass
+    with port_lock("socket://127.0.0.1:1"):  # released
+        pass
     missing = str(tmp_path / "ttyUSB9")
     with port_lock(missing):  # the transport reports a missing port
         pass

@@ -113,7 +113,7 @@ def test_standby_at_end_holds_and_stands_every_joint_by_after_the_goal(tmp_path,
     after = [e for e in rx if e["t"] >= last_setpoint]
     hold = {e["device"]: e["t"] for e in after if e["packet"] == "VELOCITY" and e["data"] == [0.0]}
     standby = {e["device"]: e["t"] for e in after if e["packet"] == "MODE" and e["data"] == [0]}
-    assert set(hold) == set(standby) == set(P.DEVICE_IDS)
+    assert set(hold) == set(standby) == {*P.DEVICE_IDS, P.JAW_DEVICE_ID}  # the jaws too (issue 29)
     assert all(standby[d] >= hold[d] for d in P.DEVICE_IDS)
     last = {e["device"]: e["data"][0] for e in rx if e["packet"] == "POSITION"}
     np.testing.assert_allclose([last[d] for d in P.DEVICE_IDS], goal, atol=1e-6)  # it reached the goal first
@@ -130,7 +130,7 @@ def test_an_arm_that_cannot_follow_does_not_settle_exit_1_and_is_left_holding_th
     csv = _trajectory_csv(tmp_path / "t.csv", delta_deg=(10.0, 5.0, -5.0, 10.0))
     with EmulatorProcess(_emulator("--log", str(log), "--position-gain", "0.3")) as emu:
         rc = main(["replay", str(csv), "--no-scene-check", "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot",
-                   "--settle-timeout", "0.3", "--tracking-tolerance", "3.0"])  # 3 rad: the tracking guard stays out of this test's way
+                   "--settle-timeout", "0.3", "--tracking-tolerance", "0.1745"])  # 10 deg, the most allowed: out of this 10 deg move's way
     cap = capsys.readouterr()
     assert rc == 1, cap.err
     assert "did not settle" in cap.err

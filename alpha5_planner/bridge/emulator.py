@@ -119,6 +119,8 @@ class Faults:
         position_reply: how POSITION answers are formed: "ok"; "long" (40 bytes: the position
             and nine more floats, a corruption the CRC-8 can miss); "nan"; "far" (10 rad beyond
             the travel).
+        position_bias: ``{device_id: bias}`` [rad]: POSITION answers report the position plus
+            ``bias`` while the device obeys setpoints in its true frame (feedback that lies).
         angle_offset: ``{device_id: offset}`` [rad]: the device's zero stop sits ``offset`` from
             the model's (its limits and power-up position shift by it). Rotary angles are reported
             as the older documents give them, 0..2 pi, so a joint just below 0 reads near 2 pi.
@@ -132,6 +134,7 @@ class Faults:
     hardware: dict | None = None
     position_reply: str = "ok"
     angle_offset: dict | None = None
+    position_bias: dict | None = None
 
     def __post_init__(self) -> None:
         for name in ("drop_rate", "corrupt_rate"):
@@ -307,6 +310,8 @@ class ArmModel:
         self.ignored: collections.Counter[str] = collections.Counter()
         #: How POSITION answers are formed (see :class:`Faults`).
         self.position_reply = "ok"
+        self.position_bias: dict = {}  # fault injection: {device: rad} added to POSITION answers
+        self.frozen: dict = {}  # fault injection: {device: position} POSITION answers repeat
 
     def set_hardware_status(self, device_id: int, data: bytes, now: float) -> None:
         """Set a device's HARDWARE_STATUS flags; while any is set it is sent unasked at 1 Hz."""
@@ -474,8 +479,11 @@ class ArmModel:
             x = d.position
             bad = {"long": (x, *([0.0] * 9)), "nan": (math.nan,), "far": (d.factory_pos_max + 10.0,)}
             return Packet(dev, rid, encode_floats(*bad[self.position_reply]))
-        if rid == PacketID.POSITION and dev != P.JAW_DEVICE_ID and d.position < 0:
-            floats[rid] = (d.position + 2 * math.pi,)  # rotary angles are reported as 0..2 pi
+        if rid == PacketID.POSITION:  # fault injection: feedback that lies (biased) or stops changing (frozen)
+            x = self.frozen.get(dev, d.position + self.position_bias.get(dev, 0.0))
+            floats[rid] = (x,)
+        if rid == PacketID.POSITION and dev != P.JAW_DEVICE_ID and floats[rid][0] < 0:
+            floats[rid] = (floats[rid][0] + 2 * math.pi,)  # rotary angles are reported as 0..2 pi
         if rid in floats:
             return Packet(dev, rid, encode_floats(*floats[rid]))
         raw = {
@@ -672,6 +680,7 @@ class Emulator:
                               legacy_ids=legacy_ids, heartbeat_stoppable=heartbeat_stoppable,
                               controller=as_controller(controller))
         self.model.position_reply = self.faults.position_reply
+        self.model.position_bias = {int(k): float(v) for k, v in (self.faults.position_bias or {}).items()}
         self.line_rate = bool(line_rate)
         if not (math.isfinite(baud) and baud > 0):
             raise BridgeError(f"baud must be a positive number of bits per second, got {baud!r}")
@@ -736,6 +745,14 @@ class Emulator:
 
         with self._lock:
             self.faults = dataclasses.replace(self.faults, latency=float(latency))  # validated by Faults
+
+    def freeze_feedback(self, frozen: bool = True) -> None:
+        """From now on every POSITION answer repeats the position of this moment (frozen feedback;
+        the devices still obey what they receive); ``False`` unfreezes."""
+        with self._lock:
+            now = time.monotonic()
+            self.model.advance(now)
+            self.model.frozen = {d: dev.position for d, dev in self.model.devices.items()} if frozen else {}
 
     def set_fault(self, device_id: int, *names: str) -> None:
         """Set (or with no names, clear) a device's HARDWARE_STATUS flags now."""

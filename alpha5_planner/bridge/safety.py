@@ -9,17 +9,17 @@ position mode keeps driving to its last setpoint, for ever. So the host must sto
   needs no knowledge of where the joint is, unlike a POSITION hold after feedback was lost) and
   then STANDBY, each sent twice, and never raises (the link may be the thing that failed).
 - :class:`SafetyGuard` wraps a streaming run: on any exception, Ctrl-C included, it calls
-  :func:`hold_and_standby` (with SIGINT and SIGTERM ignored meanwhile, so a second Ctrl-C or kill
+  :func:`hold_and_standby` (with SIGINT, SIGTERM and SIGHUP ignored meanwhile, so a second Ctrl-C or kill
   cannot cut the stop short: it always ends with STANDBY) and lets the exception go on.
-- :func:`port_lock` takes an exclusive lock on a serial device for the whole run, so a second
-  host (another ``alpha5 replay`` or ``react``) on the same port is refused instead of commanding
-  the arm too.
+- :func:`port_lock` takes an exclusive lock on a port (any kind: serial device, pty, socket://) for
+  the whole run, so a second host (another ``alpha5 replay``, ``pick`` or ``react``) on the same port
+  is refused instead of commanding the arm too (:mod:`.session` owns it; every command moving the
+  arm goes through an :class:`~.session.ExecutionSession`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import threading
 import time
@@ -83,11 +83,11 @@ class SafetyGuard:
 
 @contextlib.contextmanager
 def uninterruptible():
-    """Ignore SIGINT and SIGTERM inside the block (main thread only; elsewhere a no-op)."""
+    """Ignore SIGINT, SIGTERM and SIGHUP inside the block (main thread only; elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         yield
     finally:
@@ -97,29 +97,9 @@ def uninterruptible():
 
 @contextlib.contextmanager
 def port_lock(url: str):
-    """Hold an exclusive lock on the serial device ``url`` for the block (no-op for socket:// or loop://).
+    """Hold the port ``url`` exclusively for the block: :func:`.session.exclusive_port` (every
+    kind of port, ``socket://`` and pty included; BridgeError if another process holds it)."""
+    from .session import exclusive_port
 
-    Raises BridgeError if another process holds it (another alpha5 replay or react, or any tool
-    that locks the port, as pyserial's ``exclusive=True`` does). The lock is ``flock`` on the
-    device: released when the block ends or the process dies.
-    """
-    if "://" in url or not os.path.exists(url):
+    with exclusive_port(url):
         yield
-        return
-    import fcntl
-
-    try:
-        fd = os.open(url, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-    except OSError as e:
-        raise BridgeError(f"cannot open serial port {url!r}: {e}") from e
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise BridgeError(
-                f"serial port {url} is in use by another program (another alpha5 replay or react?); "
-                "one host at a time may command the arm"
-            ) from None
-        yield
-    finally:
-        os.close(fd)

@@ -7,9 +7,20 @@ drop, grasp {q, jaw_tip, grip_point}, phases [{name, path: [[base, shoulder, elb
 ...]}], radians and metres), ``--trajectory-out T.csv``
 (``t,base,shoulder,elbow,wrist,jaws,v_base,...,v_jaws``).
 
+The replay (``--emulator`` / ``--port``) goes through the bridge's one execution path
+(:class:`alpha5_planner.bridge.session.ExecutionSession`), as ``alpha5 replay`` does: the port held
+exclusively (any kind of port), the arm read and its own limits enforced on every phase, the
+setpoints checked as streamed, the tracking and feedback guards, SIGINT / SIGTERM / SIGHUP handled
+with or without a terminal, hold and standby of every device (the jaws included) on any stop, every
+measured sample recorded. With ``--port`` the arm is read BEFORE planning and the task is planned
+from where it is (``--start``, if given, must be where the arm is, within 2 deg), inside the arm's
+own limits.
+
 Exit status: 0 the fish was picked and dropped (and, with ``--emulator`` / ``--port``, replayed);
 3 it cannot be (the reason says why; for an unreachable fish also a base offset from which it
-would be reachable); 2 bad input; 1 the replay stopped on a fault.
+would be reachable); 2 bad input, or the replay refused before anything was sent; 1 the replay
+stopped on a fault (or the port is in use); 128 + the signal when interrupted (130 SIGINT,
+143 SIGTERM, 129 SIGHUP).
 """
 
 from __future__ import annotations
@@ -51,7 +62,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="sample rate of the trajectory and replay [Hz] (default 50)")
     target = parser.add_mutually_exclusive_group()
     target.add_argument("--emulator", action="store_true", help="replay the task on an in-process emulator")
-    target.add_argument("--port", metavar="URL", help="replay the task on the arm at this serial port (or pty, socket://)")
+    target.add_argument("--port", metavar="URL",
+                        help="replay the task on the arm at this serial port (or pty, socket://); the arm is read "
+                        "first and the task planned from where it is")
     parser.add_argument("--record", metavar="REC.csv", help="recording of the replay (required with --emulator / --port)")
 
 
@@ -61,6 +74,26 @@ def _fail(msg: str) -> int:
 
 
 def run(args) -> int:
+    import contextlib
+
+    from ..bridge.session import Interrupted, exit_code
+
+    with contextlib.ExitStack() as stack:
+        try:
+            return _run(args, stack)
+        except Interrupted as e:  # while planning, inside the session: nothing had moved
+            print(f"alpha5 pick: interrupted ({e.name}) before anything moved", file=sys.stderr)
+            return exit_code(e)
+
+
+def _open_session(args, stack):
+    """``--port``: hold the port, handle signals and read the arm, before planning (nothing sent)."""
+    from ..bridge.session import ExecutionSession
+
+    return stack.enter_context(ExecutionSession(args.port, command="pick", rate_hz=args.rate, lead=0.1, say=print))
+
+
+def _run(args, stack) -> int:
     from ..exceptions import Alpha5Error
     from ..task.pick import Fish, PickOptions, pick
     from ..robot import load_robot
@@ -104,6 +137,26 @@ def run(args) -> int:
         return _fail(f"--approach-distance must be a positive number of metres, got {args.approach_distance}")
     robot = load_robot()
     q_start = q_from_args(args.start, args.deg)
+    session = None
+    if args.port:
+        from ..bridge.session import PortInUseError
+
+        try:
+            session = _open_session(args, stack)
+        except PortInUseError as e:
+            print(f"alpha5 pick: error: {e}; nothing was sent", file=sys.stderr)
+            return 1
+        except Alpha5Error as e:
+            return _fail(f"the arm at {args.port} was read before planning and refused: {e}; nothing was sent")
+        if q_start is not None:
+            off = np.abs(session.q - q_start)
+            if np.any(off > math.radians(2.0)):
+                return _fail(f"the arm is at {fmt_q(session.q, args.deg)}, {np.degrees(off.max()):.2f} deg from --start "
+                             f"{fmt_q(q_start, args.deg)} (allowed 2 deg); omit --start to plan from where the arm is, "
+                             "or move it there first (alpha5 replay --approach)")
+        q_start = session.q
+        robot = session.narrowed(robot)  # plan inside the arm's own limits and speeds
+        print(f"the arm at {args.port} is at {fmt_q(q_start, args.deg)}: the task starts there")
     options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,
                           retreat_distance=args.approach_distance)
     result = pick(robot, scene, fish, drop, q_start=q_start, options=options, seed=args.seed,
@@ -135,5 +188,5 @@ def run(args) -> int:
         from ..task.pick_replay import replay_task
 
         return replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
-                           deg=args.deg, scene=scene)
+                           deg=args.deg, scene=scene, session=session)
     return 0

@@ -7,17 +7,26 @@ an ``alpha5 emulate``) there. The recording (``--record REC.csv``) has the bridg
 ``t,cmd_*,meas_*`` and ends with ``# status: ...`` lines; ``REC.obstacles.csv`` holds every
 obstacle's position per tick and ``REC.ticks.csv`` the controller's per-tick numbers.
 
+With ``--emulator`` or ``--port`` the run goes through the bridge's one execution path
+(:class:`alpha5_planner.bridge.session.ExecutionSession`): the port held exclusively (any kind of
+port), the arm read first and its own limits enforced, every reading's age checked against the
+rate, the tracking guard (biased, frozen or late feedback stops the run), SIGINT / SIGTERM / SIGHUP
+handled with or without a terminal, hold and standby of every device (jaws included) on any stop.
+The guards are bounded: ``--rate`` 10 to 100 Hz, ``--feedback-timeout`` 0.05 to 1 s,
+``--tracking-tolerance`` up to 10 deg.
+
 Exit status: 0 reached (and no moving obstacle still closing in); 3 held (an obstacle closed in faster
 than the arm can retreat, and no safe motion came back within --hold-timeout, or the margin broke
 while holding); 4 stopped
-by timeout; 1 a fault (feedback lost, port error); 2 bad input, refused before anything moved;
-130 interrupted (Ctrl-C or SIGTERM). Unless reached, the arm is left holding still in standby.
+by timeout; 1 a fault (feedback lost, stale or frozen, tracking lost, port error or in use); 2 bad
+input, refused before anything moved; 128 + the signal when interrupted (130 SIGINT, 143 SIGTERM,
+129 SIGHUP). Unless reached, the arm is left holding still in standby.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
-import signal
 import sys
 from pathlib import Path
 
@@ -39,7 +48,9 @@ def add_arguments(parser) -> None:
     where.add_argument("--port", metavar="URL", help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT")
     parser.add_argument("--record", metavar="REC.csv", required=True,
                         help="recording (t, cmd_*, meas_*; status at the end) plus REC.obstacles.csv and REC.ticks.csv")
-    parser.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control rate [Hz] (default 100)")
+    parser.add_argument("--rate", type=float, default=100.0, metavar="HZ",
+                        help="control rate [Hz], 10 to 100 (default 100); readings older than a period plus the "
+                        "tick's line time are stale")
     parser.add_argument("--margin", type=float, default=0.01, metavar="M",
                         help="clearance to obstacles the safety filter keeps in its predictions [m] (default 0.01)")
     parser.add_argument("--horizon", type=float, default=0.3, metavar="S",
@@ -67,42 +78,30 @@ def add_arguments(parser) -> None:
                         help="--port: refuse to start if the arm is further than this from --start "
                         "(default 2 deg; radians, or degrees with --deg)")
     parser.add_argument("--feedback-timeout", type=float, default=0.3, metavar="S",
-                        help="with --emulator or --port: stop the arm (hold, standby) when no believed position "
-                             "feedback has come for S seconds (default 0.3)")
+                        help="with --emulator or --port: stop the arm (hold, standby, exit 1) when no believed position "
+                             "feedback has come, or the readings froze, for S seconds; 0.05 to 1 (default 0.3)")
+    parser.add_argument("--tracking-tolerance", type=float, default=None, metavar="ANGLE",
+                        help="with --emulator or --port: stop the arm (hold, standby, exit 1) when a joint's measured "
+                        "motion over 0.5 s falls short of a quarter of its commanded motion beyond this, or exceeds it "
+                        "by this (biased feedback, a joint not following); up to 10 deg (default 3 deg; radians, or "
+                        "degrees with --deg)")
     parser.add_argument("--half-duplex", action="store_true", help="RS-485 bus: one request at a time, own echo discarded")
     parser.add_argument("--seed", type=int, default=0, help="seed of the replanner (default 0)")
     parser.add_argument("--quiet", action="store_true", help="print only the outcome")
-
-
-def _sigterm(signum, frame):
-    # the first Ctrl-C or SIGTERM stops the run; any further one is ignored until the arm is stopped
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise KeyboardInterrupt
 
 
 class _Refused(Exception):
     pass
 
 
-def _within_arm(robot, transport, q_start, q_goal, options, args):
-    """Read the arm (REQUESTs only; issue 12) and return the robot model narrowed to the arm's own
-    position limits and speeds, so that the controller stays inside what the arm accepts. Refuses
-    a hardware fault, unknown limits, a line saturated by heartbeats, and a start or goal outside
-    the arm's limits."""
-    import dataclasses
-
-    import numpy as np
-
-    from ..bridge.arm_info import check_at_connect
+def _within_arm(session, robot, q_start, q_goal):
+    """The robot model narrowed to the arm's own position limits and speeds (read by the session
+    before any setpoint), so that the controller stays inside what the arm accepts; a start or goal
+    outside them is refused."""
     from ..exceptions import Alpha5Error
 
     try:
-        report = check_at_connect(transport, None, rate_hz=options.rate_hz, half_duplex=args.half_duplex,
-                                  say=None if args.quiet else print)
-        lo, hi = report.position_limits()
-        narrowed = dataclasses.replace(robot, q_min=np.maximum(robot.q_min, lo), q_max=np.minimum(robot.q_max, hi),
-                                       v_max=np.minimum(robot.v_max, report.velocity_limits()))
+        narrowed = session.narrowed(robot)
         narrowed.check_q(q_goal, name="--goal (against the arm's own POSITION_LIMITS)")
         if q_start is not None:
             narrowed.check_q(q_start, name="--start (against the arm's own POSITION_LIMITS)")
@@ -113,7 +112,7 @@ def _within_arm(robot, transport, q_start, q_goal, options, args):
 
 def run(args) -> int:
     from .. import reactive as R
-    from ..exceptions import Alpha5Error, ConfigurationError
+    from ..exceptions import Alpha5Error
     from ..robot import load_robot
     from ..scene import Scene
 
@@ -124,8 +123,13 @@ def run(args) -> int:
         scene = Scene.from_toml(args.scene)
         from ._common import check_output
         check_output(args.record, "--record")
-        if not (math.isfinite(args.feedback_timeout) and args.feedback_timeout > 0):
-            raise ConfigurationError(f"--feedback-timeout must be a positive number of seconds, got {args.feedback_timeout!r}")
+        from ..bridge.session import check_bound
+
+        check_bound("react_rate", args.rate, unit=" Hz", option="--rate")
+        check_bound("feedback_timeout", args.feedback_timeout, unit=" s", option="--feedback-timeout")
+        tracking = math.radians(3.0) if args.tracking_tolerance is None else (
+            math.radians(args.tracking_tolerance) if args.deg else args.tracking_tolerance)
+        check_bound("tracking_tolerance", tracking, unit=" deg", scale=180 / math.pi, option="--tracking-tolerance")
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,
                                     lookahead=args.lookahead, hold_timeout=args.hold_timeout,
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,
@@ -138,14 +142,14 @@ def run(args) -> int:
     if not args.quiet:
         print(f"react: {fmt_q(q_start, args.deg)} -> {fmt_q(q_goal, args.deg)} around {scene.name} "
               f"({len(scene)} obstacles, {sum(o.moving for o in scene)} moving) at {options.rate_hz:g} Hz")
-    previous = {s: signal.signal(s, _sigterm) for s in (signal.SIGINT, signal.SIGTERM)}
+    from ..bridge.session import ExecutionSession, Interrupted, PortInUseError, exit_code, stop_signals
+
     emu = None
     try:
         if args.simulate:
-            result = R.simulate(robot, scene, q_start, q_goal, options, record=record)
+            with stop_signals():
+                result = R.simulate(robot, scene, q_start, q_goal, options, record=record)
         else:
-            from ..bridge.transport import Transport
-
             if args.emulator:
                 from ..bridge.emulator import Emulator
 
@@ -157,26 +161,36 @@ def run(args) -> int:
                 url = args.port
             tol = args.start_tolerance
             tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
-            from ..bridge.safety import port_lock
-
-            with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:  # one host per port
-                robot = _within_arm(robot, transport, q_start, q_goal, options, args)  # before a setpoint
-                result = R.run_bridge(robot, scene, transport, q_goal, options, q_start=q_start,
-                                      start_tolerance=tol, record=record, feedback_timeout=args.feedback_timeout)
+            with contextlib.ExitStack() as stack:
+                try:  # the port held, signals handled, the arm read: nothing sent yet
+                    session = stack.enter_context(ExecutionSession(url, command="react", rate_hz=options.rate_hz,
+                                                                   half_duplex=args.half_duplex,
+                                                                   say=None if args.quiet else print))
+                except PortInUseError:
+                    raise  # exit 1, as replay and pick
+                except Alpha5Error as e:
+                    raise _Refused(str(e)) from e
+                robot = _within_arm(session, robot, q_start, q_goal)  # before a setpoint
+                session.mark_moving()
+                result = R.run_bridge(robot, scene, session.transport, q_goal, options, q_start=q_start,
+                                      start_tolerance=tol, record=record, feedback_timeout=args.feedback_timeout,
+                                      tracking_tolerance=tracking, guard=session.guard)
     except _Refused as e:
         print(f"alpha5 react: refused, nothing was sent: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"alpha5 react: interrupted; the arm was commanded to hold still and standby; recording kept in {record}",
-              file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        what = f"{e.name}" if isinstance(e, Interrupted) else "interrupted"
+        print(f"alpha5 react: {what}: stopped; the arm was commanded to hold still and standby (every device, the jaws "
+              f"included); recording kept in {record}", file=sys.stderr)
+        return exit_code(e)
+    except PortInUseError as e:
+        print(f"alpha5 react: error: {e}; nothing was sent", file=sys.stderr)
+        return 1
     except Alpha5Error as e:
         kept = f"; recording kept in {record}" if record.exists() else ""
         print(f"alpha5 react: error: {e}{kept}", file=sys.stderr)
         return 1 if record.exists() else 2
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
         if emu is not None:
             emu.stop()
     obs, ticks = R.sidecar_paths(record)

@@ -18,17 +18,24 @@ arm's measured position before the first setpoint. Then the setpoints are stream
 skipping one: a stalled host pauses the trajectory), recorded to ``--record`` as they go, and the
 tracking error and a plot of commanded against measured joints are written.
 
-Exit status: 0 done and settled at the goal; 1 stopped by a fault (feedback lost or implausible,
-tracking lost, port error or in use) or not settled; 2 refused before anything was sent; 130
-interrupted (Ctrl-C or SIGTERM; further signals are ignored until the arm is stopped). On a fault
-or an interruption the arm is commanded to hold still and standby, and the port is closed.
+The run goes through the bridge's one execution path,
+:class:`alpha5_planner.bridge.session.ExecutionSession` (the port held exclusively, any kind of
+port; SIGINT, SIGTERM and SIGHUP handled with or without a terminal; hold and standby of every
+device, the jaws included, on any stop). The guards are bounded: ``--rate`` 10 to 60 Hz,
+``--feedback-timeout`` 0.05 to 1 s, ``--tracking-tolerance`` up to 10 deg, ``--margin`` at least
+0.5 mm (default 2 mm).
+
+Exit status: 0 done and settled at the goal; 1 stopped by a fault (feedback lost, stale or
+implausible, tracking lost, port error or in use) or not settled; 2 refused before anything was
+sent; 128 + the signal when interrupted (130 SIGINT, 143 SIGTERM, 129 SIGHUP; further signals are
+ignored until the arm is stopped). On a fault or an interruption the arm is commanded to hold still
+and standby, and the port is closed.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
 from pathlib import Path
 
@@ -53,10 +60,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-scene-check", action="store_true",
                         help="replay a plan without its recorded scene, or in another one (the setpoints are still checked "
                         "against --scene if given, and against the arm itself)")
-    parser.add_argument("--margin", type=float, default=0.0, metavar="M",
-                        help="clearance the checked setpoints keep from the scene and the arm itself [m] (default 0)")
+    parser.add_argument("--margin", type=float, default=None, metavar="M",
+                        help="clearance the checked setpoints keep from the scene and the arm itself [m]; a plan closer "
+                        "than this is refused (default 0.002; at least 0.0005, at most 0.05)")
     parser.add_argument("--rate", type=float, default=50.0, metavar="HZ",
-                        help="setpoint and polling rate [Hz], 10 to 60 (default 50)")
+                        help="setpoint and polling rate [Hz], 10 to 60 (default 50); readings older than a period plus "
+                        "the tick's line time are stale")
     parser.add_argument("--plot", metavar="FILE.png", help="figure of commanded vs measured joints (default: the recording's name with .png)")
     parser.add_argument("--no-plot", action="store_true", help="do not write the figure")
     parser.add_argument("--npz", nargs="?", const="", metavar="FILE.npz",
@@ -73,9 +82,11 @@ def add_arguments(parser) -> None:
                         "(about the arm's position-loop time constant; 0 to 0.3, 0 turns it off; default 0.1)")
     parser.add_argument("--tracking-tolerance", type=float, default=None, metavar="ANGLE",
                         help="stop the arm (hold, standby, exit 1) when a joint stays this far outside where its "
-                        "setpoints put it for 3 ticks (default 3 deg; radians, or degrees with --deg)")
+                        "setpoints put it for 3 ticks; above 0, at most 10 deg (default 3 deg; radians, or degrees "
+                        "with --deg)")
     parser.add_argument("--feedback-timeout", type=float, default=0.5, metavar="S",
-                        help="stop the arm (hold, standby) when position feedback stops for S seconds (default 0.5)")
+                        help="stop the arm (hold, standby, exit 1) when position feedback stops for S seconds; 0.05 "
+                        "to 1 (default 0.5)")
     parser.add_argument("--settle-timeout", type=float, default=3.0, metavar="S",
                         help="after the trajectory, wait up to S seconds for the arm to reach the goal (default 3)")
     parser.add_argument("--start-tolerance", type=float, default=None, metavar="ANGLE",
@@ -83,7 +94,11 @@ def add_arguments(parser) -> None:
                         "(default 2 deg; radians, or degrees with --deg)")
     parser.add_argument("--approach", action="store_true",
                         help="if the arm is away from the start, first move there in a straight joint-space line at "
-                        "half the rated speeds (make sure that line is collision-free)")
+                        "half the rated speeds, checked like the rest; the move (start, end, duration, clearance) "
+                        "is shown and must be confirmed on the terminal (or --yes)")
+    parser.add_argument("--yes", action="store_true",
+                        help="with --approach: go without asking (for scripts; without a terminal and without --yes "
+                        "an approach move is refused)")
     parser.add_argument("--half-duplex", action="store_true",
                         help="RS-485 bus: one request at a time, no broadcasts, own echo discarded")
     parser.add_argument("--standby-at-end", action="store_true",
@@ -144,13 +159,6 @@ def _default(arg: str | None, record: Path, suffix: str) -> Path | None:
     return Path(arg) if arg else record.with_suffix(suffix)
 
 
-def _interrupt(signum, frame):
-    # the first Ctrl-C or SIGTERM stops the run; any further one is ignored until the arm is stopped
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise KeyboardInterrupt
-
-
 def _angle(value, deg: bool, default_deg: float) -> float:
     return math.radians(default_deg) if value is None else (math.radians(value) if deg else value)
 
@@ -190,9 +198,15 @@ def run(args) -> int:
     record = Path(args.record)
     try:
         _refuse_overwriting_inputs(args, record)
+        from ..bridge.session import REPLAY_MARGIN, check_bound
+
+        tracking = _angle(args.tracking_tolerance, args.deg, 3.0)
+        check_bound("feedback_timeout", args.feedback_timeout, unit=" s", option="--feedback-timeout")
+        check_bound("tracking_tolerance", tracking, unit=" deg", scale=180 / math.pi, option="--tracking-tolerance")
+        margin = check_bound("margin", REPLAY_MARGIN if args.margin is None else args.margin, unit=" m", option="--margin")
         config = StreamConfig(rate_hz=args.rate, lead=args.lead, feedback_timeout=args.feedback_timeout,
                               settle_timeout=args.settle_timeout, start_tolerance=_angle(args.start_tolerance, args.deg, 2.0),
-                              tracking_tolerance=_angle(args.tracking_tolerance, args.deg, 3.0), margin=args.margin)
+                              tracking_tolerance=tracking, margin=margin)
         robot = load_robot()
         scene = Scene.from_toml(args.scene) if args.scene else None
         traj = load_trajectory(args.input, speed_fraction=args.speed_fraction, method=args.method,
@@ -210,7 +224,6 @@ def run(args) -> int:
           f"{checked.summary()}")
 
     emu = None
-    previous = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         if args.emulator:
             from ..bridge.emulator import Emulator
@@ -222,45 +235,45 @@ def run(args) -> int:
             url = args.port
         return _stream(args, url, traj, config, record, check)
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
         if emu is not None:
             emu.stop()
 
 
 def _stream(args, url, traj, config, record: Path, check) -> int:
     from ..bridge.recording import CsvRecorder, format_tracking, load_recording, plot_tracking, save_mat, save_npz, tracking_error
-    from ..bridge.safety import SafetyGuard, port_lock
-    from ..bridge.streamer import prepare, stream
-    from ..bridge.transport import Transport
+    from ..bridge.session import ExecutionSession, PortInUseError, exit_code
     from ..exceptions import Alpha5Error, TrajectoryError
 
-    guard = None
+    session = None
     recorder = None
     status = 0
     try:
-        with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:
-            report = _read_arm(transport, config, args)  # one read of the arm, REQUESTs only, before a setpoint
-            if report is None:
-                return 2
-            arm_limits = dict(arm_position_limits=report.position_limits(), arm_velocity_limits=report.velocity_limits())
-            # the exact setpoints from where that read found the arm, against its own limits, before
+        with ExecutionSession(url, command="replay", rate_hz=config.rate_hz, lead=config.lead,
+                              half_duplex=args.half_duplex, say=print) as session:
+            # the exact setpoints from where the read found the arm, against its own limits, before
             # a recording is opened (stream() checks them again from its own first reading)
-            prepare(traj, report.measured_q(), check, config=config, approach=args.approach, **arm_limits)
-            guard = SafetyGuard(transport)
+            schedule, checked = session.prepare(traj, check=check, config=config, approach=args.approach)
+            away = bool(np.any(np.abs(session.q - traj.start) > config.start_tolerance))
+            if args.approach and away and not _confirm_approach(args, session, traj, config, check):
+                return 2
             with CsvRecorder(record) as recorder:
-                result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard,
-                                check=check, **arm_limits)
+                result = session.stream(traj, config=config, recorder=recorder, approach=args.approach, check=check)
                 if args.standby_at_end:
-                    guard.stop()
-    except KeyboardInterrupt:
-        print(f"alpha5 replay: interrupted; {_aftermath(guard, recorder, record)}", file=sys.stderr)
-        return 130
+                    session.guard.stop()
+    except KeyboardInterrupt as e:
+        print(f"alpha5 replay: interrupted ({_signal_name(e)}); {_aftermath(session, recorder, record)}", file=sys.stderr)
+        return exit_code(e)
+    except PortInUseError as e:
+        print(f"alpha5 replay: error: {e}; {_aftermath(session, recorder, record)}", file=sys.stderr)
+        return 1
     except TrajectoryError as e:  # the check from the measured start: refused before any setpoint
         print(f"alpha5 replay: refused, no setpoint was sent: {e}", file=sys.stderr)
         return 2
     except Alpha5Error as e:
-        print(f"alpha5 replay: error: {e}; {_aftermath(guard, recorder, record)}", file=sys.stderr)
+        if session is None:  # the arm's read refused it (a fault, a mode, unknown limits, the bus)
+            print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
+            return 2
+        print(f"alpha5 replay: error: {e}; {_aftermath(session, recorder, record)}", file=sys.stderr)
         return 1
 
     paused = f"; {result.late} late ticks paused the trajectory {result.paused:.2f} s" if result.late else ""
@@ -296,29 +309,42 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
     return status
 
 
-def _read_arm(transport, config, args):
-    """Read the arm once (REQUESTs only) and refuse what its answers forbid by themselves: a hardware
-    fault, a mode that ignores setpoints, unanswered limits, a line saturated by heartbeats (issue 12).
-
-    Returns the :class:`~alpha5_planner.bridge.arm_info.ArmReport` (None when refused, after saying
-    why). Its position and velocity limits are not checked here: they go into the one check of the
-    exact setpoints (``execution.check_execution``, from the measured position, approach included),
-    which names the joint, the limit and the first time that breaks it.
-    """
-    from ..bridge.arm_info import check_at_connect
-    from ..exceptions import BridgeError
-
-    try:
-        return check_at_connect(transport, None, rate_hz=config.rate_hz, lead=config.lead,
-                                half_duplex=args.half_duplex, say=print)
-    except BridgeError as e:
-        print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
-        return None
+def _signal_name(e) -> str:
+    return getattr(e, "name", "SIGINT")
 
 
-def _aftermath(guard, recorder, record: Path) -> str:
+def _confirm_approach(args, session, traj, config, check) -> bool:
+    """Say what the approach move is (start, end, duration, clearance) and ask, on a terminal, to
+    go; ``--yes`` answers for scripts; no terminal and no ``--yes``: refused (False)."""
+    from ..bridge.schedule import build_schedule
+    from ..bridge.streamer import with_approach
+    from ..trajectory import Trajectory
+
+    q_now = session.q
+    full = with_approach(traj, q_now, config.approach_speed)
+    n = int(np.searchsorted(full.t, full.t[-1] - traj.duration - 1e-9)) + 1
+    move = Trajectory(t=full.t[:n], q=full.q[:n], qd=full.qd[:n])
+    moved = check(build_schedule(move, config.rate_hz, config.lead, q_start=q_now), **session.arm_limits)
+    print(f"approach move: from {fmt_q(q_now, args.deg)} to {fmt_q(traj.start, args.deg)} in {move.duration:.2f} s "
+          f"(a straight joint-space line at {config.approach_speed:g} of the rated speeds); clearance "
+          f"{1000 * moved.min_clearance:.1f} mm (margin {1000 * config.margin:.1f} mm)")
+    if args.yes:
+        return True
+    if not sys.stdin.isatty():
+        print("alpha5 replay: refused, nothing was sent: the approach move needs a confirmation; no terminal to ask "
+              "on: add --yes to go without asking", file=sys.stderr)
+        return False
+    answer = input("move the arm along it? [y/N] ").strip().lower()
+    if answer not in ("y", "yes"):
+        print("alpha5 replay: refused, nothing was sent: the approach move was not confirmed", file=sys.stderr)
+        return False
+    return True
+
+
+def _aftermath(session, recorder, record: Path) -> str:
+    guard = session.guard if session is not None and session.moved else None
     if guard is not None and guard.stopped and not guard.problems:
-        arm = "the arm was commanded to hold still and then standby, and the port closed"
+        arm = "the arm was commanded to hold still and then standby, and the port closed (every device, the jaws too)"
     elif guard is not None and guard.stopped:
         arm = "the hold and standby commands could not all be sent (" + "; ".join(guard.problems) + ")"
     else:

@@ -187,13 +187,15 @@ def _packets(options: ReactiveOptions, q: np.ndarray, qd: np.ndarray, robot: Rob
 
 
 def run(controller: ReactiveController, arm, clock, *, record: str | Path | None = None,
-        progress: Callable[[float, Command], None] | None = None) -> ReactiveResult:
+        progress: Callable[[float, Command], None] | None = None, tick_guard=None) -> ReactiveResult:
     """Run the controller against ``arm`` at its rate on ``clock`` until reached, held or timed out.
 
     ``record``: write REC.csv (the bridge's columns, a ``# status`` trailer) and its side files
     (:func:`sidecar_paths`), flushed tick by tick. Leaves the arm holding the goal if reached, else
     holding still and in standby; on an exception (Ctrl-C included) the arm is stopped first, the
     recording keeps every tick so far, and the exception goes on (``KeyboardInterrupt`` too).
+    ``tick_guard``: a :class:`~alpha5_planner.bridge.session.TickGuard` that sees every reading,
+    every setpoint and the obstacle poses' ages (tracking, frozen and stale data; it raises).
     """
     from ..bridge.protocol import position_packet
 
@@ -229,6 +231,11 @@ def run(controller: ReactiveController, arm, clock, *, record: str | Path | None
             start = clock.now()
             te = start - t0
             q = arm.read()
+            if tick_guard is not None:
+                tick_guard.measured(q, fresh=getattr(arm, "fresh", True))
+                ages = getattr(controller.source, "ages", None)
+                if ages is not None and not clock.simulated:
+                    tick_guard.obstacles(ages())
             w0 = time.perf_counter()
             if hold_until is None:
                 cmd = controller.step(te, q)
@@ -248,6 +255,8 @@ def run(controller: ReactiveController, arm, clock, *, record: str | Path | None
             if getattr(arm, "fresh", True) is False and not cmd.hold:
                 packets = []  # this tick's reading was missing or implausible: command nothing from it
             arm.send(packets)
+            if tick_guard is not None and (cmd.hold or packets):  # no packet: the last command goes on
+                tick_guard.commanded(None if cmd.hold else cmd_pos, q)
             per = (start - last_start) if last_start is not None else period
             last_start = start
             for key, v in (("t", te), ("q", q), ("qd", cmd.qd), ("qd_des", cmd.qd_des), ("clearance", cmd.clearance),
@@ -359,8 +368,17 @@ def simulate(robot: Robot, scene: Scene, q_start, q_goal, options: ReactiveOptio
 
 def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveOptions | None = None, *,
                q_start=None, start_tolerance: float = math.radians(2.0), source=None, record=None,
-               progress=None, feedback_timeout: float = 0.3) -> ReactiveResult:
+               progress=None, feedback_timeout: float = 0.3, tracking_tolerance: float = math.radians(3.0),
+               obstacle_timeout: float = 0.3, guard=None) -> ReactiveResult:
     """A reactive run through the serial bridge (emulator or arm) in real time.
+
+    Run it inside an :class:`~alpha5_planner.bridge.session.ExecutionSession` (as ``alpha5 react``
+    does: the port held, the arm read, signals, hold and standby of every device on any exit);
+    ``guard`` is the session's. Every tick goes through the session's
+    :class:`~alpha5_planner.bridge.session.TickGuard` (``feedback_timeout``, ``tracking_tolerance``
+    [rad], ``obstacle_timeout`` [s] for a source with ``ages()``, a :class:`~.sources.PoseStream`;
+    bounded: :data:`~alpha5_planner.bridge.session.BOUNDS`), and every reading is judged for its
+    age against the rate (a reply later than a period plus the tick's line time is stale).
 
     Refuses (BridgeError, nothing sent) if the arm is further than ``start_tolerance`` [rad] from
     ``q_start`` on any joint, or if its measured start is in collision. The run stops the arm
@@ -371,10 +389,13 @@ def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveO
     """
     from ..warmup import warm_up
 
-    if not (math.isfinite(feedback_timeout) and feedback_timeout > 0):
-        raise ConfigurationError(f"feedback_timeout must be a positive number of seconds, got {feedback_timeout!r}")
+    from ..bridge.session import TickGuard, TickLimits
+
+    o = options or ReactiveOptions()
+    limits = TickLimits(rate_hz=o.rate_hz, feedback_timeout=feedback_timeout, tracking_tolerance=tracking_tolerance,
+                        obstacle_timeout=obstacle_timeout, lead=min(max(o.lead, 0.01), 0.3))
     warm_up(robot)
-    arm = BridgeArm(transport, feedback_timeout=feedback_timeout)
+    arm = BridgeArm(transport, feedback_timeout=feedback_timeout, guard=guard, period=o.period)
     q_now = arm.last
     if q_start is not None:
         q_start = robot.check_q(q_start, name="q_start")
@@ -384,7 +405,7 @@ def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveO
                               f"from --start (allowed {np.degrees(start_tolerance):.2f} deg); nothing was sent")
     ctrl = ReactiveController(robot, scene, q_goal, options, source=source, blocking_replan=False)
     _check_start(ctrl, q_now)
-    return run(ctrl, arm, RealClock(), record=record, progress=progress)
+    return run(ctrl, arm, RealClock(), record=record, progress=progress, tick_guard=TickGuard(limits, q_now))
 
 
 def _check_start(ctrl: ReactiveController, q) -> None:

@@ -92,3 +92,10 @@ class PoseStream:
     def velocities(self, t: float) -> dict[str, np.ndarray]:
         with self._lock:
             return {n: self._velocity.get(n, np.zeros(3)).copy() for n in self._last}
+
+    def ages(self, now: float | None = None) -> dict[str, float]:
+        """How old each obstacle's latest pose is [s] (stamps on ``time.monotonic``): the bridge's
+        loop stops the arm when one is older than its obstacle timeout (updates stopped)."""
+        now = time.monotonic() if now is None else float(now)
+        with self._lock:
+            return {n: now - stamp for n, (stamp, _) in self._last.items()}
