@@ -50,15 +50,14 @@ def test_the_task_on_the_emulator(robot, tmp_path):
 
 
 def test_an_arm_away_from_the_start_is_refused_before_anything_moves(robot, tmp_path):
-    from alpha5_planner.task.pick_replay import TaskRecording
-
     scene = Scene.from_toml("examples/pick_pipes.toml")
     res = pick(robot, scene, scene.fish[0], scene.drop)
     assert res.success
     away = res.trajectory.q[0, :4] + np.radians([10.0, 0.0, 0.0, 0.0])
     rec_path = tmp_path / "rec.csv"
-    assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0, scene=scene) == 1
-    assert len(TaskRecording.read(rec_path).t) == 0  # nothing was commanded, nothing recorded
+    # refused before anything was sent: exit 2 (issue 29: the one execution path's codes)
+    assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0, scene=scene) == 2
+    assert not rec_path.exists()  # nothing was commanded, nothing recorded
 
 
 @pytest.mark.slow

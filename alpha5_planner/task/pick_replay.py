@@ -4,12 +4,17 @@ Before anything is sent, every arm phase's exact setpoints (the streamer's sched
 and lead) are checked by :func:`check_task_setpoints`: limits, speeds, accelerations, the scene,
 the arm itself, and the fish (an obstacle before the grasp; carried in the jaws as a payload from
 the retreat to the drop, against the scene and the arm); one failing phase refuses the whole task.
-Arm phases are then streamed by :func:`alpha5_planner.bridge.streamer.stream` (each phase's
-setpoints checked again from the arm's measured position with the same check; position setpoints at the rate with velocity
-feed-forward; feedback timeout; hold and standby on any fault or Ctrl-C; settled at each phase's
-end before the next begins). Jaw phases go to device 0x01 in millimetres with
-:func:`~alpha5_planner.bridge.streamer.move_jaws`, which waits until the jaws are there. Before
-the first phase, the jaws are brought to the task's starting opening the same way.
+The task runs in one :class:`~alpha5_planner.bridge.session.ExecutionSession`, the bridge's one
+execution path (the port held exclusively, SIGINT / SIGTERM / SIGHUP handled with or without a
+terminal, hold and standby of every device, the jaws included, on any stop). The arm is read
+first and every phase's setpoints are checked against its own limits too (an arm whose shoulder
+limit was narrowed is refused, exit 2, nothing sent). Arm phases are then streamed by
+:meth:`~alpha5_planner.bridge.session.ExecutionSession.stream` (each phase's setpoints checked
+again from the arm's measured position with the same check; position setpoints at the rate with
+velocity feed-forward; feedback timeout, staleness, tracking guard; settled at each phase's end
+before the next begins). Jaw phases go to device 0x01 in millimetres with
+:meth:`~alpha5_planner.bridge.session.ExecutionSession.move_jaws`, which waits until the jaws are
+there. Before the first phase, the jaws are brought to the task's starting opening the same way.
 
 The recording (``--record``) has one row per measured sample:
 ``t,phase,cmd_base,...,cmd_jaws,meas_base,...,meas_jaws`` (seconds from the start, radians, jaws
@@ -113,12 +118,23 @@ def _arm_trajectory(task, k):
 
 def replay_task(result, *, emulator: bool = False, port: str | None = None, record: str, rate_hz: float = 50.0,
                 deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None, emulator_q=None,
-                scene=None) -> int:
-    """Stream a successful :class:`~alpha5_planner.pick.PickResult`; returns an exit status
-    (0 done and settled, 1 a fault, 2 refused before anything was sent, 130 interrupted)."""
-    from ..bridge.safety import SafetyGuard, refuse_unsafe
-    from ..bridge.streamer import StreamConfig, move_jaws, stream
-    from ..bridge.transport import Transport
+                scene=None, session=None) -> int:
+    """Stream a successful :class:`~alpha5_planner.pick.PickResult` through the bridge's one
+    execution path (:class:`~alpha5_planner.bridge.session.ExecutionSession`); returns an exit
+    status (0 done and settled, 1 a fault, 2 refused before anything was sent, 128 + the signal
+    when interrupted: 130 SIGINT, 143 SIGTERM, 129 SIGHUP).
+
+    ``session``: an open session on the arm (``alpha5 pick --port`` opens it before planning, to
+    plan from where the arm is); else one is opened on ``port`` or on an emulator (``emulator``).
+    The arm is read first and every phase's setpoints are checked against its own limits too
+    before the first byte moves anything; on any stop every device, the jaws included, holds and
+    goes to standby, and the recording keeps every sample.
+    """
+    import contextlib
+
+    from ..bridge.session import ExecutionSession, PortInUseError, exit_code
+    from ..bridge.streamer import StreamConfig
+    from ..bridge.safety import refuse_unsafe
     from ..exceptions import Alpha5Error, BridgeError, ExecutionError, TrajectoryError
 
     task = result.trajectory
@@ -137,72 +153,88 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
         print(f"setpoints of {len(checks)} arm phases checked (the fish an obstacle, then carried): min clearance "
               f"{1000 * worst[1].min_clearance:.1f} mm ({worst[0]}: {worst[1].closest})")
     emu = None
-    rec = TaskRecorder(record)
-    guard = None
+    rec = None
+    s = session
     try:
-        if emulator:
-            from ..bridge.emulator import Emulator
+        with contextlib.ExitStack() as stack:
+            if s is None:
+                if emulator:
+                    from ..bridge.emulator import Emulator
 
-            emu = Emulator(initial_q=task.q[0, :4] if emulator_q is None else emulator_q)
-            if jaws_at_start is not None:  # an emulator whose jaws start elsewhere (tests)
-                d = emu.model.devices[P.JAW_DEVICE_ID]
-                d.position = d.target_position = jaws_at_start / P.MM
-            url = emu.start_pty()
-            print(f"emulator on {url}")
-        else:
-            url = port
-        with Transport(url) as transport:
+                    emu = Emulator(initial_q=task.q[0, :4] if emulator_q is None else emulator_q)
+                    if jaws_at_start is not None:  # an emulator whose jaws start elsewhere (tests)
+                        d = emu.model.devices[P.JAW_DEVICE_ID]
+                        d.position = d.target_position = jaws_at_start / P.MM
+                    url = emu.start_pty()
+                    print(f"emulator on {url}")
+                else:
+                    url = port
+                try:
+                    s = stack.enter_context(ExecutionSession(url, command="pick", rate_hz=rate_hz, lead=lead, say=print))
+                except PortInUseError as e:
+                    print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
+                    return 1
+                except Alpha5Error as e:
+                    print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
+                    return 2
+            # the arm as read: at the task's start, and every phase inside its own limits
             try:
-                guard = SafetyGuard(transport)
-                from ..bridge.arm import read_positions
-
-                q_now = read_positions(transport)  # before anything moves: the arm must be at the start
-                off = np.abs(q_now - task.q[0, :4])
+                off = np.abs(s.q - task.q[0, :4])
                 if np.any(off > config.start_tolerance):
                     j = int(np.argmax(off))
                     raise BridgeError(f"the arm is {np.degrees(off[j]):.2f} deg from the task's start on joint "
                                       f"'{P.JOINT_NAMES[j]}' (allowed {np.degrees(config.start_tolerance):.2f} deg); "
-                                      "nothing was moved: move it to the start first")
-                offset = 0.0
-                rec.phase = "jaws to start"
-                rec.jaw_meas = move_jaws(transport, float(task.q[0, 4]), on_sample=rec.jaws(offset))
+                                      "nothing was moved: move it to the start first (or plan from where it is: "
+                                      "alpha5 pick --port without --start)")
+                check_task_setpoints(result, scene, rate_hz=rate_hz, lead=lead, arm_limits=s.arm_limits)
+            except Alpha5Error as e:
+                print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
+                return 2
+            rec = TaskRecorder(record)
+            stack.callback(rec.close)
+            offset = 0.0
+            rec.phase = "jaws to start"
+            rec.jaw_meas = s.move_jaws(float(task.q[0, 4]), on_sample=rec.jaws(offset))
+            offset = time.monotonic() - rec.t0
+            for k, p in enumerate(phases):
+                rec.phase = p.name
+                if p.kind == "jaws":
+                    rec.jaw_meas = s.move_jaws(float(p.path[-1, 4]), on_sample=rec.jaws(offset))
+                else:
+                    rec.jaw_cmd = float(p.path[0, 4])
+                    res = s.stream(arm_trajs[k], config=config, recorder=rec.arm(offset),
+                                   check=phase_checker(p, result, scene))
+                    if not res.settled:
+                        raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
+                                          f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
+                    rec.jaw_meas = s.read_jaws()
+                    rec.row(time.monotonic() - rec.t0)
                 offset = time.monotonic() - rec.t0
-                for k, p in enumerate(phases):
-                    rec.phase = p.name
-                    if p.kind == "jaws":
-                        rec.jaw_meas = move_jaws(transport, float(p.path[-1, 4]), on_sample=rec.jaws(offset))
-                    else:
-                        rec.jaw_cmd = float(p.path[0, 4])
-                        res = stream(transport, arm_trajs[k], config=config, recorder=rec.arm(offset), guard=guard,
-                                     check=phase_checker(p, result, scene))
-                        if not res.settled:
-                            raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
-                                              f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
-                        rec.jaw_meas = _read_jaws(transport)
-                        rec.row(time.monotonic() - rec.t0)
-                    offset = time.monotonic() - rec.t0
-                print(f"replayed {len(phases)} phases in {offset:.1f} s; {rec.samples} samples in {record}")
-                rec.close()
-                print(summarize(TaskRecording.read(record)))
-                return 0
-            except BaseException:
-                # a fault or Ctrl-C anywhere (also while the jaws move): the joints hold and go to
-                # standby, the jaws stop where they are
-                if guard is not None:
-                    guard.stop()
-                _hold_jaws(transport)
-                raise
-    except KeyboardInterrupt:
-        print(f"alpha5 pick: replay interrupted; the arm was commanded to hold still; {rec.samples} samples kept in {record}",
-              file=sys.stderr)
-        return 130
+            print(f"replayed {len(phases)} phases in {offset:.1f} s; {rec.samples} samples in {record}")
+        print(summarize(TaskRecording.read(record)))
+        return 0
+    except KeyboardInterrupt as e:
+        _stop(s)
+        print(f"alpha5 pick: replay interrupted ({getattr(e, 'name', 'SIGINT')}); every device, the jaws included, was "
+              f"commanded to hold still and standby; {rec.samples if rec else 0} samples kept in {record}", file=sys.stderr)
+        return exit_code(e)
     except Alpha5Error as e:
-        print(f"alpha5 pick: replay stopped: {e}; {rec.samples} samples kept in {record}", file=sys.stderr)
+        _stop(s)
+        print(f"alpha5 pick: replay stopped: {e}; every device, the jaws included, was commanded to hold still and "
+              f"standby; {rec.samples if rec else 0} samples kept in {record}", file=sys.stderr)
         return 1
     finally:
-        rec.close()
+        if rec is not None:
+            rec.close()
         if emu is not None:
             emu.stop()
+
+
+def _stop(session) -> None:
+    """Hold and standby (every device, the jaws included) if setpoints went out and no stop did yet
+    (a session the caller opened does not see the exception this function caught)."""
+    if session is not None and session.moved and session.guard is not None and not session.guard.stopped:
+        session.guard.stop()
 
 
 def summarize(rec: "TaskRecording") -> str:
@@ -245,11 +277,13 @@ def phase_checker(phase, result, scene):
     return checker(robot, base)
 
 
-def check_task_setpoints(result, scene, *, rate_hz: float = 50.0, lead: float = 0.1) -> list:
+def check_task_setpoints(result, scene, *, rate_hz: float = 50.0, lead: float = 0.1, arm_limits: dict | None = None) -> list:
     """Every arm phase's exact setpoints, as :func:`replay_task` will stream them (each from the
     phase's start, where the previous phase settled), checked with :func:`phase_checker`; returns
     ``[(phase name, ExecutionCheck), ...]`` or raises ExecutionError naming the phase. Run before
-    the first byte of the task, so a task is refused whole rather than stopped half way."""
+    the first byte of the task, so a task is refused whole rather than stopped half way.
+    ``arm_limits``: the arm's own limits as read (:attr:`ExecutionSession.arm_limits
+    <alpha5_planner.bridge.session.ExecutionSession.arm_limits>`), checked too."""
     from ..exceptions import ExecutionError
     from ..execution import build_schedule
 
@@ -259,26 +293,10 @@ def check_task_setpoints(result, scene, *, rate_hz: float = 50.0, lead: float = 
             continue
         tr = _arm_trajectory(result.trajectory, k)
         try:
-            out.append((p.name, phase_checker(p, result, scene)(build_schedule(tr, rate_hz, lead))))
+            out.append((p.name, phase_checker(p, result, scene)(build_schedule(tr, rate_hz, lead), **(arm_limits or {}))))
         except ExecutionError as e:
             raise ExecutionError(f"phase {p.name!r}: {e}") from None
     return out
-
-
-def _hold_jaws(transport) -> None:
-    from ..bridge.protocol import velocity_packet
-
-    try:
-        transport.send(velocity_packet(P.JAW_DEVICE_ID, 0.0))
-    except Exception:  # a dead link: nothing more can be sent
-        pass
-
-
-def _read_jaws(transport) -> float:
-    from ..bridge.protocol import PacketID
-
-    (mm,) = transport.request(P.JAW_DEVICE_ID, PacketID.POSITION, timeout=0.1, retries=3)[PacketID.POSITION].floats()
-    return mm * P.MM
 
 
 __all__ = ["replay_task", "phase_checker", "check_task_setpoints", "TaskRecording", "TaskRecorder", "REPLAY_COLUMNS"]
