@@ -373,8 +373,11 @@ def test_pick_under_feedback_faults(fault, task, monkeypatch, tmp_path, capsys):
         _inject(fault, emu, 4 * 20)
         rc = pick_replay(task, url, tmp_path / "r.csv")
         err = capsys.readouterr().err
-        if fault == "bias":
-            assert rc == 0, err
+        if fault == "bias":  # the shoulder read 1.9 deg off: the first arm setpoint would be a jump, refused before it
+            assert rc == 1 and "'shoulder' setpoint step" in err, err
+            assert all(setpoints(emu)[d].size == 0 for d in P.DEVICE_IDS)  # no arm setpoint went out
+            assert_held(emu)  # the jaws had been commanded to their opening: every device stopped
+            return
         else:
             assert rc == 1, err
             assert "replay stopped" in err and "samples kept" in err, err

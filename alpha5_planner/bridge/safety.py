@@ -20,10 +20,14 @@ position mode keeps driving to its last setpoint, for ever. So the host must sto
 from __future__ import annotations
 
 import contextlib
+import os
+import re
 import signal
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from .. import params as P
 from ..exceptions import BridgeError
@@ -97,9 +101,85 @@ def uninterruptible():
 
 @contextlib.contextmanager
 def port_lock(url: str):
-    """Hold the port ``url`` exclusively for the block: :func:`.session.exclusive_port` (every
-    kind of port, ``socket://`` and pty included; BridgeError if another process holds it)."""
-    from .session import exclusive_port
-
+    """Hold the port ``url`` exclusively for the block: :func:`exclusive_port` (every kind of
+    port, ``socket://`` and pty included; BridgeError if another process holds it)."""
     with exclusive_port(url):
         yield
+
+
+class PortInUseError(BridgeError):
+    """Another process holds the port (:func:`exclusive_port`)."""
+
+
+def lock_dir() -> Path:
+    """Where the port locks live: ``$ALPHA5_LOCK_DIR``, else ``<tmp>/alpha5-locks`` (shared by
+    every user of the machine: a lock is a promise to the arm, not to a user)."""
+    d = Path(os.environ.get("ALPHA5_LOCK_DIR") or Path(tempfile.gettempdir()) / "alpha5-locks")
+    d.mkdir(parents=True, exist_ok=True)
+    with contextlib.suppress(OSError):
+        os.chmod(d, 0o1777)
+    return d
+
+
+def normalise_port(url: str) -> str:
+    """One name per port: a device or pty path resolved (symlinks such as /dev/serial/by-id),
+    ``socket://HOST:PORT`` with the host lower-cased and ``localhost`` as 127.0.0.1."""
+    m = re.fullmatch(r"socket://\[?([^\]/]*?)\]?:(\d+)/?", url.strip(), flags=re.IGNORECASE)
+    if m:
+        host = m.group(1).lower() or "127.0.0.1"
+        host = "127.0.0.1" if host in ("localhost", "::1", "0.0.0.0") else host
+        return f"socket://{host}:{int(m.group(2))}"
+    if "://" in url:
+        return url.strip().lower()
+    return os.path.realpath(url)
+
+
+@contextlib.contextmanager
+def exclusive_port(url: str):
+    """Hold the port ``url`` for the block; BridgeError if another process holds it.
+
+    The lock is ``flock`` on ``lock_dir()/<normalised url>.lock`` (any kind of port), and on the
+    device node too for a path (so tools that lock the device, as pyserial's ``exclusive=True``
+    does, are refused as well). Released when the block ends or the process dies. ``loop://``
+    (pyserial's in-process loopback, each one separate) is not locked.
+    """
+    import fcntl
+
+    name = normalise_port(url)
+    if name.startswith("loop://"):  # pyserial's in-process loopback: each one is its own, nothing to share
+        yield name
+        return
+    key = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "port"
+    lock_path = lock_dir() / f"{key}.lock"
+    fds: list[int] = []
+
+    def busy(what):
+        kind = "port" if "://" in url else "serial port"
+        raise PortInUseError(f"{kind} {url} is in use by another program ({what}); one host at a time may command the "
+                             "arm: stop the other alpha5 replay / pick / react / teleop first")
+
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+        fds.append(fd)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            busy(f"lock {lock_path}")
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {name}\n".encode())
+        if "://" not in url and os.path.exists(url):
+            try:
+                dev = os.open(url, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+            except OSError as e:
+                raise BridgeError(f"cannot open serial port {url!r}: {e}") from e
+            fds.append(dev)
+            try:
+                fcntl.flock(dev, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                busy("the device is locked")
+        yield name
+    finally:
+        for fd in reversed(fds):
+            os.close(fd)
+
+

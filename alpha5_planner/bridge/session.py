@@ -37,20 +37,17 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
-import re
 import signal
-import tempfile
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from .. import params as P
 from ..exceptions import BridgeError, ConfigurationError, FeedbackLostError, TrackingLostError
+from .safety import PortInUseError, exclusive_port, lock_dir, normalise_port  # noqa: F401  (the session's API)
 
 #: Every device of the arm: the four joints and the jaws. Hold and standby go to all of them.
 ALL_DEVICES = (*P.DEVICE_IDS, P.JAW_DEVICE_ID)
@@ -111,10 +108,6 @@ def exit_code(exc: BaseException | None) -> int:
     return EXIT_FAULT
 
 
-class PortInUseError(BridgeError):
-    """Another process holds the port (:func:`exclusive_port`)."""
-
-
 class Interrupted(KeyboardInterrupt):
     """A stop signal (SIGINT, SIGTERM, SIGHUP) arrived during a session."""
 
@@ -125,81 +118,6 @@ class Interrupted(KeyboardInterrupt):
     @property
     def name(self) -> str:
         return signal.Signals(self.signum).name
-
-
-# --- the exclusive port ------------------------------------------------------------------------
-
-
-def lock_dir() -> Path:
-    """Where the port locks live: ``$ALPHA5_LOCK_DIR``, else ``<tmp>/alpha5-locks`` (shared by
-    every user of the machine: a lock is a promise to the arm, not to a user)."""
-    d = Path(os.environ.get("ALPHA5_LOCK_DIR") or Path(tempfile.gettempdir()) / "alpha5-locks")
-    d.mkdir(parents=True, exist_ok=True)
-    with contextlib.suppress(OSError):
-        os.chmod(d, 0o1777)
-    return d
-
-
-def normalise_port(url: str) -> str:
-    """One name per port: a device or pty path resolved (symlinks such as /dev/serial/by-id),
-    ``socket://HOST:PORT`` with the host lower-cased and ``localhost`` as 127.0.0.1."""
-    m = re.fullmatch(r"socket://\[?([^\]/]*?)\]?:(\d+)/?", url.strip(), flags=re.IGNORECASE)
-    if m:
-        host = m.group(1).lower() or "127.0.0.1"
-        host = "127.0.0.1" if host in ("localhost", "::1", "0.0.0.0") else host
-        return f"socket://{host}:{int(m.group(2))}"
-    if "://" in url:
-        return url.strip().lower()
-    return os.path.realpath(url)
-
-
-@contextlib.contextmanager
-def exclusive_port(url: str):
-    """Hold the port ``url`` for the block; BridgeError if another process holds it.
-
-    The lock is ``flock`` on ``lock_dir()/<normalised url>.lock`` (any kind of port), and on the
-    device node too for a path (so tools that lock the device, as pyserial's ``exclusive=True``
-    does, are refused as well). Released when the block ends or the process dies. ``loop://``
-    (pyserial's in-process loopback, each one separate) is not locked.
-    """
-    import fcntl
-
-    name = normalise_port(url)
-    if name.startswith("loop://"):  # pyserial's in-process loopback: each one is its own, nothing to share
-        yield name
-        return
-    key = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "port"
-    lock_path = lock_dir() / f"{key}.lock"
-    fds: list[int] = []
-
-    def busy(what):
-        kind = "port" if "://" in url else "serial port"
-        raise PortInUseError(f"{kind} {url} is in use by another program ({what}); one host at a time may command the "
-                             "arm: stop the other alpha5 replay / pick / react / teleop first")
-
-    try:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
-        fds.append(fd)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            busy(f"lock {lock_path}")
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()} {name}\n".encode())
-        if "://" not in url and os.path.exists(url):
-            try:
-                dev = os.open(url, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-            except OSError as e:
-                raise BridgeError(f"cannot open serial port {url!r}: {e}") from e
-            fds.append(dev)
-            try:
-                fcntl.flock(dev, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                busy("the device is locked")
-        yield name
-    finally:
-        for fd in reversed(fds):
-            os.close(fd)
 
 
 # --- signals -------------------------------------------------------------------------------------
@@ -545,8 +463,14 @@ class ExecutionSession:
         from .arm import BridgeArm
         from .protocol import position_packet
 
+        from .arm import REPLY_MARGIN
+        from .arm_info import exchange_line_time
+
         lim = limits or TickLimits()
-        arm = BridgeArm(self.transport, feedback_timeout=lim.feedback_timeout, guard=self.guard, period=lim.period)
+        n = len(P.DEVICE_IDS)  # a tick's answers may queue behind the last tick's setpoints on the line
+        reply = min(0.8 * lim.period, exchange_line_time(n, n) + 2 * REPLY_MARGIN)
+        arm = BridgeArm(self.transport, feedback_timeout=lim.feedback_timeout, guard=self.guard, period=lim.period,
+                        reply_timeout=reply)
         lo, hi = (np.full(P.NQ, -np.inf), np.full(P.NQ, np.inf)) if self.report is None else self.report.position_limits()
         if robot is not None:
             lo, hi = np.maximum(lo, robot.q_min), np.minimum(hi, robot.q_max)
@@ -596,7 +520,8 @@ class ExecutionSession:
                     sent += 1
                     if recorder is not None:
                         recorder.append(t, sp, q)
-                tg.commanded(sp, q)
+                if got is not None:  # a tick without a reading sends nothing: the last command goes on
+                    tg.commanded(sp, q)
                 k += 1
         return TickResult(ticks, sent, q, tg.worst, finished)
 
