@@ -52,7 +52,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from alpha5_planner.bridge.emulator import Emulator  # noqa: E402
-from alpha5_planner.bridge.streamer import StreamConfig, stream  # noqa: E402
+from alpha5_planner.bridge.session import ExecutionSession  # noqa: E402
+from alpha5_planner.bridge.streamer import StreamConfig  # noqa: E402
 from alpha5_planner.execution import checker  # noqa: E402
 from alpha5_planner.bridge.transport import Transport  # noqa: E402
 from alpha5_planner.exceptions import FeedbackLostError  # noqa: E402
@@ -117,8 +118,8 @@ def run_stream(robot, scene, path):
     rec = ListRecorder()
     with Emulator(initial_q=path[0], controller=CONTROLLER) as emu:
         url = emu.start_pty()
-        with Transport(url) as tr, JointProbe(emu) as probe:
-            res = stream(tr, traj, config=StreamConfig(), recorder=rec, check=checker(robot, scene))
+        with ExecutionSession(url, command="thesis_arm") as session, JointProbe(emu) as probe:  # the one execution path
+            res = session.stream(traj, config=StreamConfig(), recorder=rec, check=checker(robot, scene))
     t, qm, qc = np.array(rec.t), np.array(rec.meas), np.array(rec.cmd)
     pt, pq = probe.t, probe.q
     return res, {

@@ -90,7 +90,7 @@ def test_a_reactive_run_on_a_link_loads_every_kernel_before_it_reads_the_arm_and
         scene = Scene.from_toml("examples/{case}.toml")
         with Emulator(initial_q=start) as emu:
             with Transport(emu.start_pty()) as tr:
-                res = R.run_bridge(robot, scene, tr, goal, R.ReactiveOptions(), q_start=start, feedback_timeout=2.0)
+                res = R.run_bridge(robot, scene, tr, goal, R.ReactiveOptions(), q_start=start, feedback_timeout=1.0)  # the most allowed
         end = {{k: len(f.signatures) for k, f in ks.items()}}
         print(json.dumps({{"connect": seen["connect"], "end": end, "outcome": str(res.outcome), "replans": res.replans}}))
     """)
