@@ -465,3 +465,35 @@ def test_no_option_turns_a_guard_off(command, extra, says, short_csv, tmp_path, 
     err = capsys.readouterr().err
     assert rc == 2 and says in err, err
     assert not rec.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGHUP"])
+def test_the_pick_command_itself_stops_on_a_signal_without_a_terminal(sig, tmp_path):
+    """``alpha5 pick --port`` as a script would start it (its own session, stdin from /dev/null,
+    SIGINT inherited ignored): it reads the arm, plans from there, and the signal, while the jaws
+    open to the task's opening, stops every device, the jaws included (SIGINT was ignored and the
+    whole task ran; SIGTERM left every joint in POSITION; the jaws never got STANDBY)."""
+    with Emulator(initial_q=D([5.0, 90.0, 125.0, 0.0])) as emu:
+        url = emu.start_pty()
+        rec = tmp_path / "r.csv"
+
+        def no_terminal():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+        proc = subprocess.Popen([sys.executable, "-m", "alpha5_planner", "pick", "--scene", str(EXAMPLES / "pick_pipes.toml"),
+                                 "--port", url, "--record", str(rec)], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env(), start_new_session=True, preexec_fn=no_terminal)
+        try:
+            wait_for_setpoints(emu, 10, timeout=120)  # the jaws' POSITION setpoints: the task has begun
+            proc.send_signal(getattr(signal, sig))
+            out, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+        time.sleep(0.1)
+        assert proc.returncode == 128 + getattr(signal, sig), err
+        assert "the task starts there" in out and sig in err and "Traceback" not in err, err
+        assert_held(emu)
+    assert rec.exists()
