@@ -13,11 +13,13 @@ Checklist for the day the bridge meets the arm:
 2. ``--probe``: five devices answer (0x01 jaws .. 0x05 base), positions look right, voltage sane,
    the arm's own limits next to the model's (``docs/hardware-day.md`` is the whole checklist).
 3. The plan's start is where the arm is (the replay refuses to start more than 2 degrees off;
-   ``--approach`` moves there in a straight joint-space line at half speed, checked with the rest).
+   ``--approach`` moves there in a straight joint-space line at half speed, checked with the rest,
+   shown and confirmed on the terminal; ``--yes`` for a script).
    Give the scene the plan was made in (``--scene``): the exact setpoints are checked against it,
    the limits, the speeds and the arm itself before the first byte (docs/bridge.md).
 4. First run slowly: ``--speed-fraction 0.3``. RS-485 adapters: ``--half-duplex``.
-5. Ctrl-C at any time: the arm is told to hold still and standby, the recording keeps every sample.
+5. Ctrl-C (or SIGTERM, SIGHUP) at any time: every device, the jaws included, is told to hold still
+   and standby, the recording keeps every sample.
 6. Look at the tracking-error table and the plot; tune ``--lead`` (about the arm's position-loop
    time constant) if the measured curve lags or leads the commanded one.
 """

@@ -166,8 +166,11 @@ def test_a_per_tick_source_moves_the_arm_and_a_bad_setpoint_stops_it(robot):
         sent = [p.floats()[0] for _, p in list(emu.received) if p.packet_id == PacketID.POSITION and p.device_id == 0x02]
         np.testing.assert_allclose(sent, [sp[3] for sp in seen], atol=1e-6)  # what was checked is what went out
 
-        def bad(t, q):  # the fifth setpoint leaves the travel
-            return q + (D([0.0, 0.0, 0.0, 400.0]) if t > 0.08 else 0.0)
+        calls = []
+
+        def bad(t, q):  # the fourth setpoint leaves the travel
+            calls.append(t)
+            return q + (D([0.0, 0.0, 0.0, 400.0]) if len(calls) > 3 else 0.0)
 
         with pytest.raises(TrajectoryError, match="joint 'wrist'.*outside"):
             with ExecutionSession(url, command="teleop", rate_hz=50) as s:
