@@ -124,18 +124,11 @@ def test_the_tick_guard_stops_biased_frozen_and_runaway_feedback():
         _run_guard(lambda k: Q0 + D([0.0, 0.0, 20.0, 0.0]) * k * 0.01, lambda k, q: q)
 
 
-def test_the_tick_guard_stops_on_old_obstacle_poses_and_missing_readings():
+def test_the_tick_guard_stops_on_old_obstacle_poses():
     g = TickGuard(TickLimits(obstacle_timeout=0.2), Q0)
     g.obstacles({"fish": 0.1})
     with pytest.raises(FeedbackLostError, match="obstacle 'fish': its pose is 0.25 s old"):
         g.obstacles({"fish": 0.25, "ball": 0.0})
-    clock = Clock()
-    g = TickGuard(TickLimits(feedback_timeout=0.1), Q0, clock=clock)
-    clock.t = 0.05
-    g.measured(Q0, fresh=False)
-    clock.t = 0.15
-    with pytest.raises(FeedbackLostError, match="no position feedback believed for 0.15 s"):
-        g.measured(Q0, fresh=False)
 
 
 def _assert_held(emu):

@@ -209,8 +209,9 @@ class TickGuard:
       follow), or moved more than ``tracking_tolerance`` beyond the commanded motion (a runaway),
       for ``tracking_ticks`` ticks in a row;
     - FeedbackLostError when the readings stay bit-identical for ``feedback_timeout`` while a
-      joint is commanded at least :data:`FROZEN_GAP` away (frozen feedback), or when no believed
-      reading came for ``feedback_timeout``;
+      joint is commanded at least :data:`FROZEN_GAP` away (frozen feedback); no believed reading
+      for ``feedback_timeout`` is the :class:`~.arm.BridgeArm`'s to stop (it counts the arm's
+      silence, not the host's own pauses);
     - FeedbackLostError when an obstacle pose is older than ``obstacle_timeout``
       (:meth:`obstacles`).
     """
@@ -221,7 +222,6 @@ class TickGuard:
         self.limits = limits
         self.clock = clock
         self.last_q = np.array(q0, dtype=float)
-        self.last_fresh = clock()
         self.same_since: float | None = None
         self.over = np.zeros(P.NQ, dtype=int)
         self.v = np.zeros(P.NQ)
@@ -235,12 +235,8 @@ class TickGuard:
         lim = self.limits
         now = self.clock()
         q = np.asarray(q, dtype=float)
-        if not fresh:
-            if now - self.last_fresh > lim.feedback_timeout:
-                raise FeedbackLostError(f"no position feedback believed for {now - self.last_fresh:.2f} s "
-                                        f"(timeout {lim.feedback_timeout:.2f} s)")
+        if not fresh:  # no believed reading: the bridge arm's own feedback timeout counts that silence
             return
-        self.last_fresh = now
         if self.t_prev is not None:
             self.cmd = self.cmd + self.v * min(now - self.t_prev, 2.0 * lim.period)
         self.t_prev = now
@@ -487,13 +483,10 @@ class ExecutionSession:
                 wait = t0 + k * lim.period - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
-                got, _ = arm.exchange()
+                q = arm.read()  # FeedbackLostError after the feedback timeout of the arm's silence
+                got = q if arm.fresh else None
                 ticks += 1
-                if got is None:
-                    tg.measured(q, fresh=False)
-                else:
-                    q = got
-                    tg.measured(q)
+                tg.measured(q, fresh=got is not None)
                 t = time.monotonic() - t0
                 sp = source(t, q.copy()) if got is not None else None
                 if got is not None and sp is None:
