@@ -224,8 +224,9 @@ def test_final_check_gives_the_unculled_verdict_and_clearances(robot, rng, margi
     """plan()'s final check (two fresh models, the arm's pairs with the obstacles kept by its own
     crude per-shape bound, and its self pairs) against one unculled model of everything: the same
     verdict at the same first sample, the same smallest distance, and, for a free path, the same
-    obstacle and self clearance (to Coal's tolerance: its GJK starts from each model's own last
-    answer, 1e-7 m apart at most here); in a shell of clutter (obstacles near and far, paths that collide
+    obstacle and self clearance (to Coal's tolerance: its GJK, 1e-6 tolerance, starts from each
+    pair's last answer, and the final check asks a pair only at the samples that can matter, so
+    the same pair at the same sample can differ by a few 1e-6 m); in a shell of clutter (obstacles near and far, paths that collide
     and paths that do not) and in a scene where every obstacle is far (clearance measured again)."""
     from alpha5_planner.planning import _final_check
 
@@ -244,20 +245,20 @@ def test_final_check_gives_the_unculled_verdict_and_clearances(robot, rng, margi
             pc, clear = _final_check(robot, scene, path, 0.004, margin)
             want, do, ds = _reference_check(robot, scene, path, 0.004, margin)
             assert pc.ok == want.ok and pc.checked == want.checked
-            assert pc.min_distance == pytest.approx(want.min_distance, abs=1e-6)
+            assert pc.min_distance == pytest.approx(want.min_distance, abs=1e-5)
             outcomes.add((scene is near, pc.ok))
             if not pc.ok:
                 np.testing.assert_allclose(pc.first_invalid, want.first_invalid, atol=1e-12)
                 assert clear is None
                 continue
-            assert clear.obstacle == pytest.approx(do, abs=1e-6) and clear.self_distance == pytest.approx(ds, abs=1e-6)
+            assert clear.obstacle == pytest.approx(do, abs=1e-5) and clear.self_distance == pytest.approx(ds, abs=1e-5)
             if len(scene):
                 arm, other = clear.obstacle_pair
                 assert other in scene
                 qo = clear.obstacle_q
                 one = CollisionModel(robot, Scene([scene.obstacle(other)]), self_collision=False)
                 got = {p.arm_name: d for p, d in zip(one.pairs, one.distance_values(qo))}
-                assert got[arm] == pytest.approx(do, abs=1e-6)  # the pair named has that distance there
+                assert got[arm] == pytest.approx(do, abs=1e-5)  # the pair named has that distance there
             else:
                 assert clear.obstacle == np.inf and clear.obstacle_pair is None
     assert {(True, True), (True, False)} <= outcomes  # both verdicts among the cluttered paths

@@ -4,6 +4,7 @@ and the carried payload.
 - :mod:`.model`: :class:`CollisionModel` (distances of the arm against itself and a scene), the
   path checks (``densify``, ``path_clearance``, ``obstacle_clearance``, ``outside_limits``);
 - :mod:`.motion_bounds`: how far a shape can move for a joint step (certified advancement);
+- :mod:`.dense`: the dense check's sweep, coarse to fine (plan()'s final check, ``smallest_distance``);
 - :mod:`.pointcloud`: point clouds read into octree obstacles;
 - :mod:`.payload`: a collision model that carries a fish in the jaws.
 

@@ -22,6 +22,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from . import dense
 from .motion_bounds import GRAZE_COLUMNS, LeverModel, _graze_py
 from ..robot import Robot
 from ..scene import Scene
@@ -859,15 +860,13 @@ def smallest_distance(cm: "CollisionModel", qs) -> tuple[float, tuple[str, str] 
     names and where it was found (inf, None, None without pairs)."""
     if not len(cm.pairs):
         return float("inf"), None, None
-    best, best_k, best_i = float("inf"), 0, 0
-    for i, q in enumerate(qs):
-        cm.sync()
-        k = pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
-        d = cm._results[k].min_distance
-        if d < best:
-            best, best_k, best_i = d, k, i
-    p = cm.pairs[best_k]
-    return float(best), (p.arm_name, p.other_name), qs[best_i].copy()
+    cm.sync()
+    qs = np.asarray(qs, dtype=float)
+    # every sample's distances where they can be the minimum, coarse to fine (collision.dense)
+    D, _ = dense.sweep_distances(cm.model, cm.data, cm.geom_model, cm.geom_data, np.atleast_2d(qs), -np.inf)
+    i, k = divmod(int(np.argmin(D.T)), D.shape[0])  # the first sample with the minimum, as a loop in order finds it
+    p = cm.pairs[k]
+    return float(D[k, i]), (p.arm_name, p.other_name), qs[i].copy()
 
 
 def obstacle_clearance(robot: Robot, scene: Scene | None, qs, reached: float | None = None) -> tuple[float, tuple[str, str] | None, np.ndarray | None]:

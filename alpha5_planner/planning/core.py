@@ -34,6 +34,7 @@ import numpy as np
 
 import pinocchio as pin
 
+from ..collision import dense
 from ..collision.model import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
 from ..exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
 from ..robot import Robot
@@ -374,8 +375,9 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     """``plan()``'s dense check of a planner's path, and the path's clearance, from one sweep.
 
     The path is sampled as ``check_path(distances=True)`` samples it (no arm point moves more
-    than ``resolution`` [m] between samples); at each sample two fresh models of the real arm
-    give their smallest distance: its self pairs (a :class:`CollisionModel` of the arm alone) and
+    than ``resolution`` [m] between samples); at each sample two models of the real arm, the
+    check's own (built once per scene version, :func:`collision.dense.cached`), give their
+    smallest distance: its self pairs (a :class:`CollisionModel` of the arm alone) and
     its pairs with the obstacles, built here with a deliberately crude bound of its own instead
     of the planners' culling (:func:`_near_pairs`: a pair is left out only if the arm shape's
     ball about the world origin stays farther than :data:`REACH_KEEP`, and the margin, from
@@ -384,28 +386,23 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     nearer was left out (it is no larger than the least ball distance of a left-out pair),
     otherwise it is measured again over every obstacle (exact culling, on the same samples).
     Outside the limits or in collision: the verdict and no clearance (``plan()`` then measures it
-    over the whole path)."""
+    over the whole path). The samples' distances are computed coarse to fine, only the (sample,
+    pair) whose crude motion bound lets them decide the verdict or a minimum
+    (:func:`collision.dense.sweep_minima`): the same answers as every pair at every sample."""
     keep = max(REACH_KEEP, margin + 1e-3)
     outside = outside_limits(robot, path)
     if outside is not None:
         return outside, None
     qs = densify(path, resolution)
-    arm = CollisionModel(robot, Scene())  # the self pairs
-    arm.sync()
-    sweeps = [(arm.model, arm.data, arm.geom_model, arm.geom_data, [(p.arm_name, p.other_name) for p in arm.pairs])]
+    sweeps = [dense.cached(robot, None, "final check: self pairs", lambda: _self_sweep(robot))]
     obstacles, dropped_lb = _near_pairs(robot, scene, keep)
     sweeps.append(obstacles)
-    best = [(float("inf"), 0, 0), (float("inf"), 0, 0)]  # (distance, pair, sample) of each sweep
-    for i, q in enumerate(qs):
-        for j, (model, data, gm, gd, names) in enumerate(sweeps):
-            if not names:
-                continue
-            k = pin.computeDistances(model, data, gm, gd, q)
-            d = gd.distanceResults[k].min_distance
-            if d < best[j][0]:
-                best[j] = (d, k, i)
-            if d <= margin:
-                return PathCheck(False, min(b[0] for b in best), q.copy(), i + 1, "collision"), None
+    # every sample's smallest distance of each sweep, as a loop over the samples would see it,
+    # computed coarse to fine only where it can decide the verdict or the minimum (collision.dense)
+    fail, best = dense.sweep_minima([s[:4] for s in sweeps], qs, margin)
+    if fail is not None:
+        i, least = fail
+        return PathCheck(False, least, qs[i].copy(), i + 1, "collision"), None
 
     def found(j):
         d, k, i = best[j]
@@ -419,7 +416,19 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     return PathCheck(True, min(ds, do), None, len(qs), ""), Clearance(do, po, ds, ps, qo, qself)
 
 
+def _self_sweep(robot: Robot):
+    """The final check's model of the arm's self pairs: a :class:`CollisionModel` of the arm alone."""
+    arm = CollisionModel(robot, Scene())
+    arm.sync()
+    return (arm.model, arm.data, arm.geom_model, arm.geom_data, [(p.arm_name, p.other_name) for p in arm.pairs])
+
+
 def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
+    """:func:`_build_near_pairs`, built once per scene version and margin (:func:`collision.dense.cached`)."""
+    return dense.cached(robot, scene, ("final check: near pairs", float(keep_within)), lambda: _build_near_pairs(robot, scene, keep_within))
+
+
+def _build_near_pairs(robot: Robot, scene: Scene, keep_within: float):
     """The final check's model of the real arm against the obstacles, built without the planners'
     culling: ``((model, data, geometry model, geometry data, [(arm shape, obstacle)] of each pair),
     the least ball distance of a left-out pair [m], inf if none)``. Each arm shape's points stay

@@ -1,0 +1,121 @@
+"""The final check's coarse-to-fine sweep (collision.dense): its motion bound holds on the real arm,
+it computes every (sample, pair) that can decide a verdict or a minimum, and its cached models
+follow the scene."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from alpha5_planner.collision import CollisionModel, densify, dense
+from alpha5_planner.scene import Obstacle, Scene
+
+
+def _clutter(rng, n=40):
+    obs = []
+    for k in range(n):
+        v = rng.normal(size=3)
+        p = v / np.linalg.norm(v) * rng.uniform(0.1, 0.5)
+        if k % 2:
+            obs.append(Obstacle.sphere(f"s{k}", p, 0.02))
+        else:
+            obs.append(Obstacle.box(f"b{k}", p, [0.03, 0.05, 0.02], rpy=rng.uniform(-1, 1, 3)))
+    return Scene(obs)
+
+
+def _every_sample(cm, qs):
+    out = np.empty((len(cm.pairs), len(qs)))
+    for i, q in enumerate(qs):
+        pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
+        out[:, i] = [r.min_distance for r in cm.geom_data.distanceResults]
+    return out
+
+
+def test_pair_rates_bound_every_step_of_the_real_arm(robot, rng):
+    """Along dense random paths, no pair's Coal distance (self pairs and obstacles) changes between
+    two samples by more than the pair's rates times the joint step; and the bound is not vacuous
+    (some step uses more than a tenth of it)."""
+    cm = CollisionModel(robot, _clutter(rng))
+    rates = dense.pair_rates(cm.model, cm.geom_model)
+    assert rates.shape == (len(cm.pairs), 4) and np.all(rates >= 0)
+    used = 0.0
+    for _ in range(6):
+        qs = densify(np.array([robot.random_q(rng) for _ in range(3)]), 0.004)
+        D = _every_sample(cm, qs)
+        bound = np.abs(np.diff(qs, axis=0)) @ rates.T  # (N - 1, P)
+        change = np.abs(np.diff(D, axis=1)).T
+        assert np.all(change <= bound + 5e-6)
+        used = max(used, float(np.max(change / np.maximum(bound, 1e-12))))
+    assert used > 0.1
+    # a self pair on one body, or an obstacle against the base's tube: nothing moves it
+    tube = [k for k, p in enumerate(cm.pairs) if p.arm_name == "mount_tube" and p.kind == "obstacle"]
+    assert tube and np.all(rates[tube] == 0.0)
+
+
+@pytest.mark.parametrize("margin", [-np.inf, 0.0, 0.01])
+def test_sweep_knows_everything_at_or_below_its_threshold(robot, rng, margin):
+    """Against every pair at every sample: every (sample, pair) at or below ``max(margin, the
+    smallest distance)`` is computed, with Coal's value (to its tolerance), the smallest distance
+    is the same, and most (sample, pair) are not computed at all."""
+    scene = _clutter(rng)
+    cm = CollisionModel(robot, scene)
+    skipped = []
+    for _ in range(4):
+        qs = densify(np.array([robot.random_q(rng) for _ in range(3)]), 0.004)
+        full = _every_sample(cm, qs)
+        D, known = dense.sweep_distances(cm.model, cm.data, cm.geom_model, cm.geom_data, qs, margin)
+        thresh = max(margin, float(full.min()))
+        assert np.all(known[full <= thresh - 1e-5])
+        np.testing.assert_allclose(D[known], full[known], atol=1e-5)
+        assert float(D.min()) == pytest.approx(float(full.min()), abs=1e-5)
+        skipped.append(1.0 - known.mean())
+    assert np.mean(skipped) > 0.5
+
+
+def test_compiled_marking_equals_the_numpy_one(rng):
+    """The compiled bound pass and its numpy fallback mark the same (sample, pair)."""
+    for _ in range(20):
+        P, N = int(rng.integers(1, 6)), int(rng.integers(2, 200))
+        known = rng.uniform(size=(P, N)) < 0.2
+        known[:, 0] = known[:, -1] = True
+        D = np.where(known, rng.uniform(0.0, 0.1, (P, N)), np.inf)
+        ck = np.cumsum(rng.uniform(0.0, 0.004, (P, N)), axis=1)
+        thresh = float(rng.uniform(0.0, 0.05))
+        for m in (1, 4, 16):
+            a, b = np.zeros((P, N), bool), np.zeros((P, N), bool)
+            na = dense._mark(known, D, ck, thresh, m, a)
+            nb = dense._mark_py(known, D, ck, thresh, m, b)
+            assert na == nb and np.array_equal(a, b)
+
+
+def test_final_check_models_follow_the_scene(robot):
+    """The final check's models are built once per scene version: the same scene asks again
+    without building; an obstacle moved onto the path's arm is seen at once (the path fails)."""
+    from alpha5_planner.planning import core
+
+    q = np.array([np.pi, 1.5, 1.5, np.pi])
+    path = np.array([q, q + [0.3, 0, 0, 0]])
+    scene = Scene([Obstacle.sphere("ball", [0.0, 0.0, 1.5], 0.02)])
+    built = []
+    real = core._build_near_pairs
+
+    def counting(*a):
+        built.append(1)
+        return real(*a)
+
+    core._build_near_pairs = counting
+    try:
+        ok, _ = core._final_check(robot, scene, path, 0.004, 0.0)
+        again, _ = core._final_check(robot, scene, path, 0.004, 0.0)
+        assert ok.ok and again.ok and len(built) == 1
+        cm = CollisionModel(robot, Scene())
+        cm.sync()
+        pin.framesForwardKinematics(cm.model, cm.data, q)
+        pin.updateGeometryPlacements(cm.model, cm.data, cm.geom_model, cm.geom_data)
+        k = [g.name for g in cm.geom_model.geometryObjects].index("forearm")
+        scene.move("ball", cm.geom_data.oMg[k].translation)
+        moved, _ = core._final_check(robot, scene, path, 0.004, 0.0)
+        assert not moved.ok and len(built) == 2
+    finally:
+        core._build_near_pairs = real
