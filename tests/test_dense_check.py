@@ -119,3 +119,33 @@ def test_final_check_models_follow_the_scene(robot):
         assert not moved.ok and len(built) == 2
     finally:
         core._build_near_pairs = real
+
+
+def test_a_fresh_model_answers_as_a_new_one(robot, rng):
+    """CollisionModel.fresh(): after the model it comes from has been asked elsewhere, it gives
+    exactly a newly built model's distances (Coal's GJK warm start is per data, not shared)."""
+    scene = _clutter(rng)
+    built = CollisionModel(robot, scene, cull_beyond=0.05)
+    for _ in range(20):
+        built.distance_values(robot.random_q(rng))
+    qs = [robot.random_q(rng) for _ in range(30)]
+    new, fresh = CollisionModel(robot, scene, cull_beyond=0.05), built.fresh()
+    assert fresh.pairs == new.pairs and fresh.geom_model is built.geom_model
+    for q in qs:
+        np.testing.assert_array_equal(fresh.distance_values(q), new.distance_values(q))
+
+
+def test_plan_is_the_same_whatever_was_planned_before(robot):
+    """plan() keeps its models per scene version; a query gives the same path and clearances as
+    in a fresh process would, also after other queries on the same scene (boxes: GJK)."""
+    from alpha5_planner.planning import plan
+    from alpha5_planner.queries import load_queries, load_scene
+
+    scene = load_scene("clutter")
+    qs = [q for q in load_queries(quick=True) if q.scene == "clutter"][:3]
+    first = plan(robot, scene, qs[0].start, qs[0].goal, seed=0)
+    for q in qs[1:]:
+        plan(robot, scene, q.start, q.goal, seed=0)
+    again = plan(robot, scene, qs[0].start, qs[0].goal, seed=0)
+    np.testing.assert_array_equal(first.path, again.path)
+    assert (first.obstacle_clearance, first.self_clearance, first.obstacle_pair) == (again.obstacle_clearance, again.self_clearance, again.obstacle_pair)

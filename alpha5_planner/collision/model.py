@@ -16,6 +16,7 @@ with the witness points of that contact.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import coal
@@ -321,6 +322,22 @@ class CollisionModel:
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
         self._margins_cache: dict[float, np.ndarray] = {}
         self._compute_pair = pin.computeDistance
+
+    def fresh(self) -> "CollisionModel":
+        """A model that answers as this one did when it was built: the same geometry, pairs and
+        culling (shared, not copied), with its own Pinocchio data and Coal requests and results.
+        Coal's GJK starts from each pair's last answer, so a model that has been asked before can
+        differ from a new one by its tolerance (~1e-6 m); a fresh one does not, and costs a
+        fraction of building (``plan()`` keeps one model per scene version and hands out fresh ones)."""
+        c = copy.copy(self)
+        c.data = self.model.createData()
+        c.geom_data = pin.GeometryData(self.geom_model)
+        for req in c.geom_data.distanceRequests:
+            req.enable_signed_distance = True
+        c._results = list(c.geom_data.distanceResults)
+        c._margin = None
+        c._margins_cache = {}
+        return c
 
     # -- exact culling -----------------------------------------------------------------------
     @staticmethod

@@ -310,7 +310,7 @@ def plan(
     q_start = check_q_hint(robot, q_start, "q_start")
     q_goal = check_q_hint(robot, q_goal, "q_goal")
     given_collision = collision
-    collision = collision if collision is not None else CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND)
+    collision = collision if collision is not None else _plan_model(robot, scene)
     for q, what, status in ((q_start, "start", Status.INVALID_START), (q_goal, "goal", Status.INVALID_GOAL)):
         D = collision.distances(q)
         if D.min_distance <= 0.0:
@@ -367,6 +367,14 @@ def plan(
     )
 
 
+def _plan_model(robot: Robot, scene: Scene) -> CollisionModel:
+    """The planners' model of ``robot`` against ``scene`` (culled at :data:`PLAN_CULL_BEYOND`), built
+    once per scene version (:func:`collision.dense.cached`) and handed out fresh
+    (:meth:`CollisionModel.fresh`: answers as a new one, so a plan does not depend on the plans before)."""
+    built = dense.cached(robot, scene, "plan model", lambda: CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND))
+    return built.fresh()
+
+
 #: The final check leaves out the obstacles no point of the arm can come within this of [m].
 REACH_KEEP = 0.01
 
@@ -399,7 +407,8 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     sweeps.append(obstacles)
     # every sample's smallest distance of each sweep, as a loop over the samples would see it,
     # computed coarse to fine only where it can decide the verdict or the minimum (collision.dense)
-    fail, best = dense.sweep_minima([s[:4] for s in sweeps], qs, margin)
+    # (with Pinocchio data and Coal results of their own, so the answer does not depend on the checks before)
+    fail, best = dense.sweep_minima([(m, m.createData(), gm, pin.GeometryData(gm)) for m, _, gm, _, _ in sweeps], qs, margin)
     if fail is not None:
         i, least = fail
         return PathCheck(False, least, qs[i].copy(), i + 1, "collision"), None
