@@ -149,3 +149,19 @@ def test_plan_is_the_same_whatever_was_planned_before(robot):
     again = plan(robot, scene, qs[0].start, qs[0].goal, seed=0)
     np.testing.assert_array_equal(first.path, again.path)
     assert (first.obstacle_clearance, first.self_clearance, first.obstacle_pair) == (again.obstacle_clearance, again.self_clearance, again.obstacle_pair)
+
+
+def test_clearance_models_keep_the_pairs_of_the_whole_scene(robot, rng):
+    """obstacle_clearance's culled models, built on only the obstacles their bound can keep, have
+    the pairs (same names, same order) of a model of the whole scene culled the same way."""
+    from alpha5_planner.collision.model import _culled_model
+
+    scene = _clutter(rng, n=30)
+    for k in range(30):
+        v = rng.normal(size=3)
+        scene.add(Obstacle.sphere(f"far{k}", v / np.linalg.norm(v) * rng.uniform(0.6, 1.5), 0.02))
+    for c in (0.0, 0.05, 0.2, 0.8):
+        got = _culled_model(robot, scene, c)
+        want = CollisionModel(robot, scene, self_collision=False, cull_beyond=c)
+        assert [(p.arm_name, p.other_name) for p in got.pairs] == [(p.arm_name, p.other_name) for p in want.pairs]
+    assert len(_culled_model(robot, scene, 0.05).scene) < len(scene)

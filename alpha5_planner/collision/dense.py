@@ -224,7 +224,7 @@ def sweep_minima(sweeps, qs: np.ndarray, margin: float):
 _MODELS: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
 
 #: How many built models :func:`cached` keeps (the least recently used go first).
-CACHE_SIZE = 16
+CACHE_SIZE = 32
 
 
 def cached(robot, scene, what, build):

@@ -892,21 +892,51 @@ def obstacle_clearance(robot: Robot, scene: Scene | None, qs, reached: float | N
     are farther than c everywhere, so a minimum <= c over the kept pairs is the minimum; if it is
     above c, cull again at that minimum (then it is exact); if nothing is kept, widen c.
     ``reached``: a distance some obstacle pair is known to reach at one of ``qs`` (the minimum
-    is at most that): one pass culled just above it."""
+    is at most that): one pass culled just above it. The culled models are built from only the
+    obstacles that can be kept (:func:`_culled_model`: every obstacle's bound is computed once per
+    scene version), so 10,000 far obstacles cost what the few near them cost."""
     scene = scene if scene is not None else Scene()
     if not len(scene):
         return float("inf"), None, None
     if reached is not None and np.isfinite(reached) and reached >= 0.0:
-        found = smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=reached * (1 + 1e-9) + 1e-12), qs)
+        found = smallest_distance(_culled_model(robot, scene, reached * (1 + 1e-9) + 1e-12), qs)
         if found[0] <= reached * (1 + 1e-9) + 1e-12:
             return found
     c = 0.05
     while True:
-        found = smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=c), qs)
+        found = smallest_distance(_culled_model(robot, scene, c), qs)
         if found[0] <= c:
             return found
         if np.isfinite(found[0]):
-            return smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=found[0]), qs)
+            return smallest_distance(_culled_model(robot, scene, found[0]), qs)
+        if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
+            return smallest_distance(CollisionModel(robot, scene, self_collision=False), qs)
+        c *= 4.0
+
+
+def _culled_model(robot: Robot, scene: Scene, cull_beyond: float) -> CollisionModel:
+    """``CollisionModel(robot, scene, self_collision=False, cull_beyond=cull_beyond)``, the same
+    pairs in the same order, built on a scene of only the obstacles some arm shape's bound keeps
+    (the bounds of every obstacle computed once per scene version, ``collision.dense.cached``)."""
+    def bounds():
+        cm = CollisionModel(robot, Scene(), self_collision=False, cull_beyond=0.0)
+        cm.scene = scene  # read only: the bounds of the scene's obstacles from the arm's reach balls
+        return scene.names, cm._obstacle_lower_bounds(scene.names).min(axis=1)
+
+    names, lower = dense.cached(robot, scene, "obstacle lower bounds", bounds)
+    near = np.flatnonzero(lower <= cull_beyond)
+    if len(near) == len(names):
+        return CollisionModel(robot, scene, self_collision=False, cull_beyond=cull_beyond)
+    sub = Scene([scene.obstacle(names[k]) for k in near.tolist()], name=scene.name)
+    sub.time = scene.time
+    sub._poses = {names[k]: scene.pose(names[k]) for k in near.tolist()}  # where they are now
+    return CollisionModel(robot, sub, self_collision=False, cull_beyond=cull_beyond)
+    while True:
+        culled = dense.cached(robot, scene, ("obstacle clearance", c),
+                              lambda: CollisionModel(robot, scene, self_collision=False, cull_beyond=c))
+        found = smallest_distance(culled.fresh(), qs)
+        if found[0] <= c:
+            return found
         if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
             return smallest_distance(CollisionModel(robot, scene, self_collision=False), qs)
         c *= 4.0
