@@ -11,8 +11,13 @@ against the empty scene. Time is wall time on a possibly shared machine: the rat
 measured in the same run, is what to read; the measurements run in ``--rounds`` rounds that each
 visit every N in turn (all scenes are built first), so that a change of load lands on every row.
 
+The caller's wait is also taken in CPU time of this process (``time.process_time``), which another
+engineer's load on the machine moves less. ``plan()`` builds its models once per scene version, so
+the first plan on a scene pays the builds (the ``build`` column) and the repeats do not.
+``--plot FILE.png`` draws the caller's wait (wall and CPU) and the planner's time against N.
+
 Usage: python scripts/bench_far_clutter.py [--counts 0,10,100,1000,10000] [--queries 8] [--repeats 5] [--rounds 3] [--seed 0]
-       [--out docs/far-clutter-benchmark.json]
+       [--out docs/far-clutter-benchmark.json] [--plot docs/far-clutter.png]
 """
 
 from __future__ import annotations
@@ -61,6 +66,7 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0, help="seed of the scenes and queries (default 0)")
     p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "far-clutter-benchmark.json"),
                    help="JSON file to write (default docs/far-clutter-benchmark.json)")
+    p.add_argument("--plot", metavar="FILE.png", default=None, help="also draw the caller's wait against N into this PNG")
     args = p.parse_args(argv)
     for name in ("queries", "repeats", "rounds", "configs"):
         if getattr(args, name) < 1:
@@ -94,6 +100,7 @@ def main(argv=None) -> int:
     full = {n: [] for n in counts}
     plans = {n: [[] for _ in queries] for n in counts}
     waits = {n: [[] for _ in queries] for n in counts}
+    cpu = {n: [[] for _ in queries] for n in counts}
     ok = {n: [True] * len(queries) for n in counts}
     for _ in range(args.rounds):
         for n, scene, col, col_full, _build in setups:
@@ -111,34 +118,66 @@ def main(argv=None) -> int:
                     full[n].append(time.perf_counter() - t)
             for k, (a, b) in enumerate(queries):  # each query's median of its plans (the same seed, the same path)
                 for _ in range(args.repeats):
-                    t = time.perf_counter()
+                    t, c = time.perf_counter(), time.process_time()
                     r = plan(robot, scene, a, b, method="auto", seed=k, on_invalid="status")
                     waits[n][k].append(time.perf_counter() - t)
+                    cpu[n][k].append(time.process_time() - c)
                     plans[n][k].append(r.time_s)
                     ok[n][k] = ok[n][k] and r.success
     rows = []
     for n, scene, col, col_full, build_ms in setups:
         times = [float(np.median(x)) for x in plans[n]]
         wait = [float(np.median(x)) for x in waits[n]]
+        wait_cpu = [float(np.median(x)) for x in cpu[n]]
         row = {
             "n": n, "pairs": len(col.pairs), "build_ms": build_ms,
             "min_distance_us_p50": float(np.median(md[n]) * 1e6), "distance_values_us_p50": float(np.median(dv[n]) * 1e6),
             "min_distance_unculled_us_p50": float(np.median(full[n]) * 1e6) if full[n] else None,
             "auto_ms_p50": float(np.median(times) * 1e3), "auto_wait_ms_p50": float(np.median(wait) * 1e3),
+            "auto_wait_cpu_ms_p50": float(np.median(wait_cpu) * 1e3),
             "auto_success": int(sum(ok[n])), "queries": len(queries), "repeats": args.repeats, "rounds": args.rounds,
         }
         rows.append(row)
         base = rows[0]
         print(f"N = {n:6d}  pairs {row['pairs']:6d} (of {n * col.n_arm + len(empty.pairs)})  build {build_ms:8.1f} ms  min_distance {row['min_distance_us_p50']:8.1f} us "
               f"({row['min_distance_us_p50'] / base['min_distance_us_p50']:.2f}x)  auto p50 {row['auto_ms_p50']:7.1f} ms "
-              f"({row['auto_ms_p50'] / base['auto_ms_p50']:.2f}x), caller waits {row['auto_wait_ms_p50']:7.1f} ms  "
+              f"({row['auto_ms_p50'] / base['auto_ms_p50']:.2f}x), caller waits {row['auto_wait_ms_p50']:7.1f} ms "
+              f"(CPU {row['auto_wait_cpu_ms_p50']:6.1f} ms, {row['auto_wait_cpu_ms_p50'] / base['auto_wait_cpu_ms_p50']:.2f}x)  "
               f"success {row['auto_success']}/{len(queries)}", flush=True)
     out = {"rows": rows, "seed": args.seed, "r_min": args.r_min, "r_max": args.r_max, "sphere_radius": 0.02,
            "machine": platform.machine(), "cpus": os.cpu_count(), "load_avg": os.getloadavg(), "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1))
     print(f"wrote {args.out}")
+    if args.plot:
+        plot(rows, args.plot)
+        print(f"wrote {args.plot}")
     return 0
+
+
+def plot(rows, path) -> None:
+    """The caller's wait (wall and CPU time) and auto's own time against the number of far obstacles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = np.array([max(r["n"], 1) for r in rows])
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(n, [r["auto_wait_ms_p50"] for r in rows], "o-", label="caller of plan() waits (wall)")
+    ax.plot(n, [r["auto_wait_cpu_ms_p50"] for r in rows], "s-", label="caller of plan() waits (CPU)")
+    ax.plot(n, [r["auto_ms_p50"] for r in rows], "^--", label="auto's own plan time (wall)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("far obstacles N (2 cm spheres out of reach; N = 0 drawn at 1)")
+    ax.set_ylabel("p50 [ms]")
+    ax.set_title("Far clutter: what a plan costs against N")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

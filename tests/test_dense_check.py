@@ -165,3 +165,24 @@ def test_clearance_models_keep_the_pairs_of_the_whole_scene(robot, rng):
         want = CollisionModel(robot, scene, self_collision=False, cull_beyond=c)
         assert [(p.arm_name, p.other_name) for p in got.pairs] == [(p.arm_name, p.other_name) for p in want.pairs]
     assert len(_culled_model(robot, scene, 0.05).scene) < len(scene)
+
+
+def test_densify_gives_the_per_segment_samples_bit_for_bit(rng):
+    """densify (all segments at once) gives exactly a + linspace(0, 1, n + 1)[1:] (b - a) per
+    segment, n = ceil(|b - a|_1 REACH_BOUND / resolution) (at least 1), zero-length segments too."""
+    from alpha5_planner.collision import REACH_BOUND
+
+    def per_segment(path, resolution):
+        out = [path[:1]]
+        for a, b in zip(path[:-1], path[1:]):
+            n = max(1, int(np.ceil(np.abs(b - a).sum() * REACH_BOUND / resolution)))
+            out.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
+        return np.vstack(out)
+
+    for t in range(300):
+        path = rng.uniform(-3, 3, (int(rng.integers(1, 10)), 4))
+        if t % 5 == 0:
+            path[1:] = path[:1]
+        res = float(rng.choice([0.0005, 0.002, 0.004, 0.5]))
+        got = densify(path, res)
+        assert got.shape == per_segment(path, res).shape and np.array_equal(got, per_segment(path, res))

@@ -785,12 +785,20 @@ REACH_BOUND = 0.46
 def densify(path: np.ndarray, resolution: float = 0.002) -> np.ndarray:
     """Configurations along a piecewise-linear path, spaced so no arm point moves > resolution."""
     path = np.atleast_2d(np.asarray(path, dtype=float))
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        n = max(1, int(np.ceil(np.abs(b - a).sum() * REACH_BOUND / resolution)))
-        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        out.append(a + s * (b - a))
-    return np.vstack(out)
+    if len(path) < 2:
+        return path.copy()
+    d = np.diff(path, axis=0)
+    n = np.maximum(1, np.ceil(np.abs(d).sum(axis=1) * REACH_BOUND / resolution)).astype(np.int64)
+    # all segments at once, the same numbers as a + linspace(0, 1, n + 1)[1:] * (b - a) per segment
+    ends = np.cumsum(n)
+    k = np.arange(1.0, ends[-1] + 1.0) - np.repeat((ends - n).astype(float), n)
+    s = k * np.repeat(1.0 / n, n)
+    s[ends - 1] = 1.0
+    out = np.empty((ends[-1] + 1, path.shape[1]))
+    out[0] = path[0]
+    np.multiply(s[:, None], np.repeat(d, n, axis=0), out=out[1:])
+    out[1:] += np.repeat(path[:-1], n, axis=0)
+    return out
 
 
 @dataclass(frozen=True)
