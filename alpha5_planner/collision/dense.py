@@ -174,11 +174,13 @@ def sweep_distances(model, data, gm, gd, qs: np.ndarray, margin: float, rates: n
             continue
         ii, kk = np.nonzero(cand.T)  # by sample, then pair
         cur = -1
+        got = []
         for i, k in zip(ii.tolist(), kk.tolist()):
             if i != cur:
                 pin.updateGeometryPlacements(model, data, gm, gd, qs[i])
                 cur = i
-            D[k, i] = compute(gm, gd, k).min_distance
+            got.append(compute(gm, gd, k).min_distance)
+        D[kk, ii] = got
         known[kk, ii] = True
     return D, known
 
