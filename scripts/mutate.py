@@ -68,6 +68,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "tests/test_guards.py::test_plan_refuses_a_planners_bad_result",
         "tests/test_guards.py::test_plan_keeps_an_honest_failure_and_still_checks_its_path",
         "tests/test_clearance.py::test_free_space_has_no_obstacle_clearance_and_says_so",
+        "tests/test_dense_check.py::test_final_check_models_follow_the_scene",
     ]),
     # collision.py's path checks only (conservative advancement, the dense check, densify): the
     # pty-free tests that check them against an independent dense sampling
@@ -96,7 +97,7 @@ FUNCTIONS: dict[str, list[str]] = {
             "move", "copy", "remove", "set_time")),
     ],
     "final_check": [
-        f"alpha5_planner.planning.core.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_reach_split", "_shape_reach")
+        f"alpha5_planner.planning.core.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_build_near_pairs", "_self_sweep", "_reach_split", "_shape_reach")
     ],
     "collision_paths": [
         "alpha5_planner.collision.model.x*CollisionModel*segment_clear__mutmut_*",

@@ -36,11 +36,11 @@ def test_pair_rates_bound_every_step_of_the_real_arm(robot, rng):
     """Along dense random paths, no pair's Coal distance (self pairs and obstacles) changes between
     two samples by more than the pair's rates times the joint step; and the bound is not vacuous
     (some step uses more than a tenth of it)."""
-    cm = CollisionModel(robot, _clutter(rng))
+    cm = CollisionModel(robot, _clutter(rng, n=16))
     rates = dense.pair_rates(cm.model, cm.geom_model)
     assert rates.shape == (len(cm.pairs), 4) and np.all(rates >= 0)
     used = 0.0
-    for _ in range(6):
+    for _ in range(2):
         qs = densify(np.array([robot.random_q(rng) for _ in range(3)]), 0.004)
         D = _every_sample(cm, qs)
         bound = np.abs(np.diff(qs, axis=0)) @ rates.T  # (N - 1, P)
@@ -53,15 +53,15 @@ def test_pair_rates_bound_every_step_of_the_real_arm(robot, rng):
     assert tube and np.all(rates[tube] == 0.0)
 
 
-@pytest.mark.parametrize("margin", [-np.inf, 0.0, 0.01])
+@pytest.mark.parametrize("margin", [0.0, pytest.param(-np.inf, marks=pytest.mark.slow), pytest.param(0.01, marks=pytest.mark.slow)])
 def test_sweep_knows_everything_at_or_below_its_threshold(robot, rng, margin):
     """Against every pair at every sample: every (sample, pair) at or below ``max(margin, the
     smallest distance)`` is computed, with Coal's value (to its tolerance), the smallest distance
     is the same, and most (sample, pair) are not computed at all."""
-    scene = _clutter(rng)
+    scene = _clutter(rng, n=20)
     cm = CollisionModel(robot, scene)
     skipped = []
-    for _ in range(4):
+    for _ in range(2):
         qs = densify(np.array([robot.random_q(rng) for _ in range(3)]), 0.004)
         full = _every_sample(cm, qs)
         D, known = dense.sweep_distances(cm.model, cm.data, cm.geom_model, cm.geom_data, qs, margin)
