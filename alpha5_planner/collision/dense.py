@@ -37,6 +37,10 @@ import pinocchio as pin
 #: Sample strides of the passes, coarse to fine (the last must be 1: every sample).
 LEVELS = (64, 16, 4, 1)
 
+#: A sample where more than this fraction of the pairs is due has all its pairs computed in one
+#: Pinocchio call (about 0.3 us a pair in C++, against about 1 us for one call from Python each).
+WHOLE_SAMPLE = 0.3
+
 #: Slack of the skip test [m]: a (sample, pair) is computed when its bound is within this of the
 #: threshold (rounding of the accumulated travel).
 EPS = 1e-9
@@ -173,6 +177,15 @@ def sweep_distances(model, data, gm, gd, qs: np.ndarray, margin: float, rates: n
         if not _mark(known, D, ck, thresh, m, cand):
             continue
         ii, kk = np.nonzero(cand.T)  # by sample, then pair
+        per = np.bincount(ii, minlength=N)
+        many = per > WHOLE_SAMPLE * P  # there all pairs in one Pinocchio call (C++) beat one call each
+        if many.any():
+            for i in np.flatnonzero(many).tolist():
+                pin.computeDistances(model, data, gm, gd, qs[i])
+                D[:, i] = [r.min_distance for r in res]
+            known[:, many] = True
+            few = ~many[ii]
+            ii, kk = ii[few], kk[few]
         cur = -1
         got = []
         for i, k in zip(ii.tolist(), kk.tolist()):

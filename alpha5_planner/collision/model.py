@@ -902,7 +902,8 @@ def obstacle_clearance(robot: Robot, scene: Scene | None, qs, reached: float | N
     ``reached``: a distance some obstacle pair is known to reach at one of ``qs`` (the minimum
     is at most that): one pass culled just above it. The culled models are built from only the
     obstacles that can be kept (:func:`_culled_model`: every obstacle's bound is computed once per
-    scene version), so 10,000 far obstacles cost what the few near them cost."""
+    scene version), so 10,000 far obstacles cost what the few near them cost; the models of the
+    widening steps (0.05 m, 0.2 m, ...) are built once per scene version."""
     scene = scene if scene is not None else Scene()
     if not len(scene):
         return float("inf"), None, None
@@ -912,7 +913,8 @@ def obstacle_clearance(robot: Robot, scene: Scene | None, qs, reached: float | N
             return found
     c = 0.05
     while True:
-        found = smallest_distance(_culled_model(robot, scene, c), qs)
+        rung = dense.cached(robot, scene, ("obstacle clearance", c), lambda: _culled_model(robot, scene, c))
+        found = smallest_distance(rung.fresh(), qs)
         if found[0] <= c:
             return found
         if np.isfinite(found[0]):
