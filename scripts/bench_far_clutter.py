@@ -67,7 +67,18 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "far-clutter-benchmark.json"),
                    help="JSON file to write (default docs/far-clutter-benchmark.json)")
     p.add_argument("--plot", metavar="FILE.png", default=None, help="also draw the caller's wait against N into this PNG")
+    p.add_argument("--compare", metavar="FILE.json", default=None,
+                   help="with --plot: also draw the CPU wait of another run of this script (e.g. an older checkout), as 'before'")
+    p.add_argument("--replot", metavar="FILE.json", default=None,
+                   help="measure nothing: draw --plot from this JSON of an earlier run (with --compare)")
     args = p.parse_args(argv)
+    if args.replot:
+        if not args.plot:
+            p.error("--replot needs --plot FILE.png")
+        compare = json.loads(Path(args.compare).read_text())["rows"] if args.compare else None
+        plot(json.loads(Path(args.replot).read_text())["rows"], args.plot, compare)
+        print(f"wrote {args.plot}")
+        return 0
     for name in ("queries", "repeats", "rounds", "configs"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be at least 1, got {getattr(args, name)}")
@@ -150,13 +161,14 @@ def main(argv=None) -> int:
     Path(args.out).write_text(json.dumps(out, indent=1))
     print(f"wrote {args.out}")
     if args.plot:
-        plot(rows, args.plot)
+        plot(rows, args.plot, json.loads(Path(args.compare).read_text())["rows"] if args.compare else None)
         print(f"wrote {args.plot}")
     return 0
 
 
-def plot(rows, path) -> None:
-    """The caller's wait (wall and CPU time) and auto's own time against the number of far obstacles."""
+def plot(rows, path, compare=None) -> None:
+    """The caller's wait (wall and CPU time) and auto's own time against the number of far obstacles;
+    ``compare``: another run's rows, its CPU wait drawn as 'before'."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -167,6 +179,9 @@ def plot(rows, path) -> None:
     ax.plot(n, [r["auto_wait_ms_p50"] for r in rows], "o-", label="caller of plan() waits (wall)")
     ax.plot(n, [r["auto_wait_cpu_ms_p50"] for r in rows], "s-", label="caller of plan() waits (CPU)")
     ax.plot(n, [r["auto_ms_p50"] for r in rows], "^--", label="auto's own plan time (wall)")
+    if compare:
+        ax.plot([max(r["n"], 1) for r in compare], [r["auto_wait_cpu_ms_p50"] for r in compare], "s:", color="grey",
+                label="caller waits (CPU), before")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("far obstacles N (2 cm spheres out of reach; N = 0 drawn at 1)")
