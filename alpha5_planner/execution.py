@@ -320,10 +320,28 @@ def check_plan_scene(doc: dict, scene_path, *, no_scene_check: bool = False, pla
     if no_scene_check:
         return "scene check skipped (--no-scene-check)"
     if recorded == "absent":
+        if given is None and isinstance(doc, dict):  # a hand-written plan (docs/hardware-day.md step 3)
+            return "the plan records no scene: checked and replayed in free space"
         raise ExecutionError(
-            f"{plan_name} does not record the scene it was planned in (written before plan files did); "
-            "re-plan it with alpha5 plan --out, or give --no-scene-check to replay it anyway"
+            f"{plan_name} does not record the scene it was planned in (a hand-written plan), so it is replayed in "
+            "free space only; give --no-scene-check to check it against this --scene instead"
         )
+    if isinstance(recorded, dict) and "sha256" not in recorded and "obstacles_sha256" in recorded:
+        # PlanResult.to_json() from Python: the obstacles it was planned among, not a file
+        from .scene import Scene
+
+        want = recorded["obstacles_sha256"]
+        if given is None:
+            if want == Scene().obstacles_sha256():
+                return "planned and replayed in free space"
+            raise ExecutionError(f"{plan_name} was planned among obstacles (sha256 {str(want)[:12]}...); "
+                                 "give their scene file with --scene, or --no-scene-check to replay without one")
+        have = Scene.from_toml(scene_path).obstacles_sha256()
+        if have != want:
+            raise ExecutionError(
+                f"--scene {scene_path} has other obstacles (sha256 {have[:12]}...) than {plan_name} was planned among "
+                f"(sha256 {str(want)[:12]}...); re-plan, or give --no-scene-check")
+        return f"planned among these obstacles ({given['path']}: the same obstacles, sha256 {have[:12]}...)"
     if recorded is None:
         if given is None:
             return "planned and replayed in free space"

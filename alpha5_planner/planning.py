@@ -157,6 +157,10 @@ class PlanResult:
             "min_clearance_m": None if not np.isfinite(self.min_clearance) else float(self.min_clearance),
             **clear,
             "message": self.message,
+            # the obstacles it was planned among (Scene.obstacles_sha256): alpha5 replay --scene
+            # compares them with the scene file it is given; alpha5 plan --out adds the file's own hash
+            **({"scene": {"obstacles_sha256": self.extras["scene_obstacles_sha256"]}}
+               if "scene_obstacles_sha256" in self.extras else {}),
         }
 
 
@@ -295,6 +299,11 @@ def plan(
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
     """
+    from .warmup import warm_up
+
+    # the compiled kernels loaded (compiled on an empty cache) before any clock starts: no time
+    # limit, time_s or wait_s counts compiling (0 s once done in this process)
+    warm_s = warm_up()
     t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
@@ -351,7 +360,10 @@ def plan(
         message = f"the planner reported success but ends {np.degrees(np.linalg.norm(path[-1] - q_goal)):.2f} deg from the goal"
     extras = extras_in
     extras.setdefault("q_goal", q_goal)
+    extras["scene_obstacles_sha256"] = scene.obstacles_sha256()  # to_json records it: replay compares
     extras["path_check_ok"] = check_ok
+    if warm_s > 0:
+        extras["warm_up_s"] = warm_s  # this call loaded the kernels first, before its clocks started
     clear_fields = {}
     if path.shape[1:] == (4,) and len(path) and np.all(np.isfinite(path)):
         # on the real arm, obstacles and self apart, whatever model the planner checked on

@@ -442,6 +442,28 @@ class Scene:
             lines += ["[drop]", f"position = {val(self.drop.tolist())}", ""]
         Path(path).write_text("\n".join(lines))
 
+    def obstacles_sha256(self) -> str:
+        """A digest of the obstacles as built (kind, fields, initial poses; numbers as floats, the
+        scene's name and task tables left out): the same for a scene and its :meth:`to_toml` file
+        read back, so a plan made in Python can be replayed against its scene file."""
+        import hashlib
+        import json
+
+        def norm(v):
+            if isinstance(v, bool) or v is None or isinstance(v, str):
+                return v
+            if isinstance(v, dict):
+                return {str(k): norm(x) for k, x in v.items()}
+            if isinstance(v, (list, tuple, np.ndarray)):
+                return [norm(x) for x in v]
+            try:
+                return round(float(v), 12)
+            except (TypeError, ValueError):
+                return str(v)
+
+        doc = sorted((norm(o.to_dict()) for o in self._obstacles.values()), key=lambda d: str(d.get("name")))
+        return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
     def __repr__(self) -> str:
         return f"Scene({self.name!r}, obstacles=[{', '.join(f'{o.name}:{o.kind}' for o in self)}])"
 

@@ -12,7 +12,9 @@ with the argument types it will be called with: a field with the jaws within the
 of a ball, evaluated with its gradient (self pairs go through the same kernels with the same
 types), and a short plan past the ball (the descent's step certificates, the advancement, its
 second-order bound, plan()'s final check).
-:func:`~alpha5_planner.reactive.run_bridge` calls it before it connects to the arm.
+:func:`~alpha5_planner.reactive.run_bridge` calls it before it connects to the arm, and
+:func:`~alpha5_planner.planning.plan` before it starts any clock: no planner's time limit counts
+the compiling (on an empty cache, the first compile alone took longer than ``auto``'s 10 s).
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ import time
 
 import numpy as np
 
-_lock = threading.Lock()
+_lock = threading.RLock()
 _warm = False
+_busy = False  # the warm-up's own plan() calls warm_up() again: it must not recurse
 
 
 def kernels() -> dict[str, object]:
@@ -51,15 +54,24 @@ def warm_up(robot=None) -> float:
     Thread-safe; a no-op after its first call, and without numba. ``robot``: the arm to warm up
     with (default: :func:`~alpha5_planner.robot.load_robot`).
     """
-    global _warm
+    global _warm, _busy
     with _lock:
-        if _warm:
+        if _warm or _busy:
             return 0.0
         t0 = time.perf_counter()
-        if kernels():
-            _exercise(robot)
+        _busy = True
+        try:
+            if kernels():
+                _exercise(robot)
+        finally:
+            _busy = False
         _warm = True
         return time.perf_counter() - t0
+
+
+def is_warm() -> bool:
+    """Whether :func:`warm_up` has run to its end in this process."""
+    return _warm
 
 
 def _exercise(robot) -> None:

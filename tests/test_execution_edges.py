@@ -372,8 +372,8 @@ def test_plan_scene_messages_say_what_was_recorded_and_what_to_do(tmp_path):
     for bad_doc in ({}, [], "x", None):
         with pytest.raises(ExecutionError) as e:
             check_plan_scene(bad_doc, a)
-        assert str(e.value) == ("the plan does not record the scene it was planned in (written before plan files did); "
-                                "re-plan it with alpha5 plan --out, or give --no-scene-check to replay it anyway")
+        assert str(e.value) == ("the plan does not record the scene it was planned in (a hand-written plan), so it is "
+                                "replayed in free space only; give --no-scene-check to check it against this --scene instead")
     assert check_plan_scene({}, a, no_scene_check=True) == "scene check skipped (--no-scene-check)"
     assert check_plan_scene({"scene": None}, None) == "planned and replayed in free space"
     with pytest.raises(ExecutionError) as e:

@@ -99,3 +99,41 @@ def test_a_reactive_run_on_a_link_loads_every_kernel_before_it_reads_the_arm_and
         assert out["replans"] >= 1
     assert all(n >= 1 for n in out["connect"].values()), out["connect"]
     assert out["end"] == out["connect"]
+
+
+@pytest.mark.slow
+def test_a_fresh_process_with_an_empty_compile_cache_plans_within_a_time_limit_the_compile_alone_exceeds(tmp_path):
+    """issue 24: on an empty cache the first compile (10-30 s) counted against ``auto``'s 10 s limit
+    and ``make demo`` failed, blaming the geometry. ``plan`` now loads the kernels before any clock
+    starts: the thesis's test 4.4 (which needs the escape) succeeds with a 1.5 s limit in a process
+    whose numba cache is empty, and the result says the call compiled first."""
+    out = _fresh("""
+        import json
+        import numpy as np
+        import alpha5_planner as a5
+        from alpha5_planner.scene import thesis_scene
+        from alpha5_planner import warmup
+        robot = a5.load_robot()
+        r = a5.plan(robot, thesis_scene((0.0, -0.02, 0.293)), np.radians([5, 90, 125, 0]), np.radians([5, 195, 66, 0]),
+                    method="auto", options={"time_limit": 1.5}, seed=0)
+        print(json.dumps({"status": r.status.value, "escapes": len(r.extras["escapes"]),
+                          "warm": warmup.is_warm(), "compiled_first": "warm_up_s" in r.extras}))
+    """, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    assert out["status"] == "success", out
+    assert out["escapes"] >= 1  # the descent was stuck: the escape's budget was the one at stake
+    assert out["warm"] and out["compiled_first"]
+    assert any((tmp_path / "numba-cache").rglob("*.nbi"))  # the cache really started empty and was filled here
+
+
+def test_plan_loads_the_kernels_before_its_clock_and_says_so_once():
+    """In a process whose kernels are loaded already, plan() does not warm up again (no
+    ``warm_up_s`` in the result)."""
+    import numpy as np
+
+    import alpha5_planner as a5
+    from alpha5_planner import warmup
+    from alpha5_planner.scene import Scene
+
+    warmup.warm_up()
+    r = a5.plan(a5.load_robot(), Scene(), np.radians([5, 90, 125, 0]), np.radians([35, 110, 100, 40]), seed=0)
+    assert r.success and "warm_up_s" not in r.extras and warmup.is_warm()

@@ -32,7 +32,13 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigurationError(f"--out {str(out)!r} is a file; the demo writes into a folder")
     out.mkdir(parents=True, exist_ok=True)
+    from ..warmup import warm_up
+
     robot = load_robot()
+    # compiled before any planner's clock starts: on an empty cache the compile alone (10-30 s
+    # under load) used to count against auto's 10 s limit and fail the demo
+    print("loading the compiled kernels (compiling them on a fresh install) before any clock starts ...", flush=True)
+    print(f"  kernels ready in {warm_up(robot):.1f} s (not counted in any planning time below)")
     scene = thesis_scene((0.0, -0.02, 0.293))
     q_start, q_goal = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([5.0, 195.0, 66.0, 0.0])
     print("The thesis's test 4.4: point obstacle at (0, -0.02, 0.293) m, 5,90,125,0 -> 5,195,66,0 deg")
@@ -40,9 +46,10 @@ def run(args) -> int:
     for method in ("thesis", "pf", "auto"):
         r = plan(robot, scene, q_start, q_goal, method=method, seed=args.seed)
         results[method] = r
-        print(f"  {method:7s} {r.status.value:15s} {r.iterations:5d} it {r.time_s * 1000:8.1f} ms  {r.message}")
+        print(f"  {method:7s} {r.status.value:15s} {r.iterations:5d} it {r.time_s * 1000:8.1f} ms planning  {r.message}")
         print(f"          {r.clearance_text()}")
-    print("  (clearances on the real arm along each densified path; self = between two links of the arm)")
+    print("  (ms planning: the planner's own time, compiling excluded; clearances on the real arm along each densified\n"
+          "   path; self = between two links of the arm)")
     auto = results["auto"]
     print(f"wrote {plot_traces(robot, results, scene, out / 'demo.png', 'test 4.4: end-effector traces')}")
     print(f"wrote {plot_plan(robot, auto, scene, out / 'demo_auto.png')}")
