@@ -12,12 +12,14 @@ def add_arguments(parser) -> None:
     motion = parser.add_mutually_exclusive_group()
     motion.add_argument("--path", metavar="PLAN.json", help="a plan file (alpha5 plan --out) whose path is animated, with the end-effector trace")
     motion.add_argument(
-        "--trajectory", metavar="TRAJ.csv", help="a trajectory CSV (t,base,...,v_wrist; seconds, radians) animated in real time"
+        "--trajectory", metavar="TRAJ.csv",
+        help="a trajectory CSV (t,base,...,v_wrist; seconds, radians) animated in real time; a pick's task CSV "
+        "(alpha5 pick --trajectory-out, with its jaws column) moves the jaws too",
     )
     motion.add_argument(
         "--recording", metavar="RUN.csv",
         help="a recorded run (t,cmd_base,...,meas_base,...): the measured arm, the commanded arm translucent, "
-        "obstacles moving as the scene's velocities say",
+        "obstacles moving as the scene's velocities say; a pick's recording (alpha5 pick --record) moves the jaws as measured",
     )
     parser.add_argument("--html", metavar="OUT.html", help="write a standalone HTML page (no server) and exit, instead of opening the viewer")
     add_q_argument(parser, "--q", "the configuration shown (default: the start of the motion, else 5 90 125 0 deg)", required=False)
@@ -62,12 +64,19 @@ def run(args) -> int:
     robot = load_robot()
     scene = Scene.from_toml(args.scene) if args.scene else Scene(name="no obstacles")
     motion = None
+    task_csv = False
     if args.path:
         motion = load_plan_path(args.path)  # planning.check_plan_file: readable UTF-8 JSON with an (N, 4) path
+        note = scene_note(args.path, args.scene, scene)
+        if note:
+            print(f"note: {note}")
     elif args.trajectory:
         from ..trajectory import Trajectory
+        from ..viewer.animation import is_task_csv
 
-        motion = Trajectory.from_csv(args.trajectory)
+        task_csv = is_task_csv(args.trajectory)
+        if not task_csv:
+            motion = Trajectory.from_csv(args.trajectory)
     if q is not None:
         robot.check_q(q)
     viewer = Viewer(robot, scene, server=args.html is None)
@@ -76,6 +85,8 @@ def run(args) -> int:
         anim = None
         if args.recording:
             anim = viewer.animate_recording(args.recording, fps=args.fps, duration=args.duration, trace=trace)
+        elif task_csv:
+            anim = viewer.animate_task_csv(args.trajectory, fps=args.fps, duration=args.duration, trace=trace)
         elif motion is not None:
             anim = viewer.animate(motion, fps=args.fps, duration=args.duration, trace=trace)
         if q is not None:
@@ -88,6 +99,9 @@ def run(args) -> int:
                 print(f"closest obstacle pair at {fmt_q(viewer.q, args.deg)}: {D.pairs[k].arm_name} - "
                       f"{D.pairs[k].other_name} {D.distance[k] * 1000:.1f} mm")
         shown = f"{len(scene)} obstacle(s)"
+        n_fish, has_drop = len(getattr(scene, "fish", ()) or ()), getattr(scene, "drop", None) is not None
+        if n_fish or has_drop:
+            shown += f", {n_fish} fish" + (" and the drop point" if has_drop else "")
         if anim is not None:
             shown += f", an animation of {anim.duration:.1f} s ({len(anim.times)} frames)"
         if args.html:
@@ -106,3 +120,32 @@ def run(args) -> int:
     finally:
         viewer.close()
     return 0
+
+
+def scene_note(plan_file, scene_path, scene) -> str:
+    """What to tell about a plan shown in another scene than the one it was planned in ("" when
+    they agree or the plan records none): the plan file's ``scene`` (``alpha5 plan --out``: the
+    file's path and sha256; ``PlanResult.to_json()``: its obstacles' digest) against the shown one."""
+    import json
+
+    try:
+        doc = json.loads(open(plan_file, encoding="utf-8").read())
+    except (OSError, ValueError):
+        return ""
+    rec = doc.get("scene", "absent") if isinstance(doc, dict) else "absent"
+    shown = f"the scene shown ({scene_path})" if scene_path else "the scene shown (no obstacles)"
+    if rec == "absent":
+        return ""
+    if rec is None:
+        return "" if len(scene) == 0 else f"{plan_file} was planned in free space, not in {shown}"
+    if not isinstance(rec, dict):
+        return ""
+    if "sha256" in rec and scene_path is not None:
+        from ..execution import scene_fingerprint
+
+        if scene_fingerprint(scene_path)["sha256"] == rec["sha256"]:
+            return ""
+    if "obstacles_sha256" in rec and rec["obstacles_sha256"] == scene.obstacles_sha256():
+        return ""
+    where = rec.get("path") or f"a scene with other obstacles (sha256 {str(rec.get('obstacles_sha256'))[:12]}...)"
+    return f"{plan_file} was planned in {where}, not in {shown}: its clearances are not the ones seen here"

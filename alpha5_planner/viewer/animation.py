@@ -4,6 +4,7 @@ bridge's CSV, with their obstacle log: both read by :mod:`alpha5_planner.bridge.
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,10 +81,78 @@ def read_recording(csv_path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]
     path = str(Path(csv_path))
     if len(rec) == 0:
         raise ViewerError(f"recording CSV {path!r} has a header but no samples")
-    values = [rec.t, rec.meas] + ([rec.cmd] if rec.cmd is not None else [])
-    if np.any(np.diff(rec.t) <= 0) or not all(np.all(np.isfinite(v)) for v in values):
+    t, meas, cmd = rec.t, rec.meas, rec.cmd
+    # a pick's recording (``alpha5 pick --record``) starts with the jaws moving to their starting
+    # opening before the arm is first measured: those rows have no arm values, and are not shown
+    arm = np.all(np.isfinite(meas), axis=1) & (np.all(np.isfinite(cmd), axis=1) if cmd is not None else True)
+    if is_task_recording(csv_path) and arm.any() and not arm.all():
+        t, meas, cmd = t[arm], meas[arm], None if cmd is None else cmd[arm]
+    values = [t, meas] + ([cmd] if cmd is not None else [])
+    if np.any(np.diff(t) <= 0) or not all(np.all(np.isfinite(v)) for v in values):
         raise ViewerError(f"recording CSV {path!r}: times must increase strictly and every value be finite")
-    return rec.t, rec.meas, rec.cmd
+    return t, meas, cmd
+
+
+def _header(csv_path) -> list[str]:
+    try:
+        with open(csv_path, newline="") as f:
+            return [c.strip() for c in next(csv.reader(f), [])]
+    except (OSError, UnicodeDecodeError):
+        return []
+
+
+def is_task_recording(csv_path) -> bool:
+    """Whether a recording is a pick's (``t,phase,cmd_*,...,cmd_jaws,meas_*,...,meas_jaws``)."""
+    h = _header(csv_path)
+    return "phase" in h and "meas_jaws" in h
+
+
+def recording_jaws(csv_path) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(t, measured jaw opening [m])`` of a pick's recording, its rows with a jaw measurement (None: no jaw column)."""
+    h = _header(csv_path)
+    if "meas_jaws" not in h:
+        return None
+    it, ij = h.index("t"), h.index("meas_jaws")
+    t, j = [], []
+    with open(csv_path, newline="") as f:
+        for r in list(csv.reader(f))[1:]:
+            try:
+                a, b = float(r[it]), float(r[ij])
+            except (ValueError, IndexError):
+                continue
+            if math.isfinite(a) and math.isfinite(b):
+                t.append(a)
+                j.append(b)
+    return (np.array(t), np.array(j)) if t else None
+
+
+def is_task_csv(csv_path) -> bool:
+    """Whether a trajectory CSV is a pick's whole task (``alpha5 pick --trajectory-out``: a ``jaws`` column)."""
+    h = _header(csv_path)
+    return "jaws" in h and "t" in h and all(n in h for n in P.JOINT_NAMES)
+
+
+def read_task_csv(csv_path):
+    """``(Trajectory of the arm, jaws (N,) [m], phase (N,) names or None)`` of a task CSV (``t``,
+    the four joints, ``jaws``, their ``v_*`` velocities, optionally ``phase``; columns by name).
+    Raises ViewerError for a file that is not one."""
+    from ..trajectory import Trajectory
+
+    h = _header(csv_path)
+    need = ["t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES)]
+    missing = [c for c in need if c not in h]
+    if missing:
+        raise ViewerError(f"{csv_path} is not a task trajectory CSV: it lacks {', '.join(missing)}")
+    rows = list(csv.reader(open(csv_path, newline="")))[1:]
+    rows = [r for r in rows if len(r) == len(h)]
+    try:
+        data = np.array([[float(r[h.index(c)]) for c in need] for r in rows], dtype=float).reshape(-1, len(need))
+    except ValueError as e:
+        raise ViewerError(f"task CSV {csv_path} has a non-numeric value: {e}") from None
+    if len(data) == 0 or not np.all(np.isfinite(data)) or np.any(np.diff(data[:, 0]) <= 0):
+        raise ViewerError(f"task CSV {csv_path}: it needs samples, finite values and strictly increasing times")
+    phase = np.array([r[h.index("phase")] for r in rows]) if "phase" in h else None
+    return Trajectory(t=data[:, 0], q=data[:, 1:5], qd=data[:, 6:10]), data[:, 5], phase
 
 
 def read_obstacle_log(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -264,4 +333,37 @@ class Animations:
             n = max(2, int(math.ceil((t[-1] - t[0]) * fps - 1e-9)) + 1)
             ft = np.minimum(t[0] + np.arange(n) / fps, t[-1])
             commanded = np.column_stack([np.interp(ft, t, cmd[:, j]) for j in range(P.NQ)])
+        jaws = recording_jaws(csv_path)
+        if jaws is not None and "pose_tracks" not in kwargs:  # a pick's recording: the finger as measured
+            tj, vj = jaws
+            kwargs["pose_tracks"] = self._finger_tracks(
+                lambda ft: np.column_stack([*(np.interp(t[0] + ft, t, meas[:, j]) for j in range(P.NQ)),
+                                            np.interp(t[0] + ft, tj, vj)]))
         return self.animate(meas, times=t, fps=fps, time_offset=float(t[0]), commanded=commanded, **kwargs)
+
+    def _finger_tracks(self, q5_at) -> dict:
+        """``pose_tracks`` of :meth:`animate` that place the moving finger at the jaw opening:
+        ``q5_at(frame times (F,)) -> (F, 5)`` the arm's joints and the opening [m] at those frames."""
+        from .pick import finger_paths, finger_poses_at
+
+        cache: dict = {}
+
+        def track(p):
+            def poses(ft):
+                key = tuple(np.round(ft, 9))
+                if key not in cache:
+                    cache.clear()
+                    cache[key] = finger_poses_at(self, q5_at(np.asarray(ft, dtype=float)))
+                return cache[key][p]
+            return poses
+
+        return {p: track(p) for p in finger_paths(self)}
+
+    def animate_task_csv(self, csv_path, *, fps: float = 30.0, **kwargs) -> AnimationRecord:
+        """Animate a task trajectory CSV (``alpha5 pick --trajectory-out``): the arm, and the moving
+        finger at the file's jaw opening (see :func:`read_task_csv`)."""
+        traj, jaws, _ = read_task_csv(csv_path)
+        t0 = float(traj.t[0])
+        tracks = self._finger_tracks(lambda ft: np.column_stack([traj.evaluate(np.clip(ft + t0, t0, traj.t[-1]))[0],
+                                                                 np.interp(ft + t0, traj.t, jaws)]))
+        return self.animate(traj, fps=fps, pose_tracks=tracks, **kwargs)

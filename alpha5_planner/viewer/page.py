@@ -80,7 +80,7 @@ class StaticPage:
         import html as _html
 
         rows = [f'<div title="{_html.escape(kind)} {_html.escape(name)}"><span style="background: #{color:06x}"></span>'
-                f"{_html.escape(name)} <i>({_html.escape(kind)})</i></div>" for name, kind, color in self.legend()]
+                f"{_html.escape(name)} <i>({_html.escape(kind)})</i></div>" for name, kind, color in self.legend() + self.task_legend()]
         return f'<div id="alpha5-legend"><b>obstacles</b>{"".join(rows)}</div>' if rows else ""
 
     def save_html(self, path, title: str = "alpha5_planner") -> Path:

@@ -69,10 +69,17 @@ def finger_paths(viewer) -> list[str]:
 def finger_poses(viewer, result, times) -> dict:
     """Scene-tree path -> (F, 4, 4) world poses of the moving finger's shapes at task times
     ``times`` [s]: the arm at the task's joints and the jaws at the task's opening then."""
+    return finger_poses_at(viewer, task_at(result, np.atleast_1d(times)))
+
+
+def finger_poses_at(viewer, q5) -> dict:
+    """Scene-tree path -> (F, 4, 4) world poses of the moving finger's shapes at ``q5`` (F, 5):
+    ``(base, shoulder, elbow, wrist [rad], jaw opening [m])`` per frame."""
     paths = finger_paths(viewer)
     index = [viewer._arm_paths(ARM).index(p) for p in paths]
-    out = {p: np.empty((len(np.atleast_1d(times)), 4, 4)) for p in paths}
-    for k, qf in enumerate(task_at(result, np.atleast_1d(times))):
+    q5 = np.atleast_2d(np.asarray(q5, dtype=float))
+    out = {p: np.empty((len(q5), 4, 4)) for p in paths}
+    for k, qf in enumerate(q5):
         Ts = viewer._full_placements(qf)
         for p, i in zip(paths, index):
             out[p][k] = Ts[i]
@@ -117,4 +124,4 @@ def animate_pick(viewer, result, *, fps: float = 20.0, play: bool = True, trace:
     return viewer.animate(arm, fps=fps, play=play, trace=trace, pose_tracks=tracks)
 
 
-__all__ = ["animate_pick", "fish_poses", "finger_poses", "finger_paths", "task_at"]
+__all__ = ["animate_pick", "fish_poses", "finger_poses", "finger_poses_at", "finger_paths", "task_at"]

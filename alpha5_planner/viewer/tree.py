@@ -30,6 +30,8 @@ FRAMES = f"{ROOT}/frames"
 GOAL = f"{ROOT}/goal"
 COMMANDED = f"{ROOT}/commanded"
 TANK = f"{ROOT}/tank"
+#: The scene's task tables (``[[fish]]`` and ``[drop]``): ``alpha5/task/fish/<name>``, ``alpha5/task/drop``.
+TASK = f"{ROOT}/task"
 
 #: The box around the arm [m] (world frame) that bounds the half-space panels, before the scene's
 #: axis-aligned floor and walls cut it: the arm reaches about 0.4 m from its base.
@@ -53,6 +55,8 @@ COLORS = {
     "target": 0x2CA02C,
     "goal": 0x2CA02C,
     "commanded": 0x1F77B4,
+    "fish": 0xB0B8C0,  # a dead smolt's silver, of the scene's [[fish]] tables
+    "drop": 0xFF00FF,  # the drop point (the basket's opening), a magenta marker
 }
 #: Colours of the obstacles (not half-spaces), in scene order: each has its own, named in the legend.
 OBSTACLE_PALETTE = (0x2E8B57, 0xD2691E, 0x6A5ACD, 0xB8860B, 0xC71585, 0x008B8B, 0x8B4513, 0x556B2F)
@@ -152,6 +156,19 @@ def _mesh_arrays(geometry) -> tuple[np.ndarray, np.ndarray]:
         t = geometry.tri_indices(i)
         tris.append((t[0], t[1], t[2]))
     return verts, np.array(tris, dtype=np.uint32).reshape(-1, 3)
+
+
+def task_fish(scene) -> list[Obstacle]:
+    """The scene's ``[[fish]]`` tables as the obstacles (capsules) they are when not picked: a
+    :class:`~alpha5_planner.pick.Fish` or a raw table (read by the task layer's ``Fish.from_dict``)."""
+    out = []
+    for f in getattr(scene, "fish", ()) or ():
+        if not hasattr(f, "obstacle"):
+            from ..pick import Fish
+
+            f = Fish.from_dict(f)
+        out.append(f.obstacle())
+    return out
 
 
 def _safe(name: str) -> str:
@@ -411,15 +428,35 @@ class SceneTree:
                 out.append((o.name, o.kind, d.color))
         return out
 
+    def task_legend(self) -> list[tuple[str, str, int]]:
+        """(name, kind, colour) of the scene's task tables drawn: each fish (kind "fish") not
+        drawn as an obstacle, then the drop point (kind "drop"); below the obstacles in the page's legend."""
+        out = []
+        for path, d in self.objects.items():
+            if path.startswith(f"{TASK}/"):
+                out.append((d.params.get("name", path), d.params.get("kind", ""), d.color))
+        return out
+
     def draw_scene(self, scene: Scene | None = None) -> "Viewer":
-        """(Re)draw every obstacle of the scene (or of a new ``scene``) at its current pose."""
+        """(Re)draw every obstacle of the scene (or of a new ``scene``) at its current pose, and its
+        task tables: each ``[[fish]]`` as its capsule (unless an obstacle of that name stands for
+        it, as in a pick's animation) and the ``[drop]`` point as a marker."""
         if scene is not None:
             self.scene = scene
             self._collision = None
         self.delete(OBSTACLES)
         self.delete(TANK)
+        self.delete(TASK)
         for o in self.scene:
             self._draw_obstacle(o)
+        for o in task_fish(self.scene):
+            if o.name not in self.scene:
+                self._draw_shape(f"{TASK}/fish/{_safe(o.name)}", o.geometry, _homogeneous(o.rotation, o.position),
+                                 COLORS["fish"], 0.9, {"kind": "fish", "name": o.name})
+        drop = getattr(self.scene, "drop", None)
+        if drop is not None:
+            self._draw_shape(f"{TASK}/drop", coal.Sphere(0.012), _homogeneous(np.eye(3), np.asarray(drop, dtype=float)),
+                             COLORS["drop"], 0.8, {"kind": "drop", "name": "drop"})
         return self
 
     def update_obstacles(self) -> "Viewer":
