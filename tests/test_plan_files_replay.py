@@ -70,3 +70,19 @@ def test_the_hardware_days_hand_written_wrist_plan_replays_on_the_emulator(tmp_p
     out = capsys.readouterr().out
     assert code == 0, out
     assert abs(math.degrees(_last_measured(rec)[3]) - 130.0) < 0.5
+
+
+@pytest.mark.parametrize("method", ["toppra", "trapezoid"])
+def test_speed_fraction_scales_the_accelerations_too(tmp_path, method):
+    from alpha5_planner import params as P
+    from alpha5_planner.commands.replay import load_trajectory
+
+    (tmp_path / "p.json").write_text(json.dumps({"success": True, "status": "success", "scene": None,
+                                                 "path": np.radians([[5, 90, 125, 0], [65, 120, 100, 60]]).tolist()}))
+    for f in (1.0, 0.2):
+        tr = load_trajectory(tmp_path / "p.json", speed_fraction=f, method=method, no_scene_check=False)
+        ts = np.linspace(tr.t[0], tr.t[-1], 2001)
+        _, qd = tr.evaluate(ts)
+        acc = np.abs(np.diff(qd, axis=0) / np.diff(ts)[:, None]).max(axis=0)
+        assert np.all(acc <= f * P.A_MAX * 1.15 + 1e-6), (f, acc, P.A_MAX)  # toppra samples overshoot by <8 %
+        assert np.all(np.abs(qd).max(axis=0) <= f * P.V_MAX * 1.01 + 1e-9)

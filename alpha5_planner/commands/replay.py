@@ -64,7 +64,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mat", nargs="?", const="", metavar="FILE.mat",
                         help="also export the recording as a MATLAB .mat file (default name: the recording's with .mat)")
     parser.add_argument("--speed-fraction", type=float, default=0.9, metavar="F",
-                        help="plan input only: time-parameterise at this fraction of the rated speeds, leaving "
+                        help="plan input only: time-parameterise at this fraction of the rated speeds and "
+                        "accelerations, leaving "
                         "the arm's position loop headroom to catch up (default 0.9)")
     parser.add_argument("--method", choices=("toppra", "trapezoid"), default="toppra",
                         help="plan input only: time parameterisation (default toppra: smooth and time-optimal)")
@@ -131,7 +132,8 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
         raise TrajectoryError(f"--speed-fraction must be in (0, 1], got {speed_fraction}")
     check_plan_scene(doc, scene_path, no_scene_check=no_scene_check, plan_name=str(path))
     robot = robot if robot is not None else load_robot()
-    slow = dataclasses.replace(robot, v_max=robot.v_max * speed_fraction)
+    # the accelerations too: at 0.2 the arm must not still start and stop at its full rate
+    slow = dataclasses.replace(robot, v_max=robot.v_max * speed_fraction, a_max=robot.a_max * speed_fraction)
     if method == "trapezoid":
         return time_parameterize(doc["path"], v_max=slow.v_max, a_max=slow.a_max, method="trapezoid")
     traj, _how = timed_trajectory(slow, scene, doc["path"])
