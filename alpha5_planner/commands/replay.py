@@ -269,8 +269,8 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
     print(f"streamed {result.ticks} ticks at {config.rate_hz:g} Hz in {result.duration:.2f} s, "
           f"{result.missed} without a plausible answer ({result.implausible} implausible, {result.stale} stale; "
           f"oldest answer {1000 * result.worst_reply_age:.0f} ms, stale beyond {1000 * result.stale_age:.0f} ms){paused}; "
-          f"{result.samples} samples in {record}; largest tracking error "
-          f"{np.degrees(result.max_tracking_error):.2f} deg")
+          f"{result.samples} samples in {record}; at most {np.degrees(result.max_tracking_error):.2f} deg outside the "
+          "band the tracking guard expects the arm in (between the reference and the lead-ahead setpoint)")
     rec = load_recording(record)
     err = tracking_error(rec, traj.goal)
     print(format_tracking(err, deg=args.deg))
