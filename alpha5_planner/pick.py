@@ -56,8 +56,12 @@ from .payload import Payload, PayloadCollisionModel, fish_capsule
 from .robot import Robot, load_robot
 from .scene import Obstacle, Scene, rpy_matrix
 
-#: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``).
-TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws")
+#: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``): the phase's name last.
+TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws", "phase")
+#: The replay waits at the end of every arm phase until the arm has settled (within 0.1 deg of the
+#: phase's end) before the next phase starts: measured on the emulator, 0.40-0.63 s per arm phase at
+#: 50 Hz with the 0.1 s lead (the pick of examples/pick_pipes.toml). Counted in the task's time [s].
+PHASE_SETTLE_S = 0.5
 #: A grasp keeps this far inside the limits of base, shoulder and elbow [rad]: room for the
 #: straight approach and retreat (a grasp at a limit has only half the directions to leave by).
 GRASP_LIMIT_MARGIN = float(np.radians(2.0))
@@ -185,17 +189,61 @@ class PickOptions:
     max_grasps: int = 4  # grasp configurations tried, nearest the start first
 
 
+class FishRole(str, Enum):
+    """What the picked fish is to the collision check during a phase: the one place the task says
+    it (planning, :func:`check_task` and the replay's :func:`~alpha5_planner.pick_replay.phase_checker`
+    all read it from the :class:`Phase`; no rules on phase names)."""
+
+    OBSTACLE = "obstacle"  # lying where it is: an obstacle the open jaws must straddle without touching
+    HELD = "held"  # between the closing (or opening) fingers at the grasp: not checked against them
+    PAYLOAD = "payload"  # carried in the jaws, checked against the scene and the arm as part of the arm
+    IGNORED = "ignored"  # let go at the drop: no longer in the scene
+
+    def __str__(self) -> str:
+        return self.value
+
+
 @dataclass(frozen=True)
 class Phase:
-    """One phase of the task: ``path`` (N, 5) = (4 joints [rad], jaws [m])."""
+    """One phase of the task: ``path`` (N, 5) = (4 joints [rad], jaws [m]).
+
+    ``fish``: the fish's role while the phase runs (a jaw phase: at its start); ``fish_end``: its
+    role at the end of a jaw phase whose jaws change it (``close``: obstacle -> held; ``release``:
+    held -> ignored), None when it is ``fish`` throughout.
+    """
 
     name: str
     path: np.ndarray
     kind: str  # "move" (planned) | "line" (straight) | "jaws"
-    carrying: bool
+    fish: FishRole
+    fish_end: FishRole | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "fish", FishRole(self.fish))
+        if self.fish_end is not None:
+            object.__setattr__(self, "fish_end", FishRole(self.fish_end))
+
+    @property
+    def carrying(self) -> bool:
+        """Whether the fish is carried in the jaws (a payload) during the phase."""
+        return self.fish is FishRole.PAYLOAD
+
+    @property
+    def lifting(self) -> bool:
+        """A straight line carrying the fish: the retreat that lifts it off what it rests on (it may
+        start in contact, at most :data:`RESTING_CONTACT` deep, and must rise clear)."""
+        return self.carrying and self.kind == "line"
+
+    @property
+    def role_end(self) -> FishRole:
+        return self.fish if self.fish_end is None else self.fish_end
 
     def to_json(self) -> dict:
-        return {"name": self.name, "kind": self.kind, "carrying": self.carrying, "path": np.asarray(self.path, float).tolist()}
+        out = {"name": self.name, "kind": self.kind, "carrying": self.carrying, "fish": self.fish.value}
+        if self.fish_end is not None:
+            out["fish_end"] = self.fish_end.value
+        out["path"] = np.asarray(self.path, float).tolist()
+        return out
 
 
 @dataclass(frozen=True)
@@ -217,15 +265,27 @@ class TaskTrajectory:
             w = csv.writer(f)
             w.writerow(TASK_CSV_COLUMNS)
             for i in range(len(self.t)):
-                w.writerow([repr(float(self.t[i]))] + [repr(float(v)) for v in (*self.q[i], *self.qd[i])])
+                w.writerow([repr(float(self.t[i]))] + [repr(float(v)) for v in (*self.q[i], *self.qd[i])]
+                           + [self.phase_names[int(self.phase[i])]])
+
+    def phase_seconds(self) -> list[tuple[str, float]]:
+        """``(name, seconds)`` of each phase's motion (from the previous phase's end to its own)."""
+        out, t_prev = [], float(self.t[0]) if len(self.t) else 0.0
+        for k, name in enumerate(self.phase_names):
+            tt = self.t[self.phase == k]
+            t_end = float(tt[-1]) if len(tt) else t_prev
+            out.append((name, t_end - t_prev))
+            t_prev = t_end
+        return out
 
     @staticmethod
     def read_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(t, q (N,5), qd (N,5)) from a task CSV."""
+        """(t, q (N,5), qd (N,5)) from a task CSV (with its ``phase`` column, or without as before it had one)."""
         rows = list(csv.reader(open(path, newline="")))
-        if not rows or [h.strip() for h in rows[0]] != list(TASK_CSV_COLUMNS):
+        header = [h.strip() for h in rows[0]] if rows else []
+        if header not in (list(TASK_CSV_COLUMNS), list(TASK_CSV_COLUMNS[:-1])):
             raise ConfigurationError(f"{path}: not a task trajectory CSV; expected the header {','.join(TASK_CSV_COLUMNS)}")
-        data = np.array([[float(c) for c in r] for r in rows[1:] if r], dtype=float)
+        data = np.array([[float(c) for c in r[:11]] for r in rows[1:] if r], dtype=float)
         return data[:, 0], data[:, 1:6], data[:, 6:11]
 
 
@@ -253,7 +313,20 @@ class PickResult:
 
     @property
     def execution_time_s(self) -> float:
-        return self.trajectory.duration if self.trajectory is not None else 0.0
+        """What the arm takes [s]: the timed trajectory, and the replay's wait for the arm to settle
+        at the end of each arm phase (:data:`PHASE_SETTLE_S`); see :meth:`phase_seconds`."""
+        return float(sum(s for _, s in self.phase_seconds()))
+
+    def phase_seconds(self) -> list[tuple[str, float]]:
+        """``(name, seconds)`` per phase as the replay runs it: its motion, plus :data:`PHASE_SETTLE_S`
+        for an arm phase that moves (the streamer waits for the arm to settle before the next phase)."""
+        if self.trajectory is None:
+            return []
+        out = []
+        for (name, sec), p in zip(self.trajectory.phase_seconds(), self.phases):
+            moves = p.kind != "jaws" and sec > 0
+            out.append((name, sec + (PHASE_SETTLE_S if moves else 0.0)))
+        return out
 
     def to_json(self) -> dict:
         """The ``alpha5 pick --out`` format (radians, metres)."""
@@ -268,9 +341,11 @@ class PickResult:
                 "jaw_tip": np.asarray(self.grasp_jaw_tip, float).tolist(),
                 "grip_point": np.asarray(self.grasp_grip_point, float).tolist(),
             },
-            "phases": [p.to_json() for p in self.phases],
+            "phases": [{**p.to_json(), **({"seconds": sec} if sec is not None else {})}
+                       for p, sec in zip(self.phases, [s for _, s in self.phase_seconds()] or [None] * len(self.phases))],
             "planning_time_s": float(self.planning_time_s),
             "execution_time_s": float(self.execution_time_s),
+            "motion_time_s": float(self.trajectory.duration) if self.trajectory is not None else 0.0,
         }
         if self.detail:
             out["detail"] = self.detail
@@ -398,14 +473,14 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     grasp_grip = Kinematics(r_open).update(q_grasp).frame_pose("jaw_tip").act(grip_point(P.JAW_MAX))
     # -- the moves --------------------------------------------------------------------------------
     if o.start_jaws != P.JAW_MAX:
-        phases.append(Phase("open", _jaw_path(q_start, o.start_jaws, P.JAW_MAX), "jaws", False))
+        phases.append(Phase("open", _jaw_path(q_start, o.start_jaws, P.JAW_MAX), "jaws", FishRole.OBSTACLE))
     to_pre_path, why, status = _plan_to(r_open, with_fish, q_start, q_pre, cm_open, methods=(o.method,), seed=seed)
     if to_pre_path is None:
         return fail(PickStatus.NO_PATH, f"no path to the pre-grasp: {why}", status)
-    phases.append(Phase("to pre-grasp", _with_jaws(to_pre_path, P.JAW_MAX), "move", False))
-    phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", False))
-    phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", False))
-    phases.append(Phase("retreat", _with_jaws(retreat_path, closed), "line", True))
+    phases.append(Phase("to pre-grasp", _with_jaws(to_pre_path, P.JAW_MAX), "move", FishRole.OBSTACLE))
+    phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", FishRole.OBSTACLE))
+    phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", FishRole.OBSTACLE, FishRole.HELD))
+    phases.append(Phase("retreat", _with_jaws(retreat_path, closed), "line", FishRole.PAYLOAD))
     q_lift = retreat_path[-1]
     # -- the drop -----------------------------------------------------------------------------------
     drop_goal = PositionGoal(drop, point=grip_point(closed), tolerance=o.drop_tolerance)
@@ -425,19 +500,19 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     if carry_path is None:
         return fail(PickStatus.NO_PATH, f"no path carrying the fish to the drop: {why}", status)
     q_drop = carry_path[-1]
-    phases.append(Phase("carry", _with_jaws(carry_path, closed), "move", True))
-    phases.append(Phase("release", _jaw_path(q_drop, closed, P.JAW_MAX), "jaws", False))
+    phases.append(Phase("carry", _with_jaws(carry_path, closed), "move", FishRole.PAYLOAD))
+    phases.append(Phase("release", _jaw_path(q_drop, closed, P.JAW_MAX), "jaws", FishRole.HELD, FishRole.IGNORED))
     _, back = approach_line(r_open, q_drop, o.drop_retreat_distance)
     dret = cartesian_path(r_open, cm_drop_open, q_drop, back)
     q_after = q_drop
     if dret.success:
-        phases.append(Phase("drop retreat", _with_jaws(dret.path, P.JAW_MAX), "line", False))
+        phases.append(Phase("drop retreat", _with_jaws(dret.path, P.JAW_MAX), "line", FishRole.IGNORED))
         q_after = dret.path[-1]
     if o.return_to_start:
         home_path, why, status = _plan_to(r_open, base, q_after, q_start, cm_drop_open, methods=(o.method,), seed=seed)
         if home_path is None:
             return fail(PickStatus.NO_PATH, f"no path back to the start: {why}", status)
-        phases.append(Phase("return", _with_jaws(home_path, P.JAW_MAX), "move", False))
+        phases.append(Phase("return", _with_jaws(home_path, P.JAW_MAX), "move", FishRole.IGNORED))
     # -- one timed trajectory ----------------------------------------------------------------------
     traj = time_task(phases, fish=fish, scene=base, payload=payload, rate_hz=o.rate_hz)
     result = PickResult(PickStatus.SUCCESS, f"fish {fish.name!r} picked and dropped", fish, drop, tuple(phases), q_grasp,
@@ -448,6 +523,63 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         return dataclasses.replace(result, status=PickStatus.INVALID_TRAJECTORY,
                                    reason=f"the timed task trajectory failed the dense check: {chk.reason}")
     return dataclasses.replace(result, extras={**result.extras, "check": chk})
+
+
+def base_swing(result: PickResult, q_min: float = float(P.Q_MIN[0]), q_max: float = float(P.Q_MAX[0])) -> dict | None:
+    """How far the base turns out to the fish and back, and what would save it, or None for a failed task.
+
+    The base cannot turn through its stop (``q_min`` .. ``q_max``, 0 .. 350 deg): a fish whose
+    bearing is just the other side of the stop from the rest pose costs nearly a whole turn each way.
+    Returns ``{"out_deg", "back_deg", "long_way": bool, "rest_base_deg", "rest_travel_deg",
+    "heading_deg", "heading_travel_deg"}``: the base travel to the grasp and from the release back
+    [deg]; a rest pose's base angle between the grasp's and the drop's and the travel from it; an
+    ROV heading change [deg, about the base axis, positive counter-clockwise seen from above] that
+    shifts the grasp's and drop's base angles (joint angles the same world point needs turn by minus
+    the heading) so the least base travel results, and that travel (the arm's own reach and the scene
+    not re-checked: plan again from there).
+    """
+    if not result.success or result.trajectory is None:
+        return None
+    q = result.trajectory.q[:, 0]
+    names = result.trajectory.phase_names
+    k_close, k_release = names.index("close"), names.index("release")
+    ph = result.trajectory.phase
+    out = float(np.degrees(np.abs(np.diff(q[ph <= k_close])).sum()))
+    back = float(np.degrees(np.abs(np.diff(q[ph >= k_release])).sum()))
+    b0 = float(np.degrees(q[0]))
+    bg = float(np.degrees(q[ph == k_close][0]))
+    bd = float(np.degrees(q[ph == k_release][0]))
+    lo, hi = math.degrees(q_min), math.degrees(q_max)
+
+    def travel(b0, bg, bd):
+        return abs(bg - b0) + abs(bd - bg) + abs(b0 - bd)
+
+    rest = min(max(0.5 * (bg + bd), lo), hi)
+    arm_moves = [float(np.degrees(np.abs(np.diff(q[ph == k])).sum())) for k, p in enumerate(result.phases) if p.kind != "jaws"]
+    best = (travel(b0, bg, bd), 0.0)
+    for h in range(-179, 181):
+        g, d = (bg - h) % 360.0, (bd - h) % 360.0
+        if lo <= g <= hi and lo <= d <= hi and travel(b0, g, d) < best[0] - 1e-9:
+            best = (travel(b0, g, d), float(h))
+    return {"out_deg": out, "back_deg": back, "total_deg": float(np.degrees(np.abs(np.diff(q)).sum())),
+            "long_way": max(arm_moves, default=0.0) > 180.0, "rest_base_deg": rest,
+            "rest_travel_deg": travel(rest, bg, bd), "heading_deg": best[1], "heading_travel_deg": best[0]}
+
+
+def base_swing_text(result: PickResult) -> str:
+    """One line on the base's swing (see :func:`base_swing`): said when it goes the long way round its stop."""
+    b = base_swing(result)
+    if b is None or not b["long_way"]:
+        return ""
+    txt = (f"the base swings the long way round its stop: {b['out_deg']:.0f} deg out to the fish, {b['back_deg']:.0f} deg "
+           f"back, {b['total_deg']:.0f} deg in all")
+    if b["rest_travel_deg"] < b["total_deg"] - 10.0:
+        txt += f"; from a rest pose with the base at {b['rest_base_deg']:.0f} deg it would turn about {b['rest_travel_deg']:.0f} deg"
+    if b["heading_deg"] != 0.0 and b["heading_travel_deg"] < b["total_deg"] - 10.0:
+        turn = "counter-clockwise" if b["heading_deg"] > 0 else "clockwise"
+        txt += (f"; with the ROV turned {abs(b['heading_deg']):.0f} deg {turn} (seen from above) about "
+                f"{b['heading_travel_deg']:.0f} deg (plan again from there)")
+    return txt
 
 
 #: A carried fish may start this far into what it rests on (the floor under it) [m].
@@ -622,8 +754,8 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
                 for method in ("toppra", "trapezoid"):
                     cand = time_parameterize(pts, P.V_MAX, P.A_MAX, method=method, rate_hz=rate_hz).sample(rate_hz)
                     if method == "trapezoid" or cm.check_path(cand.q, resolution=0.002, distances=True,
-                                                             margin=-1.0 if phase.carrying and phase.kind == "line" else 0.0).ok:
-                        if phase.carrying and phase.kind == "line" and method == "toppra" and not _lifts_clear(cm, cand.q):
+                                                             margin=-1.0 if phase.lifting else 0.0).ok:
+                        if phase.lifting and method == "toppra" and not _lifts_clear(cm, cand.q):
                             continue
                         tr = cand
                         break
@@ -639,15 +771,24 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
     return TaskTrajectory(np.concatenate(ts), np.vstack(qs), np.vstack(qds), np.concatenate(ph), tuple(p.name for p in phases))
 
 
-def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload | None) -> CollisionModel:
-    """The collision model a phase is checked against: the jaws at the phase's opening; the fish
-    an obstacle before it is grasped, carried while ``phase.carrying``, gone after the release."""
-    jaws = float(np.asarray(phase.path)[0, 4])
+def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload | None, end: bool = False) -> CollisionModel:
+    """The collision model a phase is checked against: the jaws at the phase's opening (``end``:
+    at its last, for a jaw phase's end), the fish as the phase's :class:`FishRole` has it."""
+    path = np.asarray(phase.path)
+    return role_collision(phase.role_end if end else phase.fish, float(path[-1 if end else 0, 4]), fish=fish,
+                          scene=scene, payload=payload)
+
+
+def role_collision(role: FishRole, jaws: float, *, fish: Fish, scene: Scene, payload: Payload | None) -> CollisionModel:
+    """The arm with its jaws at ``jaws`` [m] against ``scene`` and the fish as ``role`` has it: an
+    obstacle, the payload in the jaws, or not there (held between the fingers, or let go)."""
     robot = robot_with_jaws(jaws)
     base = _scene_without(scene, fish.name)
-    if phase.carrying:
+    if role is FishRole.PAYLOAD:
+        if payload is None:
+            raise ConfigurationError("the fish is carried in this phase, but the task has no payload to check it with")
         return PayloadCollisionModel(robot, base, payload)
-    if phase.name in ("open", "to pre-grasp", "approach", "close"):
+    if role is FishRole.OBSTACLE:
         return CollisionModel(robot, _scene_with(base, fish.obstacle()))
     return CollisionModel(robot, base)
 
@@ -680,17 +821,10 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
             idx = np.r_[idx[0] - 1, idx] if len(idx) else idx
         samples = traj.q[idx]
         if phase.kind == "jaws":
-            # each end at its own opening: the fish an obstacle while the jaws are open around it,
-            # held (not checked against the fingers) once they are closed on it
-            base = _scene_without(scene, result.fish.name)
-            for jaws, held in ((samples[0, 4], phase.name == "release"), (samples[-1, 4], phase.name == "close")):
-                robot = robot_with_jaws(float(jaws))
-                if held:
-                    cm = CollisionModel(robot, base)
-                elif phase.name in ("open", "close"):
-                    cm = CollisionModel(robot, _scene_with(base, result.fish.obstacle()))
-                else:
-                    cm = CollisionModel(robot, base)
+            # each end at its own opening, the fish as the phase has it there: an obstacle while the
+            # jaws are open around it, held (not checked against the fingers) once they are closed on it
+            for jaws, role in ((samples[0, 4], phase.fish), (samples[-1, 4], phase.role_end)):
+                cm = role_collision(role, float(jaws), fish=result.fish, scene=scene, payload=payload)
                 d = cm.min_distance(samples[0, :4])
                 worst, n = min(worst, d), n + 1
                 if d <= 0:
@@ -700,7 +834,7 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
         q = densify(samples[:, :4], resolution)
         d = np.array([cm.min_distance(x) for x in q])
         n += len(d)
-        if phase.carrying and phase.kind == "line":
+        if phase.lifting:
             if not _lifts_clear(cm, samples[:, :4], 0.0, resolution):
                 return TaskCheck(False, min(worst, float(d.min())), f"{phase.name}: the carried fish does not lift clear", n)
             d = d[int(np.argmax(d > 0)):]
@@ -710,5 +844,6 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
     return TaskCheck(True, worst, "", n)
 
 
-__all__ = ["pick", "Fish", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
-           "check_task", "time_task", "REST_Q", "robot_with_jaws"]
+__all__ = ["pick", "Fish", "FishRole", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
+           "check_task", "time_task", "REST_Q", "robot_with_jaws", "PHASE_SETTLE_S", "role_collision",
+           "base_swing", "base_swing_text"]

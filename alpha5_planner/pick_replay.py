@@ -227,20 +227,19 @@ def phase_checker(phase, result, scene):
     close to the release, allowed to start on what it rests on only while the retreat lifts it
     off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
     from .execution import checker
-    from .pick import RESTING_CONTACT, _scene_with, _scene_without, robot_with_jaws
+    from .pick import RESTING_CONTACT, FishRole, _scene_with, _scene_without, robot_with_jaws
     from .scene import Scene
 
     base = _scene_without(scene if scene is not None else Scene(), result.fish.name)
     robot = robot_with_jaws(float(phase.path[0, 4]))
-    if phase.carrying:
+    if phase.fish is FishRole.PAYLOAD:  # the role the planner gave the phase (pick.Phase), not a rule of names
         payload = result.extras.get("payload")
         if payload is None:
             from .exceptions import ExecutionError
 
             raise ExecutionError(f"phase {phase.name!r} carries the fish, but the task has no payload to check it with")
-        lifting = phase.kind == "line"
-        return checker(robot, base, payload=payload, resting_contact=RESTING_CONTACT if lifting else 0.0)
-    if phase.name in ("open", "to pre-grasp", "approach", "close"):
+        return checker(robot, base, payload=payload, resting_contact=RESTING_CONTACT if phase.lifting else 0.0)
+    if phase.fish is FishRole.OBSTACLE:
         return checker(robot, _scene_with(base, result.fish.obstacle()))
     return checker(robot, base)
 

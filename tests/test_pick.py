@@ -169,10 +169,17 @@ def test_pick_command_contract(tmp_path):
     with open(traj) as f:
         header = next(csv.reader(f))
     assert tuple(header) == TASK_CSV_COLUMNS == ("t", "base", "shoulder", "elbow", "wrist", "jaws", "v_base",
-                                                 "v_shoulder", "v_elbow", "v_wrist", "v_jaws")
+                                                 "v_shoulder", "v_elbow", "v_wrist", "v_jaws", "phase")
     t, q, qd = TaskTrajectory.read_csv(traj)
     assert np.allclose(np.diff(t), 1 / 25, atol=1e-6 + 1e-9) or np.all(np.diff(t) > 0)
-    assert q[0, 4] == pytest.approx(0.022) and q[:, 4].min() == pytest.approx(j["fish"]["radius"] * 2)
+    # the jaws start closed (as after power-up) and open first: that time is the task's too
+    assert j["phases"][0]["name"] == "open" and q[0, 4] == pytest.approx(0.0)
+    assert q[len(t) // 3, 4] == pytest.approx(0.022) and q[:, 4].min() == pytest.approx(0.0)
+    with open(traj) as f:
+        phases = [r["phase"] for r in csv.DictReader(f)]
+    assert list(dict.fromkeys(phases)) == [p["name"] for p in j["phases"]]
+    assert sum(p["seconds"] for p in j["phases"]) == pytest.approx(j["execution_time_s"])
+    assert j["execution_time_s"] > j["motion_time_s"] == pytest.approx(t[-1] - t[0], abs=1e-6)
 
 
 def test_pick_command_exit_codes(tmp_path):

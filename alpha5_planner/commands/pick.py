@@ -43,6 +43,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--approach-distance", type=float, default=0.04, metavar="M",
                         help="pre-grasp this far back along the jaws' axis; the straight approach and retreat (default 0.04)")
+    parser.add_argument("--start-jaws", type=float, default=0.0, metavar="M",
+                        help="the jaws' opening at the start [m] (default 0: closed, as after power-up; the task "
+                        "then opens them first, and that time is counted)")
     parser.add_argument("--no-base-offset", action="store_true",
                         help="for an unreachable fish, do not search the base offset from which it would be reachable")
     parser.add_argument("--out", metavar="PICK.json", help="write the task as JSON (the contract in the module docstring)")
@@ -62,7 +65,7 @@ def _fail(msg: str) -> int:
 
 def run(args) -> int:
     from ..exceptions import Alpha5Error
-    from ..pick import Fish, PickOptions, pick
+    from ..pick import PHASE_SETTLE_S, Fish, PickOptions, base_swing_text, pick
     from ..robot import load_robot
     from ..scene import Scene
 
@@ -102,10 +105,16 @@ def run(args) -> int:
         return _fail("give the drop point with --drop X Y Z, or a scene file with a [drop] table")
     if not args.approach_distance > 0:
         return _fail(f"--approach-distance must be a positive number of metres, got {args.approach_distance}")
+    if not (math.isfinite(args.start_jaws) and 0.0 <= args.start_jaws <= 0.022):
+        return _fail(f"--start-jaws must be an opening from 0 (closed) to 0.022 m (open), got {args.start_jaws}")
+    from ..warmup import warm_up
+
     robot = load_robot()
     q_start = q_from_args(args.start, args.deg)
+    print("loading the compiled kernels (compiling them on a fresh install) ...", flush=True)
+    print(f"  ready in {warm_up(robot):.1f} s (not counted in the planning time)")
     options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,
-                          retreat_distance=args.approach_distance)
+                          retreat_distance=args.approach_distance, start_jaws=args.start_jaws)
     result = pick(robot, scene, fish, drop, q_start=q_start, options=options, seed=args.seed,
                   find_base_offset=not args.no_base_offset)
     print(f"pick {fish.name!r} at {np.round(fish.position, 3).tolist()} m -> drop {np.round(drop, 3).tolist()} m: "
@@ -114,19 +123,26 @@ def run(args) -> int:
     if result.success:
         print(f"  grasp at {fmt_q(result.grasp_q, args.deg)}; grip point "
               f"{np.linalg.norm(result.grasp_grip_point - fish.grasp_point) * 1000:.2f} mm from the grasp point")
-        for p in result.phases:
-            print(f"  {p.name:14s} {p.kind:5s} {len(p.path):4d} waypoints, jaws {p.path[0, 4] * 1000:.1f} -> "
-                  f"{p.path[-1, 4] * 1000:.1f} mm{'  (carrying)' if p.carrying else ''}")
+        for p, (_, sec) in zip(result.phases, result.phase_seconds()):
+            print(f"  {p.name:14s} {p.kind:5s} {sec:6.2f} s {len(p.path):4d} waypoints, jaws {p.path[0, 4] * 1000:.1f} -> "
+                  f"{p.path[-1, 4] * 1000:.1f} mm, the fish {p.fish}" + (f" -> {p.fish_end}" if p.fish_end else ""))
         chk = result.extras["check"]
-        print(f"  planned in {result.planning_time_s:.2f} s; the task takes {result.execution_time_s:.2f} s; "
-              f"dense check of the whole trajectory: clear, {chk.min_distance * 1000:.1f} mm at the closest")
+        n_arm = sum(1 for p, (_, sec) in zip(result.phases, result.phase_seconds()) if p.kind != "jaws" and sec > 0)
+        print(f"  planned in {result.planning_time_s:.2f} s (planning; compiling excluded); the arm takes "
+              f"{result.execution_time_s:.2f} s: {result.trajectory.duration:.2f} s of motion and {n_arm} x "
+              f"{PHASE_SETTLE_S:.1f} s settling at the end of each arm phase, as the replay waits for it")
+        print(f"  dense check of the whole trajectory: clear, {chk.min_distance * 1000:.1f} mm at the closest")
+        swing = base_swing_text(result)
+        if swing:
+            print(f"  note: {swing}")
     if args.out:
         Path(args.out).write_text(json.dumps(result.to_json(), indent=1))
         print(f"  wrote {args.out}")
     if args.trajectory_out:
         if result.success:
             result.trajectory.to_csv(args.trajectory_out)
-            print(f"  wrote {args.trajectory_out}: {result.trajectory.duration:.2f} s at {args.rate:g} Hz")
+            print(f"  wrote {args.trajectory_out}: {result.trajectory.duration:.2f} s of motion at {args.rate:g} Hz "
+                  "(a phase column names each sample's phase)")
         else:
             print("  no trajectory written: the task cannot be done")
     if not result.success:
