@@ -255,6 +255,7 @@ class TaskTrajectory:
     qd: np.ndarray
     phase: np.ndarray
     phase_names: tuple[str, ...]
+    timing: tuple[str, ...] = ()  # per phase: "toppra" | "trapezoid" (arm), "jaws", "still" (no motion)
 
     @property
     def duration(self) -> float:
@@ -341,8 +342,11 @@ class PickResult:
                 "jaw_tip": np.asarray(self.grasp_jaw_tip, float).tolist(),
                 "grip_point": np.asarray(self.grasp_grip_point, float).tolist(),
             },
-            "phases": [{**p.to_json(), **({"seconds": sec} if sec is not None else {})}
-                       for p, sec in zip(self.phases, [s for _, s in self.phase_seconds()] or [None] * len(self.phases))],
+            "phases": [{**p.to_json(), **({"seconds": sec} if sec is not None else {}), **({"timing": how} if how else {})}
+                       for p, sec, how in zip(self.phases, [s for _, s in self.phase_seconds()] or [None] * len(self.phases),
+                                              (self.trajectory.timing if self.trajectory is not None else ())
+                                              or [None] * len(self.phases))],
+            "rate_hz": float(self.extras.get("rate_hz", 50.0)),
             "planning_time_s": float(self.planning_time_s),
             "execution_time_s": float(self.execution_time_s),
             "motion_time_s": float(self.trajectory.duration) if self.trajectory is not None else 0.0,
@@ -378,6 +382,17 @@ def _scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
         s.remove(obstacle.name)
     s.add(obstacle)
     return s
+
+
+def carried_payload(fish: Fish, q_grasp) -> Payload:
+    """The fish as carried from the grasp ``q_grasp`` [rad]: attached to the jaw body where the
+    closing jaws push it, against the fixed finger (the jaws closed to its thickness)."""
+    closed = fish.thickness
+    r_closed = robot_with_jaws(closed)
+    T_tip = Kinematics(r_closed).update(q_grasp).frame_pose("jaw_tip")
+    shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
+    fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
+    return Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
 
 
 def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
@@ -452,11 +467,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
             last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
             continue
         approach = approach[::-1]
-        # the carried fish: attached where the closing jaws push it, against the fixed finger
-        T_tip = Kinematics(r_closed).update(q_grasp).frame_pose("jaw_tip")
-        shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
-        fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
-        payload = Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
+        payload = carried_payload(fish, q_grasp)
         cm_carry = PayloadCollisionModel(r_closed, base, payload)
         retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
         if isinstance(retreat, str):
@@ -517,12 +528,79 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     traj = time_task(phases, fish=fish, scene=base, payload=payload, rate_hz=o.rate_hz)
     result = PickResult(PickStatus.SUCCESS, f"fish {fish.name!r} picked and dropped", fish, drop, tuple(phases), q_grasp,
                         grasp_tip, grasp_grip, traj, time.perf_counter() - t_begin,
-                        extras={"payload": payload, "grasp_resolution": res, "drop_resolution": dres})
+                        extras={"payload": payload, "grasp_resolution": res, "drop_resolution": dres, "rate_hz": o.rate_hz})
     chk = check_task(result, scene)
     if not chk.ok:
         return dataclasses.replace(result, status=PickStatus.INVALID_TRAJECTORY,
                                    reason=f"the timed task trajectory failed the dense check: {chk.reason}")
     return dataclasses.replace(result, extras={**result.extras, "check": chk})
+
+
+def load_pick(path, *, scene: Scene | None = None) -> PickResult:
+    """A planned pick back from its file (``alpha5 pick --out PICK.json``, :meth:`PickResult.to_json`)
+    without planning again: the fish, the phases with the fish's role in each, the carried payload
+    (from the grasp), and the timed trajectory rebuilt exactly as planned (each phase timed by the
+    method the planner used, recorded in the file; ``scene`` is only needed for a file that does not
+    record it). Raises :class:`~alpha5_planner.exceptions.TrajectoryError` for a file that is not a
+    successful pick."""
+    import json
+    from pathlib import Path
+
+    from .exceptions import TrajectoryError
+
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise TrajectoryError(f"cannot read the pick file {path}: {e}") from None
+    if not is_pick_document(doc):
+        raise TrajectoryError(f"{path} is not a pick file (alpha5 pick --out): it needs 'fish', 'drop', 'grasp' and 'phases'")
+    if doc.get("success") is not True:
+        raise TrajectoryError(f"{path}: the pick did not succeed (status {doc.get('status')!r}); only a planned pick is replayed")
+    legacy = {"open": "obstacle", "to pre-grasp": "obstacle", "approach": "obstacle", "close": "obstacle", "release": "held"}
+    try:
+        fd = dict(doc["fish"])
+        fish = Fish(position=fd["position"], yaw=fd.get("yaw", 0.0), length=fd.get("length", 0.12),
+                    radius=fd.get("radius", 0.010), name=fd.get("name", "fish"), grasp=fd.get("grasp"))
+        phases = []
+        for d in doc["phases"]:
+            p5 = np.asarray(d["path"], dtype=float)
+            if p5.ndim != 2 or p5.shape[1] != 5 or not np.all(np.isfinite(p5)):
+                raise TrajectoryError(f"{path}: phase {d.get('name')!r}: a path of (base, shoulder, elbow, wrist, jaws) rows")
+            if "fish" in d:
+                role, end = d["fish"], d.get("fish_end")
+            else:  # a file from before the roles were recorded: the roles its phases had then
+                role = "payload" if d.get("carrying") else legacy.get(d["name"], "ignored")
+                end = {"close": "held", "release": "ignored"}.get(d["name"])
+            phases.append(Phase(d["name"], p5, d["kind"], FishRole(role), None if end is None else FishRole(end)))
+        q_grasp = np.asarray(doc["grasp"]["q"], dtype=float)
+        drop = np.asarray(doc["drop"], dtype=float)
+        rate = float(doc.get("rate_hz", 50.0))
+    except (KeyError, TypeError, ValueError) as e:
+        raise TrajectoryError(f"{path}: not a readable pick file ({type(e).__name__}: {e})") from None
+    payload = carried_payload(fish, q_grasp)
+    timing = [d.get("timing") for d in doc["phases"]]
+    methods = [m if m in ("toppra", "trapezoid") else None for m in timing] if all(timing) else None
+    if methods is None and scene is None:
+        scene = Scene()
+    traj = time_task(phases, fish=fish, scene=scene if scene is not None else Scene(), payload=payload, rate_hz=rate,
+                     methods=methods)
+    kin = Kinematics(robot_with_jaws(P.JAW_MAX)).update(q_grasp)
+    return PickResult(PickStatus.SUCCESS, str(doc.get("reason", "")), fish, drop, tuple(phases), q_grasp,
+                      kin.frame_position("jaw_tip"), kin.frame_pose("jaw_tip").act(grip_point(P.JAW_MAX)), traj,
+                      float(doc.get("planning_time_s", 0.0)), extras={"payload": payload, "rate_hz": rate, "file": str(path),
+                                                                     "scene": doc.get("scene", "absent")})
+
+
+def is_pick_document(doc) -> bool:
+    """Whether a JSON document is a pick file (``alpha5 pick --out``) rather than a plan file."""
+    return isinstance(doc, dict) and all(k in doc for k in ("fish", "drop", "phases", "grasp"))
+
+
+def load_pick_trajectory(path, *, scene: Scene | None = None) -> TaskTrajectory:
+    """The timed task of a pick file, jaws included (the ``(N, 5)`` joints and opening with their
+    velocities and each sample's phase): what ``alpha5 replay PICK.json`` streams (see :func:`load_pick`)."""
+    return load_pick(path, scene=scene).trajectory
 
 
 def base_swing(result: PickResult, q_min: float = float(P.Q_MIN[0]), q_max: float = float(P.Q_MAX[0])) -> dict | None:
@@ -725,7 +803,8 @@ def _jaw_profile(a: float, b: float, rate_hz: float, v: float = P.JAW_V_MAX, acc
     return ts, a + s * d, sd * d
 
 
-def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate_hz: float = 50.0) -> TaskTrajectory:
+def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate_hz: float = 50.0,
+              methods=None) -> TaskTrajectory:
     """One trajectory through every phase, within the rated speeds, each arm phase collision-free.
 
     Arm phases: toppra through the waypoints, checked densely against the phase's collision model
@@ -735,9 +814,10 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
     """
     from .trajectory import time_parameterize
 
-    ts, qs, qds, ph = [], [], [], []
+    ts, qs, qds, ph, used = [], [], [], [], []
     t0 = 0.0
     for k, phase in enumerate(phases):
+        given = None if methods is None else methods[k]
         path = np.asarray(phase.path, dtype=float)
         if phase.kind == "jaws":
             t, jaw, vj = _jaw_profile(path[0, 4], path[-1, 4], rate_hz)
@@ -751,13 +831,13 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
                 t, q4, qd4 = np.zeros(1), pts[:1], np.zeros((1, 4))
             else:
                 tr = None
-                for method in ("toppra", "trapezoid"):
+                for method in ("toppra", "trapezoid") if given is None else (given,):
                     cand = time_parameterize(pts, P.V_MAX, P.A_MAX, method=method, rate_hz=rate_hz).sample(rate_hz)
-                    if method == "trapezoid" or cm.check_path(cand.q, resolution=0.002, distances=True,
-                                                             margin=-1.0 if phase.lifting else 0.0).ok:
-                        if phase.lifting and method == "toppra" and not _lifts_clear(cm, cand.q):
+                    if given is not None or method == "trapezoid" or cm.check_path(
+                            cand.q, resolution=0.002, distances=True, margin=-1.0 if phase.lifting else 0.0).ok:
+                        if given is None and phase.lifting and method == "toppra" and not _lifts_clear(cm, cand.q):
                             continue
-                        tr = cand
+                        tr, given = cand, method
                         break
                 t, q4, qd4 = tr.t - tr.t[0], tr.q, tr.qd
             q = np.column_stack([q4, np.full(len(t), jaws)])
@@ -767,8 +847,10 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
         qs.append(q[sl])
         qds.append(qd[sl])
         ph.append(np.full(len(t[sl]), k))
+        used.append(given or ("jaws" if phase.kind == "jaws" else "still"))
         t0 += float(t[-1])
-    return TaskTrajectory(np.concatenate(ts), np.vstack(qs), np.vstack(qds), np.concatenate(ph), tuple(p.name for p in phases))
+    return TaskTrajectory(np.concatenate(ts), np.vstack(qs), np.vstack(qds), np.concatenate(ph), tuple(p.name for p in phases),
+                          tuple(used))
 
 
 def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload | None, end: bool = False) -> CollisionModel:
@@ -846,4 +928,4 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
 
 __all__ = ["pick", "Fish", "FishRole", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
            "check_task", "time_task", "REST_Q", "robot_with_jaws", "PHASE_SETTLE_S", "role_collision",
-           "base_swing", "base_swing_text"]
+           "base_swing", "base_swing_text", "load_pick", "load_pick_trajectory", "is_pick_document", "carried_payload"]

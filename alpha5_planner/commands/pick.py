@@ -136,8 +136,12 @@ def run(args) -> int:
         if swing:
             print(f"  note: {swing}")
     if args.out:
-        Path(args.out).write_text(json.dumps(result.to_json(), indent=1))
-        print(f"  wrote {args.out}")
+        from ..execution import scene_fingerprint
+
+        doc = result.to_json()
+        doc["scene"] = scene_fingerprint(args.scene)  # replay and view check they are given the same scene
+        Path(args.out).write_text(json.dumps(doc, indent=1))
+        print(f"  wrote {args.out}" + (f" (alpha5 view --pick {args.out}, alpha5 replay {args.out} take it)" if result.success else ""))
     if args.trajectory_out:
         if result.success:
             result.trajectory.to_csv(args.trajectory_out)
@@ -150,6 +154,74 @@ def run(args) -> int:
     if args.emulator or args.port:
         from ..pick_replay import replay_task
 
-        return replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
-                           deg=args.deg, scene=scene)
+        status = replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
+                             deg=args.deg, scene=scene)
+        return max(status, tracking_outputs(args.record, deg=args.deg, title=f"Pick of {fish.name!r}",
+                                            planned_s=result.execution_time_s))
     return 0
+
+
+def tracking_outputs(record, *, deg: bool = False, title: str = "Pick", plot=True, planned_s: float | None = None) -> int:
+    """After a pick's replay, what ``alpha5 replay`` gives after a plan's: the tracking table of the
+    arm phases (measured against commanded, the rows where the arm streams: the jaw phases and the
+    jaws' move to their starting opening left out) and the commanded-vs-measured plot beside the
+    recording (``REC.png``); the measured duration against the planned one. Returns 0, or 1 when the
+    plot could not be written (the run is recorded all the same)."""
+    from ..bridge.recording import Recording, format_tracking, plot_tracking, tracking_error
+    from ..pick_replay import TaskRecording
+
+    record = Path(record)
+    if not record.is_file():
+        return 0
+    try:
+        rec = TaskRecording.read(record)
+    except Exception as e:  # noqa: BLE001 - a recording cut short is still kept; say why there is no table
+        print(f"alpha5 pick: no tracking table: the recording {record} cannot be read back ({e})", file=sys.stderr)
+        return 1
+    arm = (np.all(np.isfinite(rec.cmd[:, :4]), axis=1) & np.all(np.isfinite(rec.meas[:, :4]), axis=1)
+           & ~np.isin(rec.phase, ["open", "close", "release", "jaws to start"]))
+    if len(rec.t) and planned_s is not None:
+        measured = float(rec.t[-1] - rec.t[0])
+        print(f"  the arm took {measured:.1f} s on the recording's clock; planned {planned_s:.1f} s "
+              f"({100 * (measured - planned_s) / planned_s:+.0f} %)")
+    if not arm.any():
+        return 0
+    r = Recording(t=rec.t[arm], cmd=rec.cmd[arm, :4], meas=rec.meas[arm, :4])
+    print(format_tracking(tracking_error(r), deg=deg))
+    if plot:
+        out = record.with_suffix(".png")
+        try:
+            plot_tracking(r, out, title=title)
+        except (OSError, ValueError, RuntimeError) as e:
+            print(f"alpha5 pick: the run is recorded in {record}, but the plot {out} could not be written: {e}", file=sys.stderr)
+            return 1
+        print(f"plot: {out}")
+    return 0
+
+
+def replay_pick_file(args) -> int:
+    """``alpha5 replay PICK.json``: stream a planned pick without planning it again (the file's
+    phases timed as planned, :func:`alpha5_planner.pick.load_pick`), through the pick's replay
+    (every phase's setpoints checked with the fish as that phase has it, jaws included), then the
+    tracking table and the plot. The file's recorded scene must be the one given (``--scene``) unless
+    ``--no-scene-check``."""
+    from ..exceptions import Alpha5Error
+    from ..execution import check_plan_scene
+    from ..pick import load_pick
+    from ..pick_replay import replay_task
+    from ..scene import Scene
+
+    try:
+        doc = json.loads(Path(args.input).read_text())
+        print(check_plan_scene(doc, args.scene, no_scene_check=args.no_scene_check, plan_name=str(args.input)))
+        scene = Scene.from_toml(args.scene) if args.scene else Scene()
+        result = load_pick(args.input, scene=scene)
+    except Alpha5Error as e:
+        print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
+    print(f"pick {result.fish.name!r}: {len(result.phases)} phases, {result.execution_time_s:.2f} s planned "
+          f"({result.trajectory.duration:.2f} s of motion), not planned again")
+    status = replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
+                         deg=args.deg, lead=args.lead, scene=scene)
+    return max(status, tracking_outputs(args.record, deg=args.deg, title=f"Replay of {Path(args.input).name}",
+                                        plot=not args.no_plot, planned_s=result.execution_time_s))

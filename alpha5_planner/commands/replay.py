@@ -39,7 +39,8 @@ from ._common import add_deg_flag, fmt_q
 
 def add_arguments(parser) -> None:
     parser.add_argument("input", metavar="PLAN_OR_TRAJECTORY",
-                        help="a plan JSON (alpha5 plan --out) or a trajectory CSV (t,base,...,v_wrist)")
+                        help="a plan JSON (alpha5 plan --out), a trajectory CSV (t,base,...,v_wrist), or a planned pick "
+                        "(alpha5 pick --out PICK.json: streamed as planned, jaws included, not planned again)")
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--port", metavar="URL",
                         help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT, loop://")
@@ -140,6 +141,13 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
     return traj
 
 
+def _is_pick_file(path, is_pick_document) -> bool:
+    try:
+        return is_pick_document(json.loads(Path(path).read_text()))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False  # load_trajectory says what is wrong with it
+
+
 def _default(arg: str | None, record: Path, suffix: str) -> Path | None:
     if arg is None:
         return None
@@ -190,6 +198,11 @@ def run(args) -> int:
     for flag, value in (("--record", args.record), ("--plot", args.plot), ("--npz", args.npz), ("--mat", args.mat)):
         check_output(value, flag)  # a missing folder is refused before anything is sent
     record = Path(args.record)
+    from .pick import replay_pick_file
+    from ..pick import is_pick_document
+
+    if Path(args.input).suffix.lower() == ".json" and _is_pick_file(args.input, is_pick_document):
+        return replay_pick_file(args)  # a planned pick (alpha5 pick --out): streamed as planned, jaws included
     try:
         _refuse_overwriting_inputs(args, record)
         config = StreamConfig(rate_hz=args.rate, lead=args.lead, feedback_timeout=args.feedback_timeout,

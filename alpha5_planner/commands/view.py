@@ -21,6 +21,11 @@ def add_arguments(parser) -> None:
         help="a recorded run (t,cmd_base,...,meas_base,...): the measured arm, the commanded arm translucent, "
         "obstacles moving as the scene's velocities say; a pick's recording (alpha5 pick --record) moves the jaws as measured",
     )
+    motion.add_argument(
+        "--pick", metavar="PICK.json",
+        help="a planned pick (alpha5 pick --out): the arm through every phase, the fish lying until the jaws close on "
+        "it, carried, let go over the drop; the finger at the task's jaw opening",
+    )
     parser.add_argument("--html", metavar="OUT.html", help="write a standalone HTML page (no server) and exit, instead of opening the viewer")
     add_q_argument(parser, "--q", "the configuration shown (default: the start of the motion, else 5 90 125 0 deg)", required=False)
     add_deg_flag(parser)
@@ -65,7 +70,19 @@ def run(args) -> int:
     scene = Scene.from_toml(args.scene) if args.scene else Scene(name="no obstacles")
     motion = None
     task_csv = False
-    if args.path:
+    picked = None
+    if args.pick:
+        from ..exceptions import TrajectoryError
+        from ..pick import load_pick
+
+        try:
+            picked = load_pick(args.pick, scene=scene)
+        except TrajectoryError as e:
+            raise ViewerError(str(e)) from None
+        note = scene_note(args.pick, args.scene, scene)
+        if note:
+            print(f"note: {note}")
+    elif args.path:
         motion = load_plan_path(args.path)  # planning.check_plan_file: readable UTF-8 JSON with an (N, 4) path
         note = scene_note(args.path, args.scene, scene)
         if note:
@@ -85,6 +102,10 @@ def run(args) -> int:
         anim = None
         if args.recording:
             anim = viewer.animate_recording(args.recording, fps=args.fps, duration=args.duration, trace=trace)
+        elif picked is not None:
+            from ..viewer.pick import animate_pick
+
+            anim = animate_pick(viewer, picked, fps=args.fps, trace=None if args.no_trace else "jaw_tip")
         elif task_csv:
             anim = viewer.animate_task_csv(args.trajectory, fps=args.fps, duration=args.duration, trace=trace)
         elif motion is not None:

@@ -103,6 +103,7 @@ def animate_pick(viewer, result, *, fps: float = 20.0, play: bool = True, trace:
     else:
         scene = viewer.scene.copy() if isinstance(viewer.scene, Scene) else Scene()
     scene.add(fish.obstacle())
+    scene.drop = np.asarray(result.drop, dtype=float)  # the task's drop point, drawn as its marker
     viewer.draw_scene(scene)
     traj = result.trajectory
     arm = Trajectory(t=traj.t, q=traj.q[:, :4], qd=traj.qd[:, :4])
