@@ -65,6 +65,8 @@ PHASE_SETTLE_S = 0.5
 #: A grasp keeps this far inside the limits of base, shoulder and elbow [rad]: room for the
 #: straight approach and retreat (a grasp at a limit has only half the directions to leave by).
 GRASP_LIMIT_MARGIN = float(np.radians(2.0))
+#: What the grasp margin leaves of the jaws' room around the fish, for the grasp's own tolerance [m].
+GRASP_SLACK = 0.0002
 #: A rest pose clear of the tank example (forearm up, jaws forward) [rad].
 REST_Q = np.radians([5.0, 90.0, 125.0, 0.0])
 
@@ -183,10 +185,35 @@ class PickOptions:
     drop_tolerance: float = 0.01
     method: str = "auto"
     rate_hz: float = 50.0
-    lift_clearance: float = 0.0  # the carried fish keeps this from the scene
+    lift_clearance: float = 0.0  # the carried fish keeps this from the scene at the drop
     start_jaws: float = P.JAW_MAX
     return_to_start: bool = True
     max_grasps: int = 4  # grasp configurations tried, nearest the start first
+    #: each open finger keeps this from the fish at the grasp and along the approach [m], as far as
+    #: the jaws allow: at most (22 mm - the fish's thickness) / 2 - 0.2 mm (1 mm for a 20 mm fish)
+    grasp_margin: float = 0.003
+    #: a fish is refused (too thick) when the open jaws leave it less than this per side [m]
+    min_grasp_margin: float = 0.0005
+    #: the open jaws keep this from the floor and walls (the scene's half-spaces) at the grasp and
+    #: along the approach [m]
+    floor_margin: float = 0.005
+    #: the arm and the carried fish keep this from the scene on the carry [m] (from where the lift
+    #: left them, if that is closer)
+    carry_margin: float = 0.005
+
+    def __post_init__(self) -> None:
+        for n in ("grasp_margin", "min_grasp_margin", "floor_margin", "carry_margin"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 0.05):
+                raise ConfigurationError(f"PickOptions: {n} must be a clearance from 0 to 0.05 m, got {v!r}")
+
+    def grasp_margin_for(self, fish: "Fish") -> float:
+        """The grasp margin the jaws allow around ``fish`` [m] (see :attr:`grasp_margin`)."""
+        return max(min(self.grasp_margin, (P.JAW_MAX - fish.thickness) / 2 - GRASP_SLACK), 0.0)
+
+    def largest_radius(self) -> float:
+        """The largest fish radius the open jaws take with :attr:`min_grasp_margin` per side [m]."""
+        return P.JAW_MAX / 2 - self.min_grasp_margin
 
 
 class FishRole(str, Enum):
@@ -420,6 +447,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     q_start = robot.check_q(REST_Q if q_start is None else q_start, name="q_start")
     if not (P.JAW_MIN <= o.start_jaws <= P.JAW_MAX):
         raise ConfigurationError(f"start_jaws must be in [{P.JAW_MIN}, {P.JAW_MAX}] m, got {o.start_jaws}")
+    scene = task_scene(scene, fish)  # every other fish of the scene an obstacle of this pick
     base = _scene_without(scene, fish.name)
     with_fish = _scene_with(base, fish.obstacle())
     r_open = robot_with_jaws(P.JAW_MAX)
@@ -438,8 +466,10 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
                     f"; from a base offset of {np.round(off, 3).tolist()} m (base frame) it would be reachable"))
         return res
 
-    if closed > P.JAW_MAX:
-        return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.0f} mm thick; the jaws open {P.JAW_MAX * 1000:.0f} mm")
+    if fish.radius > o.largest_radius() + 1e-12:
+        return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.1f} mm thick (radius {fish.radius * 1000:.1f} mm); "
+                    f"the jaws open {P.JAW_MAX * 1000:.0f} mm, so with {o.min_grasp_margin * 1000:.1f} mm per side the largest "
+                    f"radius they grip is {o.largest_radius() * 1000:.1f} mm")
     inside = fish_overlaps(fish, base)
     if inside:
         return fail(PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
@@ -449,7 +479,10 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         p = D.closest()
         return fail(PickStatus.INVALID_START, f"the start configuration is in collision: {p.arm_name} touches {p.other_name}")
     # -- the grasp ------------------------------------------------------------------------------
-    cm_open = CollisionModel(r_open, with_fish)
+    m_grasp = o.grasp_margin_for(fish)
+    # the open jaws plan against a fish fatter by the grasp margin and floor and walls nearer by the
+    # floor margin: each finger then keeps them from the real ones (check_task checks the real ones)
+    cm_open = CollisionModel(r_open, margin_scene(base, fish, m_grasp, o.floor_margin))
     goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
     res = resolve_goal(r_open, goal, cm_open, q_ref=q_start, limit_margin=GRASP_LIMIT_MARGIN)
     if not res.success:
@@ -485,7 +518,8 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     # -- the moves --------------------------------------------------------------------------------
     if o.start_jaws != P.JAW_MAX:
         phases.append(Phase("open", _jaw_path(q_start, o.start_jaws, P.JAW_MAX), "jaws", FishRole.OBSTACLE))
-    to_pre_path, why, status = _plan_to(r_open, with_fish, q_start, q_pre, cm_open, methods=(o.method,), seed=seed)
+    to_pre_path, why, status = _plan_to(r_open, with_fish, q_start, q_pre, CollisionModel(r_open, with_fish),
+                                        methods=(o.method,), seed=seed)
     if to_pre_path is None:
         return fail(PickStatus.NO_PATH, f"no path to the pre-grasp: {why}", status)
     phases.append(Phase("to pre-grasp", _with_jaws(to_pre_path, P.JAW_MAX), "move", FishRole.OBSTACLE))
@@ -495,7 +529,8 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     q_lift = retreat_path[-1]
     # -- the drop -----------------------------------------------------------------------------------
     drop_goal = PositionGoal(drop, point=grip_point(closed), tolerance=o.drop_tolerance)
-    dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=o.lift_clearance)
+    carry_margin = min(o.carry_margin, max(cm_carry.min_distance(q_lift[:4]) - 1e-4, 0.0))  # from where the lift left it
+    dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=max(o.lift_clearance, carry_margin))
     if not dres.success:
         return fail(PickStatus.NO_DROP, f"the drop point: {dres.status}: {dres.message}", dres.status)
     carry_path = None
@@ -505,7 +540,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         if cm_drop_open.min_distance(jg.q) <= 0:
             continue
         carry_path, why, status = _plan_to(r_closed, base, q_lift, jg.q, cm_carry, methods=(o.method, "ompl-rrtconnect"),
-                                           seed=seed)
+                                           seed=seed, margin=carry_margin)
         if carry_path is not None:
             break
     if carry_path is None:
@@ -592,6 +627,18 @@ def load_pick(path, *, scene: Scene | None = None) -> PickResult:
                                                                      "scene": doc.get("scene", "absent")})
 
 
+def pick_scene(scene: Scene, doc: dict) -> Scene:
+    """The scene as a pick file's pick saw it: of its ``[[fish]]``, only those the file lists as still in
+    the tank (``fish_in_tank``, written by ``alpha5 pick`` when it picks several: the fish already in
+    the basket are no longer obstacles) besides the picked one; the scene as it is for a file without the list."""
+    keep = doc.get("fish_in_tank") if isinstance(doc, dict) else None
+    if keep is None or not getattr(scene, "fish", ()):
+        return scene
+    picked = (doc.get("fish") or {}).get("name")
+    return Scene(list(scene), name=scene.name, fish=tuple(f for f in scene.fish if f.name in keep or f.name == picked),
+                 drop=scene.drop)
+
+
 def is_pick_document(doc) -> bool:
     """Whether a JSON document is a pick file (``alpha5 pick --out``) rather than a plan file."""
     return isinstance(doc, dict) and all(k in doc for k in ("fish", "drop", "phases", "grasp"))
@@ -664,6 +711,66 @@ def base_swing_text(result: PickResult) -> str:
 RESTING_CONTACT = 0.001
 
 
+def task_scene(scene: Scene, fish: Fish) -> Scene:
+    """``scene`` with every other fish of its ``[[fish]]`` tables an obstacle (unless an obstacle of
+    that name is there already): the picked fish's neighbours are in the way of its pick. The
+    picked fish's own table is left to the task (an obstacle, held, carried, let go: :class:`FishRole`)."""
+    others = [f for f in getattr(scene, "fish", ()) if hasattr(f, "obstacle") and f.name != fish.name and f.name not in scene]
+    if not others:
+        return scene
+    out = scene.copy()
+    for f in others:
+        out.add(f.obstacle())
+    return out
+
+
+def margin_scene(scene: Scene, fish: Fish, grasp_margin: float, floor_margin: float) -> Scene:
+    """``scene`` without the fish's own obstacle, its half-spaces (floor, walls) moved towards the
+    arm by ``floor_margin`` and the fish as a capsule fatter by ``grasp_margin`` [m]: what the open
+    jaws are planned against at the grasp and along the approach."""
+    out = Scene(name=f"{scene.name} (margins)")
+    for o in scene:
+        if o.name == fish.name:
+            continue
+        if o.kind == "halfspace" and floor_margin > 0:
+            n = np.asarray(o.spec["normal"], dtype=float)
+            n = n / np.linalg.norm(n)
+            o = Obstacle.halfspace(o.name, n.tolist(), float(o.spec["offset"]) / float(np.linalg.norm(o.spec["normal"]))
+                                   + floor_margin)
+        else:
+            p, R = scene.pose(o.name)
+            o = dataclasses.replace(o, position=p, rotation=R)
+        out.add(o)
+    out.add(Obstacle.capsule(fish.name, fish.position, fish.radius + grasp_margin, max(fish.length - 2 * fish.radius, 1e-6),
+                             rpy=fish.rpy))
+    return out
+
+
+def grasp_tolerance(result: PickResult, scene: Scene) -> dict | None:
+    """How far the fish may lie from where it was given before a finger lands on it [m], at the grasp:
+    ``across`` the smaller clearance of the two open fingers from the fish (a fish off by more
+    across its axis is hit on the way in), ``along`` how far the grip may slide along the fish before
+    the fingers (30 mm wide) reach its rounded end, ``floor`` the open jaws' clearance from the
+    scene's half-spaces there, and ``fingers`` the two clearances by finger name."""
+    if result.grasp_q is None:
+        return None
+    fish = result.fish
+    cm = CollisionModel(robot_with_jaws(P.JAW_MAX), _scene_with(_scene_without(scene, fish.name), fish.obstacle()))
+    D = cm.distances(result.grasp_q)
+    fingers, floor = {}, float("inf")
+    halfspaces = {o.name for o in scene if o.kind == "halfspace"}
+    for k, pr in enumerate(D.pairs):
+        if pr.kind != "obstacle":
+            continue
+        if pr.other_name == fish.name and pr.arm_name.startswith("jaw_"):
+            fingers[pr.arm_name] = min(fingers.get(pr.arm_name, float("inf")), float(D.distance[k]))
+        elif pr.other_name in halfspaces and pr.arm_name.startswith("jaw"):
+            floor = min(floor, float(D.distance[k]))
+    grip_along = float(abs((result.grasp_grip_point - fish.position) @ fish.axis))
+    along = fish.length / 2 - fish.radius - P.JAW_FINGER_SIZE[1] / 2 - grip_along
+    return {"across": min(fingers.values()) if fingers else float("nan"), "along": along, "floor": floor, "fingers": fingers}
+
+
 def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
     """Obstacles the fish's capsule goes into deeper than :data:`RESTING_CONTACT` (resting on is fine)."""
     import coal
@@ -679,7 +786,7 @@ def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
     return out
 
 
-def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed):
+def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed, margin: float = 0.0):
     """A planned path from ``q_from`` ending exactly at ``q_to`` (:func:`_end_at`), planned and
     checked against ``cm``, by the first of ``methods`` that finds one.
 
@@ -691,14 +798,21 @@ def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed):
 
     why, status = "", ""
     for method in dict.fromkeys(methods):
-        r = plan(robot, scene, q_from, q_to, method=method, seed=seed, on_invalid="status", collision=cm)
+        options = None
+        if margin > 0 and method in ("auto", "ompl-rrtconnect"):  # planned with room for the check's margin
+            options = {"margin": margin + 0.003}
+        r = plan(robot, scene, q_from, q_to, method=method, options=options, seed=seed, on_invalid="status", collision=cm)
         if not r.success:
             why, status = f"{r.status}: {r.message}", r.status
             continue
         path = _end_at(r.path, q_to, cm)
-        if path is not None:
-            return path, "", ""
-        why, status = "the planned path ends short of it and the last step is blocked", ""
+        if path is None:
+            why, status = "the planned path ends short of it and the last step is blocked", ""
+            continue
+        if margin > 0 and not cm.check_path(path, resolution=0.002, margin=margin).ok:
+            why, status = f"the planned path comes closer than the {margin * 1000:.1f} mm margin to the scene", ""
+            continue
+        return path, "", ""
     return None, why, status
 
 
@@ -895,6 +1009,7 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
     """
     traj = result.trajectory
     payload = result.extras.get("payload")
+    scene = task_scene(scene, result.fish)
     worst = float("inf")
     n = 0
     for k, phase in enumerate(result.phases):
@@ -928,4 +1043,5 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
 
 __all__ = ["pick", "Fish", "FishRole", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
            "check_task", "time_task", "REST_Q", "robot_with_jaws", "PHASE_SETTLE_S", "role_collision",
-           "base_swing", "base_swing_text", "load_pick", "load_pick_trajectory", "is_pick_document", "carried_payload"]
+           "base_swing", "base_swing_text", "load_pick", "load_pick_trajectory", "is_pick_document", "carried_payload",
+           "margin_scene", "grasp_tolerance", "GRASP_SLACK", "task_scene", "pick_scene"]

@@ -227,10 +227,10 @@ def phase_checker(phase, result, scene):
     close to the release, allowed to start on what it rests on only while the retreat lifts it
     off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
     from .execution import checker
-    from .pick import RESTING_CONTACT, FishRole, _scene_with, _scene_without, robot_with_jaws
+    from .pick import RESTING_CONTACT, FishRole, _scene_with, _scene_without, robot_with_jaws, task_scene
     from .scene import Scene
 
-    base = _scene_without(scene if scene is not None else Scene(), result.fish.name)
+    base = _scene_without(task_scene(scene if scene is not None else Scene(), result.fish), result.fish.name)
     robot = robot_with_jaws(float(phase.path[0, 4]))
     if phase.fish is FishRole.PAYLOAD:  # the role the planner gave the phase (pick.Phase), not a rule of names
         payload = result.extras.get("payload")

@@ -155,17 +155,25 @@ def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str 
 
 
 def shifted_scene(scene: Scene, offset) -> Scene:
-    """The scene seen from a base moved by ``offset`` [m] (base frame): every obstacle moved by -offset."""
+    """The scene seen from a base moved by ``offset`` [m] (base frame): every obstacle, every fish
+    (its centre and grasp point) and the drop point moved by -offset."""
+    import dataclasses
+
     o = np.asarray(offset, dtype=float)
-    out = Scene(name=scene.name, fish=scene.fish, drop=scene.drop)
+
+    def shifted_fish(f):
+        if isinstance(f, dict):  # a [[fish]] table as read
+            return {**f, **{k: (np.asarray(f[k], dtype=float) - o).tolist() for k in ("position", "grasp") if k in f}}
+        return dataclasses.replace(f, position=f.position - o, grasp=None if f.grasp is None else f.grasp - o)
+
+    out = Scene(name=scene.name, fish=tuple(shifted_fish(f) for f in scene.fish),
+                drop=None if scene.drop is None else np.asarray(scene.drop, dtype=float) - o)
     for ob in scene:
         p, _R = scene.pose(ob.name)
         if ob.kind == "halfspace":
             n = np.asarray(ob.spec["normal"], dtype=float)
             out.add(Obstacle.halfspace(ob.name, n, float(ob.spec["offset"]) - float(n @ o)))
         else:
-            import dataclasses
-
             out.add(dataclasses.replace(ob, position=p - o))
     return out
 

@@ -14,6 +14,7 @@ would be reachable); 2 bad input; 1 the replay stopped on a fault.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -27,12 +28,17 @@ from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
 def add_arguments(parser) -> None:
     parser.add_argument("--fish", nargs=3, type=float, metavar=("X", "Y", "Z"),
                         help="the fish's centre [m] in the arm's base frame (default: the scene's first [[fish]])")
-    parser.add_argument("--fish-name", help="pick this [[fish]] of the scene file (default the first)")
-    parser.add_argument("--fish-yaw", type=float, default=None, metavar="DEG",
-                        help="heading of the fish's long axis about the vertical [deg] (default 0, or the scene's)")
+    parser.add_argument("--fish-name", action="append", metavar="NAME",
+                        help="pick this [[fish]] of the scene file (default the first); repeat it for several, picked in "
+                        "the order that takes the least time (the quickest remaining first), each to the drop")
+    parser.add_argument("--all-fish", action="store_true", help="pick every [[fish]] of the scene file (see --fish-name)")
+    parser.add_argument("--fish-yaw", type=float, default=None, metavar="ANGLE",
+                        help="heading of the fish's long axis about the vertical, radians or degrees with --deg "
+                        "(default 0, or the scene's)")
     parser.add_argument("--fish-length", type=float, default=None, metavar="M", help="fish length [m] (default 0.12)")
     parser.add_argument("--fish-radius", type=float, default=None, metavar="M",
-                        help="half the fish's thickness [m]; the jaws close to twice this (default 0.010; at most 0.011)")
+                        help="half the fish's thickness [m]; the jaws close to twice this (default 0.010; at most "
+                        "0.0105: the 22 mm jaws must clear it by 0.5 mm per side)")
     parser.add_argument("--drop", nargs=3, type=float, metavar=("X", "Y", "Z"),
                         help="where the jaws release the fish [m] (default: the scene's [drop])")
     parser.add_argument("--scene", help="scene TOML (obstacles, and optionally [[fish]] and [drop]); default free space")
@@ -48,6 +54,17 @@ def add_arguments(parser) -> None:
                         "then opens them first, and that time is counted)")
     parser.add_argument("--no-base-offset", action="store_true",
                         help="for an unreachable fish, do not search the base offset from which it would be reachable")
+    parser.add_argument("--base-offset", nargs=3, type=float, metavar=("DX", "DY", "DZ"),
+                        help="plan as if the base were moved by this much [m] (base frame), e.g. the offset a refused "
+                        "pick advised: the scene, its fish and drop (and --fish, --drop) are seen from there")
+    parser.add_argument("--grasp-margin", type=float, default=0.003, metavar="M",
+                        help="each open finger keeps this from the fish at the grasp and on the approach [m], as far as "
+                        "the jaws allow (default 0.003; 22 mm jaws round a 20 mm fish allow 0.8 mm)")
+    parser.add_argument("--floor-margin", type=float, default=0.005, metavar="M",
+                        help="the open jaws keep this from the floor and walls at the grasp and on the approach [m] "
+                        "(default 0.005)")
+    parser.add_argument("--carry-margin", type=float, default=0.005, metavar="M",
+                        help="the arm and the carried fish keep this from the scene on the carry [m] (default 0.005)")
     parser.add_argument("--out", metavar="PICK.json", help="write the task as JSON (the contract in the module docstring)")
     parser.add_argument("--trajectory-out", metavar="T.csv",
                         help="write the whole task as one timed trajectory CSV with a jaw column (SI)")
@@ -63,9 +80,96 @@ def _fail(msg: str) -> int:
     return 2
 
 
+def _fish_list(args, scene) -> list:
+    """The fish to pick, in the order given: ``--all-fish``, the ``--fish-name``s, ``--fish``, else the scene's first."""
+    from ..exceptions import ConfigurationError
+    from ..pick import Fish
+
+    names = ", ".join(f.name for f in scene.fish) or "(none)"
+    if args.all_fish:
+        if not scene.fish:
+            raise ConfigurationError(f"--all-fish: the scene {args.scene} has no [[fish]] table")
+        chosen = list(scene.fish)
+    elif args.fish_name:
+        chosen = []
+        for n in args.fish_name:
+            found = [f for f in scene.fish if f.name == n]
+            if not found:
+                raise ConfigurationError(f"no [[fish]] named {n!r} in {args.scene}; fish are: {names}")
+            chosen.append(found[0])
+    elif args.fish is None and scene.fish:
+        chosen = [scene.fish[0]]
+    elif args.fish is None:
+        raise ConfigurationError("give the fish with --fish X Y Z, or a scene file with a [[fish]] table")
+    else:
+        chosen = [None]
+    if len(chosen) > 1 and any(v is not None for v in (args.fish, args.fish_yaw, args.fish_length, args.fish_radius)):
+        raise ConfigurationError("--fish, --fish-yaw, --fish-length and --fish-radius describe one fish; "
+                                 "with several fish give them in the scene file")
+    out = []
+    for base in chosen:
+        kw = {} if base is None else dict(position=base.position, yaw=base.yaw, length=base.length, radius=base.radius,
+                                          name=base.name, grasp=base.grasp)
+        if args.fish is not None:
+            kw["position"], kw["grasp"] = np.asarray(args.fish, dtype=float), None
+        if args.fish_yaw is not None:
+            kw["yaw"] = math.radians(args.fish_yaw) if args.deg else float(args.fish_yaw)
+        if args.fish_length is not None:
+            kw["length"] = args.fish_length
+        if args.fish_radius is not None:
+            kw["radius"] = args.fish_radius
+        out.append(Fish(**kw))
+    return out
+
+
+def _without_fish(scene, names):
+    """``scene`` whose [[fish]] no longer hold ``names`` (those already in the basket)."""
+    from ..scene import Scene
+
+    out = Scene(scene, name=scene.name, fish=tuple(f for f in scene.fish if f.name not in names), drop=scene.drop)
+    return out
+
+
+def _print_result(result, fish, drop, scene, args) -> None:
+    from ..pick import PHASE_SETTLE_S, base_swing_text, grasp_tolerance
+
+    print(f"pick {fish.name!r} at {np.round(fish.position, 3).tolist()} m -> drop {np.round(drop, 3).tolist()} m: "
+          f"{result.status.value}")
+    print(f"  {result.reason}")
+    if not result.success:
+        return
+    print(f"  grasp at {fmt_q(result.grasp_q, args.deg)}; grip point "
+          f"{np.linalg.norm(result.grasp_grip_point - fish.grasp_point) * 1000:.2f} mm from the grasp point")
+    tol = grasp_tolerance(result, scene)
+    if tol is not None:
+        print(f"  the fish may lie {tol['across'] * 1000:.1f} mm off across its axis (the open fingers' clearance) and "
+              f"{tol['along'] * 1000:.0f} mm along it before a finger lands on it; the open jaws "
+              f"{tol['floor'] * 1000:.1f} mm above the floor" if np.isfinite(tol["floor"]) else
+              f"  the fish may lie {tol['across'] * 1000:.1f} mm off across its axis and {tol['along'] * 1000:.0f} mm along it")
+    for p, (_, sec) in zip(result.phases, result.phase_seconds()):
+        print(f"  {p.name:14s} {p.kind:5s} {sec:6.2f} s {len(p.path):4d} waypoints, jaws {p.path[0, 4] * 1000:.1f} -> "
+              f"{p.path[-1, 4] * 1000:.1f} mm, the fish {p.fish}" + (f" -> {p.fish_end}" if p.fish_end else ""))
+    chk = result.extras["check"]
+    n_arm = sum(1 for p, (_, sec) in zip(result.phases, result.phase_seconds()) if p.kind != "jaws" and sec > 0)
+    print(f"  planned in {result.planning_time_s:.2f} s (planning; compiling excluded); the arm takes "
+          f"{result.execution_time_s:.2f} s: {result.trajectory.duration:.2f} s of motion and {n_arm} x "
+          f"{PHASE_SETTLE_S:.1f} s settling at the end of each arm phase, as the replay waits for it")
+    print(f"  dense check of the whole trajectory: clear, {chk.min_distance * 1000:.1f} mm at the closest")
+    swing = base_swing_text(result)
+    if swing:
+        print(f"  note: {swing}")
+
+
+def _numbered(path, name: str, several: bool) -> Path | None:
+    if path is None:
+        return None
+    path = Path(path)
+    return path.with_name(f"{path.stem}-{name}{path.suffix}") if several else path
+
+
 def run(args) -> int:
     from ..exceptions import Alpha5Error
-    from ..pick import PHASE_SETTLE_S, Fish, PickOptions, base_swing_text, pick
+    from ..pick import PickOptions, pick
     from ..robot import load_robot
     from ..scene import Scene
 
@@ -74,35 +178,31 @@ def run(args) -> int:
     if not (math.isfinite(args.rate) and args.rate > 0):
         return _fail(f"--rate must be a positive number of Hz, got {args.rate}")
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
-    base = None
-    if args.fish_name is not None:
-        found = [f for f in scene.fish if f.name == args.fish_name]
-        if not found:
-            return _fail(f"no [[fish]] named {args.fish_name!r} in {args.scene}; fish are: "
-                         f"{', '.join(f.name for f in scene.fish) or '(none)'}")
-        base = found[0]
-    elif args.fish is None and scene.fish:
-        base = scene.fish[0]
-    if args.fish is None and base is None:
-        return _fail("give the fish with --fish X Y Z, or a scene file with a [[fish]] table")
-    kw = {}
-    if base is not None:
-        kw = dict(position=base.position, yaw=base.yaw, length=base.length, radius=base.radius, name=base.name, grasp=base.grasp)
-    if args.fish is not None:
-        kw["position"], kw["grasp"] = np.asarray(args.fish, dtype=float), None
-    if args.fish_yaw is not None:
-        kw["yaw"] = math.radians(args.fish_yaw)
-    if args.fish_length is not None:
-        kw["length"] = args.fish_length
-    if args.fish_radius is not None:
-        kw["radius"] = args.fish_radius
+    if args.base_offset is not None:
+        from ..reach import shifted_scene
+
+        if not all(math.isfinite(v) and abs(v) <= 1.0 for v in args.base_offset):
+            return _fail(f"--base-offset must be 3 offsets within 1 m, got {args.base_offset}")
+        scene = shifted_scene(scene, args.base_offset)  # the base moved: obstacles, fish and drop seen from there
+        print(f"the base moved by {np.round(args.base_offset, 3).tolist()} m (base frame): the scene, its fish and "
+              "its drop seen from there")
     try:
-        fish = Fish(**kw)
+        fishes = _fish_list(args, scene)
+        options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,
+                              retreat_distance=args.approach_distance, start_jaws=args.start_jaws,
+                              grasp_margin=args.grasp_margin, floor_margin=args.floor_margin, carry_margin=args.carry_margin)
     except Alpha5Error as e:
         return _fail(str(e))
+    for f in fishes:
+        if f.radius > options.largest_radius() + 1e-12:
+            return _fail(f"fish {f.name!r}: radius {f.radius} m cannot be gripped: the jaws open {0.022 * 1000:.0f} mm, "
+                         f"so with {options.min_grasp_margin * 1000:.1f} mm per side the largest radius is "
+                         f"{options.largest_radius():.4f} m")
     drop = np.asarray(args.drop, dtype=float) if args.drop is not None else scene.drop
     if drop is None:
         return _fail("give the drop point with --drop X Y Z, or a scene file with a [drop] table")
+    if args.base_offset is not None and args.drop is not None:
+        drop = drop - np.asarray(args.base_offset, dtype=float)
     if not args.approach_distance > 0:
         return _fail(f"--approach-distance must be a positive number of metres, got {args.approach_distance}")
     if not (math.isfinite(args.start_jaws) and 0.0 <= args.start_jaws <= 0.022):
@@ -113,51 +213,72 @@ def run(args) -> int:
     q_start = q_from_args(args.start, args.deg)
     print("loading the compiled kernels (compiling them on a fresh install) ...", flush=True)
     print(f"  ready in {warm_up(robot):.1f} s (not counted in the planning time)")
-    options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,
-                          retreat_distance=args.approach_distance, start_jaws=args.start_jaws)
-    result = pick(robot, scene, fish, drop, q_start=q_start, options=options, seed=args.seed,
-                  find_base_offset=not args.no_base_offset)
-    print(f"pick {fish.name!r} at {np.round(fish.position, 3).tolist()} m -> drop {np.round(drop, 3).tolist()} m: "
-          f"{result.status.value}")
-    print(f"  {result.reason}")
-    if result.success:
-        print(f"  grasp at {fmt_q(result.grasp_q, args.deg)}; grip point "
-              f"{np.linalg.norm(result.grasp_grip_point - fish.grasp_point) * 1000:.2f} mm from the grasp point")
-        for p, (_, sec) in zip(result.phases, result.phase_seconds()):
-            print(f"  {p.name:14s} {p.kind:5s} {sec:6.2f} s {len(p.path):4d} waypoints, jaws {p.path[0, 4] * 1000:.1f} -> "
-                  f"{p.path[-1, 4] * 1000:.1f} mm, the fish {p.fish}" + (f" -> {p.fish_end}" if p.fish_end else ""))
-        chk = result.extras["check"]
-        n_arm = sum(1 for p, (_, sec) in zip(result.phases, result.phase_seconds()) if p.kind != "jaws" and sec > 0)
-        print(f"  planned in {result.planning_time_s:.2f} s (planning; compiling excluded); the arm takes "
-              f"{result.execution_time_s:.2f} s: {result.trajectory.duration:.2f} s of motion and {n_arm} x "
-              f"{PHASE_SETTLE_S:.1f} s settling at the end of each arm phase, as the replay waits for it")
-        print(f"  dense check of the whole trajectory: clear, {chk.min_distance * 1000:.1f} mm at the closest")
-        swing = base_swing_text(result)
-        if swing:
-            print(f"  note: {swing}")
-    if args.out:
-        from ..execution import scene_fingerprint
+    several = len(fishes) > 1
+    results = []
+    done: list[str] = []
+    remaining = list(fishes)
+    jaws = args.start_jaws
+    while remaining:
+        # every fish still in the tank is an obstacle; of those to pick, the quickest first
+        here = _without_fish(scene, done) if done else scene
+        tries = []
+        for f in remaining:
+            o = dataclasses.replace(options, start_jaws=jaws)
+            r = pick(robot, here, f, drop, q_start=q_start, options=o, seed=args.seed,
+                     find_base_offset=not args.no_base_offset)
+            tries.append((r.execution_time_s if r.success else float("inf"), f, r))
+            if not several:
+                break
+        _, f, result = min(tries, key=lambda x: x[0])
+        if several and len(remaining) > 1:
+            print(f"of {', '.join(repr(x.name) for x in remaining)}, {f.name!r} is the quickest next "
+                  f"({', '.join(f'{x.name} {t:.1f} s' for t, x, _ in tries)})")
+        _print_result(result, f, drop, here, args)
+        results.append((f, result, here))
+        remaining = [x for x in remaining if x is not f]
+        done.append(f.name)
+        if not result.success:
+            break
+        jaws = 0.022  # the jaws end open over the drop
+    if several:
+        ok = [r for _, r, _ in results if r.success]
+        print(f"{len(ok)} of {len(fishes)} fish picked and dropped, in the order {', '.join(f.name for f, _, _ in results)}; "
+              f"the arm takes {sum(r.execution_time_s for r in ok):.2f} s in all")
+    from ..execution import scene_fingerprint
 
-        doc = result.to_json()
-        doc["scene"] = scene_fingerprint(args.scene)  # replay and view check they are given the same scene
-        Path(args.out).write_text(json.dumps(doc, indent=1))
-        print(f"  wrote {args.out}" + (f" (alpha5 view --pick {args.out}, alpha5 replay {args.out} take it)" if result.success else ""))
-    if args.trajectory_out:
-        if result.success:
-            result.trajectory.to_csv(args.trajectory_out)
-            print(f"  wrote {args.trajectory_out}: {result.trajectory.duration:.2f} s of motion at {args.rate:g} Hz "
-                  "(a phase column names each sample's phase)")
-        else:
-            print("  no trajectory written: the task cannot be done")
-    if not result.success:
+    for f, result, here in results:
+        out = _numbered(args.out, f.name, several)
+        if out:
+            doc = result.to_json()
+            doc["scene"] = scene_fingerprint(args.scene)  # replay and view check they are given the same scene
+            if args.base_offset is not None:
+                doc["base_offset_applied"] = [float(v) for v in args.base_offset]
+            doc["fish_in_tank"] = [x.name for x in here.fish if x.name != f.name]  # the obstacles of this pick
+            out.write_text(json.dumps(doc, indent=1))
+            print(f"  wrote {out}" + (f" (alpha5 view --pick {out}, alpha5 replay {out} take it)" if result.success else ""))
+        tout = _numbered(args.trajectory_out, f.name, several)
+        if tout:
+            if result.success:
+                result.trajectory.to_csv(tout)
+                print(f"  wrote {tout}: {result.trajectory.duration:.2f} s of motion at {args.rate:g} Hz "
+                      "(a phase column names each sample's phase)")
+            else:
+                print("  no trajectory written: the task cannot be done")
+    if not all(r.success for _, r, _ in results) or len(results) < len(fishes):
         return 3
     if args.emulator or args.port:
         from ..pick_replay import replay_task
 
-        status = replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
-                             deg=args.deg, scene=scene)
-        return max(status, tracking_outputs(args.record, deg=args.deg, title=f"Pick of {fish.name!r}",
-                                            planned_s=result.execution_time_s))
+        status = 0
+        for f, result, here in results:
+            rec = _numbered(args.record, f.name, several)
+            status = replay_task(result, emulator=args.emulator, port=args.port, record=str(rec), rate_hz=args.rate,
+                                 deg=args.deg, scene=here)
+            status = max(status, tracking_outputs(rec, deg=args.deg, title=f"Pick of {f.name!r}",
+                                                  planned_s=result.execution_time_s))
+            if status:
+                return status
+        return status
     return 0
 
 
@@ -207,14 +328,14 @@ def replay_pick_file(args) -> int:
     ``--no-scene-check``."""
     from ..exceptions import Alpha5Error
     from ..execution import check_plan_scene
-    from ..pick import load_pick
+    from ..pick import load_pick, pick_scene
     from ..pick_replay import replay_task
     from ..scene import Scene
 
     try:
         doc = json.loads(Path(args.input).read_text())
         print(check_plan_scene(doc, args.scene, no_scene_check=args.no_scene_check, plan_name=str(args.input)))
-        scene = Scene.from_toml(args.scene) if args.scene else Scene()
+        scene = pick_scene(Scene.from_toml(args.scene) if args.scene else Scene(), doc)
         result = load_pick(args.input, scene=scene)
     except Alpha5Error as e:
         print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)

@@ -76,7 +76,12 @@ def run(args) -> int:
         from ..pick import load_pick
 
         try:
-            picked = load_pick(args.pick, scene=scene)
+            import json as _json
+
+            from ..pick import pick_scene
+
+            picked = load_pick(args.pick, scene=scene)  # a readable, successful pick file, or TrajectoryError
+            scene = pick_scene(scene, _json.loads(open(args.pick, encoding="utf-8").read()))
         except TrajectoryError as e:
             raise ViewerError(str(e)) from None
         note = scene_note(args.pick, args.scene, scene)
