@@ -470,6 +470,10 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.1f} mm thick (radius {fish.radius * 1000:.1f} mm); "
                     f"the jaws open {P.JAW_MAX * 1000:.0f} mm, so with {o.min_grasp_margin * 1000:.1f} mm per side the largest "
                     f"radius they grip is {o.largest_radius() * 1000:.1f} mm")
+    holding = obstacles_at(drop, base)
+    if holding:
+        return fail(PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m is inside {', '.join(holding)}: "
+                    "the jaws release the fish there, so it must be in open water (above the basket, not in its wall)")
     inside = fish_overlaps(fish, base)
     if inside:
         return fail(PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
@@ -532,7 +536,9 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     carry_margin = min(o.carry_margin, max(cm_carry.min_distance(q_lift[:4]) - 1e-4, 0.0))  # from where the lift left it
     dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=max(o.lift_clearance, carry_margin))
     if not dres.success:
-        return fail(PickStatus.NO_DROP, f"the drop point: {dres.status}: {dres.message}", dres.status)
+        near = obstacles_at(drop, base, within=0.03)
+        return fail(PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m: {dres.status}: {dres.message}"
+                    + (f" (within 30 mm of {', '.join(near)})" if near else ""), dres.status)
     carry_path = None
     why, status = "the open jaws touch the scene at every drop configuration", ""
     cm_drop_open = CollisionModel(r_open, base)
@@ -769,6 +775,21 @@ def grasp_tolerance(result: PickResult, scene: Scene) -> dict | None:
     grip_along = float(abs((result.grasp_grip_point - fish.position) @ fish.axis))
     along = fish.length / 2 - fish.radius - P.JAW_FINGER_SIZE[1] / 2 - grip_along
     return {"across": min(fingers.values()) if fingers else float("nan"), "along": along, "floor": floor, "fingers": fingers}
+
+
+def obstacles_at(point, scene: Scene, within: float = 0.0) -> list[str]:
+    """The obstacles of ``scene`` that ``point`` [m] is inside (or within ``within`` of), by name."""
+    import coal
+
+    ball = coal.Sphere(1e-4)
+    T = coal.Transform3s(np.eye(3), np.asarray(point, dtype=float))
+    out = []
+    for o in scene:
+        p, R = scene.pose(o.name)
+        d = coal.distance(ball, T, o.geometry, coal.Transform3s(R, p), coal.DistanceRequest(), coal.DistanceResult())
+        if d <= within:
+            out.append(o.name)
+    return out
 
 
 def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
@@ -1044,4 +1065,5 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
 __all__ = ["pick", "Fish", "FishRole", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
            "check_task", "time_task", "REST_Q", "robot_with_jaws", "PHASE_SETTLE_S", "role_collision",
            "base_swing", "base_swing_text", "load_pick", "load_pick_trajectory", "is_pick_document", "carried_payload",
-           "margin_scene", "grasp_tolerance", "GRASP_SLACK", "task_scene", "pick_scene"]
+           "margin_scene", "grasp_tolerance", "GRASP_SLACK", "task_scene", "pick_scene",
+           "obstacles_at"]

@@ -67,7 +67,9 @@ class ReachMap:
         return float(r.min()), float(r.max())
 
 
-def classify_point(robot: Robot, collision: CollisionModel, p, wrists) -> tuple[int, float]:
+def classify_point(robot: Robot, collision: CollisionModel, p, wrists, margin: float = 0.0) -> tuple[int, float]:
+    """The class of the jaw tip at ``p`` and the best clearance there: reachable only when some
+    configuration keeps more than ``margin`` [m] from the scene and the arm itself."""
     sols = axis_ik(p, P.FOREARM_JAW_TIP, robot)
     if not sols:
         return OUT_OF_REACH, float("nan")
@@ -80,18 +82,22 @@ def classify_point(robot: Robot, collision: CollisionModel, p, wrists) -> tuple[
             qq = np.r_[q[:3], w]
             if not collision.in_collision(qq):
                 best = max(best, collision.min_distance(qq))
-                break
-    return (REACHABLE, best) if best > 0 else (IN_COLLISION, float("nan"))
+                if best > margin:
+                    break
+    return (REACHABLE, best) if best > margin else (IN_COLLISION, float("nan"))
 
 
 def reach_map(robot: Robot, scene: Scene | None = None, *, plane: str = "xy", at: float = -0.10,
-              extent: float = 0.45, step: float = 0.01, wrist_samples: int = 4, progress: bool = False) -> ReachMap:
+              extent: float = 0.45, step: float = 0.01, wrist_samples: int = 4, progress: bool = False,
+              margin: float = 0.005) -> ReachMap:
     """The reachable jaw-tip set on a plane (see the module docstring).
 
     Args:
         plane: "xy" (horizontal, at height ``at``), "xz" or "yz" (vertical, at y or x = ``at``).
         extent: half-size of the square sampled [m]; ``step``: grid spacing [m].
         wrist_samples: wrist angles tried per branch (the wrist turns the fingers).
+        margin: a cell is reachable only with more than this clearance [m] (default 5 mm, the
+            pick's floor margin; cells closer count as "every solution in collision").
     """
     if plane not in ("xy", "xz", "yz"):
         from .exceptions import ConfigurationError
@@ -110,12 +116,16 @@ def reach_map(robot: Robot, scene: Scene | None = None, *, plane: str = "xy", at
         it = tqdm(it, desc="reach map", unit="row")
     for i in it:
         for j in range(len(u)):
-            m.cls[i, j], m.clearance[i, j] = classify_point(robot, collision, pts[i, j], wrists)
+            m.cls[i, j], m.clearance[i, j] = classify_point(robot, collision, pts[i, j], wrists, margin)
     return m
 
 
-def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str | None = None) -> None:
-    """The map as an image for the operator: reachable cells coloured by clearance, the others by why."""
+def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str | None = None,
+                   graspable: dict | None = None) -> None:
+    """The map as an image for the operator: reachable cells coloured by clearance, the others by why;
+    on a horizontal map the scene's obstacles cut by the plane (outlines, walls as lines), its fish
+    (green: it has a collision-free grasp, per ``graspable`` {name: bool}; red: not; grey: not asked)
+    and its drop point."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -137,9 +147,19 @@ def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str 
     ax.set_title(title or f"Reachable jaw tip, {m.plane} plane at {fixed} = {m.at:.3f} m")
     if m.plane == "xy":
         ax.plot([0, -P.MOUNT_TUBE_LENGTH], [0, 0], color="k", lw=6, solid_capstyle="round", label="base and mounting tube")
+        _draw_obstacles(ax, scene, m)
         for f in (scene.fish if scene is not None else ()):
-            ax.plot(*f.position[:2], marker="x", color="crimson", ms=10, mew=2)
-            ax.annotate(f.name, f.position[:2], textcoords="offset points", xytext=(6, 6), color="crimson")
+            ok = (graspable or {}).get(f.name)
+            c = "#555555" if ok is None else ("#2ca02c" if ok else "crimson")
+            a = np.asarray(f.axis[:2]) * (f.length / 2)
+            ax.plot([f.position[0] - a[0], f.position[0] + a[0]], [f.position[1] - a[1], f.position[1] + a[1]],
+                    color=c, lw=4, solid_capstyle="round", alpha=0.8)
+            ax.plot(*f.position[:2], marker="x", color=c, ms=10, mew=2)
+            ax.annotate(f.name + ("" if ok is None else (": graspable" if ok else ": no grasp")), f.position[:2],
+                        textcoords="offset points", xytext=(6, 6), color=c)
+        if scene is not None and scene.drop is not None:
+            ax.plot(*np.asarray(scene.drop)[:2], marker="v", color="magenta", ms=10)
+            ax.annotate("drop", np.asarray(scene.drop)[:2], textcoords="offset points", xytext=(6, -12), color="magenta")
     from matplotlib.patches import Patch
 
     handles = [Patch(color=c, label=n) for c, n in zip(("#2a9d8f", "#f4a261", "#bdbdbd", "#f7f7f7"), CLASS_NAMES)]
@@ -148,6 +168,46 @@ def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _draw_obstacles(ax, scene, m: ReachMap) -> None:
+    """The scene's obstacles on a horizontal map: a half-space that is not the floor as the line
+    where it cuts the plane, each other obstacle as an outline of its size at its position."""
+    from matplotlib.patches import Circle, Rectangle
+
+    if scene is None:
+        return
+    for o in scene:
+        if o.kind == "halfspace":
+            n = np.asarray(o.spec["normal"], dtype=float)
+            n = n / np.linalg.norm(n)
+            d = float(o.spec["offset"]) / float(np.linalg.norm(o.spec["normal"]))
+            if np.hypot(n[0], n[1]) < 1e-6:
+                continue  # the floor (or a ceiling): the map's plane itself is above or below it
+            rhs = d - n[2] * m.at  # n_x x + n_y y = rhs on the plane
+            t = np.linspace(m.u[0], m.u[-1], 2)
+            if abs(n[1]) > abs(n[0]):
+                ax.plot(t, (rhs - n[0] * t) / n[1], color="#4a6272", lw=2)
+            else:
+                ax.plot((rhs - n[1] * t) / n[0], t, color="#4a6272", lw=2)
+            continue
+        p, _R = scene.pose(o.name)
+        size = {"sphere": o.spec.get("radius", 0.01), "cylinder": o.spec.get("radius", 0.01),
+                "capsule": o.spec.get("radius", 0.01)}.get(o.kind)
+        if o.kind == "box":
+            sx, sy = (float(v) for v in o.spec["size"][:2])
+            ax.add_patch(Rectangle((p[0] - sx / 2, p[1] - sy / 2), sx, sy, fill=False, ec="#333333", lw=1.2))
+        elif o.kind in ("cylinder", "capsule"):
+            axis = _R[:, 2]
+            half = float(o.spec.get("length", 0.0)) / 2
+            a, b = p - axis * half, p + axis * half
+            ax.plot([a[0], b[0]], [a[1], b[1]], color="#333333", lw=max(1.0, 2 * float(size) * 200), alpha=0.35,
+                    solid_capstyle="round")
+        elif size is not None:
+            ax.add_patch(Circle((p[0], p[1]), float(size), fill=False, ec="#333333", lw=1.2))
+        else:
+            ax.plot(p[0], p[1], marker="+", color="#333333", ms=8)
+        ax.annotate(o.name, (p[0], p[1]), fontsize=7, color="#333333", textcoords="offset points", xytext=(4, -10))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -199,7 +259,8 @@ def grasp_reachable(robot: Robot, scene: Scene, fish) -> bool:
 
 
 def nearest_base_offset(robot: Robot, scene: Scene, fish, *, q_start=None, step: float = 0.02,
-                        horizontal: float = 0.16, down: float = 0.10, up: float = 0.06, max_candidates: int = 600):
+                        horizontal: float = 0.16, down: float = 0.10, up: float = 0.06, max_candidates: int = 600,
+                        progress: bool = False):
     """The smallest base offset [m] (base frame) from which ``fish`` has a collision-free grasp.
 
     Candidates on a grid (``step``), within ``horizontal`` in x and y and ``down`` / ``up`` in z,
@@ -213,7 +274,14 @@ def nearest_base_offset(robot: Robot, scene: Scene, fish, *, q_start=None, step:
     grid = np.array(np.meshgrid(h, h, zz, indexing="ij")).reshape(3, -1).T
     grid = grid[np.argsort(np.linalg.norm(grid, axis=1), kind="stable")]
     tried = 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(grid) - 1, desc=f"base offsets for {fish.name!r}", unit="offset", leave=False)
     for off in grid[1:]:
+        if bar is not None:
+            bar.update(1)
         f = dataclasses.replace(fish, position=fish.position - off,
                                 grasp=None if fish.grasp is None else fish.grasp - off)
         if not any(ins for _b, _q, ins in axis_ik(f.grasp_point, P.FOREARM_JAW_TIP, robot)):
@@ -222,7 +290,11 @@ def nearest_base_offset(robot: Robot, scene: Scene, fish, *, q_start=None, step:
         if tried > max_candidates:
             return None
         if grasp_reachable(robot, shifted_scene(scene, off), f):
+            if bar is not None:
+                bar.close()
             return np.round(off, 6)
+    if bar is not None:
+        bar.close()
     return None
 
 

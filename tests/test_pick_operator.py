@@ -158,3 +158,35 @@ def test_the_long_way_round_the_base_stop_is_said_with_what_would_save_it(robot,
     text = base_swing_text(r)
     assert "the long way round its stop" in text and "ROV turned" in text
     assert base_swing_text(pick(robot, floor_scene, SMOLT, DROP)) == ""  # a short swing: nothing said
+
+
+def test_a_drop_point_inside_an_obstacle_is_named(robot):
+    basket = Obstacle.box("basket_wall", (0.05, 0.2, 0.1), (0.1, 0.02, 0.2))
+    scene = Scene([Obstacle.floor(FLOOR), basket])
+    r = pick(robot, scene, SMOLT, (0.05, 0.2, 0.15))
+    assert r.status is PickStatus.NO_DROP and "is inside basket_wall" in r.reason
+
+
+def test_reachable_cells_of_the_reach_map_keep_the_margin(robot):
+    from alpha5_planner.reach import REACHABLE, reach_map
+
+    tank = Scene([Obstacle.floor(-0.12)])
+    tight = reach_map(robot, tank, at=-0.105, step=0.02, margin=0.0)
+    safe = reach_map(robot, tank, at=-0.105, step=0.02)  # the default: 5 mm
+    assert np.nanmin(safe.clearance[safe.cls == REACHABLE], initial=1.0) > 0.005
+    assert (safe.cls == REACHABLE).sum() < (tight.cls == REACHABLE).sum()  # the ring's 0.1-5 mm cells are out
+
+
+def test_the_reach_command_marks_the_fish_and_skips_the_offset_search_on_request(tmp_path, capsys):
+    scene = Scene([Obstacle.floor(FLOOR), Obstacle.box("crate", (0.2, -0.2, 0.0), (0.05, 0.05, 0.1))],
+                  fish=(SMOLT, Fish(position=(0.6, 0.0, -0.038), name="far")), drop=DROP)
+    scene.to_toml(tmp_path / "s.toml")
+    code = main(["reach", "--scene", str(tmp_path / "s.toml"), "--step", "0.05", "--no-base-offset",
+                 "--out", str(tmp_path / "m.png")])
+    out = capsys.readouterr().out
+    assert code == 0 and (tmp_path / "m.png").is_file()
+    assert "fish 'smolt': has a collision-free grasp" in out
+    assert "fish 'far': no collision-free grasp from here (base offsets not searched" in out
+    assert "961" not in out and re.search(r"(\d+) points at 5 cm", out)  # the map grew to take in the far fish
+    n = int(re.search(r"(\d+) points at 5 cm", out).group(1))
+    assert n > int((2 * 0.45 / 0.05 + 1) ** 2)

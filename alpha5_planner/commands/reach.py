@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 import sys
 
+import numpy as np
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scene", help="scene TOML (default free space); its [[fish]] are marked on the map")
@@ -23,6 +25,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--extent", type=float, default=0.45, metavar="M", help="half-size of the square sampled [m] (default 0.45)")
     parser.add_argument("--step", type=float, default=0.01, metavar="M", help="grid spacing [m] (default 0.01)")
     parser.add_argument("--out", metavar="MAP.png", default="reach.png", help="the map image (default reach.png)")
+    parser.add_argument("--margin", type=float, default=0.005, metavar="M",
+                        help="a cell is reachable only with more clearance than this [m] (default 0.005, the pick's "
+                        "floor margin)")
+    parser.add_argument("--no-base-offset", action="store_true",
+                        help="for a fish without a grasp, do not search the base offset from which it would have one "
+                        "(the search takes seconds per fish)")
 
 
 def run(args) -> int:
@@ -45,23 +53,36 @@ def run(args) -> int:
             at = (max(float(o.spec["offset"]) for o in floors) + 0.015) if floors else -0.10
     else:
         at = args.at
-    m = reach_map(robot, scene, plane=args.plane, at=at, extent=args.extent, step=args.step, progress=True)
-    plot_reach_map(m, args.out, scene=scene)
+    if not (math.isfinite(args.margin) and 0 <= args.margin <= 0.05):
+        print(f"alpha5 reach: error: --margin must be a clearance from 0 to 0.05 m, got {args.margin}", file=sys.stderr)
+        return 2
+    extent = args.extent
+    if args.plane == "xy":  # the map reaches every fish and the drop, with room round them
+        marks = [f.position[:2] for f in scene.fish] + ([scene.drop[:2]] if scene.drop is not None else [])
+        if marks:
+            extent = max(extent, float(np.abs(np.array(marks)).max()) + 0.05)
+    m = reach_map(robot, scene, plane=args.plane, at=at, extent=extent, step=args.step, progress=True, margin=args.margin)
+    graspable = {f.name: grasp_reachable(robot, scene, f) for f in scene.fish}
+    plot_reach_map(m, args.out, scene=scene, graspable=graspable)
     counts = m.counts()
     total = sum(counts.values())
     fixed = {"xy": "z", "xz": "y", "yz": "x"}[args.plane]
-    print(f"{args.plane} plane at {fixed} = {at:.3f} m, {total} points at {args.step * 100:g} cm:")
+    print(f"{args.plane} plane at {fixed} = {at:.3f} m, {total} points at {args.step * 100:g} cm "
+          f"(reachable: more than {args.margin * 1000:g} mm of clearance):")
     for name, n in counts.items():
         print(f"  {name:28s} {n:6d} ({100 * n / total:.1f} %)")
     rr = m.radial_range()
     if rr is not None:
         print(f"  reachable from {rr[0]:.3f} to {rr[1]:.3f} m from the base axis")
     for f in scene.fish:
-        if grasp_reachable(robot, scene, f):
+        if graspable[f.name]:
             print(f"  fish {f.name!r}: has a collision-free grasp")
+        elif args.no_base_offset:
+            print(f"  fish {f.name!r}: no collision-free grasp from here (base offsets not searched: --no-base-offset)")
         else:
-            off = nearest_base_offset(robot, scene, f)
+            off = nearest_base_offset(robot, scene, f, progress=True)
             print(f"  fish {f.name!r}: no collision-free grasp from here; "
-                  + (f"move the base by {fmt_offset(off)}" if off is not None else "no base offset within 0.16 m helps"))
+                  + (f"move the base by {fmt_offset(off)} (alpha5 pick --base-offset {off[0]:g} {off[1]:g} {off[2]:g} plans "
+                     "from there)" if off is not None else "no base offset within 0.16 m helps"))
     print(f"wrote {args.out}")
     return 0
