@@ -89,15 +89,15 @@ def classify_point(robot: Robot, collision: CollisionModel, p, wrists, margin: f
 
 def reach_map(robot: Robot, scene: Scene | None = None, *, plane: str = "xy", at: float = -0.10,
               extent: float = 0.45, step: float = 0.01, wrist_samples: int = 4, progress: bool = False,
-              margin: float = 0.005) -> ReachMap:
+              margin: float = 0.0) -> ReachMap:
     """The reachable jaw-tip set on a plane (see the module docstring).
 
     Args:
         plane: "xy" (horizontal, at height ``at``), "xz" or "yz" (vertical, at y or x = ``at``).
         extent: half-size of the square sampled [m]; ``step``: grid spacing [m].
         wrist_samples: wrist angles tried per branch (the wrist turns the fingers).
-        margin: a cell is reachable only with more than this clearance [m] (default 5 mm, the
-            pick's floor margin; cells closer count as "every solution in collision").
+        margin: a cell is reachable only with more than this clearance [m] (cells closer count as
+            "every solution in collision"; ``alpha5 reach`` asks 5 mm, the pick's floor margin).
     """
     if plane not in ("xy", "xz", "yz"):
         from .exceptions import ConfigurationError

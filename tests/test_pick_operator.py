@@ -172,7 +172,7 @@ def test_reachable_cells_of_the_reach_map_keep_the_margin(robot):
 
     tank = Scene([Obstacle.floor(-0.12)])
     tight = reach_map(robot, tank, at=-0.105, step=0.02, margin=0.0)
-    safe = reach_map(robot, tank, at=-0.105, step=0.02)  # the default: 5 mm
+    safe = reach_map(robot, tank, at=-0.105, step=0.02, margin=0.005)  # alpha5 reach's default
     assert np.nanmin(safe.clearance[safe.cls == REACHABLE], initial=1.0) > 0.005
     assert (safe.cls == REACHABLE).sum() < (tight.cls == REACHABLE).sum()  # the ring's 0.1-5 mm cells are out
 
