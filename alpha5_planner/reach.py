@@ -164,6 +164,8 @@ def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str 
 
     handles = [Patch(color=c, label=n) for c, n in zip(("#2a9d8f", "#f4a261", "#bdbdbd", "#f7f7f7"), CLASS_NAMES)]
     ax.legend(handles=handles, loc="lower left", fontsize=8, framealpha=0.9)
+    ax.set_xlim(m.u[0], m.u[-1])  # the sampled square: obstacles drawn beyond it are cut
+    ax.set_ylim(m.v[0], m.v[-1])
     ax.set_aspect("equal")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -74,6 +74,16 @@ def run(args) -> int:
     rr = m.radial_range()
     if rr is not None:
         print(f"  reachable from {rr[0]:.3f} to {rr[1]:.3f} m from the base axis")
+    if args.margin > 0:  # what the margin takes away: the cells reachable with less clearance than it
+        from ..reach import REACHABLE
+
+        m0 = reach_map(robot, scene, plane=args.plane, at=at, extent=extent, step=args.step, margin=0.0)
+        extra = int((m0.cls == REACHABLE).sum() - (m.cls == REACHABLE).sum())
+        r0 = m0.radial_range()
+        if extra > 0 and r0 is not None:
+            c = m0.clearance[(m0.cls == REACHABLE) & (m.cls != REACHABLE)] * 1000
+            print(f"  without the margin {extra} more would be reachable from {r0[0]:.3f} to {r0[1]:.3f} m from the base "
+                  f"axis, with {c.min():.2f}-{c.max():.2f} mm of clearance (--margin 0 maps them)")
     for f in scene.fish:
         if graspable[f.name]:
             print(f"  fish {f.name!r}: has a collision-free grasp")
