@@ -132,9 +132,9 @@ def test_the_base_offset_advice_is_applied_from_the_cli_and_moves_fish_and_drop(
     moved = shifted_scene(scene, (0.06, -0.02, -0.08))
     assert np.allclose(moved.fish[0].position, [0.16, -0.10, -0.02]) and np.allclose(moved.drop, [-0.06, 0.27, 0.28])
     assert np.allclose(moved.fish[0].grasp_point, [0.16, -0.10, -0.02])
-    # a [[fish]] table as read moves too
+    # a [[fish]] table as read moves too (read by the task room's reader once it is there)
     raw = Scene(fish=({"name": "r", "position": [0.1, 0.0, 0.0]},), drop=(0.0, 0.0, 0.0))
-    assert shifted_scene(raw, (0.1, 0.0, 0.0)).fish[0]["position"] == [0.0, 0.0, 0.0]
+    assert np.allclose(shifted_scene(raw, (0.1, 0.0, 0.0)).fish[0].position, [0.0, 0.0, 0.0])
 
 
 def test_fish_yaw_is_radians_unless_deg(tmp_path, capsys):

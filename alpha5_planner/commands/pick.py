@@ -83,7 +83,7 @@ def _fail(msg: str) -> int:
 def _fish_list(args, scene) -> list:
     """The fish to pick, in the order given: ``--all-fish``, the ``--fish-name``s, ``--fish``, else the scene's first."""
     from ..exceptions import ConfigurationError
-    from ..pick import Fish
+    from ..task.pick import Fish
 
     names = ", ".join(f.name for f in scene.fish) or "(none)"
     if args.all_fish:
@@ -131,7 +131,7 @@ def _without_fish(scene, names):
 
 
 def _print_result(result, fish, drop, scene, args) -> None:
-    from ..pick import PHASE_SETTLE_S, base_swing_text, grasp_tolerance
+    from ..task.pick import PHASE_SETTLE_S, base_swing_text, grasp_tolerance
 
     print(f"pick {fish.name!r} at {np.round(fish.position, 3).tolist()} m -> drop {np.round(drop, 3).tolist()} m: "
           f"{result.status.value}")
@@ -169,7 +169,7 @@ def _numbered(path, name: str, several: bool) -> Path | None:
 
 def run(args) -> int:
     from ..exceptions import Alpha5Error
-    from ..pick import PickOptions, pick
+    from ..task.pick import PickOptions, pick
     from ..robot import load_robot
     from ..scene import Scene
 
@@ -179,7 +179,7 @@ def run(args) -> int:
         return _fail(f"--rate must be a positive number of Hz, got {args.rate}")
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
     if args.base_offset is not None:
-        from ..reach import shifted_scene
+        from ..task.reach import shifted_scene
 
         if not all(math.isfinite(v) and abs(v) <= 1.0 for v in args.base_offset):
             return _fail(f"--base-offset must be 3 offsets within 1 m, got {args.base_offset}")
@@ -267,7 +267,7 @@ def run(args) -> int:
     if not all(r.success for _, r, _ in results) or len(results) < len(fishes):
         return 3
     if args.emulator or args.port:
-        from ..pick_replay import replay_task
+        from ..task.pick_replay import replay_task
 
         status = 0
         for f, result, here in results:
@@ -289,7 +289,7 @@ def tracking_outputs(record, *, deg: bool = False, title: str = "Pick", plot=Tru
     recording (``REC.png``); the measured duration against the planned one. Returns 0, or 1 when the
     plot could not be written (the run is recorded all the same)."""
     from ..bridge.recording import Recording, format_tracking, plot_tracking, tracking_error
-    from ..pick_replay import TaskRecording
+    from ..task.pick_replay import TaskRecording
 
     record = Path(record)
     if not record.is_file():
@@ -328,8 +328,8 @@ def replay_pick_file(args) -> int:
     ``--no-scene-check``."""
     from ..exceptions import Alpha5Error
     from ..execution import check_plan_scene
-    from ..pick import load_pick, pick_scene
-    from ..pick_replay import replay_task
+    from ..task.pick import load_pick, pick_scene
+    from ..task.pick_replay import replay_task
     from ..scene import Scene
 
     try:

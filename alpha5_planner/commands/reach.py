@@ -34,7 +34,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..reach import fmt_offset, grasp_reachable, nearest_base_offset, plot_reach_map, reach_map
+    from ..task.reach import fmt_offset, grasp_reachable, nearest_base_offset, plot_reach_map, reach_map
     from ..robot import load_robot
     from ..scene import Scene
 
@@ -75,7 +75,7 @@ def run(args) -> int:
     if rr is not None:
         print(f"  reachable from {rr[0]:.3f} to {rr[1]:.3f} m from the base axis")
     if args.margin > 0:  # what the margin takes away: the cells reachable with less clearance than it
-        from ..reach import REACHABLE
+        from ..task.reach import REACHABLE
 
         m0 = reach_map(robot, scene, plane=args.plane, at=at, extent=extent, step=args.step, margin=0.0)
         extra = int((m0.cls == REACHABLE).sum() - (m.cls == REACHABLE).sum())

@@ -73,12 +73,12 @@ def run(args) -> int:
     picked = None
     if args.pick:
         from ..exceptions import TrajectoryError
-        from ..pick import load_pick
+        from ..task.pick import load_pick
 
         try:
             import json as _json
 
-            from ..pick import pick_scene
+            from ..task.pick import pick_scene
 
             picked = load_pick(args.pick, scene=scene)  # a readable, successful pick file, or TrajectoryError
             scene = pick_scene(scene, _json.loads(open(args.pick, encoding="utf-8").read()))

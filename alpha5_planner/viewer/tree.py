@@ -164,7 +164,7 @@ def task_fish(scene) -> list[Obstacle]:
     out = []
     for f in getattr(scene, "fish", ()) or ():
         if not hasattr(f, "obstacle"):
-            from ..pick import Fish
+            from ..task.pick import Fish
 
             f = Fish.from_dict(f)
         out.append(f.obstacle())

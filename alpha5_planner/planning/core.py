@@ -34,10 +34,10 @@ import numpy as np
 
 import pinocchio as pin
 
-from .collision import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
-from .exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
-from .robot import Robot
-from .scene import Scene
+from ..collision.model import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
+from ..exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
+from ..robot import Robot
+from ..scene import Scene
 
 #: Arm-obstacle pairs that provably stay farther apart than this over the whole joint range are
 #: left out of the planners' collision model (exact culling, ``CollisionModel(cull_beyond=...)``) [m].
@@ -135,7 +135,7 @@ class PlanResult:
         return self._clearance().describe()
 
     def _clearance(self):
-        from .collision import Clearance
+        from ..collision.model import Clearance
 
         return Clearance(self.obstacle_clearance, self.obstacle_pair, self.self_clearance, self.self_pair)
 
@@ -225,6 +225,18 @@ def available_methods() -> list[str]:
     return out
 
 
+#: What loads the planners' compiled kernels before :func:`plan` starts any clock, looked up by
+#: name as :data:`PLANNERS` are (the warm-up plans a short query itself, through the planners: it
+#: lives above them, in :mod:`alpha5_planner.warmup`). On an empty compile cache the first compile
+#: took longer than ``auto``'s 10 s limit and failed the demo; 0 s once done in a process.
+WARM_UP = "alpha5_planner.warmup:warm_up"
+
+
+def _warm_up() -> float:
+    module, func = WARM_UP.split(":")
+    return float(getattr(importlib.import_module(module), func)())
+
+
 def get_planner(method: str) -> Callable:
     if method not in PLANNERS:
         raise PlanningError(f"unknown method {method!r}; methods are: {', '.join(PLANNERS)}")
@@ -260,7 +272,7 @@ def resolve_options(options_type: type, options: Any):
     raise PlanningError(f"options must be None, a dict or a {options_type.__name__}, got {type(options).__name__}")
 
 
-def _invalid(method: str, status: Status, q: np.ndarray, message: str, on_invalid: str) -> PlanResult:
+def invalid_result(method: str, status: Status, q: np.ndarray, message: str, on_invalid: str) -> PlanResult:
     if on_invalid == "raise":
         err = PlanningError(message)
         err.status = status
@@ -299,11 +311,9 @@ def plan(
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
     """
-    from .warmup import warm_up
-
     # the compiled kernels loaded (compiled on an empty cache) before any clock starts: no time
     # limit, time_s or wait_s counts compiling (0 s once done in this process)
-    warm_s = warm_up()
+    warm_s = _warm_up()
     t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
@@ -311,11 +321,10 @@ def plan(
     scene = _check_scene(scene)
     _check_seed(seed)
     _check_resolution(check_resolution, "check_resolution")
-    from .goals import PositionGoal, plan_to_position
-
-    if isinstance(q_goal, PositionGoal):
-        return plan_to_position(robot, scene, q_start, q_goal, plan_fn=plan, method=method, options=options, seed=seed,
-                                on_invalid=on_invalid, check_resolution=check_resolution, collision=collision)
+    plan_with = getattr(q_goal, "plan_with", None)  # a workspace goal (task.goals.PositionGoal) plans itself
+    if callable(plan_with):
+        return plan_with(robot, scene, q_start, plan_fn=plan, method=method, options=options, seed=seed,
+                         on_invalid=on_invalid, check_resolution=check_resolution, collision=collision)
     q_start = check_q_hint(robot, q_start, "q_start")
     q_goal = check_q_hint(robot, q_goal, "q_goal")
     given_collision = collision
@@ -324,7 +333,7 @@ def plan(
         D = collision.distances(q)
         if D.min_distance <= 0.0:
             p = D.closest()
-            return _invalid(
+            return invalid_result(
                 method, status, q,
                 f"the {what} configuration is in collision: {p.arm_name} touches {p.other_name} "
                 f"({D.min_distance * 1000:.1f} mm)",
@@ -652,7 +661,7 @@ def timed_trajectory(robot: Robot, scene: Scene | None, path, *, rate_hz: float 
         PlanningError: a bad ``resolution`` or ``margin``.
         TrajectoryError: the path is not collision-free, or no timing of it is (never silently).
     """
-    from .trajectory import time_parameterize
+    from ..trajectory import time_parameterize
 
     path = check_joint_path(robot, path, "path")
     scene = _check_scene(scene)

@@ -46,15 +46,15 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 
-from . import params as P
+from .. import params as P
 from .cartesian import approach_line, cartesian_path
-from .collision import CollisionModel, densify
-from .exceptions import ConfigurationError
+from ..collision.model import CollisionModel, densify
+from ..exceptions import ConfigurationError
 from .goals import PositionGoal, grip_point, resolve_goal
-from .kinematics import Kinematics
-from .payload import Payload, PayloadCollisionModel, fish_capsule
-from .robot import Robot, load_robot
-from .scene import Obstacle, Scene, rpy_matrix
+from ..kinematics import Kinematics
+from ..collision.payload import Payload, PayloadCollisionModel, fish_capsule
+from ..robot import Robot, load_robot
+from ..scene import Obstacle, Scene, rpy_matrix
 
 #: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``): the phase's name last.
 TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws", "phase")
@@ -142,7 +142,7 @@ class Fish:
     @classmethod
     def from_dict(cls, d: dict) -> "Fish":
         """A fish from a scene's ``[[fish]]`` table: position, yaw (rad), length, radius, grasp, name."""
-        from .exceptions import SceneError
+        from ..exceptions import SceneError
 
         if not isinstance(d, dict):
             raise SceneError(f"a [[fish]] entry must be a table, got {d!r}")
@@ -396,14 +396,14 @@ def _with_jaws(path4: np.ndarray, jaws: float) -> np.ndarray:
     return np.column_stack([path4, np.full(len(path4), jaws)])
 
 
-def _scene_without(scene: Scene, name: str) -> Scene:
+def scene_without(scene: Scene, name: str) -> Scene:
     s = scene.copy()
     if name in s:
         s.remove(name)
     return s
 
 
-def _scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
+def scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
     s = scene.copy()
     if obstacle.name in s:
         s.remove(obstacle.name)
@@ -436,7 +436,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         find_base_offset: for an unreachable fish, search the nearest base offset from which it
             would be reachable (:func:`alpha5_planner.reach.nearest_base_offset`).
     """
-    from .planning import resolve_options
+    from ..planning.core import resolve_options
 
     t_begin = time.perf_counter()
     o = resolve_options(PickOptions, options)
@@ -448,8 +448,8 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     if not (P.JAW_MIN <= o.start_jaws <= P.JAW_MAX):
         raise ConfigurationError(f"start_jaws must be in [{P.JAW_MIN}, {P.JAW_MAX}] m, got {o.start_jaws}")
     scene = task_scene(scene, fish)  # every other fish of the scene an obstacle of this pick
-    base = _scene_without(scene, fish.name)
-    with_fish = _scene_with(base, fish.obstacle())
+    base = scene_without(scene, fish.name)
+    with_fish = scene_with(base, fish.obstacle())
     r_open = robot_with_jaws(P.JAW_MAX)
     closed = fish.thickness
     phases: list[Phase] = []
@@ -587,7 +587,7 @@ def load_pick(path, *, scene: Scene | None = None) -> PickResult:
     import json
     from pathlib import Path
 
-    from .exceptions import TrajectoryError
+    from ..exceptions import TrajectoryError
 
     path = Path(path)
     try:
@@ -761,7 +761,7 @@ def grasp_tolerance(result: PickResult, scene: Scene) -> dict | None:
     if result.grasp_q is None:
         return None
     fish = result.fish
-    cm = CollisionModel(robot_with_jaws(P.JAW_MAX), _scene_with(_scene_without(scene, fish.name), fish.obstacle()))
+    cm = CollisionModel(robot_with_jaws(P.JAW_MAX), scene_with(scene_without(scene, fish.name), fish.obstacle()))
     D = cm.distances(result.grasp_q)
     fingers, floor = {}, float("inf")
     halfspaces = {o.name for o in scene if o.kind == "halfspace"}
@@ -815,7 +815,7 @@ def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed, margin: float = 0
     the planner's status and message, or that its path ends short and the last step is blocked
     (``status`` then empty: the planner succeeded).
     """
-    from .planning import plan
+    from ..planning.core import plan
 
     why, status = "", ""
     for method in dict.fromkeys(methods):
@@ -853,9 +853,9 @@ def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False, a
     straight up, back and up, up and out, up and in (from the base axis); each at the full
     ``distance``, then a half and a quarter of it. Returns the joint path (from
     the grasp), or the last failure's message."""
-    from .goals import _PointIK
+    from .goals import PointIK
 
-    ik = _PointIK(robot, "jaw_tip", point)
+    ik = PointIK(robot, "jaw_tip", point)
     at = ik.position(q_grasp)
     x = ik.jaw_axes(q_grasp)[0]
     last = ""
@@ -926,15 +926,15 @@ def _jaw_path(q, a: float, b: float) -> np.ndarray:
 
 
 def _jaw_profile(a: float, b: float, rate_hz: float, v: float = P.JAW_V_MAX, acc: float = P.JAW_V_MAX / 0.2):
-    from .trajectory import _trapezoid_profile
+    from ..trajectory import trapezoid_profile
 
     d = b - a
     if abs(d) < 1e-12:
         return np.zeros(1), np.full(1, a), np.zeros(1)
     vs, as_ = v / abs(d), acc / abs(d)
-    _, _, _, T = _trapezoid_profile(vs, as_, np.zeros(1))
+    _, _, _, T = trapezoid_profile(vs, as_, np.zeros(1))
     ts = np.append(np.arange(0.0, T, 1.0 / rate_hz), T)
-    s, sd, _, _ = _trapezoid_profile(vs, as_, ts)
+    s, sd, _, _ = trapezoid_profile(vs, as_, ts)
     return ts, a + s * d, sd * d
 
 
@@ -947,7 +947,7 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
     exact trapezoids along the straight segments. Jaw phases: the jaws alone, trapezoid at
     the rated jaw speed.
     """
-    from .trajectory import time_parameterize
+    from ..trajectory import time_parameterize
 
     ts, qs, qds, ph, used = [], [], [], [], []
     t0 = 0.0
@@ -1000,13 +1000,13 @@ def role_collision(role: FishRole, jaws: float, *, fish: Fish, scene: Scene, pay
     """The arm with its jaws at ``jaws`` [m] against ``scene`` and the fish as ``role`` has it: an
     obstacle, the payload in the jaws, or not there (held between the fingers, or let go)."""
     robot = robot_with_jaws(jaws)
-    base = _scene_without(scene, fish.name)
+    base = scene_without(scene, fish.name)
     if role is FishRole.PAYLOAD:
         if payload is None:
             raise ConfigurationError("the fish is carried in this phase, but the task has no payload to check it with")
         return PayloadCollisionModel(robot, base, payload)
     if role is FishRole.OBSTACLE:
-        return CollisionModel(robot, _scene_with(base, fish.obstacle()))
+        return CollisionModel(robot, scene_with(base, fish.obstacle()))
     return CollisionModel(robot, base)
 
 
