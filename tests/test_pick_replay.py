@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -74,3 +76,8 @@ def test_pick_command_on_the_emulator(tmp_path):
     got = TaskRecording.read(rec)
     assert got.meas[got.phase == "close", 4][-1] == pytest.approx(0.020, abs=1e-4)
     assert got.meas[got.phase == "release", 4][-1] == pytest.approx(P.JAW_MAX, abs=1e-4)
+    # what alpha5 replay gives after a plan: the tracking table and the commanded-vs-measured plot
+    assert "tracking error [rad]" in r.stdout and (tmp_path / "rec.png").stat().st_size > 10_000
+    measured = float(r.stdout.split("the arm took ")[1].split(" s")[0])
+    planned = json.loads((tmp_path / "pick.json").read_text())["execution_time_s"]
+    assert abs(measured - planned) <= 0.10 * planned  # the printed time is what the emulated arm took
