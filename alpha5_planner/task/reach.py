@@ -240,20 +240,26 @@ def shifted_scene(scene: Scene, offset) -> Scene:
     return out
 
 
-def grasp_reachable(robot: Robot, scene: Scene, fish) -> bool:
-    """Whether ``fish`` has a collision-free grasp: open jaws around it, closed jaws clear, inside
-    the joint limits by :data:`~alpha5_planner.pick.GRASP_LIMIT_MARGIN` (the same test as :func:`pick`)."""
+def grasp_reachable(robot: Robot, scene: Scene, fish, options=None) -> bool:
+    """Whether ``fish`` has a collision-free grasp: open jaws around it keeping the pick's grasp and
+    floor margins (``options``: a :class:`~alpha5_planner.task.pick.PickOptions`, default its
+    defaults), closed jaws clear, inside the joint limits by
+    :data:`~alpha5_planner.task.pick.GRASP_LIMIT_MARGIN`, the scene's other fish obstacles (the same
+    test as :func:`~alpha5_planner.task.pick.pick`)."""
     from .goals import PositionGoal, grip_point, resolve_goal
-    from .pick import GRASP_LIMIT_MARGIN, scene_with, scene_without, robot_with_jaws
+    from .pick import GRASP_LIMIT_MARGIN, PickOptions, margin_scene, robot_with_jaws, scene_without, task_scene
 
     from .pick import fish_overlaps
 
+    o = options if options is not None else PickOptions()
+    scene = task_scene(scene, fish)
     base = scene_without(scene, fish.name)
-    if fish_overlaps(fish, base):
+    if fish.radius > o.largest_radius() + 1e-12 or fish_overlaps(fish, base):
         return False
     r_open = robot_with_jaws(P.JAW_MAX)
-    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), across=fish.axis)
-    res = resolve_goal(r_open, goal, CollisionModel(r_open, scene_with(base, fish.obstacle())), limit_margin=GRASP_LIMIT_MARGIN)
+    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
+    res = resolve_goal(r_open, goal, CollisionModel(r_open, margin_scene(base, fish, o.grasp_margin_for(fish), o.floor_margin)),
+                       limit_margin=GRASP_LIMIT_MARGIN)
     if not res.success:
         return False
     closed = CollisionModel(robot_with_jaws(fish.thickness), base)
