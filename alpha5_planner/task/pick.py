@@ -974,6 +974,9 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
                             continue
                         tr, given = cand, method
                         break
+                if np.any(np.abs(tr.qd) > P.V_MAX * (1 + 1e-9)):  # a sample over the rated speed (by 0.1 %
+                    # on a trapezoid's corner, seen on a carry): the same method within 0.5 % less
+                    tr = time_parameterize(pts, P.V_MAX * 0.995, P.A_MAX * 0.995, method=given, rate_hz=rate_hz).sample(rate_hz)
                 t, q4, qd4 = tr.t - tr.t[0], tr.q, tr.qd
             q = np.column_stack([q4, np.full(len(t), jaws)])
             qd = np.column_stack([qd4, np.zeros(len(t))])
