@@ -154,6 +154,8 @@ def verify(result: PickResult, scene: Scene, graspable: bool) -> tuple[list[str]
 
 
 def run_batch(robot: Robot, scene: Scene, fish: list[Fish], drop, *, seed: int = 0, progress: bool = False) -> BatchResult:
+    # each random fish stands in for the scene's own [[fish]], one at a time: those are not its obstacles
+    scene = Scene(list(scene), name=scene.name, drop=scene.drop)
     it = fish
     if progress:
         from tqdm import tqdm
