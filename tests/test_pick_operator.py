@@ -109,6 +109,7 @@ def test_another_fish_beside_the_picked_one_is_an_obstacle(robot, floor_scene):
     assert r.status is PickStatus.NO_GRASP and "collision" in r.reason
 
 
+@pytest.mark.slow
 def test_several_fish_in_one_run_quickest_first_each_file_replays_in_its_tank(tmp_path, capsys):
     far = SMOLT.position + 0.06 * np.array([-math.sin(SMOLT.yaw), math.cos(SMOLT.yaw), 0.0])
     scene = Scene([Obstacle.floor(FLOOR)], fish=(Fish(position=far, yaw=1.2, name="neighbour"), SMOLT), drop=DROP)
@@ -138,10 +139,10 @@ def test_the_base_offset_advice_is_applied_from_the_cli_and_moves_fish_and_drop(
 
 
 def test_fish_yaw_is_radians_unless_deg(tmp_path, capsys):
-    args = ["pick", "--fish", "0.12", "0.06", "-0.038", "--drop", "0.05", "0.2", "0.15", "--no-base-offset",
-            "--start-jaws", "0.022", "--out"]
-    assert main(args + [str(tmp_path / "r.json"), "--fish-yaw", "1.2"]) == 0
-    assert main(args + [str(tmp_path / "d.json"), "--fish-yaw", "68.75", "--deg"]) == 0
+    # a fish out of reach: refused at once (exit 3), the file written with the fish as understood
+    args = ["pick", "--fish", "0.9", "0.0", "0.0", "--drop", "0.05", "0.2", "0.15", "--no-base-offset", "--out"]
+    assert main(args + [str(tmp_path / "r.json"), "--fish-yaw", "1.2"]) == 3
+    assert main(args + [str(tmp_path / "d.json"), "--fish-yaw", "68.75", "--deg"]) == 3
     capsys.readouterr()
     yr = json.loads((tmp_path / "r.json").read_text())["fish"]["yaw"]
     yd = json.loads((tmp_path / "d.json").read_text())["fish"]["yaw"]
