@@ -56,11 +56,17 @@ from ..collision.payload import Payload, PayloadCollisionModel, fish_capsule
 from ..robot import Robot, load_robot
 from ..scene import Obstacle, Scene, rpy_matrix
 
-#: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``).
-TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws")
+#: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``): the phase's name last.
+TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws", "phase")
+#: The replay waits at the end of every arm phase until the arm has settled (within 0.1 deg of the
+#: phase's end) before the next phase starts: measured on the emulator, 0.40-0.63 s per arm phase at
+#: 50 Hz with the 0.1 s lead (the pick of examples/pick_pipes.toml). Counted in the task's time [s].
+PHASE_SETTLE_S = 0.5
 #: A grasp keeps this far inside the limits of base, shoulder and elbow [rad]: room for the
 #: straight approach and retreat (a grasp at a limit has only half the directions to leave by).
 GRASP_LIMIT_MARGIN = float(np.radians(2.0))
+#: What the grasp margin leaves of the jaws' room around the fish, for the grasp's own tolerance [m].
+GRASP_SLACK = 0.0002
 #: A rest pose clear of the tank example (forearm up, jaws forward) [rad].
 REST_Q = np.radians([5.0, 90.0, 125.0, 0.0])
 
@@ -179,23 +185,92 @@ class PickOptions:
     drop_tolerance: float = 0.01
     method: str = "auto"
     rate_hz: float = 50.0
-    lift_clearance: float = 0.0  # the carried fish keeps this from the scene
+    lift_clearance: float = 0.0  # the carried fish keeps this from the scene at the drop
     start_jaws: float = P.JAW_MAX
     return_to_start: bool = True
     max_grasps: int = 4  # grasp configurations tried, nearest the start first
+    #: each open finger keeps this from the fish at the grasp and along the approach [m], as far as
+    #: the jaws allow: at most (22 mm - the fish's thickness) / 2 - 0.2 mm (1 mm for a 20 mm fish)
+    grasp_margin: float = 0.003
+    #: a fish is refused (too thick) when the open jaws leave it less than this per side [m]
+    min_grasp_margin: float = 0.0005
+    #: the open jaws keep this from the floor and walls (the scene's half-spaces) at the grasp and
+    #: along the approach [m]
+    floor_margin: float = 0.005
+    #: the arm and the carried fish keep this from the scene on the carry [m] (from where the lift
+    #: left them, if that is closer)
+    carry_margin: float = 0.005
+
+    def __post_init__(self) -> None:
+        for n in ("grasp_margin", "min_grasp_margin", "floor_margin", "carry_margin"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 0.05):
+                raise ConfigurationError(f"PickOptions: {n} must be a clearance from 0 to 0.05 m, got {v!r}")
+
+    def grasp_margin_for(self, fish: "Fish") -> float:
+        """The grasp margin the jaws allow around ``fish`` [m] (see :attr:`grasp_margin`)."""
+        return max(min(self.grasp_margin, (P.JAW_MAX - fish.thickness) / 2 - GRASP_SLACK), 0.0)
+
+    def largest_radius(self) -> float:
+        """The largest fish radius the open jaws take with :attr:`min_grasp_margin` per side [m]."""
+        return P.JAW_MAX / 2 - self.min_grasp_margin
+
+
+class FishRole(str, Enum):
+    """What the picked fish is to the collision check during a phase: the one place the task says
+    it (planning, :func:`check_task` and the replay's :func:`~alpha5_planner.pick_replay.phase_checker`
+    all read it from the :class:`Phase`; no rules on phase names)."""
+
+    OBSTACLE = "obstacle"  # lying where it is: an obstacle the open jaws must straddle without touching
+    HELD = "held"  # between the closing (or opening) fingers at the grasp: not checked against them
+    PAYLOAD = "payload"  # carried in the jaws, checked against the scene and the arm as part of the arm
+    IGNORED = "ignored"  # let go at the drop: no longer in the scene
+
+    def __str__(self) -> str:
+        return self.value
 
 
 @dataclass(frozen=True)
 class Phase:
-    """One phase of the task: ``path`` (N, 5) = (4 joints [rad], jaws [m])."""
+    """One phase of the task: ``path`` (N, 5) = (4 joints [rad], jaws [m]).
+
+    ``fish``: the fish's role while the phase runs (a jaw phase: at its start); ``fish_end``: its
+    role at the end of a jaw phase whose jaws change it (``close``: obstacle -> held; ``release``:
+    held -> ignored), None when it is ``fish`` throughout.
+    """
 
     name: str
     path: np.ndarray
     kind: str  # "move" (planned) | "line" (straight) | "jaws"
-    carrying: bool
+    fish: FishRole
+    fish_end: FishRole | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "fish", FishRole(self.fish))
+        if self.fish_end is not None:
+            object.__setattr__(self, "fish_end", FishRole(self.fish_end))
+
+    @property
+    def carrying(self) -> bool:
+        """Whether the fish is carried in the jaws (a payload) during the phase."""
+        return self.fish is FishRole.PAYLOAD
+
+    @property
+    def lifting(self) -> bool:
+        """A straight line carrying the fish: the retreat that lifts it off what it rests on (it may
+        start in contact, at most :data:`RESTING_CONTACT` deep, and must rise clear)."""
+        return self.carrying and self.kind == "line"
+
+    @property
+    def role_end(self) -> FishRole:
+        return self.fish if self.fish_end is None else self.fish_end
 
     def to_json(self) -> dict:
-        return {"name": self.name, "kind": self.kind, "carrying": self.carrying, "path": np.asarray(self.path, float).tolist()}
+        out = {"name": self.name, "kind": self.kind, "carrying": self.carrying, "fish": self.fish.value}
+        if self.fish_end is not None:
+            out["fish_end"] = self.fish_end.value
+        out["path"] = np.asarray(self.path, float).tolist()
+        return out
 
 
 @dataclass(frozen=True)
@@ -207,6 +282,7 @@ class TaskTrajectory:
     qd: np.ndarray
     phase: np.ndarray
     phase_names: tuple[str, ...]
+    timing: tuple[str, ...] = ()  # per phase: "toppra" | "trapezoid" (arm), "jaws", "still" (no motion)
 
     @property
     def duration(self) -> float:
@@ -217,15 +293,27 @@ class TaskTrajectory:
             w = csv.writer(f)
             w.writerow(TASK_CSV_COLUMNS)
             for i in range(len(self.t)):
-                w.writerow([repr(float(self.t[i]))] + [repr(float(v)) for v in (*self.q[i], *self.qd[i])])
+                w.writerow([repr(float(self.t[i]))] + [repr(float(v)) for v in (*self.q[i], *self.qd[i])]
+                           + [self.phase_names[int(self.phase[i])]])
+
+    def phase_seconds(self) -> list[tuple[str, float]]:
+        """``(name, seconds)`` of each phase's motion (from the previous phase's end to its own)."""
+        out, t_prev = [], float(self.t[0]) if len(self.t) else 0.0
+        for k, name in enumerate(self.phase_names):
+            tt = self.t[self.phase == k]
+            t_end = float(tt[-1]) if len(tt) else t_prev
+            out.append((name, t_end - t_prev))
+            t_prev = t_end
+        return out
 
     @staticmethod
     def read_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(t, q (N,5), qd (N,5)) from a task CSV."""
+        """(t, q (N,5), qd (N,5)) from a task CSV (with its ``phase`` column, or without as before it had one)."""
         rows = list(csv.reader(open(path, newline="")))
-        if not rows or [h.strip() for h in rows[0]] != list(TASK_CSV_COLUMNS):
+        header = [h.strip() for h in rows[0]] if rows else []
+        if header not in (list(TASK_CSV_COLUMNS), list(TASK_CSV_COLUMNS[:-1])):
             raise ConfigurationError(f"{path}: not a task trajectory CSV; expected the header {','.join(TASK_CSV_COLUMNS)}")
-        data = np.array([[float(c) for c in r] for r in rows[1:] if r], dtype=float)
+        data = np.array([[float(c) for c in r[:11]] for r in rows[1:] if r], dtype=float)
         return data[:, 0], data[:, 1:6], data[:, 6:11]
 
 
@@ -253,7 +341,20 @@ class PickResult:
 
     @property
     def execution_time_s(self) -> float:
-        return self.trajectory.duration if self.trajectory is not None else 0.0
+        """What the arm takes [s]: the timed trajectory, and the replay's wait for the arm to settle
+        at the end of each arm phase (:data:`PHASE_SETTLE_S`); see :meth:`phase_seconds`."""
+        return float(sum(s for _, s in self.phase_seconds()))
+
+    def phase_seconds(self) -> list[tuple[str, float]]:
+        """``(name, seconds)`` per phase as the replay runs it: its motion, plus :data:`PHASE_SETTLE_S`
+        for an arm phase that moves (the streamer waits for the arm to settle before the next phase)."""
+        if self.trajectory is None:
+            return []
+        out = []
+        for (name, sec), p in zip(self.trajectory.phase_seconds(), self.phases):
+            moves = p.kind != "jaws" and sec > 0
+            out.append((name, sec + (PHASE_SETTLE_S if moves else 0.0)))
+        return out
 
     def to_json(self) -> dict:
         """The ``alpha5 pick --out`` format (radians, metres)."""
@@ -268,9 +369,14 @@ class PickResult:
                 "jaw_tip": np.asarray(self.grasp_jaw_tip, float).tolist(),
                 "grip_point": np.asarray(self.grasp_grip_point, float).tolist(),
             },
-            "phases": [p.to_json() for p in self.phases],
+            "phases": [{**p.to_json(), **({"seconds": sec} if sec is not None else {}), **({"timing": how} if how else {})}
+                       for p, sec, how in zip(self.phases, [s for _, s in self.phase_seconds()] or [None] * len(self.phases),
+                                              (self.trajectory.timing if self.trajectory is not None else ())
+                                              or [None] * len(self.phases))],
+            "rate_hz": float(self.extras.get("rate_hz", 50.0)),
             "planning_time_s": float(self.planning_time_s),
             "execution_time_s": float(self.execution_time_s),
+            "motion_time_s": float(self.trajectory.duration) if self.trajectory is not None else 0.0,
         }
         if self.detail:
             out["detail"] = self.detail
@@ -305,6 +411,17 @@ def scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
     return s
 
 
+def carried_payload(fish: Fish, q_grasp) -> Payload:
+    """The fish as carried from the grasp ``q_grasp`` [rad]: attached to the jaw body where the
+    closing jaws push it, against the fixed finger (the jaws closed to its thickness)."""
+    closed = fish.thickness
+    r_closed = robot_with_jaws(closed)
+    T_tip = Kinematics(r_closed).update(q_grasp).frame_pose("jaw_tip")
+    shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
+    fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
+    return Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
+
+
 def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
          seed: int | None = 0, find_base_offset: bool = False) -> PickResult:
     """Plan the whole task (see the module docstring). Never raises for an unreachable fish:
@@ -330,6 +447,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     q_start = robot.check_q(REST_Q if q_start is None else q_start, name="q_start")
     if not (P.JAW_MIN <= o.start_jaws <= P.JAW_MAX):
         raise ConfigurationError(f"start_jaws must be in [{P.JAW_MIN}, {P.JAW_MAX}] m, got {o.start_jaws}")
+    scene = task_scene(scene, fish)  # every other fish of the scene an obstacle of this pick
     base = scene_without(scene, fish.name)
     with_fish = scene_with(base, fish.obstacle())
     r_open = robot_with_jaws(P.JAW_MAX)
@@ -348,8 +466,14 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
                     f"; from a base offset of {np.round(off, 3).tolist()} m (base frame) it would be reachable"))
         return res
 
-    if closed > P.JAW_MAX:
-        return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.0f} mm thick; the jaws open {P.JAW_MAX * 1000:.0f} mm")
+    if fish.radius > o.largest_radius() + 1e-12:
+        return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.1f} mm thick (radius {fish.radius * 1000:.1f} mm); "
+                    f"the jaws open {P.JAW_MAX * 1000:.0f} mm, so with {o.min_grasp_margin * 1000:.1f} mm per side the largest "
+                    f"radius they grip is {o.largest_radius() * 1000:.1f} mm")
+    holding = obstacles_at(drop, base)
+    if holding:
+        return fail(PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m is inside {', '.join(holding)}: "
+                    "the jaws release the fish there, so it must be in open water (above the basket, not in its wall)")
     inside = fish_overlaps(fish, base)
     if inside:
         return fail(PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
@@ -359,7 +483,10 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         p = D.closest()
         return fail(PickStatus.INVALID_START, f"the start configuration is in collision: {p.arm_name} touches {p.other_name}")
     # -- the grasp ------------------------------------------------------------------------------
-    cm_open = CollisionModel(r_open, with_fish)
+    m_grasp = o.grasp_margin_for(fish)
+    # the open jaws plan against a fish fatter by the grasp margin and floor and walls nearer by the
+    # floor margin: each finger then keeps them from the real ones (check_task checks the real ones)
+    cm_open = CollisionModel(r_open, margin_scene(base, fish, m_grasp, o.floor_margin))
     goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
     res = resolve_goal(r_open, goal, cm_open, q_ref=q_start, limit_margin=GRASP_LIMIT_MARGIN)
     if not res.success:
@@ -377,11 +504,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
             last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
             continue
         approach = approach[::-1]
-        # the carried fish: attached where the closing jaws push it, against the fixed finger
-        T_tip = Kinematics(r_closed).update(q_grasp).frame_pose("jaw_tip")
-        shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
-        fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
-        payload = Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
+        payload = carried_payload(fish, q_grasp)
         cm_carry = PayloadCollisionModel(r_closed, base, payload)
         retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
         if isinstance(retreat, str):
@@ -398,20 +521,24 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     grasp_grip = Kinematics(r_open).update(q_grasp).frame_pose("jaw_tip").act(grip_point(P.JAW_MAX))
     # -- the moves --------------------------------------------------------------------------------
     if o.start_jaws != P.JAW_MAX:
-        phases.append(Phase("open", _jaw_path(q_start, o.start_jaws, P.JAW_MAX), "jaws", False))
-    to_pre_path, why, status = _plan_to(r_open, with_fish, q_start, q_pre, cm_open, methods=(o.method,), seed=seed)
+        phases.append(Phase("open", _jaw_path(q_start, o.start_jaws, P.JAW_MAX), "jaws", FishRole.OBSTACLE))
+    to_pre_path, why, status = _plan_to(r_open, with_fish, q_start, q_pre, CollisionModel(r_open, with_fish),
+                                        methods=(o.method,), seed=seed)
     if to_pre_path is None:
         return fail(PickStatus.NO_PATH, f"no path to the pre-grasp: {why}", status)
-    phases.append(Phase("to pre-grasp", _with_jaws(to_pre_path, P.JAW_MAX), "move", False))
-    phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", False))
-    phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", False))
-    phases.append(Phase("retreat", _with_jaws(retreat_path, closed), "line", True))
+    phases.append(Phase("to pre-grasp", _with_jaws(to_pre_path, P.JAW_MAX), "move", FishRole.OBSTACLE))
+    phases.append(Phase("approach", _with_jaws(approach, P.JAW_MAX), "line", FishRole.OBSTACLE))
+    phases.append(Phase("close", _jaw_path(q_grasp, P.JAW_MAX, closed), "jaws", FishRole.OBSTACLE, FishRole.HELD))
+    phases.append(Phase("retreat", _with_jaws(retreat_path, closed), "line", FishRole.PAYLOAD))
     q_lift = retreat_path[-1]
     # -- the drop -----------------------------------------------------------------------------------
     drop_goal = PositionGoal(drop, point=grip_point(closed), tolerance=o.drop_tolerance)
-    dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=o.lift_clearance)
+    carry_margin = min(o.carry_margin, max(cm_carry.min_distance(q_lift[:4]) - 1e-4, 0.0))  # from where the lift left it
+    dres = resolve_goal(r_closed, drop_goal, cm_carry, q_ref=q_lift, margin=max(o.lift_clearance, carry_margin))
     if not dres.success:
-        return fail(PickStatus.NO_DROP, f"the drop point: {dres.status}: {dres.message}", dres.status)
+        near = obstacles_at(drop, base, within=0.03)
+        return fail(PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m: {dres.status}: {dres.message}"
+                    + (f" (within 30 mm of {', '.join(near)})" if near else ""), dres.status)
     carry_path = None
     why, status = "the open jaws touch the scene at every drop configuration", ""
     cm_drop_open = CollisionModel(r_open, base)
@@ -419,30 +546,30 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         if cm_drop_open.min_distance(jg.q) <= 0:
             continue
         carry_path, why, status = _plan_to(r_closed, base, q_lift, jg.q, cm_carry, methods=(o.method, "ompl-rrtconnect"),
-                                           seed=seed)
+                                           seed=seed, margin=carry_margin)
         if carry_path is not None:
             break
     if carry_path is None:
         return fail(PickStatus.NO_PATH, f"no path carrying the fish to the drop: {why}", status)
     q_drop = carry_path[-1]
-    phases.append(Phase("carry", _with_jaws(carry_path, closed), "move", True))
-    phases.append(Phase("release", _jaw_path(q_drop, closed, P.JAW_MAX), "jaws", False))
+    phases.append(Phase("carry", _with_jaws(carry_path, closed), "move", FishRole.PAYLOAD))
+    phases.append(Phase("release", _jaw_path(q_drop, closed, P.JAW_MAX), "jaws", FishRole.HELD, FishRole.IGNORED))
     _, back = approach_line(r_open, q_drop, o.drop_retreat_distance)
     dret = cartesian_path(r_open, cm_drop_open, q_drop, back)
     q_after = q_drop
     if dret.success:
-        phases.append(Phase("drop retreat", _with_jaws(dret.path, P.JAW_MAX), "line", False))
+        phases.append(Phase("drop retreat", _with_jaws(dret.path, P.JAW_MAX), "line", FishRole.IGNORED))
         q_after = dret.path[-1]
     if o.return_to_start:
         home_path, why, status = _plan_to(r_open, base, q_after, q_start, cm_drop_open, methods=(o.method,), seed=seed)
         if home_path is None:
             return fail(PickStatus.NO_PATH, f"no path back to the start: {why}", status)
-        phases.append(Phase("return", _with_jaws(home_path, P.JAW_MAX), "move", False))
+        phases.append(Phase("return", _with_jaws(home_path, P.JAW_MAX), "move", FishRole.IGNORED))
     # -- one timed trajectory ----------------------------------------------------------------------
     traj = time_task(phases, fish=fish, scene=base, payload=payload, rate_hz=o.rate_hz)
     result = PickResult(PickStatus.SUCCESS, f"fish {fish.name!r} picked and dropped", fish, drop, tuple(phases), q_grasp,
                         grasp_tip, grasp_grip, traj, time.perf_counter() - t_begin,
-                        extras={"payload": payload, "grasp_resolution": res, "drop_resolution": dres})
+                        extras={"payload": payload, "grasp_resolution": res, "drop_resolution": dres, "rate_hz": o.rate_hz})
     chk = check_task(result, scene)
     if not chk.ok:
         return dataclasses.replace(result, status=PickStatus.INVALID_TRAJECTORY,
@@ -450,8 +577,219 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
     return dataclasses.replace(result, extras={**result.extras, "check": chk})
 
 
+def load_pick(path, *, scene: Scene | None = None) -> PickResult:
+    """A planned pick back from its file (``alpha5 pick --out PICK.json``, :meth:`PickResult.to_json`)
+    without planning again: the fish, the phases with the fish's role in each, the carried payload
+    (from the grasp), and the timed trajectory rebuilt exactly as planned (each phase timed by the
+    method the planner used, recorded in the file; ``scene`` is only needed for a file that does not
+    record it). Raises :class:`~alpha5_planner.exceptions.TrajectoryError` for a file that is not a
+    successful pick."""
+    import json
+    from pathlib import Path
+
+    from ..exceptions import TrajectoryError
+
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise TrajectoryError(f"cannot read the pick file {path}: {e}") from None
+    if not is_pick_document(doc):
+        raise TrajectoryError(f"{path} is not a pick file (alpha5 pick --out): it needs 'fish', 'drop', 'grasp' and 'phases'")
+    if doc.get("success") is not True:
+        raise TrajectoryError(f"{path}: the pick did not succeed (status {doc.get('status')!r}); only a planned pick is replayed")
+    legacy = {"open": "obstacle", "to pre-grasp": "obstacle", "approach": "obstacle", "close": "obstacle", "release": "held"}
+    try:
+        fd = dict(doc["fish"])
+        fish = Fish(position=fd["position"], yaw=fd.get("yaw", 0.0), length=fd.get("length", 0.12),
+                    radius=fd.get("radius", 0.010), name=fd.get("name", "fish"), grasp=fd.get("grasp"))
+        phases = []
+        for d in doc["phases"]:
+            p5 = np.asarray(d["path"], dtype=float)
+            if p5.ndim != 2 or p5.shape[1] != 5 or not np.all(np.isfinite(p5)):
+                raise TrajectoryError(f"{path}: phase {d.get('name')!r}: a path of (base, shoulder, elbow, wrist, jaws) rows")
+            if "fish" in d:
+                role, end = d["fish"], d.get("fish_end")
+            else:  # a file from before the roles were recorded: the roles its phases had then
+                role = "payload" if d.get("carrying") else legacy.get(d["name"], "ignored")
+                end = {"close": "held", "release": "ignored"}.get(d["name"])
+            phases.append(Phase(d["name"], p5, d["kind"], FishRole(role), None if end is None else FishRole(end)))
+        q_grasp = np.asarray(doc["grasp"]["q"], dtype=float)
+        drop = np.asarray(doc["drop"], dtype=float)
+        rate = float(doc.get("rate_hz", 50.0))
+    except (KeyError, TypeError, ValueError) as e:
+        raise TrajectoryError(f"{path}: not a readable pick file ({type(e).__name__}: {e})") from None
+    payload = carried_payload(fish, q_grasp)
+    timing = [d.get("timing") for d in doc["phases"]]
+    methods = [m if m in ("toppra", "trapezoid") else None for m in timing] if all(timing) else None
+    if methods is None and scene is None:
+        scene = Scene()
+    traj = time_task(phases, fish=fish, scene=scene if scene is not None else Scene(), payload=payload, rate_hz=rate,
+                     methods=methods)
+    kin = Kinematics(robot_with_jaws(P.JAW_MAX)).update(q_grasp)
+    return PickResult(PickStatus.SUCCESS, str(doc.get("reason", "")), fish, drop, tuple(phases), q_grasp,
+                      kin.frame_position("jaw_tip"), kin.frame_pose("jaw_tip").act(grip_point(P.JAW_MAX)), traj,
+                      float(doc.get("planning_time_s", 0.0)), extras={"payload": payload, "rate_hz": rate, "file": str(path),
+                                                                     "scene": doc.get("scene", "absent")})
+
+
+def pick_scene(scene: Scene, doc: dict) -> Scene:
+    """The scene as a pick file's pick saw it: of its ``[[fish]]``, only those the file lists as still in
+    the tank (``fish_in_tank``, written by ``alpha5 pick`` when it picks several: the fish already in
+    the basket are no longer obstacles) besides the picked one; the scene as it is for a file without the list."""
+    keep = doc.get("fish_in_tank") if isinstance(doc, dict) else None
+    if keep is None or not getattr(scene, "fish", ()):
+        return scene
+    picked = (doc.get("fish") or {}).get("name")
+    return Scene(list(scene), name=scene.name, fish=tuple(f for f in scene.fish if f.name in keep or f.name == picked),
+                 drop=scene.drop)
+
+
+def is_pick_document(doc) -> bool:
+    """Whether a JSON document is a pick file (``alpha5 pick --out``) rather than a plan file."""
+    return isinstance(doc, dict) and all(k in doc for k in ("fish", "drop", "phases", "grasp"))
+
+
+def load_pick_trajectory(path, *, scene: Scene | None = None) -> TaskTrajectory:
+    """The timed task of a pick file, jaws included (the ``(N, 5)`` joints and opening with their
+    velocities and each sample's phase): what ``alpha5 replay PICK.json`` streams (see :func:`load_pick`)."""
+    return load_pick(path, scene=scene).trajectory
+
+
+def base_swing(result: PickResult, q_min: float = float(P.Q_MIN[0]), q_max: float = float(P.Q_MAX[0])) -> dict | None:
+    """How far the base turns out to the fish and back, and what would save it, or None for a failed task.
+
+    The base cannot turn through its stop (``q_min`` .. ``q_max``, 0 .. 350 deg): a fish whose
+    bearing is just the other side of the stop from the rest pose costs nearly a whole turn each way.
+    Returns ``{"out_deg", "back_deg", "long_way": bool, "rest_base_deg", "rest_travel_deg",
+    "heading_deg", "heading_travel_deg"}``: the base travel to the grasp and from the release back
+    [deg]; a rest pose's base angle between the grasp's and the drop's and the travel from it; an
+    ROV heading change [deg, about the base axis, positive counter-clockwise seen from above] that
+    shifts the grasp's and drop's base angles (joint angles the same world point needs turn by minus
+    the heading) so the least base travel results, and that travel (the arm's own reach and the scene
+    not re-checked: plan again from there).
+    """
+    if not result.success or result.trajectory is None:
+        return None
+    q = result.trajectory.q[:, 0]
+    names = result.trajectory.phase_names
+    k_close, k_release = names.index("close"), names.index("release")
+    ph = result.trajectory.phase
+    out = float(np.degrees(np.abs(np.diff(q[ph <= k_close])).sum()))
+    back = float(np.degrees(np.abs(np.diff(q[ph >= k_release])).sum()))
+    b0 = float(np.degrees(q[0]))
+    bg = float(np.degrees(q[ph == k_close][0]))
+    bd = float(np.degrees(q[ph == k_release][0]))
+    lo, hi = math.degrees(q_min), math.degrees(q_max)
+
+    def travel(b0, bg, bd):
+        return abs(bg - b0) + abs(bd - bg) + abs(b0 - bd)
+
+    rest = min(max(0.5 * (bg + bd), lo), hi)
+    arm_moves = [float(np.degrees(np.abs(np.diff(q[ph == k])).sum())) for k, p in enumerate(result.phases) if p.kind != "jaws"]
+    best = (travel(b0, bg, bd), 0.0)
+    for h in range(-179, 181):
+        g, d = (bg - h) % 360.0, (bd - h) % 360.0
+        if lo <= g <= hi and lo <= d <= hi and travel(b0, g, d) < best[0] - 1e-9:
+            best = (travel(b0, g, d), float(h))
+    return {"out_deg": out, "back_deg": back, "total_deg": float(np.degrees(np.abs(np.diff(q)).sum())),
+            "long_way": max(arm_moves, default=0.0) > 180.0, "rest_base_deg": rest,
+            "rest_travel_deg": travel(rest, bg, bd), "heading_deg": best[1], "heading_travel_deg": best[0]}
+
+
+def base_swing_text(result: PickResult) -> str:
+    """One line on the base's swing (see :func:`base_swing`): said when it goes the long way round its stop."""
+    b = base_swing(result)
+    if b is None or not b["long_way"]:
+        return ""
+    txt = (f"the base swings the long way round its stop: {b['out_deg']:.0f} deg out to the fish, {b['back_deg']:.0f} deg "
+           f"back, {b['total_deg']:.0f} deg in all")
+    if b["rest_travel_deg"] < b["total_deg"] - 10.0:
+        txt += f"; from a rest pose with the base at {b['rest_base_deg']:.0f} deg it would turn about {b['rest_travel_deg']:.0f} deg"
+    if b["heading_deg"] != 0.0 and b["heading_travel_deg"] < b["total_deg"] - 10.0:
+        turn = "counter-clockwise" if b["heading_deg"] > 0 else "clockwise"
+        txt += (f"; with the ROV turned {abs(b['heading_deg']):.0f} deg {turn} (seen from above) about "
+                f"{b['heading_travel_deg']:.0f} deg (plan again from there)")
+    return txt
+
+
 #: A carried fish may start this far into what it rests on (the floor under it) [m].
 RESTING_CONTACT = 0.001
+
+
+def task_scene(scene: Scene, fish: Fish) -> Scene:
+    """``scene`` with every other fish of its ``[[fish]]`` tables an obstacle (unless an obstacle of
+    that name is there already): the picked fish's neighbours are in the way of its pick. The
+    picked fish's own table is left to the task (an obstacle, held, carried, let go: :class:`FishRole`)."""
+    others = [f for f in getattr(scene, "fish", ()) if hasattr(f, "obstacle") and f.name != fish.name and f.name not in scene]
+    if not others:
+        return scene
+    out = scene.copy()
+    for f in others:
+        out.add(f.obstacle())
+    return out
+
+
+def margin_scene(scene: Scene, fish: Fish, grasp_margin: float, floor_margin: float) -> Scene:
+    """``scene`` without the fish's own obstacle, its half-spaces (floor, walls) moved towards the
+    arm by ``floor_margin`` and the fish as a capsule fatter by ``grasp_margin`` [m]: what the open
+    jaws are planned against at the grasp and along the approach."""
+    out = Scene(name=f"{scene.name} (margins)")
+    for o in scene:
+        if o.name == fish.name:
+            continue
+        if o.kind == "halfspace" and floor_margin > 0:
+            n = np.asarray(o.spec["normal"], dtype=float)
+            n = n / np.linalg.norm(n)
+            o = Obstacle.halfspace(o.name, n.tolist(), float(o.spec["offset"]) / float(np.linalg.norm(o.spec["normal"]))
+                                   + floor_margin)
+        else:
+            p, R = scene.pose(o.name)
+            o = dataclasses.replace(o, position=p, rotation=R)
+        out.add(o)
+    out.add(Obstacle.capsule(fish.name, fish.position, fish.radius + grasp_margin, max(fish.length - 2 * fish.radius, 1e-6),
+                             rpy=fish.rpy))
+    return out
+
+
+def grasp_tolerance(result: PickResult, scene: Scene) -> dict | None:
+    """How far the fish may lie from where it was given before a finger lands on it [m], at the grasp:
+    ``across`` the smaller clearance of the two open fingers from the fish (a fish off by more
+    across its axis is hit on the way in), ``along`` how far the grip may slide along the fish before
+    the fingers (30 mm wide) reach its rounded end, ``floor`` the open jaws' clearance from the
+    scene's half-spaces there, and ``fingers`` the two clearances by finger name."""
+    if result.grasp_q is None:
+        return None
+    fish = result.fish
+    cm = CollisionModel(robot_with_jaws(P.JAW_MAX), scene_with(scene_without(scene, fish.name), fish.obstacle()))
+    D = cm.distances(result.grasp_q)
+    fingers, floor = {}, float("inf")
+    halfspaces = {o.name for o in scene if o.kind == "halfspace"}
+    for k, pr in enumerate(D.pairs):
+        if pr.kind != "obstacle":
+            continue
+        if pr.other_name == fish.name and pr.arm_name.startswith("jaw_"):
+            fingers[pr.arm_name] = min(fingers.get(pr.arm_name, float("inf")), float(D.distance[k]))
+        elif pr.other_name in halfspaces and pr.arm_name.startswith("jaw"):
+            floor = min(floor, float(D.distance[k]))
+    grip_along = float(abs((result.grasp_grip_point - fish.position) @ fish.axis))
+    along = fish.length / 2 - fish.radius - P.JAW_FINGER_SIZE[1] / 2 - grip_along
+    return {"across": min(fingers.values()) if fingers else float("nan"), "along": along, "floor": floor, "fingers": fingers}
+
+
+def obstacles_at(point, scene: Scene, within: float = 0.0) -> list[str]:
+    """The obstacles of ``scene`` that ``point`` [m] is inside (or within ``within`` of), by name."""
+    import coal
+
+    ball = coal.Sphere(1e-4)
+    T = coal.Transform3s(np.eye(3), np.asarray(point, dtype=float))
+    out = []
+    for o in scene:
+        p, R = scene.pose(o.name)
+        d = coal.distance(ball, T, o.geometry, coal.Transform3s(R, p), coal.DistanceRequest(), coal.DistanceResult())
+        if d <= within:
+            out.append(o.name)
+    return out
 
 
 def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
@@ -469,7 +807,7 @@ def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
     return out
 
 
-def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed):
+def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed, margin: float = 0.0):
     """A planned path from ``q_from`` ending exactly at ``q_to`` (:func:`_end_at`), planned and
     checked against ``cm``, by the first of ``methods`` that finds one.
 
@@ -481,14 +819,21 @@ def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed):
 
     why, status = "", ""
     for method in dict.fromkeys(methods):
-        r = plan(robot, scene, q_from, q_to, method=method, seed=seed, on_invalid="status", collision=cm)
+        options = None
+        if margin > 0 and method in ("auto", "ompl-rrtconnect"):  # planned with room for the check's margin
+            options = {"margin": margin + 0.003}
+        r = plan(robot, scene, q_from, q_to, method=method, options=options, seed=seed, on_invalid="status", collision=cm)
         if not r.success:
             why, status = f"{r.status}: {r.message}", r.status
             continue
         path = _end_at(r.path, q_to, cm)
-        if path is not None:
-            return path, "", ""
-        why, status = "the planned path ends short of it and the last step is blocked", ""
+        if path is None:
+            why, status = "the planned path ends short of it and the last step is blocked", ""
+            continue
+        if margin > 0 and not cm.check_path(path, resolution=0.002, margin=margin).ok:
+            why, status = f"the planned path comes closer than the {margin * 1000:.1f} mm margin to the scene", ""
+            continue
+        return path, "", ""
     return None, why, status
 
 
@@ -593,7 +938,8 @@ def _jaw_profile(a: float, b: float, rate_hz: float, v: float = P.JAW_V_MAX, acc
     return ts, a + s * d, sd * d
 
 
-def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate_hz: float = 50.0) -> TaskTrajectory:
+def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate_hz: float = 50.0,
+              methods=None) -> TaskTrajectory:
     """One trajectory through every phase, within the rated speeds, each arm phase collision-free.
 
     Arm phases: toppra through the waypoints, checked densely against the phase's collision model
@@ -603,9 +949,10 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
     """
     from ..trajectory import time_parameterize
 
-    ts, qs, qds, ph = [], [], [], []
+    ts, qs, qds, ph, used = [], [], [], [], []
     t0 = 0.0
     for k, phase in enumerate(phases):
+        given = None if methods is None else methods[k]
         path = np.asarray(phase.path, dtype=float)
         if phase.kind == "jaws":
             t, jaw, vj = _jaw_profile(path[0, 4], path[-1, 4], rate_hz)
@@ -619,14 +966,17 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
                 t, q4, qd4 = np.zeros(1), pts[:1], np.zeros((1, 4))
             else:
                 tr = None
-                for method in ("toppra", "trapezoid"):
+                for method in ("toppra", "trapezoid") if given is None else (given,):
                     cand = time_parameterize(pts, P.V_MAX, P.A_MAX, method=method, rate_hz=rate_hz).sample(rate_hz)
-                    if method == "trapezoid" or cm.check_path(cand.q, resolution=0.002, distances=True,
-                                                             margin=-1.0 if phase.carrying and phase.kind == "line" else 0.0).ok:
-                        if phase.carrying and phase.kind == "line" and method == "toppra" and not _lifts_clear(cm, cand.q):
+                    if given is not None or method == "trapezoid" or cm.check_path(
+                            cand.q, resolution=0.002, distances=True, margin=-1.0 if phase.lifting else 0.0).ok:
+                        if given is None and phase.lifting and method == "toppra" and not _lifts_clear(cm, cand.q):
                             continue
-                        tr = cand
+                        tr, given = cand, method
                         break
+                if np.any(np.abs(tr.qd) > P.V_MAX * (1 + 1e-9)):  # a sample over the rated speed (by 0.1 %
+                    # on a trapezoid's corner, seen on a carry): the same method within 0.5 % less
+                    tr = time_parameterize(pts, P.V_MAX * 0.995, P.A_MAX * 0.995, method=given, rate_hz=rate_hz).sample(rate_hz)
                 t, q4, qd4 = tr.t - tr.t[0], tr.q, tr.qd
             q = np.column_stack([q4, np.full(len(t), jaws)])
             qd = np.column_stack([qd4, np.zeros(len(t))])
@@ -635,19 +985,30 @@ def time_task(phases, *, fish: Fish, scene: Scene, payload: Payload | None, rate
         qs.append(q[sl])
         qds.append(qd[sl])
         ph.append(np.full(len(t[sl]), k))
+        used.append(given or ("jaws" if phase.kind == "jaws" else "still"))
         t0 += float(t[-1])
-    return TaskTrajectory(np.concatenate(ts), np.vstack(qs), np.vstack(qds), np.concatenate(ph), tuple(p.name for p in phases))
+    return TaskTrajectory(np.concatenate(ts), np.vstack(qs), np.vstack(qds), np.concatenate(ph), tuple(p.name for p in phases),
+                          tuple(used))
 
 
-def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload | None) -> CollisionModel:
-    """The collision model a phase is checked against: the jaws at the phase's opening; the fish
-    an obstacle before it is grasped, carried while ``phase.carrying``, gone after the release."""
-    jaws = float(np.asarray(phase.path)[0, 4])
+def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload | None, end: bool = False) -> CollisionModel:
+    """The collision model a phase is checked against: the jaws at the phase's opening (``end``:
+    at its last, for a jaw phase's end), the fish as the phase's :class:`FishRole` has it."""
+    path = np.asarray(phase.path)
+    return role_collision(phase.role_end if end else phase.fish, float(path[-1 if end else 0, 4]), fish=fish,
+                          scene=scene, payload=payload)
+
+
+def role_collision(role: FishRole, jaws: float, *, fish: Fish, scene: Scene, payload: Payload | None) -> CollisionModel:
+    """The arm with its jaws at ``jaws`` [m] against ``scene`` and the fish as ``role`` has it: an
+    obstacle, the payload in the jaws, or not there (held between the fingers, or let go)."""
     robot = robot_with_jaws(jaws)
     base = scene_without(scene, fish.name)
-    if phase.carrying:
+    if role is FishRole.PAYLOAD:
+        if payload is None:
+            raise ConfigurationError("the fish is carried in this phase, but the task has no payload to check it with")
         return PayloadCollisionModel(robot, base, payload)
-    if phase.name in ("open", "to pre-grasp", "approach", "close"):
+    if role is FishRole.OBSTACLE:
         return CollisionModel(robot, scene_with(base, fish.obstacle()))
     return CollisionModel(robot, base)
 
@@ -672,6 +1033,7 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
     """
     traj = result.trajectory
     payload = result.extras.get("payload")
+    scene = task_scene(scene, result.fish)
     worst = float("inf")
     n = 0
     for k, phase in enumerate(result.phases):
@@ -680,17 +1042,10 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
             idx = np.r_[idx[0] - 1, idx] if len(idx) else idx
         samples = traj.q[idx]
         if phase.kind == "jaws":
-            # each end at its own opening: the fish an obstacle while the jaws are open around it,
-            # held (not checked against the fingers) once they are closed on it
-            base = scene_without(scene, result.fish.name)
-            for jaws, held in ((samples[0, 4], phase.name == "release"), (samples[-1, 4], phase.name == "close")):
-                robot = robot_with_jaws(float(jaws))
-                if held:
-                    cm = CollisionModel(robot, base)
-                elif phase.name in ("open", "close"):
-                    cm = CollisionModel(robot, scene_with(base, result.fish.obstacle()))
-                else:
-                    cm = CollisionModel(robot, base)
+            # each end at its own opening, the fish as the phase has it there: an obstacle while the
+            # jaws are open around it, held (not checked against the fingers) once they are closed on it
+            for jaws, role in ((samples[0, 4], phase.fish), (samples[-1, 4], phase.role_end)):
+                cm = role_collision(role, float(jaws), fish=result.fish, scene=scene, payload=payload)
                 d = cm.min_distance(samples[0, :4])
                 worst, n = min(worst, d), n + 1
                 if d <= 0:
@@ -700,7 +1055,7 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
         q = densify(samples[:, :4], resolution)
         d = np.array([cm.min_distance(x) for x in q])
         n += len(d)
-        if phase.carrying and phase.kind == "line":
+        if phase.lifting:
             if not _lifts_clear(cm, samples[:, :4], 0.0, resolution):
                 return TaskCheck(False, min(worst, float(d.min())), f"{phase.name}: the carried fish does not lift clear", n)
             d = d[int(np.argmax(d > 0)):]
@@ -710,5 +1065,8 @@ def check_task(result: PickResult, scene: Scene, resolution: float = 0.002) -> T
     return TaskCheck(True, worst, "", n)
 
 
-__all__ = ["pick", "Fish", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
-           "check_task", "time_task", "REST_Q", "robot_with_jaws"]
+__all__ = ["pick", "Fish", "FishRole", "PickOptions", "PickResult", "PickStatus", "Phase", "TaskTrajectory", "TASK_CSV_COLUMNS",
+           "check_task", "time_task", "REST_Q", "robot_with_jaws", "PHASE_SETTLE_S", "role_collision",
+           "base_swing", "base_swing_text", "load_pick", "load_pick_trajectory", "is_pick_document", "carried_payload",
+           "margin_scene", "grasp_tolerance", "GRASP_SLACK", "task_scene", "pick_scene",
+           "obstacles_at"]
