@@ -16,12 +16,14 @@ with the witness points of that contact.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import coal
 import numpy as np
 import pinocchio as pin
 
+from . import dense
 from .motion_bounds import GRAZE_COLUMNS, LeverModel, _graze_py
 from ..robot import Robot
 from ..scene import Scene
@@ -320,6 +322,22 @@ class CollisionModel:
         self.obstacle_pairs = np.array([p.kind == "obstacle" for p in pairs], dtype=bool)
         self._margins_cache: dict[float, np.ndarray] = {}
         self._compute_pair = pin.computeDistance
+
+    def fresh(self) -> "CollisionModel":
+        """A model that answers as this one did when it was built: the same geometry, pairs and
+        culling (shared, not copied), with its own Pinocchio data and Coal requests and results.
+        Coal's GJK starts from each pair's last answer, so a model that has been asked before can
+        differ from a new one by its tolerance (~1e-6 m); a fresh one does not, and costs a
+        fraction of building (``plan()`` keeps one model per scene version and hands out fresh ones)."""
+        c = copy.copy(self)
+        c.data = self.model.createData()
+        c.geom_data = pin.GeometryData(self.geom_model)
+        for req in c.geom_data.distanceRequests:
+            req.enable_signed_distance = True
+        c._results = list(c.geom_data.distanceResults)
+        c._margin = None
+        c._margins_cache = {}
+        return c
 
     # -- exact culling -----------------------------------------------------------------------
     @staticmethod
@@ -767,12 +785,20 @@ REACH_BOUND = 0.46
 def densify(path: np.ndarray, resolution: float = 0.002) -> np.ndarray:
     """Configurations along a piecewise-linear path, spaced so no arm point moves > resolution."""
     path = np.atleast_2d(np.asarray(path, dtype=float))
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        n = max(1, int(np.ceil(np.abs(b - a).sum() * REACH_BOUND / resolution)))
-        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        out.append(a + s * (b - a))
-    return np.vstack(out)
+    if len(path) < 2:
+        return path.copy()
+    d = np.diff(path, axis=0)
+    n = np.maximum(1, np.ceil(np.abs(d).sum(axis=1) * REACH_BOUND / resolution)).astype(np.int64)
+    # all segments at once, the same numbers as a + linspace(0, 1, n + 1)[1:] * (b - a) per segment
+    ends = np.cumsum(n)
+    k = np.arange(1.0, ends[-1] + 1.0) - np.repeat((ends - n).astype(float), n)
+    s = k * np.repeat(1.0 / n, n)
+    s[ends - 1] = 1.0
+    out = np.empty((ends[-1] + 1, path.shape[1]))
+    out[0] = path[0]
+    np.multiply(s[:, None], np.repeat(d, n, axis=0), out=out[1:])
+    out[1:] += np.repeat(path[:-1], n, axis=0)
+    return out
 
 
 @dataclass(frozen=True)
@@ -859,15 +885,13 @@ def smallest_distance(cm: "CollisionModel", qs) -> tuple[float, tuple[str, str] 
     names and where it was found (inf, None, None without pairs)."""
     if not len(cm.pairs):
         return float("inf"), None, None
-    best, best_k, best_i = float("inf"), 0, 0
-    for i, q in enumerate(qs):
-        cm.sync()
-        k = pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
-        d = cm._results[k].min_distance
-        if d < best:
-            best, best_k, best_i = d, k, i
-    p = cm.pairs[best_k]
-    return float(best), (p.arm_name, p.other_name), qs[best_i].copy()
+    cm.sync()
+    qs = np.asarray(qs, dtype=float)
+    # every sample's distances where they can be the minimum, coarse to fine (collision.dense)
+    D, _ = dense.sweep_distances(cm.model, cm.data, cm.geom_model, cm.geom_data, np.atleast_2d(qs), -np.inf)
+    i, k = divmod(int(np.argmin(D.T)), D.shape[0])  # the first sample with the minimum, as a loop in order finds it
+    p = cm.pairs[k]
+    return float(D[k, i]), (p.arm_name, p.other_name), qs[i].copy()
 
 
 def obstacle_clearance(robot: Robot, scene: Scene | None, qs, reached: float | None = None) -> tuple[float, tuple[str, str] | None, np.ndarray | None]:
@@ -876,21 +900,53 @@ def obstacle_clearance(robot: Robot, scene: Scene | None, qs, reached: float | N
     are farther than c everywhere, so a minimum <= c over the kept pairs is the minimum; if it is
     above c, cull again at that minimum (then it is exact); if nothing is kept, widen c.
     ``reached``: a distance some obstacle pair is known to reach at one of ``qs`` (the minimum
-    is at most that): one pass culled just above it."""
+    is at most that): one pass culled just above it. The culled models are built from only the
+    obstacles that can be kept (:func:`_culled_model`: every obstacle's bound is computed once per
+    scene version), so 10,000 far obstacles cost what the few near them cost; the models of the
+    widening steps (0.05 m, 0.2 m, ...) are built once per scene version."""
     scene = scene if scene is not None else Scene()
     if not len(scene):
         return float("inf"), None, None
     if reached is not None and np.isfinite(reached) and reached >= 0.0:
-        found = smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=reached * (1 + 1e-9) + 1e-12), qs)
+        found = smallest_distance(_culled_model(robot, scene, reached * (1 + 1e-9) + 1e-12), qs)
         if found[0] <= reached * (1 + 1e-9) + 1e-12:
             return found
     c = 0.05
     while True:
-        found = smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=c), qs)
+        rung = dense.cached(robot, scene, ("obstacle clearance", c), lambda: _culled_model(robot, scene, c))
+        found = smallest_distance(rung.fresh(), qs)
         if found[0] <= c:
             return found
         if np.isfinite(found[0]):
-            return smallest_distance(CollisionModel(robot, scene, self_collision=False, cull_beyond=found[0]), qs)
+            return smallest_distance(_culled_model(robot, scene, found[0]), qs)
+        if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
+            return smallest_distance(CollisionModel(robot, scene, self_collision=False), qs)
+        c *= 4.0
+
+
+def _culled_model(robot: Robot, scene: Scene, cull_beyond: float) -> CollisionModel:
+    """``CollisionModel(robot, scene, self_collision=False, cull_beyond=cull_beyond)``, the same
+    pairs in the same order, built on a scene of only the obstacles some arm shape's bound keeps
+    (the bounds of every obstacle computed once per scene version, ``collision.dense.cached``)."""
+    def bounds():
+        cm = CollisionModel(robot, Scene(), self_collision=False, cull_beyond=0.0)
+        cm.scene = scene  # read only: the bounds of the scene's obstacles from the arm's reach balls
+        return scene.names, cm._obstacle_lower_bounds(scene.names).min(axis=1)
+
+    names, lower = dense.cached(robot, scene, "obstacle lower bounds", bounds)
+    near = np.flatnonzero(lower <= cull_beyond)
+    if len(near) == len(names):
+        return CollisionModel(robot, scene, self_collision=False, cull_beyond=cull_beyond)
+    sub = Scene([scene.obstacle(names[k]) for k in near.tolist()], name=scene.name)
+    sub.time = scene.time
+    sub._poses = {names[k]: scene.pose(names[k]) for k in near.tolist()}  # where they are now
+    return CollisionModel(robot, sub, self_collision=False, cull_beyond=cull_beyond)
+    while True:
+        culled = dense.cached(robot, scene, ("obstacle clearance", c),
+                              lambda: CollisionModel(robot, scene, self_collision=False, cull_beyond=c))
+        found = smallest_distance(culled.fresh(), qs)
+        if found[0] <= c:
+            return found
         if c > 100.0:  # pragma: no cover - obstacles farther than 100 m
             return smallest_distance(CollisionModel(robot, scene, self_collision=False), qs)
         c *= 4.0

@@ -34,6 +34,7 @@ import numpy as np
 
 import pinocchio as pin
 
+from ..collision import dense
 from ..collision.model import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
 from ..exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
 from ..robot import Robot
@@ -157,6 +158,10 @@ class PlanResult:
             "min_clearance_m": None if not np.isfinite(self.min_clearance) else float(self.min_clearance),
             **clear,
             "message": self.message,
+            # the obstacles it was planned among (Scene.obstacles_sha256): alpha5 replay --scene
+            # compares them with the scene file it is given; alpha5 plan --out adds the file's own hash
+            **({"scene": {"obstacles_sha256": self.extras["scene_obstacles_sha256"]}}
+               if "scene_obstacles_sha256" in self.extras else {}),
         }
 
 
@@ -219,6 +224,18 @@ def available_methods() -> list[str]:
         if importlib.util.find_spec(module) is not None:
             out.append(name)
     return out
+
+
+#: What loads the planners' compiled kernels before :func:`plan` starts any clock, looked up by
+#: name as :data:`PLANNERS` are (the warm-up plans a short query itself, through the planners: it
+#: lives above them, in :mod:`alpha5_planner.warmup`). On an empty compile cache the first compile
+#: took longer than ``auto``'s 10 s limit and failed the demo; 0 s once done in a process.
+WARM_UP = "alpha5_planner.warmup:warm_up"
+
+
+def _warm_up() -> float:
+    module, func = WARM_UP.split(":")
+    return float(getattr(importlib.import_module(module), func)())
 
 
 def get_planner(method: str) -> Callable:
@@ -295,6 +312,9 @@ def plan(
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
     """
+    # the compiled kernels loaded (compiled on an empty cache) before any clock starts: no time
+    # limit, time_s or wait_s counts compiling (0 s once done in this process)
+    warm_s = _warm_up()
     t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
@@ -309,7 +329,7 @@ def plan(
     q_start = check_q_hint(robot, q_start, "q_start")
     q_goal = check_q_hint(robot, q_goal, "q_goal")
     given_collision = collision
-    collision = collision if collision is not None else CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND)
+    collision = collision if collision is not None else _plan_model(robot, scene)
     for q, what, status in ((q_start, "start", Status.INVALID_START), (q_goal, "goal", Status.INVALID_GOAL)):
         D = collision.distances(q)
         if D.min_distance <= 0.0:
@@ -350,7 +370,10 @@ def plan(
         message = f"the planner reported success but ends {np.degrees(np.linalg.norm(path[-1] - q_goal)):.2f} deg from the goal"
     extras = extras_in
     extras.setdefault("q_goal", q_goal)
+    extras["scene_obstacles_sha256"] = scene.obstacles_sha256()  # to_json records it: replay compares
     extras["path_check_ok"] = check_ok
+    if warm_s > 0:
+        extras["warm_up_s"] = warm_s  # this call loaded the kernels first, before its clocks started
     clear_fields = {}
     if path.shape[1:] == (4,) and len(path) and np.all(np.isfinite(path)):
         # on the real arm, obstacles and self apart, whatever model the planner checked on
@@ -366,6 +389,14 @@ def plan(
     )
 
 
+def _plan_model(robot: Robot, scene: Scene) -> CollisionModel:
+    """The planners' model of ``robot`` against ``scene`` (culled at :data:`PLAN_CULL_BEYOND`), built
+    once per scene version (:func:`collision.dense.cached`) and handed out fresh
+    (:meth:`CollisionModel.fresh`: answers as a new one, so a plan does not depend on the plans before)."""
+    built = dense.cached(robot, scene, "plan model", lambda: CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND))
+    return built.fresh()
+
+
 #: The final check leaves out the obstacles no point of the arm can come within this of [m].
 REACH_KEEP = 0.01
 
@@ -374,8 +405,9 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     """``plan()``'s dense check of a planner's path, and the path's clearance, from one sweep.
 
     The path is sampled as ``check_path(distances=True)`` samples it (no arm point moves more
-    than ``resolution`` [m] between samples); at each sample two fresh models of the real arm
-    give their smallest distance: its self pairs (a :class:`CollisionModel` of the arm alone) and
+    than ``resolution`` [m] between samples); at each sample two models of the real arm, the
+    check's own (built once per scene version, :func:`collision.dense.cached`), give their
+    smallest distance: its self pairs (a :class:`CollisionModel` of the arm alone) and
     its pairs with the obstacles, built here with a deliberately crude bound of its own instead
     of the planners' culling (:func:`_near_pairs`: a pair is left out only if the arm shape's
     ball about the world origin stays farther than :data:`REACH_KEEP`, and the margin, from
@@ -384,28 +416,24 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     nearer was left out (it is no larger than the least ball distance of a left-out pair),
     otherwise it is measured again over every obstacle (exact culling, on the same samples).
     Outside the limits or in collision: the verdict and no clearance (``plan()`` then measures it
-    over the whole path)."""
+    over the whole path). The samples' distances are computed coarse to fine, only the (sample,
+    pair) whose crude motion bound lets them decide the verdict or a minimum
+    (:func:`collision.dense.sweep_minima`): the same answers as every pair at every sample."""
     keep = max(REACH_KEEP, margin + 1e-3)
     outside = outside_limits(robot, path)
     if outside is not None:
         return outside, None
     qs = densify(path, resolution)
-    arm = CollisionModel(robot, Scene())  # the self pairs
-    arm.sync()
-    sweeps = [(arm.model, arm.data, arm.geom_model, arm.geom_data, [(p.arm_name, p.other_name) for p in arm.pairs])]
+    sweeps = [dense.cached(robot, None, "final check: self pairs", lambda: _self_sweep(robot))]
     obstacles, dropped_lb = _near_pairs(robot, scene, keep)
     sweeps.append(obstacles)
-    best = [(float("inf"), 0, 0), (float("inf"), 0, 0)]  # (distance, pair, sample) of each sweep
-    for i, q in enumerate(qs):
-        for j, (model, data, gm, gd, names) in enumerate(sweeps):
-            if not names:
-                continue
-            k = pin.computeDistances(model, data, gm, gd, q)
-            d = gd.distanceResults[k].min_distance
-            if d < best[j][0]:
-                best[j] = (d, k, i)
-            if d <= margin:
-                return PathCheck(False, min(b[0] for b in best), q.copy(), i + 1, "collision"), None
+    # every sample's smallest distance of each sweep, as a loop over the samples would see it,
+    # computed coarse to fine only where it can decide the verdict or the minimum (collision.dense)
+    # (with Pinocchio data and Coal results of their own, so the answer does not depend on the checks before)
+    fail, best = dense.sweep_minima([(m, m.createData(), gm, pin.GeometryData(gm)) for m, _, gm, _, _ in sweeps], qs, margin)
+    if fail is not None:
+        i, least = fail
+        return PathCheck(False, least, qs[i].copy(), i + 1, "collision"), None
 
     def found(j):
         d, k, i = best[j]
@@ -419,7 +447,19 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     return PathCheck(True, min(ds, do), None, len(qs), ""), Clearance(do, po, ds, ps, qo, qself)
 
 
+def _self_sweep(robot: Robot):
+    """The final check's model of the arm's self pairs: a :class:`CollisionModel` of the arm alone."""
+    arm = CollisionModel(robot, Scene())
+    arm.sync()
+    return (arm.model, arm.data, arm.geom_model, arm.geom_data, [(p.arm_name, p.other_name) for p in arm.pairs])
+
+
 def _near_pairs(robot: Robot, scene: Scene, keep_within: float):
+    """:func:`_build_near_pairs`, built once per scene version and margin (:func:`collision.dense.cached`)."""
+    return dense.cached(robot, scene, ("final check: near pairs", float(keep_within)), lambda: _build_near_pairs(robot, scene, keep_within))
+
+
+def _build_near_pairs(robot: Robot, scene: Scene, keep_within: float):
     """The final check's model of the real arm against the obstacles, built without the planners'
     culling: ``((model, data, geometry model, geometry data, [(arm shape, obstacle)] of each pair),
     the least ball distance of a left-out pair [m], inf if none)``. Each arm shape's points stay

@@ -177,9 +177,12 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                 except Alpha5Error as e:
                     print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
                     return 2
-            # the arm as read: at the task's start, and every phase inside its own limits
+            # the arm as it is now: at the task's start, and every phase inside its own limits
             try:
-                off = np.abs(s.q - task.q[0, :4])
+                from ..bridge.arm import read_positions
+
+                q_now = read_positions(s.transport) if session is not None else s.q  # a session passed in may have moved
+                off = np.abs(q_now - task.q[0, :4])
                 if np.any(off > config.start_tolerance):
                     j = int(np.argmax(off))
                     raise BridgeError(f"the arm is {np.degrees(off[j]):.2f} deg from the task's start on joint "
@@ -259,20 +262,19 @@ def phase_checker(phase, result, scene):
     close to the release, allowed to start on what it rests on only while the retreat lifts it
     off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
     from ..execution import checker
-    from .pick import RESTING_CONTACT, scene_with, scene_without, robot_with_jaws
     from ..scene import Scene
+    from .pick import RESTING_CONTACT, FishRole, robot_with_jaws, scene_with, scene_without, task_scene
 
-    base = scene_without(scene if scene is not None else Scene(), result.fish.name)
+    base = scene_without(task_scene(scene if scene is not None else Scene(), result.fish), result.fish.name)
     robot = robot_with_jaws(float(phase.path[0, 4]))
-    if phase.carrying:
+    if phase.fish is FishRole.PAYLOAD:  # the role the planner gave the phase (pick.Phase), not a rule of names
         payload = result.extras.get("payload")
         if payload is None:
             from ..exceptions import ExecutionError
 
             raise ExecutionError(f"phase {phase.name!r} carries the fish, but the task has no payload to check it with")
-        lifting = phase.kind == "line"
-        return checker(robot, base, payload=payload, resting_contact=RESTING_CONTACT if lifting else 0.0)
-    if phase.name in ("open", "to pre-grasp", "approach", "close"):
+        return checker(robot, base, payload=payload, resting_contact=RESTING_CONTACT if phase.lifting else 0.0)
+    if phase.fish is FishRole.OBSTACLE:
         return checker(robot, scene_with(base, result.fish.obstacle()))
     return checker(robot, base)
 
