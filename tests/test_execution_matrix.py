@@ -181,11 +181,11 @@ def short_csv(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def task(robot):
     """One pick task (examples/pick_pipes.toml), planned once for the module."""
-    from alpha5_planner.pick import pick
+    from alpha5_planner.pick import PickOptions, pick
     from alpha5_planner.scene import Scene
 
     scene = Scene.from_toml(EXAMPLES / "pick_pipes.toml")
-    res = pick(robot, scene, scene.fish[0], scene.drop)
+    res = pick(robot, scene, scene.fish[0], scene.drop, options=PickOptions(start_jaws=JAWS_OPEN))  # no 7 s opening
     assert res.success, res.reason
     return res, scene
 

@@ -221,9 +221,7 @@ def test_pick_on_a_port_plans_from_where_the_arm_is(tmp_path, capsys):
     from alpha5_planner.task.pick_replay import TaskRecording
 
     here = Q0 + D([10.0, 0.0, 0.0, 0.0])
-    with Emulator(initial_q=here) as emu:
-        d = emu.model.devices[P.JAW_DEVICE_ID]
-        d.position = d.target_position = 22.0
+    with Emulator(initial_q=here) as emu:  # the jaws closed, as the command's --start-jaws 0 says
         url = emu.start_pty()
         rc = main(["pick", "--scene", str(ROOT / "examples" / "pick_pipes.toml"), "--port", url,
                    "--record", str(tmp_path / "r.csv")])
