@@ -27,8 +27,13 @@ Methods of :func:`time_parameterize`:
     not for a dense planner path. (ruckig was considered; its free edition has no intermediate
     waypoints, which is the case that matters here.)
 
-The spline through the waypoints may bulge slightly beyond the polygon of the path; where a path
-hugs a joint limit this can leave the limits, and :func:`check_limits` says so.
+The position limits hold by construction whenever the waypoints are inside them: the spline
+through the waypoints may bulge beyond the polygon of the path, so ``"toppra"`` computes the
+spline's exact range on every segment (the extrema of each cubic) and, for every joint whose
+spline leaves ``[q_min, q_max]``, uses the shape-preserving piecewise cubic (PCHIP) through the
+same waypoints instead, which never leaves the range of the two waypoints it joins. toppra only
+retimes that curve, so the trajectory's positions are points of it. (Found by the property test:
+a random 28-waypoint path 11.5 deg inside the wrist's 330-deg limit gave 341.9 deg.)
 
 Units are SI throughout: seconds, radians, rad/s, rad/s^2.
 """
@@ -234,6 +239,8 @@ def time_parameterize(
     *,
     rate_hz: float = 100.0,  # [Hz] density of the returned samples
     margin: float = 0.03,  # [-] toppra only: constraints tightened by this fraction
+    q_min=None,  # [rad] position limits the curve keeps, default params.Q_MIN
+    q_max=None,  # [rad] default params.Q_MAX
 ) -> Trajectory:
     """A timed trajectory through ``path`` (N x 4 joint vectors [rad]) within the given limits.
 
@@ -247,6 +254,9 @@ def time_parameterize(
             for ``"trapezoid"``); :meth:`Trajectory.evaluate` interpolates in between.
         margin: toppra's constraints are ``(1 - margin)`` times the limits, which keeps the
             curve between its grid points inside the limits.
+        q_min, q_max: joint position limits [rad] (default ``params.Q_MIN`` / ``Q_MAX``): where
+            the waypoints are inside them, so is every point of the trajectory (see the module
+            docstring); waypoints outside them are left to :func:`check_limits` to report.
 
     Starts and ends at rest. A path of a single configuration gives a trajectory of one sample.
     Raises TrajectoryError on a malformed path or limits, an unknown method, or when toppra fails.
@@ -264,10 +274,77 @@ def time_parameterize(
         return _trapezoid(pts, v, a, rate_hz)
     if not (0.0 <= margin < 0.5):
         raise TrajectoryError(f"margin must be in [0, 0.5), got {margin!r}")
-    return _toppra(pts, v, a, margin, rate_hz)
+    lo = np.broadcast_to(np.asarray(P.Q_MIN if q_min is None else q_min, dtype=float), (P.NQ,))
+    hi = np.broadcast_to(np.asarray(P.Q_MAX if q_max is None else q_max, dtype=float), (P.NQ,))
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+        raise TrajectoryError(f"q_min must be below q_max, both {P.NQ} finite numbers [rad]; got {lo.tolist()}, {hi.tolist()}")
+    return _toppra(pts, v, a, margin, rate_hz, lo, hi)
 
 
-def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_hz: float) -> Trajectory:
+def _segment_range(pp) -> tuple[np.ndarray, np.ndarray]:
+    """Exact minimum and maximum of a piecewise cubic on each segment, per joint: shape (S, 4).
+
+    ``pp`` is a scipy PPoly (CubicSpline, PchipInterpolator) with coefficients ``c[k, i, j]`` of
+    ``(x - x_i)^(3-k)`` on segment i; its extrema are at the segment's ends and at the roots of
+    the derivative inside it."""
+    c = np.asarray(pp.c, dtype=float)
+    h = np.diff(pp.x)[:, None] * np.ones((1, c.shape[2]))
+    c3, c2, c1, c0 = c[0], c[1], c[2], c[3]
+    cands = [np.zeros_like(h), h]
+    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1  # p'(x) = qa x^2 + qb x + qc
+    disc = qb * qb - 4.0 * qa * qc
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        quad = np.abs(qa) > 1e-300
+        r1 = np.where(quad, (-qb + root) / (2.0 * qa), np.where(np.abs(qb) > 1e-300, -qc / qb, 0.0))
+        r2 = np.where(quad, (-qb - root) / (2.0 * qa), r1)
+    for r in (r1, r2):
+        ok = np.isfinite(r) & (disc >= 0) & (r > 0) & (r < h)
+        cands.append(np.where(ok, r, 0.0))
+    vals = np.stack([((c3 * x + c2) * x + c1) * x + c0 for x in cands])
+    return vals.min(axis=0), vals.max(axis=0)
+
+
+def _limit_safe_curve(ss: np.ndarray, pts: np.ndarray, q_min: np.ndarray, q_max: np.ndarray):
+    """The not-a-knot cubic spline through ``pts``, with every joint whose spline leaves
+    ``[q_min, q_max]`` anywhere replaced by its PCHIP (which stays within each segment's two
+    waypoints): a scipy PPoly of the same breakpoints."""
+    from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
+
+    spline = CubicSpline(ss, pts, bc_type="not-a-knot", axis=0)
+    lo, hi = _segment_range(spline)
+    bad = (lo.min(axis=0) < q_min) | (hi.max(axis=0) > q_max)
+    if not bad.any():
+        return spline
+    c = np.array(spline.c)
+    c[:, :, bad] = np.asarray(PchipInterpolator(ss, pts, axis=0).c)[:, :, bad]
+    return PPoly(c, spline.x)
+
+
+def _curve_path(pp):
+    """``pp`` (a PPoly over the chord length, values of shape (4,)) as toppra's geometric path."""
+    from toppra.interpolator import AbstractGeometricPath
+
+    d1 = pp.derivative()
+    d2 = d1.derivative()
+
+    class _Curve(AbstractGeometricPath):
+        def __call__(self, path_positions, order=0):
+            return (pp, d1, d2)[order](path_positions)
+
+        @property
+        def dof(self):
+            return P.NQ
+
+        @property
+        def path_interval(self):
+            return np.array([pp.x[0], pp.x[-1]])
+
+    return _Curve()
+
+
+def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_hz: float,
+            q_min: np.ndarray, q_max: np.ndarray) -> Trajectory:
     try:
         import toppra as ta
         import toppra.algorithm as algo
@@ -276,7 +353,7 @@ def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_h
         raise TrajectoryError("method 'toppra' needs toppra: pip install 'toppra>=0.6'") from e
 
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-    spline = ta.SplineInterpolator(ss, pts, bc_type="not-a-knot")
+    spline = _curve_path(_limit_safe_curve(ss, pts, q_min, q_max))
     n_grid = int(np.clip(ss[-1] / GRID_STEP, 200, 8000))
     grid = np.linspace(0.0, ss[-1], n_grid + 1)
     v_lim, a_lim = v * (1.0 - margin), a * (1.0 - margin)
@@ -314,6 +391,8 @@ def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_h
         a_lim = a_lim / np.maximum(a_ratio, 1.0) * 0.99
     q, qd, qdd = jtraj(ts), jtraj(ts, 1), jtraj(ts, 2)
     q[0], q[-1] = pts[0], pts[-1]  # exact ends (toppra's are within rounding)
+    # Points of the curve; only rounding could put one a hair past a limit the waypoints keep.
+    q = np.clip(q, np.minimum(q_min, pts.min(axis=0)), np.maximum(q_max, pts.max(axis=0)))
     qd[0] = qd[-1] = 0.0
     return Trajectory(t=ts, q=q, qd=qd, qdd=qdd)
 

@@ -2,10 +2,21 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from alpha5_planner.robot import load_robot
+
+# Every randomised test is reproducible: hypothesis draws its examples from a fixed seed per test
+# (derandomize), with no example database, so the same examples run on every machine and run, in
+# CI and by default. A failing example it found is kept as an ``@example`` on the test. The
+# "explore" profile (HYPOTHESIS_PROFILE=explore) searches with fresh randomness, to hunt for new ones.
+settings.register_profile("derandomized", derandomize=True, database=None, deadline=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "derandomized"))
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from alpha5_planner import params as P
@@ -26,10 +26,12 @@ def distance_to_curve(traj: Trajectory, point: np.ndarray) -> float:
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 30), step=st.sampled_from([0.02, 0.1, 0.3]))
+@example(seed=214, n=28, step=0.3)  # found by a random run: the spline left the wrist's limit by 11.9 deg
 def test_toppra_stays_within_speed_and_acceleration_and_passes_through_waypoints(seed, n, step):
     path = random_path(np.random.default_rng(seed), n, step)
     traj = time_parameterize(path)
     fine = traj.sample(1000.0)
+    check_limits(fine)  # positions (and speeds) of the curve between the samples too
     # speed and acceleration limits hold, up to sampling (0.5 %)
     assert np.all(np.abs(fine.qd) <= P.V_MAX * 1.005)
     assert np.all(np.abs(np.diff(fine.q, axis=0)) / np.diff(fine.t)[:, None] <= P.V_MAX * 1.005)
@@ -157,3 +159,54 @@ def test_check_limits_names_joint_time_and_excess():
     check_limits(_traj(np.tile(MID, (3, 1))), P)
     with pytest.raises(TrajectoryError, match="acceleration"):
         check_limits(time_parameterize([MID, MID + 0.5]), JointLimits(P.Q_MIN, P.Q_MAX, P.V_MAX, P.A_MAX / 2))
+
+
+def test_the_spline_of_a_path_near_a_limit_stays_inside_it_seed_214():
+    # The case the property test found: waypoints 11.5 deg inside the wrist's 330-deg limit, and the
+    # not-a-knot spline through them went to 341.9 deg. The timing keeps the position limits.
+    path = random_path(np.random.default_rng(214), 28, 0.3)
+    assert np.all(path <= P.Q_MAX - 0.2 + 1e-12)
+    traj = time_parameterize(path)
+    check_limits(traj)
+    check_limits(traj.sample(1000.0))
+    assert np.all(traj.q <= P.Q_MAX) and np.all(traj.q >= P.Q_MIN)
+
+
+def test_the_timed_curve_keeps_the_position_limits_by_construction_over_many_seeds():
+    # The curve toppra retimes: its exact range on every segment (the cubics' extrema), over 1,000
+    # random paths hugging the limits (waypoints 0.01 rad inside): never outside [q_min, q_max].
+    # (The retiming only moves along this curve, so the trajectory's positions are its points.)
+    from alpha5_planner.trajectory import _limit_safe_curve, _segment_range
+
+    fallbacks = 0
+    for seed in range(1000):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(3, 31))
+        pts = np.clip(MID + np.cumsum(rng.normal(0.0, 0.4, (n, P.NQ)), axis=0), P.Q_MIN + 0.01, P.Q_MAX - 0.01)
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+        pts = pts[keep]
+        if pts.shape[0] < 2:
+            continue
+        ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        curve = _limit_safe_curve(ss, pts, P.Q_MIN, P.Q_MAX)
+        lo, hi = _segment_range(curve)
+        assert np.all(lo.min(axis=0) >= P.Q_MIN - 1e-12), seed
+        assert np.all(hi.max(axis=0) <= P.Q_MAX + 1e-12), seed
+        np.testing.assert_allclose(curve(ss), pts, atol=1e-9)  # still through every waypoint
+        fallbacks += type(curve).__name__ == "PPoly"  # a CubicSpline where the spline stayed inside
+    assert fallbacks > 50  # the plain spline leaves the limits often here: the fallback is exercised
+
+
+def test_segment_range_is_the_exact_range_of_each_cubic():
+    from scipy.interpolate import CubicSpline
+
+    from alpha5_planner.trajectory import _segment_range
+
+    rng = np.random.default_rng(7)
+    ss = np.cumsum(rng.uniform(0.1, 1.0, 12))
+    sp = CubicSpline(ss, rng.normal(0.0, 1.0, (12, P.NQ)), bc_type="not-a-knot", axis=0)
+    lo, hi = _segment_range(sp)
+    for i in range(ss.size - 1):
+        dense = sp(np.linspace(ss[i], ss[i + 1], 20001))
+        np.testing.assert_allclose(lo[i], dense.min(axis=0), atol=1e-7)
+        np.testing.assert_allclose(hi[i], dense.max(axis=0), atol=1e-7)
