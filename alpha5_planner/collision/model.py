@@ -184,6 +184,35 @@ except ImportError:  # pragma: no cover - exercised where numba is absent
     _scan = _scan_py
 
 
+#: [m] how far :func:`defined_witness` nudges the other shape to get defined witness points
+WITNESS_NUDGE = 1e-7
+
+
+def defined_witness(geom_model, geom_data, arm: int, other: int, swap: bool = False):
+    """``(distance, point on the arm shape, point on the other, normal from the arm shape to the
+    other)`` of geometry objects ``arm`` and ``other`` as placed in ``geom_data``, all finite.
+
+    Coal gives a finite distance but NaN witness points and normal when a sphere's centre lies
+    exactly on a box face (the jaws are boxes): here the other shape is nudged by
+    :data:`WITNESS_NUDGE` along each axis in turn and its first finite answer shifted back; if none
+    is finite, the two shapes' origins (and +z). A non-finite distance reads as a contact (-1 mm).
+    ``swap``: Coal answers with the other shape's point first (an octree)."""
+    objs, placements = geom_model.geometryObjects, geom_data.oMg
+    ga, go = objs[arm].geometry, objs[other].geometry
+    Ma, Mo = placements[arm], placements[other]
+    ta = coal.Transform3s(Ma.rotation, Ma.translation)
+    for step in np.vstack([np.eye(3), -np.eye(3)]) * WITNESS_NUDGE:
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        req.enable_signed_distance = True
+        dist = coal.distance(ga, ta, go, coal.Transform3s(Mo.rotation, Mo.translation + step), req, res)
+        a, o, n = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()), np.array(res.normal, dtype=float)
+        if swap:
+            a, o, n = o, a, -n
+        if all(np.all(np.isfinite(x)) for x in (dist, a, o, n)) and np.linalg.norm(n) > 0.5:
+            return float(dist), a, o - step, n / np.linalg.norm(n)
+    return -1e-3, np.array(Ma.translation), np.array(Mo.translation), np.array([0.0, 0.0, 1.0])
+
+
 @dataclass(frozen=True)
 class Pair:
     """One active pair. ``arm`` and ``other`` index the collision model's geometry objects."""
@@ -486,7 +515,27 @@ class CollisionModel:
         swap = self._swap
         if swap.any():  # Coal gives an octree's nearest point first
             p1[swap], p2[swap] = p2[swap].copy(), p1[swap].copy()
+        bad = ~(np.isfinite(d) & np.isfinite(p1).all(axis=1) & np.isfinite(p2).all(axis=1))
+        if bad.any():  # NaN from the geometry library never leaves this class
+            self._defined_witnesses(np.flatnonzero(bad), d, p1, p2)
         return Distances(d, p1, p2, self.pairs)
+
+    def _defined_witnesses(self, rows, d, p1, p2) -> None:
+        """Replace non-finite witness points (and distances) of ``rows`` by :func:`defined_witness`'s, in place."""
+        for k in rows:
+            dist, a, o, _ = defined_witness(self.geom_model, self.geom_data, self.pairs[k].arm, self.pairs[k].other,
+                                            bool(self._swap[k]))
+            if not np.isfinite(d[k]):
+                d[k] = dist
+            p1[k], p2[k] = a, o
+
+    def contact_normal(self, k: int) -> np.ndarray:
+        """Coal's contact normal of pair ``k`` at the last query (from the arm shape to the other),
+        or, where Coal's is not finite, :func:`defined_witness`'s."""
+        n = np.asarray(self._results[k].normal, dtype=float)
+        if np.all(np.isfinite(n)) and np.linalg.norm(n) > 0.5:
+            return n
+        return defined_witness(self.geom_model, self.geom_data, self.pairs[k].arm, self.pairs[k].other, bool(self._swap[k]))[3]
 
     def distance_values(self, q) -> np.ndarray:
         """Signed distances only (no nearest points copied out): the cheap query."""

@@ -145,6 +145,8 @@ class FieldState:
             al = active.tolist()
             self.point_arm = np.array([results[k].getNearestPoint1() for k in al])
             self.point_other = np.array([results[k].getNearestPoint2() for k in al])
+            if not (np.isfinite(self.point_arm).all() and np.isfinite(self.point_other).all()):
+                self._define_points()  # NaN from the geometry library never reaches a field
         else:
             self.point_arm = self.point_other = self._empty_p
         self._n_active = len(active)
@@ -181,11 +183,24 @@ class FieldState:
             al = active.tolist()
             self.point_arm = np.array([results[k].getNearestPoint1() for k in al])
             self.point_other = np.array([results[k].getNearestPoint2() for k in al])
+            if not (np.isfinite(self.point_arm).all() and np.isfinite(self.point_other).all()):
+                self._define_points()  # NaN from the geometry library never reaches a field
         elif self._n_active:
             self._clear_active()
         self._n_active = m
         self.computed = n
         return self
+
+    def _define_points(self) -> None:
+        """Coal's NaN witness points of the active pairs replaced by defined ones
+        (:func:`alpha5_planner.collision.defined_witness`)."""
+        from ..collision import defined_witness
+
+        pairs = self.geom_model.collisionPairs
+        for i, k in enumerate(self.active.tolist()):
+            if not (np.isfinite(self.point_arm[i]).all() and np.isfinite(self.point_other[i]).all()):
+                cp = pairs[k]
+                _, self.point_arm[i], self.point_other[i], _ = defined_witness(self.geom_model, self.geom_data, cp.first, cp.second)
 
     def _clear_active(self) -> None:
         self.active = self._empty_i

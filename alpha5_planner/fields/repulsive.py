@@ -93,5 +93,10 @@ class Repulsion(FieldTerm):
 
 def _normal(state: FieldState, pair: int) -> np.ndarray:
     """Coal's contact normal of a pair, oriented from the other shape to the arm."""
-    r = state._results[pair]
-    return -np.asarray(r.normal, dtype=float)
+    n = np.asarray(state._results[pair].normal, dtype=float)
+    if not (np.all(np.isfinite(n)) and np.linalg.norm(n) > 0.5):  # Coal's NaN normal: a defined one
+        from ..collision import defined_witness
+
+        cp = state.geom_model.collisionPairs[pair]
+        n = defined_witness(state.geom_model, state.geom_data, cp.first, cp.second)[3]
+    return -n

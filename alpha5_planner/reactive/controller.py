@@ -173,9 +173,8 @@ class ReactiveController(EscapeCheck):
         diff = D.point_arm - D.point_other
         norm = np.linalg.norm(diff, axis=1)
         n = diff / np.where(norm > 1e-9, norm, 1.0)[:, None]
-        results = self.collision._results
         for k in np.flatnonzero(norm <= 1e-9):  # touching: the witness points give no direction
-            n[k] = -np.asarray(results[k].normal, dtype=float)
+            n[k] = -self.collision.contact_normal(k)  # Coal's, or a defined one where Coal's is NaN
         G = np.zeros((len(d), P.NQ))
         h = np.empty(len(d))
         closing = False
