@@ -80,11 +80,30 @@ def _vec(name: str, fieldname: str, value, n: int = 3) -> np.ndarray:
     return arr
 
 
+#: Largest extent an obstacle may have (a radius, a length, a box side) [m], and farthest it may
+#: stand from the arm's base (a position, a half-space's offset) [m]: a tank is a few metres, and
+#: absurd values (``radius = 1e300``) only overflow the geometry library's arithmetic.
+MAX_EXTENT = 100.0
+MAX_DISTANCE = 1000.0
+#: Fastest an obstacle may move [m/s].
+MAX_SPEED = 100.0
+
+
 def _positive(name: str, fieldname: str, value) -> float:
     v = _finite(name, fieldname, value, "a positive number of metres")
-    if not v > 0:
-        raise SceneError(f"obstacle {name!r}: field {fieldname!r} must be a positive number of metres, got {value!r}")
+    if not 0 < v <= MAX_EXTENT:
+        raise SceneError(
+            f"obstacle {name!r}: field {fieldname!r} must be a positive number of metres up to {MAX_EXTENT:g}, got {value!r}"
+        )
     return v
+
+
+def _bounded(name: str, fieldname: str, arr: np.ndarray, bound: float, unit: str) -> np.ndarray:
+    if np.max(np.abs(arr)) > bound:
+        raise SceneError(
+            f"obstacle {name!r}: field {fieldname!r} must have each component within {bound:g} {unit} of zero, got {arr.tolist()!r}"
+        )
+    return arr
 
 
 def _finite(name: str, fieldname: str, value, what: str = "a number", minimum: float | None = None) -> float:
@@ -102,7 +121,7 @@ MAX_MESH_BYTES = 16 * 1024 * 1024
 
 
 def _mesh_scale(name: str, value) -> np.ndarray:
-    """``scale`` of a mesh: one positive number (metres per file unit) or three."""
+    """``scale`` of a mesh or point cloud: one positive number (metres per file unit) or three."""
     if isinstance(value, (list, tuple)):
         arr = _vec(name, "scale", value)
         if np.any(arr <= 0):
@@ -173,9 +192,21 @@ class Obstacle:
         unknown = sorted(set(d) - allowed)
         if unknown:
             raise SceneError(f"obstacle {name!r} ({kind}): unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
-        position = _vec(name, "position", d.get("position", (0.0, 0.0, 0.0)))
+        if kind == "halfspace":
+            for f in ("position", "velocity", "until"):
+                if f in d:
+                    raise SceneError(
+                        f"obstacle {name!r} (halfspace): field {f!r} is not allowed; a half-space is fixed by its "
+                        "normal and offset (the solid is normal . x <= offset) and does not move"
+                    )
+        if "until" in d and "velocity" not in d:
+            raise SceneError(
+                f"obstacle {name!r}: field 'until' (when a moving obstacle stops) needs a 'velocity' [m/s]; "
+                "give both, or neither for a fixed obstacle"
+            )
+        position = _bounded(name, "position", _vec(name, "position", d.get("position", (0.0, 0.0, 0.0))), MAX_DISTANCE, "m")
         rotation = rpy_matrix(_vec(name, "rpy", d["rpy"])) if "rpy" in d else np.eye(3)
-        velocity = _vec(name, "velocity", d["velocity"]) if "velocity" in d else np.zeros(3)
+        velocity = _bounded(name, "velocity", _vec(name, "velocity", d["velocity"]), MAX_SPEED, "m/s") if "velocity" in d else np.zeros(3)
         until = None
         if "until" in d:
             until = _finite(name, "until", d["until"], "a time >= 0 s (a number)", 0.0)
@@ -186,8 +217,10 @@ class Obstacle:
             geometry = coal.Sphere(_positive(name, "radius", d["radius"]))
         elif kind == "box":
             size = _vec(name, "size", d["size"])
-            if np.any(size <= 0):
-                raise SceneError(f"obstacle {name!r}: field 'size' must be 3 positive extents in metres, got {d['size']!r}")
+            if np.any(size <= 0) or np.any(size > MAX_EXTENT):
+                raise SceneError(
+                    f"obstacle {name!r}: field 'size' must be 3 positive extents in metres, each up to {MAX_EXTENT:g}, got {d['size']!r}"
+                )
             geometry = coal.Box(*size)
         elif kind == "cylinder":
             geometry = coal.Cylinder(_positive(name, "radius", d["radius"]), _positive(name, "length", d["length"]))
@@ -199,6 +232,8 @@ class Obstacle:
             if norm == 0:
                 raise SceneError(f"obstacle {name!r}: field 'normal' must be a non-zero vector")
             offset = _finite(name, "offset", d["offset"], "a finite number of metres")
+            if abs(offset) > MAX_DISTANCE:
+                raise SceneError(f"obstacle {name!r}: field 'offset' must be within {MAX_DISTANCE:g} m of zero, got {d['offset']!r}")
             normal = normal / norm
             geometry = coal.Halfspace(normal, offset)
             spec["normal"], spec["offset"] = normal.tolist(), offset
@@ -485,6 +520,12 @@ def _task_from_dict(data: dict, name: str):
         if "name" not in d:
             d = {**d, "name": f"fish{k}"}
         fish.append(d if reader is None else reader(d))
+    seen: set = set()
+    for f in fish:
+        fname = f.get("name") if isinstance(f, dict) else getattr(f, "name", None)
+        if fname in seen:
+            raise SceneError(f"scene {name!r}: two [[fish]] are named {fname!r}; each fish needs its own name")
+        seen.add(fname)
     drop = data.get("drop")
     if drop is not None:
         if not isinstance(drop, dict) or set(drop) != {"position"}:

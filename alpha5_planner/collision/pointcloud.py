@@ -109,15 +109,39 @@ def _read_pcd(path: Path) -> np.ndarray:
         raise SceneError(f"{path}: PCD header needs FIELDS with x y z, POINTS N and DATA ascii")
     ix = [fields.index(c) for c in "xyz"]
     rows = [r.split() for r in lines[start:start + n] if r.strip()]
+    if len(rows) < n or any(len(r) != len(fields) for r in rows):
+        short = next((k for k, r in enumerate(rows) if len(r) != len(fields)), len(rows))
+        raise SceneError(
+            f"{path}: truncated PCD: the header says POINTS {n} of {len(fields)} fields, but point {short} "
+            f"{'is missing' if short == len(rows) else f'has {len(rows[short])} values'}"
+        )
     pts = np.array([[float(r[j]) for j in ix] for r in rows])
     return pts[np.all(np.isfinite(pts), axis=1)]  # PCD marks missing points with nan
 
 
+#: Farthest a point may be from its cloud's origin, in voxels: Coal's octree (octomap) addresses a
+#: voxel by a 16-bit key per axis, 2^15 voxels either side of the origin; a point beyond that is
+#: stored under a wrapped key and the first distance query dies with SIGSEGV. A margin below 2^15.
+MAX_OCTREE_VOXELS = 32000
+
+
 def make_octree(points, resolution: float) -> coal.OcTree:
-    """A Coal octree with a voxel of ``resolution`` [m] occupied at every point."""
+    """A Coal octree with a voxel of ``resolution`` [m] occupied at every point.
+
+    Refuses (SceneError) a point more than :data:`MAX_OCTREE_VOXELS` voxels from the origin along
+    any axis (``resolution * 32000``: 320 m at 1 cm), which the octree cannot hold."""
     if not (np.isfinite(resolution) and resolution > 0):
         raise SceneError(f"a point cloud's resolution must be a positive number of metres, got {resolution!r}")
-    return coal.makeOctree(np.ascontiguousarray(np.asarray(points, dtype=float)), float(resolution))
+    pts = np.ascontiguousarray(np.asarray(points, dtype=float))
+    far = float(np.max(np.abs(pts))) if pts.size else 0.0
+    if not far <= MAX_OCTREE_VOXELS * resolution:
+        raise SceneError(
+            f"a point cloud's point is {far:.6g} m from its origin along an axis, {far / resolution:.0f} voxels of "
+            f"{resolution:g} m; the octree holds points within {MAX_OCTREE_VOXELS} voxels "
+            f"({MAX_OCTREE_VOXELS * resolution:g} m at this resolution): check the file's units ('scale') and the "
+            "sensor pose ('position'), or use a coarser 'resolution'"
+        )
+    return coal.makeOctree(pts, float(resolution))
 
 
 def arm_distance(robot, q, points, shapes=None) -> np.ndarray:
@@ -169,7 +193,9 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be a number of metres, got {spec['resolution']!r}") from e
     if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.5):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be between 0.001 and 0.5 m, got {resolution!r}")
-    pts = read_points(path) * float(spec.get("scale", 1.0))
+    from ..scene import _mesh_scale
+
+    pts = read_points(path) * _mesh_scale(name, spec.get("scale", 1.0))  # > 0: one number, or [sx, sy, sz]
     removed = 0
     if "q" in spec:
         from ..robot import load_robot
@@ -190,7 +216,10 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
     spec["file"] = str(path)
     spec["_points_removed"] = removed
     spec["_points"] = int(len(pts))
-    return make_octree(pts, resolution)
+    try:
+        return make_octree(pts, resolution)
+    except SceneError as e:
+        raise SceneError(f"obstacle {name!r} ({str(path)!r}): {e}") from None
 
 
 def pointcloud_obstacle(name: str, points, resolution: float, *, robot=None, q=None, margin: float = DEFAULT_SELF_MARGIN):
