@@ -300,12 +300,43 @@ def checker(robot, scene, *, margin: float = 0.0, resolution: float = 0.002, pay
 
 # -- the plan file's scene ------------------------------------------------------------------------
 
+def scene_files(path) -> list[tuple[str, Path]]:
+    """``(obstacle name, file)`` of every file a scene TOML references (meshes, point clouds),
+    resolved as the loader resolves them (relative to the scene file). A file that is not valid
+    TOML references nothing (loading it fails anyway)."""
+    import tomllib
+
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return []
+    out = []
+    obstacles = data.get("obstacles", []) if isinstance(data, dict) else []
+    for o in obstacles if isinstance(obstacles, list) else []:
+        if isinstance(o, dict) and isinstance(o.get("file"), str) and o["file"]:
+            f = Path(o["file"])
+            out.append((str(o.get("name", "")), f if f.is_absolute() else p.parent / f))
+    return out
+
+
+def _sha256(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
 def scene_fingerprint(path) -> dict | None:
-    """``{"path": ..., "sha256": ...}`` of a scene file (None: planned in free space)."""
+    """``{"path": ..., "sha256": ..., "files": [...]}`` of a scene file (None: planned in free space).
+
+    ``sha256`` is the TOML's; ``files`` holds ``{"obstacle", "path", "sha256"}`` of every file it
+    references (:func:`scene_files`), so a point cloud or mesh replaced after planning is seen."""
     if path is None:
         return None
     p = Path(path)
-    return {"path": str(p.resolve()), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+    files = [{"obstacle": name, "path": str(f.resolve()), "sha256": _sha256(f)} for name, f in scene_files(p)]
+    return {"path": str(p.resolve()), "sha256": hashlib.sha256(p.read_bytes()).hexdigest(), "files": files}
 
 
 def check_plan_scene(doc: dict, scene_path, *, no_scene_check: bool = False, plan_name: str = "the plan") -> str:
@@ -319,6 +350,15 @@ def check_plan_scene(doc: dict, scene_path, *, no_scene_check: bool = False, pla
     given = scene_fingerprint(scene_path) if scene_path is not None else None
     if no_scene_check:
         return "scene check skipped (--no-scene-check)"
+    if recorded not in ("absent", None) and not (
+        isinstance(recorded, dict) and isinstance(recorded.get("sha256"), str)
+        and isinstance(recorded.get("files", []), list)
+        and all(isinstance(f, dict) and isinstance(f.get("obstacle"), str) for f in recorded.get("files", []))
+    ):
+        raise ExecutionError(
+            f"{plan_name}: its 'scene' must be null (free space) or the table alpha5 plan --out writes "
+            f"({{\"path\", \"sha256\", \"files\"}}), got {str(recorded)[:60]!r}; re-plan it, or give --no-scene-check"
+        )
     if recorded == "absent":
         raise ExecutionError(
             f"{plan_name} does not record the scene it was planned in (written before plan files did); "
@@ -341,10 +381,24 @@ def check_plan_scene(doc: dict, scene_path, *, no_scene_check: bool = False, pla
             f"--scene {scene_path} (sha256 {given['sha256'][:12]}...) is not the scene {plan_name} was planned in "
             f"({recorded.get('path')}, sha256 {str(recorded.get('sha256'))[:12]}...); re-plan, or give --no-scene-check"
         )
-    return f"planned in this scene ({given['path']}, sha256 {given['sha256'][:12]}...)"
+    if given["files"] and "files" not in recorded:
+        raise ExecutionError(
+            f"--scene {scene_path} references files ({', '.join(f['path'] for f in given['files'])}) that {plan_name} "
+            "does not record (written before plan files did), so a replaced file cannot be seen; re-plan, or give --no-scene-check"
+        )
+    was = {f["obstacle"]: f.get("sha256") for f in recorded.get("files", [])}
+    for f in given["files"]:
+        if f["obstacle"] not in was or was[f["obstacle"]] != f["sha256"] or f["sha256"] is None:
+            raise ExecutionError(
+                f"--scene {scene_path}: obstacle {f['obstacle']!r}'s file {f['path']} "
+                f"(sha256 {str(f['sha256'])[:12]}...) is not the one {plan_name} was planned with "
+                f"(sha256 {str(was.get(f['obstacle']))[:12]}...); re-plan, or give --no-scene-check"
+            )
+    also = f", and its {len(given['files'])} referenced files" if given["files"] else ""
+    return f"planned in this scene ({given['path']}, sha256 {given['sha256'][:12]}...){also}"
 
 
 __all__ = [
     "RATE_RANGE", "LEAD_RANGE", "Schedule", "ExecutionCheck", "build_schedule", "check_execution", "checker",
-    "check_rate_lead", "check_csv_curve", "scene_fingerprint", "check_plan_scene", "plausible_reply", "tracking_error",
+    "check_rate_lead", "check_csv_curve", "scene_fingerprint", "scene_files", "check_plan_scene", "plausible_reply", "tracking_error",
 ]

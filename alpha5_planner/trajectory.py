@@ -63,6 +63,27 @@ METHODS = ("toppra", "trapezoid")
 GRID_STEP = 0.003
 
 
+#: Longest trajectory this module makes, reads or samples [s] (an hour: the longest task, a slow
+#: replay, is minutes), and most samples it makes in one array: memory is bounded for any input
+#: (a CSV with t = 1e6 s, a speed fraction of 1e-5, a rate of 1 MHz are refused before allocating).
+MAX_DURATION = 3600.0
+MAX_SAMPLES = 1_000_000
+
+
+def _check_size(duration: float, rate_hz: float, what: str) -> None:
+    if not duration <= MAX_DURATION:
+        raise TrajectoryError(
+            f"{what} would last {duration:.6g} s, more than the {MAX_DURATION:g} s allowed "
+            "(alpha5_planner.trajectory.MAX_DURATION): check the times, speeds and speed fraction"
+        )
+    if not duration * rate_hz <= MAX_SAMPLES:
+        raise TrajectoryError(
+            f"{what} of {duration:.6g} s at {rate_hz:g} Hz would be {duration * rate_hz:.3g} samples, more than the "
+            f"{MAX_SAMPLES:,} allowed (alpha5_planner.trajectory.MAX_SAMPLES): use a rate up to "
+            f"{MAX_SAMPLES / max(duration, 1e-9):.0f} Hz"
+        )
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)  # a copy: the trajectory owns its data
     a.setflags(write=False)
@@ -104,6 +125,13 @@ class Trajectory:
         for name, a in (("t", t), ("q", q), ("qd", qd), ("qdd", qdd)):
             if a is not None and not np.all(np.isfinite(a)):
                 raise TrajectoryError(f"trajectory {name} has non-finite values (NaN or inf); all must be finite")
+        if n > MAX_SAMPLES:
+            raise TrajectoryError(f"a trajectory has {n:,} samples, more than the {MAX_SAMPLES:,} allowed (MAX_SAMPLES)")
+        if t[-1] - t[0] > MAX_DURATION:
+            raise TrajectoryError(
+                f"a trajectory lasts {t[-1] - t[0]:.6g} s (t = {t[0]:.6g} to {t[-1]:.6g} s), more than the {MAX_DURATION:g} s "
+                "allowed (alpha5_planner.trajectory.MAX_DURATION)"
+            )
         if n > 1 and np.any(np.diff(t) <= 0):
             i = int(np.argmax(np.diff(t) <= 0))
             raise TrajectoryError(
@@ -143,6 +171,7 @@ class Trajectory:
         """The trajectory at a fixed rate: times ``t0, t0 + 1/rate, ...`` and the last time [Hz]."""
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise TrajectoryError(f"sample rate must be a positive number of Hz, got {rate_hz!r}")
+        _check_size(self.duration, rate_hz, "sampling the trajectory")
         dt = 1.0 / rate_hz
         ts = self.t[0] + np.arange(0.0, self.duration, dt)
         if ts.size == 0 or ts[-1] < self.t[-1] - 1e-9:
@@ -377,6 +406,7 @@ def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_h
                 "try method='trapezoid' or a smoother path"
             )
         duration = float(jtraj.duration)
+        _check_size(duration, rate_hz, "the timed path")
         ts = np.arange(0.0, duration, 1.0 / rate_hz)
         if ts[-1] < duration - 1e-9:
             ts = np.append(ts, duration)
@@ -423,13 +453,16 @@ def trapezoid_profile(vs: float, as_: float, ts: np.ndarray):
 def _trapezoid(pts: np.ndarray, v: np.ndarray, a: np.ndarray, rate_hz: float) -> Trajectory:
     t_all, q_all, qd_all, qdd_all = [], [], [], []
     t0 = 0.0
+    segments = []
     for k in range(pts.shape[0] - 1):
         d = pts[k + 1] - pts[k]
         ad = np.abs(d)
         moving = ad > 0
         vs = float(np.min(v[moving] / ad[moving]))  # [1/s] path speed that keeps every joint within v
         as_ = float(np.min(a[moving] / ad[moving]))
-        _, _, _, T = trapezoid_profile(vs, as_, np.zeros(1))
+        segments.append((d, vs, as_, trapezoid_profile(vs, as_, np.zeros(1))[3]))
+    _check_size(sum(T for *_, T in segments) + pts.shape[0] / rate_hz, rate_hz, "the timed path")  # before allocating
+    for k, (d, vs, as_, T) in enumerate(segments):
         ts = np.arange(0.0, T, 1.0 / rate_hz)
         ts = np.append(ts, T)
         s, sd, sdd, _ = trapezoid_profile(vs, as_, ts)

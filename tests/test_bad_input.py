@@ -317,3 +317,157 @@ def test_a_failing_plot_after_a_completed_replay_keeps_the_recording(tmp_path, m
     from alpha5_planner.bridge.recording import load_recording
 
     assert len(load_recording(tmp_path / "r.csv")) > 5 and (tmp_path / "r.npz").is_file()  # kept, and the export done
+
+
+# -- issue 29: inputs that were silently accepted, crashed or exhausted memory --------------------
+def _sphere(**extra):
+    return {"name": "o", "type": "sphere", "position": [0.2, 0.0, 0.1], "radius": 0.03, **extra}
+
+
+@pytest.mark.parametrize("table,field", [
+    ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.3, "velocity": [0, 0, 0.1]}, "velocity"),
+    ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.3, "position": [0, 0, 1]}, "position"),
+    ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.3, "until": 3.0}, "until"),
+    (_sphere(until=4.0), "until"),
+    (_sphere(radius=1e300), "radius"),
+    (_sphere(radius=101.0), "radius"),
+    ({"name": "b", "type": "box", "position": [0, 0, 0], "size": [0.1, 1e300, 0.1]}, "size"),
+    ({"name": "c", "type": "capsule", "position": [0, 0, 0], "radius": 0.02, "length": 1e300}, "length"),
+    (_sphere(position=[1e300, 0, 0]), "position"),
+    (_sphere(velocity=[1e300, 0, 0]), "velocity"),
+    ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -1e300}, "offset"),
+], ids=lambda v: v if isinstance(v, str) else f"{v['type']}-{sorted(set(v) - {'name', 'type'})}")
+def test_silently_accepted_obstacle_fields_are_refused_naming_the_field(table, field):
+    with pytest.raises(SceneError, match=f"'{field}'") as e:
+        Obstacle.from_dict(table)
+    assert "must" in str(e.value) or "not allowed" in str(e.value) or "needs" in str(e.value)
+
+
+def test_sizes_up_to_the_documented_bound_are_accepted():
+    from alpha5_planner.scene import MAX_EXTENT
+
+    assert Obstacle.from_dict(_sphere(radius=MAX_EXTENT)).geometry.radius == MAX_EXTENT
+    assert Obstacle.from_dict(_sphere(velocity=[0, 0.1, 0], until=4.0)).until == 4.0
+
+
+def test_duplicate_fish_names_are_refused(tmp_path):
+    f = tmp_path / "s.toml"
+    fish = '[[fish]]\nname = "cod"\nposition = [0.25, 0.0, -0.05]\n'
+    f.write_text("obstacles = []\n" + fish + fish)
+    with pytest.raises(SceneError, match="two \\[\\[fish\\]\\] are named 'cod'"):
+        Scene.from_toml(f)
+
+
+def _cloud_table(tmp_path, pts=None, **extra):
+    np.save(tmp_path / "c.npy", np.array([[0.3, 0.0, 0.1], [0.32, 0.0, 0.1]]) if pts is None else pts)
+    return {"name": "sonar", "type": "pointcloud", "file": "c.npy", "resolution": 0.01, **extra}
+
+
+@pytest.mark.parametrize("scale", [0, 0.0, -1, -1.0, "2", True, [1, 0, 1], float("nan")])
+def test_a_cloud_scale_must_be_positive(tmp_path, scale):
+    with pytest.raises(SceneError, match="'scale'"):
+        Obstacle.from_dict(_cloud_table(tmp_path, scale=scale), base_dir=tmp_path)
+
+
+def test_a_cloud_scale_of_three_numbers_is_accepted_as_the_docs_say(tmp_path):
+    o = Obstacle.from_dict(_cloud_table(tmp_path, scale=[1, 1, 1]), base_dir=tmp_path)
+    o2 = Obstacle.from_dict(_cloud_table(tmp_path, scale=[2, 1, 1]), base_dir=tmp_path)
+    assert o.spec["_points"] == 2 and o2.spec["_points"] == 2
+    # the scale is applied per axis: x doubled puts the voxels 0.6 m out
+    assert np.max(np.array(o2.geometry.toBoxes())[:, 0]) > 0.55 > np.max(np.array(o.geometry.toBoxes())[:, 0])
+
+
+def test_a_truncated_pcd_is_refused(tmp_path):
+    head = "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA ascii\n"
+    (tmp_path / "short.pcd").write_text(head + "0.3 0 0.1\n0.31 0 0.1\n")  # the third point is missing
+    (tmp_path / "cut.pcd").write_text(head + "0.3 0 0.1\n0.31 0 0.1\n0.32 0\n")  # the third is cut short
+    for name in ("short.pcd", "cut.pcd"):
+        with pytest.raises(SceneError, match="truncated PCD"):
+            Obstacle.from_dict({"name": "s", "type": "pointcloud", "file": name, "resolution": 0.01}, base_dir=tmp_path)
+    (tmp_path / "ok.pcd").write_text(head + "0.3 0 0.1\n0.31 0 0.1\n0.32 0 0.1\n")
+    assert Obstacle.from_dict({"name": "s", "type": "pointcloud", "file": "ok.pcd", "resolution": 0.01},
+                              base_dir=tmp_path).spec["_points"] == 3
+
+
+_FAR_CLOUD = """
+import sys, numpy as np
+from alpha5_planner.exceptions import SceneError
+from alpha5_planner.robot import load_robot
+from alpha5_planner.collision import CollisionModel
+from alpha5_planner.scene import Scene
+try:
+    scene = Scene.from_toml(sys.argv[1])
+except SceneError as e:
+    print("refused:", e)
+    sys.exit(3)
+print(CollisionModel(load_robot(), scene).min_distance(np.array([0.0, 1.5, 1.5, 0.0])))
+"""
+
+
+@pytest.mark.parametrize("voxels,refused", [(33000, True), (1e6, True), (-40000, True), (31000, False)])
+def test_a_cloud_the_octree_cannot_hold_is_refused_at_load_not_a_segfault(tmp_path, voxels, refused):
+    # Coal's octree keys are 16 bits: a cloud whose points lie beyond 32,768 voxels of its origin
+    # killed the process with SIGSEGV at the first distance query (rc -11). In a subprocess, so a
+    # segfault cannot take pytest down.
+    import subprocess
+    import sys
+
+    np.save(tmp_path / "far.npy", np.array([[voxels * 0.01, 0.0, 0.0]]))
+    (tmp_path / "s.toml").write_text('[[obstacles]]\nname = "sonar"\ntype = "pointcloud"\nfile = "far.npy"\nresolution = 0.01\n')
+    r = subprocess.run([sys.executable, "-c", _FAR_CLOUD, str(tmp_path / "s.toml")], capture_output=True, text=True, timeout=120)
+    if refused:
+        assert r.returncode == 3, (r.returncode, r.stderr[-500:])
+        assert "sonar" in r.stdout and "32000 voxels" in r.stdout and "resolution" in r.stdout
+    else:
+        assert r.returncode == 0, (r.returncode, r.stderr[-500:])
+
+
+def test_memory_is_bounded_trajectories_longer_than_the_limit_are_refused(tmp_path):
+    from alpha5_planner.trajectory import MAX_DURATION, MAX_SAMPLES, Trajectory, time_parameterize
+
+    q0, q1 = np.radians([5, 90, 125, 0]), np.radians([35, 110, 100, 40])
+    # a speed fraction of 1e-5 (replay's slow trapezoid, toppra alike): refused before allocating
+    for method in ("trapezoid", "toppra"):
+        with pytest.raises(TrajectoryError, match="MAX_DURATION"):
+            time_parameterize([q0, q1], v_max=np.full(4, 1e-5), method=method)
+    with pytest.raises(TrajectoryError, match="MAX_SAMPLES"):  # a rate of 1 MHz
+        time_parameterize([q0, q1], rate_hz=1e6)
+    traj = time_parameterize([q0, q1])
+    with pytest.raises(TrajectoryError, match="MAX_SAMPLES"):
+        traj.sample(1e6)
+    # a CSV with t = 1e6 s
+    f = tmp_path / "long.csv"
+    f.write_text(",".join(a5.trajectory.CSV_COLUMNS) + "\n0,0.1,1.6,2.2,0,0,0,0,0\n1e6,0.1,1.6,2.2,0,0,0,0,0\n")
+    with pytest.raises(TrajectoryError, match="MAX_DURATION"):
+        Trajectory.from_csv(f)
+    assert MAX_DURATION * 100 <= MAX_SAMPLES  # an hour at 100 Hz fits
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["pick", "--fish", "0.25", "0", "-0.05", "--drop", "0", "-0.25", "0", "--rate", "1e6"], "--rate"),
+    (["pick", "--fish", "0.25", "0", "-0.05", "--drop", "0", "-0.25", "0", "--rate", "0"], "--rate"),
+])
+def test_pick_rate_is_bounded(argv, message, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("distance", ["1e-9", "0", "-0.04", "5", "nan"])
+def test_pick_approach_distance_is_bounded_not_an_index_error(distance, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    argv = ["pick", "--fish", "0.25", "0", "-0.05", "--drop", "0", "-0.25", "0", f"--approach-distance={distance}"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--approach-distance must be between 0.005 and 0.2 m" in err and "Traceback" not in err
+
+
+def test_pick_options_are_bounded_in_the_api(robot):
+    from alpha5_planner.pick import Fish, PickOptions, pick
+
+    fish = Fish(position=[0.25, 0.0, -0.05])
+    for bad in ({"approach_distance": 1e-9}, {"retreat_distance": 0.0}, {"drop_retreat_distance": 10.0},
+                {"approach_distance": True}, {"rate_hz": 1e6}, {"rate_hz": 0.0}):
+        with pytest.raises(ConfigurationError, match=next(iter(bad))):
+            pick(robot, None, fish, [0.0, -0.25, 0.0], options=PickOptions(**bad))

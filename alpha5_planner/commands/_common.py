@@ -102,3 +102,36 @@ def check_output(path, flag: str) -> Path | None:
     if not parent.is_dir():
         raise ConfigurationError(f"{flag} {str(p)!r}: the folder {str(parent)!r} does not exist (create it first)")
     return p
+
+
+def refuse_overwriting_inputs(outputs: dict, inputs: dict, scene=None) -> None:
+    """No output may overwrite an input: ConfigurationError if any output file (``{flag: path}`` or
+    ``(flag, path)`` pairs, None for an option not given) is the same file as an input (``{label: path}``: the plan, a
+    CSV, ...), the scene TOML ``scene`` or any file it references (its meshes and point clouds),
+    or another output. Checked before any work."""
+    import os
+
+    from ..execution import scene_files
+
+    def same(a: Path, b: Path) -> bool:
+        try:
+            if a.exists() and b.exists():
+                return os.path.samefile(a, b)
+        except OSError:
+            pass
+        return a.resolve() == b.resolve()
+
+    taken = [(label, Path(p)) for label, p in inputs.items() if p not in (None, "")]
+    if scene not in (None, ""):
+        taken.append((f"the scene {str(scene)!r}", Path(scene)))
+        taken += [(f"the scene's obstacle {name!r} file", f) for name, f in scene_files(scene)]
+    for flag, out in (outputs.items() if isinstance(outputs, dict) else outputs):
+        if out in (None, ""):
+            continue
+        out = Path(out)
+        for label, p in taken:
+            if same(out, p):
+                raise ConfigurationError(
+                    f"{flag} {str(out)!r} is {label} ({str(p)!r}): an output never overwrites an input; give another file name"
+                )
+        taken.append((f"the output of {flag}", out))

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
+from ._common import add_deg_flag, add_q_argument, check_output, fmt_q, q_from_args, refuse_overwriting_inputs
 
 
 def add_arguments(parser) -> None:
@@ -42,17 +42,21 @@ def add_arguments(parser) -> None:
     parser.add_argument("--method", default="auto", help="planner of the free moves (default auto)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--approach-distance", type=float, default=0.04, metavar="M",
-                        help="pre-grasp this far back along the jaws' axis; the straight approach and retreat (default 0.04)")
+                        help="pre-grasp this far back along the jaws' axis; the straight approach and retreat, 0.005 to 0.2 m (default 0.04)")
     parser.add_argument("--no-base-offset", action="store_true",
                         help="for an unreachable fish, do not search the base offset from which it would be reachable")
     parser.add_argument("--out", metavar="PICK.json", help="write the task as JSON (the contract in the module docstring)")
     parser.add_argument("--trajectory-out", metavar="T.csv",
                         help="write the whole task as one timed trajectory CSV with a jaw column (SI)")
-    parser.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="sample rate of the trajectory and replay [Hz] (default 50)")
+    parser.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="sample rate of the trajectory and replay [Hz], 1 to 1000 (default 50)")
     target = parser.add_mutually_exclusive_group()
     target.add_argument("--emulator", action="store_true", help="replay the task on an in-process emulator")
     target.add_argument("--port", metavar="URL", help="replay the task on the arm at this serial port (or pty, socket://)")
     parser.add_argument("--record", metavar="REC.csv", help="recording of the replay (required with --emulator / --port)")
+
+
+#: Highest ``--rate`` [Hz]: the trajectory is sampled at it (the replay's own range is narrower).
+MAX_RATE_HZ = 1000.0
 
 
 def _fail(msg: str) -> int:
@@ -68,8 +72,11 @@ def run(args) -> int:
 
     if (args.emulator or args.port) and not args.record:
         return _fail("--record REC.csv is required with --emulator or --port")
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        return _fail(f"--rate must be a positive number of Hz, got {args.rate}")
+    if not (math.isfinite(args.rate) and 1.0 <= args.rate <= MAX_RATE_HZ):
+        return _fail(f"--rate must be between 1 and {MAX_RATE_HZ:g} Hz, got {args.rate:g}")
+    outputs = {flag: check_output(value, flag) for flag, value in
+               (("--out", args.out), ("--trajectory-out", args.trajectory_out), ("--record", args.record))}
+    refuse_overwriting_inputs(outputs, {}, args.scene)  # before any work: no output overwrites an input
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
     base = None
     if args.fish_name is not None:
@@ -100,8 +107,10 @@ def run(args) -> int:
     drop = np.asarray(args.drop, dtype=float) if args.drop is not None else scene.drop
     if drop is None:
         return _fail("give the drop point with --drop X Y Z, or a scene file with a [drop] table")
-    if not args.approach_distance > 0:
-        return _fail(f"--approach-distance must be a positive number of metres, got {args.approach_distance}")
+    from ..pick import LINE_RANGE
+
+    if not (LINE_RANGE[0] <= args.approach_distance <= LINE_RANGE[1]):
+        return _fail(f"--approach-distance must be between {LINE_RANGE[0]} and {LINE_RANGE[1]} m, got {args.approach_distance:g}")
     robot = load_robot()
     q_start = q_from_args(args.start, args.deg)
     options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,

@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
-from ._common import add_deg_flag, add_q_argument, check_output, fmt_q, positive_float, positive_int, q_from_args, seed_int
+from ._common import (add_deg_flag, add_q_argument, check_output, fmt_q, positive_float, positive_int, q_from_args,
+                      refuse_overwriting_inputs, seed_int)
 
 
 def add_arguments(parser) -> None:
@@ -51,6 +52,7 @@ def run(args) -> int:
     q_goal = q_from_args(args.goal, args.deg, "--goal")
     outputs = {flag: check_output(value, flag) for flag, value in
                (("--out", args.out), ("--trajectory-out", args.trajectory_out), ("--plot", args.plot))}
+    refuse_overwriting_inputs(outputs, {}, args.scene)
     robot = load_robot()
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
     result = plan(robot, scene, q_start, q_goal, method=args.method, options=_options(args), seed=args.seed)

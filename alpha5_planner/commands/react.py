@@ -122,8 +122,9 @@ def run(args) -> int:
         q_start = robot.check_q(q_from_args(args.start, args.deg), name="--start")
         q_goal = robot.check_q(q_from_args(args.goal, args.deg), name="--goal")
         scene = Scene.from_toml(args.scene)
-        from ._common import check_output
+        from ._common import check_output, refuse_overwriting_inputs
         check_output(args.record, "--record")
+        refuse_overwriting_inputs({"--record": args.record}, {}, args.scene)
         if not (math.isfinite(args.feedback_timeout) and args.feedback_timeout > 0):
             raise ConfigurationError(f"--feedback-timeout must be a positive number of seconds, got {args.feedback_timeout!r}")
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,

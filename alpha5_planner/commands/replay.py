@@ -183,13 +183,14 @@ def run(args) -> int:
     from ..robot import load_robot
     from ..scene import Scene
 
-    from ._common import check_output
+    from ._common import check_output, refuse_overwriting_inputs
 
     for flag, value in (("--record", args.record), ("--plot", args.plot), ("--npz", args.npz), ("--mat", args.mat)):
         check_output(value, flag)  # a missing folder is refused before anything is sent
     record = Path(args.record)
     try:
         _refuse_overwriting_inputs(args, record)
+        refuse_overwriting_inputs([("an output", o) for o in _outputs(args, record)], {"the input": args.input}, args.scene)
         config = StreamConfig(rate_hz=args.rate, lead=args.lead, feedback_timeout=args.feedback_timeout,
                               settle_timeout=args.settle_timeout, start_tolerance=_angle(args.start_tolerance, args.deg, 2.0),
                               tracking_tolerance=_angle(args.tracking_tolerance, args.deg, 3.0), margin=args.margin)

@@ -55,9 +55,11 @@ def run(args) -> int:
         raise ViewerError(f"--hold must be a number of seconds >= 0, got {args.hold}")
     if args.max_distance is not None and not args.distances:
         raise ViewerError("--max-distance needs --distances")
-    from ._common import check_output
+    from ._common import check_output, refuse_overwriting_inputs
 
     check_output(args.html, "--html")
+    refuse_overwriting_inputs({"--html": args.html}, {"--path": args.path, "--trajectory": args.trajectory,
+                                                      "--recording": args.recording}, args.scene)
     q = q_from_args(args.q, args.deg, "--q")
     robot = load_robot()
     scene = Scene.from_toml(args.scene) if args.scene else Scene(name="no obstacles")

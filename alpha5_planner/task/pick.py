@@ -168,6 +168,11 @@ class PickStatus(str, Enum):
         return self.value
 
 
+#: Allowed length of the straight approach, retreat and drop retreat [m]: a line shorter than a
+#: few millimetres is no line (a 1e-9 m approach broke the timing), a longer one leaves the fish.
+LINE_RANGE = (0.005, 0.2)
+
+
 @dataclass(frozen=True)
 class PickOptions:
     """Options of :func:`pick` (lengths in metres)."""
@@ -323,6 +328,12 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
 
     t_begin = time.perf_counter()
     o = resolve_options(PickOptions, options)
+    for name in ("approach_distance", "retreat_distance", "drop_retreat_distance"):
+        v = getattr(o, name)
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and LINE_RANGE[0] <= v <= LINE_RANGE[1]):
+            raise ConfigurationError(f"{name} must be between {LINE_RANGE[0]} and {LINE_RANGE[1]} m, got {v!r}")
+    if not (isinstance(o.rate_hz, (int, float)) and not isinstance(o.rate_hz, bool) and 1.0 <= o.rate_hz <= 1000.0):
+        raise ConfigurationError(f"rate_hz must be between 1 and 1000 Hz, got {o.rate_hz!r}")
     drop = np.asarray(drop, dtype=float)
     if drop.shape != (3,) or not np.all(np.isfinite(drop)):
         raise ConfigurationError(f"the drop point must be 3 finite coordinates in metres, got {drop!r}")
