@@ -471,3 +471,22 @@ def test_pick_options_are_bounded_in_the_api(robot):
                 {"approach_distance": True}, {"rate_hz": 1e6}, {"rate_hz": 0.0}):
         with pytest.raises(ConfigurationError, match=next(iter(bad))):
             pick(robot, None, fish, [0.0, -0.25, 0.0], options=PickOptions(**bad))
+
+
+@pytest.mark.parametrize("doc,message", [
+    ({"path": [["1.5", 1.6, 2.2, 0.0]], "success": True}, 'value 0 is "1.5"'),
+    ({"path": [[0.1, True, 2.2, 0.0]], "success": True}, "value 1 is true"),
+    ({"path": [[0.1, 1.6, None, 0.0]], "success": True}, "value 2 is null"),
+    ({"path": "[[0.1, 1.6, 2.2, 0]]", "success": True}, "'path' must be a list of waypoints"),
+    ({"path": [[0.1, 1.6, 2.2, 0.0]], "success": True, "status": "local minimum"}, '\'status\' is "local minimum"'),
+])
+def test_a_plan_file_that_lies_or_is_not_numbers_is_refused(doc, message, tmp_path):
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps(doc))
+    with pytest.raises(TrajectoryError, match=message):
+        a5.planning.check_plan_file(f)
+    doc.pop("status", None)
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for w in doc["path"] if isinstance(w, list) for v in w) \
+            and isinstance(doc["path"], list):
+        f.write_text(json.dumps({**doc, "status": "success"}))
+        assert a5.planning.check_plan_file(f)["success"] is True

@@ -599,8 +599,17 @@ def check_plan_file(path, *, require_success: bool = True) -> dict:
         raise TrajectoryError(f"plan file {path} is not valid JSON: {e}") from None
     if not isinstance(doc, dict) or "path" not in doc:
         raise TrajectoryError(f"plan file {path}: a plan JSON has a 'path' list of [base, shoulder, elbow, wrist] joint vectors")
+    raw = doc["path"]
+    if not isinstance(raw, list) or not all(isinstance(w, list) for w in raw):
+        raise TrajectoryError(f"plan file {path}: 'path' must be a list of waypoints, each a list of 4 numbers (radians)")
+    for i, w in enumerate(raw):  # JSON numbers only: "1.5" and true are not joint values
+        for j, v in enumerate(w):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise TrajectoryError(
+                    f"plan file {path}: 'path' waypoint {i} value {j} is {json.dumps(v)}; joint values are JSON numbers (radians)"
+                )
     try:
-        q = np.asarray(doc["path"], dtype=float)
+        q = np.asarray(raw, dtype=float)
     except (TypeError, ValueError):
         raise TrajectoryError(f"plan file {path}: 'path' must be a list of 4 numbers per waypoint (radians)") from None
     if q.ndim != 2 or q.shape[1] != 4 or len(q) == 0 or not np.all(np.isfinite(q)):
@@ -611,6 +620,11 @@ def check_plan_file(path, *, require_success: bool = True) -> dict:
         got = "missing" if "success" not in doc else repr(doc["success"])
         raise TrajectoryError(
             f"plan file {path}: 'success' is {got} (status {doc.get('status')!r}); only a plan with \"success\": true is replayed"
+        )
+    if require_success and "status" in doc and doc["status"] != Status.SUCCESS.value:
+        raise TrajectoryError(
+            f"plan file {path}: 'status' is {json.dumps(doc['status'])} but 'success' is true; a plan that succeeded has "
+            f"\"status\": \"{Status.SUCCESS.value}\" (or none): refusing a file that contradicts itself"
         )
     return doc
 
