@@ -133,6 +133,10 @@ def _mesh_scale(name: str, value) -> np.ndarray:
     return np.full(3, v)
 
 
+#: The ``scale`` of a file-read obstacle (a mesh, a point cloud): one positive number or three.
+parse_scale = _mesh_scale
+
+
 def _check_mesh_file(name: str, path: Path) -> None:
     if path.is_dir():
         raise SceneError(f"obstacle {name!r}: mesh file {str(path)!r} is a folder")

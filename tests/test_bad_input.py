@@ -464,7 +464,7 @@ def test_pick_approach_distance_is_bounded_not_an_index_error(distance, tmp_path
 
 
 def test_pick_options_are_bounded_in_the_api(robot):
-    from alpha5_planner.pick import Fish, PickOptions, pick
+    from alpha5_planner.task.pick import Fish, PickOptions, pick
 
     fish = Fish(position=[0.25, 0.0, -0.05])
     for bad in ({"approach_distance": 1e-9}, {"retreat_distance": 0.0}, {"drop_retreat_distance": 10.0},

@@ -592,3 +592,45 @@ def test_a_self_pair_whose_lower_shape_has_no_extreme_points_gets_no_grazing_bou
     q = robot.random_q(np.random.default_rng(0))
     out = _graze_py(q, np.full(4, 0.1), 0.1, np.array([0.0, 0.0, 1.0]), 0.003, row, lm.kin, lm._pts, 1.0, np.zeros(4), False)
     assert out[0] == 0.0 and out[1] == -np.inf
+
+
+
+def test_the_grazing_bound_holds_for_the_point_of_the_jaws_that_curves_most(robot):
+    """The second-order term ``a = sum|dq| * rate`` against the worst case found by optimising
+    (Nelder-Mead over the configuration, the piece's direction and the extreme point): a corner of
+    the fixed jaw near the base axis whose height above a plane (the normal: where it curves away
+    from its tangent) falls to second order by 0.725 of ``a``. One extreme point alone (its own
+    row), the plane 1 m below it: the bound's slack at the piece's end must be at most the exact
+    slack there (the bound's own ``g`` at the end configuration). ``a`` halved promises 1.45x less
+    than this point's curvature, and fails (the random pieces of the test above never come close)."""
+    from alpha5_planner.collision.motion_bounds import _graze_py
+
+    cm, rows = _grazing_model(robot)
+    lm = cm.lever_model()
+    a_idx, b_idx = cm._pair_idx
+    k = next(i for i, p in enumerate(cm.pairs) if (p.arm_name, p.other_name) == ("jaw_fixed", "fish_c"))
+    row = rows[k].copy()
+    pt = int(row[16]) + 2
+    row[16], row[17] = pt, pt + 1  # this extreme point alone
+    q = np.array([1.984724970484253, 3.1105559322812564, 3.1109484469144704, 1.5715106336976215])
+    dq = np.array([-0.14348994543801002, -0.015721967921322813, 5.013464560207293e-05, 0.004241871143307655])
+    dq *= 0.05 / np.linalg.norm(dq)
+    q1 = q + dq
+    body = int(row[18])
+
+    def point(x):
+        cm.update(q + x * dq)
+        return cm.data.oMi[body].act(lm._pts[pt])
+
+    w0, w1 = point(0.0), point(1.0)
+    resid = w1 - w0 - (point(1e-6) - w0) / 1e-6
+    plane = np.r_[-resid / np.linalg.norm(resid), 1.0]
+    rate = lm.pair_rates(np.array([q, q1]), a_idx, b_idx)[0][k]
+    a = np.abs(dq).sum() * rate
+    assert np.linalg.norm(resid) > 0.7 * a  # the point curves by more than half what the bound allows
+    _, _, here = _graze_py(q, dq, rate, np.zeros(3), -10.0, row, lm.kin, lm._pts, 1.0, plane, True)
+    margin = here - 11.0  # the plane 1 m below the point: g(0) = 1 m
+    t, end, g0 = _graze_py(q, dq, rate, np.zeros(3), margin, row, lm.kin, lm._pts, 1.0, plane, True)
+    _, _, g_end = _graze_py(q1, dq, rate, np.zeros(3), margin, row, lm.kin, lm._pts, 1.0, plane, True)
+    assert g0 == pytest.approx(1.0, abs=1e-9) and t >= 1.0 and np.isfinite(end)
+    assert end <= g_end + 1e-12, (end - g_end) / a

@@ -22,6 +22,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from . import deadline as overall
 from .motion_bounds import GRAZE_COLUMNS, LeverModel, _graze_py
 from ..robot import Robot
 from ..scene import Scene
@@ -621,6 +622,7 @@ class CollisionModel:
         Each pair's certified slack is carried from one segment to the next (at a vertex the
         pair's distance is at least ``margin_k + rate_k * (due_k - 1)``), so a path of many short
         segments costs about as much as one segment of the same length."""
+        overall.check()  # the caller's one time limit (plan(), pick()), if any
         P = len(self.pairs)
         if not P:
             return True, None
@@ -726,6 +728,7 @@ class CollisionModel:
         outside = outside_limits(self.robot, path)
         if outside is not None:
             return outside
+        overall.check()  # the caller's one time limit (plan(), pick()), if any
         if not distances:
             checked = 0
             if len(path) == 1:
@@ -739,6 +742,8 @@ class CollisionModel:
         uniform = self.self_margin_cap is None or margin <= self.self_margin_cap
         for q in densify(path, resolution):
             checked += 1
+            if not checked & 255:
+                overall.check()
             if uniform:  # one margin for every pair: the smallest distance decides
                 d = self.min_distance(q)
                 worst = min(worst, d)

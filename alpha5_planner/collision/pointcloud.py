@@ -193,9 +193,9 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be a number of metres, got {spec['resolution']!r}") from e
     if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.5):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be between 0.001 and 0.5 m, got {resolution!r}")
-    from ..scene import _mesh_scale
+    from ..scene import parse_scale
 
-    pts = read_points(path) * _mesh_scale(name, spec.get("scale", 1.0))  # > 0: one number, or [sx, sy, sz]
+    pts = read_points(path) * parse_scale(name, spec.get("scale", 1.0))  # > 0: one number, or [sx, sy, sz]
     removed = 0
     if "q" in spec:
         from ..robot import load_robot

@@ -49,6 +49,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--trajectory-out", metavar="T.csv",
                         help="write the whole task as one timed trajectory CSV with a jaw column (SI)")
     parser.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="sample rate of the trajectory and replay [Hz], 1 to 1000 (default 50)")
+    parser.add_argument("--time-limit", type=float, default=120.0, metavar="S",
+                        help="one overall limit for planning the whole task [s], at most 3600 (default 120): then the "
+                        "status is 'time limit'")
     target = parser.add_mutually_exclusive_group()
     target.add_argument("--emulator", action="store_true", help="replay the task on an in-process emulator")
     target.add_argument("--port", metavar="URL", help="replay the task on the arm at this serial port (or pty, socket://)")
@@ -107,14 +110,14 @@ def run(args) -> int:
     drop = np.asarray(args.drop, dtype=float) if args.drop is not None else scene.drop
     if drop is None:
         return _fail("give the drop point with --drop X Y Z, or a scene file with a [drop] table")
-    from ..pick import LINE_RANGE
+    from ..task.pick import LINE_RANGE
 
     if not (LINE_RANGE[0] <= args.approach_distance <= LINE_RANGE[1]):
         return _fail(f"--approach-distance must be between {LINE_RANGE[0]} and {LINE_RANGE[1]} m, got {args.approach_distance:g}")
     robot = load_robot()
     q_start = q_from_args(args.start, args.deg)
     options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,
-                          retreat_distance=args.approach_distance)
+                          retreat_distance=args.approach_distance, time_limit=args.time_limit)
     result = pick(robot, scene, fish, drop, q_start=q_start, options=options, seed=args.seed,
                   find_base_offset=not args.no_base_offset)
     print(f"pick {fish.name!r} at {np.round(fish.position, 3).tolist()} m -> drop {np.round(drop, 3).tolist()} m: "

@@ -25,6 +25,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--trajectory-out", help="write a timed trajectory CSV (t, joints, velocities; SI) within the rated speeds")
     parser.add_argument("--rate", type=positive_float, default=50.0, help="sample rate of --trajectory-out [Hz] (default 50)")
     parser.add_argument("--plot", help="write the thesis's figures of the path as a PNG")
+    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S",
+                        help="one overall limit for planning and its checks [s], at most 3600 (default 30): "
+                        "then the status is 'time limit'")
 
 
 def _options(args) -> dict | None:
@@ -53,9 +56,13 @@ def run(args) -> int:
     outputs = {flag: check_output(value, flag) for flag, value in
                (("--out", args.out), ("--trajectory-out", args.trajectory_out), ("--plot", args.plot))}
     refuse_overwriting_inputs(outputs, {}, args.scene)
+    from ..collision.deadline import check_time_limit
+
+    check_time_limit(args.time_limit, "--time-limit")
     robot = load_robot()
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
-    result = plan(robot, scene, q_start, q_goal, method=args.method, options=_options(args), seed=args.seed)
+    result = plan(robot, scene, q_start, q_goal, method=args.method, options=_options(args), seed=args.seed,
+                  time_limit=args.time_limit)
     print(f"{result.method}: {result.status.value} - {result.message}")
     print(f"  {len(result.path)} waypoints, {result.iterations} iterations, {result.time_s * 1000:.1f} ms, "
           f"path length {result.path_length():.3f} rad")

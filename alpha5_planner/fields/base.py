@@ -194,7 +194,7 @@ class FieldState:
     def _define_points(self) -> None:
         """Coal's NaN witness points of the active pairs replaced by defined ones
         (:func:`alpha5_planner.collision.defined_witness`)."""
-        from ..collision import defined_witness
+        from ..collision.model import defined_witness
 
         pairs = self.geom_model.collisionPairs
         for i, k in enumerate(self.active.tolist()):

@@ -95,7 +95,7 @@ def _normal(state: FieldState, pair: int) -> np.ndarray:
     """Coal's contact normal of a pair, oriented from the other shape to the arm."""
     n = np.asarray(state._results[pair].normal, dtype=float)
     if not (np.all(np.isfinite(n)) and np.linalg.norm(n) > 0.5):  # Coal's NaN normal: a defined one
-        from ..collision import defined_witness
+        from ..collision.model import defined_witness
 
         cp = state.geom_model.collisionPairs[pair]
         n = defined_witness(state.geom_model, state.geom_data, cp.first, cp.second)[3]

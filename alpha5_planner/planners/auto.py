@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..collision import deadline as overall
 from ..exceptions import PlanningError
 from ..planning.core import PlanResult, Problem, Status, resolve_options
 from ..fields.potential import pf_field
@@ -233,7 +234,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
         bridge = None
         origins = (("stuck", path[-1]),) if o.escape_from == "stuck" else ()
         for origin, q_from in origins + (("start", problem.q_start),):
-            budget = deadline - time.perf_counter()
+            budget = min(deadline - time.perf_counter(), overall.remaining())  # and plan()'s one time limit
             if budget <= 0:
                 break
             if o.escape == "roboplan" and _have_roboplan():
@@ -256,7 +257,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
                 break
         timings["escape"] = time.perf_counter() - t1
         if bridge is None:
-            status = Status.TIME_LIMIT if time.perf_counter() >= deadline else Status.NO_PATH
+            status = Status.TIME_LIMIT if time.perf_counter() >= deadline or overall.expired() else Status.NO_PATH
             return PlanResult(
                 status=status,
                 path=out.path,
@@ -287,7 +288,7 @@ def plan_auto(problem: Problem, options, rng) -> PlanResult:
             # ended far longer than the straight distance (the base swung round a point obstacle,
             # say) gets one rival, bridged from the start, smoothed the same way; the shorter is kept
             t3 = time.perf_counter()
-            alt = _rival_from_start(problem, o, rng, collision, t0 + o.time_limit - t3, length)
+            alt = _rival_from_start(problem, o, rng, collision, min(t0 + o.time_limit - t3, overall.remaining()), length)
             if alt is not None:
                 alt_len = float(np.linalg.norm(np.diff(alt, axis=0), axis=1).sum())
                 escapes.append({"from": "start", "status": "success", "planner": "roboplan", "rival": True,

@@ -57,6 +57,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..collision import deadline as overall
 from ..collision.model import REACH_BOUND, CollisionModel
 from ..exceptions import PlanningError
 from ..planning.core import PlanResult, Problem, Status, resolve_options
@@ -213,6 +214,7 @@ def _solve(
         planner.setProblemDefinition(pdef)
         planner.setup()
         t0 = time.perf_counter()
+        time_limit = min(float(time_limit), max(overall.remaining(), 1e-3))  # within plan()'s one time limit
         status = planner.solve(float(time_limit))
         plan_s = time.perf_counter() - t0
         if errors:
@@ -231,7 +233,8 @@ def _solve(
         raw_length = float(path.length())
         t1 = time.perf_counter()
         if simplify:
-            og.PathSimplifier(si).simplifyMax(path)
+            left = overall.remaining()  # simplifyMax is simplify(path, never terminate): the same until the limit
+            og.PathSimplifier(si).simplifyMax(path) if math.isinf(left) else og.PathSimplifier(si).simplify(path, max(left, 0.0), False)
         simplify_s = time.perf_counter() - t1
         out = np.array([[path.getState(k)[i] for i in range(4)] for k in range(path.getStateCount())], dtype=float)
     out[0], out[-1] = q_a, q_b  # OMPL copies them exactly; make it explicit

@@ -27,6 +27,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..collision import deadline as overall
 from ..exceptions import PlanningError
 from ..planning.core import PlanResult, Problem, Status, resolve_options
 
@@ -307,7 +308,7 @@ def bridge(collision, q_a, q_b, time_limit: float, rng, *, margin: float = 0.003
     rc, rr = _roboplan()
     if tries < 1:
         raise PlanningError(f"tries must be >= 1, got {tries}")
-    t_end = time.perf_counter() + time_limit
+    t_end = time.perf_counter() + min(time_limit, overall.remaining())  # within plan()'s one time limit
     # only the obstacles the collision model kept: the others provably never come within its
     # culling distance (> margin) of the arm, and the path is certified by the project's check anyway
     rs = _cached_scene(collision.scene, margin, tuple(collision._obstacle_geom))

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from ..collision import deadline as overall
 from ..collision.model import REACH_BOUND, CollisionModel
 from ..exceptions import PlanningError
 
@@ -116,6 +117,7 @@ def shortcut(
         raise PlanningError(f"iterations must be >= 0, got {iterations}")
     seg = s = None
     for _ in range(iterations):
+        overall.check()  # plan()'s one time limit
         if len(p) < 3:
             break
         if seg is None:  # the arc lengths change only when a shortcut is taken
@@ -232,6 +234,7 @@ def round_corners(
         raise PlanningError(f"cut must be in (0, 0.5), got {cut}")
     p = _dedupe(_as_path(path))
     for _ in range(rounds):
+        overall.check()
         if len(p) < 3:
             break
         out = [p[0]]

@@ -34,6 +34,7 @@ import numpy as np
 
 import pinocchio as pin
 
+from ..collision import deadline as overall
 from ..collision.model import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
 from ..exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
 from ..robot import Robot
@@ -42,6 +43,9 @@ from ..scene import Scene
 #: Arm-obstacle pairs that provably stay farther apart than this over the whole joint range are
 #: left out of the planners' collision model (exact culling, ``CollisionModel(cull_beyond=...)``) [m].
 PLAN_CULL_BEYOND = 0.05
+
+#: :func:`plan`'s overall time limit by default [s]: the whole call, whatever the planner's own budget.
+DEFAULT_TIME_LIMIT = 30.0
 
 #: Success threshold of the thesis: |q - q_goal| < 2 deg (norm of the whole joint vector).
 GOAL_TOLERANCE = float(np.radians(2.0))  # [rad]
@@ -276,6 +280,7 @@ def plan(
     on_invalid: str = "raise",
     check_resolution: float = 0.002,  # [m] no arm point moves more than this between checks
     collision: CollisionModel | None = None,
+    time_limit: float = DEFAULT_TIME_LIMIT,  # [s] the whole call, the final check included
 ) -> PlanResult:
     """Plan a path from ``q_start`` to ``q_goal`` [rad] around ``scene``.
 
@@ -291,6 +296,11 @@ def plan(
             ``INVALID_GOAL`` with the reason (``extras["goal_status"]``).
         collision: plan and check against this collision model instead of the arm against
             ``scene`` (e.g. the arm carrying a payload, :mod:`alpha5_planner.payload`).
+        time_limit: one overall limit for the call [s] (default :data:`DEFAULT_TIME_LIMIT`), in
+            (0, 3600]: every loop of the planners, the smoothing and the final check stops once it
+            has passed, and the result has the status ``TIME_LIMIT`` and no path beyond the start
+            (:mod:`alpha5_planner.deadline`). A planner's own budget (``auto``'s ``time_limit``
+            of its escapes) is within it. Inside a caller's limit (a pick), the sooner one holds.
     Raises:
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
@@ -298,6 +308,23 @@ def plan(
     t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
+    time_limit = overall.check_time_limit(time_limit, "time_limit")
+    try:
+        with overall.limit(time_limit):
+            return _plan(robot, scene, q_start, q_goal, method, options, seed, on_invalid, check_resolution, collision,
+                         time_limit, t_call)
+    except overall.TimeUp:
+        q0 = np.asarray(q_start, dtype=float) if not hasattr(q_start, "position") else np.zeros(4)
+        return PlanResult(
+            status=Status.TIME_LIMIT, path=np.atleast_2d(q0), iterations=0, potential=None,
+            time_s=time.perf_counter() - t_call, method=method,
+            message=f"stopped at the time limit of {time_limit:g} s (plan(time_limit=...)); no path is returned",
+            wait_s=time.perf_counter() - t_call,
+        )
+
+
+def _plan(robot, scene, q_start, q_goal, method, options, seed, on_invalid, check_resolution, collision, time_limit,
+          t_call) -> PlanResult:
     planner = get_planner(method)
     scene = _check_scene(scene)
     _check_seed(seed)
@@ -305,7 +332,8 @@ def plan(
     plan_with = getattr(q_goal, "plan_with", None)  # a workspace goal (task.goals.PositionGoal) plans itself
     if callable(plan_with):
         return plan_with(robot, scene, q_start, plan_fn=plan, method=method, options=options, seed=seed,
-                         on_invalid=on_invalid, check_resolution=check_resolution, collision=collision)
+                         on_invalid=on_invalid, check_resolution=check_resolution, collision=collision,
+                         time_limit=time_limit)
     q_start = check_q_hint(robot, q_start, "q_start")
     q_goal = check_q_hint(robot, q_goal, "q_goal")
     given_collision = collision
@@ -397,6 +425,8 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     sweeps.append(obstacles)
     best = [(float("inf"), 0, 0), (float("inf"), 0, 0)]  # (distance, pair, sample) of each sweep
     for i, q in enumerate(qs):
+        if not i & 255:
+            overall.check()  # plan()'s one time limit
         for j, (model, data, gm, gd, names) in enumerate(sweeps):
             if not names:
                 continue

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..collision import deadline as overall
 from ..collision.model import CollisionModel
 from ..fields.potential import PotentialField
 from .linesearch import wolfe_line_search
@@ -117,6 +118,7 @@ def descend(
     bounds = field.pair_bounds()
     closest = [math.inf]  # the closest approach to the goal after each iteration [rad]
     for it in range(1, s.max_iterations + 1):
+        overall.check()  # plan()'s one time limit
         e = q - q_goal
         gap = math.sqrt(float(e @ e))
         if gap < s.tolerance:

@@ -163,6 +163,7 @@ class PickStatus(str, Enum):
     NO_PATH = "no path"
     NO_DROP = "drop unreachable"
     INVALID_TRAJECTORY = "invalid trajectory"
+    TIME_LIMIT = "time limit"
 
     def __str__(self) -> str:
         return self.value
@@ -188,6 +189,7 @@ class PickOptions:
     start_jaws: float = P.JAW_MAX
     return_to_start: bool = True
     max_grasps: int = 4  # grasp configurations tried, nearest the start first
+    time_limit: float = 120.0  # [s] one overall limit for the whole pick, its plans included (0, 3600]
 
 
 @dataclass(frozen=True)
@@ -312,6 +314,29 @@ def scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
 
 def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
          seed: int | None = 0, find_base_offset: bool = False) -> PickResult:
+    """Plan the whole task (see :func:`_pick`) within ``options.time_limit`` [s] overall: once it
+    has passed every loop stops and the result has the status ``TIME_LIMIT``."""
+    from ..collision import deadline as overall
+    from ..planning.core import resolve_options
+
+    t_begin = time.perf_counter()
+    o = resolve_options(PickOptions, options)
+    limit = overall.check_time_limit(o.time_limit, "time_limit")
+    with overall.limit(limit):
+        try:
+            res = _pick(robot, scene, fish, drop, q_start=q_start, options=o, seed=seed, find_base_offset=find_base_offset)
+            if res.success or not overall.expired():
+                return res
+            phases = res.phases
+        except overall.TimeUp:
+            phases = ()
+    return PickResult(PickStatus.TIME_LIMIT, f"stopped at the time limit of {limit:g} s (PickOptions.time_limit)",
+                      fish, np.asarray(drop, dtype=float), tuple(phases), planning_time_s=time.perf_counter() - t_begin,
+                      detail="time limit")
+
+
+def _pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
+          seed: int | None = 0, find_base_offset: bool = False) -> PickResult:
     """Plan the whole task (see the module docstring). Never raises for an unreachable fish:
     the result's status and reason say why; bad input raises :class:`ConfigurationError`.
 
