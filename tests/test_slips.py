@@ -43,3 +43,60 @@ def test_a_sphere_moved_a_few_millimetres_into_the_path_is_seen(robot, scan):
     scene.move("o", after)
     assert CollisionModel(robot, scene).check_path([Q0, Q1], distances=True).min_distance < 0
     assert not cm.check_path([Q0, Q1]).ok
+
+
+# -- task.pick.phase_collision and task.pick_replay.phase_checker: the fish is an obstacle while the
+#    jaws approach it (each copy of the rule on its own: either may be the one the other relies on) --
+Q_FISH = np.radians([30.0, 120.0, 100.0, 0.0])
+
+
+def _fish_on_the_forearm(robot):
+    from alpha5_planner.task.pick import Fish
+
+    cm = CollisionModel(robot, Scene())
+    cm.update(Q_FISH)
+    k = [g.name for g in cm.geom_model.geometryObjects].index("forearm")
+    return Fish(position=np.asarray(cm.geom_data.oMg[k].translation), name="cod")
+
+
+@pytest.mark.parametrize("name", ["open", "to pre-grasp", "approach", "close"])
+def test_pick_phase_collision_has_the_fish_as_an_obstacle_before_the_grasp(robot, name):
+    from alpha5_planner import params as P
+    from alpha5_planner.task.pick import Phase, phase_collision
+
+    fish = _fish_on_the_forearm(robot)
+    phase = Phase(name, np.array([[*Q_FISH, P.JAW_MAX], [*Q_FISH, P.JAW_MAX]]), "line", False)
+    cm = phase_collision(phase, fish=fish, scene=Scene(), payload=None)
+    assert "cod" in cm.scene and cm.in_collision(Q_FISH)
+    after = phase_collision(Phase("to drop", phase.path, "move", False), fish=fish, scene=Scene(), payload=None)
+    assert "cod" not in after.scene and not after.in_collision(Q_FISH)  # gone after the release
+
+
+@pytest.mark.parametrize("name", ["open", "to pre-grasp", "approach", "close"])
+def test_pick_replay_phase_checker_refuses_setpoints_through_the_fish_before_the_grasp(robot, name):
+    from types import SimpleNamespace
+
+    from alpha5_planner import params as P
+    from alpha5_planner.exceptions import ExecutionError
+    from alpha5_planner.execution import build_schedule
+    from alpha5_planner.task.pick import Phase
+    from alpha5_planner.task.pick_replay import phase_checker
+    from alpha5_planner.trajectory import Trajectory
+
+    fish = _fish_on_the_forearm(robot)
+    result = SimpleNamespace(fish=fish, extras={})
+    phase = Phase(name, np.array([[*Q_FISH, P.JAW_MAX], [*Q_FISH, P.JAW_MAX]]), "line", False)
+    hold = Trajectory(t=[0.0, 0.5], q=[Q_FISH, Q_FISH], qd=np.zeros((2, 4)))
+    schedule = build_schedule(hold, 50.0, 0.1)
+    with pytest.raises(ExecutionError, match="cod"):
+        phase_checker(phase, result, Scene())(schedule)
+    phase_checker(Phase("to drop", phase.path, "move", False), result, Scene())(schedule)  # no fish after the drop
+
+
+# -- task.pick.RESTING_CONTACT: a fish may rest on the floor, not lie in it -----------------------
+@pytest.mark.parametrize("depth,inside", [(0.0, False), (0.0005, False), (0.003, True), (0.005, True), (0.009, True)])
+def test_a_fish_more_than_a_millimetre_into_the_floor_is_inside_it(depth, inside):
+    from alpha5_planner.task.pick import Fish, fish_overlaps
+
+    fish = Fish(position=[0.25, 0.0, -0.10 + 0.010 - depth], radius=0.010)  # its underside `depth` below the floor
+    assert (fish_overlaps(fish, Scene([Obstacle.floor(-0.10)])) == ["floor"]) is inside
