@@ -100,3 +100,20 @@ def test_a_fish_more_than_a_millimetre_into_the_floor_is_inside_it(depth, inside
 
     fish = Fish(position=[0.25, 0.0, -0.10 + 0.010 - depth], radius=0.010)  # its underside `depth` below the floor
     assert (fish_overlaps(fish, Scene([Obstacle.floor(-0.10)])) == ["floor"]) is inside
+
+
+# -- reactive.controller: a self pair's constraint moves both links (the other one's Jacobian taken
+#    off); the reactive tests elsewhere check clearance with self_collision=False ----------------
+@pytest.mark.parametrize("goal_deg", [[216.0, 194.0, 17.0, 212.0], [202.0, 195.0, 33.0, 178.0]])
+def test_a_folding_reactive_run_keeps_the_links_apart(robot, goal_deg):
+    # the straight joint move from the rest pose to these goals runs the links into each other (4 mm
+    # and more); the filter's self rows must keep them apart on the way
+    from alpha5_planner import reactive as R
+
+    start, goal = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians(goal_deg)
+    arm = CollisionModel(robot, Scene())  # the arm alone: its self pairs
+    assert min(arm.min_distance(start + f * (goal - start)) for f in np.linspace(0, 1, 60)) < -0.004
+    res = R.simulate(robot, Scene(), start, goal, R.ReactiveOptions(timeout=15.0))
+    worst = min(arm.min_distance(q) for q in np.asarray(res.log.q))
+    assert worst > 0.003, worst  # with the slip: -0.13 and -0.07 mm (the links touch)
+    assert res.outcome is R.Outcome.REACHED, res.message
