@@ -117,3 +117,23 @@ def test_a_folding_reactive_run_keeps_the_links_apart(robot, goal_deg):
     worst = min(arm.min_distance(q) for q in np.asarray(res.log.q))
     assert worst > 0.003, worst  # with the slip: -0.13 and -0.07 mm (the links touch)
     assert res.outcome is R.Outcome.REACHED, res.message
+
+
+# -- bridge.arm_info.refuse_for_arm: either limit unread is a refusal (not both) --------------------
+@pytest.mark.parametrize("unread", ["position_limits", "velocity_limits"])
+def test_a_joint_that_did_not_answer_one_of_its_limits_is_refused(unread):
+    import dataclasses
+
+    from alpha5_planner.bridge.arm_info import read_arm, refuse_for_arm
+    from alpha5_planner.bridge.emulator import Emulator
+    from alpha5_planner.bridge.transport import Transport
+    from alpha5_planner.exceptions import BridgeError
+
+    with Emulator(initial_q=Q0) as emu:
+        url = emu.start_pty()
+        with Transport(url, timeout=0.1) as tr:
+            report = read_arm(tr)  # the real arm's (the emulator's) answers
+    refuse_for_arm(report)  # all answered: no refusal
+    devices = tuple(dataclasses.replace(d, **{unread: None}) if d.device_id == 0x02 else d for d in report.devices)
+    with pytest.raises(BridgeError, match=r"0x02 did not answer POSITION_LIMITS / VELOCITY_LIMITS"):
+        refuse_for_arm(dataclasses.replace(report, devices=devices))
