@@ -137,3 +137,64 @@ def test_a_joint_that_did_not_answer_one_of_its_limits_is_refused(unread):
     devices = tuple(dataclasses.replace(d, **{unread: None}) if d.device_id == 0x02 else d for d in report.devices)
     with pytest.raises(BridgeError, match=r"0x02 did not answer POSITION_LIMITS / VELOCITY_LIMITS"):
         refuse_for_arm(dataclasses.replace(report, devices=devices))
+
+
+# -- bridge.emulator: the emulated arm clamps a VELOCITY demand to its limits (nothing in the
+#    project sends an over-limit VELOCITY, so only a test that does can see it) ------------------
+def test_the_emulated_arm_clamps_an_over_limit_velocity_demand():
+    import math
+    import time
+
+    from alpha5_planner import params as P
+    from alpha5_planner.bridge import protocol as pr
+    from alpha5_planner.bridge.emulator import Emulator
+    from alpha5_planner.bridge.protocol import PacketID
+    from alpha5_planner.bridge.transport import Transport
+
+    dev, j = 0x04, 1  # the shoulder, rated 30 deg/s
+    with Emulator(initial_q=Q0) as emu:
+        url = emu.start_pty()
+        with Transport(url, timeout=0.1) as tr:
+            tr.send(pr.velocity_packet(dev, 3.0 * P.V_MAX[j]))  # three times its rated speed
+            t0 = time.monotonic()
+            speeds, qs = [], []
+            while time.monotonic() - t0 < 0.6:
+                got = tr.request(dev, PacketID.POSITION, PacketID.VELOCITY)
+                qs.append((time.monotonic(), got[PacketID.POSITION].floats()[0]))
+                speeds.append(got[PacketID.VELOCITY].floats()[0])
+                time.sleep(0.02)
+            tr.send(pr.velocity_packet(dev, 0.0))
+        moved = emu.joint_positions()[j] - Q0[j]
+    assert max(speeds) <= P.V_MAX[j] * (1 + 1e-6)  # what it reports
+    (ta, qa), (tb, qb) = qs[0], qs[-1]
+    assert (qb - qa) / (tb - ta) <= P.V_MAX[j] * 1.05  # and what its joint did
+    assert moved > math.radians(3.0)  # it did move
+
+
+def test_the_emulated_arm_slows_to_velocity_limits_lowered_while_it_moves():
+    # the limits in force cap the joint's speed at every step, not only when the demand arrives
+    import time
+
+    from alpha5_planner import params as P
+    from alpha5_planner.bridge import protocol as pr
+    from alpha5_planner.bridge.emulator import Emulator
+    from alpha5_planner.bridge.protocol import PacketID
+    from alpha5_planner.bridge.transport import Transport
+
+    dev, j = 0x04, 1
+    with Emulator(initial_q=Q0) as emu:
+        url = emu.start_pty()
+        with Transport(url, timeout=0.1) as tr:
+            tr.send(pr.velocity_packet(dev, 0.8 * P.V_MAX[j]))
+            time.sleep(0.3)
+            tr.send(pr.limits_packet(dev, PacketID.VELOCITY_LIMITS, 0.2 * P.V_MAX[j], -0.2 * P.V_MAX[j]))
+            time.sleep(0.4)  # it has slowed by now (the rated acceleration: well within 0.1 s)
+            samples = []
+            for _ in range(10):
+                got = tr.request(dev, PacketID.POSITION, PacketID.VELOCITY)
+                samples.append((time.monotonic(), got[PacketID.POSITION].floats()[0], got[PacketID.VELOCITY].floats()[0]))
+                time.sleep(0.03)
+            tr.send(pr.velocity_packet(dev, 0.0))
+    t, q, v = map(np.array, zip(*samples))
+    assert np.all(v <= 0.2 * P.V_MAX[j] * (1 + 1e-6)) and v.min() > 0.15 * P.V_MAX[j], v
+    assert (q[-1] - q[0]) / (t[-1] - t[0]) <= 0.2 * P.V_MAX[j] * 1.1
