@@ -199,6 +199,10 @@ def obstacle_specs(scene, inflate: float, only=None) -> list[dict]:
 
 
 
+#: Most obstacles :func:`roboplan_scene` builds a scene of (more: PlanningError; ``auto`` then escapes with OMPL).
+MAX_OBSTACLES = 100
+
+
 def roboplan_scene(scene, kind: str = "equivalent", margin: float = 0.003, only=None):
     """A roboplan ``Scene`` of the arm (``kind``: "equivalent" or "as-is") and ``scene``'s obstacles
     (only those named in ``only``, if given), as :func:`obstacle_specs` describes them."""
@@ -208,7 +212,13 @@ def roboplan_scene(scene, kind: str = "equivalent", margin: float = 0.003, only=
     rs.importSrdf(srdf)
     colour = np.array([0.8, 0.2, 0.2, 1.0])
     specs = obstacle_specs(scene, margin / 2 if kind == "equivalent" else 0.0, only)
+    if len(specs) > MAX_OBSTACLES:
+        raise PlanningError(
+            f"{len(specs)} obstacles: roboplan's scene is built one obstacle at a time at a cost that grows with the "
+            f"number already there (300 small spheres took over 50 s); at most {MAX_OBSTACLES} are given to it"
+        )
     for s in specs:
+        overall.check()  # plan()'s one time limit
         T = np.asfortranarray(np.asarray(s["T"], dtype=float))
         if s["type"] == "sphere":
             rs.addSphereGeometry(s["name"], "universe", rc.Sphere(*s["size"]), T, colour)

@@ -1,0 +1,77 @@
+"""One overall time limit: plan() and pick() stop once it has passed, with the status 'time limit'
+(collision.deadline). Bounds only, with wide slack: never a speed assertion."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from alpha5_planner.collision import deadline
+from alpha5_planner.exceptions import ConfigurationError
+from alpha5_planner.planning import Status, plan
+from alpha5_planner.scene import Obstacle, Scene
+
+Q0, Q1 = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([150.0, 150.0, 60.0, 40.0])
+
+
+def test_limits_nest_and_an_inner_one_never_extends_an_outer_one():
+    assert deadline.remaining() == float("inf") and not deadline.expired()
+    deadline.check()  # no limit: nothing happens
+    with deadline.limit(0.05):
+        with deadline.limit(100.0):
+            assert deadline.remaining() <= 0.05
+        time.sleep(0.06)
+        assert deadline.expired()
+        with pytest.raises(deadline.TimeUp):
+            deadline.check()
+    assert deadline.remaining() == float("inf")
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), 1e9, True, "10"])
+def test_a_time_limit_out_of_range_is_refused(robot, bad):
+    with pytest.raises(ConfigurationError, match="time_limit must be a number of seconds in \\(0, 3600\\]"):
+        plan(robot, Scene(), Q0, Q1, time_limit=bad)
+
+
+def test_plan_stops_at_its_time_limit_with_the_status(robot):
+    scene = Scene([Obstacle.sphere("s", (-0.2, -0.12, 0.2), 0.03)])
+    t = time.perf_counter()
+    res = plan(robot, scene, Q0, Q1, seed=0, time_limit=0.01)
+    assert res.status is Status.TIME_LIMIT and not res.success
+    assert "time limit of 0.01 s" in res.message
+    np.testing.assert_array_equal(res.path, [Q0])  # no path beyond the start
+    assert time.perf_counter() - t < 30.0  # a bound with wide slack, not a speed claim
+
+
+def test_pick_stops_at_its_time_limit_with_the_status(robot):
+    from alpha5_planner.task.pick import Fish, PickOptions, PickStatus, pick
+
+    res = pick(robot, None, Fish(position=[0.25, 0.05, -0.03]), [0.0, -0.25, 0.0], options=PickOptions(time_limit=0.01))
+    assert res.status is PickStatus.TIME_LIMIT and "time limit of 0.01 s" in res.reason
+
+
+@pytest.mark.slow
+def test_a_plan_among_three_hundred_small_spheres_returns_near_its_limit(robot):
+    # the dense case of issue 29 (one plan took 283 s, one did not return in 9 minutes): 300 spheres
+    # of 8 mm in reach. roboplan's scene alone took over 50 s to build; now refused beyond 100
+    # obstacles, and every loop checks the limit
+    from alpha5_planner.collision import CollisionModel
+
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([-0.45, -0.45, -0.15], [0.45, 0.45, 0.45], (1200, 3))
+    cand = Scene([Obstacle.sphere(f"s{i}", p, 0.008) for i, p in enumerate(pts)])
+    cm = CollisionModel(robot, cand, self_collision=False)
+    ok = np.ones(len(pts), bool)
+    for q in (Q0, Q1):
+        D = cm.distances(q)
+        for d, p in zip(D.distance, D.pairs):
+            if d < 0.01:
+                ok[int(p.other_name[1:])] = False
+    scene = Scene([Obstacle.sphere(f"s{i}", pts[i], 0.008) for i in np.flatnonzero(ok)[:300]])
+    t = time.perf_counter()
+    res = plan(robot, scene, Q0, Q1, seed=0, time_limit=10.0)
+    took = time.perf_counter() - t
+    assert res.status in (Status.TIME_LIMIT, Status.SUCCESS, Status.NO_PATH)
+    assert took < 10.0 + 30.0, took  # the limit plus set-up (imports, models) with wide slack
