@@ -197,7 +197,7 @@ class Obstacle:
         if unknown:
             raise SceneError(f"obstacle {name!r} ({kind}): unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
         if kind == "halfspace":
-            for f in ("position", "velocity", "until"):
+            for f in ("position", "rpy", "velocity", "until"):
                 if f in d:
                     raise SceneError(
                         f"obstacle {name!r} (halfspace): field {f!r} is not allowed; a half-space is fixed by its "

@@ -328,6 +328,7 @@ def _sphere(**extra):
     ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.3, "velocity": [0, 0, 0.1]}, "velocity"),
     ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.3, "position": [0, 0, 1]}, "position"),
     ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.3, "until": 3.0}, "until"),
+    ({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.3, "rpy": [0.1, 0, 0]}, "rpy"),
     (_sphere(until=4.0), "until"),
     (_sphere(radius=1e300), "radius"),
     (_sphere(radius=101.0), "radius"),

@@ -198,3 +198,55 @@ def test_the_emulated_arm_slows_to_velocity_limits_lowered_while_it_moves():
     t, q, v = map(np.array, zip(*samples))
     assert np.all(v <= 0.2 * P.V_MAX[j] * (1 + 1e-6)) and v.min() > 0.15 * P.V_MAX[j], v
     assert (q[-1] - q[0]) / (t[-1] - t[0]) <= 0.2 * P.V_MAX[j] * 1.1
+
+
+# -- the numba cache trap: collision.model._scan inlines motion_bounds._graze; an edit of the
+#    inlined kernel must reach the compiled _scan, though numba rebuilds a cached function only when
+#    its own file changes -------------------------------------------------------------------------
+_SCAN_PROBE = """
+import numpy as np
+from alpha5_planner.collision import CollisionModel, model
+from alpha5_planner.kinematics import Kinematics
+from alpha5_planner.robot import load_robot
+from alpha5_planner.scene import Obstacle, Scene
+assert hasattr(model._scan, "py_func")  # the compiled one
+r = load_robot()
+q0, q1 = np.radians([5.0, 90.0, 125.0, 0.0]), np.radians([5.0, 195.0, 66.0, 0.0])
+at = Kinematics(r).update(q0 + 0.4 * (q1 - q0)).frame_position("ee")  # not at a coarse fraction
+print("ok" if CollisionModel(r, Scene([Obstacle.sphere("o", at, 0.01)])).check_path([q0, q1]).ok else "collision")
+"""
+
+
+@pytest.mark.slow
+def test_an_edit_of_an_inlined_kernel_reaches_the_cached_compiled_scan(tmp_path):
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import alpha5_planner
+
+    src = Path(alpha5_planner.__file__).parent
+    shutil.copytree(src, tmp_path / "alpha5_planner", ignore=shutil.ignore_patterns("__pycache__"))
+    if (src.parent / "urdf").is_dir():  # a checkout: the generated URDF beside the package
+        shutil.copytree(src.parent / "urdf", tmp_path / "urdf")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def probe() -> str:
+        r = subprocess.run([sys.executable, "-c", _SCAN_PROBE], cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        return r.stdout.strip().splitlines()[-1]
+
+    assert probe() == "collision"  # compiled and cached
+    assert list((tmp_path / "alpha5_planner").rglob("*_scan*.nbi"))  # a cache was written
+    assert probe() == "collision"  # and read back
+    # the inlined kernel edited (a bound that certifies everything: the path then passes)
+    mb = tmp_path / "alpha5_planner" / "collision" / "motion_bounds.py"
+    text = mb.read_text()
+    head = '    kind = int(row[0])\n'
+    assert text.count(head) == 1
+    mb.write_text(text.replace(head, '    return 1e9, 1e9, 1e9\n' + head))
+    assert probe() == "ok"  # the compiled _scan runs the edited _graze, not the cached old one
