@@ -105,10 +105,36 @@ def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, pa
     return seg, s, 0
 
 
+def _inlined_cache_dir() -> str | None:
+    """Where numba caches :func:`_scan`: a folder named by a hash of the sources it is compiled
+    from (this file and ``motion_bounds.py``, whose ``_graze`` it inlines). Numba rebuilds a cached
+    function only when its own file changes, so an edit of ``motion_bounds.py`` alone would leave
+    the old bound compiled in ``_scan``; with the hash in the folder's name it is compiled afresh.
+    Under ``NUMBA_CACHE_DIR`` if set, else this package's ``__pycache__``; None (numba's own
+    choice) where neither can be written."""
+    import hashlib
+    import os
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for name in ("model.py", "motion_bounds.py"):
+        with open(os.path.join(here, name), "rb") as f:
+            h.update(f.read())
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(here, "__pycache__")
+    try:
+        os.makedirs(base, exist_ok=True)
+    except OSError:
+        return None
+    return os.path.join(base, f"scan-{h.hexdigest()[:16]}") if os.access(base, os.W_OK) else None
+
+
 try:  # the advancement's per-step bookkeeping as one compiled loop (numba, optional: ``[fast]``)
+    from numba import config as _numba_config
     from numba import njit
 
     from .motion_bounds import _graze
+
+    _saved_cache_dir, _numba_config.CACHE_DIR = _numba_config.CACHE_DIR, (_inlined_cache_dir() or _numba_config.CACHE_DIR)
 
     @njit(cache=True, nogil=True)
     def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
@@ -181,6 +207,7 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
             if m:
                 return seg, s, m
         return seg, s, 0
+    _numba_config.CACHE_DIR = _saved_cache_dir  # only _scan is cached by its sources' hash
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _scan = _scan_py
 
