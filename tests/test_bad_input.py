@@ -491,3 +491,55 @@ def test_a_plan_file_that_lies_or_is_not_numbers_is_refused(doc, message, tmp_pa
             and isinstance(doc["path"], list):
         f.write_text(json.dumps({**doc, "status": "success"}))
         assert a5.planning.check_plan_file(f)["success"] is True
+
+
+def _issue29_files(tmp_path):
+    good = [[0.0873, 1.5708, 2.1817, 0.0], [0.2618, 1.7453, 2.0944, 0.1745]]
+    (tmp_path / "p.json").write_text(json.dumps({"path": good, "success": True, "status": "success", "scene": None}))
+    (tmp_path / "str.json").write_text(json.dumps({"path": good, "success": True, "status": "success", "scene": "tank.toml"}))
+    (tmp_path / "lie.json").write_text(json.dumps({"path": good, "success": True, "status": "local minimum", "scene": None}))
+    (tmp_path / "text.json").write_text(json.dumps({"path": [["1.5", 1.6, 2.2, 0.0]], "success": True, "scene": None}))
+    (tmp_path / "long.csv").write_text(",".join(a5.trajectory.CSV_COLUMNS) + "\n0,0.0873,1.5708,2.1817,0,0,0,0,0\n"
+                                       "1e6,0.0873,1.5708,2.1817,0,0,0,0,0\n")
+    (tmp_path / "s.toml").write_text('[[obstacles]]\nname = "h"\ntype = "halfspace"\nnormal = [0, 0, 1]\noffset = -0.3\n'
+                                     'velocity = [0, 0, 0.1]\n')
+
+
+ISSUE29_CLI = [
+    (["replay", "p.json", "--emulator", "--record", "r.csv", "--speed-fraction", "1e-5"], "MAX_DURATION"),
+    (["replay", "long.csv", "--emulator", "--record", "r.csv"], "MAX_DURATION"),
+    (["replay", "str.json", "--emulator", "--record", "r.csv"], "'scene' must be null"),
+    (["replay", "lie.json", "--emulator", "--record", "r.csv"], "'status' is \"local minimum\""),
+    (["replay", "text.json", "--emulator", "--record", "r.csv"], 'is "1.5"'),
+    (["pick", "--fish", "0.25", "0", "-0.05", "--drop", "0", "-0.25", "0", "--rate", "1e6"], "--rate"),
+    (["pick", "--fish", "0.25", "0", "-0.05", "--drop", "0", "-0.25", "0", "--approach-distance", "1e-9"], "--approach-distance"),
+    (["info", "--scene", "s.toml"], "'velocity' is not allowed"),
+    (["plan", "--start", *Q_OK, "--goal", *Q_OK, "--time-limit", "0"], "--time-limit"),
+]
+
+
+@pytest.mark.parametrize("argv,message", ISSUE29_CLI, ids=lambda a: " ".join(a)[:60] if isinstance(a, list) else None)
+def test_issue29_inputs_are_one_line_errors_with_exit_2(argv, message, tmp_path, monkeypatch, capsys):
+    _issue29_files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert message in err and "Traceback" not in err, err
+    assert not (tmp_path / "r.csv").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv,message", ISSUE29_CLI, ids=lambda a: " ".join(a)[:60] if isinstance(a, list) else None)
+def test_issue29_inputs_in_a_subprocess_end_neither_in_a_crash_nor_a_hang(argv, message, tmp_path):
+    import subprocess
+    import sys
+
+    _issue29_files(tmp_path)
+    r = subprocess.run([sys.executable, "-m", "alpha5_planner", *argv], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2, (r.returncode, r.stderr[-800:])
+    assert message in r.stderr and "Traceback" not in r.stderr
