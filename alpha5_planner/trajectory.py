@@ -375,7 +375,7 @@ def _curve_path(pp):
 def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_hz: float,
             q_min: np.ndarray, q_max: np.ndarray) -> Trajectory:
     try:
-        import toppra as ta
+        import toppra  # noqa: F401  (the package, before its submodules)
         import toppra.algorithm as algo
         import toppra.constraint as constraint
     except ImportError as e:  # pragma: no cover - toppra is a dependency
