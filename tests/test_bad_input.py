@@ -405,7 +405,9 @@ print(CollisionModel(load_robot(), scene).min_distance(np.array([0.0, 1.5, 1.5, 
 """
 
 
-@pytest.mark.parametrize("voxels,refused", [(33000, True), (1e6, True), (-40000, True), (31000, False)])
+@pytest.mark.parametrize("voxels,refused", [(33000, True), pytest.param(1e6, True, marks=pytest.mark.slow),
+                                            pytest.param(-40000, True, marks=pytest.mark.slow),
+                                            pytest.param(31000, False, marks=pytest.mark.slow)])
 def test_a_cloud_the_octree_cannot_hold_is_refused_at_load_not_a_segfault(tmp_path, voxels, refused):
     # Coal's octree keys are 16 bits: a cloud whose points lie beyond 32,768 voxels of its origin
     # killed the process with SIGSEGV at the first distance query (rc -11). In a subprocess, so a
