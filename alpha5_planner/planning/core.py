@@ -651,10 +651,12 @@ def check_plan_file(path, *, require_success: bool = True) -> dict:
         raise TrajectoryError(
             f"plan file {path}: 'success' is {got} (status {doc.get('status')!r}); only a plan with \"success\": true is replayed"
         )
-    if require_success and "status" in doc and doc["status"] != Status.SUCCESS.value:
+    failed = {st.value for st in Status if st is not Status.SUCCESS}  # a planner's own word for failing
+    if require_success and "status" in doc and (not isinstance(doc["status"], str) or doc["status"] in failed):
         raise TrajectoryError(
             f"plan file {path}: 'status' is {json.dumps(doc['status'])} but 'success' is true; a plan that succeeded has "
-            f"\"status\": \"{Status.SUCCESS.value}\" (or none): refusing a file that contradicts itself"
+            f"\"status\": \"{Status.SUCCESS.value}\" (or none), never one of {', '.join(sorted(failed))}: "
+            "refusing a file that contradicts itself"
         )
     return doc
 
