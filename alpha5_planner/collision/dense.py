@@ -34,6 +34,8 @@ import weakref
 import numpy as np
 import pinocchio as pin
 
+from . import deadline as overall
+
 #: Sample strides of the passes, coarse to fine (the last must be 1: every sample).
 LEVELS = (64, 16, 4, 1)
 
@@ -173,6 +175,7 @@ def sweep_distances(model, data, gm, gd, qs: np.ndarray, margin: float, rates: n
     cand = np.zeros((P, N), dtype=bool)
     compute = pin.computeDistance
     for m in levels:
+        overall.check()  # plan()'s one time limit (collision.deadline)
         thresh = max(margin, float(D[known].min()))
         if not _mark(known, D, ck, thresh, m, cand):
             continue
@@ -190,6 +193,8 @@ def sweep_distances(model, data, gm, gd, qs: np.ndarray, margin: float, rates: n
         got = []
         for i, k in zip(ii.tolist(), kk.tolist()):
             if i != cur:
+                if not i & 63:
+                    overall.check()
                 pin.updateGeometryPlacements(model, data, gm, gd, qs[i])
                 cur = i
             got.append(compute(gm, gd, k).min_distance)

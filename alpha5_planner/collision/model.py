@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import dense
+from . import deadline as overall
 from .motion_bounds import GRAZE_COLUMNS, LeverModel, _graze_py
 from ..robot import Robot
 from ..scene import Scene
@@ -106,10 +107,36 @@ def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, pa
     return seg, s, 0
 
 
+def _inlined_cache_dir() -> str | None:
+    """Where numba caches :func:`_scan`: a folder named by a hash of the sources it is compiled
+    from (this file and ``motion_bounds.py``, whose ``_graze`` it inlines). Numba rebuilds a cached
+    function only when its own file changes, so an edit of ``motion_bounds.py`` alone would leave
+    the old bound compiled in ``_scan``; with the hash in the folder's name it is compiled afresh.
+    Under ``NUMBA_CACHE_DIR`` if set, else this package's ``__pycache__``; None (numba's own
+    choice) where neither can be written."""
+    import hashlib
+    import os
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for name in ("model.py", "motion_bounds.py"):
+        with open(os.path.join(here, name), "rb") as f:
+            h.update(f.read())
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(here, "__pycache__")
+    try:
+        os.makedirs(base, exist_ok=True)
+    except OSError:
+        return None
+    return os.path.join(base, f"scan-{h.hexdigest()[:16]}") if os.access(base, os.W_OK) else None
+
+
 try:  # the advancement's per-step bookkeeping as one compiled loop (numba, optional: ``[fast]``)
+    from numba import config as _numba_config
     from numba import njit
 
     from .motion_bounds import _graze
+
+    _saved_cache_dir, _numba_config.CACHE_DIR = _numba_config.CACHE_DIR, (_inlined_cache_dir() or _numba_config.CACHE_DIR)
 
     @njit(cache=True, nogil=True)
     def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
@@ -182,8 +209,38 @@ try:  # the advancement's per-step bookkeeping as one compiled loop (numba, opti
             if m:
                 return seg, s, m
         return seg, s, 0
+    _numba_config.CACHE_DIR = _saved_cache_dir  # only _scan is cached by its sources' hash
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _scan = _scan_py
+
+
+#: [m] how far :func:`defined_witness` nudges the other shape to get defined witness points
+WITNESS_NUDGE = 1e-7
+
+
+def defined_witness(geom_model, geom_data, arm: int, other: int, swap: bool = False):
+    """``(distance, point on the arm shape, point on the other, normal from the arm shape to the
+    other)`` of geometry objects ``arm`` and ``other`` as placed in ``geom_data``, all finite.
+
+    Coal gives a finite distance but NaN witness points and normal when a sphere's centre lies
+    exactly on a box face (the jaws are boxes): here the other shape is nudged by
+    :data:`WITNESS_NUDGE` along each axis in turn and its first finite answer shifted back; if none
+    is finite, the two shapes' origins (and +z). A non-finite distance reads as a contact (-1 mm).
+    ``swap``: Coal answers with the other shape's point first (an octree)."""
+    objs, placements = geom_model.geometryObjects, geom_data.oMg
+    ga, go = objs[arm].geometry, objs[other].geometry
+    Ma, Mo = placements[arm], placements[other]
+    ta = coal.Transform3s(Ma.rotation, Ma.translation)
+    for step in np.vstack([np.eye(3), -np.eye(3)]) * WITNESS_NUDGE:
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        req.enable_signed_distance = True
+        dist = coal.distance(ga, ta, go, coal.Transform3s(Mo.rotation, Mo.translation + step), req, res)
+        a, o, n = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()), np.array(res.normal, dtype=float)
+        if swap:
+            a, o, n = o, a, -n
+        if all(np.all(np.isfinite(x)) for x in (dist, a, o, n)) and np.linalg.norm(n) > 0.5:
+            return float(dist), a, o - step, n / np.linalg.norm(n)
+    return -1e-3, np.array(Ma.translation), np.array(Mo.translation), np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -504,7 +561,27 @@ class CollisionModel:
         swap = self._swap
         if swap.any():  # Coal gives an octree's nearest point first
             p1[swap], p2[swap] = p2[swap].copy(), p1[swap].copy()
+        bad = ~(np.isfinite(d) & np.isfinite(p1).all(axis=1) & np.isfinite(p2).all(axis=1))
+        if bad.any():  # NaN from the geometry library never leaves this class
+            self._defined_witnesses(np.flatnonzero(bad), d, p1, p2)
         return Distances(d, p1, p2, self.pairs)
+
+    def _defined_witnesses(self, rows, d, p1, p2) -> None:
+        """Replace non-finite witness points (and distances) of ``rows`` by :func:`defined_witness`'s, in place."""
+        for k in rows:
+            dist, a, o, _ = defined_witness(self.geom_model, self.geom_data, self.pairs[k].arm, self.pairs[k].other,
+                                            bool(self._swap[k]))
+            if not np.isfinite(d[k]):
+                d[k] = dist
+            p1[k], p2[k] = a, o
+
+    def contact_normal(self, k: int) -> np.ndarray:
+        """Coal's contact normal of pair ``k`` at the last query (from the arm shape to the other),
+        or, where Coal's is not finite, :func:`defined_witness`'s."""
+        n = np.asarray(self._results[k].normal, dtype=float)
+        if np.all(np.isfinite(n)) and np.linalg.norm(n) > 0.5:
+            return n
+        return defined_witness(self.geom_model, self.geom_data, self.pairs[k].arm, self.pairs[k].other, bool(self._swap[k]))[3]
 
     def distance_values(self, q) -> np.ndarray:
         """Signed distances only (no nearest points copied out): the cheap query."""
@@ -590,6 +667,7 @@ class CollisionModel:
         Each pair's certified slack is carried from one segment to the next (at a vertex the
         pair's distance is at least ``margin_k + rate_k * (due_k - 1)``), so a path of many short
         segments costs about as much as one segment of the same length."""
+        overall.check()  # the caller's one time limit (plan(), pick()), if any
         P = len(self.pairs)
         if not P:
             return True, None
@@ -695,6 +773,7 @@ class CollisionModel:
         outside = outside_limits(self.robot, path)
         if outside is not None:
             return outside
+        overall.check()  # the caller's one time limit (plan(), pick()), if any
         if not distances:
             checked = 0
             if len(path) == 1:
@@ -708,6 +787,8 @@ class CollisionModel:
         uniform = self.self_margin_cap is None or margin <= self.self_margin_cap
         for q in densify(path, resolution):
             checked += 1
+            if not checked & 255:
+                overall.check()
             if uniform:  # one margin for every pair: the smallest distance decides
                 d = self.min_distance(q)
                 worst = min(worst, d)

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
+from ._common import add_deg_flag, add_q_argument, check_output, fmt_q, q_from_args, refuse_overwriting_inputs
 
 
 def add_arguments(parser) -> None:
@@ -59,7 +59,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--method", default="auto", help="planner of the free moves (default auto)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--approach-distance", type=float, default=0.04, metavar="M",
-                        help="pre-grasp this far back along the jaws' axis; the straight approach and retreat (default 0.04)")
+                        help="pre-grasp this far back along the jaws' axis; the straight approach and retreat, 0.005 to 0.2 m (default 0.04)")
     parser.add_argument("--start-jaws", type=float, default=0.0, metavar="M",
                         help="the jaws' opening at the start [m] (default 0: closed, as after power-up; the task "
                         "then opens them first, and that time is counted)")
@@ -79,13 +79,20 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="PICK.json", help="write the task as JSON (the contract in the module docstring)")
     parser.add_argument("--trajectory-out", metavar="T.csv",
                         help="write the whole task as one timed trajectory CSV with a jaw column (SI)")
-    parser.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="sample rate of the trajectory and replay [Hz] (default 50)")
+    parser.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="sample rate of the trajectory and replay [Hz], 1 to 1000 (default 50)")
+    parser.add_argument("--time-limit", type=float, default=120.0, metavar="S",
+                        help="one overall limit for planning the whole task [s], at most 3600 (default 120): then the "
+                        "status is 'time limit'")
     target = parser.add_mutually_exclusive_group()
     target.add_argument("--emulator", action="store_true", help="replay the task on an in-process emulator")
     target.add_argument("--port", metavar="URL",
                         help="replay the task on the arm at this serial port (or pty, socket://); the arm is read "
                         "first and the task planned from where it is")
     parser.add_argument("--record", metavar="REC.csv", help="recording of the replay (required with --emulator / --port)")
+
+
+#: Highest ``--rate`` [Hz]: the trajectory is sampled at it (the replay's own range is narrower).
+MAX_RATE_HZ = 1000.0
 
 
 def _fail(msg: str) -> int:
@@ -208,8 +215,11 @@ def _run(args, stack) -> int:
 
     if (args.emulator or args.port) and not args.record:
         return _fail("--record REC.csv is required with --emulator or --port")
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        return _fail(f"--rate must be a positive number of Hz, got {args.rate}")
+    if not (math.isfinite(args.rate) and 1.0 <= args.rate <= MAX_RATE_HZ):
+        return _fail(f"--rate must be between 1 and {MAX_RATE_HZ:g} Hz, got {args.rate:g}")
+    outputs = {flag: check_output(value, flag) for flag, value in
+               (("--out", args.out), ("--trajectory-out", args.trajectory_out), ("--record", args.record))}
+    refuse_overwriting_inputs(outputs, {}, args.scene)  # before any work: no output overwrites an input
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
     if args.base_offset is not None:
         from ..task.reach import shifted_scene
@@ -223,7 +233,8 @@ def _run(args, stack) -> int:
         fishes = _fish_list(args, scene)
         options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,
                               retreat_distance=args.approach_distance, start_jaws=args.start_jaws,
-                              grasp_margin=args.grasp_margin, floor_margin=args.floor_margin, carry_margin=args.carry_margin)
+                              grasp_margin=args.grasp_margin, floor_margin=args.floor_margin, carry_margin=args.carry_margin,
+                              time_limit=args.time_limit)
     except Alpha5Error as e:
         return _fail(str(e))
     for f in fishes:
@@ -236,8 +247,10 @@ def _run(args, stack) -> int:
         return _fail("give the drop point with --drop X Y Z, or a scene file with a [drop] table")
     if args.base_offset is not None and args.drop is not None:
         drop = drop - np.asarray(args.base_offset, dtype=float)
-    if not args.approach_distance > 0:
-        return _fail(f"--approach-distance must be a positive number of metres, got {args.approach_distance}")
+    from ..task.pick import LINE_RANGE
+
+    if not (LINE_RANGE[0] <= args.approach_distance <= LINE_RANGE[1]):
+        return _fail(f"--approach-distance must be between {LINE_RANGE[0]} and {LINE_RANGE[1]} m, got {args.approach_distance:g}")
     if not (math.isfinite(args.start_jaws) and 0.0 <= args.start_jaws <= 0.022):
         return _fail(f"--start-jaws must be an opening from 0 (closed) to 0.022 m (open), got {args.start_jaws}")
     from ..warmup import warm_up

@@ -121,8 +121,9 @@ def run(args) -> int:
         q_start = robot.check_q(q_from_args(args.start, args.deg), name="--start")
         q_goal = robot.check_q(q_from_args(args.goal, args.deg), name="--goal")
         scene = Scene.from_toml(args.scene)
-        from ._common import check_output
+        from ._common import check_output, refuse_overwriting_inputs
         check_output(args.record, "--record")
+        refuse_overwriting_inputs({"--record": args.record}, {}, args.scene)
         from ..bridge.session import check_bound
 
         check_bound("react_rate", args.rate, unit=" Hz", option="--rate")

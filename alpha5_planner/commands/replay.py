@@ -201,7 +201,7 @@ def run(args) -> int:
     from ..robot import load_robot
     from ..scene import Scene
 
-    from ._common import check_output
+    from ._common import check_output, refuse_overwriting_inputs
 
     for flag, value in (("--record", args.record), ("--plot", args.plot), ("--npz", args.npz), ("--mat", args.mat)):
         check_output(value, flag)  # a missing folder is refused before anything is sent
@@ -213,6 +213,7 @@ def run(args) -> int:
         return replay_pick_file(args)  # a planned pick (alpha5 pick --out): streamed as planned, jaws included
     try:
         _refuse_overwriting_inputs(args, record)
+        refuse_overwriting_inputs([("an output", o) for o in _outputs(args, record)], {"the input": args.input}, args.scene)
         from ..bridge.session import REPLAY_MARGIN, check_bound
 
         tracking = _angle(args.tracking_tolerance, args.deg, 3.0)

@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..collision import dense
+from ..collision import deadline as overall
 from ..collision.model import Clearance, CollisionModel, PathCheck, densify, obstacle_clearance, outside_limits, path_clearance
 from ..exceptions import ConfigurationError, PlanningError, SceneError, TrajectoryError
 from ..robot import Robot
@@ -43,6 +44,9 @@ from ..scene import Scene
 #: Arm-obstacle pairs that provably stay farther apart than this over the whole joint range are
 #: left out of the planners' collision model (exact culling, ``CollisionModel(cull_beyond=...)``) [m].
 PLAN_CULL_BEYOND = 0.05
+
+#: :func:`plan`'s overall time limit by default [s]: the whole call, whatever the planner's own budget.
+DEFAULT_TIME_LIMIT = 30.0
 
 #: Success threshold of the thesis: |q - q_goal| < 2 deg (norm of the whole joint vector).
 GOAL_TOLERANCE = float(np.radians(2.0))  # [rad]
@@ -233,7 +237,8 @@ def available_methods() -> list[str]:
 WARM_UP = "alpha5_planner.warmup:warm_up"
 
 
-def _warm_up() -> float:
+def warm_up_kernels() -> float:
+    """Load the compiled kernels (:data:`WARM_UP`) and return the seconds it took (0 once loaded)."""
     module, func = WARM_UP.split(":")
     return float(getattr(importlib.import_module(module), func)())
 
@@ -293,6 +298,7 @@ def plan(
     on_invalid: str = "raise",
     check_resolution: float = 0.002,  # [m] no arm point moves more than this between checks
     collision: CollisionModel | None = None,
+    time_limit: float = DEFAULT_TIME_LIMIT,  # [s] the whole call, the final check included
 ) -> PlanResult:
     """Plan a path from ``q_start`` to ``q_goal`` [rad] around ``scene``.
 
@@ -308,16 +314,38 @@ def plan(
             ``INVALID_GOAL`` with the reason (``extras["goal_status"]``).
         collision: plan and check against this collision model instead of the arm against
             ``scene`` (e.g. the arm carrying a payload, :mod:`alpha5_planner.payload`).
+        time_limit: one overall limit for the call [s] (default :data:`DEFAULT_TIME_LIMIT`), in
+            (0, 3600]: every loop of the planners, the smoothing and the final check stops once it
+            has passed, and the result has the status ``TIME_LIMIT`` and no path beyond the start
+            (:mod:`alpha5_planner.deadline`). A planner's own budget (``auto``'s ``time_limit``
+            of its escapes) is within it. Inside a caller's limit (a pick), the sooner one holds.
     Raises:
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
     """
     # the compiled kernels loaded (compiled on an empty cache) before any clock starts: no time
     # limit, time_s or wait_s counts compiling (0 s once done in this process)
-    warm_s = _warm_up()
+    warm_s = warm_up_kernels()
     t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
+    time_limit = overall.check_time_limit(time_limit, "time_limit")
+    try:
+        with overall.limit(time_limit):
+            return _plan(robot, scene, q_start, q_goal, method, options, seed, on_invalid, check_resolution, collision,
+                         time_limit, t_call, warm_s)
+    except overall.TimeUp:
+        q0 = np.asarray(q_start, dtype=float) if not hasattr(q_start, "position") else np.zeros(4)
+        return PlanResult(
+            status=Status.TIME_LIMIT, path=np.atleast_2d(q0), iterations=0, potential=None,
+            time_s=time.perf_counter() - t_call, method=method,
+            message=f"stopped at the time limit of {time_limit:g} s (plan(time_limit=...)); no path is returned",
+            wait_s=time.perf_counter() - t_call,
+        )
+
+
+def _plan(robot, scene, q_start, q_goal, method, options, seed, on_invalid, check_resolution, collision, time_limit,
+          t_call, warm_s) -> PlanResult:
     planner = get_planner(method)
     scene = _check_scene(scene)
     _check_seed(seed)
@@ -325,7 +353,8 @@ def plan(
     plan_with = getattr(q_goal, "plan_with", None)  # a workspace goal (task.goals.PositionGoal) plans itself
     if callable(plan_with):
         return plan_with(robot, scene, q_start, plan_fn=plan, method=method, options=options, seed=seed,
-                         on_invalid=on_invalid, check_resolution=check_resolution, collision=collision)
+                         on_invalid=on_invalid, check_resolution=check_resolution, collision=collision,
+                         time_limit=time_limit)
     q_start = check_q_hint(robot, q_start, "q_start")
     q_goal = check_q_hint(robot, q_goal, "q_goal")
     given_collision = collision
@@ -427,6 +456,7 @@ def _final_check(robot: Robot, scene: Scene, path: np.ndarray, resolution: float
     sweeps = [dense.cached(robot, None, "final check: self pairs", lambda: _self_sweep(robot))]
     obstacles, dropped_lb = _near_pairs(robot, scene, keep)
     sweeps.append(obstacles)
+    overall.check()  # plan()'s one time limit (collision.dense checks it as it goes)
     # every sample's smallest distance of each sweep, as a loop over the samples would see it,
     # computed coarse to fine only where it can decide the verdict or the minimum (collision.dense)
     # (with Pinocchio data and Coal results of their own, so the answer does not depend on the checks before)
@@ -639,8 +669,17 @@ def check_plan_file(path, *, require_success: bool = True) -> dict:
         raise TrajectoryError(f"plan file {path} is not valid JSON: {e}") from None
     if not isinstance(doc, dict) or "path" not in doc:
         raise TrajectoryError(f"plan file {path}: a plan JSON has a 'path' list of [base, shoulder, elbow, wrist] joint vectors")
+    raw = doc["path"]
+    if not isinstance(raw, list) or not all(isinstance(w, list) for w in raw):
+        raise TrajectoryError(f"plan file {path}: 'path' must be a list of waypoints, each a list of 4 numbers (radians)")
+    for i, w in enumerate(raw):  # JSON numbers only: "1.5" and true are not joint values
+        for j, v in enumerate(w):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise TrajectoryError(
+                    f"plan file {path}: 'path' waypoint {i} value {j} is {json.dumps(v)}; joint values are JSON numbers (radians)"
+                )
     try:
-        q = np.asarray(doc["path"], dtype=float)
+        q = np.asarray(raw, dtype=float)
     except (TypeError, ValueError):
         raise TrajectoryError(f"plan file {path}: 'path' must be a list of 4 numbers per waypoint (radians)") from None
     if q.ndim != 2 or q.shape[1] != 4 or len(q) == 0 or not np.all(np.isfinite(q)):
@@ -651,6 +690,13 @@ def check_plan_file(path, *, require_success: bool = True) -> dict:
         got = "missing" if "success" not in doc else repr(doc["success"])
         raise TrajectoryError(
             f"plan file {path}: 'success' is {got} (status {doc.get('status')!r}); only a plan with \"success\": true is replayed"
+        )
+    failed = {st.value for st in Status if st is not Status.SUCCESS}  # a planner's own word for failing
+    if require_success and "status" in doc and (not isinstance(doc["status"], str) or doc["status"] in failed):
+        raise TrajectoryError(
+            f"plan file {path}: 'status' is {json.dumps(doc['status'])} but 'success' is true; a plan that succeeded has "
+            f"\"status\": \"{Status.SUCCESS.value}\" (or none), never one of {', '.join(sorted(failed))}: "
+            "refusing a file that contradicts itself"
         )
     return doc
 
