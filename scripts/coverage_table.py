@@ -26,7 +26,7 @@ SAFETY_MODULES = [
     "alpha5_planner/fields/attractive.py",
     "alpha5_planner/fields/_kernels.py",
     "alpha5_planner/search/linesearch.py",
-    "alpha5_planner/scene.py",
+    "alpha5_planner/scene/core.py",
     "alpha5_planner/planning/core.py",
 ]
 

@@ -36,11 +36,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "linesearch": ("alpha5_planner/search/linesearch.py", ["tests/test_search.py", "tests/test_closed_forms.py", "tests/test_linesearch_mutants.py"]),
     "repulsive": ("alpha5_planner/fields/repulsive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "attractive": ("alpha5_planner/fields/attractive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
-    "scene": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
+    "scene": ("alpha5_planner/scene/core.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
     # scene.py's reading and writing of scene files (issue 16): the parsers, validators and writers,
     # the Scene methods a file's round trip goes through, and the editing methods and shape
     # shortcuts (cheap to test exactly); not the pose queries of the collision models
-    "scene_io": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
+    "scene_io": ("alpha5_planner/scene/core.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
     # the safety and streaming code (issue 16): their own fast tests, the in-process emulator on a
     # real pty, a few seconds a mutant (test_bridge_faults/_streaming/test_wire stream over a pty
     # to an emulator process, ~30 s a mutant: hours for these modules; they are not selected)
@@ -87,12 +87,12 @@ MODULES: dict[str, tuple[str, list[str]]] = {
 #: key -> mutmut mutant-name patterns (fnmatch) when only some functions of the module are mutated
 FUNCTIONS: dict[str, list[str]] = {
     "scene_io": [
-        *(f"alpha5_planner.scene.x_{f}__mutmut_*" for f in (
+        *(f"alpha5_planner.scene.core.x_{f}__mutmut_*" for f in (
             "rpy_matrix", "_vec", "_positive", "_finite", "_mesh_scale", "_check_mesh_file", "_task_from_dict")),
-        *(f"alpha5_planner.scene.x\u01c1Obstacle\u01c1{m}__mutmut_*" for m in (
+        *(f"alpha5_planner.scene.core.x\u01c1Obstacle\u01c1{m}__mutmut_*" for m in (
             "from_dict", "to_dict", "position_at", "velocity_at",
             "point", "sphere", "box", "cylinder", "capsule", "halfspace", "floor")),
-        *(f"alpha5_planner.scene.x\u01c1Scene\u01c1{m}__mutmut_*" for m in (
+        *(f"alpha5_planner.scene.core.x\u01c1Scene\u01c1{m}__mutmut_*" for m in (
             "__init__", "add", "obstacle", "pose", "from_dict", "from_toml", "to_dict", "to_toml",
             "move", "copy", "remove", "set_time")),
     ],

@@ -33,7 +33,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("the serial bridge", ("bridge",)),
     ("the model", ("robot",)),
     ("kinematics", ("kinematics",)),
-    ("the scene and its point clouds", ("scene", "collision.pointcloud")),
+    ("the scene and its point clouds", ("scene",)),
     ("collision", ("collision",)),
     ("fields", ("fields",)),
     ("search", ("search",)),
@@ -50,8 +50,6 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
 #: Import circles known and left for the next step of issue 23 (each is a set of modules). A new
 #: circle fails; so does a listed one that is gone (strike it from here).
 KNOWN_CYCLES: list[frozenset[str]] = [
-    # collision.pointcloud.pointcloud_obstacle builds a scene.Obstacle; the scene reads pointcloud tables with it
-    frozenset({"scene", "collision.pointcloud"}),
     # pick suggests reach.nearest_base_offset on an unreachable fish; reach's grasp check uses pick's jaws
     frozenset({"task.pick", "task.reach"}),
 ]
@@ -307,7 +305,7 @@ def _fake(src, dst, names=()):
 def test_the_checks_refuse_a_synthetic_bad_house():
     assert unclassified(["scene", "task.pick", "newroom.thing"]) == ["newroom.thing"]
     assert _row("task.pick_replay") > _row("task.pick") > _row("planning.core") > _row("scene")
-    assert _row("collision.pointcloud") == _row("scene") < _row("collision.model")
+    assert _row("scene.pointcloud") == _row("scene") < _row("collision.model")
     up = _fake("scene", "task.pick", ["Fish"])
     assert upward([up, _fake("task.pick", "scene")]) == [up]
     assert "alpha5_planner/scene.py:1 (scene) imports task.pick (Fish)" in _fmt(upward([up]))
@@ -328,4 +326,4 @@ def test_a_wrong_table_is_caught_on_the_real_imports():
     i, j = rows.index("the scene and its point clouds"), rows.index("collision")
     swapped = list(LAYERS)
     swapped[i], swapped[j] = swapped[j], swapped[i]
-    assert any(e[0] == "collision.model" and e[3] == "scene" for e in upward(IMPORTS, swapped))
+    assert any(e[0] == "collision.model" and _room(e[3]) == "scene" for e in upward(IMPORTS, swapped))

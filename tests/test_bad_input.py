@@ -84,7 +84,7 @@ def test_nan_offset_is_refused_and_no_longer_hides_a_collision(robot, tmp_path):
 
 
 def test_mesh_size_limit_and_scale(tmp_path, monkeypatch):
-    from alpha5_planner import scene as S
+    from alpha5_planner.scene import core as S
 
     stl = tmp_path / "big.stl"
     stl.write_bytes(b"solid x\n" + b" " * 2048 + b"endsolid x\n")

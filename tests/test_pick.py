@@ -236,7 +236,7 @@ def test_the_viewer_carries_the_fish(picked, pipes, robot):
 
 
 def test_the_viewer_draws_a_point_cloud(robot):
-    from alpha5_planner.collision.pointcloud import pointcloud_obstacle
+    from alpha5_planner.scene.pointcloud import pointcloud_obstacle
     from alpha5_planner.viewer import Viewer
 
     pts = np.random.default_rng(0).uniform([0.1, 0.1, 0.0], [0.2, 0.2, 0.1], (500, 3))

@@ -9,7 +9,7 @@ import pytest
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import SceneError
 from alpha5_planner.planning import plan
-from alpha5_planner.collision.pointcloud import arm_distance, pointcloud_obstacle, read_points
+from alpha5_planner.scene.pointcloud import arm_distance, pointcloud_obstacle, read_points
 from alpha5_planner.scene import Obstacle, Scene
 
 RES = 0.01

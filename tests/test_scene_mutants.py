@@ -568,7 +568,7 @@ def test_every_type_is_covered_here():
 
 def test_a_point_cloud_table_goes_to_the_cloud_reader_with_its_name_folder_and_pose(tmp_path, cloud):
     """The octree itself is pointcloud.py's (test_pointcloud.py); here: what the table hands it."""
-    from alpha5_planner.collision.pointcloud import remove_arm_points
+    from alpha5_planner.scene.pointcloud import remove_arm_points
     from alpha5_planner.robot import load_robot
 
     table = {"name": "c", "type": "pointcloud", "file": "cloud.npy"}

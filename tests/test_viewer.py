@@ -72,7 +72,7 @@ endsolid tet
 
 @pytest.fixture
 def every_kind_scene(tmp_path):
-    from alpha5_planner.collision.pointcloud import pointcloud_obstacle
+    from alpha5_planner.scene.pointcloud import pointcloud_obstacle
 
     (tmp_path / "tet.stl").write_text(STL)
     scene = Scene(

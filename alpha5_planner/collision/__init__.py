@@ -1,15 +1,16 @@
-"""The collision room: the arm's collision model, motion bounds and certified advancement, point clouds
-and the carried payload.
+"""The collision room: the arm's collision model, motion bounds and certified advancement, and the
+carried payload.
 
 - :mod:`.model`: :class:`CollisionModel` (distances of the arm against itself and a scene), the
   path checks (``densify``, ``path_clearance``, ``obstacle_clearance``, ``outside_limits``);
 - :mod:`.motion_bounds`: how far a shape can move for a joint step (certified advancement);
 - :mod:`.dense`: the dense check's sweep, coarse to fine (plan()'s final check, ``smallest_distance``);
-- :mod:`.pointcloud`: point clouds read into octree obstacles;
 - :mod:`.payload`: a collision model that carries a fish in the jaws.
 
 ``from alpha5_planner.collision import CollisionModel, densify, ...`` is the public path; every
-name of :mod:`.model` is also reachable here as an attribute (``collision.PLANE_REFRESH``).
+name of :mod:`.model` is also reachable here as an attribute (``collision.PLANE_REFRESH``). Point
+clouds are obstacles of the scene (:mod:`alpha5_planner.scene.pointcloud`; ``collision.pointcloud``,
+their path before, is that module).
 """
 
 from __future__ import annotations

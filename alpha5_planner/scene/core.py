@@ -15,7 +15,7 @@ TOML::
     # offset = -0.25
     # file = "tank.stl"        # mesh, relative to the scene file
     # scale = 1.0              # mesh, pointcloud: metres per file unit (e.g. 0.001 for mm)
-    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see collision/pointcloud.py)
+    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see scene/octree.py)
     # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
     # until = 4.0              # optional: stops moving after this time [s]
 
@@ -33,7 +33,7 @@ from typing import Any, Callable, Iterable
 import coal
 import numpy as np
 
-from .exceptions import ObstacleNotFoundError, SceneError
+from ..exceptions import ObstacleNotFoundError, SceneError
 
 try:  # Python 3.11+
     import tomllib
@@ -49,7 +49,7 @@ REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
     "capsule": ("radius", "length"),
     "halfspace": ("normal", "offset"),
     "mesh": ("file",),
-    "pointcloud": ("file", "resolution"),  # alpha5_planner.collision.pointcloud: a Coal octree of the file's points
+    "pointcloud": ("file", "resolution"),  # alpha5_planner.scene.pointcloud: a Coal octree of the file's points
 }
 #: Fields only some types take (``scale``: metres per file unit, so only types read from a file).
 KIND_OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {"pointcloud": ("q", "self_margin", "scale"), "mesh": ("scale",)}
@@ -203,7 +203,7 @@ class Obstacle:
             geometry = coal.Halfspace(normal, offset)
             spec["normal"], spec["offset"] = normal.tolist(), offset
         elif kind == "pointcloud":
-            from .collision.pointcloud import pointcloud_geometry
+            from .octree import pointcloud_geometry
 
             if "velocity" in d:
                 raise SceneError(f"obstacle {name!r}: a point cloud is sensed where it is; it takes no 'velocity'")

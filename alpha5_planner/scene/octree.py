@@ -1,4 +1,5 @@
-"""Obstacles from sensors: a point cloud held as a Coal octree.
+"""Obstacles from sensors: a point cloud held as a Coal octree (the files, the octree, the arm's own
+points removed; :func:`~alpha5_planner.scene.pointcloud.pointcloud_obstacle` builds an obstacle of one).
 
 A scene obstacle ``type = "pointcloud"`` reads its points from a file (``.npy`` N x 3, or ASCII
 ``.ply`` / ``.pcd``), in the obstacle's frame (``position`` / ``rpy``: the sensor's pose in the
@@ -193,24 +194,4 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
     return make_octree(pts, resolution)
 
 
-def pointcloud_obstacle(name: str, points, resolution: float, *, robot=None, q=None, margin: float = DEFAULT_SELF_MARGIN):
-    """An :class:`~alpha5_planner.scene.Obstacle` from world points [m]; with ``robot`` and ``q``
-    the points on the arm (within its shapes plus ``margin``) are removed first."""
-    from ..scene import Obstacle
-
-    pts = np.atleast_2d(np.asarray(points, dtype=float))
-    removed = 0
-    if q is not None:
-        if robot is None:
-            from ..robot import load_robot
-
-            robot = load_robot()
-        pts, removed = remove_arm_points(robot, q, pts, margin)
-    if len(pts) == 0:
-        raise SceneError(f"obstacle {name!r}: no points left after removing the arm's own")
-    spec = {"name": name, "type": "pointcloud", "resolution": float(resolution), "_points": int(len(pts)),
-            "_points_removed": removed}
-    return Obstacle(name, "pointcloud", make_octree(pts, resolution), np.zeros(3), spec=spec)
-
-
-__all__ = ["read_points", "make_octree", "arm_distance", "remove_arm_points", "pointcloud_obstacle", "pointcloud_geometry"]
+__all__ = ["read_points", "make_octree", "arm_distance", "remove_arm_points", "pointcloud_geometry"]
