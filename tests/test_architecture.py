@@ -47,12 +47,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("the command line", ("commands", "cli", "__main__")),
 ]
 
-#: Import circles known and left for the next step of issue 23 (each is a set of modules). A new
+#: Import circles known and accepted (each is a set of modules): none since issue 23. A new
 #: circle fails; so does a listed one that is gone (strike it from here).
-KNOWN_CYCLES: list[frozenset[str]] = [
-    # pick suggests reach.nearest_base_offset on an unreachable fish; reach's grasp check uses pick's jaws
-    frozenset({"task.pick", "task.reach"}),
-]
+KNOWN_CYCLES: list[frozenset[str]] = []
 
 #: At most this many modules (``.py`` files) directly under ``alpha5_planner/``: packages are rooms.
 MAX_TOP_LEVEL = 16

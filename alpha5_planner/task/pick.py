@@ -41,7 +41,6 @@ import math
 import time
 from dataclasses import dataclass, field
 from enum import Enum
-from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -53,14 +52,12 @@ from ..exceptions import ConfigurationError
 from .goals import PositionGoal, grip_point, resolve_goal
 from ..kinematics import Kinematics
 from ..collision.payload import Payload, PayloadCollisionModel, fish_capsule
-from ..robot import Robot, load_robot
+from ..robot import Robot
 from ..scene import Obstacle, Scene, rpy_matrix
+from .jaws import GRASP_LIMIT_MARGIN, RESTING_CONTACT, fish_overlaps, robot_with_jaws, scene_with, scene_without
 
 #: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``).
 TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws")
-#: A grasp keeps this far inside the limits of base, shoulder and elbow [rad]: room for the
-#: straight approach and retreat (a grasp at a limit has only half the directions to leave by).
-GRASP_LIMIT_MARGIN = float(np.radians(2.0))
 #: A rest pose clear of the tank example (forearm up, jaws forward) [rad].
 REST_Q = np.radians([5.0, 90.0, 125.0, 0.0])
 
@@ -279,30 +276,9 @@ class PickResult:
         return out
 
 
-@lru_cache(maxsize=16)
-def robot_with_jaws(opening: float) -> Robot:
-    """The robot with its jaws locked at ``opening`` [m] (cached: robots are never mutated)."""
-    return load_robot(jaw_opening=float(round(opening, 9)))
-
-
 def _with_jaws(path4: np.ndarray, jaws: float) -> np.ndarray:
     path4 = np.atleast_2d(path4)
     return np.column_stack([path4, np.full(len(path4), jaws)])
-
-
-def scene_without(scene: Scene, name: str) -> Scene:
-    s = scene.copy()
-    if name in s:
-        s.remove(name)
-    return s
-
-
-def scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
-    s = scene.copy()
-    if obstacle.name in s:
-        s.remove(obstacle.name)
-    s.add(obstacle)
-    return s
 
 
 def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
@@ -448,25 +424,6 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         return dataclasses.replace(result, status=PickStatus.INVALID_TRAJECTORY,
                                    reason=f"the timed task trajectory failed the dense check: {chk.reason}")
     return dataclasses.replace(result, extras={**result.extras, "check": chk})
-
-
-#: A carried fish may start this far into what it rests on (the floor under it) [m].
-RESTING_CONTACT = 0.001
-
-
-def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
-    """Obstacles the fish's capsule goes into deeper than :data:`RESTING_CONTACT` (resting on is fine)."""
-    import coal
-
-    T = fish.pose()
-    out = []
-    for o in scene:
-        p, R = scene.pose(o.name)
-        d = coal.distance(fish.geometry(), coal.Transform3s(T.rotation, T.translation), o.geometry,
-                          coal.Transform3s(R, p), coal.DistanceRequest(), coal.DistanceResult())
-        if d < -RESTING_CONTACT:
-            out.append(o.name)
-    return out
 
 
 def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed):

@@ -52,7 +52,7 @@ def random_floor_fish(robot: Robot, scene: Scene, n: int, rng: np.random.Generat
     cells = m.points()[m.cls == REACHABLE]
     if not len(cells):  # nothing reachable on this floor: fish anywhere the arm's triangle closes
         cells = m.points()[m.cls != OUT_OF_REACH]
-    from .pick import fish_overlaps
+    from .jaws import fish_overlaps
 
     out = []
     while len(out) < n:  # fish lie on the floor, not through the pipes

@@ -225,9 +225,9 @@ def phase_checker(phase, result, scene):
     fish as the task has it then: an obstacle before the grasp, carried (a
     :class:`~alpha5_planner.payload.Payload` in the jaws, against the scene and the arm) from the
     close to the release, allowed to start on what it rests on only while the retreat lifts it
-    off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
+    off (at most :data:`~alpha5_planner.task.jaws.RESTING_CONTACT` deep), gone after the drop."""
     from ..execution import checker
-    from .pick import RESTING_CONTACT, scene_with, scene_without, robot_with_jaws
+    from .jaws import RESTING_CONTACT, robot_with_jaws, scene_with, scene_without
     from ..scene import Scene
 
     base = scene_without(scene if scene is not None else Scene(), result.fish.name)

@@ -172,11 +172,9 @@ def shifted_scene(scene: Scene, offset) -> Scene:
 
 def grasp_reachable(robot: Robot, scene: Scene, fish) -> bool:
     """Whether ``fish`` has a collision-free grasp: open jaws around it, closed jaws clear, inside
-    the joint limits by :data:`~alpha5_planner.pick.GRASP_LIMIT_MARGIN` (the same test as :func:`pick`)."""
+    the joint limits by :data:`~alpha5_planner.task.jaws.GRASP_LIMIT_MARGIN` (the same test as :func:`pick`)."""
     from .goals import PositionGoal, grip_point, resolve_goal
-    from .pick import GRASP_LIMIT_MARGIN, scene_with, scene_without, robot_with_jaws
-
-    from .pick import fish_overlaps
+    from .jaws import GRASP_LIMIT_MARGIN, fish_overlaps, robot_with_jaws, scene_with, scene_without
 
     base = scene_without(scene, fish.name)
     if fish_overlaps(fish, base):
