@@ -287,7 +287,7 @@ def test_nothing_imports_the_commands_but_the_cli_registry():
 
 
 def test_the_scene_and_planning_know_nothing_of_the_task():
-    """The scene keeps the task's tables unread (the task room registers their reader), and ``plan()``
+    """The scene keeps the task's tables as plain data (the task room reads them: ``task.scene_fish``), and ``plan()``
     lets a workspace goal plan itself: neither imports ``task``, not even inside a function."""
     bad = _edges(src={"scene", "planning", "collision", "robot", "urdf", "kinematics"}, dst={"task"})
     assert not bad, _fmt(bad)

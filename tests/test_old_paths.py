@@ -71,9 +71,10 @@ def test_planning_and_collision_give_every_name_of_their_core():
 
 
 def test_in_a_fresh_interpreter_the_scene_keeps_fish_tables_and_an_old_path_imports_first():
-    """The scene imports nothing of the task: a scene read before any task module keeps its [[fish]]
-    tables as read (and writes them back as they were); the first access after the task room is
-    imported (here through an old path, imported before its new one) gives Fish objects, named as before."""
+    """The scene imports nothing of the task: its [[fish]] tables are plain tables (and written back as
+    they were) before and after the task room is imported (here through an old path, imported before
+    its new one): the type does not depend on what was imported. The task room reads them as Fish
+    objects (task.scene_fish), named as before."""
     code = (
         "import sys, alpha5_planner.scene as S\n"
         "sc = S.Scene.from_dict({'fish': [{'position': [0.3, 0, 0]}, {'name': 'cod', 'position': [0.4, 0, 0]}]})\n"
@@ -82,9 +83,10 @@ def test_in_a_fresh_interpreter_the_scene_keeps_fish_tables_and_an_old_path_impo
         "from alpha5_planner.pick import Fish\n"
         "import alpha5_planner.thesis.plots as u\n"
         "print(p is q, t is u, p.__spec__.name, Fish.__module__)\n"
-        "print(type(sc.fish[0]).__name__, [f.name for f in sc.fish], sc.fish[1].position.tolist())\n"
+        "from alpha5_planner.task import scene_fish\n"
+        "print(type(sc.fish[0]).__name__, type(scene_fish(sc)[0]).__name__, [f.name for f in scene_fish(sc)], scene_fish(sc)[1].position.tolist())\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
     assert out[0] == "False dict cod"
     assert out[1] == "True True alpha5_planner.task.pick alpha5_planner.task.pick"
-    assert out[2] == "Fish ['fish0', 'cod'] [0.4, 0.0, 0.0]"
+    assert out[2] == "dict Fish ['fish0', 'cod'] [0.4, 0.0, 0.0]"

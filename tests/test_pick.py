@@ -17,6 +17,7 @@ from alpha5_planner import params as P
 from alpha5_planner.collision import CollisionModel
 from alpha5_planner.exceptions import ConfigurationError, SceneError
 from alpha5_planner.kinematics import Kinematics
+from alpha5_planner.task import scene_fish
 from alpha5_planner.task.pick import TASK_CSV_COLUMNS, Fish, PickStatus, TaskTrajectory, check_task, pick, robot_with_jaws
 from alpha5_planner.task.pick_batch import random_floor_fish, run_batch
 from alpha5_planner.task.reach import REACHABLE, grasp_reachable, reach_map, shifted_scene
@@ -38,7 +39,7 @@ def pipes():
 
 @pytest.fixture(scope="module")
 def picked(robot, pipes):
-    res = pick(robot, pipes, pipes.fish[0], pipes.drop, seed=0)
+    res = pick(robot, pipes, scene_fish(pipes)[0], pipes.drop, seed=0)
     assert res.success, res.reason
     return res
 
@@ -49,7 +50,7 @@ def _coal_distance(g1, T1, g2, T2) -> float:
 
 
 def test_the_example_fish_is_picked_and_dropped(picked, pipes):
-    fish = pipes.fish[0]
+    fish = scene_fish(pipes)[0]
     names = [p.name for p in picked.phases]
     assert names == ["to pre-grasp", "approach", "close", "retreat", "carry", "release", "drop retreat", "return"]
     assert np.linalg.norm(picked.grasp_grip_point - fish.grasp_point) <= 0.005
@@ -78,7 +79,7 @@ def test_the_whole_task_passes_an_independent_dense_check(picked, pipes):
     # obstacle, at every sample from the end of the lift-off to the release
     traj = picked.trajectory
     payload = picked.extras["payload"]
-    r_closed = robot_with_jaws(pipes.fish[0].thickness)
+    r_closed = robot_with_jaws(scene_fish(pipes)[0].thickness)
     carry = traj.q[traj.phase == traj.phase_names.index("carry")]
     for q in carry[::5]:
         T = payload.world_pose(r_closed, q[:4])
@@ -109,7 +110,7 @@ def test_tank_fish_get_their_reasons(robot):
 
 def test_unreachable_fish_gets_a_base_offset_that_works(robot):
     tank = Scene.from_toml(TANK)
-    fish = tank.fish[0]
+    fish = scene_fish(tank)[0]
     res = pick(robot, tank, fish, tank.drop, find_base_offset=True)
     assert res.status is PickStatus.NO_GRASP and "outside the limits" in res.reason
     off = res.base_offset
@@ -135,17 +136,17 @@ def test_bad_fish_and_impossible_fish(robot, pipes):
     assert far.status is PickStatus.NO_GRASP and "out of reach" in far.reason
     cm = CollisionModel(robot_with_jaws(P.JAW_MAX), pipes)
     q_bad = next(q for q in robot.random_q(np.random.default_rng(0), 200) if cm.min_distance(q) < 0)
-    start = pick(robot, pipes, pipes.fish[0], pipes.drop, q_start=q_bad)
+    start = pick(robot, pipes, scene_fish(pipes)[0], pipes.drop, q_start=q_bad)
     assert start.status is PickStatus.INVALID_START and "in collision" in start.reason
 
 
 def test_scene_files_carry_the_task(tmp_path, pipes):
-    assert pipes.fish[0].name == "smolt" and pipes.fish[0].yaw == pytest.approx(1.2)
+    assert scene_fish(pipes)[0].name == "smolt" and scene_fish(pipes)[0].yaw == pytest.approx(1.2)
     assert np.allclose(pipes.drop, [-0.05, 0.22, 0.15])
     out = tmp_path / "s.toml"
     pipes.to_toml(out)
     back = Scene.from_toml(out)
-    assert np.allclose(back.fish[0].position, pipes.fish[0].position) and np.allclose(back.drop, pipes.drop)
+    assert np.allclose(scene_fish(back)[0].position, scene_fish(pipes)[0].position) and np.allclose(back.drop, pipes.drop)
     bad = tmp_path / "bad.toml"
     bad.write_text("[[fish]]\nposition = [0.1, 0.0, 0.0]\nweight = 3\n")
     with pytest.raises(SceneError, match="weight"):
@@ -218,7 +219,7 @@ def test_the_viewer_carries_the_fish(picked, pipes, robot):
 
     v = Viewer(robot, pipes, server=False)
     rec = animate_pick(v, picked, fps=5)
-    path = "alpha5/obstacles/" + pipes.fish[0].name
+    path = "alpha5/obstacles/" + scene_fish(pipes)[0].name
     assert path in rec.tracks and v.objects[path].shape == "capsule"
     traj = picked.trajectory
     names = traj.phase_names
@@ -226,9 +227,9 @@ def test_the_viewer_carries_the_fish(picked, pipes, robot):
     before = t[traj.phase == names.index("approach")]
     during = t[traj.phase == names.index("carry")]
     Tb = fish_poses(picked, before)
-    assert np.allclose(Tb, pipes.fish[0].pose().homogeneous)  # lying still until the jaws close
+    assert np.allclose(Tb, scene_fish(pipes)[0].pose().homogeneous)  # lying still until the jaws close
     Td = fish_poses(picked, during[::10])
-    r_closed = robot_with_jaws(pipes.fish[0].thickness)
+    r_closed = robot_with_jaws(scene_fish(pipes)[0].thickness)
     qs = traj.q[traj.phase == names.index("carry")][::10, :4]
     rel = [np.linalg.inv(Kinematics(r_closed).update(q).frame_pose("jaw_tip").homogeneous) @ T for q, T in zip(qs, Td)]
     assert np.allclose(rel, rel[0], atol=1e-9)  # carried rigidly in the jaws

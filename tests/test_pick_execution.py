@@ -17,6 +17,7 @@ from alpha5_planner.bridge.emulator import Emulator
 from alpha5_planner.exceptions import ExecutionError
 from alpha5_planner.execution import build_schedule, check_execution, checker
 from alpha5_planner.collision.payload import Payload, fish_capsule
+from alpha5_planner.task import scene_fish
 from alpha5_planner.task.pick import RESTING_CONTACT, scene_without, pick, robot_with_jaws
 from alpha5_planner.task.pick_replay import _arm_trajectory, check_task_setpoints, replay_task
 from alpha5_planner.scene import Obstacle, Scene
@@ -32,7 +33,7 @@ def pipes():
 
 @pytest.fixture(scope="module")
 def task(robot, pipes):
-    res = pick(robot, pipes, pipes.fish[0], pipes.drop)
+    res = pick(robot, pipes, scene_fish(pipes)[0], pipes.drop)
     assert res.success, res.reason
     return res
 
@@ -107,7 +108,7 @@ def test_the_good_task_s_setpoints_pass_with_the_fish(task, pipes):
 
 def test_the_lift_off_is_allowed_only_while_the_fish_rises(robot, pipes):
     # the fish lying 0.5 mm into the floor (within RESTING_CONTACT): the retreat lifts it off
-    fish = dataclasses.replace(pipes.fish[0], position=pipes.fish[0].position + [0.0, 0.0, -0.0025])
+    fish = dataclasses.replace(scene_fish(pipes)[0], position=scene_fish(pipes)[0].position + [0.0, 0.0, -0.0025])
     task = pick(robot, pipes, fish, pipes.drop)
     assert task.success, task.reason
     assert dict(check_task_setpoints(task, pipes))["retreat"].ok

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from alpha5_planner import params as P
+from alpha5_planner.task import scene_fish
 from alpha5_planner.task.pick import pick
 from alpha5_planner.task.pick_replay import TaskRecording, replay_task
 from alpha5_planner.scene import Scene
@@ -17,13 +18,13 @@ TRACKING_BOUND = np.radians(1.0)
 @pytest.mark.slow
 def test_the_task_on_the_emulator(robot, tmp_path):
     scene = Scene.from_toml("examples/pick_pipes.toml")
-    res = pick(robot, scene, scene.fish[0], scene.drop)
+    res = pick(robot, scene, scene_fish(scene)[0], scene.drop)
     assert res.success, res.reason
     rec_path = tmp_path / "rec.csv"
     assert replay_task(res, emulator=True, record=str(rec_path), jaws_at_start=0.0, scene=scene) == 0
     rec = TaskRecording.read(rec_path)
     phase = lambda name: rec.phase == name  # noqa: E731
-    thick = scene.fish[0].thickness
+    thick = scene_fish(scene)[0].thickness
     # the jaws, as measured: opened before the approach, closed on the fish at the grasp, open at the drop
     assert np.allclose(rec.meas[phase("approach"), 4], P.JAW_MAX, atol=1e-4)
     assert rec.meas[phase("close"), 4][-1] == pytest.approx(thick, abs=1e-4)
@@ -53,7 +54,7 @@ def test_an_arm_away_from_the_start_is_refused_before_anything_moves(robot, tmp_
     from alpha5_planner.task.pick_replay import TaskRecording
 
     scene = Scene.from_toml("examples/pick_pipes.toml")
-    res = pick(robot, scene, scene.fish[0], scene.drop)
+    res = pick(robot, scene, scene_fish(scene)[0], scene.drop)
     assert res.success
     away = res.trajectory.q[0, :4] + np.radians([10.0, 0.0, 0.0, 0.0])
     rec_path = tmp_path / "rec.csv"

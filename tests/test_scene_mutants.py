@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from alpha5_planner.exceptions import ObstacleNotFoundError, SceneError
+from alpha5_planner.task import scene_fish
 from alpha5_planner.task.pick import Fish
 from alpha5_planner.scene import MAX_MESH_BYTES, OBSTACLE_TYPES, Obstacle, Scene, _finite, _mesh_scale, _positive, _vec
 
@@ -463,7 +464,7 @@ def test_scene_defaults_names_fish_and_drop(tmp_path, cube):
     assert Scene.from_dict({}, name="given").name == "given" and Scene.from_dict({"name": 7}, name="given").name == "7"
     s = Scene.from_dict({"fish": [{"position": [0.3, 0, 0]}, {"name": "cod", "position": [0.4, 0, 0]}, {"position": [0.5, 0, 0]}],
                          "drop": {"position": [0, 1, 2]}})
-    assert [f.name for f in s.fish] == ["fish0", "cod", "fish2"] and s.fish[1].position.tolist() == [0.4, 0.0, 0.0]
+    assert [f.name for f in scene_fish(s)] == ["fish0", "cod", "fish2"] and scene_fish(s)[1].position.tolist() == [0.4, 0.0, 0.0]
     assert s.drop.dtype == np.float64 and s.drop.tolist() == [0.0, 1.0, 2.0]
     s = Scene.from_dict({"obstacles": [{"name": "m", "type": "mesh", "position": [0, 0, 0], "file": cube.name}]}, base_dir=tmp_path)
     assert s.obstacle("m").spec["file"] == str(cube)
@@ -544,7 +545,7 @@ def test_to_toml_writes_each_obstacle_type_and_option_exactly(tmp_path, cube, cl
     ])
     back = Scene.from_toml(tmp_path / "out.toml")
     assert back.names == s.names and back.obstacle('say "hi" \\o').kind == "sphere"
-    assert [f.name for f in back.fish] == ["cod", "b"] and back.fish[1].grasp.tolist() == [0.41, 0.0, 0.1] and back.fish[0].grasp is None
+    assert [f.name for f in scene_fish(back)] == ["cod", "b"] and scene_fish(back)[1].grasp.tolist() == [0.41, 0.0, 0.1] and scene_fish(back)[0].grasp is None
     assert back.drop.tolist() == [0.0, 1.0, 2.0]
 
 

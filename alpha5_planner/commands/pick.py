@@ -65,21 +65,23 @@ def run(args) -> int:
     from ..task.pick import Fish, PickOptions, pick
     from ..robot import load_robot
     from ..scene import Scene
+    from ..task import scene_drop, scene_fish
 
     if (args.emulator or args.port) and not args.record:
         return _fail("--record REC.csv is required with --emulator or --port")
     if not (math.isfinite(args.rate) and args.rate > 0):
         return _fail(f"--rate must be a positive number of Hz, got {args.rate}")
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
+    fishes = scene_fish(scene)
     base = None
     if args.fish_name is not None:
-        found = [f for f in scene.fish if f.name == args.fish_name]
+        found = [f for f in fishes if f.name == args.fish_name]
         if not found:
             return _fail(f"no [[fish]] named {args.fish_name!r} in {args.scene}; fish are: "
-                         f"{', '.join(f.name for f in scene.fish) or '(none)'}")
+                         f"{', '.join(f.name for f in fishes) or '(none)'}")
         base = found[0]
-    elif args.fish is None and scene.fish:
-        base = scene.fish[0]
+    elif args.fish is None and fishes:
+        base = fishes[0]
     if args.fish is None and base is None:
         return _fail("give the fish with --fish X Y Z, or a scene file with a [[fish]] table")
     kw = {}
@@ -97,7 +99,7 @@ def run(args) -> int:
         fish = Fish(**kw)
     except Alpha5Error as e:
         return _fail(str(e))
-    drop = np.asarray(args.drop, dtype=float) if args.drop is not None else scene.drop
+    drop = np.asarray(args.drop, dtype=float) if args.drop is not None else scene_drop(scene)
     if drop is None:
         return _fail("give the drop point with --drop X Y Z, or a scene file with a [drop] table")
     if not args.approach_distance > 0:

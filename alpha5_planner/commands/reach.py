@@ -29,6 +29,7 @@ def run(args) -> int:
     from ..task.reach import fmt_offset, grasp_reachable, nearest_base_offset, plot_reach_map, reach_map
     from ..robot import load_robot
     from ..scene import Scene
+    from ..task import scene_fish
 
     if not (math.isfinite(args.step) and 0.002 <= args.step <= 0.1):
         print(f"alpha5 reach: error: --step must be between 0.002 and 0.1 m, got {args.step}", file=sys.stderr)
@@ -56,7 +57,7 @@ def run(args) -> int:
     rr = m.radial_range()
     if rr is not None:
         print(f"  reachable from {rr[0]:.3f} to {rr[1]:.3f} m from the base axis")
-    for f in scene.fish:
+    for f in scene_fish(scene):
         if grasp_reachable(robot, scene, f):
             print(f"  fish {f.name!r}: has a collision-free grasp")
         else:

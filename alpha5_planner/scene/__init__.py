@@ -10,11 +10,11 @@ a name the scene looks up patches :mod:`alpha5_planner.scene.core`, where it is 
 from __future__ import annotations
 
 from . import core
-from .core import (KIND_OPTIONAL_FIELDS, MAX_MESH_BYTES, OBSTACLE_TYPES, OPTIONAL_FIELDS, REQUIRED_FIELDS, TABLE_READERS,
-                   Obstacle, Scene, register_table, rpy_matrix, thesis_scene)
+from .core import (KIND_OPTIONAL_FIELDS, MAX_MESH_BYTES, OBSTACLE_TYPES, OPTIONAL_FIELDS, REQUIRED_FIELDS, TASK_TABLES,
+                   Obstacle, Scene, rpy_matrix, thesis_scene)
 
 __all__ = ["Obstacle", "Scene", "rpy_matrix", "thesis_scene", "OBSTACLE_TYPES", "REQUIRED_FIELDS", "OPTIONAL_FIELDS",
-           "KIND_OPTIONAL_FIELDS", "MAX_MESH_BYTES", "TABLE_READERS", "register_table", "core"]
+           "KIND_OPTIONAL_FIELDS", "MAX_MESH_BYTES", "TASK_TABLES", "core"]
 
 
 def __getattr__(name: str):

@@ -25,10 +25,11 @@ scene see the new pose at their next query (they compare the scene's ``version``
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 import coal
 import numpy as np
@@ -287,28 +288,29 @@ class Obstacle:
         return d
 
 
-#: Readers of the task's tables of a scene file, by top-level key (today ``fish``): ``key -> reader(table)``
-#: giving the object :attr:`Scene.fish` holds for one ``[[fish]]`` table. The scene does not interpret
-#: these tables: the task room registers its reader when any of its modules is imported
-#: (:func:`alpha5_planner.task.read_fish`, :meth:`Fish.from_dict <alpha5_planner.task.pick.Fish.from_dict>`), so the scene imports
-#: nothing above it. A table read before its reader is registered is kept as read (a plain dict) and
-#: read on the first access of :attr:`Scene.fish` after the registration.
-TABLE_READERS: dict[str, Callable[[dict], Any]] = {}
-
-
-def register_table(key: str, reader: Callable[[dict], Any]) -> None:
-    """Register the reader of the scene file's ``[[key]]`` tables (the task layer's objects)."""
-    TABLE_READERS[key] = reader
+#: The scene file's tables the scene keeps for the task room without reading their meaning:
+#: ``[[fish]]`` (an array of tables) and ``[drop]`` (one table, ``position``). They are
+#: :attr:`Scene.tables`, plain data whatever is imported; the task room reads them
+#: (:func:`alpha5_planner.task.scene_fish`, :func:`alpha5_planner.task.scene_drop`).
+TASK_TABLES = ("fish", "drop")
 
 
 class Scene:
     """The obstacles around the arm. Obstacles move with :meth:`move`; nothing is rebuilt."""
 
-    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None):
+    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None,
+                 tables: dict | None = None):
+        """``tables``: the task's tables as read (:data:`TASK_TABLES`, plain data). ``fish`` (tables, or
+        objects with ``to_json()``: a :class:`~alpha5_planner.task.pick.Fish`) and ``drop`` (a point [m])
+        are stored among them as plain tables too."""
         self.name = name
-        #: the task (``alpha5 pick``): fish to pick (:attr:`fish`) and where to drop them [m]
-        self._fish = tuple(fish)
-        self.drop = None if drop is None else np.asarray(drop, dtype=float)
+        #: the task's tables (``alpha5 pick``): ``tables["fish"]`` the fish to pick, a list of plain
+        #: tables as in the file; ``tables["drop"]`` where to drop them, ``{"position": [x, y, z]}``
+        self.tables: dict[str, Any] = copy.deepcopy(dict(tables or {}))
+        if fish:
+            self.tables["fish"] = [_fish_table(f) for f in fish]
+        if drop is not None:
+            self.tables["drop"] = {"position": np.asarray(drop, dtype=float).tolist()}
         self._obstacles: dict[str, Obstacle] = {}
         self._poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.version = 0
@@ -384,20 +386,23 @@ class Scene:
             self.version += 1
 
     @property
-    def fish(self) -> tuple:
-        """The fish to pick (:class:`alpha5_planner.task.pick.Fish`), from the scene file's ``[[fish]]``
-        tables (read by the reader the task layer registered, see :data:`TABLE_READERS`) or as given."""
-        reader = TABLE_READERS.get("fish")
-        if reader is not None and any(isinstance(f, dict) for f in self._fish):
-            self._fish = tuple(reader(f) if isinstance(f, dict) else f for f in self._fish)
-        return self._fish
+    def fish(self) -> tuple[dict, ...]:
+        """The scene file's ``[[fish]]`` tables as read (plain dicts, each with its ``name``), the same
+        whatever module is imported: :func:`alpha5_planner.task.scene_fish` gives them as ``Fish``."""
+        return tuple(dict(f) for f in self.tables.get("fish", ()))
+
+    @property
+    def drop(self) -> np.ndarray | None:
+        """The ``[drop]`` table's position [m] (a float array), or None (:func:`alpha5_planner.task.scene_drop`)."""
+        d = self.tables.get("drop")
+        return None if d is None else np.asarray(d["position"], dtype=float)
 
     @property
     def has_moving(self) -> bool:
         return any(o.moving for o in self._obstacles.values())
 
     def copy(self) -> "Scene":
-        s = Scene(self._obstacles.values(), name=self.name, fish=self.fish, drop=self.drop)
+        s = Scene(self._obstacles.values(), name=self.name, tables=self.tables)
         s._poses = {k: (p.copy(), R.copy()) for k, (p, R) in self._poses.items()}
         s.time = self.time
         return s
@@ -413,8 +418,8 @@ class Scene:
         obstacles = data.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise SceneError(f"scene {name!r}: 'obstacles' must be an array of tables ([[obstacles]])")
-        fish, drop = _task_from_dict(data, name)
-        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)), fish=fish, drop=drop)
+        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)),
+                   tables=_task_from_dict(data, name))
 
     @classmethod
     def from_toml(cls, path) -> "Scene":
@@ -436,11 +441,7 @@ class Scene:
 
     def to_dict(self) -> dict:
         d = {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
-        if self.fish:
-            d["fish"] = [dict(f) if isinstance(f, dict) else {k: v for k, v in f.to_json().items() if k != "grasp" or f.grasp is not None}
-                         for f in self.fish]
-        if self.drop is not None:
-            d["drop"] = {"position": self.drop.tolist()}
+        d.update(copy.deepcopy({k: v for k, v in self.tables.items() if v}))
         return d
 
     def to_toml(self, path) -> None:
@@ -470,21 +471,30 @@ class Scene:
         return f"Scene({self.name!r}, obstacles=[{', '.join(f'{o.name}:{o.kind}' for o in self)}])"
 
 
-def _task_from_dict(data: dict, name: str):
-    """The task tables of a scene file: ``[[fish]]`` (position, yaw, length, radius, grasp, name)
-    and ``[drop]`` (position), see :mod:`alpha5_planner.task.pick`. The fish tables are read by the
-    task layer's registered reader (:data:`TABLE_READERS`), or kept as read until it is registered."""
+def _fish_table(f) -> dict:
+    """A fish as its ``[[fish]]`` table: a table as given, an object by its ``to_json()`` (without the
+    grasp point it computes when none was given)."""
+    if isinstance(f, dict):
+        return dict(f)
+    return {k: v for k, v in f.to_json().items() if k != "grasp" or getattr(f, "grasp", None) is not None}
+
+
+def _task_from_dict(data: dict, name: str) -> dict:
+    """The task tables of a scene file, as plain data (:data:`TASK_TABLES`): ``[[fish]]`` (each a
+    table, given its ``name`` ``fishK`` if it has none; its fields are read by the task room,
+    :meth:`Fish.from_dict <alpha5_planner.task.pick.Fish.from_dict>`) and ``[drop]`` (position, 3
+    finite numbers [m]). The scene checks their shape only."""
     fish_t = data.get("fish", [])
     if not isinstance(fish_t, list):
         raise SceneError(f"scene {name!r}: 'fish' must be an array of tables ([[fish]])")
     fish = []
-    reader = TABLE_READERS.get("fish")
     for k, d in enumerate(fish_t):
         if not isinstance(d, dict):
             raise SceneError(f"a [[fish]] entry must be a table, got {d!r}")
         if "name" not in d:
             d = {**d, "name": f"fish{k}"}
-        fish.append(d if reader is None else reader(d))
+        fish.append(dict(d))
+    tables: dict[str, Any] = {"fish": fish} if fish else {}
     drop = data.get("drop")
     if drop is not None:
         if not isinstance(drop, dict) or set(drop) != {"position"}:
@@ -495,7 +505,8 @@ def _task_from_dict(data: dict, name: str):
             drop = np.full(1, np.nan)
         if drop.shape != (3,) or not np.all(np.isfinite(drop)):
             raise SceneError(f"scene {name!r}: [drop] position must be 3 finite numbers [x, y, z] in metres")
-    return fish, drop
+        tables["drop"] = {"position": drop.tolist()}
+    return tables
 
 
 def thesis_scene(position=(0.0, -0.02, 0.293), name: str = "obstacle") -> Scene:

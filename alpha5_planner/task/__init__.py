@@ -1,26 +1,33 @@
 """The task room: workspace goals (:mod:`.goals`), Cartesian lines (:mod:`.cartesian`), the reach map
-(:mod:`.reach`), the pick task (:mod:`.pick`), its replay on the arm (:mod:`.pick_replay`) and batch
-picks (:mod:`.pick_batch`). Modules load on first use: ``alpha5_planner.task.pick``.
+(:mod:`.reach`), the jaws (:mod:`.jaws`), the pick task (:mod:`.pick`), its replay on the arm
+(:mod:`.pick_replay`) and batch picks (:mod:`.pick_batch`). Modules load on first use:
+``alpha5_planner.task.pick``.
 
 The old paths (``alpha5_planner.pick``, ``alpha5_planner.goals``, ...) are the same module objects
 (see ``alpha5_planner.ALIASES``).
 
-Importing any module of this room registers the reader of the scene file's ``[[fish]]`` tables
-(:data:`alpha5_planner.scene.TABLE_READERS`): a scene read before that keeps its fish as plain
-tables until :attr:`Scene.fish <alpha5_planner.scene.Scene.fish>` is first read after it.
+The scene keeps the task's tables of a scene file as plain data (:attr:`Scene.tables
+<alpha5_planner.scene.Scene.tables>`: ``[[fish]]``, ``[drop]``), whatever is imported; this room
+gives them their meaning: :func:`scene_fish` and :func:`scene_drop`.
 """
 
 from __future__ import annotations
 
-from ..scene import register_table
 
-
-def read_fish(table: dict):
-    """A scene file's ``[[fish]]`` table as a :class:`~alpha5_planner.task.pick.Fish` (the scene keeps
-    the table as read; this layer gives it its meaning)."""
+def scene_fish(scene) -> tuple:
+    """The scene's ``[[fish]]`` tables as :class:`~alpha5_planner.task.pick.Fish` (in file order;
+    a table without a name is ``fishK``); ``()`` for None or a scene without fish. A bad table is a
+    :class:`~alpha5_planner.exceptions.SceneError` naming the field."""
     from .pick import Fish
 
-    return Fish.from_dict(table)
+    if scene is None:
+        return ()
+    return tuple(Fish.from_dict(t) for t in scene.tables.get("fish", ()))
 
 
-register_table("fish", read_fish)
+def scene_drop(scene):
+    """The scene's ``[drop]`` position [m] (a float array of 3), or None."""
+    return None if scene is None else scene.drop
+
+
+__all__ = ["scene_fish", "scene_drop"]

@@ -137,9 +137,10 @@ def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str 
     ax.set_title(title or f"Reachable jaw tip, {m.plane} plane at {fixed} = {m.at:.3f} m")
     if m.plane == "xy":
         ax.plot([0, -P.MOUNT_TUBE_LENGTH], [0, 0], color="k", lw=6, solid_capstyle="round", label="base and mounting tube")
-        for f in (scene.fish if scene is not None else ()):
-            ax.plot(*f.position[:2], marker="x", color="crimson", ms=10, mew=2)
-            ax.annotate(f.name, f.position[:2], textcoords="offset points", xytext=(6, 6), color="crimson")
+        for f in (scene.fish if scene is not None else ()):  # the [[fish]] tables: a mark and a name each
+            xy = [float(v) for v in f["position"][:2]]
+            ax.plot(*xy, marker="x", color="crimson", ms=10, mew=2)
+            ax.annotate(f["name"], xy, textcoords="offset points", xytext=(6, 6), color="crimson")
     from matplotlib.patches import Patch
 
     handles = [Patch(color=c, label=n) for c, n in zip(("#2a9d8f", "#f4a261", "#bdbdbd", "#f7f7f7"), CLASS_NAMES)]
@@ -157,7 +158,7 @@ def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str 
 def shifted_scene(scene: Scene, offset) -> Scene:
     """The scene seen from a base moved by ``offset`` [m] (base frame): every obstacle moved by -offset."""
     o = np.asarray(offset, dtype=float)
-    out = Scene(name=scene.name, fish=scene.fish, drop=scene.drop)
+    out = Scene(name=scene.name, tables=scene.tables)
     for ob in scene:
         p, _R = scene.pose(ob.name)
         if ob.kind == "halfspace":
