@@ -142,9 +142,9 @@ def check_execution(
         a_max: acceleration limits [rad/s^2] (default ``robot.a_max``; False: unchecked).
         margin: clearance every pair must keep [m].
         resolution: no arm point moves more than this between collision checks [m].
-        collision: a CollisionModel of ``robot`` and ``scene`` to reuse (default: a fresh one, a
-            :class:`~alpha5_planner.payload.PayloadCollisionModel` with ``payload``).
-        payload: a :class:`~alpha5_planner.payload.Payload` held in the jaws while these setpoints
+        collision: a CollisionModel of ``robot`` and ``scene`` to reuse (default: a fresh one,
+            ``CollisionModel(robot, scene, payload=payload)``).
+        payload: a :class:`~alpha5_planner.collision.payload.Payload` held in the jaws while these setpoints
             are sent: checked like a part of the arm, against the scene and every arm shape not
             rigid with it (a carried fish).
         resting_contact: how deep [m] the payload may start in an obstacle it rests on at the
@@ -202,17 +202,10 @@ def check_execution(
                 f"by {100 * (r[k, j] - 1):.1f} %"
             )
     # -- collision: the motion, densely ------------------------------------------------------------
-    if collision is not None:
-        cm = collision
-    elif payload is not None:
-        from .collision.payload import PayloadCollisionModel
-
-        cm = PayloadCollisionModel(robot, scene, payload)
-    else:
-        cm = CollisionModel(robot, scene)
+    cm = collision if collision is not None else CollisionModel(robot, scene, payload=payload)
     if resting_contact < 0 or not math.isfinite(resting_contact):
         raise ExecutionError(f"resting_contact must be a finite depth >= 0 m, got {resting_contact}")
-    payload_geom = getattr(cm, "payload_geom", None)
+    payload_geom = cm.payload_geom
     lifting = np.array([p.kind == "obstacle" and p.arm == payload_geom for p in cm.pairs], dtype=bool)
     # the reference from its start up to the first setpoint (the arm lags behind the setpoints)
     traj = schedule.trajectory
@@ -283,12 +276,7 @@ def checker(robot, scene, *, margin: float = 0.0, resolution: float = 0.002, pay
     up to ``resting_contact`` [m] into what it rests on while lifting off (see :func:`check_execution`)."""
     from .collision.model import CollisionModel
 
-    if payload is not None:
-        from .collision.payload import PayloadCollisionModel
-
-        cm = PayloadCollisionModel(robot, scene, payload)
-    else:
-        cm = CollisionModel(robot, scene)
+    cm = CollisionModel(robot, scene, payload=payload)
 
     def check(schedule, arm_position_limits=None, arm_velocity_limits=None):
         return check_execution(robot, scene, schedule, arm_position_limits=arm_position_limits,

@@ -94,3 +94,47 @@ def test_a_payload_through_the_arm_is_a_collision(robot):
     k = int(np.argmin(D.distance))
     assert D.distance[k] < 0 and D.pairs[k].arm_name == "payload:rod"
     assert CollisionModel(robot).min_distance(Q) > 0  # the arm alone is clear
+
+
+# -- the payload is an argument of the collision model ------------------------------------------
+
+def _per_pair(cm, n):
+    """The model's attributes with one entry per pair of a model of ``n`` pairs (arrays, lists, tuples)."""
+    return {k for k, v in vars(cm).items() if isinstance(v, (np.ndarray, list, tuple)) and len(v) == n}
+
+
+def test_the_payload_is_an_argument_and_every_per_pair_state_covers_its_pairs(robot):
+    """``payload=`` adds its pairs before anything is built from the pairs, so no per-pair state
+    (present, or one the model gains later: every attribute with one entry per pair of the
+    model without the payload is looked at) can be left at the arm's own pairs."""
+    payload, _ = _fish_payload(robot, Q)
+    scene = Scene([Obstacle.floor(-0.2), Obstacle.sphere("ball", [0.2, 0.1, 0.1], 0.03)])
+    bare, cm = CollisionModel(robot, scene), CollisionModel(robot, scene, payload=payload)
+    old = PayloadCollisionModel(robot, scene, payload)
+    assert type(cm) is CollisionModel and type(old) is CollisionModel  # the factory is no subclass
+    n0, n = len(bare.pairs), len(cm.pairs)
+    assert n == n0 + 2 + 6 and cm.pairs[:n0] == bare.pairs  # ball, floor; the six shapes off the jaws' joint
+    assert cm.payload is payload and cm.geom_model.geometryObjects[cm.payload_geom].name == "payload:fish"
+    assert bare.payload is None and bare.payload_geom is None
+    for model in (cm, old):
+        model.distances(Q), model.lever_bounds(), model.pair_margins(0.01)  # the lazily built state too
+        model.check_path(np.array([Q, Q + 0.05]))
+        stale = {k for k in _per_pair(bare, n0) if len(getattr(model, k)) != n}
+        assert not stale, f"per-pair state left at the arm's pairs: {sorted(stale)}"
+        assert len(model.geom_data.distanceResults) == len(model.geom_model.collisionPairs) == n
+    for q in robot.random_q(np.random.default_rng(3), 4):
+        np.testing.assert_array_equal(cm.distances(q).distance, old.distances(q).distance)
+        np.testing.assert_allclose(cm.distances(q).distance[:n0], bare.distances(q).distance, rtol=0, atol=1e-6)  # GJK warm starts differ
+
+
+def test_a_payload_on_another_frame_pairs_with_the_jaws_and_culling_is_refused_with_it(robot):
+    kin = Kinematics(robot).update(Q)
+    payload = Payload.grasped(robot, Q, "tag", coal.Sphere(0.01), kin.frame_pose("elbow"), frame="elbow")
+    cm = CollisionModel(robot, Scene(), payload=payload)
+    names = {p.other_name for p in cm.pairs if p.arm_name == "payload:tag"}
+    assert {"jaw_fixed", "jaw_moving", "forearm"} <= names and "elbow_housing" not in names
+    assert np.allclose(payload.world_pose(robot, Q).translation, kin.frame_pose("elbow").translation)
+    import pytest
+
+    with pytest.raises(ValueError, match="payload or cull_beyond"):
+        CollisionModel(robot, Scene(), payload=payload, cull_beyond=0.1)

@@ -149,8 +149,8 @@ def test_scene_files_carry_the_task(tmp_path, pipes):
     assert np.allclose(scene_fish(back)[0].position, scene_fish(pipes)[0].position) and np.allclose(back.drop, pipes.drop)
     bad = tmp_path / "bad.toml"
     bad.write_text("[[fish]]\nposition = [0.1, 0.0, 0.0]\nweight = 3\n")
-    with pytest.raises(SceneError, match="weight"):
-        Scene.from_toml(bad)
+    with pytest.raises(SceneError, match="weight"):  # the task room reads the fish tables the scene keeps
+        scene_fish(Scene.from_toml(bad))
     bad.write_text("[drop]\nat = [0.1, 0.0, 0.0]\n")
     with pytest.raises(SceneError, match="drop"):
         Scene.from_toml(bad)

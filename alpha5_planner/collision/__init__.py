@@ -5,7 +5,7 @@ carried payload.
   path checks (``densify``, ``path_clearance``, ``obstacle_clearance``, ``outside_limits``);
 - :mod:`.motion_bounds`: how far a shape can move for a joint step (certified advancement);
 - :mod:`.dense`: the dense check's sweep, coarse to fine (plan()'s final check, ``smallest_distance``);
-- :mod:`.payload`: a collision model that carries a fish in the jaws.
+- :mod:`.payload`: a shape carried in the jaws (``CollisionModel(robot, scene, payload=Payload(...))``).
 
 ``from alpha5_planner.collision import CollisionModel, densify, ...`` is the public path; every
 name of :mod:`.model` is also reachable here as an attribute (``collision.PLANE_REFRESH``). Point

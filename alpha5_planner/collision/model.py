@@ -5,7 +5,10 @@ obstacles added on the world (joint 0), the active pairs, and its own ``Geometry
 user, nothing shared. Pairs are:
 
 - every arm shape against every obstacle;
-- the self pairs of :meth:`Robot.self_collision_pairs` (non-adjacent bodies that can meet).
+- the self pairs of :meth:`Robot.self_collision_pairs` (non-adjacent bodies that can meet);
+- with a carried ``payload`` (a shape attached to a frame, :class:`~alpha5_planner.collision.payload.Payload`):
+  the payload against every obstacle, and against every arm shape not rigid with it (not on its
+  frame's joint: the fingers hold it).
 
 The arm shape is always the *first* of a pair, so ``point_arm`` is on the arm and ``point_other``
 on the obstacle (or on the other link, for a self pair).
@@ -247,6 +250,13 @@ class CollisionModel:
             (grazing) bound of :func:`~alpha5_planner.motion_bounds._graze_py`, which lets a pair
             that slides past an obstacle at a small clearance be computed far less often; False:
             the first-order bound alone (the same verdicts, more distance queries).
+        payload: a shape carried by the arm (``name``, ``geometry``, ``placement`` in the joint of
+            ``frame``: a :class:`~alpha5_planner.collision.payload.Payload`), added as one more
+            geometry (:attr:`payload_geom`, after the obstacles) with its pairs after the self pairs
+            (named ``payload:<name>``; its pairs with the arm are built with or without
+            ``self_collision``). Every query, bound and path check then covers it: its pairs are
+            in :attr:`pairs` before anything is built from them. Not with ``cull_beyond`` (the
+            culling bounds the arm's shapes only).
     """
 
     def __init__(
@@ -259,6 +269,7 @@ class CollisionModel:
         self_margin_cap: float | None = None,
         cull_beyond: float | None = None,
         second_order: bool = True,
+        payload=None,
     ):
         self.robot = robot
         self.model = robot.model
@@ -269,6 +280,8 @@ class CollisionModel:
         self.n_arm = gm.ngeoms
         if cull_beyond is not None and not (np.isfinite(cull_beyond) and cull_beyond >= 0):
             raise ValueError(f"cull_beyond must be None or a finite distance >= 0 m, got {cull_beyond!r}")
+        if payload is not None and cull_beyond is not None:
+            raise ValueError("cull_beyond bounds the arm's own shapes only: give a payload or cull_beyond, not both")
         self.cull_beyond = cull_beyond
         self.self_collision = bool(self_collision) and not custom
         self._obstacle_geom: dict[str, int] = {}
@@ -290,6 +303,14 @@ class CollisionModel:
             p, R = self.scene.pose(name)
             go = pin.GeometryObject(f"obstacle:{name}", 0, 0, pin.SE3(R, p), self.scene.obstacle(name).geometry)
             self._obstacle_geom[name] = gm.addGeometryObject(go)
+        #: the carried shape (see ``payload``) and its geometry's index, or None
+        self.payload = payload
+        self.payload_geom: int | None = None
+        if payload is not None:
+            frame = robot.frame_id(payload.frame)
+            joint = robot.model.frames[frame].parentJoint
+            go = pin.GeometryObject(f"payload:{payload.name}", joint, frame, payload.placement, payload.geometry)
+            self.payload_geom = gm.addGeometryObject(go)
         pairs: list[Pair] = []
         objs = gm.geometryObjects
         for i in range(self.n_arm):
@@ -299,6 +320,13 @@ class CollisionModel:
         if self_collision and not custom:
             for i, j in robot.self_collision_pairs():
                 pairs.append(Pair(i, j, "self", objs[i].name, objs[j].name, objs[i].parentJoint, objs[j].parentJoint))
+        if payload is not None:
+            k, joint = self.payload_geom, objs[self.payload_geom].parentJoint
+            for name, j in self._obstacle_geom.items():
+                pairs.append(Pair(k, j, "obstacle", objs[k].name, name, joint, 0))
+            for i in range(self.n_arm):
+                if objs[i].parentJoint != joint:
+                    pairs.append(Pair(k, i, "self", objs[k].name, objs[i].name, joint, objs[i].parentJoint))
         for p in pairs:
             gm.addCollisionPair(pin.CollisionPair(p.arm, p.other))
         self.geom_model = gm

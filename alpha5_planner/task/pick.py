@@ -51,7 +51,7 @@ from ..collision.model import CollisionModel, densify
 from ..exceptions import ConfigurationError
 from .goals import PositionGoal, grip_point, resolve_goal
 from ..kinematics import Kinematics
-from ..collision.payload import Payload, PayloadCollisionModel, fish_capsule
+from ..collision.payload import Payload, fish_capsule
 from ..robot import Robot
 from ..scene import Obstacle, Scene, rpy_matrix
 from .jaws import GRASP_LIMIT_MARGIN, RESTING_CONTACT, fish_overlaps, robot_with_jaws, scene_with, scene_without
@@ -358,7 +358,7 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
         fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
         payload = Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
-        cm_carry = PayloadCollisionModel(r_closed, base, payload)
+        cm_carry = CollisionModel(r_closed, base, payload=payload)
         retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
         if isinstance(retreat, str):
             last = (PickStatus.NO_APPROACH, f"no straight retreat with the fish can be followed: {retreat}")
@@ -603,7 +603,7 @@ def phase_collision(phase: Phase, *, fish: Fish, scene: Scene, payload: Payload 
     robot = robot_with_jaws(jaws)
     base = scene_without(scene, fish.name)
     if phase.carrying:
-        return PayloadCollisionModel(robot, base, payload)
+        return CollisionModel(robot, base, payload=payload)
     if phase.name in ("open", "to pre-grasp", "approach", "close"):
         return CollisionModel(robot, scene_with(base, fish.obstacle()))
     return CollisionModel(robot, base)
