@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..planning.core import PlanResult, Status
+from ..planning.core import PlanResult, Status, Verification
 from ..search.descent import DescentOutcome
 
 STATUS = {
@@ -15,7 +15,8 @@ STATUS = {
 }
 
 
-def descent_result(out: DescentOutcome, q_goal: np.ndarray, method: str, max_iterations: int, **extras) -> PlanResult:
+def descent_result(out: DescentOutcome, q_goal: np.ndarray, method: str, max_iterations: int, *,
+                   verification: Verification = Verification(), **extras) -> PlanResult:
     status = STATUS[out.status]
     err = np.degrees(np.linalg.norm(out.path[-1] - q_goal))
     msg = {
@@ -33,6 +34,7 @@ def descent_result(out: DescentOutcome, q_goal: np.ndarray, method: str, max_ite
         potential=out.potential,
         message=msg,
         timings={"descent": out.time_s},
+        verification=verification,
         extras={
             "alphas": out.alphas,
             "first_minimum": out.first_minimum,

@@ -31,7 +31,7 @@ import numpy as np
 from ..collision.model import CollisionModel
 from ..fields.potential import thesis_field
 from ..params import LINK_RADIUS
-from ..planning.core import PlanResult, Problem, resolve_options
+from ..planning.core import PlanResult, Problem, Verification, resolve_options
 from ..search.descent import DescentSettings, descend
 from ._descent import descent_result
 
@@ -116,8 +116,9 @@ def _run(problem: Problem, options, rng, variant: str) -> PlanResult:
         out, problem.q_goal, "thesis", max_it,
         # the thesis's own world model (segments and points) is what its paths are checked on,
         # with its links' 20 mm tube radius as the margin (a zero-radius segment never touches)
-        _checker=CollisionModel(problem.robot, problem.scene, self_collision=False, arm_geometry=field.collision.geom_model_arm),
-        _check_margin=LINK_RADIUS,
+        verification=Verification.own_model(
+            CollisionModel(problem.robot, problem.scene, self_collision=False, arm_geometry=field.collision.geom_model_arm),
+            LINK_RADIUS, "the thesis's world model: segments between DH origins 1-4 and point obstacles, its links' tube radius as margin"),
         limits=o.limits,
         **({"cycles": out.cycles} if out.cycles is not None else {}),
     )

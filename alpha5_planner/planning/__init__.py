@@ -10,10 +10,10 @@ name ``plan()`` looks up patches :mod:`alpha5_planner.planning.core`, where it i
 from __future__ import annotations
 
 from . import core
-from .core import (GOAL_TOLERANCE, PLANNERS, PlanResult, Problem, Status, available_methods, check_joint_path,
-                   check_plan_file, check_q_hint, plan, timed_trajectory)
+from .core import (GOAL_TOLERANCE, PLANNERS, PlanResult, Problem, Status, Verification, Verify, available_methods,
+                   check_joint_path, check_plan_file, check_q_hint, plan, timed_trajectory)
 
-__all__ = ["plan", "PlanResult", "Problem", "Status", "PLANNERS", "GOAL_TOLERANCE", "available_methods", "timed_trajectory",
+__all__ = ["plan", "PlanResult", "Problem", "Status", "Verification", "Verify", "PLANNERS", "GOAL_TOLERANCE", "available_methods", "timed_trajectory",
            "check_joint_path", "check_plan_file", "check_q_hint", "core"]
 
 

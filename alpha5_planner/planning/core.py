@@ -16,8 +16,21 @@ collision check that is independent of the planner's own bookkeeping: every arm 
 most ``check_resolution`` between samples, and at each sample fresh models of the real arm (its
 self pairs, and its pairs with the obstacles it can reach, by a crude bound of the check's own)
 give their smallest distance (:func:`_final_check`, which measures the path's clearance in the
-same sweep); a planner that plans on another model (the arm carrying a payload) is checked on
-that model. A path that fails is never reported as a success (status ``INVALID_PATH``).
+same sweep); a caller that plans on another model (``plan(collision=...)``: the arm carrying a
+payload) has the path checked on that model. A path that fails is never reported as a success
+(status ``INVALID_PATH``).
+
+**How a path is verified** is part of the planner contract, and typed: a planner's
+:class:`PlanResult` carries a :class:`Verification`, by default :attr:`Verify.INDEPENDENT` (the
+final check above, on fresh models of the real arm). A planner that plans on a world model of
+its own (the thesis presets: segments between DH origins, point obstacles) declares it,
+``Verification.own_model(model, margin, why)``: ``plan()`` then checks the path densely on that
+declared model, with that margin, and still measures the clearance on the real arm's shapes
+(``obstacle_clearance`` / ``self_clearance``; ``extras["real_arm_clear"]`` says whether the real
+arm clears the path). Nothing else can replace the check: the old untyped
+``extras["_checker"]`` / ``extras["_check_margin"]`` are refused with a :class:`PlanningError`, as
+is a ``verification`` that is not a :class:`Verification`. Before a path moves the arm,
+``execution.check_execution`` checks the exact setpoints on the real arm whatever planned them.
 """
 
 from __future__ import annotations
@@ -64,6 +77,49 @@ class Status(str, Enum):
         return self.value
 
 
+class Verify(str, Enum):
+    """Which model ``plan()`` checks a planner's path on (see the module docstring)."""
+
+    INDEPENDENT = "independent"  # plan()'s own final check: fresh models of the real arm
+    OWN_MODEL = "own model"  # the world model the planner declares (Verification.model), densely
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class Verification:
+    """How ``plan()`` verifies a planner's path before it can be a success (on :attr:`PlanResult.verification`).
+
+    Attributes:
+        kind: :attr:`Verify.INDEPENDENT` (default) or :attr:`Verify.OWN_MODEL`.
+        model: the planner's own world model (a :class:`CollisionModel`), for ``OWN_MODEL`` only.
+        margin: clearance the path must keep on that model [m] (e.g. a link radius the model's
+            segments leave out).
+        why: what the model is, for readers of the result.
+    """
+
+    kind: Verify = Verify.INDEPENDENT
+    model: Any = None
+    margin: float = 0.0
+    why: str = ""
+
+    def __post_init__(self):
+        if not isinstance(self.kind, Verify):
+            raise ValueError(f"Verification.kind must be a Verify ({', '.join(v.name for v in Verify)}), got {self.kind!r}")
+        if self.kind is Verify.OWN_MODEL and not callable(getattr(self.model, "check_path", None)):
+            raise ValueError("Verification.own_model needs the planner's world model (a CollisionModel with check_path)")
+        if self.kind is Verify.INDEPENDENT and (self.model is not None or self.margin != 0.0):
+            raise ValueError("an independent verification takes no model and no margin (plan()'s own check uses the real arm)")
+        if not (np.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"Verification.margin must be a finite clearance >= 0 m, got {self.margin!r}")
+
+    @classmethod
+    def own_model(cls, model, margin: float = 0.0, why: str = "") -> "Verification":
+        """The planner's paths are checked on ``model`` (its own world model) with ``margin`` [m]."""
+        return cls(Verify.OWN_MODEL, model, float(margin), why)
+
+
 @dataclass(frozen=True)
 class PlanResult:
     """The outcome of :func:`plan`.
@@ -92,6 +148,8 @@ class PlanResult:
         wait_s: wall time a caller of :func:`plan` waits [s]: input checks, collision models,
             the planner and the independent final check (nan outside :func:`plan`).
         extras: planner-specific details (step sizes, escapes, ...).
+        verification: how ``plan()`` checked the path (:class:`Verification`; the planner declares
+            it, default independent).
     """
 
     status: Status
@@ -109,6 +167,7 @@ class PlanResult:
     timings: dict = field(default_factory=dict)
     extras: dict = field(default_factory=dict)
     wait_s: float = float("nan")
+    verification: Verification = Verification()
 
     @property
     def success(self) -> bool:
@@ -329,8 +388,11 @@ def plan(
     # -- the independent check ----------------------------------------------------------------
     t1 = time.perf_counter()
     extras_in = dict(result.extras)
-    checker = extras_in.pop("_checker", None) or given_collision  # None: the check's own models
-    margin = float(extras_in.pop("_check_margin", 0.0))
+    verification = _verification(result, method)
+    if verification.kind is Verify.OWN_MODEL:
+        checker, margin = verification.model, verification.margin
+    else:
+        checker, margin = given_collision, 0.0  # None: the check's own models of the real arm
     path = np.atleast_2d(np.asarray(result.path, dtype=float))
     status, message = result.status, result.message
     clearance = None
@@ -357,6 +419,8 @@ def plan(
         # on the real arm, obstacles and self apart, whatever model the planner checked on
         c = clearance if clearance is not None else path_clearance(robot, scene, path, check_resolution)
         min_clear = c.min_distance
+        if verification.kind is Verify.OWN_MODEL:
+            extras["real_arm_clear"] = bool(c.min_distance > 0)
         clear_fields = dict(obstacle_clearance=c.obstacle, obstacle_pair=c.obstacle_pair,
                             self_clearance=c.self_distance, self_pair=c.self_pair)
     timings = dict(result.timings)
@@ -373,6 +437,20 @@ def _plan_model(robot: Robot, scene: Scene) -> CollisionModel:
     (:meth:`CollisionModel.fresh`: answers as a new one, so a plan does not depend on the plans before)."""
     built = dense.cached(robot, scene, "plan model", lambda: CollisionModel(robot, scene, cull_beyond=PLAN_CULL_BEYOND))
     return built.fresh()
+
+
+def _verification(result: PlanResult, method: str) -> Verification:
+    """The planner's declared :class:`Verification`; the old untyped extras that replaced the check are refused."""
+    legacy = sorted(k for k in ("_checker", "_check_margin") if k in result.extras)
+    if legacy:
+        raise PlanningError(
+            f"planner {method!r} put {', '.join(legacy)} in its extras to replace plan()'s check; a planner "
+            "declares how its path is verified with PlanResult(verification=Verification.own_model(model, margin))"
+        )
+    v = result.verification
+    if not isinstance(v, Verification):
+        raise PlanningError(f"planner {method!r} returned verification={v!r}; it must be a planning.Verification")
+    return v
 
 
 #: The final check leaves out the obstacles no point of the arm can come within this of [m].
