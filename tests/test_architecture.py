@@ -293,6 +293,19 @@ def test_the_scene_and_planning_know_nothing_of_the_task():
     assert not bad, _fmt(bad)
 
 
+def test_the_inverse_kinematics_live_in_kinematics_alone():
+    """One room for the IK: no class or function named ``*IK`` / ``*_ik`` is defined outside
+    ``kinematics``, and goals, cartesian and pick take ``PointIK`` from there."""
+    defined = []
+    for f in sorted(PKG.rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.ClassDef, ast.FunctionDef)) and re.search(r"(IK|_ik)$", node.name):
+                defined.append((_module_of(f), node.name))
+    assert defined and all(m == "kinematics" for m, _ in defined), [d for d in defined if d[0] != "kinematics"]
+    users = {m for m, _, _, t, names in IMPORTS if "PointIK" in names and t == "kinematics"}
+    assert {"task.goals", "task.cartesian", "task.pick"} <= users, users
+
+
 # -- each check can fail ---------------------------------------------------------------------------------
 
 def _fake(src, dst, names=()):

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..collision.model import CollisionModel, densify
 from ..exceptions import ConfigurationError
-from .goals import PointIK
+from ..kinematics import PointIK
 from ..robot import Robot
 
 

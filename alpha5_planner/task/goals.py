@@ -32,11 +32,9 @@ import numpy as np
 from .. import params as P
 from ..collision.model import CollisionModel
 from ..exceptions import ConfigurationError
-from ..kinematics import Kinematics, axis_ik
+from ..kinematics import JAW_FRAME, Kinematics, PointIK, axis_ik
 from ..robot import Robot
 
-#: The frame whose axes define the jaws' directions (see the module docstring).
-JAW_FRAME = "jaw_tip"
 
 
 class GoalStatus(str, Enum):
@@ -157,69 +155,7 @@ class GoalResolution:
 
 
 # ---------------------------------------------------------------------------------------------
-# numerical refinement
-
-
-class PointIK:
-    """Damped least squares for a point fixed on a frame, inside the limits, wrist optionally held."""
-
-    def __init__(self, robot: Robot, frame: str, point):
-        self.robot = robot
-        self.kin = Kinematics(robot)
-        self.fid = robot.frame_id(frame)
-        self.joint = robot.model.frames[self.fid].parentJoint
-        self.point = np.asarray(point, dtype=float)
-        self.jaw_fid = robot.frame_id(JAW_FRAME)
-
-    def position(self, q) -> np.ndarray:
-        self.kin.update(q, check=False)
-        return self.kin.data.oMf[self.fid].act(self.point)
-
-    def solve(self, target, q0, *, hold_wrist: bool, iterations: int = 60, tol: float = 1e-6, damping: float = 1e-6):
-        robot, kin = self.robot, self.kin
-        q = robot.clip(q0)
-        best = (q.copy(), float("inf"))
-        for _ in range(iterations):
-            kin.update(q, check=False)
-            p = kin.data.oMf[self.fid].act(self.point)
-            e = target - p
-            err = float(np.linalg.norm(e))
-            if err < best[1]:
-                best = (q.copy(), err)
-            if err < tol:
-                break
-            J = kin.point_jacobian(self.joint, p) if self.joint > 0 else np.zeros((3, 4))
-            if hold_wrist:
-                J[:, 3] = 0.0
-            free = np.ones(4, dtype=bool)
-            for _pass in range(2):
-                Jf = J * free
-                dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(3), e)
-                blocked = ((q <= robot.q_min + 1e-12) & (dq < 0)) | ((q >= robot.q_max - 1e-12) & (dq > 0))
-                if not blocked.any():
-                    break
-                free &= ~blocked
-            n = np.linalg.norm(dq)
-            if n > 0.3:
-                dq *= 0.3 / n
-            q = robot.clip(q + dq)
-        return best
-
-    def jaw_axes(self, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World (approach x, opening y, wrist joint axis) of the jaws at ``q``."""
-        self.kin.update(q, check=False)
-        R = self.kin.data.oMf[self.jaw_fid].rotation
-        w = self.kin.frame_jacobian(self.jaw_fid)[3:, 3]
-        return R[:, 0].copy(), R[:, 1].copy(), w / np.linalg.norm(w)
-
-    def wrist_for(self, q, direction_of) -> list[float]:
-        """Wrist angles turning the jaws' opening axis y onto ``direction_of(x_approach)`` (both signs)."""
-        x, y, w = self.jaw_axes(q)
-        t = direction_of(x)
-        if t is None:
-            return []
-        phi = math.atan2(float(np.dot(np.cross(y, t), w)), float(np.dot(y, t)))
-        return [float((q[3] + phi) % (2 * math.pi)), float((q[3] + phi + math.pi) % (2 * math.pi))]
+# numerical refinement (kinematics.PointIK)
 
 
 def direction_fn(goal: PositionGoal):

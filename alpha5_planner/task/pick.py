@@ -50,7 +50,7 @@ from .cartesian import approach_line, cartesian_path
 from ..collision.model import CollisionModel, densify
 from ..exceptions import ConfigurationError
 from .goals import PositionGoal, grip_point, resolve_goal
-from ..kinematics import Kinematics
+from ..kinematics import Kinematics, PointIK
 from ..collision.payload import Payload, fish_capsule
 from ..robot import Robot
 from ..scene import Obstacle, Scene, rpy_matrix
@@ -465,8 +465,6 @@ def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False, a
     straight up, back and up, up and out, up and in (from the base axis); each at the full
     ``distance``, then a half and a quarter of it. Returns the joint path (from
     the grasp), or the last failure's message."""
-    from .goals import PointIK
-
     ik = PointIK(robot, "jaw_tip", point)
     at = ik.position(q_grasp)
     x = ik.jaw_axes(q_grasp)[0]
