@@ -219,6 +219,38 @@ def test_the_top_level_keeps_few_modules():
     assert len(top) <= MAX_TOP_LEVEL, f"{len(top)} modules at the top of alpha5_planner/ (at most {MAX_TOP_LEVEL}): {top}"
 
 
+def layers_picture(layers=LAYERS) -> str:
+    """The picture of docs/architecture.md (between its picture markers), drawn from ``layers``: one
+    box per row, the top row first, a room (a package) written ``name/``; imports run down the arrow."""
+    def shown(n):
+        return n + "/" if (PKG / n.replace(".", "/")).is_dir() else n
+    rows = [(f"{i:2d}  {title}", "  ".join(shown(n) for n in names)) for i, (title, names) in enumerate(layers)][::-1]
+    left = max(len(r[0]) for r in rows)
+    width = max(left + 2 + len(r[1]) for r in rows) + 2
+    out = ["   imports reach their own row or lower ones, never a higher one",
+           "  │ ┌" + "─" * width + "┐"]
+    for k, (head, mods) in enumerate(rows):
+        out.append("  │ │ " + f"{head:<{left}}  {mods}".ljust(width - 1) + "│")
+        if k < len(rows) - 1:
+            out.append("  │ ├" + "─" * width + "┤")
+    out.append("  ▼ └" + "─" * width + "┘")
+    return "\n".join(out)
+
+
+def _doc_picture(text: str) -> str:
+    block = text.split("<!-- picture:begin -->", 1)[1].split("<!-- picture:end -->", 1)[0]
+    return block.strip().removeprefix("```text").removesuffix("```").strip("\n")
+
+
+def test_the_picture_of_the_docs_is_drawn_from_the_layers():
+    """docs/architecture.md's picture of the layers is what :func:`layers_picture` draws from LAYERS
+    (which the table test above ties to the doc's table and the code): redraw it with
+    ``python tests/test_architecture.py --write-picture``."""
+    assert _doc_picture(DOC.read_text()) == layers_picture(), (
+        "docs/architecture.md's picture of the layers is not the one LAYERS gives; "
+        "run: python tests/test_architecture.py --write-picture")
+
+
 def test_the_layer_table_of_the_docs_is_this_one():
     """docs/architecture.md's layer table (between its two markers) lists the same rows, in order."""
     text = DOC.read_text()
@@ -337,3 +369,22 @@ def test_a_wrong_table_is_caught_on_the_real_imports():
     swapped = list(LAYERS)
     swapped[i], swapped[j] = swapped[j], swapped[i]
     assert any(e[0] == "collision.model" and _room(e[3]) == "scene" for e in upward(IMPORTS, swapped))
+
+
+def test_the_picture_changes_with_the_layers():
+    moved = [LAYERS[1], LAYERS[0], *LAYERS[2:]]
+    assert layers_picture(moved) != layers_picture()
+    pic = layers_picture()
+    assert pic.index("the command line") < pic.index("numbers, errors") and "collision/" in pic and " params " in pic + " "
+
+
+if __name__ == "__main__":  # python tests/test_architecture.py --write-picture: redraw the doc's picture
+    import sys
+
+    if sys.argv[1:] != ["--write-picture"]:
+        sys.exit("usage: python tests/test_architecture.py --write-picture")
+    text = DOC.read_text()
+    head, rest = text.split("<!-- picture:begin -->", 1)
+    _old, tail = rest.split("<!-- picture:end -->", 1)
+    DOC.write_text(f"{head}<!-- picture:begin -->\n```text\n{layers_picture()}\n```\n<!-- picture:end -->{tail}")
+    print(f"wrote the picture of {len(LAYERS)} rows into {DOC}")
