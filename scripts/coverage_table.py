@@ -28,6 +28,7 @@ SAFETY_MODULES = [
     "alpha5_planner/search/linesearch.py",
     "alpha5_planner/scene/core.py",
     "alpha5_planner/planning/core.py",
+    "alpha5_planner/planning/check.py",
 ]
 
 

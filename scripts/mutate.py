@@ -60,7 +60,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "motion_bounds": ("alpha5_planner/collision/motion_bounds.py", ["tests/test_motion_bounds.py", "tests/test_collision_paths.py"]),
     # plan()'s own final check of a planner's path (one sweep over two fresh models of the real
     # arm, its crude reach bounds, the clearances): the fast tests of those functions
-    "final_check": ("alpha5_planner/planning/core.py", [
+    "final_check": ("alpha5_planner/planning/check.py", [
         "tests/test_final_check_mutants.py",
         "tests/test_culling.py::test_final_check_reach_filter_keeps_everything_the_arm_can_touch",
         "tests/test_culling.py::test_final_check_leaves_out_only_pairs_that_stay_beyond_its_bound",
@@ -97,7 +97,7 @@ FUNCTIONS: dict[str, list[str]] = {
             "move", "copy", "remove", "set_time")),
     ],
     "final_check": [
-        f"alpha5_planner.planning.core.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_build_near_pairs", "_self_sweep", "_reach_split", "_shape_reach")
+        f"alpha5_planner.planning.check.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_build_near_pairs", "_self_sweep", "_reach_split", "_shape_reach")
     ],
     "collision_paths": [
         "alpha5_planner.collision.model.x*CollisionModel*segment_clear__mutmut_*",

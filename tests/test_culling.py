@@ -284,7 +284,7 @@ def test_final_check_leaves_out_only_pairs_that_stay_beyond_its_bound(robot, rng
 def test_final_check_keeps_every_pair_that_could_break_a_margin_above_its_bound(robot, rng, monkeypatch):
     """A margin larger than the final check's reach bound widens the bound past the margin: no pair
     that could come within the margin is left out (its own bound is 1 cm)."""
-    from alpha5_planner.planning import core as planning
+    from alpha5_planner.planning import check as planning
 
     asked = []
     real = planning._near_pairs

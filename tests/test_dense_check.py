@@ -92,7 +92,7 @@ def test_compiled_marking_equals_the_numpy_one(rng):
 def test_final_check_models_follow_the_scene(robot):
     """The final check's models are built once per scene version: the same scene asks again
     without building; an obstacle moved onto the path's arm is seen at once (the path fails)."""
-    from alpha5_planner.planning import core
+    from alpha5_planner.planning import check as core  # the final check and its model builders
 
     q = np.array([np.pi, 1.5, 1.5, np.pi])
     path = np.array([q, q + [0.3, 0, 0, 0]])

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from alpha5_planner.planning import core as planning
+from alpha5_planner.planning import check as planning
 from alpha5_planner.collision import CollisionModel, densify
 from alpha5_planner.kinematics import Kinematics
 from alpha5_planner.planning import REACH_KEEP, _final_check, _near_pairs, _reach_split, _shape_reach
