@@ -83,6 +83,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "tests/test_culling.py::test_margin_beyond_the_culling_distance_is_refused",
     ]),
 }
+# the numpy twin of the compiled bookkeeping (collision/scan.py's _scan_py; _scan is what runs
+# with numba): its mutants run in the twin comparisons and in the tests that force it into
+# _advance, the same tests as the path checks'
+MODULES["collision_scan"] = ("alpha5_planner/collision/scan.py", MODULES["collision_paths"][1])
 
 #: key -> mutmut mutant-name patterns (fnmatch) when only some functions of the module are mutated
 FUNCTIONS: dict[str, list[str]] = {
@@ -105,10 +109,8 @@ FUNCTIONS: dict[str, list[str]] = {
         "alpha5_planner.collision.model.x*CollisionModel*check_path__mutmut_*",
         "alpha5_planner.collision.model.x_densify__mutmut_*",
         "alpha5_planner.collision.model.x__subdivide__mutmut_*",
-        # the numpy twin of the compiled bookkeeping (_scan, what runs with numba): its mutants run
-        # in the twin comparisons and in the tests that force it into _advance
-        "alpha5_planner.collision.model.x__scan_py__mutmut_*",
     ],
+    "collision_scan": ["alpha5_planner.collision.scan.x__scan_py__mutmut_*"],
 }
 
 
@@ -131,6 +133,7 @@ TIMEOUT_MULTIPLIER = 15.0
 #: time: give such a run ``--timeout-multiplier 60``.
 TIMEOUT_MULTIPLIERS: dict[str, float] = {
     "collision_paths": 4.0,
+    "collision_scan": 4.0,
 }
 
 

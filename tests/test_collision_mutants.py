@@ -762,8 +762,10 @@ def test_the_numpy_twin_walks_the_second_order_paths_as_the_compiled_bookkeeping
 def _refreshes(make, path, margin):
     """Walk ``path`` with the numpy twin and return, for each of its calls, its inputs (copies) and
     the pairs refreshed from their kept planes in it: ``(seg, s, k)`` of every refresh that held."""
+    import alpha5_planner.collision.scan as scans  # where the numpy twin looks its bound up
+
     cm, calls, cur = make(), [], {}
-    real_graze = collision._graze_py
+    real_graze = scans._graze_py
 
     def graze(q, dq, r, nrm, mg, row, kin, pts, rest, plane_k, refresh):
         out = real_graze(q, dq, r, nrm, mg, row, kin, pts, rest, plane_k, refresh)
@@ -779,7 +781,7 @@ def _refreshes(make, path, margin):
         return collision._scan_py(*args)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(collision, "_graze_py", graze)
+        mp.setattr(scans, "_graze_py", graze)
         mp.setattr(collision, "_scan", recorded)
         cm._advance(np.asarray(path, dtype=float), margin)
     return calls
