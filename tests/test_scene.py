@@ -145,3 +145,22 @@ def test_example_scenes_load_and_leave_the_thesis_endpoints_free(robot):
             cm = CollisionModel(robot, scene)
             for q in (np.radians([5, 90, 125, 0]), np.radians([5, 195, 66, 0])):
                 assert not cm.in_collision(q), (path.name, q)
+
+
+def test_the_task_tables_are_plain_data_whatever_is_imported(tmp_path):
+    """The scene keeps [[fish]] and [drop] as plain tables (Scene.tables), written back as read; the
+    drop point can be set (and cleared); a copy has tables of its own."""
+    s = Scene.from_dict({"fish": [{"position": [0.3, 0, 0], "weight": 3}], "drop": {"position": [0, 1, 2]}})
+    assert s.tables == {"fish": [{"position": [0.3, 0, 0], "weight": 3, "name": "fish0"}], "drop": {"position": [0.0, 1.0, 2.0]}}
+    assert s.fish == ({"position": [0.3, 0, 0], "weight": 3, "name": "fish0"},)  # not read: the task room reads it
+    s.to_toml(tmp_path / "t.toml")
+    assert Scene.from_toml(tmp_path / "t.toml").tables == s.tables
+    c = s.copy()
+    s.drop = (0.1, 0.2, 0.3)
+    assert s.drop.tolist() == [0.1, 0.2, 0.3] and c.drop.tolist() == [0.0, 1.0, 2.0]
+    c.tables["fish"][0]["position"][0] = 9.0
+    assert s.fish[0]["position"][0] == 0.3
+    with pytest.raises(SceneError, match="drop point must be 3 finite numbers"):
+        s.drop = (0.1, float("nan"), 0.3)
+    s.drop = None
+    assert s.drop is None and "drop" not in s.to_dict()

@@ -393,9 +393,20 @@ class Scene:
 
     @property
     def drop(self) -> np.ndarray | None:
-        """The ``[drop]`` table's position [m] (a float array), or None (:func:`alpha5_planner.task.scene_drop`)."""
+        """The ``[drop]`` table's position [m] (a float array), or None (:func:`alpha5_planner.task.scene_drop`).
+        Set it to a point [x, y, z] [m] (or None) to write the table."""
         d = self.tables.get("drop")
         return None if d is None else np.asarray(d["position"], dtype=float)
+
+    @drop.setter
+    def drop(self, position) -> None:
+        if position is None:
+            self.tables.pop("drop", None)
+            return
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise SceneError(f"scene {self.name!r}: the drop point must be 3 finite numbers [x, y, z] in metres, got {position!r}")
+        self.tables["drop"] = {"position": p.tolist()}
 
     @property
     def has_moving(self) -> bool:
