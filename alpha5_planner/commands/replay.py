@@ -39,7 +39,8 @@ from ._common import add_deg_flag, fmt_q
 
 def add_arguments(parser) -> None:
     parser.add_argument("input", metavar="PLAN_OR_TRAJECTORY",
-                        help="a plan JSON (alpha5 plan --out) or a trajectory CSV (t,base,...,v_wrist)")
+                        help="a plan JSON (alpha5 plan --out), a trajectory CSV (t,base,...,v_wrist), or a planned pick "
+                        "(alpha5 pick --out PICK.json: streamed as planned, jaws included, not planned again)")
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--port", metavar="URL",
                         help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT, loop://")
@@ -64,7 +65,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mat", nargs="?", const="", metavar="FILE.mat",
                         help="also export the recording as a MATLAB .mat file (default name: the recording's with .mat)")
     parser.add_argument("--speed-fraction", type=float, default=0.9, metavar="F",
-                        help="plan input only: time-parameterise at this fraction of the rated speeds, leaving "
+                        help="plan input only: time-parameterise at this fraction of the rated speeds and "
+                        "accelerations, leaving "
                         "the arm's position loop headroom to catch up (default 0.9)")
     parser.add_argument("--method", choices=("toppra", "trapezoid"), default="toppra",
                         help="plan input only: time parameterisation (default toppra: smooth and time-optimal)")
@@ -131,11 +133,19 @@ def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: st
         raise TrajectoryError(f"--speed-fraction must be in (0, 1], got {speed_fraction}")
     check_plan_scene(doc, scene_path, no_scene_check=no_scene_check, plan_name=str(path))
     robot = robot if robot is not None else load_robot()
-    slow = dataclasses.replace(robot, v_max=robot.v_max * speed_fraction)
+    # the accelerations too: at 0.2 the arm must not still start and stop at its full rate
+    slow = dataclasses.replace(robot, v_max=robot.v_max * speed_fraction, a_max=robot.a_max * speed_fraction)
     if method == "trapezoid":
         return time_parameterize(doc["path"], v_max=slow.v_max, a_max=slow.a_max, method="trapezoid")
     traj, _how = timed_trajectory(slow, scene, doc["path"])
     return traj
+
+
+def _is_pick_file(path, is_pick_document) -> bool:
+    try:
+        return is_pick_document(json.loads(Path(path).read_text()))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False  # load_trajectory says what is wrong with it
 
 
 def _default(arg: str | None, record: Path, suffix: str) -> Path | None:
@@ -188,6 +198,11 @@ def run(args) -> int:
     for flag, value in (("--record", args.record), ("--plot", args.plot), ("--npz", args.npz), ("--mat", args.mat)):
         check_output(value, flag)  # a missing folder is refused before anything is sent
     record = Path(args.record)
+    from .pick import replay_pick_file
+    from ..task.pick import is_pick_document
+
+    if Path(args.input).suffix.lower() == ".json" and _is_pick_file(args.input, is_pick_document):
+        return replay_pick_file(args)  # a planned pick (alpha5 pick --out): streamed as planned, jaws included
     try:
         _refuse_overwriting_inputs(args, record)
         config = StreamConfig(rate_hz=args.rate, lead=args.lead, feedback_timeout=args.feedback_timeout,
@@ -267,8 +282,8 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
     print(f"streamed {result.ticks} ticks at {config.rate_hz:g} Hz in {result.duration:.2f} s, "
           f"{result.missed} without a plausible answer ({result.implausible} implausible, {result.stale} stale; "
           f"oldest answer {1000 * result.worst_reply_age:.0f} ms, stale beyond {1000 * result.stale_age:.0f} ms){paused}; "
-          f"{result.samples} samples in {record}; largest tracking error "
-          f"{np.degrees(result.max_tracking_error):.2f} deg")
+          f"{result.samples} samples in {record}; at most {np.degrees(result.max_tracking_error):.2f} deg outside the "
+          "band the tracking guard expects the arm in (between the reference and the lead-ahead setpoint)")
     rec = load_recording(record)
     err = tracking_error(rec, traj.goal)
     print(format_tracking(err, deg=args.deg))

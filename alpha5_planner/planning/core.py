@@ -35,6 +35,7 @@ is a ``verification`` that is not a :class:`Verification`. Before a path moves t
 
 from __future__ import annotations
 
+import importlib
 import time
 
 import numpy as np
@@ -58,6 +59,17 @@ from .timing import timed_trajectory  # noqa: E402,F401
 #: Arm-obstacle pairs that provably stay farther apart than this over the whole joint range are
 #: left out of the planners' collision model (exact culling, ``CollisionModel(cull_beyond=...)``) [m].
 PLAN_CULL_BEYOND = 0.05
+
+#: What loads the planners' compiled kernels before :func:`plan` starts any clock, looked up by
+#: name as :data:`PLANNERS` are (the warm-up plans a short query itself, through the planners: it
+#: lives above them, in :mod:`alpha5_planner.warmup`). On an empty compile cache the first compile
+#: took longer than ``auto``'s 10 s limit and failed the demo; 0 s once done in a process.
+WARM_UP = "alpha5_planner.warmup:warm_up"
+
+
+def _warm_up() -> float:
+    module, func = WARM_UP.split(":")
+    return float(getattr(importlib.import_module(module), func)())
 
 
 def invalid_result(method: str, status: Status, q: np.ndarray, message: str, on_invalid: str) -> PlanResult:
@@ -99,6 +111,9 @@ def plan(
         ConfigurationError: a joint vector of the wrong shape, non-finite or outside the limits.
         PlanningError: unknown method or option, start/goal in collision (``on_invalid="raise"``).
     """
+    # the compiled kernels loaded (compiled on an empty cache) before any clock starts: no time
+    # limit, time_s or wait_s counts compiling (0 s once done in this process)
+    warm_s = _warm_up()
     t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
@@ -157,7 +172,10 @@ def plan(
         message = f"the planner reported success but ends {np.degrees(np.linalg.norm(path[-1] - q_goal)):.2f} deg from the goal"
     extras = extras_in
     extras.setdefault("q_goal", q_goal)
+    extras["scene_obstacles_sha256"] = scene.obstacles_sha256()  # to_json records it: replay compares
     extras["path_check_ok"] = check_ok
+    if warm_s > 0:
+        extras["warm_up_s"] = warm_s  # this call loaded the kernels first, before its clocks started
     clear_fields = {}
     if path.shape[1:] == (4,) and len(path) and np.all(np.isfinite(path)):
         # on the real arm, obstacles and self apart, whatever model the planner checked on

@@ -176,6 +176,10 @@ class PlanResult:
             "min_clearance_m": None if not np.isfinite(self.min_clearance) else float(self.min_clearance),
             **clear,
             "message": self.message,
+            # the obstacles it was planned among (Scene.obstacles_sha256): alpha5 replay --scene
+            # compares them with the scene file it is given; alpha5 plan --out adds the file's own hash
+            **({"scene": {"obstacles_sha256": self.extras["scene_obstacles_sha256"]}}
+               if "scene_obstacles_sha256" in self.extras else {}),
         }
 
 

@@ -17,12 +17,10 @@ from __future__ import annotations
 def scene_fish(scene) -> tuple:
     """The scene's ``[[fish]]`` tables as :class:`~alpha5_planner.task.pick.Fish` (in file order;
     a table without a name is ``fishK``); ``()`` for None or a scene without fish. A bad table is a
-    :class:`~alpha5_planner.exceptions.SceneError` naming the field."""
-    from .pick import Fish
+    :class:`~alpha5_planner.exceptions.SceneError` naming the field (:func:`.pick.scene_fish`)."""
+    from .pick import scene_fish as read
 
-    if scene is None:
-        return ()
-    return tuple(Fish.from_dict(t) for t in scene.tables.get("fish", ()))
+    return read(scene)
 
 
 def scene_drop(scene):
