@@ -462,56 +462,18 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
                     f"; from a base offset of {np.round(off, 3).tolist()} m (base frame) it would be reachable"))
         return res
 
-    if fish.radius > o.largest_radius() + 1e-12:
-        return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.1f} mm thick (radius {fish.radius * 1000:.1f} mm); "
-                    f"the jaws open {P.JAW_MAX * 1000:.0f} mm, so with {o.min_grasp_margin * 1000:.1f} mm per side the largest "
-                    f"radius they grip is {o.largest_radius() * 1000:.1f} mm")
-    holding = obstacles_at(drop, base)
-    if holding:
-        return fail(PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m is inside {', '.join(holding)}: "
-                    "the jaws release the fish there, so it must be in open water (above the basket, not in its wall)")
-    inside = fish_overlaps(fish, base)
-    if inside:
-        return fail(PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
-    cm_start = CollisionModel(robot_with_jaws(o.start_jaws), with_fish)
-    if cm_start.min_distance(q_start) <= 0:
-        D = cm_start.distances(q_start)
-        p = D.closest()
-        return fail(PickStatus.INVALID_START, f"the start configuration is in collision: {p.arm_name} touches {p.other_name}")
+    refused = _refusal(fish, drop, base, with_fish, o, q_start)
+    if refused is not None:
+        return fail(*refused)
     # -- the grasp ------------------------------------------------------------------------------
-    m_grasp = o.grasp_margin_for(fish)
     # the open jaws plan against a fish fatter by the grasp margin and floor and walls nearer by the
     # floor margin: each finger then keeps them from the real ones (check_task checks the real ones)
-    cm_open = CollisionModel(r_open, margin_scene(base, fish, m_grasp, o.floor_margin))
-    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
-    res = resolve_goal(r_open, goal, cm_open, q_ref=q_start, limit_margin=GRASP_LIMIT_MARGIN)
-    if not res.success:
-        return fail(PickStatus.NO_GRASP, f"fish {fish.name!r}: {res.status}: {res.message}", res.status)
-    r_closed = robot_with_jaws(closed)
-    last = ("", "")
-    found = None
-    for jg in res.goals[: o.max_grasps]:
-        q_grasp = jg.q
-        if CollisionModel(r_closed, base).min_distance(q_grasp) <= 0:  # the closed fingers, the fish held
-            last = (PickStatus.NO_GRASP, "the closed jaws touch the scene at the grasp")
-            continue
-        approach = _first_line(r_open, cm_open, q_grasp, o.approach_distance, grip_point(P.JAW_MAX), across=fish.axis)
-        if isinstance(approach, str):
-            last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
-            continue
-        approach = approach[::-1]
-        payload = carried_payload(fish, q_grasp)
-        cm_carry = CollisionModel(r_closed, base, payload=payload)
-        retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
-        if isinstance(retreat, str):
-            last = (PickStatus.NO_APPROACH, f"no straight retreat with the fish can be followed: {retreat}")
-            continue
-        found = (q_grasp, approach, payload, cm_carry, retreat)
-        break
+    cm_open = CollisionModel(r_open, margin_scene(base, fish, o.grasp_margin_for(fish), o.floor_margin))
+    res, found, failure = _grasp(fish, base, cm_open, o, q_start)
     if found is None:
-        st, msg, *det = last
-        return fail(st, f"fish {fish.name!r}: {msg}", det[0] if det else "")
+        return fail(*failure)
     q_grasp, approach, payload, cm_carry, retreat_path = found
+    r_closed = robot_with_jaws(closed)
     q_pre = approach[0]
     grasp_tip = Kinematics(r_open).update(q_grasp).frame_position("jaw_tip")
     grasp_grip = Kinematics(r_open).update(q_grasp).frame_pose("jaw_tip").act(grip_point(P.JAW_MAX))
@@ -571,6 +533,62 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         return dataclasses.replace(result, status=PickStatus.INVALID_TRAJECTORY,
                                    reason=f"the timed task trajectory failed the dense check: {chk.reason}")
     return dataclasses.replace(result, extras={**result.extras, "check": chk})
+
+
+def _refusal(fish: Fish, drop, base: Scene, with_fish: Scene, o: PickOptions, q_start) -> tuple | None:
+    """The pick's first step: ``(status, reason)`` of a task refused before any planning (a fish the
+    jaws cannot take, a drop point inside an obstacle, a fish inside one, a start in collision), or None."""
+    closed = fish.thickness
+    if fish.radius > o.largest_radius() + 1e-12:
+        return (PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.1f} mm thick (radius {fish.radius * 1000:.1f} mm); "
+                f"the jaws open {P.JAW_MAX * 1000:.0f} mm, so with {o.min_grasp_margin * 1000:.1f} mm per side the largest "
+                f"radius they grip is {o.largest_radius() * 1000:.1f} mm")
+    holding = obstacles_at(drop, base)
+    if holding:
+        return (PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m is inside {', '.join(holding)}: "
+                "the jaws release the fish there, so it must be in open water (above the basket, not in its wall)")
+    inside = fish_overlaps(fish, base)
+    if inside:
+        return (PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
+    cm_start = CollisionModel(robot_with_jaws(o.start_jaws), with_fish)
+    if cm_start.min_distance(q_start) <= 0:
+        D = cm_start.distances(q_start)
+        p = D.closest()
+        return (PickStatus.INVALID_START, f"the start configuration is in collision: {p.arm_name} touches {p.other_name}")
+    return None
+
+
+def _grasp(fish: Fish, base: Scene, cm_open: CollisionModel, o: PickOptions, q_start):
+    """The pick's second step: the grasp resolution and, of its first ``o.max_grasps`` grasps, the
+    first whose closed jaws are clear and whose straight approach and retreat (the fish carried) can
+    be followed: ``(resolution, (q_grasp, approach, payload, carry model, retreat), None)``, or
+    ``(resolution, None, (status, reason, detail))`` when none can."""
+    r_open, closed = robot_with_jaws(P.JAW_MAX), fish.thickness
+    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
+    res = resolve_goal(r_open, goal, cm_open, q_ref=q_start, limit_margin=GRASP_LIMIT_MARGIN)
+    if not res.success:
+        return res, None, (PickStatus.NO_GRASP, f"fish {fish.name!r}: {res.status}: {res.message}", res.status)
+    r_closed = robot_with_jaws(closed)
+    last = ("", "")
+    for jg in res.goals[: o.max_grasps]:
+        q_grasp = jg.q
+        if CollisionModel(r_closed, base).min_distance(q_grasp) <= 0:  # the closed fingers, the fish held
+            last = (PickStatus.NO_GRASP, "the closed jaws touch the scene at the grasp")
+            continue
+        approach = _first_line(r_open, cm_open, q_grasp, o.approach_distance, grip_point(P.JAW_MAX), across=fish.axis)
+        if isinstance(approach, str):
+            last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
+            continue
+        approach = approach[::-1]
+        payload = carried_payload(fish, q_grasp)
+        cm_carry = CollisionModel(r_closed, base, payload=payload)
+        retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
+        if isinstance(retreat, str):
+            last = (PickStatus.NO_APPROACH, f"no straight retreat with the fish can be followed: {retreat}")
+            continue
+        return res, (q_grasp, approach, payload, cm_carry, retreat), None
+    st, msg, *det = last
+    return res, None, (st, f"fish {fish.name!r}: {msg}", det[0] if det else "")
 
 
 def load_pick(path, *, scene: Scene | None = None) -> PickResult:
