@@ -36,11 +36,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "linesearch": ("alpha5_planner/search/linesearch.py", ["tests/test_search.py", "tests/test_closed_forms.py", "tests/test_linesearch_mutants.py"]),
     "repulsive": ("alpha5_planner/fields/repulsive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
     "attractive": ("alpha5_planner/fields/attractive.py", ["tests/test_fields.py", "tests/test_closed_forms.py"]),
-    "scene": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
+    "scene": ("alpha5_planner/scene/core.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
     # scene.py's reading and writing of scene files (issue 16): the parsers, validators and writers,
     # the Scene methods a file's round trip goes through, and the editing methods and shape
     # shortcuts (cheap to test exactly); not the pose queries of the collision models
-    "scene_io": ("alpha5_planner/scene.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
+    "scene_io": ("alpha5_planner/scene/core.py", ["tests/test_scene.py", "tests/test_scene_roundtrip.py", "tests/test_scene_mutants.py"]),
     # the safety and streaming code (issue 16): their own fast tests, the in-process emulator on a
     # real pty, a few seconds a mutant (test_bridge_faults/_streaming/test_wire stream over a pty
     # to an emulator process, ~30 s a mutant: hours for these modules; they are not selected)
@@ -60,7 +60,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "motion_bounds": ("alpha5_planner/collision/motion_bounds.py", ["tests/test_motion_bounds.py", "tests/test_collision_paths.py"]),
     # plan()'s own final check of a planner's path (one sweep over two fresh models of the real
     # arm, its crude reach bounds, the clearances): the fast tests of those functions
-    "final_check": ("alpha5_planner/planning/core.py", [
+    "final_check": ("alpha5_planner/planning/check.py", [
         "tests/test_final_check_mutants.py",
         "tests/test_culling.py::test_final_check_reach_filter_keeps_everything_the_arm_can_touch",
         "tests/test_culling.py::test_final_check_leaves_out_only_pairs_that_stay_beyond_its_bound",
@@ -83,21 +83,25 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "tests/test_culling.py::test_margin_beyond_the_culling_distance_is_refused",
     ]),
 }
+# the numpy twin of the compiled bookkeeping (collision/scan.py's _scan_py; _scan is what runs
+# with numba): its mutants run in the twin comparisons and in the tests that force it into
+# _advance, the same tests as the path checks'
+MODULES["collision_scan"] = ("alpha5_planner/collision/scan.py", MODULES["collision_paths"][1])
 
 #: key -> mutmut mutant-name patterns (fnmatch) when only some functions of the module are mutated
 FUNCTIONS: dict[str, list[str]] = {
     "scene_io": [
-        *(f"alpha5_planner.scene.x_{f}__mutmut_*" for f in (
+        *(f"alpha5_planner.scene.core.x_{f}__mutmut_*" for f in (
             "rpy_matrix", "_vec", "_positive", "_finite", "_mesh_scale", "_check_mesh_file", "_task_from_dict")),
-        *(f"alpha5_planner.scene.x\u01c1Obstacle\u01c1{m}__mutmut_*" for m in (
+        *(f"alpha5_planner.scene.core.x\u01c1Obstacle\u01c1{m}__mutmut_*" for m in (
             "from_dict", "to_dict", "position_at", "velocity_at",
             "point", "sphere", "box", "cylinder", "capsule", "halfspace", "floor")),
-        *(f"alpha5_planner.scene.x\u01c1Scene\u01c1{m}__mutmut_*" for m in (
+        *(f"alpha5_planner.scene.core.x\u01c1Scene\u01c1{m}__mutmut_*" for m in (
             "__init__", "add", "obstacle", "pose", "from_dict", "from_toml", "to_dict", "to_toml",
             "move", "copy", "remove", "set_time")),
     ],
     "final_check": [
-        f"alpha5_planner.planning.core.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_build_near_pairs", "_self_sweep", "_reach_split", "_shape_reach")
+        f"alpha5_planner.planning.check.x_{f}__mutmut_*" for f in ("_final_check", "_near_pairs", "_build_near_pairs", "_self_sweep", "_reach_split", "_shape_reach")
     ],
     "collision_paths": [
         "alpha5_planner.collision.model.x*CollisionModel*segment_clear__mutmut_*",
@@ -105,10 +109,8 @@ FUNCTIONS: dict[str, list[str]] = {
         "alpha5_planner.collision.model.x*CollisionModel*check_path__mutmut_*",
         "alpha5_planner.collision.model.x_densify__mutmut_*",
         "alpha5_planner.collision.model.x__subdivide__mutmut_*",
-        # the numpy twin of the compiled bookkeeping (_scan, what runs with numba): its mutants run
-        # in the twin comparisons and in the tests that force it into _advance
-        "alpha5_planner.collision.model.x__scan_py__mutmut_*",
     ],
+    "collision_scan": ["alpha5_planner.collision.scan.x__scan_py__mutmut_*"],
 }
 
 
@@ -131,6 +133,7 @@ TIMEOUT_MULTIPLIER = 15.0
 #: time: give such a run ``--timeout-multiplier 60``.
 TIMEOUT_MULTIPLIERS: dict[str, float] = {
     "collision_paths": 4.0,
+    "collision_scan": 4.0,
 }
 
 

@@ -33,7 +33,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("the serial bridge", ("bridge",)),
     ("the model", ("robot",)),
     ("kinematics", ("kinematics",)),
-    ("the scene and its point clouds", ("scene", "collision.pointcloud")),
+    ("the scene and its point clouds", ("scene",)),
     ("collision", ("collision",)),
     ("fields", ("fields",)),
     ("search", ("search",)),
@@ -47,14 +47,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("the command line", ("commands", "cli", "__main__")),
 ]
 
-#: Import circles known and left for the next step of issue 23 (each is a set of modules). A new
+#: Import circles known and accepted (each is a set of modules): none since issue 23. A new
 #: circle fails; so does a listed one that is gone (strike it from here).
-KNOWN_CYCLES: list[frozenset[str]] = [
-    # collision.pointcloud.pointcloud_obstacle builds a scene.Obstacle; the scene reads pointcloud tables with it
-    frozenset({"scene", "collision.pointcloud"}),
-    # pick suggests reach.nearest_base_offset on an unreachable fish; reach's grasp check uses pick's jaws
-    frozenset({"task.pick", "task.reach"}),
-]
+KNOWN_CYCLES: list[frozenset[str]] = []
 
 #: At most this many modules (``.py`` files) directly under ``alpha5_planner/``: packages are rooms.
 MAX_TOP_LEVEL = 16
@@ -224,6 +219,38 @@ def test_the_top_level_keeps_few_modules():
     assert len(top) <= MAX_TOP_LEVEL, f"{len(top)} modules at the top of alpha5_planner/ (at most {MAX_TOP_LEVEL}): {top}"
 
 
+def layers_picture(layers=LAYERS) -> str:
+    """The picture of docs/architecture.md (between its picture markers), drawn from ``layers``: one
+    box per row, the top row first, a room (a package) written ``name/``; imports run down the arrow."""
+    def shown(n):
+        return n + "/" if (PKG / n.replace(".", "/")).is_dir() else n
+    rows = [(f"{i:2d}  {title}", "  ".join(shown(n) for n in names)) for i, (title, names) in enumerate(layers)][::-1]
+    left = max(len(r[0]) for r in rows)
+    width = max(left + 2 + len(r[1]) for r in rows) + 2
+    out = ["   imports reach their own row or lower ones, never a higher one",
+           "  │ ┌" + "─" * width + "┐"]
+    for k, (head, mods) in enumerate(rows):
+        out.append("  │ │ " + f"{head:<{left}}  {mods}".ljust(width - 1) + "│")
+        if k < len(rows) - 1:
+            out.append("  │ ├" + "─" * width + "┤")
+    out.append("  ▼ └" + "─" * width + "┘")
+    return "\n".join(out)
+
+
+def _doc_picture(text: str) -> str:
+    block = text.split("<!-- picture:begin -->", 1)[1].split("<!-- picture:end -->", 1)[0]
+    return block.strip().removeprefix("```text").removesuffix("```").strip("\n")
+
+
+def test_the_picture_of_the_docs_is_drawn_from_the_layers():
+    """docs/architecture.md's picture of the layers is what :func:`layers_picture` draws from LAYERS
+    (which the table test above ties to the doc's table and the code): redraw it with
+    ``python tests/test_architecture.py --write-picture``."""
+    assert _doc_picture(DOC.read_text()) == layers_picture(), (
+        "docs/architecture.md's picture of the layers is not the one LAYERS gives; "
+        "run: python tests/test_architecture.py --write-picture")
+
+
 def test_the_layer_table_of_the_docs_is_this_one():
     """docs/architecture.md's layer table (between its two markers) lists the same rows, in order."""
     text = DOC.read_text()
@@ -292,10 +319,23 @@ def test_nothing_imports_the_commands_but_the_cli_registry():
 
 
 def test_the_scene_and_planning_know_nothing_of_the_task():
-    """The scene keeps the task's tables unread (the task room registers their reader), and ``plan()``
+    """The scene keeps the task's tables as plain data (the task room reads them: ``task.scene_fish``), and ``plan()``
     lets a workspace goal plan itself: neither imports ``task``, not even inside a function."""
     bad = _edges(src={"scene", "planning", "collision", "robot", "urdf", "kinematics"}, dst={"task"})
     assert not bad, _fmt(bad)
+
+
+def test_the_inverse_kinematics_live_in_kinematics_alone():
+    """One room for the IK: no class or function named ``*IK`` / ``*_ik`` is defined outside
+    ``kinematics``, and goals, cartesian and pick take ``PointIK`` from there."""
+    defined = []
+    for f in sorted(PKG.rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.ClassDef, ast.FunctionDef)) and re.search(r"(IK|_ik)$", node.name):
+                defined.append((_module_of(f), node.name))
+    assert defined and all(m == "kinematics" for m, _ in defined), [d for d in defined if d[0] != "kinematics"]
+    users = {m for m, _, _, t, names in IMPORTS if "PointIK" in names and t == "kinematics"}
+    assert {"task.goals", "task.cartesian", "task.pick"} <= users, users
 
 
 # -- each check can fail ---------------------------------------------------------------------------------
@@ -307,7 +347,7 @@ def _fake(src, dst, names=()):
 def test_the_checks_refuse_a_synthetic_bad_house():
     assert unclassified(["scene", "task.pick", "newroom.thing"]) == ["newroom.thing"]
     assert _row("task.pick_replay") > _row("task.pick") > _row("planning.core") > _row("scene")
-    assert _row("collision.pointcloud") == _row("scene") < _row("collision.model")
+    assert _row("scene.pointcloud") == _row("scene") < _row("collision.model")
     up = _fake("scene", "task.pick", ["Fish"])
     assert upward([up, _fake("task.pick", "scene")]) == [up]
     assert "alpha5_planner/scene.py:1 (scene) imports task.pick (Fish)" in _fmt(upward([up]))
@@ -328,4 +368,23 @@ def test_a_wrong_table_is_caught_on_the_real_imports():
     i, j = rows.index("the scene and its point clouds"), rows.index("collision")
     swapped = list(LAYERS)
     swapped[i], swapped[j] = swapped[j], swapped[i]
-    assert any(e[0] == "collision.model" and e[3] == "scene" for e in upward(IMPORTS, swapped))
+    assert any(e[0] == "collision.model" and _room(e[3]) == "scene" for e in upward(IMPORTS, swapped))
+
+
+def test_the_picture_changes_with_the_layers():
+    moved = [LAYERS[1], LAYERS[0], *LAYERS[2:]]
+    assert layers_picture(moved) != layers_picture()
+    pic = layers_picture()
+    assert pic.index("the command line") < pic.index("numbers, errors") and "collision/" in pic and " params " in pic + " "
+
+
+if __name__ == "__main__":  # python tests/test_architecture.py --write-picture: redraw the doc's picture
+    import sys
+
+    if sys.argv[1:] != ["--write-picture"]:
+        sys.exit("usage: python tests/test_architecture.py --write-picture")
+    text = DOC.read_text()
+    head, rest = text.split("<!-- picture:begin -->", 1)
+    _old, tail = rest.split("<!-- picture:end -->", 1)
+    DOC.write_text(f"{head}<!-- picture:begin -->\n```text\n{layers_picture()}\n```\n<!-- picture:end -->{tail}")
+    print(f"wrote the picture of {len(LAYERS)} rows into {DOC}")

@@ -29,6 +29,7 @@ from alpha5_planner.pick import (
     task_scene,
 )
 from alpha5_planner.reach import shifted_scene
+from alpha5_planner.task import scene_fish
 from alpha5_planner.scene import Obstacle, Scene
 
 FLOOR = -0.05
@@ -131,11 +132,11 @@ def test_several_fish_in_one_run_quickest_first_each_file_replays_in_its_tank(tm
 def test_the_base_offset_advice_is_applied_from_the_cli_and_moves_fish_and_drop(robot):
     scene = Scene([Obstacle.floor(-0.12)], fish=(Fish(position=(0.22, -0.12, -0.10), yaw=0.4, name="f"),), drop=(0.0, 0.25, 0.2))
     moved = shifted_scene(scene, (0.06, -0.02, -0.08))
-    assert np.allclose(moved.fish[0].position, [0.16, -0.10, -0.02]) and np.allclose(moved.drop, [-0.06, 0.27, 0.28])
-    assert np.allclose(moved.fish[0].grasp_point, [0.16, -0.10, -0.02])
-    # a [[fish]] table as read moves too (read by the task room's reader once it is there)
+    assert np.allclose(scene_fish(moved)[0].position, [0.16, -0.10, -0.02]) and np.allclose(moved.drop, [-0.06, 0.27, 0.28])
+    assert np.allclose(scene_fish(moved)[0].grasp_point, [0.16, -0.10, -0.02])
+    # a [[fish]] table as read moves too (the scene keeps it as read; the task room reads it)
     raw = Scene(fish=({"name": "r", "position": [0.1, 0.0, 0.0]},), drop=(0.0, 0.0, 0.0))
-    assert np.allclose(shifted_scene(raw, (0.1, 0.0, 0.0)).fish[0].position, [0.0, 0.0, 0.0])
+    assert np.allclose(scene_fish(shifted_scene(raw, (0.1, 0.0, 0.0)))[0].position, [0.0, 0.0, 0.0])
 
 
 def test_fish_yaw_is_radians_unless_deg(tmp_path, capsys):

@@ -5,7 +5,10 @@ obstacles added on the world (joint 0), the active pairs, and its own ``Geometry
 user, nothing shared. Pairs are:
 
 - every arm shape against every obstacle;
-- the self pairs of :meth:`Robot.self_collision_pairs` (non-adjacent bodies that can meet).
+- the self pairs of :meth:`Robot.self_collision_pairs` (non-adjacent bodies that can meet);
+- with a carried ``payload`` (a shape attached to a frame, :class:`~alpha5_planner.collision.payload.Payload`):
+  the payload against every obstacle, and against every arm shape not rigid with it (not on its
+  frame's joint: the fingers hold it).
 
 The arm shape is always the *first* of a pair, so ``point_arm`` is on the arm and ``point_other``
 on the obstacle (or on the other link, for a self pair).
@@ -25,193 +28,12 @@ import pinocchio as pin
 
 from . import dense
 from . import deadline as overall
-from .motion_bounds import GRAZE_COLUMNS, LeverModel, _graze_py
+from .motion_bounds import GRAZE_COLUMNS, LeverModel
+# the advancement's per-step bookkeeping, numpy and compiled twins (collision/scan.py); looked up
+# here by CollisionModel._advance, so a test puts the numpy twin in its place as model._scan
+from .scan import PLANE_REFRESH, _scan, _scan_py
 from ..robot import Robot
 from ..scene import Scene
-
-
-#: a pair whose kept separating plane still holds at least this fraction of the slack it had when
-#: Coal gave it is certified on from that plane (no Coal query); below, Coal is asked again
-PLANE_REFRESH = 0.5
-
-
-def _scan_py(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
-             carry, nrm, graze, kin, pts, plane):
-    """One stop of the advancement along a polyline: ``(seg, s, n)``.
-
-    First the ``n`` pairs just computed at ``(seg, s)`` (indices ``idx[:n]``, signed distances
-    ``dist[:n]``) are settled: one within its margin ends the walk (``n = -1``, the configuration
-    still in ``q``); each other is certified up to ``s + slack / rate`` (first order), or further
-    where the second-order bound of the pair reaches further
-    (:func:`~alpha5_planner.motion_bounds._graze_py`, from Coal's contact normal ``nrm[:n]`` and
-    the pair's row of the grazing table ``graze``; the separating plane is kept in ``plane``).
-    Then the walk goes on to the next configuration where some pair is due; a due pair whose kept
-    plane still holds (:data:`PLANE_REFRESH`) is certified on from it here, without Coal; the
-    others are written into ``idx[:n]`` and the configuration into ``q``; ``n = 0`` once the last
-    segment is certified. ``lb`` (P,) is each pair's certified slack at the start of segment
-    ``seg`` (updated in place as segments are passed, from ``carry`` (P,): each pair's certified
-    slack at the current segment's end), ``due_at`` (P,) where each pair is certified to on the
-    current segment, ``rates`` (S, P) each pair's rate bound per segment, ``ds_min`` (S,) the
-    smallest advance per segment (inf: a segment that does not move), ``margins`` (P,) what each
-    pair must keep, ``path`` (S + 1, nq) and ``dqs`` (S, nq) the polyline and its steps, ``kin``
-    and ``pts`` the lever model's joint placements and extreme points. ``fresh``: ``seg`` starts
-    now."""
-    if n:
-        k = idx[:n]
-        sl = dist[:n] - margins[k]
-        if np.any(sl <= 0.0):
-            return seg, s, -1
-        r = rates[seg, k]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(r > 0, sl / np.where(r > 0, r, 1.0), np.inf)
-        end = np.where(r > 0, sl - r * (1.0 - s), sl)
-        for i in np.flatnonzero((graze[k, 0] >= 0) & (r > 0)).tolist():
-            t2, e2, _ = _graze_py(q, dqs[seg], r[i], nrm[i], margins[k[i]], graze[k[i]], kin, pts, 1.0 - s, plane[k[i]], False)
-            t[i] = max(t[i], t2)
-            end[i] = max(end[i], e2)
-        due_at[k] = s + t
-        carry[k] = end
-    S = rates.shape[0]
-    while seg < S:
-        if fresh:
-            if not np.isfinite(ds_min[seg]):
-                seg += 1
-                continue
-            r = rates[seg]
-            with np.errstate(divide="ignore"):
-                due_at[:] = np.where(r > 0, lb / np.where(r > 0, r, 1.0), np.inf)
-            carry[:] = np.where(r > 0, lb - r, lb)
-            s = 0.0
-            fresh = False
-        nxt = float(due_at.min())
-        if nxt > 1.0:
-            lb[:] = carry
-            seg += 1
-            fresh = True
-            continue
-        s = min(1.0, max(nxt, s + ds_min[seg]))
-        q[:] = path[seg] + s * dqs[seg]
-        m = 0
-        for k in np.flatnonzero(due_at <= s).tolist():
-            r = rates[seg, k]
-            if plane[k, 3] > 0.0 and r > 0.0:
-                t2, e2, g = _graze_py(q, dqs[seg], r, nrm[0], margins[k], graze[k], kin, pts, 1.0 - s, plane[k], True)
-                if t2 > 0.0 and g >= PLANE_REFRESH * plane[k, 3]:
-                    due_at[k] = s + t2
-                    carry[k] = max(e2, g - r * (1.0 - s))
-                    continue
-            idx[m] = k
-            m += 1
-        if m:
-            return seg, s, m
-    return seg, s, 0
-
-
-def _inlined_cache_dir() -> str | None:
-    """Where numba caches :func:`_scan`: a folder named by a hash of the sources it is compiled
-    from (this file and ``motion_bounds.py``, whose ``_graze`` it inlines). Numba rebuilds a cached
-    function only when its own file changes, so an edit of ``motion_bounds.py`` alone would leave
-    the old bound compiled in ``_scan``; with the hash in the folder's name it is compiled afresh.
-    Under ``NUMBA_CACHE_DIR`` if set, else this package's ``__pycache__``; None (numba's own
-    choice) where neither can be written."""
-    import hashlib
-    import os
-
-    here = os.path.dirname(os.path.abspath(__file__))
-    h = hashlib.sha256()
-    for name in ("model.py", "motion_bounds.py"):
-        with open(os.path.join(here, name), "rb") as f:
-            h.update(f.read())
-    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(here, "__pycache__")
-    try:
-        os.makedirs(base, exist_ok=True)
-    except OSError:
-        return None
-    return os.path.join(base, f"scan-{h.hexdigest()[:16]}") if os.access(base, os.W_OK) else None
-
-
-try:  # the advancement's per-step bookkeeping as one compiled loop (numba, optional: ``[fast]``)
-    from numba import config as _numba_config
-    from numba import njit
-
-    from .motion_bounds import _graze
-
-    _saved_cache_dir, _numba_config.CACHE_DIR = _numba_config.CACHE_DIR, (_inlined_cache_dir() or _numba_config.CACHE_DIR)
-
-    @njit(cache=True, nogil=True)
-    def _scan(lb, due_at, rates, ds_min, seg, s, fresh, idx, n, dist, margins, path, dqs, q,
-              carry, nrm, graze, kin, pts, plane):  # pragma: no cover - compiled
-        """Compiled :func:`_scan_py` (same arguments, same result)."""
-        S, P = rates.shape
-        for i in range(n):
-            sl = dist[i] - margins[idx[i]]
-            if sl <= 0.0:
-                return seg, s, -1
-        for i in range(n):
-            k = idx[i]
-            r = rates[seg, k]
-            sl = dist[i] - margins[k]
-            if r > 0:
-                t = sl / r
-                end = sl - r * (1.0 - s)
-                if graze[k, 0] >= 0:
-                    t2, e2, _ = _graze(q, dqs[seg], r, nrm[i], margins[k], graze[k], kin, pts, 1.0 - s, plane[k], False)
-                    if t2 > t:
-                        t = t2
-                    if e2 > end:
-                        end = e2
-                due_at[k] = s + t
-                carry[k] = end
-            else:
-                due_at[k] = np.inf
-                carry[k] = sl
-        while seg < S:
-            if fresh:
-                if not np.isfinite(ds_min[seg]):
-                    seg += 1
-                    continue
-                for k in range(P):
-                    r = rates[seg, k]
-                    if r > 0:
-                        due_at[k] = lb[k] / r
-                        carry[k] = lb[k] - r
-                    else:
-                        due_at[k] = np.inf
-                        carry[k] = lb[k]
-                s = 0.0
-                fresh = False
-            nxt = np.inf
-            for k in range(P):
-                if due_at[k] < nxt:
-                    nxt = due_at[k]
-            if nxt > 1.0:
-                for k in range(P):
-                    lb[k] = carry[k]
-                seg += 1
-                fresh = True
-                continue
-            s = min(1.0, max(nxt, s + ds_min[seg]))
-            for j in range(q.shape[0]):
-                q[j] = path[seg, j] + s * dqs[seg, j]
-            m = 0
-            for k in range(P):
-                if due_at[k] <= s:
-                    r = rates[seg, k]
-                    if plane[k, 3] > 0.0 and r > 0.0:
-                        t2, e2, g = _graze(q, dqs[seg], r, nrm[0], margins[k], graze[k], kin, pts, 1.0 - s, plane[k], True)
-                        if t2 > 0.0 and g >= PLANE_REFRESH * plane[k, 3]:
-                            due_at[k] = s + t2
-                            e1 = g - r * (1.0 - s)
-                            carry[k] = e2 if e2 > e1 else e1
-                            continue
-                    idx[m] = k
-                    m += 1
-            if m:
-                return seg, s, m
-        return seg, s, 0
-    _numba_config.CACHE_DIR = _saved_cache_dir  # only _scan is cached by its sources' hash
-except ImportError:  # pragma: no cover - exercised where numba is absent
-    _scan = _scan_py
 
 
 #: [m] how far :func:`defined_witness` nudges the other shape to get defined witness points
@@ -304,6 +126,13 @@ class CollisionModel:
             (grazing) bound of :func:`~alpha5_planner.motion_bounds._graze_py`, which lets a pair
             that slides past an obstacle at a small clearance be computed far less often; False:
             the first-order bound alone (the same verdicts, more distance queries).
+        payload: a shape carried by the arm (``name``, ``geometry``, ``placement`` in the joint of
+            ``frame``: a :class:`~alpha5_planner.collision.payload.Payload`), added as one more
+            geometry (:attr:`payload_geom`, after the obstacles) with its pairs after the self pairs
+            (named ``payload:<name>``; its pairs with the arm are built with or without
+            ``self_collision``). Every query, bound and path check then covers it: its pairs are
+            in :attr:`pairs` before anything is built from them. Not with ``cull_beyond`` (the
+            culling bounds the arm's shapes only).
     """
 
     def __init__(
@@ -316,6 +145,7 @@ class CollisionModel:
         self_margin_cap: float | None = None,
         cull_beyond: float | None = None,
         second_order: bool = True,
+        payload=None,
     ):
         self.robot = robot
         self.model = robot.model
@@ -326,6 +156,8 @@ class CollisionModel:
         self.n_arm = gm.ngeoms
         if cull_beyond is not None and not (np.isfinite(cull_beyond) and cull_beyond >= 0):
             raise ValueError(f"cull_beyond must be None or a finite distance >= 0 m, got {cull_beyond!r}")
+        if payload is not None and cull_beyond is not None:
+            raise ValueError("cull_beyond bounds the arm's own shapes only: give a payload or cull_beyond, not both")
         self.cull_beyond = cull_beyond
         self.self_collision = bool(self_collision) and not custom
         self._obstacle_geom: dict[str, int] = {}
@@ -347,6 +179,14 @@ class CollisionModel:
             p, R = self.scene.pose(name)
             go = pin.GeometryObject(f"obstacle:{name}", 0, 0, pin.SE3(R, p), self.scene.obstacle(name).geometry)
             self._obstacle_geom[name] = gm.addGeometryObject(go)
+        #: the carried shape (see ``payload``) and its geometry's index, or None
+        self.payload = payload
+        self.payload_geom: int | None = None
+        if payload is not None:
+            frame = robot.frame_id(payload.frame)
+            joint = robot.model.frames[frame].parentJoint
+            go = pin.GeometryObject(f"payload:{payload.name}", joint, frame, payload.placement, payload.geometry)
+            self.payload_geom = gm.addGeometryObject(go)
         pairs: list[Pair] = []
         objs = gm.geometryObjects
         for i in range(self.n_arm):
@@ -356,6 +196,13 @@ class CollisionModel:
         if self_collision and not custom:
             for i, j in robot.self_collision_pairs():
                 pairs.append(Pair(i, j, "self", objs[i].name, objs[j].name, objs[i].parentJoint, objs[j].parentJoint))
+        if payload is not None:
+            k, joint = self.payload_geom, objs[self.payload_geom].parentJoint
+            for name, j in self._obstacle_geom.items():
+                pairs.append(Pair(k, j, "obstacle", objs[k].name, name, joint, 0))
+            for i in range(self.n_arm):
+                if objs[i].parentJoint != joint:
+                    pairs.append(Pair(k, i, "self", objs[k].name, objs[i].name, joint, objs[i].parentJoint))
         for p in pairs:
             gm.addCollisionPair(pin.CollisionPair(p.arm, p.other))
         self.geom_model = gm

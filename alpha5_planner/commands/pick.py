@@ -103,22 +103,24 @@ def _fail(msg: str) -> int:
 def _fish_list(args, scene) -> list:
     """The fish to pick, in the order given: ``--all-fish``, the ``--fish-name``s, ``--fish``, else the scene's first."""
     from ..exceptions import ConfigurationError
+    from ..task import scene_fish
     from ..task.pick import Fish
 
-    names = ", ".join(f.name for f in scene.fish) or "(none)"
+    fishes = scene_fish(scene)
+    names = ", ".join(f.name for f in fishes) or "(none)"
     if args.all_fish:
-        if not scene.fish:
+        if not fishes:
             raise ConfigurationError(f"--all-fish: the scene {args.scene} has no [[fish]] table")
-        chosen = list(scene.fish)
+        chosen = list(fishes)
     elif args.fish_name:
         chosen = []
         for n in args.fish_name:
-            found = [f for f in scene.fish if f.name == n]
+            found = [f for f in fishes if f.name == n]
             if not found:
                 raise ConfigurationError(f"no [[fish]] named {n!r} in {args.scene}; fish are: {names}")
             chosen.append(found[0])
-    elif args.fish is None and scene.fish:
-        chosen = [scene.fish[0]]
+    elif args.fish is None and fishes:
+        chosen = [fishes[0]]
     elif args.fish is None:
         raise ConfigurationError("give the fish with --fish X Y Z, or a scene file with a [[fish]] table")
     else:
@@ -146,7 +148,7 @@ def _without_fish(scene, names):
     """``scene`` whose [[fish]] no longer hold ``names`` (those already in the basket)."""
     from ..scene import Scene
 
-    out = Scene(scene, name=scene.name, fish=tuple(f for f in scene.fish if f.name not in names), drop=scene.drop)
+    out = Scene(scene, name=scene.name, fish=tuple(f for f in scene.fish if f["name"] not in names), drop=scene.drop)
     return out
 
 
@@ -319,7 +321,7 @@ def _run(args, stack) -> int:
             doc["scene"] = scene_fingerprint(args.scene)  # replay and view check they are given the same scene
             if args.base_offset is not None:
                 doc["base_offset_applied"] = [float(v) for v in args.base_offset]
-            doc["fish_in_tank"] = [x.name for x in here.fish if x.name != f.name]  # the obstacles of this pick
+            doc["fish_in_tank"] = [x["name"] for x in here.fish if x["name"] != f.name]  # the obstacles of this pick
             out.write_text(json.dumps(doc, indent=1))
             print(f"  wrote {out}" + (f" (alpha5 view --pick {out}, alpha5 replay {out} take it)" if result.success else ""))
         tout = _numbered(args.trajectory_out, f.name, several)

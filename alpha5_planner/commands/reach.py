@@ -37,6 +37,7 @@ def run(args) -> int:
     from ..task.reach import fmt_offset, grasp_reachable, nearest_base_offset, plot_reach_map, reach_map
     from ..robot import load_robot
     from ..scene import Scene
+    from ..task import scene_fish
 
     if not (math.isfinite(args.step) and 0.002 <= args.step <= 0.1):
         print(f"alpha5 reach: error: --step must be between 0.002 and 0.1 m, got {args.step}", file=sys.stderr)
@@ -58,11 +59,11 @@ def run(args) -> int:
         return 2
     extent = args.extent
     if args.plane == "xy":  # the map reaches every fish and the drop, with room round them
-        marks = [f.position[:2] for f in scene.fish] + ([scene.drop[:2]] if scene.drop is not None else [])
+        marks = [f.position[:2] for f in scene_fish(scene)] + ([scene.drop[:2]] if scene.drop is not None else [])
         if marks:
             extent = max(extent, float(np.abs(np.array(marks)).max()) + 0.05)
     m = reach_map(robot, scene, plane=args.plane, at=at, extent=extent, step=args.step, progress=True, margin=args.margin)
-    graspable = {f.name: grasp_reachable(robot, scene, f) for f in scene.fish}
+    graspable = {f.name: grasp_reachable(robot, scene, f) for f in scene_fish(scene)}
     plot_reach_map(m, args.out, scene=scene, graspable=graspable)
     counts = m.counts()
     total = sum(counts.values())
@@ -84,7 +85,7 @@ def run(args) -> int:
             c = m0.clearance[(m0.cls == REACHABLE) & (m.cls != REACHABLE)] * 1000
             print(f"  without the margin {extra} more would be reachable from {r0[0]:.3f} to {r0[1]:.3f} m from the base "
                   f"axis, with {c.min():.2f}-{c.max():.2f} mm of clearance (--margin 0 maps them)")
-    for f in scene.fish:
+    for f in scene_fish(scene):
         if graspable[f.name]:
             print(f"  fish {f.name!r}: has a collision-free grasp")
         elif args.no_base_offset:

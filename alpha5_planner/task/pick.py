@@ -37,11 +37,11 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib
 import math
 import time
 from dataclasses import dataclass, field
 from enum import Enum
-from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -51,10 +51,11 @@ from .cartesian import approach_line, cartesian_path
 from ..collision.model import CollisionModel, densify
 from ..exceptions import ConfigurationError
 from .goals import PositionGoal, grip_point, resolve_goal
-from ..kinematics import Kinematics
-from ..collision.payload import Payload, PayloadCollisionModel, fish_capsule
-from ..robot import Robot, load_robot
+from ..kinematics import Kinematics, PointIK
+from ..collision.payload import Payload, fish_capsule
+from ..robot import Robot
 from ..scene import Obstacle, Scene, rpy_matrix
+from .jaws import GRASP_LIMIT_MARGIN, RESTING_CONTACT, fish_overlaps, robot_with_jaws, scene_with, scene_without
 
 #: Column names of the task trajectory CSV (``alpha5 pick --trajectory-out``): the phase's name last.
 TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for n in P.JOINT_NAMES), "v_jaws", "phase")
@@ -62,9 +63,6 @@ TASK_CSV_COLUMNS: tuple[str, ...] = ("t", *P.JOINT_NAMES, "jaws", *(f"v_{n}" for
 #: phase's end) before the next phase starts: measured on the emulator, 0.40-0.63 s per arm phase at
 #: 50 Hz with the 0.1 s lead (the pick of examples/pick_pipes.toml). Counted in the task's time [s].
 PHASE_SETTLE_S = 0.5
-#: A grasp keeps this far inside the limits of base, shoulder and elbow [rad]: room for the
-#: straight approach and retreat (a grasp at a limit has only half the directions to leave by).
-GRASP_LIMIT_MARGIN = float(np.radians(2.0))
 #: What the grasp margin leaves of the jaws' room around the fish, for the grasp's own tolerance [m].
 GRASP_SLACK = 0.0002
 #: A rest pose clear of the tank example (forearm up, jaws forward) [rad].
@@ -157,6 +155,16 @@ class Fish:
             return cls(position=d["position"], **kw)
         except (ConfigurationError, TypeError, ValueError) as e:
             raise SceneError(str(e)) from e
+
+
+def scene_fish(scene) -> tuple[Fish, ...]:
+    """The scene's ``[[fish]]`` tables (:attr:`Scene.tables <alpha5_planner.scene.Scene.tables>`, kept
+    as plain data) as :class:`Fish`, in file order; ``()`` for None or a scene without fish. A bad
+    table is a :class:`~alpha5_planner.exceptions.SceneError` naming the field. Also
+    :func:`alpha5_planner.task.scene_fish`."""
+    if scene is None:
+        return ()
+    return tuple(Fish.from_dict(t) for t in scene.tables.get("fish", ()))
 
 
 class PickStatus(str, Enum):
@@ -395,30 +403,9 @@ class PickResult:
         return out
 
 
-@lru_cache(maxsize=16)
-def robot_with_jaws(opening: float) -> Robot:
-    """The robot with its jaws locked at ``opening`` [m] (cached: robots are never mutated)."""
-    return load_robot(jaw_opening=float(round(opening, 9)))
-
-
 def _with_jaws(path4: np.ndarray, jaws: float) -> np.ndarray:
     path4 = np.atleast_2d(path4)
     return np.column_stack([path4, np.full(len(path4), jaws)])
-
-
-def scene_without(scene: Scene, name: str) -> Scene:
-    s = scene.copy()
-    if name in s:
-        s.remove(name)
-    return s
-
-
-def scene_with(scene: Scene, obstacle: Obstacle) -> Scene:
-    s = scene.copy()
-    if obstacle.name in s:
-        s.remove(obstacle.name)
-    s.add(obstacle)
-    return s
 
 
 def carried_payload(fish: Fish, q_grasp) -> Payload:
@@ -430,6 +417,17 @@ def carried_payload(fish: Fish, q_grasp) -> Payload:
     shift = T_tip.rotation @ (grip_point(closed) - grip_point(P.JAW_MAX))
     fish_pose = pin.SE3(fish.pose().rotation, fish.pose().translation + shift)
     return Payload.grasped(r_closed, q_grasp, fish.name, fish.geometry(), fish_pose)
+
+
+#: The base-offset search :func:`pick` asks for an unreachable fish (``find_base_offset``), looked up
+#: by name as ``plan()`` looks up its planners: it lives beside the pick and uses the pick's own
+#: grasp test (:func:`alpha5_planner.task.reach.grasp_reachable`), so the pick does not import it.
+BASE_OFFSET_SEARCH = "alpha5_planner.task.reach:nearest_base_offset"
+
+
+def _base_offset_search():
+    module, func = BASE_OFFSET_SEARCH.split(":")
+    return getattr(importlib.import_module(module), func)
 
 
 def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
@@ -470,10 +468,9 @@ def _pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, 
         find_base_offset: for an unreachable fish, search the nearest base offset from which it
             would be reachable (:func:`alpha5_planner.reach.nearest_base_offset`).
     """
-    from ..planning.core import resolve_options, warm_up_kernels
+    from ..planning.core import resolve_options
 
-    o = resolve_options(PickOptions, options)
-    warm_up_kernels()  # compiled before the clock starts: the time limit never counts compiling
+    o = resolve_options(PickOptions, options)  # the kernels were loaded by pick() before its clock
     t_begin = time.perf_counter()
     for name in ("approach_distance", "retreat_distance", "drop_retreat_distance"):
         v = getattr(o, name)
@@ -499,64 +496,24 @@ def _pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, 
         res = PickResult(status, reason, fish, drop, tuple(phases), planning_time_s=time.perf_counter() - t_begin,
                          detail=str(detail), **kw)
         if find_base_offset and status in (PickStatus.NO_GRASP, PickStatus.NO_APPROACH):
-            from .reach import nearest_base_offset
-
-            off = nearest_base_offset(robot, scene, fish, q_start=q_start)
+            off = _base_offset_search()(robot, scene, fish, q_start=q_start)
             if off is not None:
                 res = dataclasses.replace(res, base_offset=off, reason=reason + (
                     f"; from a base offset of {np.round(off, 3).tolist()} m (base frame) it would be reachable"))
         return res
 
-    if fish.radius > o.largest_radius() + 1e-12:
-        return fail(PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.1f} mm thick (radius {fish.radius * 1000:.1f} mm); "
-                    f"the jaws open {P.JAW_MAX * 1000:.0f} mm, so with {o.min_grasp_margin * 1000:.1f} mm per side the largest "
-                    f"radius they grip is {o.largest_radius() * 1000:.1f} mm")
-    holding = obstacles_at(drop, base)
-    if holding:
-        return fail(PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m is inside {', '.join(holding)}: "
-                    "the jaws release the fish there, so it must be in open water (above the basket, not in its wall)")
-    inside = fish_overlaps(fish, base)
-    if inside:
-        return fail(PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
-    cm_start = CollisionModel(robot_with_jaws(o.start_jaws), with_fish)
-    if cm_start.min_distance(q_start) <= 0:
-        D = cm_start.distances(q_start)
-        p = D.closest()
-        return fail(PickStatus.INVALID_START, f"the start configuration is in collision: {p.arm_name} touches {p.other_name}")
+    refused = _refusal(fish, drop, base, with_fish, o, q_start)
+    if refused is not None:
+        return fail(*refused)
     # -- the grasp ------------------------------------------------------------------------------
-    m_grasp = o.grasp_margin_for(fish)
     # the open jaws plan against a fish fatter by the grasp margin and floor and walls nearer by the
     # floor margin: each finger then keeps them from the real ones (check_task checks the real ones)
-    cm_open = CollisionModel(r_open, margin_scene(base, fish, m_grasp, o.floor_margin))
-    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
-    res = resolve_goal(r_open, goal, cm_open, q_ref=q_start, limit_margin=GRASP_LIMIT_MARGIN)
-    if not res.success:
-        return fail(PickStatus.NO_GRASP, f"fish {fish.name!r}: {res.status}: {res.message}", res.status)
-    r_closed = robot_with_jaws(closed)
-    last = ("", "")
-    found = None
-    for jg in res.goals[: o.max_grasps]:
-        q_grasp = jg.q
-        if CollisionModel(r_closed, base).min_distance(q_grasp) <= 0:  # the closed fingers, the fish held
-            last = (PickStatus.NO_GRASP, "the closed jaws touch the scene at the grasp")
-            continue
-        approach = _first_line(r_open, cm_open, q_grasp, o.approach_distance, grip_point(P.JAW_MAX), across=fish.axis)
-        if isinstance(approach, str):
-            last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
-            continue
-        approach = approach[::-1]
-        payload = carried_payload(fish, q_grasp)
-        cm_carry = PayloadCollisionModel(r_closed, base, payload)
-        retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
-        if isinstance(retreat, str):
-            last = (PickStatus.NO_APPROACH, f"no straight retreat with the fish can be followed: {retreat}")
-            continue
-        found = (q_grasp, approach, payload, cm_carry, retreat)
-        break
+    cm_open = CollisionModel(r_open, margin_scene(base, fish, o.grasp_margin_for(fish), o.floor_margin))
+    res, found, failure = _grasp(fish, base, cm_open, o, q_start)
     if found is None:
-        st, msg, *det = last
-        return fail(st, f"fish {fish.name!r}: {msg}", det[0] if det else "")
+        return fail(*failure)
     q_grasp, approach, payload, cm_carry, retreat_path = found
+    r_closed = robot_with_jaws(closed)
     q_pre = approach[0]
     grasp_tip = Kinematics(r_open).update(q_grasp).frame_position("jaw_tip")
     grasp_grip = Kinematics(r_open).update(q_grasp).frame_pose("jaw_tip").act(grip_point(P.JAW_MAX))
@@ -616,6 +573,62 @@ def _pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, 
         return dataclasses.replace(result, status=PickStatus.INVALID_TRAJECTORY,
                                    reason=f"the timed task trajectory failed the dense check: {chk.reason}")
     return dataclasses.replace(result, extras={**result.extras, "check": chk})
+
+
+def _refusal(fish: Fish, drop, base: Scene, with_fish: Scene, o: PickOptions, q_start) -> tuple | None:
+    """The pick's first step: ``(status, reason)`` of a task refused before any planning (a fish the
+    jaws cannot take, a drop point inside an obstacle, a fish inside one, a start in collision), or None."""
+    closed = fish.thickness
+    if fish.radius > o.largest_radius() + 1e-12:
+        return (PickStatus.TOO_THICK, f"fish {fish.name!r} is {closed * 1000:.1f} mm thick (radius {fish.radius * 1000:.1f} mm); "
+                f"the jaws open {P.JAW_MAX * 1000:.0f} mm, so with {o.min_grasp_margin * 1000:.1f} mm per side the largest "
+                f"radius they grip is {o.largest_radius() * 1000:.1f} mm")
+    holding = obstacles_at(drop, base)
+    if holding:
+        return (PickStatus.NO_DROP, f"the drop point {np.round(drop, 3).tolist()} m is inside {', '.join(holding)}: "
+                "the jaws release the fish there, so it must be in open water (above the basket, not in its wall)")
+    inside = fish_overlaps(fish, base)
+    if inside:
+        return (PickStatus.FISH_IN_OBSTACLE, f"fish {fish.name!r} lies inside {', '.join(inside)}: check its position")
+    cm_start = CollisionModel(robot_with_jaws(o.start_jaws), with_fish)
+    if cm_start.min_distance(q_start) <= 0:
+        D = cm_start.distances(q_start)
+        p = D.closest()
+        return (PickStatus.INVALID_START, f"the start configuration is in collision: {p.arm_name} touches {p.other_name}")
+    return None
+
+
+def _grasp(fish: Fish, base: Scene, cm_open: CollisionModel, o: PickOptions, q_start):
+    """The pick's second step: the grasp resolution and, of its first ``o.max_grasps`` grasps, the
+    first whose closed jaws are clear and whose straight approach and retreat (the fish carried) can
+    be followed: ``(resolution, (q_grasp, approach, payload, carry model, retreat), None)``, or
+    ``(resolution, None, (status, reason, detail))`` when none can."""
+    r_open, closed = robot_with_jaws(P.JAW_MAX), fish.thickness
+    goal = PositionGoal(fish.grasp_point, point=grip_point(P.JAW_MAX), tolerance=o.grasp_tolerance, across=fish.axis)
+    res = resolve_goal(r_open, goal, cm_open, q_ref=q_start, limit_margin=GRASP_LIMIT_MARGIN)
+    if not res.success:
+        return res, None, (PickStatus.NO_GRASP, f"fish {fish.name!r}: {res.status}: {res.message}", res.status)
+    r_closed = robot_with_jaws(closed)
+    last = ("", "")
+    for jg in res.goals[: o.max_grasps]:
+        q_grasp = jg.q
+        if CollisionModel(r_closed, base).min_distance(q_grasp) <= 0:  # the closed fingers, the fish held
+            last = (PickStatus.NO_GRASP, "the closed jaws touch the scene at the grasp")
+            continue
+        approach = _first_line(r_open, cm_open, q_grasp, o.approach_distance, grip_point(P.JAW_MAX), across=fish.axis)
+        if isinstance(approach, str):
+            last = (PickStatus.NO_APPROACH, f"no straight approach can be followed: {approach}")
+            continue
+        approach = approach[::-1]
+        payload = carried_payload(fish, q_grasp)
+        cm_carry = CollisionModel(r_closed, base, payload=payload)
+        retreat = _first_line(r_closed, cm_carry, q_grasp, o.retreat_distance, grip_point(closed), lifting=True)
+        if isinstance(retreat, str):
+            last = (PickStatus.NO_APPROACH, f"no straight retreat with the fish can be followed: {retreat}")
+            continue
+        return res, (q_grasp, approach, payload, cm_carry, retreat), None
+    st, msg, *det = last
+    return res, None, (st, f"fish {fish.name!r}: {msg}", det[0] if det else "")
 
 
 def load_pick(path, *, scene: Scene | None = None) -> PickResult:
@@ -679,10 +692,10 @@ def pick_scene(scene: Scene, doc: dict) -> Scene:
     the tank (``fish_in_tank``, written by ``alpha5 pick`` when it picks several: the fish already in
     the basket are no longer obstacles) besides the picked one; the scene as it is for a file without the list."""
     keep = doc.get("fish_in_tank") if isinstance(doc, dict) else None
-    if keep is None or not getattr(scene, "fish", ()):
+    if keep is None or not scene_fish(scene):
         return scene
     picked = (doc.get("fish") or {}).get("name")
-    return Scene(list(scene), name=scene.name, fish=tuple(f for f in scene.fish if f.name in keep or f.name == picked),
+    return Scene(list(scene), name=scene.name, fish=tuple(f for f in scene_fish(scene) if f.name in keep or f.name == picked),
                  drop=scene.drop)
 
 
@@ -754,15 +767,11 @@ def base_swing_text(result: PickResult) -> str:
     return txt
 
 
-#: A carried fish may start this far into what it rests on (the floor under it) [m].
-RESTING_CONTACT = 0.001
-
-
 def task_scene(scene: Scene, fish: Fish) -> Scene:
     """``scene`` with every other fish of its ``[[fish]]`` tables an obstacle (unless an obstacle of
     that name is there already): the picked fish's neighbours are in the way of its pick. The
     picked fish's own table is left to the task (an obstacle, held, carried, let go: :class:`FishRole`)."""
-    others = [f for f in getattr(scene, "fish", ()) if hasattr(f, "obstacle") and f.name != fish.name and f.name not in scene]
+    others = [f for f in scene_fish(scene) if f.name != fish.name and f.name not in scene]
     if not others:
         return scene
     out = scene.copy()
@@ -833,21 +842,6 @@ def obstacles_at(point, scene: Scene, within: float = 0.0) -> list[str]:
     return out
 
 
-def fish_overlaps(fish: Fish, scene: Scene) -> list[str]:
-    """Obstacles the fish's capsule goes into deeper than :data:`RESTING_CONTACT` (resting on is fine)."""
-    import coal
-
-    T = fish.pose()
-    out = []
-    for o in scene:
-        p, R = scene.pose(o.name)
-        d = coal.distance(fish.geometry(), coal.Transform3s(T.rotation, T.translation), o.geometry,
-                          coal.Transform3s(R, p), coal.DistanceRequest(), coal.DistanceResult())
-        if d < -RESTING_CONTACT:
-            out.append(o.name)
-    return out
-
-
 def _plan_to(robot, scene, q_from, q_to, cm, *, methods, seed, margin: float = 0.0):
     """A planned path from ``q_from`` ending exactly at ``q_to`` (:func:`_end_at`), planned and
     checked against ``cm``, by the first of ``methods`` that finds one.
@@ -894,8 +888,6 @@ def _first_line(robot, cm, q_grasp, distance, point, *, lifting: bool = False, a
     straight up, back and up, up and out, up and in (from the base axis); each at the full
     ``distance``, then a half and a quarter of it. Returns the joint path (from
     the grasp), or the last failure's message."""
-    from .goals import PointIK
-
     ik = PointIK(robot, "jaw_tip", point)
     at = ik.position(q_grasp)
     x = ik.jaw_axes(q_grasp)[0]
@@ -1048,7 +1040,7 @@ def role_collision(role: FishRole, jaws: float, *, fish: Fish, scene: Scene, pay
     if role is FishRole.PAYLOAD:
         if payload is None:
             raise ConfigurationError("the fish is carried in this phase, but the task has no payload to check it with")
-        return PayloadCollisionModel(robot, base, payload)
+        return CollisionModel(robot, base, payload=payload)
     if role is FishRole.OBSTACLE:
         return CollisionModel(robot, scene_with(base, fish.obstacle()))
     return CollisionModel(robot, base)
@@ -1110,4 +1102,4 @@ __all__ = ["pick", "Fish", "FishRole", "PickOptions", "PickResult", "PickStatus"
            "check_task", "time_task", "REST_Q", "robot_with_jaws", "PHASE_SETTLE_S", "role_collision",
            "base_swing", "base_swing_text", "load_pick", "load_pick_trajectory", "is_pick_document", "carried_payload",
            "margin_scene", "grasp_tolerance", "GRASP_SLACK", "task_scene", "pick_scene",
-           "obstacles_at"]
+           "obstacles_at", "scene_fish"]

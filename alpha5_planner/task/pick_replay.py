@@ -260,10 +260,11 @@ def phase_checker(phase, result, scene):
     fish as the task has it then: an obstacle before the grasp, carried (a
     :class:`~alpha5_planner.payload.Payload` in the jaws, against the scene and the arm) from the
     close to the release, allowed to start on what it rests on only while the retreat lifts it
-    off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
+    off (at most :data:`~alpha5_planner.task.jaws.RESTING_CONTACT` deep), gone after the drop."""
     from ..execution import checker
     from ..scene import Scene
-    from .pick import RESTING_CONTACT, FishRole, robot_with_jaws, scene_with, scene_without, task_scene
+    from .jaws import RESTING_CONTACT, robot_with_jaws, scene_with, scene_without
+    from .pick import FishRole, task_scene
 
     base = scene_without(task_scene(scene if scene is not None else Scene(), result.fish), result.fish.name)
     robot = robot_with_jaws(float(phase.path[0, 4]))

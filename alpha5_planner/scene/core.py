@@ -15,7 +15,7 @@ TOML::
     # offset = -0.25
     # file = "tank.stl"        # mesh, relative to the scene file
     # scale = 1.0              # mesh, pointcloud: metres per file unit (e.g. 0.001 for mm)
-    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see collision/pointcloud.py)
+    # resolution = 0.01        # pointcloud: octree voxel [m]; file = .npy / .ply / .pcd (see scene/octree.py)
     # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
     # until = 4.0              # optional: stops moving after this time [s]
 
@@ -25,15 +25,16 @@ scene see the new pose at their next query (they compare the scene's ``version``
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 import coal
 import numpy as np
 
-from .exceptions import ObstacleNotFoundError, SceneError
+from ..exceptions import ObstacleNotFoundError, SceneError
 
 try:  # Python 3.11+
     import tomllib
@@ -49,7 +50,7 @@ REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
     "capsule": ("radius", "length"),
     "halfspace": ("normal", "offset"),
     "mesh": ("file",),
-    "pointcloud": ("file", "resolution"),  # alpha5_planner.collision.pointcloud: a Coal octree of the file's points
+    "pointcloud": ("file", "resolution"),  # alpha5_planner.scene.pointcloud: a Coal octree of the file's points
 }
 #: Fields only some types take (``scale``: metres per file unit, so only types read from a file).
 KIND_OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {"pointcloud": ("q", "self_margin", "scale"), "mesh": ("scale",)}
@@ -242,11 +243,12 @@ class Obstacle:
             geometry = coal.Halfspace(normal, offset)
             spec["normal"], spec["offset"] = normal.tolist(), offset
         elif kind == "pointcloud":
-            from .collision.pointcloud import pointcloud_geometry
+            from .octree import pointcloud_geometry
 
             if "velocity" in d:
                 raise SceneError(f"obstacle {name!r}: a point cloud is sensed where it is; it takes no 'velocity'")
-            geometry = pointcloud_geometry(spec, name, base_dir, position, rotation)
+            geometry = pointcloud_geometry(spec, name, base_dir, position, rotation,
+                                           scale=parse_scale(name, spec.get("scale", 1.0)))
         else:  # mesh
             if not isinstance(d["file"], str) or not d["file"]:
                 raise SceneError(f"obstacle {name!r}: field 'file' must be the mesh's file name (a string), got {d['file']!r}")
@@ -326,28 +328,29 @@ class Obstacle:
         return d
 
 
-#: Readers of the task's tables of a scene file, by top-level key (today ``fish``): ``key -> reader(table)``
-#: giving the object :attr:`Scene.fish` holds for one ``[[fish]]`` table. The scene does not interpret
-#: these tables: the task room registers its reader when any of its modules is imported
-#: (:func:`alpha5_planner.task.read_fish`, :meth:`Fish.from_dict <alpha5_planner.task.pick.Fish.from_dict>`), so the scene imports
-#: nothing above it. A table read before its reader is registered is kept as read (a plain dict) and
-#: read on the first access of :attr:`Scene.fish` after the registration.
-TABLE_READERS: dict[str, Callable[[dict], Any]] = {}
-
-
-def register_table(key: str, reader: Callable[[dict], Any]) -> None:
-    """Register the reader of the scene file's ``[[key]]`` tables (the task layer's objects)."""
-    TABLE_READERS[key] = reader
+#: The scene file's tables the scene keeps for the task room without reading their meaning:
+#: ``[[fish]]`` (an array of tables) and ``[drop]`` (one table, ``position``). They are
+#: :attr:`Scene.tables`, plain data whatever is imported; the task room reads them
+#: (:func:`alpha5_planner.task.scene_fish`, :func:`alpha5_planner.task.scene_drop`).
+TASK_TABLES = ("fish", "drop")
 
 
 class Scene:
     """The obstacles around the arm. Obstacles move with :meth:`move`; nothing is rebuilt."""
 
-    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None):
+    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None,
+                 tables: dict | None = None):
+        """``tables``: the task's tables as read (:data:`TASK_TABLES`, plain data). ``fish`` (tables, or
+        objects with ``to_json()``: a :class:`~alpha5_planner.task.pick.Fish`) and ``drop`` (a point [m])
+        are stored among them as plain tables too."""
         self.name = name
-        #: the task (``alpha5 pick``): fish to pick (:attr:`fish`) and where to drop them [m]
-        self._fish = tuple(fish)
-        self.drop = None if drop is None else np.asarray(drop, dtype=float)
+        #: the task's tables (``alpha5 pick``): ``tables["fish"]`` the fish to pick, a list of plain
+        #: tables as in the file; ``tables["drop"]`` where to drop them, ``{"position": [x, y, z]}``
+        self.tables: dict[str, Any] = copy.deepcopy(dict(tables or {}))
+        if fish:
+            self.tables["fish"] = [_fish_table(f) for f in fish]
+        if drop is not None:
+            self.tables["drop"] = {"position": np.asarray(drop, dtype=float).tolist()}
         self._obstacles: dict[str, Obstacle] = {}
         self._poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.version = 0
@@ -423,20 +426,34 @@ class Scene:
             self.version += 1
 
     @property
-    def fish(self) -> tuple:
-        """The fish to pick (:class:`alpha5_planner.task.pick.Fish`), from the scene file's ``[[fish]]``
-        tables (read by the reader the task layer registered, see :data:`TABLE_READERS`) or as given."""
-        reader = TABLE_READERS.get("fish")
-        if reader is not None and any(isinstance(f, dict) for f in self._fish):
-            self._fish = tuple(reader(f) if isinstance(f, dict) else f for f in self._fish)
-        return self._fish
+    def fish(self) -> tuple[dict, ...]:
+        """The scene file's ``[[fish]]`` tables as read (plain dicts, each with its ``name``), the same
+        whatever module is imported: :func:`alpha5_planner.task.scene_fish` gives them as ``Fish``."""
+        return tuple(dict(f) for f in self.tables.get("fish", ()))
+
+    @property
+    def drop(self) -> np.ndarray | None:
+        """The ``[drop]`` table's position [m] (a float array), or None (:func:`alpha5_planner.task.scene_drop`).
+        Set it to a point [x, y, z] [m] (or None) to write the table."""
+        d = self.tables.get("drop")
+        return None if d is None else np.asarray(d["position"], dtype=float)
+
+    @drop.setter
+    def drop(self, position) -> None:
+        if position is None:
+            self.tables.pop("drop", None)
+            return
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise SceneError(f"scene {self.name!r}: the drop point must be 3 finite numbers [x, y, z] in metres, got {position!r}")
+        self.tables["drop"] = {"position": p.tolist()}
 
     @property
     def has_moving(self) -> bool:
         return any(o.moving for o in self._obstacles.values())
 
     def copy(self) -> "Scene":
-        s = Scene(self._obstacles.values(), name=self.name, fish=self.fish, drop=self.drop)
+        s = Scene(self._obstacles.values(), name=self.name, tables=self.tables)
         s._poses = {k: (p.copy(), R.copy()) for k, (p, R) in self._poses.items()}
         s.time = self.time
         return s
@@ -452,8 +469,8 @@ class Scene:
         obstacles = data.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise SceneError(f"scene {name!r}: 'obstacles' must be an array of tables ([[obstacles]])")
-        fish, drop = _task_from_dict(data, name)
-        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)), fish=fish, drop=drop)
+        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)),
+                   tables=_task_from_dict(data, name))
 
     @classmethod
     def from_toml(cls, path) -> "Scene":
@@ -475,11 +492,7 @@ class Scene:
 
     def to_dict(self) -> dict:
         d = {"name": self.name, "obstacles": [o.to_dict() for o in self._obstacles.values()]}
-        if self.fish:
-            d["fish"] = [dict(f) if isinstance(f, dict) else {k: v for k, v in f.to_json().items() if k != "grasp" or f.grasp is not None}
-                         for f in self.fish]
-        if self.drop is not None:
-            d["drop"] = {"position": self.drop.tolist()}
+        d.update(copy.deepcopy({k: v for k, v in self.tables.items() if v}))
         return d
 
     def to_toml(self, path) -> None:
@@ -531,27 +544,36 @@ class Scene:
         return f"Scene({self.name!r}, obstacles=[{', '.join(f'{o.name}:{o.kind}' for o in self)}])"
 
 
-def _task_from_dict(data: dict, name: str):
-    """The task tables of a scene file: ``[[fish]]`` (position, yaw, length, radius, grasp, name)
-    and ``[drop]`` (position), see :mod:`alpha5_planner.task.pick`. The fish tables are read by the
-    task layer's registered reader (:data:`TABLE_READERS`), or kept as read until it is registered."""
+def _fish_table(f) -> dict:
+    """A fish as its ``[[fish]]`` table: a table as given, an object by its ``to_json()`` (without the
+    grasp point it computes when none was given)."""
+    if isinstance(f, dict):
+        return dict(f)
+    return {k: v for k, v in f.to_json().items() if k != "grasp" or getattr(f, "grasp", None) is not None}
+
+
+def _task_from_dict(data: dict, name: str) -> dict:
+    """The task tables of a scene file, as plain data (:data:`TASK_TABLES`): ``[[fish]]`` (each a
+    table, given its ``name`` ``fishK`` if it has none; its fields are read by the task room,
+    :meth:`Fish.from_dict <alpha5_planner.task.pick.Fish.from_dict>`) and ``[drop]`` (position, 3
+    finite numbers [m]). The scene checks their shape only."""
     fish_t = data.get("fish", [])
     if not isinstance(fish_t, list):
         raise SceneError(f"scene {name!r}: 'fish' must be an array of tables ([[fish]])")
     fish = []
-    reader = TABLE_READERS.get("fish")
     for k, d in enumerate(fish_t):
         if not isinstance(d, dict):
             raise SceneError(f"a [[fish]] entry must be a table, got {d!r}")
         if "name" not in d:
             d = {**d, "name": f"fish{k}"}
-        fish.append(d if reader is None else reader(d))
+        fish.append(dict(d))
     seen: set = set()
-    for f in fish:
-        fname = f.get("name") if isinstance(f, dict) else getattr(f, "name", None)
-        if fname in seen:
-            raise SceneError(f"scene {name!r}: two [[fish]] are named {fname!r}; each fish needs its own name")
-        seen.add(fname)
+    for d in fish:
+        key = d["name"] if isinstance(d["name"], str) else repr(d["name"])
+        if key in seen:
+            raise SceneError(f"scene {name!r}: two [[fish]] are named {d['name']!r}; each fish needs its own name")
+        seen.add(key)
+    tables: dict[str, Any] = {"fish": fish} if fish else {}
     drop = data.get("drop")
     if drop is not None:
         if not isinstance(drop, dict) or set(drop) != {"position"}:
@@ -562,7 +584,8 @@ def _task_from_dict(data: dict, name: str):
             drop = np.full(1, np.nan)
         if drop.shape != (3,) or not np.all(np.isfinite(drop)):
             raise SceneError(f"scene {name!r}: [drop] position must be 3 finite numbers [x, y, z] in metres")
-    return fish, drop
+        tables["drop"] = {"position": drop.tolist()}
+    return tables
 
 
 def thesis_scene(position=(0.0, -0.02, 0.293), name: str = "obstacle") -> Scene:
