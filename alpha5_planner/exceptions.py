@@ -91,3 +91,11 @@ class TrackingLostError(BridgeError):
 
 class ImplausibleFeedbackError(FeedbackLostError):
     """The arm's position replies stayed implausible (non-finite, out of travel, too fast, stale)."""
+
+
+class BackstopError(BridgeError):
+    """The arm's own keep-out volumes could not be installed: it does not hold what was sent."""
+
+
+class ArmCollisionError(BridgeError):
+    """The arm's kinematics controller raised its collision flag (a keep-out volume); the run was stopped."""

@@ -36,6 +36,18 @@ and the example clients in ``bplprotocol/examples``):
   0x62), which the current protocol dropped, go unanswered with ``legacy_ids=False``;
 - HARDWARE_STATUS (0x68, 4 bytes of fault flags) is sent unasked at 1 Hz while any flag is set
   (``Faults.hardware``);
+- the base device's kinematics controller keeps out of its keep-out volumes (:mod:`.keepout`):
+  KM_BOX_OBSTACLE_02..05 and KM_CYLINDER_OBSTACLE_02..05 are stored and read back as written; a
+  step of the joints that would put a checked point of the arm (:func:`.keepout.arm_points`, its
+  skeleton from the shoulder to the jaw tip) inside a volume is not taken: the rotary joints hold
+  where they are (velocity 0), whatever the setpoint (position or velocity) and whether or not
+  the host still talks. The flag KM_COLLISION_FLAG (1: a volume) and KM_COLLISION_COORDS (the
+  point, mm) are answered to REQUEST, sent unasked once when the flag rises, and latched until
+  the host writes KM_COLLISION_FLAG 0. A configuration already inside a volume when it is
+  written may move (out, or further in: the emulator does not judge depth). KM_CONFIGURATION's
+  ``obstacles`` byte 0 turns the volumes off (stored, read back). Self-collision is not emulated;
+- POSITION_VELOCITY (0x0C, [position, velocity]) is a position setpoint whose velocity is fed
+  forward in the position loop (``v = velocity + gain * error``, capped at the rated speed);
 - the line has a real rate: 115200 baud, 10 bits a byte (start, 8 data, stop), so every byte takes
   86.8 us in each direction (full duplex); a packet is acted on when its last byte has arrived,
   and an answer reaches the host when its last byte has left. Heartbeats plus answers beyond the
@@ -71,6 +83,7 @@ import numpy as np
 from .. import params as P
 from ..exceptions import BridgeError
 from ..exceptions import PacketError
+from . import keepout as K
 from .protocol import (
     BROADCAST,
     IGNORING_MODES,
@@ -241,6 +254,7 @@ class DeviceState:
     hardware_status: bytes = bytes(4)
     next_status: float = math.inf
     motor_off: bool = True  # MotorController: the motor switched off (at rest, or inside the deadband)
+    feed_forward: float = 0.0  # POSITION_VELOCITY: the velocity fed forward in the position loop
 
     def __post_init__(self) -> None:
         if math.isnan(self.v_min):
@@ -307,6 +321,19 @@ class ArmModel:
         self.ignored: collections.Counter[str] = collections.Counter()
         #: How POSITION answers are formed (see :class:`Faults`).
         self.position_reply = "ok"
+        # the kinematics controller (base device): its keep-out volumes, flag and configuration
+        self.keepout: dict[int, object] = {pid: (K.EMPTY_BOX if pid in K.BOX_IDS else K.EMPTY_CYLINDER)
+                                           for pid in K.VOLUME_IDS}
+        self.keepout_raw: dict[int, bytes] = {pid: bytes(4 * (K.BOX_FLOATS if pid in K.BOX_IDS else K.CYLINDER_FLOATS))
+                                              for pid in K.VOLUME_IDS}
+        self.km_configuration = bytes((0, K.OBSTACLES_ON, 0, 0))
+        self.collision_flag = K.FLAG_CLEAR
+        self.collision_point = np.zeros(3)
+        #: Steps refused because they entered a volume (since power-up).
+        self.blocked_steps = 0
+        self._active: list = []
+        self._inside_now = False
+        self._reports: list[Packet] = []
 
     def set_hardware_status(self, device_id: int, data: bytes, now: float) -> None:
         """Set a device's HARDWARE_STATUS flags; while any is set it is sent unasked at 1 Hz."""
@@ -321,10 +348,46 @@ class ArmModel:
             return
         n = max(1, int(math.ceil(dt_total / MAX_STEP)))
         dt = dt_total / n
-        for d in self.devices.values():
+        if not self._active:
+            for d in self.devices.values():
+                for _ in range(n):
+                    self._step(d, dt)
+        else:
+            rotary = [self.devices[dev] for dev in P.DEVICE_IDS]
             for _ in range(n):
-                self._step(d, dt)
+                before = [(d.position, d.velocity) for d in rotary]
+                for d in self.devices.values():
+                    self._step(d, dt)
+                if any(d.position != b[0] for d, b in zip(rotary, before)):
+                    self._keep_out(rotary, before)
         self._t = now
+
+    def _q(self) -> np.ndarray:
+        return np.array([self.devices[dev].position for dev in P.DEVICE_IDS])
+
+    def _keep_out(self, rotary, before) -> None:
+        """Undo a step of the rotary joints that put the arm's skeleton inside a keep-out volume."""
+        hit = K.first_inside(self._active, K.arm_points(self._q()))
+        if hit is None:
+            self._inside_now = False
+            return
+        if self._inside_now:  # already inside when the volumes came: not judged (see the docstring)
+            return
+        for d, (x, _v) in zip(rotary, before):
+            d.position, d.velocity = x, 0.0
+            d.motor_off = True
+        self.blocked_steps += 1
+        if self.collision_flag == K.FLAG_CLEAR:
+            self.collision_flag = K.FLAG_VOLUME
+            self.collision_point = hit[1].copy()
+            base = K.KINEMATICS_DEVICE
+            self._reports += [Packet(base, PacketID.KM_COLLISION_FLAG, bytes((self.collision_flag,))),
+                              Packet(base, PacketID.KM_COLLISION_COORDS, K.encode_collision_coords(self.collision_point))]
+
+    def _update_keepout(self) -> None:
+        on = self.km_configuration[1] != K.OBSTACLES_OFF
+        self._active = [v for v in self.keepout.values() if not v.empty] if on else []
+        self._inside_now = bool(self._active) and K.first_inside(self._active, K.arm_points(self._q())) is not None
 
     def _step(self, d: DeviceState, dt: float) -> None:
         if self.controller is not None and d.device_id in P.DEVICE_IDS:
@@ -336,7 +399,7 @@ class ArmModel:
             err = d.target_position - d.position
             # with accel >= gain * rated speed the proportional part's deceleration (gain * v) is
             # always feasible, so the joint never overshoots; the velocity limits in force cap it
-            v_des = max(min(d.v_min, 0.0), min(max(d.v_max, 0.0), self.position_gain * err))
+            v_des = max(min(d.v_min, 0.0), min(max(d.v_max, 0.0), d.feed_forward + self.position_gain * err))
         elif d.mode in (Mode.VELOCITY, Mode.ZERO_VELOCITY):
             v_des = max(d.v_min, min(d.v_max, d.target_velocity))
             if (d.position <= d.pos_min and v_des < 0) or (d.position >= d.pos_max and v_des > 0):
@@ -405,13 +468,35 @@ class ArmModel:
         elif pid == PacketID.POSITION and len(data) == 4:
             (x,) = decode_floats(data)
             if math.isfinite(x) and d.pos_min <= x <= d.pos_max:  # out-of-limit setpoints are ignored
-                d.mode, d.target_position = Mode.POSITION, x
+                d.mode, d.target_position, d.feed_forward = Mode.POSITION, x, 0.0
             else:
                 self.ignored["position setpoint outside the limits"] += 1
         elif pid == PacketID.VELOCITY and len(data) == 4:
             (v,) = decode_floats(data)
             if math.isfinite(v):
                 d.mode, d.target_velocity = Mode.VELOCITY, max(d.v_min, min(d.v_max, v))  # clamped
+        elif pid == PacketID.POSITION_VELOCITY and len(data) == 8:
+            x, v = decode_floats(data)
+            if math.isfinite(x) and math.isfinite(v) and d.pos_min <= x <= d.pos_max:
+                d.mode, d.target_position = Mode.POSITION, x
+                d.feed_forward = max(d.v_min, min(d.v_max, v))
+            else:
+                self.ignored["position-velocity setpoint outside the limits"] += 1
+        elif d.device_id == K.KINEMATICS_DEVICE and pid in K.VOLUME_IDS:
+            try:
+                vol = K.decode_volume(pid, data)
+            except PacketError:
+                self.ignored["keep-out volume malformed"] += 1
+            else:
+                self.keepout[pid], self.keepout_raw[pid] = vol, bytes(data)
+                self._update_keepout()
+        elif d.device_id == K.KINEMATICS_DEVICE and pid == PacketID.KM_COLLISION_FLAG and len(data) == 1:
+            if data[0] == K.FLAG_CLEAR:
+                self.collision_flag = K.FLAG_CLEAR
+        elif d.device_id == K.KINEMATICS_DEVICE and pid == PacketID.KM_CONFIGURATION and len(data) == 4:
+            self.km_configuration = bytes(new if new != K.NO_CHANGE else old
+                                          for new, old in zip(data, self.km_configuration))
+            self._update_keepout()
         elif pid == PacketID.POSITION_LIMITS and len(data) == 8:
             hi, lo = decode_floats(data)
             # custom limits narrow the factory limits, never widen them
@@ -449,6 +534,7 @@ class ArmModel:
         if mode not in _KNOWN_MODES:  # refused: the device stays in its mode
             self.ignored["unknown mode"] += 1
             return
+        d.feed_forward = 0.0
         if mode in (Mode.POSITION, Mode.POSITION_HOLD):
             d.target_position = d.position
         elif mode in (Mode.VELOCITY, Mode.ZERO_VELOCITY):
@@ -487,16 +573,26 @@ class ArmModel:
             PacketID.HEARTBEAT_SET: bytes(d.heartbeat_ids) + bytes(MAX_REQUEST_IDS - len(d.heartbeat_ids)),
             PacketID.HEARTBEAT_FREQUENCY: bytes((d.heartbeat_hz,)),
         }
+        if dev == K.KINEMATICS_DEVICE:
+            raw.update(self.keepout_raw)
+            raw[PacketID.KM_COLLISION_FLAG] = bytes((self.collision_flag,))
+            raw[PacketID.KM_COLLISION_COORDS] = K.encode_collision_coords(self.collision_point)
+            raw[PacketID.KM_CONFIGURATION] = self.km_configuration
         if rid in raw:
             return Packet(dev, rid, raw[rid])
         return None  # an id the device does not know: no answer
 
     def next_heartbeat(self) -> float:
+        if self._reports:
+            return self._t
         return min((min(d.next_heartbeat, d.next_status) for d in self.devices.values()), default=math.inf)
 
     def heartbeats(self, now: float) -> list[Packet]:
         """The unasked packets due by ``now``: heartbeats, and HARDWARE_STATUS at 1 Hz while a flag is set."""
         out: list[Packet] = []
+        if self._reports:
+            out += self._reports
+            self._reports = []
         for d in self.devices.values():
             if d.heartbeat_hz and d.heartbeat_ids and now >= d.next_heartbeat:
                 self.advance(now)
@@ -828,6 +924,8 @@ class Emulator:
                     t_arrive, p = self._pending.popleft()
                     self._receive(p, t_arrive, t_arrive)
                 self._check_mute(now)
+                if self.model._active:  # keep the volumes' watch going while nobody talks to the arm
+                    self.model.advance(now)
                 for a in self.model.heartbeats(now):
                     self._enqueue(a, now)
                 ready = [o for o in self._queue if o.due <= now]
@@ -923,7 +1021,8 @@ class Emulator:
 _FLOAT_PACKETS = {
     PacketID.POSITION, PacketID.VELOCITY, PacketID.CURRENT, PacketID.RELATIVE_POSITION, PacketID.POSITION_LIMITS,
     PacketID.VELOCITY_LIMITS, PacketID.CURRENT_LIMITS, PacketID.SERIAL_NUMBER, PacketID.MODEL_NUMBER,
-    PacketID.INTERNAL_TEMPERATURE, PacketID.VOLTAGE, PacketID.KM_END_POS,
+    PacketID.INTERNAL_TEMPERATURE, PacketID.VOLTAGE, PacketID.KM_END_POS, PacketID.POSITION_VELOCITY,
+    PacketID.KM_COLLISION_COORDS, *K.VOLUME_IDS,
 }
 
 

@@ -71,6 +71,22 @@ class PacketID(enum.IntEnum):
     HEARTBEAT_SET = 0x91
     HEARTBEAT_FREQUENCY = 0x92
     KM_END_POS = 0xA1
+    #: [position, velocity] setpoint (2 floats; the layout is this project's reading, see keepout.py).
+    POSITION_VELOCITY = 0x0C
+    #: The base device's kinematics controller (see :mod:`.keepout`): configuration, keep-out
+    #: volumes, the collision flag and where the collision was.
+    KM_CONFIGURATION = 0xA0
+    KM_BOX_OBSTACLE_02 = 0xA5
+    KM_BOX_OBSTACLE_03 = 0xA6
+    KM_BOX_OBSTACLE_04 = 0xA7
+    KM_BOX_OBSTACLE_05 = 0xA8
+    KM_CYLINDER_OBSTACLE_02 = 0xAB
+    KM_CYLINDER_OBSTACLE_03 = 0xAC
+    KM_CYLINDER_OBSTACLE_04 = 0xAD
+    KM_CYLINDER_OBSTACLE_05 = 0xAE
+    KM_COLLISION_FLAG = 0xAF
+    KM_FLOAT_PARAMETERS = 0xB0
+    KM_COLLISION_COORDS = 0xB1
 
 
 class Mode(enum.IntEnum):
@@ -359,6 +375,15 @@ def heartbeat_set_packet(device_id: int, *packet_ids: int) -> Packet:
         _check_ids(0, p)
     ids = [int(p) for p in packet_ids] + [0] * (MAX_REQUEST_IDS - len(packet_ids))
     return Packet(device_id, PacketID.HEARTBEAT_SET, bytes(ids))
+
+
+def position_velocity_packet(device_id: int, position: float, velocity: float) -> Packet:
+    """POSITION_VELOCITY (0x0C): a position setpoint [rad] with the velocity to pass it at [rad/s].
+
+    The id is in the SDK's packet table (``POSITION_VELOCITY_DEMAND``); the payload [position,
+    velocity] as two float32 is this project's reading and unconfirmed (docs/bridge.md).
+    """
+    return Packet(device_id, PacketID.POSITION_VELOCITY, encode_floats(float(position), float(velocity)))
 
 
 def limits_packet(device_id: int, packet_id: int, maximum: float, minimum: float) -> Packet:
