@@ -327,6 +327,9 @@ class ArmModel:
         self.keepout_raw: dict[int, bytes] = {pid: bytes(4 * (K.BOX_FLOATS if pid in K.BOX_IDS else K.CYLINDER_FLOATS))
                                               for pid in K.VOLUME_IDS}
         self.km_configuration = bytes((0, K.OBSTACLES_ON, 0, 0))
+        #: "on"; "absent" (no kinematics controller: the packets go unanswered); "ignores" (answers,
+        #: but never stores a volume: what an install must refuse).
+        self.keepout_mode = "on"
         self.collision_flag = K.FLAG_CLEAR
         self.collision_point = np.zeros(3)
         #: Steps refused because they entered a volume (since power-up).
@@ -482,7 +485,10 @@ class ArmModel:
                 d.feed_forward = max(d.v_min, min(d.v_max, v))
             else:
                 self.ignored["position-velocity setpoint outside the limits"] += 1
-        elif d.device_id == K.KINEMATICS_DEVICE and pid in K.VOLUME_IDS:
+        elif d.device_id == K.KINEMATICS_DEVICE and pid in K.VOLUME_IDS and self.keepout_mode != "absent":
+            if self.keepout_mode == "ignores":
+                self.ignored["keep-out volume not stored"] += 1
+                return []
             try:
                 vol = K.decode_volume(pid, data)
             except PacketError:
@@ -573,7 +579,7 @@ class ArmModel:
             PacketID.HEARTBEAT_SET: bytes(d.heartbeat_ids) + bytes(MAX_REQUEST_IDS - len(d.heartbeat_ids)),
             PacketID.HEARTBEAT_FREQUENCY: bytes((d.heartbeat_hz,)),
         }
-        if dev == K.KINEMATICS_DEVICE:
+        if dev == K.KINEMATICS_DEVICE and self.keepout_mode != "absent":
             raw.update(self.keepout_raw)
             raw[PacketID.KM_COLLISION_FLAG] = bytes((self.collision_flag,))
             raw[PacketID.KM_COLLISION_COORDS] = K.encode_collision_coords(self.collision_point)
@@ -738,6 +744,8 @@ class Emulator:
         controller: the rotary joints' position loop: "ideal" or None (the proportional loop of
             ``position_gain``, the default), "motor" or a :class:`MotorController` (deadband with
             hysteresis, stiction; ``position_gain`` then applies to the jaws only).
+        keepout: the kinematics controller's keep-out volumes: "on" (honoured), "absent" (not
+            answered, as an arm without the controller), "ignores" (answered, never stored).
     """
 
     def __init__(
@@ -756,7 +764,10 @@ class Emulator:
         software_version: tuple[int, int, int] = SOFTWARE_VERSION,
         heartbeat_stoppable: bool = False,
         controller: MotorController | str | None = None,
+        keepout: str = "on",
     ) -> None:
+        if keepout not in ("on", "absent", "ignores"):
+            raise BridgeError(f"keepout must be 'on', 'absent' or 'ignores', got {keepout!r}")
         self.faults = faults or Faults()
         self._t0 = time.monotonic()
         if not (math.isfinite(position_gain) and position_gain > 0):
@@ -768,6 +779,7 @@ class Emulator:
                               legacy_ids=legacy_ids, heartbeat_stoppable=heartbeat_stoppable,
                               controller=as_controller(controller))
         self.model.position_reply = self.faults.position_reply
+        self.model.keepout_mode = keepout
         self.line_rate = bool(line_rate)
         if not (math.isfinite(baud) and baud > 0):
             raise BridgeError(f"baud must be a positive number of bits per second, got {baud!r}")

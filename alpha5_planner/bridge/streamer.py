@@ -45,7 +45,7 @@ from .. import params as P
 from ..exceptions import BridgeError, FeedbackLostError, TrackingLostError
 from ..trajectory import Trajectory, time_parameterize
 from .arm import BridgeArm, read_positions  # noqa: F401  (read_positions: kept importable here)
-from .protocol import position_packet
+from .protocol import position_packet, position_velocity_packet
 from .safety import SafetyGuard, refuse_unsafe
 
 
@@ -69,6 +69,9 @@ class StreamConfig:
         max_reply_age: an answer older than this (it may answer an earlier request) is stale [s].
         max_implausible: consecutive implausible or stale answers that stop the run.
         margin: clearance the checked motion keeps from the scene and the arm itself [m].
+        setpoint: "position" (POSITION packets, the default) or "position_velocity"
+            (POSITION_VELOCITY 0x0C: each setpoint with the schedule's velocity there; the
+            payload layout is unconfirmed, see docs/bridge.md).
     """
 
     rate_hz: float = 50.0
@@ -84,6 +87,7 @@ class StreamConfig:
     max_reply_age: float = 0.08
     max_implausible: int = 5
     margin: float = 0.0
+    setpoint: str = "position"
 
     def __post_init__(self) -> None:
         from ..exceptions import ExecutionError
@@ -104,6 +108,7 @@ class StreamConfig:
             ("max_reply_age", self.max_reply_age > 0, "positive seconds"),
             ("max_implausible", self.max_implausible >= 1, "1 or more"),
             ("margin", self.margin >= 0, "0 or more metres"),
+            ("setpoint", self.setpoint in ("position", "position_velocity"), '"position" or "position_velocity"'),
         ]
         if self.reply_timeout is not None:
             checks.append(("reply_timeout", 0 < self.reply_timeout < 1 / self.rate_hz, "positive, below one period"))
@@ -223,6 +228,7 @@ def stream(
     arm_position_limits=None,
     arm_velocity_limits=None,
     on_check=None,
+    watch=None,
 ) -> StreamResult:
     """Move the arm along ``traj`` and record it; see the module docstring.
 
@@ -230,7 +236,9 @@ def stream(
     ``check``: the check of the exact setpoints (required; ``alpha5_planner.execution.checker(robot,
     scene)``), run from the arm's measured position with ``arm_position_limits`` ``(lower, upper)``
     [rad] and ``arm_velocity_limits`` [rad/s], in q order, as read from the arm. ``on_check(result)``
-    is called with the passed check before the first setpoint. Raises, before sending any setpoint,
+    is called with the passed check before the first setpoint. ``watch()``, if given, is called
+    after every tick's exchange and may raise to stop the run like the tracking guard (the arm's
+    own collision flag: :meth:`~.keepout.Backstop.watch`). Raises, before sending any setpoint,
     TrajectoryError / ExecutionError if the setpoints are unsafe, BridgeError if the arm is not at
     the start (and ``approach`` is False); then FeedbackLostError (ImplausibleFeedbackError)
     when plausible feedback stops, TrackingLostError when the arm leaves its band. On any exception
@@ -252,6 +260,9 @@ def stream(
 
     n = len(schedule)
     goal = schedule.goal
+    if cfg.setpoint == "position_velocity":  # the setpoints' own velocity, held at 0 at the goal
+        velocities = np.gradient(schedule.q, schedule.period, axis=0) if n > 1 else np.zeros_like(schedule.q)
+        velocities[-1] = 0.0
     ticks = missed = late = 0
     paused = 0.0
     worst_tracking = 0.0
@@ -286,8 +297,15 @@ def stream(
                 last_feedback += away - period  # the host was away, not the arm's answers
             i = min(k, n - 1)
             setpoint = schedule.q[i]
-            got, arrived = arm.exchange([position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)])
+            if cfg.setpoint == "position_velocity":
+                v = velocities[i]
+                packets = [position_velocity_packet(d, float(x), float(w)) for d, x, w in zip(device_ids, setpoint, v)]
+            else:
+                packets = [position_packet(d, float(x)) for d, x in zip(device_ids, setpoint)]
+            got, arrived = arm.exchange(packets)
             ticks += 1
+            if watch is not None:
+                watch()
             t_done = time.monotonic()
             spent = t_done - now
             if spent > exchange_allowed:  # the host was stopped inside the exchange

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._backstop import add_backstop_arguments
 from ._common import add_deg_flag, fmt_q
 
 
@@ -90,6 +91,10 @@ def add_arguments(parser) -> None:
                         help="RS-485 bus: one request at a time, no broadcasts, own echo discarded")
     parser.add_argument("--standby-at-end", action="store_true",
                         help="put the joints in standby after a completed run (default: leave them holding the goal)")
+    parser.add_argument("--setpoint", choices=("position", "position_velocity"), default="position",
+                        help="what each tick sends: POSITION (default), or POSITION_VELOCITY (0x0C: the setpoint with "
+                        "its velocity; its payload layout is unconfirmed, see docs/bridge.md)")
+    add_backstop_arguments(parser)
     add_deg_flag(parser)
 
 
@@ -207,7 +212,8 @@ def run(args) -> int:
         _refuse_overwriting_inputs(args, record)
         config = StreamConfig(rate_hz=args.rate, lead=args.lead, feedback_timeout=args.feedback_timeout,
                               settle_timeout=args.settle_timeout, start_tolerance=_angle(args.start_tolerance, args.deg, 2.0),
-                              tracking_tolerance=_angle(args.tracking_tolerance, args.deg, 3.0), margin=args.margin)
+                              tracking_tolerance=_angle(args.tracking_tolerance, args.deg, 3.0), margin=args.margin,
+                              setpoint=args.setpoint)
         robot = load_robot()
         scene = Scene.from_toml(args.scene) if args.scene else None
         traj = load_trajectory(args.input, speed_fraction=args.speed_fraction, method=args.method,
@@ -216,6 +222,9 @@ def run(args) -> int:
         # arm's measured position once it is read)
         check = checker(robot, scene, margin=config.margin)
         _, checked = prepare(traj, traj.start, check, config=config)
+        from ._backstop import choose
+
+        backstop = choose(args, robot, scene, traj.q)
     except Alpha5Error as e:
         print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
         return 2
@@ -235,7 +244,7 @@ def run(args) -> int:
             print(f"emulator on {url}")
         else:
             url = args.port
-        return _stream(args, url, traj, config, record, check)
+        return _stream(args, url, traj, config, record, check, backstop)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
@@ -243,12 +252,14 @@ def run(args) -> int:
             emu.stop()
 
 
-def _stream(args, url, traj, config, record: Path, check) -> int:
+def _stream(args, url, traj, config, record: Path, check, backstop=None) -> int:
     from ..bridge.recording import CsvRecorder, format_tracking, load_recording, plot_tracking, save_mat, save_npz, tracking_error
     from ..bridge.safety import SafetyGuard, port_lock
     from ..bridge.streamer import prepare, stream
     from ..bridge.transport import Transport
-    from ..exceptions import Alpha5Error, TrajectoryError
+    from ..exceptions import Alpha5Error, BackstopError, TrajectoryError
+
+    from ._backstop import installed
 
     guard = None
     recorder = None
@@ -263,14 +274,17 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
             # a recording is opened (stream() checks them again from its own first reading)
             prepare(traj, report.measured_q(), check, config=config, approach=args.approach, **arm_limits)
             guard = SafetyGuard(transport)
-            with CsvRecorder(record) as recorder:
+            with installed(transport, backstop, record) as watch, CsvRecorder(record) as recorder:
                 result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard,
-                                check=check, **arm_limits)
+                                check=check, watch=watch, **arm_limits)
                 if args.standby_at_end:
                     guard.stop()
     except KeyboardInterrupt:
         print(f"alpha5 replay: interrupted; {_aftermath(guard, recorder, record)}", file=sys.stderr)
         return 130
+    except BackstopError as e:  # the arm does not hold its keep-out volumes: refused before any setpoint
+        print(f"alpha5 replay: refused, no setpoint was sent: {e}", file=sys.stderr)
+        return 2
     except TrajectoryError as e:  # the check from the measured start: refused before any setpoint
         print(f"alpha5 replay: refused, no setpoint was sent: {e}", file=sys.stderr)
         return 2

@@ -1,0 +1,313 @@
+"""The arm's own backstop: keep-out volumes on the wire, in the emulated arm, chosen from a scene,
+and the replay that installs them (end to end over a pseudo-terminal, the replay killed with SIGKILL)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from alpha5_planner import params as P
+from alpha5_planner.bridge import keepout as K
+from alpha5_planner.bridge.emulator import Emulator, EmulatorProcess, read_log
+from alpha5_planner.bridge.protocol import PacketID, decode_packet, position_packet, velocity_packet
+from alpha5_planner.bridge.transport import Transport
+from alpha5_planner.exceptions import ArmCollisionError, BackstopError, PacketError
+
+Q0 = np.radians([5.0, 90.0, 125.0, 0.0])
+#: The motion of these tests: the base turning 40 deg, the jaw tip sweeping sideways.
+Q1 = Q0 + np.radians([40.0, 0.0, 0.0, 0.0])
+
+
+def _tip(q):
+    return K.arm_points(q)[-1]
+
+
+def _box_on_the_way(frac=0.5, half=0.02):
+    c = _tip(Q0 + frac * (Q1 - Q0))
+    return K.KeepOutBox(c - half, c + half, "on the way")
+
+
+# --- the codec -----------------------------------------------------------------------------------
+
+
+def test_a_box_is_six_float32_millimetres_two_corners_and_round_trips_on_the_wire():
+    box = K.KeepOutBox([0.3, -0.1, 0.2], [0.1, 0.1, -0.05])  # any two opposite corners
+    data = K.encode_box(box)
+    assert data == struct.pack("<6f", 100.0, -100.0, -50.0, 300.0, 100.0, 200.0)
+    frame = K.volume_packets([box])[0].encode()
+    p = decode_packet(frame)
+    assert (p.packet_id, p.device_id) == (0xA5, 0x05)
+    back = K.decode_box(p.data)
+    assert np.allclose(back.lo, box.lo, atol=1e-7) and np.allclose(back.hi, box.hi, atol=1e-7)
+
+
+def test_a_cylinder_is_seven_float32_millimetres_end_centres_and_radius():
+    cyl = K.KeepOutCylinder([0.1, 0.0, 0.0], [0.1, 0.0, 0.25], 0.03)
+    assert K.encode_cylinder(cyl) == struct.pack("<7f", 100.0, 0.0, 0.0, 100.0, 0.0, 250.0, 30.0)
+    back = K.decode_cylinder(K.encode_cylinder(cyl))
+    assert np.allclose(back.p2, cyl.p2) and back.radius == pytest.approx(0.03)
+    assert back.contains([[0.1, 0.02, 0.1]]).all() and not back.contains([[0.1, 0.04, 0.1], [0.1, 0, 0.26]]).any()
+
+
+def test_the_slots_are_the_documented_ids_and_bad_payloads_are_refused():
+    ps = K.volume_packets([K.KeepOutBox([0, 0, 0], [1, 1, 1])], [])
+    assert [p.packet_id for p in ps] == [0xA5, 0xA6, 0xA7, 0xA8, 0xAB, 0xAC, 0xAD, 0xAE]
+    assert all(p.data == bytes(len(p.data)) for p in ps[1:])  # empty slots: all zeros
+    with pytest.raises(PacketError, match="at most 4 boxes"):
+        K.volume_packets([K.EMPTY_BOX] * 5)
+    with pytest.raises(PacketError, match="6 float32"):
+        K.decode_box(bytes(20))
+    with pytest.raises(PacketError, match="non-finite"):
+        K.decode_cylinder(struct.pack("<7f", *([math.nan] * 7)))
+
+
+def test_the_bridge_and_the_backstop_check_the_same_points_of_the_arm():
+    from alpha5_planner.backstop import arm_points
+
+    for q in (Q0, Q1, np.radians([100, 30, 170, 200])):
+        assert np.array_equal(arm_points(q), K.arm_points(q))
+
+
+# --- the emulated arm ----------------------------------------------------------------------------
+
+
+def test_the_emulator_reads_back_what_was_written_and_install_restores_the_old_volumes():
+    box = _box_on_the_way()
+    cyl = K.KeepOutCylinder([0.0, 0.3, 0.0], [0.0, 0.3, 0.1], 0.02)
+    with Emulator(initial_q=Q0, line_rate=False) as emu, Transport(emu.start_pty()) as t:
+        with K.install_backstop(t, [box], [cyl]):
+            boxes, cyls = K.read_volumes(t)
+            assert np.allclose(boxes[0].lo, box.lo, atol=1e-6) and boxes[1].empty
+            assert cyls[0].radius == pytest.approx(0.02) and cyls[3].empty
+        boxes, cyls = K.read_volumes(t)
+        assert all(b.empty for b in boxes) and all(c.empty for c in cyls)  # restored: none
+
+
+@pytest.mark.parametrize("how", ["position", "velocity"])
+def test_the_emulated_arm_does_not_enter_a_volume_and_raises_its_flag(how):
+    box = _box_on_the_way()
+    with Emulator(initial_q=Q0, line_rate=False) as emu, Transport(emu.start_pty()) as t:
+        with K.install_backstop(t, [box]) as bs:
+            if how == "position":
+                t.send(*[position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, Q1)])
+            else:
+                t.send(velocity_packet(P.DEVICE_IDS[0], 0.4))
+            inside = []
+            for _ in range(60):  # 1.8 s: the base would turn 40 deg in 1.4 s
+                inside.append(box.contains(K.arm_points(emu.joint_positions())).any())
+                time.sleep(0.03)
+            rep = bs.check_now()
+            q = emu.joint_positions()
+    assert not any(inside)
+    assert emu.model.blocked_steps > 0
+    assert np.degrees(q[0] - Q0[0]) > 5  # it moved, then held at the box
+    pts = K.arm_points(q)
+    assert np.linalg.norm(pts - np.clip(pts, box.lo, box.hi), axis=1).min() < 0.003  # held at the boundary
+    # the report: the point that would have entered, just inside the boundary
+    assert rep.flag == K.FLAG_VOLUME and box.contains(rep.point[None]).all()
+    assert min(np.min(rep.point - box.lo), np.min(box.hi - rep.point)) < 0.003
+
+
+def test_a_raised_flag_stops_the_watch_and_the_host_clears_it():
+    box = _box_on_the_way()
+    with Emulator(initial_q=Q0, line_rate=False) as emu, Transport(emu.start_pty()) as t:
+        with K.install_backstop(t, [box]) as bs:
+            t.send(*[position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, Q1)])
+            with pytest.raises(ArmCollisionError, match="keep-out volume"):
+                for _ in range(200):
+                    bs.watch()
+                    time.sleep(0.02)
+            assert bs.report.raised
+        t.send(K.clear_flag_packet())
+        assert K.read_collision(t).flag == K.FLAG_CLEAR
+
+
+@pytest.mark.parametrize("keepout", ["absent", "ignores"])
+def test_install_refuses_an_arm_that_does_not_hold_what_was_sent(keepout):
+    with Emulator(initial_q=Q0, line_rate=False, keepout=keepout) as emu, Transport(emu.start_pty()) as t:
+        with pytest.raises(BackstopError, match="did not report|does not hold"):
+            with K.install_backstop(t, [_box_on_the_way()]):
+                pytest.fail("installed on an arm that does not hold it")
+
+
+# --- end to end: alpha5 replay against alpha5 emulate ------------------------------------------
+
+
+def _scene_and_trajectory(tmp_path):
+    """A scene with one box on the jaw tip's way, and a trajectory that goes through it (tampered)."""
+    from alpha5_planner.trajectory import time_parameterize
+
+    c = _tip(Q0 + 0.5 * (Q1 - Q0))
+    scene = tmp_path / "scene.toml"
+    scene.write_text(f'name = "one box"\n[[obstacles]]\nname = "crate"\ntype = "box"\n'
+                     f"position = [{c[0]}, {c[1]}, {c[2]}]\nsize = [0.04, 0.04, 0.04]\n")
+    traj = time_parameterize([Q0, Q1], v_max=P.V_MAX * 0.5, a_max=P.A_MAX * 0.5, method="trapezoid")
+    csv = tmp_path / "tampered.csv"
+    traj.to_csv(csv)
+    return scene, csv
+
+
+def _replay_cmd(csv, port, record, scene, *extra):
+    return [sys.executable, "-m", "alpha5_planner", "replay", str(csv), "--port", port, "--record", str(record),
+            "--no-scene-check", "--backstop-scene", str(scene), "--tracking-tolerance", "3.0",  # 3 rad: guard off
+            "--no-plot", *extra]
+
+
+def _volume_sent(log):
+    boxes = [e for e in read_log(log) if e.get("packet") == "KM_BOX_OBSTACLE_02" and any(e["data"])]
+    d = np.array(boxes[0]["data"]) * P.MM
+    return K.KeepOutBox(d[:3], d[3:])
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
+    return env
+
+
+def test_a_tampered_plan_streamed_unchecked_is_stopped_by_the_emulated_arm_at_the_volume(tmp_path):
+    scene, csv = _scene_and_trajectory(tmp_path)
+    log = tmp_path / "emu.jsonl"
+    record = tmp_path / "run.csv"
+    deg = [str(v) for v in np.degrees(Q0)]
+    with EmulatorProcess(["--pty", "--initial-q", *deg, "--deg", "--log", str(log)]) as emu:
+        r = subprocess.run(_replay_cmd(csv, emu.path, record, scene), capture_output=True, text=True, env=_env(),
+                           timeout=120)
+        with Transport(emu.path) as t:
+            q = np.array([t.request(d, PacketID.POSITION)[PacketID.POSITION].floats()[0] for d in P.DEVICE_IDS])
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "collision flag" in r.stderr and "keep-out volume" in r.stderr
+    box = _volume_sent(log)
+    assert not box.contains(K.arm_points(q)).any()
+    assert np.degrees(q[0] - Q0[0]) > 5 and np.degrees(Q1[0] - q[0]) > 5  # stopped on the way, at the box
+    rep = json.loads((tmp_path / "run.backstop.json").read_text())
+    assert rep["arm_report"]["flag"] == K.FLAG_VOLUME and rep["volumes"][0]["covers"] == ["crate"]
+
+
+def test_the_replay_killed_between_two_setpoints_into_an_obstacle_leaves_the_arm_outside_the_volume(tmp_path):
+    scene, csv = _scene_and_trajectory(tmp_path)
+    log = tmp_path / "emu.jsonl"
+    record = tmp_path / "run.csv"
+    deg = [str(v) for v in np.degrees(Q0)]
+    with EmulatorProcess(["--pty", "--initial-q", *deg, "--deg", "--log", str(log)]) as emu:
+        proc = subprocess.Popen(_replay_cmd(csv, emu.path, record, scene), stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=_env())
+        box = None
+        last = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            entries = read_log(log) if log.exists() else []
+            if box is None and any(e.get("packet") == "KM_BOX_OBSTACLE_02" and any(e["data"]) for e in entries):
+                box = _volume_sent(log)
+            pos = [e for e in entries if e.get("packet") == "POSITION"]
+            if box is not None and len(pos) >= 4:
+                q = np.array([next(e["data"][0] for e in reversed(pos) if e["device"] == d) for d in P.DEVICE_IDS])
+                if box.contains(K.arm_points(q)).any():  # the last setpoint is aimed into the obstacle
+                    os.kill(proc.pid, signal.SIGKILL)
+                    last = q
+                    break
+            time.sleep(0.005)
+        proc.wait(10)
+        proc.stdout.close()
+        proc.stderr.close()
+        assert last is not None, "the replay never aimed into the obstacle"
+        assert proc.returncode == -signal.SIGKILL
+        # the arm runs on its last setpoints, alone: watch it for 2 s
+        seen = []
+        with Transport(emu.path) as t:
+            for _ in range(40):
+                q = np.array([t.request(d, PacketID.POSITION)[PacketID.POSITION].floats()[0] for d in P.DEVICE_IDS])
+                seen.append(box.contains(K.arm_points(q)).any())
+                time.sleep(0.05)
+            flag = K.read_collision(t)
+    assert not any(seen)
+    assert flag.flag == K.FLAG_VOLUME
+    assert np.abs(q - last).max() > math.radians(0.5)  # it did not reach the setpoint inside
+
+
+# --- the chosen volumes cover what the motion comes near (checked with Coal) -----------------------
+
+
+def _plans(scene_name, n):
+    from alpha5_planner.planning import plan
+    from alpha5_planner.queries import load_queries, load_scene
+    from alpha5_planner.robot import load_robot
+
+    robot, scene = load_robot(), load_scene(scene_name)
+    out = []
+    for qq in load_queries(scenes=[scene_name])[:n]:
+        r = plan(robot, scene, qq.start, qq.goal, method="auto", seed=0, on_invalid="status")
+        if r.success:
+            out.append(r.path)
+    return robot, scene, out
+
+
+def _samples_inside(ob, rng, n=4000, reach=0.7):
+    """Points densely inside the obstacle (Coal: a point's signed distance to the shape <= 0)."""
+    import coal
+
+    if ob.kind == "halfspace":
+        lo, hi = np.full(3, -reach), np.full(3, reach)
+    else:
+        g = ob.geometry
+        g.computeLocalAABB()
+        c = np.array([[x, y, z] for x in (g.aabb_local.min_[0], g.aabb_local.max_[0])
+                      for y in (g.aabb_local.min_[1], g.aabb_local.max_[1]) for z in (g.aabb_local.min_[2], g.aabb_local.max_[2])])
+        w = c @ np.asarray(ob.rotation).T + ob.position
+        lo, hi = w.min(0), w.max(0)
+    pts = rng.uniform(lo, hi, size=(n, 3))
+    tf = coal.Transform3s(np.asarray(ob.rotation), np.asarray(ob.position, float)) if ob.kind != "halfspace" else coal.Transform3s()
+    probe = coal.Sphere(1e-6)
+    keep = []
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    for p in pts:
+        res.clear()
+        d = coal.distance(ob.geometry, tf, probe, coal.Transform3s(np.eye(3), p), req, res)
+        if d <= 0:
+            keep.append(p)
+    return np.array(keep)
+
+
+def _check_cover(robot, scene, path):
+    from alpha5_planner.backstop import choose_backstop
+
+    choice = choose_backstop(robot, scene, path)
+    assert not choice.uncovered, choice.summary()
+    rng = np.random.default_rng(7)
+    for name in choice.near:
+        pts = _samples_inside(scene.obstacle(name), rng)
+        assert len(pts) > 100
+        inside = np.zeros(len(pts), bool)
+        for v in choice.volumes:
+            inside |= v.contains(pts)
+        assert inside.all(), f"{name}: {np.count_nonzero(~inside)} of {len(pts)} samples outside every volume"
+    return choice
+
+
+@pytest.mark.parametrize("scene_name", ["tank_corner", "clutter"])
+def test_the_chosen_volumes_cover_every_obstacle_the_plans_come_near(scene_name):
+    robot, scene, paths = _plans(scene_name, 2)
+    assert paths
+    for path in paths:
+        _check_cover(robot, scene, path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene_name", ["tank_corner", "clutter"])
+def test_the_chosen_volumes_cover_every_obstacle_of_every_benchmark_plan(scene_name):
+    robot, scene, paths = _plans(scene_name, 1000)
+    conflicts = 0
+    for path in paths:
+        conflicts += bool(_check_cover(robot, scene, path).conflicts)
+    assert len(paths) >= 60
+    print(f"{scene_name}: {len(paths)} plans, {conflicts} with a volume the plan itself enters")
