@@ -111,14 +111,55 @@ def _inertia(mass, com_mm, i_kgmm2, vol_l, cob_mm) -> LinkInertia:
     )
 
 
-#: Datasheet Table 2 (mass, COM, inertia) and Table 5 (buoyancy), per DH link 0..4.
-LINK_INERTIA: tuple[LinkInertia, ...] = (
+#: The older datasheet ("Reach System 1 Kinematic and Dynamic Properties", 2019): Table 2 (mass,
+#: COM, inertia) and Table 5 (buoyancy), per DH link 0..4.
+_LINKS_2019: tuple[LinkInertia, ...] = (
     _inertia(0.341, (-75, -6, -3), (99, 2920, 2934, 139, 115, 3), 0.202, (-75, -6, -3)),
     _inertia(0.194, (5, -1, 16), (189, 213, 67, 5, 54, 3), 0.018, (-1, -3, 32)),
     _inertia(0.429, (73, 0, 0), (87, 3190, 3213, -76, -10, 0), 0.203, (73, 0, -2)),
     _inertia(0.115, (17, -26, -2), (120, 62, 156, -61, -1, 0), 0.025, (3, 1, -17)),
     _inertia(0.333, (0, 3, -98), (3709, 3734, 79, 2, -4, 0), 0.155, (0, 3, -98)),
 )
+#: The MK2 datasheet V007 (Aug 2022) gives the link masses only (0.234, 0.161, 0.38, 0.142,
+#: 0.355 kg); its COM, inertia and buoyancy figures are not known to the project, so those are
+#: carried over from the 2019 datasheet (the links' shapes did not change).
+_MASSES_V007 = (0.234, 0.161, 0.38, 0.142, 0.355)
+
+
+@dataclass(frozen=True)
+class DatasheetRevision:
+    """One datasheet's inertial numbers: ``name`` (to choose it), ``title``, the five links, what was carried over."""
+
+    name: str
+    title: str
+    links: tuple[LinkInertia, ...]
+    carried_over: str = ""
+
+
+DATASHEET_REVISIONS: dict[str, DatasheetRevision] = {
+    "2019": DatasheetRevision("2019", "Reach System 1 Kinematic and Dynamic Properties (2019)", _LINKS_2019),
+    "mk2-v007": DatasheetRevision(
+        "mk2-v007", "Reach Alpha 5 MK2 datasheet V007 (Aug 2022)",
+        tuple(LinkInertia(m, li.com, li.inertia, li.volume, li.centre_of_buoyancy) for m, li in zip(_MASSES_V007, _LINKS_2019)),
+        "COM, inertia and buoyancy from the 2019 datasheet (V007 gives the masses only)"),
+}
+#: The newest revision: the one in use (the generated URDF carries it).
+DEFAULT_DATASHEET = "mk2-v007"
+
+
+def datasheet(name: str | None = None) -> DatasheetRevision:
+    """The revision called ``name`` (None: the newest, :data:`DEFAULT_DATASHEET`)."""
+    from .exceptions import ConfigurationError
+
+    name = name or DEFAULT_DATASHEET
+    if name not in DATASHEET_REVISIONS:
+        raise ConfigurationError(f"unknown datasheet revision {name!r}; known: {', '.join(DATASHEET_REVISIONS)}")
+    return DATASHEET_REVISIONS[name]
+
+
+#: The inertial numbers in use (the chosen revision's, see :func:`datasheet`), per DH link 0..4.
+DATASHEET: DatasheetRevision = datasheet()
+LINK_INERTIA: tuple[LinkInertia, ...] = DATASHEET.links
 
 #: Quadratic drag coefficient of the tubes (datasheet section 3.2).
 DRAG_COEFFICIENT = 0.5

@@ -311,3 +311,16 @@ def test_the_chosen_volumes_cover_every_obstacle_of_every_benchmark_plan(scene_n
         conflicts += bool(_check_cover(robot, scene, path).conflicts)
     assert len(paths) >= 60
     print(f"{scene_name}: {len(paths)} plans, {conflicts} with a volume the plan itself enters")
+
+
+def test_both_datasheet_revisions_are_carried_and_the_newest_is_in_use(robot):
+    assert [li.mass for li in P.datasheet("2019").links] == [0.341, 0.194, 0.429, 0.115, 0.333]
+    v007 = P.datasheet("mk2-v007")
+    assert [li.mass for li in v007.links] == [0.234, 0.161, 0.38, 0.142, 0.355]
+    assert "carried over" not in v007.title and "2019" in v007.carried_over  # COM and inertia carried over, said so
+    assert P.datasheet() is v007 and P.LINK_INERTIA == v007.links
+    full = robot.full_model
+    joint = full.frames[full.getFrameId("upper_arm_link")].parentJoint
+    assert full.inertias[joint].mass == pytest.approx(0.38)  # the packaged URDF is the newest revision
+    with pytest.raises(Exception, match="unknown datasheet revision"):
+        P.datasheet("v001")

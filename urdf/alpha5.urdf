@@ -10,7 +10,7 @@
     <!-- buoyancy: volume 0.000202 m^3, centre -0.075 -0.006 -0.003 m -->
     <inertial>
       <origin xyz="-0.075 -0.006 -0.003" rpy="0 0 0"/>
-      <mass value="0.341"/>
+      <mass value="0.234"/>
       <inertia ixx="9.9e-05" ixy="0.000139" ixz="0.000115" iyy="0.00292" iyz="3e-06" izz="0.002934"/>
     </inertial>
     <visual name="mount_tube">
@@ -27,7 +27,7 @@
     <!-- buoyancy: volume 1.8e-05 m^3, centre -0.001 -0.003 0.032 m -->
     <inertial>
       <origin xyz="0.005 -0.001 0.016" rpy="0 0 0"/>
-      <mass value="0.194"/>
+      <mass value="0.161"/>
       <inertia ixx="0.000189" ixy="5e-06" ixz="5.4e-05" iyy="0.000213" iyz="3e-06" izz="6.7e-05"/>
     </inertial>
     <visual name="turret">
@@ -53,7 +53,7 @@
     <!-- buoyancy: volume 0.000203 m^3, centre 0.073 0 -0.002 m -->
     <inertial>
       <origin xyz="0.073 0 0" rpy="0 0 0"/>
-      <mass value="0.429"/>
+      <mass value="0.38"/>
       <inertia ixx="8.7e-05" ixy="-7.6e-05" ixz="-1e-05" iyy="0.00319" iyz="0" izz="0.003213"/>
     </inertial>
     <visual name="upper_arm_long">
@@ -79,7 +79,7 @@
     <!-- buoyancy: volume 2.5e-05 m^3, centre 0.003 0.001 -0.017 m -->
     <inertial>
       <origin xyz="0.017 -0.026 -0.002" rpy="0 0 0"/>
-      <mass value="0.115"/>
+      <mass value="0.142"/>
       <inertia ixx="0.00012" ixy="-6.1e-05" ixz="-1e-06" iyy="6.2e-05" iyz="0" izz="0.000156"/>
     </inertial>
     <visual name="elbow_housing">
@@ -96,7 +96,7 @@
     <!-- buoyancy: volume 0.000155 m^3, centre 0 0.003 -0.098 m -->
     <inertial>
       <origin xyz="0 0.003 -0.098" rpy="0 0 0"/>
-      <mass value="0.333"/>
+      <mass value="0.355"/>
       <inertia ixx="0.003709" ixy="2e-06" ixz="-4e-06" iyy="0.003734" iyz="0" izz="7.9e-05"/>
     </inertial>
     <visual name="forearm">

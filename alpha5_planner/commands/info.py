@@ -23,6 +23,10 @@ def run(args) -> int:
 
     robot = load_robot()
     print(f"Reach Alpha 5 from {robot.urdf}")
+    ds = P.DATASHEET
+    print(f"inertial numbers: datasheet revision {ds.name!r}, {ds.title}"
+          + (f"; {ds.carried_over}" if ds.carried_over else "")
+          + f" (link masses {', '.join(f'{li.mass:g}' for li in ds.links)} kg; known: {', '.join(P.DATASHEET_REVISIONS)})")
     print("joints (base, shoulder, elbow, wrist):")
     for i, name in enumerate(P.JOINT_NAMES):
         print(
