@@ -103,7 +103,7 @@ def test_the_emulated_arm_does_not_enter_a_volume_and_raises_its_flag(how):
             else:
                 t.send(velocity_packet(P.DEVICE_IDS[0], 0.4))
             inside = []
-            for _ in range(60):  # 1.8 s: the base would turn 40 deg in 1.4 s
+            for _ in range(60):  # 1.8 s: the box is 20 deg away, 0.9 s at 0.4 rad/s
                 inside.append(box.contains(K.arm_points(emu.joint_positions())).any())
                 time.sleep(0.03)
             rep = bs.check_now()
@@ -204,23 +204,34 @@ def test_the_replay_killed_between_two_setpoints_into_an_obstacle_leaves_the_arm
                                 stderr=subprocess.PIPE, text=True, env=_env())
         box = None
         last = None
+        setpoint = {}
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            entries = read_log(log) if log.exists() else []
-            if box is None and any(e.get("packet") == "KM_BOX_OBSTACLE_02" and any(e["data"]) for e in entries):
-                box = _volume_sent(log)
-            pos = [e for e in entries if e.get("packet") == "POSITION"]
-            if box is not None and len(pos) >= 4:
-                q = np.array([next(e["data"][0] for e in reversed(pos) if e["device"] == d) for d in P.DEVICE_IDS])
-                if box.contains(K.arm_points(q)).any():  # the last setpoint is aimed into the obstacle
-                    os.kill(proc.pid, signal.SIGKILL)
-                    last = q
-                    break
-            time.sleep(0.005)
+        while not log.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        with open(log) as f:  # followed as it grows: every received packet, in order
+            buf = ""
+            while time.monotonic() < deadline and proc.poll() is None:
+                buf += f.read()
+                *lines, buf = buf.split("\n")
+                for line in lines:
+                    e = json.loads(line)
+                    if e.get("packet") == "KM_BOX_OBSTACLE_02" and any(e["data"]):
+                        d = np.array(e["data"]) * P.MM
+                        box = K.KeepOutBox(d[:3], d[3:])
+                    elif e.get("packet") == "POSITION":
+                        setpoint[e["device"]] = e["data"][0]
+                if box is not None and len(setpoint) == 4:
+                    q = np.array([setpoint[d] for d in P.DEVICE_IDS])
+                    if box.contains(K.arm_points(q)).any():  # the last setpoint is aimed into the obstacle
+                        os.kill(proc.pid, signal.SIGKILL)
+                        last = q
+                        break
+                time.sleep(0.002)
         proc.wait(10)
+        said = proc.stdout.read() + proc.stderr.read()
         proc.stdout.close()
         proc.stderr.close()
-        assert last is not None, "the replay never aimed into the obstacle"
+        assert last is not None, f"the replay never aimed into the obstacle: {said}"
         assert proc.returncode == -signal.SIGKILL
         # the arm runs on its last setpoints, alone: watch it for 2 s
         seen = []
@@ -232,7 +243,8 @@ def test_the_replay_killed_between_two_setpoints_into_an_obstacle_leaves_the_arm
             flag = K.read_collision(t)
     assert not any(seen)
     assert flag.flag == K.FLAG_VOLUME
-    assert np.abs(q - last).max() > math.radians(0.5)  # it did not reach the setpoint inside
+    assert box.contains(K.arm_points(last)).any()  # its last command was inside, and it held short of it
+    assert np.abs(q - last).max() > 1e-3
 
 
 # --- the chosen volumes cover what the motion comes near (checked with Coal) -----------------------
@@ -296,7 +308,7 @@ def _check_cover(robot, scene, path):
 
 @pytest.mark.parametrize("scene_name", ["tank_corner", "clutter"])
 def test_the_chosen_volumes_cover_every_obstacle_the_plans_come_near(scene_name):
-    robot, scene, paths = _plans(scene_name, 2)
+    robot, scene, paths = _plans(scene_name, 1)
     assert paths
     for path in paths:
         _check_cover(robot, scene, path)

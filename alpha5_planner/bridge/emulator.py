@@ -1,4 +1,4 @@
-"""An emulator of the Alpha 5 on the serial protocol, over a pseudo-terminal or TCP.
+"""An emulator of the Alpha 5 on the serial protocol, over a pseudo-terminal, TCP or UDP.
 
 Nobody on the project has an arm, so the bridge is built against this. It behaves as the
 protocol documents say the arm does (the manufacturer's SDK, Reach-Robotics/reach_robotics_sdk:
@@ -99,6 +99,9 @@ from .protocol import (
 
 _KNOWN_MODES = frozenset(int(m) for m in Mode)
 
+#: No point of the arm is further than this from any joint axis [m] (the jaw tip is about 0.42 m
+#: from the base axis): a joint step dq moves no point more than |dq| times this.
+_REACH = 0.5
 #: Largest integration step of the emulated dynamics [s].
 MAX_STEP = 0.002
 SOFTWARE_VERSION = (1, 12, 5)
@@ -334,8 +337,9 @@ class ArmModel:
         self.collision_point = np.zeros(3)
         #: Steps refused because they entered a volume (since power-up).
         self.blocked_steps = 0
-        self._active: list = []
+        self._active = K.VolumeSet(())
         self._inside_now = False
+        self._slack = self._moved = 0.0
         self._reports: list[Packet] = []
 
     def set_hardware_status(self, device_id: int, data: bytes, now: float) -> None:
@@ -369,10 +373,19 @@ class ArmModel:
         return np.array([self.devices[dev].position for dev in P.DEVICE_IDS])
 
     def _keep_out(self, rotary, before) -> None:
-        """Undo a step of the rotary joints that put the arm's skeleton inside a keep-out volume."""
-        hit = K.first_inside(self._active, K.arm_points(self._q()))
-        if hit is None:
+        """Undo a step of the rotary joints that put the arm's skeleton inside a keep-out volume.
+
+        Cheap while the arm is far: no point of the arm moves more than ``REACH`` times the joints'
+        summed steps, so nothing is tested until those steps add up to the clearance last measured.
+        """
+        self._moved += sum(abs(d.position - b[0]) for d, b in zip(rotary, before)) * _REACH
+        if self._moved < self._slack:
+            return
+        pts = K.arm_points(self._q())
+        point = self._active.first_inside(pts)
+        if point is None:
             self._inside_now = False
+            self._slack, self._moved = self._active.clearance(pts), 0.0
             return
         if self._inside_now:  # already inside when the volumes came: not judged (see the docstring)
             return
@@ -382,15 +395,16 @@ class ArmModel:
         self.blocked_steps += 1
         if self.collision_flag == K.FLAG_CLEAR:
             self.collision_flag = K.FLAG_VOLUME
-            self.collision_point = hit[1].copy()
+            self.collision_point = point.copy()
             base = K.KINEMATICS_DEVICE
             self._reports += [Packet(base, PacketID.KM_COLLISION_FLAG, bytes((self.collision_flag,))),
                               Packet(base, PacketID.KM_COLLISION_COORDS, K.encode_collision_coords(self.collision_point))]
 
     def _update_keepout(self) -> None:
         on = self.km_configuration[1] != K.OBSTACLES_OFF
-        self._active = [v for v in self.keepout.values() if not v.empty] if on else []
-        self._inside_now = bool(self._active) and K.first_inside(self._active, K.arm_points(self._q())) is not None
+        self._active = K.VolumeSet(self.keepout.values() if on else ())
+        self._slack, self._moved = 0.0, 0.0
+        self._inside_now = bool(self._active) and self._active.first_inside(K.arm_points(self._q())) is not None
 
     def _step(self, d: DeviceState, dt: float) -> None:
         if self.controller is not None and d.device_id in P.DEVICE_IDS:
@@ -704,6 +718,39 @@ class _TcpLink:
         self._server.close()
 
 
+class _UdpLink:
+    """A UDP socket (``udp://host:port``, the maker's Ethernet link): each datagram carries whole
+    frames (COBS + 0x00, as on serial); answers go to whoever sent the last datagram."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((host, port))
+        self._sock.setblocking(False)
+        self.host, self.port = self._sock.getsockname()[:2]
+        self.path = f"udp://{self.host}:{self.port}"
+        self._peer = None
+
+    def read(self, timeout: float) -> bytes:
+        r, _, _ = select.select([self._sock], [], [], max(0.0, timeout))
+        if not r:
+            return b""
+        try:
+            data, self._peer = self._sock.recvfrom(65535)
+        except (BlockingIOError, OSError):
+            return b""
+        return data
+
+    def write(self, data: bytes) -> None:
+        if self._peer is not None:
+            try:
+                self._sock.sendto(data, self._peer)
+            except OSError:
+                pass  # lost, as a datagram may be
+
+    def close(self) -> None:
+        self._sock.close()
+
+
 # --- the emulator -----------------------------------------------------------------------------
 
 
@@ -861,6 +908,10 @@ class Emulator:
         link = _TcpLink(host, port)
         link.on_disconnect = self._reader.reset
         return self._start(link)
+
+    def start_udp(self, port: int = 0, host: str = "127.0.0.1") -> str:
+        """Serve on a UDP port (0: any free one); returns the ``udp://host:port`` URL for Transport."""
+        return self._start(_UdpLink(host, port))
 
     def _start(self, link) -> str:
         if self._thread is not None:

@@ -163,6 +163,11 @@ class KeepOutCylinder:
     def volume(self) -> float:
         return 0.0 if self.empty else math.pi * self.radius ** 2 * float(np.linalg.norm(self.p2 - self.p1))
 
+    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        u = (self.p2 - self.p1) / np.linalg.norm(self.p2 - self.p1)
+        ext = self.radius * np.sqrt(np.clip(1.0 - u ** 2, 0.0, 1.0))
+        return np.minimum(self.p1, self.p2) - ext, np.maximum(self.p1, self.p2) + ext
+
 
 Volume = KeepOutBox | KeepOutCylinder
 EMPTY_BOX = KeepOutBox(np.zeros(3), np.zeros(3))
@@ -289,6 +294,47 @@ def arm_points(q, spacing: float = POINT_SPACING) -> np.ndarray:
         pts.append(a + np.linspace(0.0, 1.0, n + 1)[:-1, None] * (b - a))
     pts.append(tip[None])
     return np.concatenate(pts)
+
+
+class VolumeSet:
+    """Several volumes tested together (vectorised: the emulator tests every step of the joints)."""
+
+    def __init__(self, volumes) -> None:
+        self.volumes = [v for v in volumes if not v.empty]
+        boxes = [v for v in self.volumes if isinstance(v, KeepOutBox)]
+        cyls = [v for v in self.volumes if isinstance(v, KeepOutCylinder)]
+        self._blo = np.array([b.lo for b in boxes]).reshape(-1, 3)
+        self._bhi = np.array([b.hi for b in boxes]).reshape(-1, 3)
+        self._c1 = np.array([c.p1 for c in cyls]).reshape(-1, 3)
+        axes = np.array([c.p2 - c.p1 for c in cyls]).reshape(-1, 3)
+        self._len = np.linalg.norm(axes, axis=1)
+        self._u = axes / np.where(self._len > 0, self._len, 1.0)[:, None]
+        self._r = np.array([c.radius for c in cyls])
+        lo_hi = [v.aabb() if isinstance(v, KeepOutCylinder) else (v.lo, v.hi) for v in self.volumes]
+        self._alo = np.array([a for a, _ in lo_hi]).reshape(-1, 3)
+        self._ahi = np.array([b for _, b in lo_hi]).reshape(-1, 3)
+
+    def __bool__(self) -> bool:
+        return bool(self.volumes)
+
+    def first_inside(self, points) -> np.ndarray | None:
+        """The first of the (N, 3) points inside any volume, or None."""
+        p = np.asarray(points, dtype=float)
+        hit = np.zeros(len(p), dtype=bool)
+        if len(self._blo):
+            hit |= np.any(np.all((p[:, None] > self._blo) & (p[:, None] < self._bhi), axis=2), axis=1)
+        if len(self._c1):
+            d = p[:, None] - self._c1  # (N, C, 3)
+            s = np.einsum("ncj,cj->nc", d, self._u)
+            radial = np.linalg.norm(d - s[..., None] * self._u, axis=2)
+            hit |= np.any((s > 0) & (s < self._len) & (radial < self._r), axis=1)
+        return p[int(np.argmax(hit))] if hit.any() else None
+
+    def clearance(self, points) -> float:
+        """A lower bound of the distance of the points from every volume [m] (to their bounding boxes)."""
+        p = np.asarray(points, dtype=float)[:, None]
+        gap = np.maximum(np.maximum(self._alo - p, p - self._ahi), 0.0)
+        return float(np.linalg.norm(gap, axis=2).min()) if len(self._alo) else math.inf
 
 
 def first_inside(volumes, points) -> tuple[int, np.ndarray] | None:

@@ -1,7 +1,8 @@
 """The byte link to the arm: pyserial's ``serial_for_url``, a reader thread, request/response.
 
 ``Transport(url)`` opens ``/dev/ttyUSB0``, a pseudo-terminal path, ``socket://host:port`` or
-``loop://`` alike at 115200 baud, 8N1, no flow control. A reader thread feeds a
+``loop://`` alike at 115200 baud, 8N1, no flow control; ``udp://host:port`` is the arm's Ethernet
+link (UDP datagrams carrying the same COBS frames, as the maker's examples use beside serial). A reader thread feeds a
 :class:`~alpha5_planner.bridge.protocol.PacketReader` and hands each packet to the requests
 waiting for it (and keeps the latest packet of every kind from every device). Writes go through
 one lock, so a set of packets leaves as one uninterrupted burst.
@@ -100,6 +101,51 @@ class _Waiter:
         self.done_at = math.nan  # time.monotonic() when the last answer arrived
 
 
+class _UdpPort:
+    """``udp://HOST:PORT``: the arm's Ethernet link (the maker's examples talk UDP to the arm beside
+    serial), with pyserial's read / write / in_waiting / flush / close. The framing is the same:
+    COBS-encoded packets each ending in 0x00; every write goes out as one datagram."""
+
+    def __init__(self, url: str, timeout: float) -> None:
+        import socket
+
+        rest = url[len("udp://"):]
+        host, sep, port = rest.rpartition(":")
+        if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise BridgeError(f"a UDP link is udp://HOST:PORT with a port 1..65535, got {url!r}")
+        self._addr = (host, int(port))
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.connect(self._addr)  # answers from that address only
+        except OSError as e:
+            self._sock.close()
+            raise BridgeError(f"cannot open UDP link {url!r}: {e}") from e
+        self._sock.settimeout(timeout)
+        self.in_waiting = 0
+
+    def read(self, n: int = 1) -> bytes:
+        import socket
+
+        try:
+            return self._sock.recv(65535)
+        except (socket.timeout, BlockingIOError):
+            return b""
+        except ConnectionRefusedError:  # nobody listens there (yet): nothing arrived
+            return b""
+
+    def write(self, data: bytes) -> int:
+        try:
+            return self._sock.send(data)
+        except ConnectionRefusedError:
+            return 0  # an ICMP "port unreachable" from an earlier datagram: the bytes are lost
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self._sock.close()
+
+
 class Transport:
     """A Reach serial link with a reader thread. Use as a context manager, or call :meth:`close`.
 
@@ -138,17 +184,20 @@ class Transport:
         self.retries = int(retries)
         self.half_duplex = bool(half_duplex)
         try:
-            self._serial = serial.serial_for_url(
-                url,
-                baudrate=baudrate,
-                bytesize=serial.EIGHTBITS,
-                parity=serial.PARITY_NONE,
-                stopbits=serial.STOPBITS_ONE,
-                xonxoff=False,
-                rtscts=False,
-                timeout=0.02,  # the reader thread's poll period [s]
-                write_timeout=1.0,
-            )
+            if url.startswith("udp://"):
+                self._serial = _UdpPort(url, 0.02)
+            else:
+                self._serial = serial.serial_for_url(
+                    url,
+                    baudrate=baudrate,
+                    bytesize=serial.EIGHTBITS,
+                    parity=serial.PARITY_NONE,
+                    stopbits=serial.STOPBITS_ONE,
+                    xonxoff=False,
+                    rtscts=False,
+                    timeout=0.02,  # the reader thread's poll period [s]
+                    write_timeout=1.0,
+                )
         except (serial.SerialException, ValueError, OSError) as e:
             raise BridgeError(f"cannot open serial port {url!r}: {e}") from e
         self._serial_exc = serial.SerialException

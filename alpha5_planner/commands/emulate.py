@@ -1,6 +1,6 @@
-"""``alpha5 emulate``: an emulator of the arm on a pseudo-terminal or a TCP port.
+"""``alpha5 emulate``: an emulator of the arm on a pseudo-terminal, a TCP or a UDP port.
 
-Prints ``alpha5 emulate: listening on PATH`` (a pty path, or ``socket://HOST:PORT``) on the first
+Prints ``alpha5 emulate: listening on PATH`` (a pty path, ``socket://HOST:PORT`` or ``udp://HOST:PORT``) on the first
 line of standard output, then serves until Ctrl-C or SIGTERM (or ``--duration``). Point
 ``alpha5 replay --port PATH`` (or any Reach client) at it.
 
@@ -28,7 +28,9 @@ def add_arguments(parser) -> None:
     where.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal (the default); its path is printed")
     where.add_argument("--tcp", type=tcp_port, metavar="PORT", help="serve on this TCP port instead (0: any free port); "
                        "clients open socket://HOST:PORT")
-    parser.add_argument("--host", default="127.0.0.1", help="address to listen on with --tcp (default 127.0.0.1)")
+    where.add_argument("--udp", type=tcp_port, metavar="PORT", help="serve on this UDP port instead (0: any free port), "
+                       "the arm's Ethernet link; clients open udp://HOST:PORT")
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on with --tcp or --udp (default 127.0.0.1)")
     add_q_argument(parser, "--initial-q", "joint angles at power-up (default mid-travel)", required=False)
     add_deg_flag(parser)
     parser.add_argument("--position-gain", type=float, default=10.0, metavar="PER_S",
@@ -163,7 +165,12 @@ def run(args) -> int:
     except BridgeError as e:
         print(f"alpha5 emulate: error: {e}", file=sys.stderr)
         return 2
-    path = emu.start_tcp(args.tcp, args.host) if args.tcp is not None else emu.start_pty()
+    if args.tcp is not None:
+        path = emu.start_tcp(args.tcp, args.host)
+    elif args.udp is not None:
+        path = emu.start_udp(args.udp, args.host)
+    else:
+        path = emu.start_pty()
     print(f"alpha5 emulate: listening on {path}", flush=True)
 
     done = threading.Event()

@@ -44,7 +44,7 @@ def add_arguments(parser) -> None:
                         "(alpha5 pick --out PICK.json: streamed as planned, jaws included, not planned again)")
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--port", metavar="URL",
-                        help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT, loop://")
+                        help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT, udp://HOST:PORT (Ethernet), loop://")
     target.add_argument("--emulator", action="store_true",
                         help="replay on an in-process emulator started at the trajectory's start")
     parser.add_argument("--record", metavar="FILE.csv", required=True,
