@@ -4,7 +4,7 @@
 Usage: python scripts/plot_backstop.py [--out docs/backstop.png] [--near M]
 
 The clutter scene of the benchmark, its first query planned with ``auto`` (seed 0), and the
-volumes of :func:`alpha5_planner.backstop.choose_backstop` with ``--near`` (default 0.3 m, so
+volumes of :func:`alpha5_planner.collision.backstop.choose_backstop` with ``--near`` (default 0.3 m, so
 that every obstacle of the scene is covered and the picture shows the most volumes: at most 4
 boxes and 4 cylinders).
 """
@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from alpha5_planner.backstop import arm_points, choose_backstop
+    from alpha5_planner.collision.backstop import arm_points, choose_backstop
     from alpha5_planner.planning import plan
     from alpha5_planner.queries import load_queries, load_scene
     from alpha5_planner.robot import load_robot

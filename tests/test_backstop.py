@@ -72,7 +72,7 @@ def test_the_slots_are_the_documented_ids_and_bad_payloads_are_refused():
 
 
 def test_the_bridge_and_the_backstop_check_the_same_points_of_the_arm():
-    from alpha5_planner.backstop import arm_points
+    from alpha5_planner.collision.backstop import arm_points
 
     for q in (Q0, Q1, np.radians([100, 30, 170, 200])):
         assert np.array_equal(arm_points(q), K.arm_points(q))
@@ -98,6 +98,7 @@ def test_the_emulated_arm_does_not_enter_a_volume_and_raises_its_flag(how):
     box = _box_on_the_way()
     with Emulator(initial_q=Q0, line_rate=False) as emu, Transport(emu.start_pty()) as t:
         with K.install_backstop(t, [box]) as bs:
+            box = K.read_volumes(t)[0][0]  # as the arm holds it: float32 millimetres
             if how == "position":
                 t.send(*[position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, Q1)])
             else:
@@ -291,7 +292,7 @@ def _samples_inside(ob, rng, n=4000, reach=0.7):
 
 
 def _check_cover(robot, scene, path):
-    from alpha5_planner.backstop import choose_backstop
+    from alpha5_planner.collision.backstop import choose_backstop
 
     choice = choose_backstop(robot, scene, path)
     assert not choice.uncovered, choice.summary()

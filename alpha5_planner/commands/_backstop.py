@@ -39,8 +39,8 @@ def add_backstop_arguments(parser) -> None:
 
 
 def choose(args, robot, scene, path, *, say=print):
-    """The volumes for this motion (a :class:`~alpha5_planner.backstop.BackstopChoice`), or None when off/empty."""
-    from ..backstop import choose_backstop
+    """The volumes for this motion (a :class:`~alpha5_planner.collision.backstop.BackstopChoice`), or None when off/empty."""
+    from ..collision.backstop import choose_backstop
     from ..exceptions import BackstopError
     from ..scene import Scene
 

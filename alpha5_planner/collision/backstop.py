@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import params as P
-from .exceptions import ConfigurationError
+from .. import params as P
+from ..exceptions import ConfigurationError
 
 MAX_BOXES = 4
 MAX_CYLINDERS = 4
@@ -232,7 +232,7 @@ def choose_backstop(robot, scene, path, *, near: float = DEFAULT_NEAR, margin: f
     ``path``: (N, 4) joint configurations [rad] (a plan's path or a trajectory's samples, in
     order; the motion between them is taken as straight in joint space). See the module docstring.
     """
-    from .collision import CollisionModel
+    from .model import CollisionModel
 
     for what, v in (("near", near), ("margin", margin), ("min_margin", min_margin), ("reach", reach)):
         if not (math.isfinite(v) and v >= 0):
