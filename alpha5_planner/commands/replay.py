@@ -18,8 +18,17 @@ arm's measured position before the first setpoint. Then the setpoints are stream
 skipping one: a stalled host pauses the trajectory), recorded to ``--record`` as they go, and the
 tracking error and a plot of commanded against measured joints are written.
 
+The arm's own backstop: before the first setpoint, up to 4 boxes and 4 cylinders covering every
+obstacle of the scene (``--scene``, or ``--backstop-scene``) the motion comes within
+``--backstop-near`` of are sent to the arm's kinematics controller and read back
+(:mod:`alpha5_planner.bridge.keepout`, :func:`alpha5_planner.collision.backstop.choose_backstop`);
+an arm that does not hold them is refused (exit 2). The arm's collision flag, polled every 5
+ticks, stops the run like the tracking guard (exit 1); the volumes and the arm's last report go to
+``REC.backstop.json``; the old volumes are written back at the end. ``--no-backstop`` turns it
+off, and the run says so.
+
 Exit status: 0 done and settled at the goal; 1 stopped by a fault (feedback lost or implausible,
-tracking lost, port error or in use) or not settled; 2 refused before anything was sent; 130
+tracking lost, the arm's collision flag, port error or in use) or not settled; 2 refused before anything was sent; 130
 interrupted (Ctrl-C or SIGTERM; further signals are ignored until the arm is stopped). On a fault
 or an interruption the arm is commanded to hold still and standby, and the port is closed.
 """
