@@ -187,6 +187,7 @@ def test_a_tampered_plan_streamed_unchecked_is_stopped_by_the_emulated_arm_at_th
         with Transport(emu.path) as t:
             q = np.array([t.request(d, PacketID.POSITION)[PacketID.POSITION].floats()[0] for d in P.DEVICE_IDS])
     assert r.returncode == 1, r.stdout + r.stderr
+    assert "backstop: 1 box(es) and 0 cylinder(s) sent and read back from the arm" in r.stdout
     assert "collision flag" in r.stderr and "keep-out volume" in r.stderr
     box = _volume_sent(log)
     assert not box.contains(K.arm_points(q)).any()
@@ -337,3 +338,15 @@ def test_both_datasheet_revisions_are_carried_and_the_newest_is_in_use(robot):
     assert full.inertias[joint].mass == pytest.approx(0.38)  # the packaged URDF is the newest revision
     with pytest.raises(Exception, match="unknown datasheet revision"):
         P.datasheet("v001")
+
+
+def test_without_the_backstop_the_same_tampered_plan_goes_through_the_obstacle_and_the_run_says_so(tmp_path):
+    """The control of the test above: with --no-backstop nothing on either side stops the arm."""
+    scene, csv = _scene_and_trajectory(tmp_path)
+    deg = [str(v) for v in np.degrees(Q0)]
+    with EmulatorProcess(["--pty", "--initial-q", *deg, "--deg", "--instant-line"]) as emu:
+        r = subprocess.run(_replay_cmd(csv, emu.path, tmp_path / "run.csv", scene, "--no-backstop"),
+                           capture_output=True, text=True, env=_env(), timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "backstop: OFF (--no-backstop)" in r.stdout
+    assert not (tmp_path / "run.backstop.json").exists()
