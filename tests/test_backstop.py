@@ -350,3 +350,33 @@ def test_without_the_backstop_the_same_tampered_plan_goes_through_the_obstacle_a
     assert r.returncode == 0, r.stdout + r.stderr
     assert "backstop: OFF (--no-backstop)" in r.stdout
     assert not (tmp_path / "run.backstop.json").exists()
+
+
+def test_replay_refuses_to_move_an_arm_that_does_not_hold_its_backstop(tmp_path):
+    scene, csv = _scene_and_trajectory(tmp_path)
+    log = tmp_path / "emu.jsonl"
+    deg = [str(v) for v in np.degrees(Q0)]
+    with EmulatorProcess(["--pty", "--initial-q", *deg, "--deg", "--keepout", "ignores", "--log", str(log)]) as emu:
+        r = subprocess.run(_replay_cmd(csv, emu.path, tmp_path / "run.csv", scene), capture_output=True, text=True,
+                           env=_env(), timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "does not hold the keep-out volumes sent" in r.stderr and "no setpoint was sent" in r.stderr
+    assert not [e for e in read_log(log) if e.get("packet") in ("POSITION", "VELOCITY")]
+
+
+def test_position_velocity_setpoints_carry_the_schedules_velocity_and_reach_the_goal(tmp_path):
+    from alpha5_planner.bridge.streamer import StreamConfig, stream
+    from alpha5_planner.execution import checker
+    from alpha5_planner.robot import load_robot
+    from alpha5_planner.trajectory import time_parameterize
+
+    goal = Q0 + np.radians([15.0, 10.0, -8.0, 20.0])
+    traj = time_parameterize([Q0, goal], v_max=P.V_MAX * 0.5, a_max=P.A_MAX * 0.5, method="trapezoid")
+    with Emulator(initial_q=Q0) as emu, Transport(emu.start_pty()) as t:
+        res = stream(t, traj, config=StreamConfig(setpoint="position_velocity"), check=checker(load_robot(), None))
+        got = [p for _, p in emu.received if p.packet_id == PacketID.POSITION_VELOCITY]
+    assert res.settled and np.abs(res.final_error).max() < np.radians(0.1)
+    assert not [p for _, p in emu.received if p.packet_id == PacketID.POSITION]  # every setpoint carries its velocity
+    base = np.array([p.floats() for p in got if p.device_id == 0x05])
+    assert base[:, 1].max() == pytest.approx(np.diff(base[:, 0]).max() * 50, rel=0.05)  # the velocity of the setpoints
+    assert base[-1, 1] == 0.0 and base[:, 1].max() <= P.V_MAX[0] * 0.5 * 1.01

@@ -77,6 +77,10 @@ def add_arguments(parser) -> None:
     arm.add_argument("--software-version", default="1.12.5", metavar="X.Y.Z", help="firmware version SOFTWARE_VERSION reports")
     arm.add_argument("--heartbeat-stoppable", action="store_true",
                      help="let HEARTBEAT_FREQUENCY 0 stop a running heartbeat (the arm, as documented, does not)")
+    arm.add_argument("--keepout", choices=("on", "absent", "ignores"), default="on",
+                     help="the kinematics controller's keep-out volumes: on (stored, read back, honoured; the default), "
+                     "absent (no controller: the packets go unanswered), ignores (answered, never stored: what an "
+                     "install of the backstop must refuse)")
     parser.add_argument("--instant-line", action="store_true",
                         help="bytes take no time (default: 115200 baud, 10 bits a byte, both directions)")
     parser.add_argument("--log", metavar="FILE", help="append every received packet to FILE as JSON lines")
@@ -161,7 +165,7 @@ def run(args) -> int:
                        velocity_limits=limits["velocity_limits"], heartbeats=heartbeats,
                        line_rate=not args.instant_line, legacy_ids=not args.no_legacy_ids,
                        software_version=version, heartbeat_stoppable=args.heartbeat_stoppable,
-                       controller=_controller(args))
+                       controller=_controller(args), keepout=args.keepout)
     except BridgeError as e:
         print(f"alpha5 emulate: error: {e}", file=sys.stderr)
         return 2
