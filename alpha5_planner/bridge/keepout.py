@@ -384,7 +384,7 @@ class Backstop:
 
     ``watch()`` is meant to be called once per streaming tick: every ``poll_every`` calls it asks the
     arm for its flag and coordinates (without waiting: the answers land in the transport's latest
-    packets), and it raises :class:`~alpha5_planner.exceptions.ArmCollisionError` as soon as a
+    packets; not on a half-duplex bus, where only a flag the arm sends unasked is seen), and it raises :class:`~alpha5_planner.exceptions.ArmCollisionError` as soon as a
     raised flag has arrived since the install. ``report`` keeps the arm's last report.
     """
 
@@ -428,7 +428,9 @@ class Backstop:
             if rep.raised:
                 raise ArmCollisionError(f"{rep.describe()} and held there; "
                                         "the stream was stopped (collision flag raised)")
-        if self._calls % self.poll_every == 0:
+        # half duplex (RS-485): a request outside the bus's turn would collide with the next tick's
+        # answers, so only what the arm sends unasked is seen there
+        if self._calls % self.poll_every == 0 and not getattr(self.transport, "half_duplex", False):
             self.transport.send(request_packet(self.device_id, PacketID.KM_COLLISION_FLAG,
                                                PacketID.KM_COLLISION_COORDS))
         self._calls += 1
