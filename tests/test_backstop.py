@@ -380,3 +380,18 @@ def test_position_velocity_setpoints_carry_the_schedules_velocity_and_reach_the_
     base = np.array([p.floats() for p in got if p.device_id == 0x05])
     assert base[:, 1].max() == pytest.approx(np.diff(base[:, 0]).max() * 50, rel=0.05)  # the velocity of the setpoints
     assert base[-1, 1] == 0.0 and base[:, 1].max() <= P.V_MAX[0] * 0.5 * 1.01
+
+
+def test_the_configurations_obstacles_switch_turns_the_volumes_off_and_no_change_leaves_fields():
+    box = _box_on_the_way()
+    with Emulator(initial_q=Q0, line_rate=False) as emu, Transport(emu.start_pty()) as t:
+        with K.install_backstop(t, [box]):
+            t.send(K.configuration_packet(obstacles=K.OBSTACLES_OFF))
+            got = t.request(K.KINEMATICS_DEVICE, PacketID.KM_CONFIGURATION)[PacketID.KM_CONFIGURATION].data
+            assert got == bytes((0, K.OBSTACLES_OFF, 0, 0))  # the other fields left as they were (0xFF)
+            t.send(*[position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, Q1)])
+            time.sleep(1.8)
+            assert emu.joint_positions()[0] == pytest.approx(Q1[0], abs=1e-3)  # through the box: switched off
+            assert emu.model.blocked_steps == 0
+    with pytest.raises(PacketError, match="bytes 0..255"):
+        K.configuration_packet(obstacles=256)
