@@ -93,7 +93,7 @@ def test_the_emulator_reads_back_what_was_written_and_install_restores_the_old_v
         assert all(b.empty for b in boxes) and all(c.empty for c in cyls)  # restored: none
 
 
-@pytest.mark.parametrize("how", ["position", "velocity"])
+@pytest.mark.parametrize("how", ["position", pytest.param("velocity", marks=pytest.mark.slow)])
 def test_the_emulated_arm_does_not_enter_a_volume_and_raises_its_flag(how):
     box = _box_on_the_way()
     with Emulator(initial_q=Q0, line_rate=False) as emu, Transport(emu.start_pty()) as t:
@@ -308,7 +308,7 @@ def _check_cover(robot, scene, path):
     return choice
 
 
-@pytest.mark.parametrize("scene_name", ["tank_corner", "clutter"])
+@pytest.mark.parametrize("scene_name", ["tank_corner", pytest.param("clutter", marks=pytest.mark.slow)])
 def test_the_chosen_volumes_cover_every_obstacle_the_plans_come_near(scene_name):
     robot, scene, paths = _plans(scene_name, 1)
     assert paths
@@ -340,6 +340,7 @@ def test_both_datasheet_revisions_are_carried_and_the_newest_is_in_use(robot):
         P.datasheet("v001")
 
 
+@pytest.mark.slow
 def test_without_the_backstop_the_same_tampered_plan_goes_through_the_obstacle_and_the_run_says_so(tmp_path):
     """The control of the test above: with --no-backstop nothing on either side stops the arm."""
     scene, csv = _scene_and_trajectory(tmp_path)
@@ -352,6 +353,7 @@ def test_without_the_backstop_the_same_tampered_plan_goes_through_the_obstacle_a
     assert not (tmp_path / "run.backstop.json").exists()
 
 
+@pytest.mark.slow
 def test_replay_refuses_to_move_an_arm_that_does_not_hold_its_backstop(tmp_path):
     scene, csv = _scene_and_trajectory(tmp_path)
     log = tmp_path / "emu.jsonl"
