@@ -160,7 +160,8 @@ def _scene_and_trajectory(tmp_path):
 
 def _replay_cmd(csv, port, record, scene, *extra):
     return [sys.executable, "-m", "alpha5_planner", "replay", str(csv), "--port", port, "--record", str(record),
-            "--no-scene-check", "--backstop-scene", str(scene), "--tracking-tolerance", "3.0",  # 3 rad: guard off
+            "--no-scene-check", "--backstop-scene", str(scene),
+            "--tracking-tolerance", "0.1745",  # 10 deg, the loosest the tracking guard allows
             "--no-plot", *extra]
 
 
