@@ -38,8 +38,12 @@ def add_backstop_arguments(parser) -> None:
                    "(they are listed)")
 
 
-def choose(args, robot, scene, path, *, say=print):
-    """The volumes for this motion (a :class:`~alpha5_planner.collision.backstop.BackstopChoice`), or None when off/empty."""
+def choose(args, robot, scene, path, *, say=print, scene_path=None):
+    """The volumes for this motion (a :class:`~alpha5_planner.collision.backstop.BackstopChoice`), or None when off/empty.
+
+    ``scene``: the scene the motion was checked in (``--backstop-scene`` replaces it); ``scene_path``:
+    read that file instead (when the caller holds only the path).
+    """
     from ..collision.backstop import choose_backstop
     from ..exceptions import BackstopError
     from ..scene import Scene
@@ -47,8 +51,8 @@ def choose(args, robot, scene, path, *, say=print):
     if args.no_backstop:
         say("backstop: OFF (--no-backstop): the arm's own keep-out volumes are not sent; only the host keeps it clear")
         return None
-    if args.backstop_scene:
-        scene = Scene.from_toml(args.backstop_scene)
+    if args.backstop_scene or scene_path:
+        scene = Scene.from_toml(args.backstop_scene or scene_path)
     if scene is None:
         say("backstop: no scene, so no keep-out volumes to send (give --scene or --backstop-scene)")
         return None

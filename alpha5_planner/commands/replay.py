@@ -282,6 +282,7 @@ def _stream(args, url, traj, config, record: Path, check, backstop=None) -> int:
             # the exact setpoints from where that read found the arm, against its own limits, before
             # a recording is opened (stream() checks them again from its own first reading)
             prepare(traj, report.measured_q(), check, config=config, approach=args.approach, **arm_limits)
+            backstop = _with_approach(args, backstop, traj, report.measured_q(), config)
             guard = SafetyGuard(transport)
             with installed(transport, backstop, record) as watch, CsvRecorder(record) as recorder:
                 result = stream(transport, traj, config=config, recorder=recorder, approach=args.approach, guard=guard,
@@ -332,6 +333,18 @@ def _stream(args, url, traj, config, record: Path, check, backstop=None) -> int:
                 print(f"alpha5 replay: the run is recorded in {record}, but the export {out} failed: {e}", file=sys.stderr)
                 status = 1
     return status
+
+
+def _with_approach(args, backstop, traj, q_now, config):
+    """The backstop chosen again with the approach move in it, when the arm is away from the start."""
+    scene_path = args.backstop_scene or args.scene
+    if args.no_backstop or scene_path is None or not args.approach or not np.any(np.abs(q_now - traj.start) > config.start_tolerance):
+        return backstop
+    from ..robot import load_robot
+    from ._backstop import choose
+
+    print("backstop: chosen again for the approach move from where the arm is")
+    return choose(args, load_robot(), None, np.vstack([q_now, traj.q]), scene_path=scene_path)
 
 
 def _read_arm(transport, config, args):
