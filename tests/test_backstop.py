@@ -398,3 +398,25 @@ def test_the_configurations_obstacles_switch_turns_the_volumes_off_and_no_change
             assert emu.model.blocked_steps == 0
     with pytest.raises(PacketError, match="bytes 0..255"):
         K.configuration_packet(obstacles=256)
+
+
+def test_more_obstacles_than_slots_merge_into_boxes_and_what_cannot_be_covered_is_said(robot):
+    from alpha5_planner.collision.backstop import choose_backstop
+    from alpha5_planner.scene import Obstacle, Scene
+
+    path = np.array([Q0, Q1])
+    tips = [_tip(Q0 + f * (Q1 - Q0)) for f in np.linspace(0.0, 1.0, 10)]
+    # ten balls 6 cm above the jaw tip's sweep (within 5 cm of the arm, clear of it)
+    obs = [Obstacle.sphere(f"ball_{i}", p + [0.0, 0.0, 0.075], 0.02) for i, p in enumerate(tips)]
+    choice = choose_backstop(robot, Scene(obs), path)
+    assert len(choice.cylinders) <= 4 and len(choice.boxes) <= 4
+    covered = {n for v in choice.volumes for n in v.covers}
+    assert covered | set(choice.uncovered) == set(choice.near) and len(choice.near) >= 8
+    for v in choice.volumes:
+        assert not v.contains(np.concatenate([K.arm_points(q) for q in path])).any()
+    for name in covered:  # every covered ball inside the union: its centre and 6 points on its surface
+        c = np.asarray(Scene(obs).obstacle(name).position)
+        pts = c + 0.02 * np.vstack([np.eye(3), -np.eye(3)]) * 0.999
+        assert np.any([v.contains(np.vstack([c, pts])).all() for v in choice.volumes])
+    tilted = choose_backstop(robot, Scene([Obstacle.halfspace("slope", (0.3, 0.0, 1.0), -0.02)]), path)
+    assert "not aligned" in tilted.uncovered.get("slope", "") and not tilted.volumes
