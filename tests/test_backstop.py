@@ -420,3 +420,22 @@ def test_more_obstacles_than_slots_merge_into_boxes_and_what_cannot_be_covered_i
         assert np.any([v.contains(np.vstack([c, pts])).all() for v in choice.volumes])
     tilted = choose_backstop(robot, Scene([Obstacle.halfspace("slope", (0.3, 0.0, 1.0), -0.02)]), path)
     assert "not aligned" in tilted.uncovered.get("slope", "") and not tilted.volumes
+
+
+@pytest.mark.parametrize("keepout, status", [("on", 0), ("ignores", 1), ("absent", 1)])
+def test_the_hardware_day_check_says_whether_the_arm_holds_a_volume(keepout, status, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("backstop_check", Path(__file__).resolve().parents[1] / "scripts" / "backstop_check.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with Emulator(initial_q=Q0, line_rate=False, keepout=keepout) as emu:
+        rc = mod.main(["--port", emu.start_pty()])
+        moved = [p for _, p in emu.received if p.packet_id in (PacketID.POSITION, PacketID.VELOCITY)]
+    out = capsys.readouterr()
+    assert rc == status, out.out + out.err
+    assert not moved
+    if status == 0:
+        assert "installed and read back:" in out.out and "2000.0" in out.out and "the arm holds what it is sent" in out.out
+    else:
+        assert "refused" in out.err or "does not report" in out.err
