@@ -75,7 +75,7 @@ def test_the_bridge_and_the_backstop_check_the_same_points_of_the_arm():
     from alpha5_planner.collision.backstop import arm_points
 
     for q in (Q0, Q1, np.radians([100, 30, 170, 200])):
-        assert np.array_equal(arm_points(q), K.arm_points(q))
+        assert np.allclose(arm_points(q), K.arm_points(q), rtol=0, atol=1e-12)
 
 
 # --- the emulated arm ----------------------------------------------------------------------------

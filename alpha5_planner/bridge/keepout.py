@@ -49,6 +49,7 @@ Everything here is SI (metres) in the API; millimetres only in the payloads (:fu
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from contextlib import contextmanager
@@ -285,15 +286,29 @@ def arm_points(q, spacing: float = POINT_SPACING) -> np.ndarray:
     sampled every ``spacing``: the skeleton of the arm, not the surface of its 40 mm tubes.
     """
     f = P.dh_frames(q)
-    o1, o2, o3, o5 = (f[i][:3, 3] for i in (1, 2, 3, 5))
-    d = o5 - o3
-    tip = o3 + d * (P.FOREARM_JAW_TIP / P.FOREARM_END_POINT)
-    pts = []
-    for a, b in ((o1, o2), (o2, o3), (o3, tip)):
-        n = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / spacing)))
-        pts.append(a + np.linspace(0.0, 1.0, n + 1)[:-1, None] * (b - a))
-    pts.append(tip[None])
-    return np.concatenate(pts)
+    o3, o5 = f[3][:3, 3], f[5][:3, 3]
+    tip = o3 + (o5 - o3) * (P.FOREARM_JAW_TIP / P.FOREARM_END_POINT)
+    return _weights(spacing) @ np.stack([f[1][:3, 3], f[2][:3, 3], o3, tip])
+
+
+@functools.lru_cache(maxsize=8)
+def _weights(spacing: float) -> np.ndarray:
+    """(N, 4): each checked point as a mix of the chain's points o1, o2, o3 and the tip (the links are
+    rigid, so how many points each gets is the same at every q)."""
+    f = P.dh_frames(np.zeros(P.NQ))
+    o3, o5 = f[3][:3, 3], f[5][:3, 3]
+    ends = [f[1][:3, 3], f[2][:3, 3], o3, o3 + (o5 - o3) * (P.FOREARM_JAW_TIP / P.FOREARM_END_POINT)]
+    rows = []
+    for k in range(3):
+        n = max(1, int(math.ceil(float(np.linalg.norm(ends[k + 1] - ends[k])) / spacing - 1e-9)))
+        for t in np.linspace(0.0, 1.0, n + 1)[:-1]:
+            w = np.zeros(4)
+            w[k], w[k + 1] = 1.0 - t, t
+            rows.append(w)
+    rows.append(np.eye(4)[3])
+    w = np.array(rows)
+    w.flags.writeable = False
+    return w
 
 
 class VolumeSet:
@@ -335,15 +350,6 @@ class VolumeSet:
         p = np.asarray(points, dtype=float)[:, None]
         gap = np.maximum(np.maximum(self._alo - p, p - self._ahi), 0.0)
         return float(np.linalg.norm(gap, axis=2).min()) if len(self._alo) else math.inf
-
-
-def first_inside(volumes, points) -> tuple[int, np.ndarray] | None:
-    """``(index of the volume, the point)`` of the first point inside any volume, or None."""
-    for i, v in enumerate(volumes):
-        inside = v.contains(points)
-        if inside.any():
-            return i, np.asarray(points)[int(np.argmax(inside))]
-    return None
 
 
 # --- on the link ---------------------------------------------------------------------------------

@@ -150,7 +150,7 @@ def arm_points(q, spacing: float = POINT_SPACING) -> np.ndarray:
     tip = o3 + (o5 - o3) * (P.FOREARM_JAW_TIP / P.FOREARM_END_POINT)
     pts = []
     for a, b in ((o1, o2), (o2, o3), (o3, tip)):
-        n = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / spacing)))
+        n = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / spacing - 1e-9)))
         pts.append(a + np.linspace(0.0, 1.0, n + 1)[:-1, None] * (b - a))
     pts.append(tip[None])
     return np.concatenate(pts)
