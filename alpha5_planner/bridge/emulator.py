@@ -762,12 +762,12 @@ class _Outgoing:
 
 
 class Emulator:
-    """The arm on a pseudo-terminal or a TCP port, served by a thread.
+    """The arm on a pseudo-terminal, a TCP or a UDP port, served by a thread.
 
     ::
 
         with Emulator(initial_q=q0) as emu:
-            path = emu.start_pty()          # or emu.start_tcp(0) -> "socket://127.0.0.1:PORT"
+            path = emu.start_pty()          # or start_tcp(0) -> "socket://127.0.0.1:PORT", start_udp(0) -> "udp://..."
             ...                             # Transport(path) talks to it
 
     Args:
