@@ -27,8 +27,13 @@ Methods of :func:`time_parameterize`:
     not for a dense planner path. (ruckig was considered; its free edition has no intermediate
     waypoints, which is the case that matters here.)
 
-The spline through the waypoints may bulge slightly beyond the polygon of the path; where a path
-hugs a joint limit this can leave the limits, and :func:`check_limits` says so.
+The position limits hold by construction whenever the waypoints are inside them: the spline
+through the waypoints may bulge beyond the polygon of the path, so ``"toppra"`` computes the
+spline's exact range on every segment (the extrema of each cubic) and, for every joint whose
+spline leaves ``[q_min, q_max]``, uses the shape-preserving piecewise cubic (PCHIP) through the
+same waypoints instead, which never leaves the range of the two waypoints it joins. toppra only
+retimes that curve, so the trajectory's positions are points of it. (Found by the property test:
+a random 28-waypoint path 11.5 deg inside the wrist's 330-deg limit gave 341.9 deg.)
 
 Units are SI throughout: seconds, radians, rad/s, rad/s^2.
 """
@@ -56,6 +61,27 @@ METHODS = ("toppra", "trapezoid")
 #: toppra grid spacing along the path's chord length [rad]: fine enough that the constraints,
 #: enforced at grid points only, hold between them to within the margin.
 GRID_STEP = 0.003
+
+
+#: Longest trajectory this module makes, reads or samples [s] (an hour: the longest task, a slow
+#: replay, is minutes), and most samples it makes in one array: memory is bounded for any input
+#: (a CSV with t = 1e6 s, a speed fraction of 1e-5, a rate of 1 MHz are refused before allocating).
+MAX_DURATION = 3600.0
+MAX_SAMPLES = 1_000_000
+
+
+def _check_size(duration: float, rate_hz: float, what: str) -> None:
+    if not duration <= MAX_DURATION:
+        raise TrajectoryError(
+            f"{what} would last {duration:.6g} s, more than the {MAX_DURATION:g} s allowed "
+            "(alpha5_planner.trajectory.MAX_DURATION): check the times, speeds and speed fraction"
+        )
+    if not duration * rate_hz <= MAX_SAMPLES:
+        raise TrajectoryError(
+            f"{what} of {duration:.6g} s at {rate_hz:g} Hz would be {duration * rate_hz:.3g} samples, more than the "
+            f"{MAX_SAMPLES:,} allowed (alpha5_planner.trajectory.MAX_SAMPLES): use a rate up to "
+            f"{MAX_SAMPLES / max(duration, 1e-9):.0f} Hz"
+        )
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -99,6 +125,13 @@ class Trajectory:
         for name, a in (("t", t), ("q", q), ("qd", qd), ("qdd", qdd)):
             if a is not None and not np.all(np.isfinite(a)):
                 raise TrajectoryError(f"trajectory {name} has non-finite values (NaN or inf); all must be finite")
+        if n > MAX_SAMPLES:
+            raise TrajectoryError(f"a trajectory has {n:,} samples, more than the {MAX_SAMPLES:,} allowed (MAX_SAMPLES)")
+        if t[-1] - t[0] > MAX_DURATION:
+            raise TrajectoryError(
+                f"a trajectory lasts {t[-1] - t[0]:.6g} s (t = {t[0]:.6g} to {t[-1]:.6g} s), more than the {MAX_DURATION:g} s "
+                "allowed (alpha5_planner.trajectory.MAX_DURATION)"
+            )
         if n > 1 and np.any(np.diff(t) <= 0):
             i = int(np.argmax(np.diff(t) <= 0))
             raise TrajectoryError(
@@ -138,6 +171,7 @@ class Trajectory:
         """The trajectory at a fixed rate: times ``t0, t0 + 1/rate, ...`` and the last time [Hz]."""
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise TrajectoryError(f"sample rate must be a positive number of Hz, got {rate_hz!r}")
+        _check_size(self.duration, rate_hz, "sampling the trajectory")
         dt = 1.0 / rate_hz
         ts = self.t[0] + np.arange(0.0, self.duration, dt)
         if ts.size == 0 or ts[-1] < self.t[-1] - 1e-9:
@@ -234,6 +268,8 @@ def time_parameterize(
     *,
     rate_hz: float = 100.0,  # [Hz] density of the returned samples
     margin: float = 0.03,  # [-] toppra only: constraints tightened by this fraction
+    q_min=None,  # [rad] position limits the curve keeps, default params.Q_MIN
+    q_max=None,  # [rad] default params.Q_MAX
 ) -> Trajectory:
     """A timed trajectory through ``path`` (N x 4 joint vectors [rad]) within the given limits.
 
@@ -247,6 +283,9 @@ def time_parameterize(
             for ``"trapezoid"``); :meth:`Trajectory.evaluate` interpolates in between.
         margin: toppra's constraints are ``(1 - margin)`` times the limits, which keeps the
             curve between its grid points inside the limits.
+        q_min, q_max: joint position limits [rad] (default ``params.Q_MIN`` / ``Q_MAX``): where
+            the waypoints are inside them, so is every point of the trajectory (see the module
+            docstring); waypoints outside them are left to :func:`check_limits` to report.
 
     Starts and ends at rest. A path of a single configuration gives a trajectory of one sample.
     Raises TrajectoryError on a malformed path or limits, an unknown method, or when toppra fails.
@@ -264,19 +303,86 @@ def time_parameterize(
         return _trapezoid(pts, v, a, rate_hz)
     if not (0.0 <= margin < 0.5):
         raise TrajectoryError(f"margin must be in [0, 0.5), got {margin!r}")
-    return _toppra(pts, v, a, margin, rate_hz)
+    lo = np.broadcast_to(np.asarray(P.Q_MIN if q_min is None else q_min, dtype=float), (P.NQ,))
+    hi = np.broadcast_to(np.asarray(P.Q_MAX if q_max is None else q_max, dtype=float), (P.NQ,))
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+        raise TrajectoryError(f"q_min must be below q_max, both {P.NQ} finite numbers [rad]; got {lo.tolist()}, {hi.tolist()}")
+    return _toppra(pts, v, a, margin, rate_hz, lo, hi)
 
 
-def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_hz: float) -> Trajectory:
+def _segment_range(pp) -> tuple[np.ndarray, np.ndarray]:
+    """Exact minimum and maximum of a piecewise cubic on each segment, per joint: shape (S, 4).
+
+    ``pp`` is a scipy PPoly (CubicSpline, PchipInterpolator) with coefficients ``c[k, i, j]`` of
+    ``(x - x_i)^(3-k)`` on segment i; its extrema are at the segment's ends and at the roots of
+    the derivative inside it."""
+    c = np.asarray(pp.c, dtype=float)
+    h = np.diff(pp.x)[:, None] * np.ones((1, c.shape[2]))
+    c3, c2, c1, c0 = c[0], c[1], c[2], c[3]
+    cands = [np.zeros_like(h), h]
+    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1  # p'(x) = qa x^2 + qb x + qc
+    disc = qb * qb - 4.0 * qa * qc
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        quad = np.abs(qa) > 1e-300
+        r1 = np.where(quad, (-qb + root) / (2.0 * qa), np.where(np.abs(qb) > 1e-300, -qc / qb, 0.0))
+        r2 = np.where(quad, (-qb - root) / (2.0 * qa), r1)
+    for r in (r1, r2):
+        ok = np.isfinite(r) & (disc >= 0) & (r > 0) & (r < h)
+        cands.append(np.where(ok, r, 0.0))
+    vals = np.stack([((c3 * x + c2) * x + c1) * x + c0 for x in cands])
+    return vals.min(axis=0), vals.max(axis=0)
+
+
+def _limit_safe_curve(ss: np.ndarray, pts: np.ndarray, q_min: np.ndarray, q_max: np.ndarray):
+    """The not-a-knot cubic spline through ``pts``, with every joint whose spline leaves
+    ``[q_min, q_max]`` anywhere replaced by its PCHIP (which stays within each segment's two
+    waypoints): a scipy PPoly of the same breakpoints."""
+    from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
+
+    spline = CubicSpline(ss, pts, bc_type="not-a-knot", axis=0)
+    lo, hi = _segment_range(spline)
+    bad = (lo.min(axis=0) < q_min) | (hi.max(axis=0) > q_max)
+    if not bad.any():
+        return spline
+    c = np.array(spline.c)
+    c[:, :, bad] = np.asarray(PchipInterpolator(ss, pts, axis=0).c)[:, :, bad]
+    return PPoly(c, spline.x)
+
+
+def _curve_path(pp):
+    """``pp`` (a PPoly over the chord length, values of shape (4,)) as toppra's geometric path."""
+    from toppra.interpolator import AbstractGeometricPath
+
+    d1 = pp.derivative()
+    d2 = d1.derivative()
+
+    class _Curve(AbstractGeometricPath):
+        def __call__(self, path_positions, order=0):
+            return (pp, d1, d2)[order](path_positions)
+
+        @property
+        def dof(self):
+            return P.NQ
+
+        @property
+        def path_interval(self):
+            return np.array([pp.x[0], pp.x[-1]])
+
+    return _Curve()
+
+
+def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_hz: float,
+            q_min: np.ndarray, q_max: np.ndarray) -> Trajectory:
     try:
-        import toppra as ta
+        import toppra  # noqa: F401  (the package, before its submodules)
         import toppra.algorithm as algo
         import toppra.constraint as constraint
     except ImportError as e:  # pragma: no cover - toppra is a dependency
         raise TrajectoryError("method 'toppra' needs toppra: pip install 'toppra>=0.6'") from e
 
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-    spline = ta.SplineInterpolator(ss, pts, bc_type="not-a-knot")
+    spline = _curve_path(_limit_safe_curve(ss, pts, q_min, q_max))
     n_grid = int(np.clip(ss[-1] / GRID_STEP, 200, 8000))
     grid = np.linspace(0.0, ss[-1], n_grid + 1)
     v_lim, a_lim = v * (1.0 - margin), a * (1.0 - margin)
@@ -300,6 +406,7 @@ def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_h
                 "try method='trapezoid' or a smoother path"
             )
         duration = float(jtraj.duration)
+        _check_size(duration, rate_hz, "the timed path")
         ts = np.arange(0.0, duration, 1.0 / rate_hz)
         if ts[-1] < duration - 1e-9:
             ts = np.append(ts, duration)
@@ -314,6 +421,8 @@ def _toppra(pts: np.ndarray, v: np.ndarray, a: np.ndarray, margin: float, rate_h
         a_lim = a_lim / np.maximum(a_ratio, 1.0) * 0.99
     q, qd, qdd = jtraj(ts), jtraj(ts, 1), jtraj(ts, 2)
     q[0], q[-1] = pts[0], pts[-1]  # exact ends (toppra's are within rounding)
+    # Points of the curve; only rounding could put one a hair past a limit the waypoints keep.
+    q = np.clip(q, np.minimum(q_min, pts.min(axis=0)), np.maximum(q_max, pts.max(axis=0)))
     qd[0] = qd[-1] = 0.0
     return Trajectory(t=ts, q=q, qd=qd, qdd=qdd)
 
@@ -344,13 +453,16 @@ def trapezoid_profile(vs: float, as_: float, ts: np.ndarray):
 def _trapezoid(pts: np.ndarray, v: np.ndarray, a: np.ndarray, rate_hz: float) -> Trajectory:
     t_all, q_all, qd_all, qdd_all = [], [], [], []
     t0 = 0.0
+    segments = []
     for k in range(pts.shape[0] - 1):
         d = pts[k + 1] - pts[k]
         ad = np.abs(d)
         moving = ad > 0
         vs = float(np.min(v[moving] / ad[moving]))  # [1/s] path speed that keeps every joint within v
         as_ = float(np.min(a[moving] / ad[moving]))
-        _, _, _, T = trapezoid_profile(vs, as_, np.zeros(1))
+        segments.append((d, vs, as_, trapezoid_profile(vs, as_, np.zeros(1))[3]))
+    _check_size(sum(T for *_, T in segments) + pts.shape[0] / rate_hz, rate_hz, "the timed path")  # before allocating
+    for k, (d, vs, as_, T) in enumerate(segments):
         ts = np.arange(0.0, T, 1.0 / rate_hz)
         ts = np.append(ts, T)
         s, sd, sdd, _ = trapezoid_profile(vs, as_, ts)

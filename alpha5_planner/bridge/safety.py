@@ -9,21 +9,25 @@ position mode keeps driving to its last setpoint, for ever. So the host must sto
   needs no knowledge of where the joint is, unlike a POSITION hold after feedback was lost) and
   then STANDBY, each sent twice, and never raises (the link may be the thing that failed).
 - :class:`SafetyGuard` wraps a streaming run: on any exception, Ctrl-C included, it calls
-  :func:`hold_and_standby` (with SIGINT and SIGTERM ignored meanwhile, so a second Ctrl-C or kill
+  :func:`hold_and_standby` (with SIGINT, SIGTERM and SIGHUP ignored meanwhile, so a second Ctrl-C or kill
   cannot cut the stop short: it always ends with STANDBY) and lets the exception go on.
-- :func:`port_lock` takes an exclusive lock on a serial device for the whole run, so a second
-  host (another ``alpha5 replay`` or ``react``) on the same port is refused instead of commanding
-  the arm too.
+- :func:`port_lock` takes an exclusive lock on a port (any kind: serial device, pty, socket://) for
+  the whole run, so a second host (another ``alpha5 replay``, ``pick`` or ``react``) on the same port
+  is refused instead of commanding the arm too (:mod:`.session` owns it; every command moving the
+  arm goes through an :class:`~.session.ExecutionSession`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from .. import params as P
 from ..exceptions import BridgeError
@@ -83,11 +87,11 @@ class SafetyGuard:
 
 @contextlib.contextmanager
 def uninterruptible():
-    """Ignore SIGINT and SIGTERM inside the block (main thread only; elsewhere a no-op)."""
+    """Ignore SIGINT, SIGTERM and SIGHUP inside the block (main thread only; elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         yield
     finally:
@@ -97,29 +101,85 @@ def uninterruptible():
 
 @contextlib.contextmanager
 def port_lock(url: str):
-    """Hold an exclusive lock on the serial device ``url`` for the block (no-op for socket:// or loop://).
-
-    Raises BridgeError if another process holds it (another alpha5 replay or react, or any tool
-    that locks the port, as pyserial's ``exclusive=True`` does). The lock is ``flock`` on the
-    device: released when the block ends or the process dies.
-    """
-    if "://" in url or not os.path.exists(url):
+    """Hold the port ``url`` exclusively for the block: :func:`exclusive_port` (every kind of
+    port, ``socket://`` and pty included; BridgeError if another process holds it)."""
+    with exclusive_port(url):
         yield
-        return
+
+
+class PortInUseError(BridgeError):
+    """Another process holds the port (:func:`exclusive_port`)."""
+
+
+def lock_dir() -> Path:
+    """Where the port locks live: ``$ALPHA5_LOCK_DIR``, else ``<tmp>/alpha5-locks`` (shared by
+    every user of the machine: a lock is a promise to the arm, not to a user)."""
+    d = Path(os.environ.get("ALPHA5_LOCK_DIR") or Path(tempfile.gettempdir()) / "alpha5-locks")
+    d.mkdir(parents=True, exist_ok=True)
+    with contextlib.suppress(OSError):
+        os.chmod(d, 0o1777)
+    return d
+
+
+def normalise_port(url: str) -> str:
+    """One name per port: a device or pty path resolved (symlinks such as /dev/serial/by-id),
+    ``socket://HOST:PORT`` with the host lower-cased and ``localhost`` as 127.0.0.1."""
+    m = re.fullmatch(r"socket://\[?([^\]/]*?)\]?:(\d+)/?", url.strip(), flags=re.IGNORECASE)
+    if m:
+        host = m.group(1).lower() or "127.0.0.1"
+        host = "127.0.0.1" if host in ("localhost", "::1", "0.0.0.0") else host
+        return f"socket://{host}:{int(m.group(2))}"
+    if "://" in url:
+        return url.strip().lower()
+    return os.path.realpath(url)
+
+
+@contextlib.contextmanager
+def exclusive_port(url: str):
+    """Hold the port ``url`` for the block; BridgeError if another process holds it.
+
+    The lock is ``flock`` on ``lock_dir()/<normalised url>.lock`` (any kind of port), and on the
+    device node too for a path (so tools that lock the device, as pyserial's ``exclusive=True``
+    does, are refused as well). Released when the block ends or the process dies. ``loop://``
+    (pyserial's in-process loopback, each one separate) is not locked.
+    """
     import fcntl
 
+    name = normalise_port(url)
+    if name.startswith("loop://"):  # pyserial's in-process loopback: each one is its own, nothing to share
+        yield name
+        return
+    key = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "port"
+    lock_path = lock_dir() / f"{key}.lock"
+    fds: list[int] = []
+
+    def busy(what):
+        kind = "port" if "://" in url else "serial port"
+        raise PortInUseError(f"{kind} {url} is in use by another program ({what}); one host at a time may command the "
+                             "arm: stop the other alpha5 replay / pick / react / teleop first")
+
     try:
-        fd = os.open(url, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-    except OSError as e:
-        raise BridgeError(f"cannot open serial port {url!r}: {e}") from e
-    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+        fds.append(fd)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise BridgeError(
-                f"serial port {url} is in use by another program (another alpha5 replay or react?); "
-                "one host at a time may command the arm"
-            ) from None
-        yield
+            busy(f"lock {lock_path}")
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {name}\n".encode())
+        if "://" not in url and os.path.exists(url):
+            try:
+                dev = os.open(url, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+            except OSError as e:
+                raise BridgeError(f"cannot open serial port {url!r}: {e}") from e
+            fds.append(dev)
+            try:
+                fcntl.flock(dev, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                busy("the device is locked")
+        yield name
     finally:
-        os.close(fd)
+        for fd in reversed(fds):
+            os.close(fd)
+
+

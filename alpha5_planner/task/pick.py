@@ -169,9 +169,15 @@ class PickStatus(str, Enum):
     NO_PATH = "no path"
     NO_DROP = "drop unreachable"
     INVALID_TRAJECTORY = "invalid trajectory"
+    TIME_LIMIT = "time limit"
 
     def __str__(self) -> str:
         return self.value
+
+
+#: Allowed length of the straight approach, retreat and drop retreat [m]: a line shorter than a
+#: few millimetres is no line (a 1e-9 m approach broke the timing), a longer one leaves the fish.
+LINE_RANGE = (0.005, 0.2)
 
 
 @dataclass(frozen=True)
@@ -200,8 +206,12 @@ class PickOptions:
     #: the arm and the carried fish keep this from the scene on the carry [m] (from where the lift
     #: left them, if that is closer)
     carry_margin: float = 0.005
+    time_limit: float = 120.0  # [s] one overall limit for the whole pick, its plans included (0, 3600]
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.time_limit, (int, float)) and not isinstance(self.time_limit, bool)
+                and math.isfinite(self.time_limit) and 0.0 < self.time_limit <= 3600.0):
+            raise ConfigurationError(f"PickOptions: time_limit must be a number of seconds in (0, 3600], got {self.time_limit!r}")
         for n in ("grasp_margin", "min_grasp_margin", "floor_margin", "carry_margin"):
             v = getattr(self, n)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 0.05):
@@ -424,6 +434,30 @@ def carried_payload(fish: Fish, q_grasp) -> Payload:
 
 def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
          seed: int | None = 0, find_base_offset: bool = False) -> PickResult:
+    """Plan the whole task (see :func:`_pick`) within ``options.time_limit`` [s] overall: once it
+    has passed every loop stops and the result has the status ``TIME_LIMIT``."""
+    from ..collision import deadline as overall
+    from ..planning.core import resolve_options, warm_up_kernels
+
+    o = resolve_options(PickOptions, options)
+    warm_up_kernels()  # compiled before the clock starts: the time limit never counts compiling
+    t_begin = time.perf_counter()
+    limit = overall.check_time_limit(o.time_limit, "time_limit")
+    with overall.limit(limit):
+        try:
+            res = _pick(robot, scene, fish, drop, q_start=q_start, options=o, seed=seed, find_base_offset=find_base_offset)
+            if res.success or not overall.expired():
+                return res
+            phases = res.phases
+        except overall.TimeUp:
+            phases = ()
+    return PickResult(PickStatus.TIME_LIMIT, f"stopped at the time limit of {limit:g} s (PickOptions.time_limit)",
+                      fish, np.asarray(drop, dtype=float), tuple(phases), planning_time_s=time.perf_counter() - t_begin,
+                      detail="time limit")
+
+
+def _pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, options: PickOptions | dict | None = None,
+          seed: int | None = 0, find_base_offset: bool = False) -> PickResult:
     """Plan the whole task (see the module docstring). Never raises for an unreachable fish:
     the result's status and reason say why; bad input raises :class:`ConfigurationError`.
 
@@ -436,10 +470,17 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
         find_base_offset: for an unreachable fish, search the nearest base offset from which it
             would be reachable (:func:`alpha5_planner.reach.nearest_base_offset`).
     """
-    from ..planning.core import resolve_options
+    from ..planning.core import resolve_options, warm_up_kernels
 
-    t_begin = time.perf_counter()
     o = resolve_options(PickOptions, options)
+    warm_up_kernels()  # compiled before the clock starts: the time limit never counts compiling
+    t_begin = time.perf_counter()
+    for name in ("approach_distance", "retreat_distance", "drop_retreat_distance"):
+        v = getattr(o, name)
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and LINE_RANGE[0] <= v <= LINE_RANGE[1]):
+            raise ConfigurationError(f"{name} must be between {LINE_RANGE[0]} and {LINE_RANGE[1]} m, got {v!r}")
+    if not (isinstance(o.rate_hz, (int, float)) and not isinstance(o.rate_hz, bool) and 1.0 <= o.rate_hz <= 1000.0):
+        raise ConfigurationError(f"rate_hz must be between 1 and 1000 Hz, got {o.rate_hz!r}")
     drop = np.asarray(drop, dtype=float)
     if drop.shape != (3,) or not np.all(np.isfinite(drop)):
         raise ConfigurationError(f"the drop point must be 3 finite coordinates in metres, got {drop!r}")
