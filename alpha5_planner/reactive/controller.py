@@ -80,12 +80,7 @@ class ReactiveController(EscapeCheck):
         self.kin = Kinematics(robot)
         self.v_lim = robot.v_max * o.speed_fraction
         self.a_lim = np.asarray(o.a_max, dtype=float) if o.a_max is not None else robot.a_max.copy()
-        pairs = self.collision.pairs
-        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
-        self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
-        self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
-        self._other_name = [p.other_name for p in pairs]
-        self._margins = np.where(self._is_self, o.self_margin, o.margin)
+        self.use_collision_model(self.collision)
         self.monitor = ProgressMonitor(window=max(2, int(round(o.stuck_window * o.rate_hz))), tolerance=1e-3,
                                        min_travel=o.stuck_travel)
         self.monitor_long = ProgressMonitor(window=max(2, int(round(3 * o.stuck_window * o.rate_hz))), tolerance=1e-3,
@@ -119,6 +114,19 @@ class ReactiveController(EscapeCheck):
         if self.sweep_collision is not None:
             self._sweep_pair_joint = np.array([p.arm_joint for p in self.sweep_collision.pairs], dtype=int)
             self._sweep_pair_of = [p.other_name.rsplit("@", 1)[0] for p in self.sweep_collision.pairs]
+
+    def use_collision_model(self, collision: CollisionModel) -> None:
+        """Build the hard rows from ``collision`` from now on (e.g. a
+        :class:`~alpha5_planner.payload.PayloadCollisionModel` once the jaws hold a fish: the fish
+        gets rows like every link). Its scene is the one the controller moves."""
+        o = self.options
+        self.collision = collision
+        pairs = collision.pairs
+        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
+        self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
+        self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
+        self._other_name = [p.other_name for p in pairs]
+        self._margins = np.where(self._is_self, o.self_margin, o.margin)
 
     # -- obstacles -------------------------------------------------------------------------------
     def update_obstacles(self, t: float) -> None:
@@ -168,6 +176,7 @@ class ReactiveController(EscapeCheck):
         """The filter's constraints at the measured ``q`` (obstacles as updated), and the clearance."""
         o = self.options
         D = self.collision.distances(q)
+        self.last_distances = D  # the pairs' distances and witness points at q (for a caller's display)
         kin = self.kin.update(q, check=False)
         d = D.distance
         diff = D.point_arm - D.point_other

@@ -142,8 +142,13 @@ class FilterResult:
     soft_violation: float = 0.0
 
 
-def safety_filter(qd_des: np.ndarray, c: Constraints, soft_weight: float = 1e6) -> FilterResult:
+def safety_filter(qd_des: np.ndarray, c: Constraints, soft_weight: float = 1e6, metric: np.ndarray | None = None) -> FilterResult:
     """Nearest command to ``qd_des`` inside the constraints; hold if there is none (module docstring).
+
+    ``metric``: (4, 4) symmetric positive definite ``W``: "nearest" is then in
+    ``(qd - qd_des)^T W (qd - qd_des)`` instead of the joint-space distance (teleoperation: ``W =
+    J^T J + mu I``, the jaw tip's velocity error first); the problem is solved as the same
+    least-distance problem in ``y = L qd`` (``W = L^T L``).
 
     Each soft row has its own slack ``s_i >= 0`` [m] (``G_soft qd + s >= h_soft``) and the objective
     is ``|qd - qd_des|^2 + soft_weight |s|^2``: still one least-distance problem (in
@@ -162,6 +167,9 @@ def safety_filter(qd_des: np.ndarray, c: Constraints, soft_weight: float = 1e6) 
     if ns:
         rows += [np.hstack([c.G_soft, rw * np.eye(ns)]), np.hstack([np.zeros((ns, n)), np.eye(ns)])]
         rhs += [c.h_soft, np.zeros(ns)]
+    if metric is not None:
+        L = np.linalg.cholesky(np.asarray(metric, dtype=float)).T  # W = L^T L
+        L_inv = np.linalg.inv(L)
     for relaxed, (lo, hi) in ((False, (np.maximum(c.lo, c.acc_lo), np.minimum(c.hi, c.acc_hi))), (True, (c.lo, c.hi))):
         if np.any(lo > hi + 1e-12):
             continue
@@ -171,7 +179,15 @@ def safety_filter(qd_des: np.ndarray, c: Constraints, soft_weight: float = 1e6) 
         # command nearest to its present velocity (the middle of the acceleration box) changes least
         target = (c.acc_lo + c.acc_hi) / 2 if relaxed else qd_des
         x0 = np.concatenate([np.clip(target, lo, hi), np.zeros(dim - n)])
-        x = least_distance(x0, G, h)
+        if metric is None:
+            x = least_distance(x0, G, h)
+        else:  # the same problem in y = L qd (the slacks unchanged)
+            x0[:n] = L @ (target if not relaxed else x0[:n])
+            G = G.copy()
+            G[:, :n] = G[:, :n] @ L_inv
+            x = least_distance(x0, G, h)
+            if x is not None:
+                x[:n] = L_inv @ x[:n]
         if x is not None:
             qd = np.clip(x[:n], lo, hi)
             pred = c.predicted(qd)
