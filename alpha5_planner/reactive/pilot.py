@@ -164,11 +164,81 @@ class ScriptedPilot:
         return NO_INPUT if i < 0 else self.rows[i]
 
 
+#: Straight-at runs in ``examples/tank.toml``: name -> (start [deg], the tip's direction (base frame),
+#: the shape it drives the jaws at). The directions point from the jaws' nearest point to the
+#: shape's at the start (the tank wall, the feed pipe, the mounting tube, the turret on the base).
+TANK_RUNS = {
+    "wall": ((261.0, 160.0, 71.8, 28.3), (0.0, -1.0, 0.0), "wall_y"),
+    "feed_pipe": ((151.9, 132.8, 39.1, 129.9), (0.072, 0.0, -0.997), "feed_pipe"),
+    "mount_tube": ((172.3, 157.0, 43.1, 66.8), (0.127, -0.278, -0.952), "mount_tube"),
+    "base": ((121.5, 156.4, 49.4, 306.8), (0.288, -0.596, -0.749), "turret"),
+}
+
+
 def constant_session(v, duration: float, *, mode: str = "tip", rate_hz: float = 10.0, jaws: int = 0,
                      t0: float = 0.0, wrist: float = 0.0) -> list[PilotInput]:
     """Rows of a pilot holding one command for ``duration`` [s], sampled at ``rate_hz`` (the last row ends it)."""
     n = max(1, int(round(duration * rate_hz)))
     return [PilotInput(mode, np.asarray(v, dtype=float), wrist, jaws, True, t0 + k / rate_hz) for k in range(n + 1)]
+
+
+class WaypointPilot:
+    """A pilot who watches the jaws and steers them through waypoints (closed loop on the measured joints).
+
+    For scripted tasks done "by hand" (a pick: approach, close, lift, carry, open). ``read()``
+    returns the measured joints [rad] (the arm's camera view); ``legs`` is a list of dicts with
+    ``tip`` (3,) the ``jaw_tip`` origin's goal [m] (or None: stay), ``wrist`` the wrist's goal
+    [rad] (or None), ``jaws`` (-1, 0, 1) and ``dwell`` [s] (a leg with no tip goal lasts that
+    long; one with a tip goal ends within ``tolerance`` [m] of it, or after ``timeout`` [s]).
+    Commands a tip velocity ``gain * error`` [1/s] capped at ``speed`` [m/s]; :attr:`rows` keeps every
+    input it gave (a command file with :func:`write_script`). ``end`` after the last leg.
+    """
+
+    def __init__(self, robot, read, legs, *, speed: float = 0.05, gain: float = 2.0, tolerance: float = 0.003,
+                 timeout: float = 20.0, wrist_gain: float = 2.0) -> None:
+        from ..kinematics import Kinematics
+
+        self.kin = Kinematics(robot)
+        self.read, self.legs = read, list(legs)
+        self.speed, self.gain, self.tolerance, self.timeout, self.wrist_gain = speed, gain, tolerance, timeout, wrist_gain
+        self.leg = 0
+        self._leg_start = None
+        self.rows: list[PilotInput] = []
+        #: (leg index, time it ended [s], tip error then [m]) per finished leg
+        self.done: list[tuple[int, float, float]] = []
+
+    def __call__(self, t: float) -> PilotInput:
+        if self.leg >= len(self.legs):
+            return PilotInput(deadman=False, stamp=t, end=True)
+        leg = self.legs[self.leg]
+        if self._leg_start is None:
+            self._leg_start = t
+        q = np.asarray(self.read(), dtype=float)
+        tip = self.kin.update(q, check=False).frame_position("jaw_tip")
+        err = 0.0
+        v = np.zeros(3)
+        if leg.get("tip") is not None:
+            e = np.asarray(leg["tip"], dtype=float) - tip
+            err = float(np.linalg.norm(e))
+            v = self.gain * e
+            n = float(np.linalg.norm(v))
+            if n > self.speed:
+                v *= self.speed / n
+        wrist = 0.0
+        if leg.get("wrist") is not None:
+            wrist = float(np.clip(self.wrist_gain * (leg["wrist"] - q[3]), -P.V_MAX[3], P.V_MAX[3]))
+        elapsed = t - self._leg_start
+        finished = (err <= self.tolerance and elapsed >= leg.get("dwell", 0.0)) if leg.get("tip") is not None \
+            else elapsed >= leg.get("dwell", 0.0)
+        if leg.get("tip") is not None and elapsed >= self.timeout:
+            finished = True
+        if finished:
+            self.done.append((self.leg, t, err))
+            self.leg += 1
+            self._leg_start = None
+        inp = PilotInput("tip", v, wrist, int(leg.get("jaws", 0)), True, t)
+        self.rows.append(inp)
+        return inp
 
 
 # ---------------------------------------------------------------------------------------------
@@ -339,5 +409,5 @@ def camera_rotation(rpy) -> np.ndarray:
     return rpy_matrix(r)
 
 
-__all__ = ["DEADZONE", "GamepadPilot", "KEYS", "KEY_HELP", "KEY_HOLD", "KeyboardPilot", "SCRIPT_COLUMNS",
-           "ScriptedPilot", "camera_rotation", "constant_session", "load_script", "write_script"]
+__all__ = ["DEADZONE", "GamepadPilot", "KEYS", "KEY_HELP", "KEY_HOLD", "KeyboardPilot", "SCRIPT_COLUMNS", "TANK_RUNS",
+           "ScriptedPilot", "WaypointPilot", "camera_rotation", "constant_session", "load_script", "write_script"]

@@ -174,7 +174,8 @@ class TeleopTick:
         binding_distance: the binding pair's distance now [m] (nan: not a pair).
         nearest: the pair nearest now, ``arm|other``; nearest_distance [m]; nearest_points:
             (2, 3) its witness points (arm, other) [m].
-        clearance: smallest distance of any pair now [m].
+        clearance: smallest distance now of any pair the arm can change [m] (not the mounting
+            tube's with the scene: fixed).
         predicted_min: the filter's smallest predicted clearance minus its margin [m].
         damping: the damped least squares' damping this tick [m] (0: exact).
         jaws: the jaw setpoint [m] (nan: leave them).
@@ -318,11 +319,13 @@ class TeleopController:
         # forbid getting closer, they do not push the arm away on their own
         c = replace(c, h=np.minimum(c.h, 0.0))
         d = c.distance
-        k_near = int(np.argmin(d)) if len(d) else -1
         pairs = core.collision.pairs
+        # the nearest pair the arm can change (the mounting tube's own pairs with the scene are fixed)
+        movable = np.array([not (p.kind == "obstacle" and p.arm_joint == 0) for p in pairs], dtype=bool)
+        k_near = int(np.argmin(np.where(movable, d, np.inf))) if movable.any() else -1
         nearest = f"{pairs[k_near].arm_name}|{pairs[k_near].other_name}" if k_near >= 0 else ""
         pts = self._witness(q, k_near)
-        clearance = float(d.min()) if len(d) else math.inf
+        clearance = float(d[movable].min()) if movable.any() else math.inf
         J = self.tip_jacobian(q)
         why = ""
         if inp.end or not math.isfinite(inp.stamp):
@@ -473,6 +476,14 @@ class TeleopResult:
         return lines
 
 
+def setpoint_lead(lead: float, period: float) -> float:
+    """How far ahead along ``qd`` the POSITION setpoint goes [s] so that the arm's position loop
+    (gain ``1 / lead``) travels ``qd * period`` in one period: ``period / (1 - exp(-period / lead))``
+    (about ``lead + period / 2``; ``lead`` alone would leave the arm ``period / (2 lead)`` slow,
+    5 % at 100 Hz)."""
+    return period / (1.0 - math.exp(-period / lead))
+
+
 def _teleop_packets(ctrl: TeleopController, q, tick: TeleopTick, lead: float):
     from ..bridge.protocol import position_packet, velocity_packet
 
@@ -506,6 +517,7 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
 
     o = ctrl.options
     period = o.period
+    lead = setpoint_lead(o.lead, period)
     rec = tick_f = None
     if record is not None:
         from ..bridge.recording import CsvRecorder
@@ -536,7 +548,7 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             elif inp.jaws > 0 and ctrl.carrying:
                 ctrl.release()
             tick = ctrl.step(te, q, inp)
-            packets, cmd_pos = _teleop_packets(ctrl, q, tick, o.lead)
+            packets, cmd_pos = _teleop_packets(ctrl, q, tick, lead)
             compute = time.perf_counter() - w0
             if getattr(arm, "fresh", True) is False and not tick.hold:
                 packets = []  # this tick's reading was missing or implausible: command nothing from it
@@ -641,4 +653,4 @@ def simulate_teleop(robot: Robot, scene: Scene, q_start, pilot, options: TeleopO
 
 __all__ = ["BINDINGS", "FILTER_BUFFER", "JOINT_WEIGHT", "NO_INPUT", "PilotInput", "TELEOP_COLUMNS", "TeleopController", "TeleopError",
            "TeleopLog", "TeleopOptions", "TeleopResult", "TeleopTick", "check_start", "dls", "run_teleop",
-           "simulate_teleop"]
+           "setpoint_lead", "simulate_teleop"]
