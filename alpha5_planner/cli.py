@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "react": ("alpha5_planner.commands.react", "run the reactive potential-field controller around moving obstacles"),
     "reach": ("alpha5_planner.commands.reach", "map where the jaw tip can reach (collision-free, within limits) for the operator"),
     "pick": ("alpha5_planner.commands.pick", "pick a dead fish and drop it off: plan (and replay) the whole task"),
+    "teleop": ("alpha5_planner.commands.teleop", "drive the jaws by gamepad, keyboard or a command file through the safety filter"),
 }
 
 

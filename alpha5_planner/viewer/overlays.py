@@ -15,6 +15,7 @@ from ..kinematics import Kinematics
 from .tree import (
     COLORS,
     DISTANCES,
+    NEAREST,
     FRAMES,
     GOAL,
     TARGETS,
@@ -79,6 +80,23 @@ class Overlays:
         if segs:
             self._draw_line(f"{DISTANCES}/segments", np.array(segs), COLORS["segment"], segments=True)
         return D
+
+    def show_nearest(self, point_arm, point_other, distance: float, *, margin: float, influence: float,
+                     label: str = "", radius: float = 0.006) -> int:
+        """Draw one pair's witness points and segment coloured by how close it is (teleop's nearest
+        pair): red within ``margin`` + 5 mm, orange within ``influence`` [m] (the safety filter
+        acts), green beyond. Replaces the previous one; returns the colour used."""
+        self.delete(NEAREST)
+        a, b = np.asarray(point_arm, dtype=float), np.asarray(point_other, dtype=float)
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            return 0
+        color = 0xD62728 if distance < margin + 0.005 else (0xFF8C00 if distance < influence else 0x2CA02C)
+        info = {"pair": label, "distance": float(distance)}
+        sphere = coal.Sphere(radius)
+        self._draw_shape(f"{NEAREST}/arm_point", sphere, _homogeneous(np.eye(3), a), color, 1.0, info)
+        self._draw_shape(f"{NEAREST}/other_point", sphere, _homogeneous(np.eye(3), b), color, 1.0, info)
+        self._draw_line(f"{NEAREST}/segment", np.array([a, b]), color, segments=True, info=info)
+        return color
 
     def show_targets(self, targets, *, names: Iterable[str] | None = None, radius: float = 0.01, color=None) -> "Viewer":
         """Draw attractive targets: points (K, 3) [m], or a mapping name -> point."""

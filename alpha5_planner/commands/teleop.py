@@ -1,0 +1,243 @@
+"""``alpha5 teleop``: the pilot drives the jaws (gamepad, keyboard or a command file) through the safety filter.
+
+The pilot commands a jaw-tip velocity (base frame, or a camera's frame with ``--camera``) or joint
+velocities, and the jaws; every tick the safety filter (the reactive controller's) sends the
+closest motion that keeps every link, the jaws and a carried fish ``--margin`` clear of the scene
+and of the arm itself, inside the joint limits, rated speeds and accelerations. Releasing the
+deadman, or no input for ``--input-timeout``, holds the arm still. ``--simulate`` runs on the
+emulator's arm dynamics in-process (a command file runs faster than real time); ``--emulator``
+starts an emulator on a pseudo-terminal and goes through the serial bridge in real time;
+``--port`` talks to the arm there. The recording (``--record REC.csv``) has the bridge's columns
+and ``REC.ticks.csv`` every tick's command, what was sent and the binding constraint (pair and
+distance); a summary is printed on stop.
+
+Exit status: 0 the session ended (input over, --duration, or x on the keyboard); 1 a fault
+(feedback lost, port error); 2 bad input, refused before anything moved; 130 interrupted. The arm
+is always left holding still in standby.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from pathlib import Path
+
+from ._common import add_deg_flag, add_q_argument, fmt_q, q_from_args
+
+
+def add_arguments(parser) -> None:
+    add_q_argument(parser, "--start", "start configuration (the simulated arm and --emulator start there; with --port "
+                   "the arm must be there)")
+    add_deg_flag(parser)
+    parser.add_argument("--scene", metavar="FILE.toml", required=True,
+                        help="obstacles (TOML); its [[fish]] are targets the jaws may close on (then carried as payload)")
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--script", metavar="FILE", help="a command file: CSV (t,mode,v1,v2,v3,v4,jaws,deadman) or JSON lines; "
+                     "see docs/teleop.md")
+    src.add_argument("--keyboard", action="store_true", help="drive from this terminal (w/s a/d r/f q/e, o/c jaws, space stop, x quit)")
+    src.add_argument("--gamepad", action="store_true", help="a game controller (needs: pip install evdev); LB is the deadman")
+    parser.add_argument("--gamepad-device", metavar="PATH", help="the gamepad's /dev/input/eventN (default: the first found)")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--simulate", action="store_true", help="the emulator's arm dynamics in-process (a --script runs "
+                       "faster than real time)")
+    where.add_argument("--emulator", action="store_true", help="an emulator on a pseudo-terminal, through the serial bridge in real time")
+    where.add_argument("--port", metavar="URL", help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT")
+    parser.add_argument("--record", metavar="REC.csv", required=True,
+                        help="recording (t, cmd_*, meas_*; a summary at the end) plus REC.ticks.csv (per tick: command, "
+                        "sent, binding constraint, nearest pair)")
+    parser.add_argument("--camera", nargs=3, type=float, metavar=("ROLL", "PITCH", "YAW"),
+                        help="tip velocities are given in a camera's frame of this orientation in the base frame "
+                        "(radians, or degrees with --deg; default: the base frame)")
+    parser.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="streaming rate [Hz] (default 100)")
+    parser.add_argument("--margin", type=float, default=0.01, metavar="M",
+                        help="clearance every link, the jaws and a carried fish keep from the scene [m] (default 0.01)")
+    parser.add_argument("--self-margin", type=float, default=0.01, metavar="M",
+                        help="clearance between the arm's own links, the base and mounting tube included [m] (default 0.01)")
+    parser.add_argument("--horizon", type=float, default=0.3, metavar="S",
+                        help="the filter's prediction horizon [s]: it starts slowing the arm at about margin + "
+                        "horizon * speed (default 0.3)")
+    parser.add_argument("--max-speed", type=float, default=0.1, metavar="M/S",
+                        help="jaw-tip speed of a full-stick command [m/s] (default 0.1)")
+    parser.add_argument("--input-timeout", type=float, default=0.5, metavar="S",
+                        help="no new input for S seconds holds the arm (default 0.5)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (default: when "
+                        "the input ends; keyboard: x)")
+    parser.add_argument("--lead", type=float, default=0.1, metavar="S",
+                        help="POSITION setpoints lead the measured joints along the command (1 / the arm's "
+                        "position-loop gain; a host stall stops the arm at its last setpoint; default 0.1)")
+    parser.add_argument("--start-tolerance", type=float, default=None, metavar="ANGLE",
+                        help="--port: refuse if the arm is further than this from --start (default 2 deg; radians, or degrees with --deg)")
+    parser.add_argument("--feedback-timeout", type=float, default=0.3, metavar="S",
+                        help="--emulator/--port: stop the arm when no believed position feedback has come for S seconds (default 0.3)")
+    parser.add_argument("--half-duplex", action="store_true", help="RS-485 bus: one request at a time, own echo discarded")
+    parser.add_argument("--view", action="store_true", help="show the arm and the nearest pair (coloured by distance) in meshcat")
+    parser.add_argument("--quiet", action="store_true", help="print only the summary")
+
+
+def _sigterm(signum, frame):
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
+def run(args) -> int:
+    import contextlib
+
+    import numpy as np
+
+    from .. import params as P
+    from ..exceptions import Alpha5Error, ConfigurationError
+    from ..reactive import pilot as PL
+    from ..reactive import teleop as T
+    from ..robot import load_robot
+    from ..scene import Scene
+    from ._common import check_output
+
+    try:
+        robot = load_robot(jaw_opening=P.JAW_MAX)  # the fingers' widest envelope
+        q_start = robot.check_q(q_from_args(args.start, args.deg, "--start"), name="--start")
+        scene = Scene.from_toml(args.scene)
+        check_output(args.record, "--record")
+        options = T.TeleopOptions(rate_hz=args.rate, margin=args.margin, self_margin=args.self_margin,
+                                  horizon=args.horizon, max_tip_speed=args.max_speed, input_timeout=args.input_timeout,
+                                  lead=args.lead)
+        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+            raise ConfigurationError(f"--duration must be a positive number of seconds, got {args.duration!r}")
+        if not (math.isfinite(args.feedback_timeout) and args.feedback_timeout > 0):
+            raise ConfigurationError(f"--feedback-timeout must be a positive number of seconds, got {args.feedback_timeout!r}")
+        frame = None
+        if args.camera is not None:
+            frame = PL.camera_rotation(np.radians(args.camera) if args.deg else np.asarray(args.camera))
+        if args.script:
+            pilot_cm = contextlib.nullcontext(PL.ScriptedPilot(args.script, frame=frame))
+        elif args.gamepad:
+            pilot_cm = contextlib.nullcontext(PL.GamepadPilot(args.gamepad_device, max_tip_speed=args.max_speed, frame=frame))
+        else:
+            pilot_cm = PL.KeyboardPilot(speed=args.max_speed / 2, frame=frame)
+        ctrl = T.TeleopController(robot, scene, options)
+        T.check_start(ctrl, q_start)
+    except Alpha5Error as e:
+        print(f"alpha5 teleop: refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
+    record = Path(args.record)
+    progress = _viewer_progress(robot, scene, options, ctrl) if args.view else None
+    if not args.quiet:
+        how = "a command file" if args.script else ("the gamepad" if args.gamepad else "the keyboard")
+        print(f"teleop from {fmt_q(q_start, args.deg)} in {scene.name} ({len(scene)} obstacles) by {how} at "
+              f"{options.rate_hz:g} Hz, margin {options.margin * 1000:.0f} mm")
+        if args.keyboard:
+            print(PL.KEY_HELP)
+    previous = {s: signal.signal(s, _sigterm) for s in (signal.SIGINT, signal.SIGTERM)}
+    emu = None
+    try:
+        with pilot_cm as pilot:
+            if args.simulate:
+                from ..bridge.arm import SimulatedArm
+                from ..reactive.loop import RealClock, SimClock
+
+                clock = SimClock() if args.script else RealClock()
+                result = T.run_teleop(ctrl, SimulatedArm(q_start, clock), clock, pilot, record=record,
+                                      duration=args.duration, progress=progress)
+            else:
+                result = _through_bridge(args, robot, scene, options, q_start, pilot, record, progress)
+                if isinstance(result, int):
+                    return result
+    except KeyboardInterrupt:
+        print(f"alpha5 teleop: interrupted; the arm was commanded to hold still and standby; recording kept in {record}",
+              file=sys.stderr)
+        return 130
+    except Alpha5Error as e:
+        kept = f"; recording kept in {record}" if record.exists() else ""
+        print(f"alpha5 teleop: error: {e}{kept}", file=sys.stderr)
+        return 1 if record.exists() else 2
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        if emu is not None:
+            emu.stop()
+    lines = result.summary()
+    print(f"alpha5 teleop: {lines[0]}")
+    for line in lines[1:]:
+        print(line)
+    if not args.quiet:
+        from ..reactive.loop import sidecar_paths
+
+        print(f"recording: {record} (+ {sidecar_paths(record)[1].name})")
+    return 130 if result.interrupted else 0
+
+
+def _through_bridge(args, robot, scene, options, q_start, pilot, record, progress):
+    """The serial bridge's guards, as ``alpha5 react`` has them: the port lock, the arm's own limits
+    and speeds read at connect (the controller narrowed to them), the start tolerance, the
+    compiled kernels loaded first, stale or implausible feedback stopping the arm."""
+    import numpy as np
+
+    from ..bridge.arm import BridgeArm
+    from ..bridge.safety import port_lock
+    from ..bridge.transport import Transport
+    from ..exceptions import BridgeError
+    from ..reactive import teleop as T
+    from ..reactive.loop import RealClock
+    from ..warmup import warm_up
+    from .react import _Refused, _within_arm
+
+    emu = None
+    if args.emulator:
+        from ..bridge.emulator import Emulator
+
+        emu = Emulator(initial_q=q_start)
+        url = emu.start_pty()
+        if not args.quiet:
+            print(f"emulator on {url}")
+    else:
+        url = args.port
+    tol = args.start_tolerance
+    tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
+    try:
+        with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:
+            try:
+                narrowed = _within_arm(robot, transport, q_start, q_start, options.reactive(), args)
+            except _Refused as e:
+                print(f"alpha5 teleop: refused, nothing was sent: {e}", file=sys.stderr)
+                return 2
+            ctrl = T.TeleopController(narrowed, scene, options)
+            warm_up(narrowed)
+            arm = BridgeArm(transport, feedback_timeout=args.feedback_timeout, period=options.period)
+            off = np.abs(arm.last - q_start)
+            if np.any(off > tol):
+                raise BridgeError(f"the arm is at {np.degrees(arm.last).round(2).tolist()} deg, {np.degrees(off.max()):.2f} "
+                                  f"deg from --start (allowed {np.degrees(tol):.2f} deg); nothing was sent")
+            T.check_start(ctrl, arm.last)
+            result = T.run_teleop(ctrl, arm, RealClock(), pilot, record=record, duration=args.duration, progress=progress)
+    finally:
+        if emu is not None:
+            emu.stop()
+    return result
+
+
+def _viewer_progress(robot, scene, options, ctrl):
+    """A tick callback drawing the arm and the nearest pair in meshcat at about 10 Hz."""
+    from ..viewer import Viewer
+
+    viewer = Viewer(robot, scene)
+    print(f"viewer: {viewer.url()}" if hasattr(viewer, "url") else "viewer started")
+    state = {"next": 0.0}
+    influence = options.margin + options.horizon * options.max_tip_speed
+
+    def show(t, tick):
+        if t < state["next"]:
+            return
+        state["next"] = t + 0.1
+        if ctrl.kin.q is not None:
+            viewer.set_configuration(ctrl.kin.q)
+        if tick.nearest_points is not None:
+            a, b = tick.nearest_points
+            viewer.show_nearest(a, b, tick.nearest_distance, margin=options.margin, influence=influence,
+                                label=tick.nearest)
+
+    def progress(t, tick):
+        show(t, tick)
+
+    progress.viewer = viewer
+    return progress
