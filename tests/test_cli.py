@@ -20,7 +20,7 @@ def alpha5(*args, cwd=None):
 
 
 #: The commands the project ships: a command that disappears must fail this test, not shrink it.
-EXPECTED_COMMANDS = {"info", "demo", "plan", "bench", "emulate", "replay", "view", "react"}
+EXPECTED_COMMANDS = {"info", "demo", "plan", "bench", "emulate", "replay", "view", "react", "teleop"}
 
 
 def test_help_lists_and_explains_every_command():

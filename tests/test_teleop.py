@@ -265,7 +265,8 @@ def test_a_pick_by_hand_keeps_the_fish_clear_of_the_scene(open_robot):
                 for q in dense_samples(res.log.q[carried[0]: carried[-1] + 1], 0.001))
     assert worst > 0.0, f"the fish touched the scene ({worst * 1000:.2f} mm)"
     assert np.linalg.norm(kin.update(res.log.q[carried[-1]]).frame_position("jaw_tip") - basket) < 0.005
-    assert arm.model.devices[P.JAW_DEVICE_ID].position * P.MM > P.JAW_MAX - 0.002  # let go: the jaws opened
+    # let go: the jaws (3 mm/s, closed to 0 on the emulator, which has no fish) opened for the last second
+    assert arm.model.devices[P.JAW_DEVICE_ID].position * P.MM > 0.0025
 
 
 # -- the command file --------------------------------------------------------------------------
@@ -306,3 +307,76 @@ def test_bad_options_are_refused():
         TeleopOptions(input_timeout=0)
     with pytest.raises(TeleopError, match="tip' or 'joint"):
         PilotInput("cartesian")
+
+
+# -- alpha5 teleop -----------------------------------------------------------------------------
+
+
+def _alpha5(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "alpha5_planner", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_cli_simulated_session_records_every_tick(tmp_path):
+    import csv
+
+    script = write_script(tmp_path / "s.csv", constant_session([0.0, -0.1, 0.0], 1.5))
+    rec = tmp_path / "rec.csv"
+    q0 = [str(v) for v in TANK_RUNS["wall"][0]]
+    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", *q0, "--deg", "--script", str(script),
+                "--simulate", "--record", str(rec))
+    assert r.returncode == 0, r.stderr
+    assert "closest approach" in r.stdout and "jaw_fixed|wall_y" in r.stdout
+    rows = list(csv.DictReader(open(tmp_path / "rec.ticks.csv")))
+    assert len(rows) == 151
+    assert any(row["binding"] == "jaw_fixed|wall_y" for row in rows)
+    held = [row for row in rows if row["hold"] == "1"]
+    assert [row["binding"] for row in held] == ["no input"]  # the end of the session
+    body = [ln for ln in rec.read_text().splitlines() if not ln.startswith("#")]
+    assert len(body) == 152 and "# closest: " in rec.read_text()
+
+
+def test_cli_through_the_emulator_on_a_pty(tmp_path):
+    """The serial bridge in real time: the emulator's arm moved as the pilot asked (its recorded joints)."""
+    import csv
+
+    script = write_script(tmp_path / "s.csv", constant_session([0.03, 0.0, 0.0], 1.0))
+    rec = tmp_path / "rec.csv"
+    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", "175", "120", "40", "165", "--deg",
+                "--script", str(script), "--emulator", "--record", str(rec))
+    assert r.returncode == 0, r.stderr
+    rows = [row for row in csv.DictReader(ln for ln in open(rec) if not ln.startswith("#"))]
+    q = np.array([[float(row[f"meas_{n}"]) for n in P.JOINT_NAMES] for row in rows])
+    kin = Kinematics(load_robot(jaw_opening=P.JAW_MAX))
+    moved = kin.update(q[-1]).frame_position("jaw_tip") - kin.update(q[0]).frame_position("jaw_tip")
+    # along +x as asked (how far depends on how many ticks this machine fitted into the second:
+    # the acceleration box counts one period per tick)
+    assert 0.003 < moved[0] < 0.035 and abs(moved[1]) < 0.2 * moved[0] and abs(moved[2]) < 0.2 * moved[0]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--start", "0", "0", "0"], "expected 4 joint values"),
+    (["--start", "175", "120", "40", "165", "--rate", "0"], "rate_hz"),
+    (["--start", "175", "120", "40", "165", "--camera", "0", "0", "nan"], "camera"),
+    (["--start", "1", "1", "1", "1"], "in collision"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
+    script = write_script(tmp_path / "s.csv", constant_session([0.03, 0.0, 0.0], 0.2))
+    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--deg", "--script", str(script), "--simulate",
+                "--record", str(tmp_path / "rec.csv"), *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert not (tmp_path / "rec.csv").exists()
+
+
+def test_cli_gamepad_without_evdev_says_the_pip_command(tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("evdev") is not None:
+        pytest.skip("evdev is installed here")
+    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", "175", "120", "40", "165", "--deg",
+                "--gamepad", "--simulate", "--record", str(tmp_path / "rec.csv"))
+    assert r.returncode == 2 and "pip install evdev" in r.stderr

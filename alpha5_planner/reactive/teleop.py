@@ -315,9 +315,10 @@ class TeleopController:
         q = np.asarray(q_meas, dtype=float)
         core.update_obstacles(t)
         c, _ = core.constraints(q)
-        # inside the margin already (a grasp by the floor, a start close to something): the rows
-        # forbid getting closer, they do not push the arm away on their own
-        c = replace(c, h=np.minimum(c.h, 0.0))
+        # inside the filter's margin (the buffer: second-order creep along a surface; a grasp by
+        # the floor, a start close to something): the rows push back out at most at
+        # FILTER_BUFFER / horizon (7 mm/s), never with a jump
+        c = replace(c, h=np.minimum(c.h, FILTER_BUFFER))
         d = c.distance
         pairs = core.collision.pairs
         # the nearest pair the arm can change (the mounting tube's own pairs with the scene are fixed)
