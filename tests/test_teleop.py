@@ -244,6 +244,8 @@ def test_a_pick_by_hand_keeps_the_fish_clear_of_the_scene(open_robot):
     o = TeleopOptions(margin=0.004, self_margin=0.004, rate_hz=50.0)  # picking off the floor: a 4 mm margin
     clock = SimClock()
     arm = SimulatedArm(q0, clock)
+    jaws = arm.model.devices[P.JAW_DEVICE_ID]
+    jaws.position = jaws.target_position = P.JAW_MAX / P.MM  # the jaws start open
     ctrl = TeleopController(open_robot, scene, o)
     pilot = WaypointPilot(open_robot, arm.read, legs)
     payloads = []
@@ -265,8 +267,9 @@ def test_a_pick_by_hand_keeps_the_fish_clear_of_the_scene(open_robot):
                 for q in dense_samples(res.log.q[carried[0]: carried[-1] + 1], 0.001))
     assert worst > 0.0, f"the fish touched the scene ({worst * 1000:.2f} mm)"
     assert np.linalg.norm(kin.update(res.log.q[carried[-1]]).frame_position("jaw_tip") - basket) < 0.005
-    # let go: the jaws (3 mm/s, closed to 0 on the emulator, which has no fish) opened for the last second
-    assert arm.model.devices[P.JAW_DEVICE_ID].position * P.MM > 0.0025
+    # the jaws (3 mm/s) closed for a second (to 19 mm: the emulator has no fish to stop them at 20),
+    # held there through the carry, and opened again to let go
+    assert arm.model.devices[P.JAW_DEVICE_ID].position * P.MM > P.JAW_MAX - 0.0005
 
 
 # -- the command file --------------------------------------------------------------------------

@@ -52,7 +52,8 @@ class ReactiveController(EscapeCheck):
     Args:
         robot: the arm.
         scene: the obstacles; moved in place each tick (give the controller its own scene).
-        q_goal: (4,) [rad].
+        q_goal: (4,) [rad]; None: no field (the constraints and the safety filter only, as
+            teleoperation uses them: :mod:`.teleop`); :meth:`step` then refuses.
         options: :class:`ReactiveOptions` (None: defaults).
         source: an :class:`ObstacleSource` for obstacles moved by a callback or a pose stream.
         blocking_replan: run the planner inline (simulated clock) instead of in a worker thread.
@@ -67,7 +68,7 @@ class ReactiveController(EscapeCheck):
         self.robot = robot
         self.scene = scene
         self.options = o = options or ReactiveOptions()
-        self.q_goal = robot.check_q(q_goal, name="q_goal")
+        self.q_goal = robot.check_q(q_goal, name="q_goal") if q_goal is not None else None
         if source is not None and not callable(source):
             raise ReactiveError(f"an obstacle source must be callable as source(t) -> {{name: position}}, got {source!r}")
         if source is not None:
@@ -75,7 +76,7 @@ class ReactiveController(EscapeCheck):
                 scene.obstacle(name)  # raises ObstacleNotFoundError naming the obstacles there are
         self.source = source
         self.blocking_replan = blocking_replan
-        self.field = pf_field(robot, scene, self.q_goal, o.pf)
+        self.field = pf_field(robot, scene, self.q_goal, o.pf) if q_goal is not None else None
         self.collision = CollisionModel(robot, scene, self_collision=True)
         self.kin = Kinematics(robot)
         self.v_lim = robot.v_max * o.speed_fraction
@@ -351,6 +352,9 @@ class ReactiveController(EscapeCheck):
     def step(self, t: float, q_meas) -> Command:
         """The command for the measured joints ``q_meas`` [rad] at time ``t`` [s]."""
         o = self.options
+        if self.field is None:
+            raise ReactiveError("this controller has no goal (q_goal=None: the safety filter's constraints only); "
+                                "give it a q_goal to step the field")
         q = np.asarray(q_meas, dtype=float)
         self.update_obstacles(t)
         replanned = self._collect_replan()

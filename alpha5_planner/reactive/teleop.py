@@ -235,8 +235,7 @@ class TeleopController:
             if name in hazards:
                 hazards.remove(name)
         self.scene = hazards
-        q_mid = (robot.q_min + robot.q_max) / 2  # the field's goal: unused (the pilot is the wish)
-        self.core = ReactiveController(robot, hazards, q_mid, o.reactive())
+        self.core = ReactiveController(robot, hazards, None, o.reactive())  # no field: the pilot is the wish
         self._plain = self.core.collision
         self._cm_cls = CollisionModel
         self.kin = self.core.kin
@@ -341,7 +340,7 @@ class TeleopController:
             return TeleopTick(zero, zero, np.zeros(3), np.zeros(3), True, why, math.nan, nearest,
                               float(d[k_near]) if k_near >= 0 else math.inf, pts, clearance,
                               float(c.predicted(zero).min()) if len(d) else math.inf, 0.0,
-                              self._jaw_setpoint(inp), self.carrying)
+                              math.nan, self.carrying)  # the jaws hold still too
         qd_cmd, tip_cmd, lam, scaled = self.wish(q, inp)
         # tip mode: "closest" is the jaw tip's velocity error (plus a little joint-space distance,
         # which picks among the motions that make the same tip velocity); joint mode: joint space
@@ -485,7 +484,9 @@ def setpoint_lead(lead: float, period: float) -> float:
     return period / (1.0 - math.exp(-period / lead))
 
 
-def _teleop_packets(ctrl: TeleopController, q, tick: TeleopTick, lead: float):
+def _teleop_packets(ctrl: TeleopController, q, tick: TeleopTick, lead: float, jaws_moving: bool):
+    """This tick's setpoints: the joints (POSITION ``q + lead qd``, VELOCITY 0 when holding) and the
+    jaws (POSITION to the end they are driven to while open/close is held; VELOCITY 0 once let go)."""
     from ..bridge.protocol import position_packet, velocity_packet
 
     if tick.hold:
@@ -495,6 +496,8 @@ def _teleop_packets(ctrl: TeleopController, q, tick: TeleopTick, lead: float):
         packets = [position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, cmd_pos)]
     if math.isfinite(tick.jaws):
         packets.append(position_packet(P.JAW_DEVICE_ID, tick.jaws / P.MM))
+    elif jaws_moving:
+        packets.append(velocity_packet(P.JAW_DEVICE_ID, 0.0))
     return packets, cmd_pos
 
 
@@ -533,6 +536,7 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
     message, interrupted = "stopped", False
     t0 = clock.now()
     last_start = None
+    jaws_moving = False
     k = 0
     try:
         while True:
@@ -549,7 +553,8 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             elif inp.jaws > 0 and ctrl.carrying:
                 ctrl.release()
             tick = ctrl.step(te, q, inp)
-            packets, cmd_pos = _teleop_packets(ctrl, q, tick, lead)
+            packets, cmd_pos = _teleop_packets(ctrl, q, tick, lead, jaws_moving)
+            jaws_moving = math.isfinite(tick.jaws)
             compute = time.perf_counter() - w0
             if getattr(arm, "fresh", True) is False and not tick.hold:
                 packets = []  # this tick's reading was missing or implausible: command nothing from it
