@@ -3,7 +3,7 @@
 Every run is on the emulator's arm dynamics (``SimulatedArm``) on the simulated clock, and what is
 asserted is what the emulated arm did: its recorded joints, checked by a fresh collision model
 (Coal's full distance query at densified samples), its devices' velocities. The full 60-s pilot
-sessions are behind ``-m slow``; the default runs are 3 s each.
+sessions are behind ``-m slow``; the default runs are 2-3 s each.
 """
 
 from __future__ import annotations
@@ -85,7 +85,8 @@ def _straight_at(robot, tank, name, seconds):
 
 @pytest.mark.parametrize("name", sorted(TANK_RUNS))
 def test_full_speed_at_the_tank_keeps_the_margin_on_the_emulated_arm(open_robot, tank, name):
-    res, worst, pair, target, o = _straight_at(open_robot, tank, name, 3.0)
+    # long enough to get there at full speed (the base's run first slides past the mounting tube)
+    res, worst, pair, target, o = _straight_at(open_robot, tank, name, 3.0 if name == "base" else 2.0)
     assert worst >= o.margin, f"{name}: {pair.arm_name}-{pair.other_name} came to {worst * 1000:.2f} mm"
     # the arm did drive at it: the filter, on a pair with the target, is what stopped it
     bound = [b for b in res.bindings if "|" in b and target in b.split("|")]
@@ -229,8 +230,7 @@ def test_camera_frame_rotates_the_command(open_robot, tank):
 def test_a_pick_by_hand_keeps_the_fish_clear_of_the_scene(open_robot):
     """Approach the fish, close the jaws, lift, carry to the basket, open: the carried fish
     (payload) never touches the scene, measured on the emulated arm's joints."""
-    from alpha5_planner.goals import grip_point
-    from alpha5_planner.payload import PayloadCollisionModel
+    from alpha5_planner.collision.payload import PayloadCollisionModel
 
     scene = Scene.from_toml(EXAMPLES / "pick_pipes.toml")
     kin = Kinematics(open_robot)
@@ -315,23 +315,26 @@ def test_bad_options_are_refused():
 # -- alpha5 teleop -----------------------------------------------------------------------------
 
 
-def _alpha5(*args):
-    import subprocess
-    import sys
+def _alpha5(capsys, *args):
+    """``alpha5 ARGS`` in this process (the subprocess start-up would cost seconds per call):
+    ``(exit status, stdout, stderr)``."""
+    from alpha5_planner.cli import main
 
-    return subprocess.run([sys.executable, "-m", "alpha5_planner", *args], capture_output=True, text=True, timeout=300)
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
-def test_cli_simulated_session_records_every_tick(tmp_path):
+def test_cli_simulated_session_records_every_tick(tmp_path, capsys):
     import csv
 
     script = write_script(tmp_path / "s.csv", constant_session([0.0, -0.1, 0.0], 1.5))
     rec = tmp_path / "rec.csv"
     q0 = [str(v) for v in TANK_RUNS["wall"][0]]
-    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", *q0, "--deg", "--script", str(script),
-                "--simulate", "--record", str(rec))
-    assert r.returncode == 0, r.stderr
-    assert "closest approach" in r.stdout and "jaw_fixed|wall_y" in r.stdout
+    code, out, err = _alpha5(capsys, "teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", *q0, "--deg",
+                             "--script", str(script), "--simulate", "--record", str(rec))
+    assert code == 0, err
+    assert "closest approach" in out and "jaw_fixed|wall_y" in out
     rows = list(csv.DictReader(open(tmp_path / "rec.ticks.csv")))
     assert len(rows) == 151
     assert any(row["binding"] == "jaw_fixed|wall_y" for row in rows)
@@ -341,14 +344,19 @@ def test_cli_simulated_session_records_every_tick(tmp_path):
     assert len(body) == 152 and "# closest: " in rec.read_text()
 
 
+@pytest.mark.slow
 def test_cli_through_the_emulator_on_a_pty(tmp_path):
-    """The serial bridge in real time: the emulator's arm moved as the pilot asked (its recorded joints)."""
+    """The serial bridge in real time (a subprocess, as a user runs it): the emulator's arm moved as
+    the pilot asked (its recorded joints). Slow: the connect checks and the kernels' warm-up."""
     import csv
+    import subprocess
+    import sys
 
     script = write_script(tmp_path / "s.csv", constant_session([0.03, 0.0, 0.0], 1.0))
     rec = tmp_path / "rec.csv"
-    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", "175", "120", "40", "165", "--deg",
-                "--script", str(script), "--emulator", "--record", str(rec))
+    r = subprocess.run([sys.executable, "-m", "alpha5_planner", "teleop", "--scene", str(EXAMPLES / "tank.toml"),
+                        "--start", "175", "120", "40", "165", "--deg", "--script", str(script), "--emulator",
+                        "--record", str(rec)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     rows = [row for row in csv.DictReader(ln for ln in open(rec) if not ln.startswith("#"))]
     q = np.array([[float(row[f"meas_{n}"]) for n in P.JOINT_NAMES] for row in rows])
@@ -365,21 +373,21 @@ def test_cli_through_the_emulator_on_a_pty(tmp_path):
     (["--start", "175", "120", "40", "165", "--camera", "0", "0", "nan"], "camera"),
     (["--start", "1", "1", "1", "1"], "in collision"),
 ])
-def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, needle):
     script = write_script(tmp_path / "s.csv", constant_session([0.03, 0.0, 0.0], 0.2))
-    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--deg", "--script", str(script), "--simulate",
-                "--record", str(tmp_path / "rec.csv"), *args)
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], r.stderr
+    code, _, err = _alpha5(capsys, "teleop", "--scene", str(EXAMPLES / "tank.toml"), "--deg", "--script", str(script),
+                           "--simulate", "--record", str(tmp_path / "rec.csv"), *args)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], err
     assert not (tmp_path / "rec.csv").exists()
 
 
-def test_cli_gamepad_without_evdev_says_the_pip_command(tmp_path):
+def test_cli_gamepad_without_evdev_says_the_pip_command(tmp_path, capsys):
     import importlib.util
 
     if importlib.util.find_spec("evdev") is not None:
         pytest.skip("evdev is installed here")
-    r = _alpha5("teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", "175", "120", "40", "165", "--deg",
-                "--gamepad", "--simulate", "--record", str(tmp_path / "rec.csv"))
-    assert r.returncode == 2 and "pip install evdev" in r.stderr
+    code, _, err = _alpha5(capsys, "teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", "175", "120", "40",
+                           "165", "--deg", "--gamepad", "--simulate", "--record", str(tmp_path / "rec.csv"))
+    assert code == 2 and "pip install evdev" in err

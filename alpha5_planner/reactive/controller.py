@@ -118,7 +118,7 @@ class ReactiveController(EscapeCheck):
 
     def use_collision_model(self, collision: CollisionModel) -> None:
         """Build the hard rows from ``collision`` from now on (e.g. a
-        :class:`~alpha5_planner.payload.PayloadCollisionModel` once the jaws hold a fish: the fish
+        :class:`~alpha5_planner.collision.payload.PayloadCollisionModel` once the jaws hold a fish: the fish
         gets rows like every link). Its scene is the one the controller moves."""
         o = self.options
         self.collision = collision

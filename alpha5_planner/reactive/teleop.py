@@ -224,7 +224,7 @@ class TeleopController:
     """
 
     def __init__(self, robot: Robot, scene: Scene, options: TeleopOptions | None = None) -> None:
-        from ..collision import CollisionModel
+        from .. import task  # noqa: F401  (registers the reader of the scene's [[fish]] tables)
         from .controller import ReactiveController
 
         self.robot = robot
@@ -237,7 +237,6 @@ class TeleopController:
         self.scene = hazards
         self.core = ReactiveController(robot, hazards, None, o.reactive())  # no field: the pilot is the wish
         self._plain = self.core.collision
-        self._cm_cls = CollisionModel
         self.kin = self.core.kin
         self.v_lim = self.core.v_lim
         self.carrying = ""
@@ -247,7 +246,7 @@ class TeleopController:
     # -- payload ---------------------------------------------------------------------------------
     def grasp(self, name: str, q) -> None:
         """Carry fish ``name`` from now on, held where it lies relative to the jaws at ``q``."""
-        from ..payload import Payload, PayloadCollisionModel
+        from ..collision.payload import Payload, PayloadCollisionModel
 
         fish = self.fish.get(name)
         if fish is None:
@@ -266,7 +265,7 @@ class TeleopController:
 
     def fish_in_jaws(self, q) -> str:
         """The fish whose grasp point is within ``grasp_distance`` of the jaws' grip point, or ""."""
-        from ..goals import grip_point
+        from ..task.goals import grip_point
 
         T = self.kin.update(q, check=False).frame_pose(TIP_FRAME)
         grip = T.act(grip_point(P.JAW_MAX))
