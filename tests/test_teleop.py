@@ -391,3 +391,31 @@ def test_cli_gamepad_without_evdev_says_the_pip_command(tmp_path, capsys):
     code, _, err = _alpha5(capsys, "teleop", "--scene", str(EXAMPLES / "tank.toml"), "--start", "175", "120", "40",
                            "165", "--deg", "--gamepad", "--simulate", "--record", str(tmp_path / "rec.csv"))
     assert code == 2 and "pip install evdev" in err
+
+
+def test_a_setpoint_into_the_margin_is_never_sent(open_robot, tank, tmp_path):
+    """The setpoint check is the filter's backstop (exact distances at the setpoint): a controller
+    whose filter lets the pilot's command through unchanged drives at the wall until its setpoint
+    would enter the margin; that setpoint is refused, the arm stopped, the recording kept.
+    (The feed pipe's run: the unfiltered wish at the wall runs into the shoulder's limit first.)"""
+    from dataclasses import replace as dc_replace
+
+    from alpha5_planner.exceptions import ExecutionError
+
+    class NoFilter(TeleopController):
+        def step(self, t, q, inp):
+            tick = super().step(t, q, inp)
+            return tick if tick.hold else dc_replace(tick, qd=tick.qd_cmd)
+
+    q0, u, _ = TANK_RUNS["feed_pipe"]
+    clock = SimClock()
+    arm = SimulatedArm(np.radians(q0), clock)
+    rec = tmp_path / "rec.csv"
+    with pytest.raises(ExecutionError, match="feed_pipe.*was not sent"):
+        run_teleop(NoFilter(open_robot, tank), arm, clock, ScriptedPilot(constant_session(0.1 * np.array(u), 3.0)),
+                   record=rec)
+    assert max(abs(arm.model.devices[d].target_velocity) for d in P.DEVICE_IDS) == 0.0  # held (VELOCITY 0)
+    clock.sleep_until(clock.now() + 1.0)
+    worst, pair = measured_clearance(open_robot, tank, [arm.read()])
+    assert worst >= TeleopOptions().margin - 0.001, f"{pair.arm_name}-{pair.other_name} {worst * 1000:.2f} mm"
+    assert "# message: ExecutionError" in rec.read_text()

@@ -32,6 +32,9 @@ from .safety_filter import safety_filter
 #: behind its setpoints (position loop, acceleration) and the rows' linearisation still leave the
 #: measured clearance at least the margin.
 FILTER_BUFFER = 0.002
+#: The setpoint check lets a pair already inside its margin come this much closer [m] (rounding,
+#: the filter's push back out being gentle).
+SETPOINT_TOLERANCE = 0.0005
 #: Tip mode: the filter's metric is ``J^T J + JOINT_WEIGHT I`` [m^2]: a joint-space departure of
 #: 1 rad/s weighs as much as a tip-velocity error of 10 mm/s.
 JOINT_WEIGHT = 0.01 ** 2
@@ -357,6 +360,32 @@ class TeleopController:
                           float(d[k_near]) if k_near >= 0 else math.inf, pts, clearance, fr.predicted_min, lam,
                           self._jaw_setpoint(inp), self.carrying)
 
+    def check_setpoint(self, setpoint, q) -> float:
+        """The setpoint about to be sent, checked by exact distances at it (not the filter's
+        linearised rows): it must keep ``margin`` from the scene (``self_margin`` between links)
+        on every pair the arm can change, or, for a pair already inside that at ``q``, not get
+        closer than it is (within 0.5 mm). Raises ExecutionError (the arm is then stopped) naming
+        the pair; returns the setpoint's smallest margin excess [m]."""
+        from ..exceptions import ExecutionError
+
+        cm = self.core.collision
+        now = cm.distances(np.asarray(q, dtype=float)).distance.copy()
+        D = cm.distances(np.asarray(setpoint, dtype=float))
+        pairs = cm.pairs
+        margin = np.array([self.options.self_margin if p.kind == "self" else self.options.margin for p in pairs])
+        movable = np.array([not (p.kind == "obstacle" and p.arm_joint == 0) for p in pairs], dtype=bool)
+        need = np.minimum(margin, now - SETPOINT_TOLERANCE)
+        bad = movable & (D.distance < need)
+        if np.any(bad):
+            k = int(np.argmax(np.where(bad, need - D.distance, -np.inf)))
+            p = pairs[k]
+            raise ExecutionError(
+                f"the setpoint {np.degrees(setpoint).round(2).tolist()} deg would bring {p.arm_name} to "
+                f"{D.distance[k] * 1000:.1f} mm of {p.other_name} (now {now[k] * 1000:.1f} mm, margin "
+                f"{margin[k] * 1000:.0f} mm); it was not sent")
+        excess = np.where(movable, D.distance - margin, np.inf)
+        return float(excess.min()) if len(excess) else math.inf
+
     def _binding(self, qd_cmd, qd, c, q, scaled) -> tuple[str, float]:
         """What changed the command most: the active clearance row nearest its margin, else a box."""
         changed = float(np.linalg.norm(qd - qd_cmd)) > 1e-6 * max(1.0, float(np.linalg.norm(qd_cmd)))
@@ -483,21 +512,64 @@ def setpoint_lead(lead: float, period: float) -> float:
     return period / (1.0 - math.exp(-period / lead))
 
 
-def _teleop_packets(ctrl: TeleopController, q, tick: TeleopTick, lead: float, jaws_moving: bool):
-    """This tick's setpoints: the joints (POSITION ``q + lead qd``, VELOCITY 0 when holding) and the
-    jaws (POSITION to the end they are driven to while open/close is held; VELOCITY 0 once let go)."""
-    from ..bridge.protocol import position_packet, velocity_packet
+class TeleopSource:
+    """One tick of teleoperation as a source of setpoints: ``source(t, q) -> POSITION setpoint [rad] or None``.
 
-    if tick.hold:
-        packets, cmd_pos = [velocity_packet(d, 0.0) for d in P.DEVICE_IDS], np.asarray(q, dtype=float)
-    else:
-        cmd_pos = np.clip(q + lead * tick.qd, ctrl.robot.q_min, ctrl.robot.q_max)
-        packets = [position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, cmd_pos)]
-    if math.isfinite(tick.jaws):
-        packets.append(position_packet(P.JAW_DEVICE_ID, tick.jaws / P.MM))
-    elif jaws_moving:
-        packets.append(velocity_packet(P.JAW_DEVICE_ID, 0.0))
-    return packets, cmd_pos
+    Polls the pilot, takes or lets go of a fish (the jaws closing within ``grasp_distance`` of it,
+    opening), runs :meth:`TeleopController.step` and returns the setpoint ``q + lead' qd``
+    (:func:`setpoint_lead`; ``q`` when holding), or None once the pilot's input has ended. The
+    tick's decision stays in :attr:`tick` (and the input in :attr:`input`, the step's cost in
+    :attr:`compute` [s]); :meth:`packets` gives the tick's packets. This is the shape of a
+    per-tick source for a guarded execution path (a setpoint checked before it is sent); the
+    run loop here is :func:`run_teleop`.
+    """
+
+    def __init__(self, ctrl: TeleopController, pilot) -> None:
+        self.ctrl, self.pilot = ctrl, pilot
+        o = ctrl.options
+        self.lead = setpoint_lead(o.lead, o.period)
+        self.tick: TeleopTick | None = None
+        self.input: PilotInput | None = None
+        self.compute = 0.0
+        self._jaws_moving = False
+
+    def __call__(self, t: float, q) -> np.ndarray | None:
+        ctrl = self.ctrl
+        q = np.asarray(q, dtype=float)
+        inp = self.pilot(t)
+        w0 = time.perf_counter()
+        if inp.jaws < 0 and not ctrl.carrying and not inp.end:
+            name = ctrl.fish_in_jaws(q)
+            if name:
+                ctrl.grasp(name, q)
+        elif inp.jaws > 0 and ctrl.carrying:
+            ctrl.release()
+        tick = ctrl.step(t, q, inp)
+        self.tick, self.input = tick, inp
+        self.compute = time.perf_counter() - w0
+        if inp.end:
+            return None
+        return q.copy() if tick.hold else np.clip(q + self.lead * tick.qd, ctrl.robot.q_min, ctrl.robot.q_max)
+
+    def packets(self, q) -> tuple[list, np.ndarray]:
+        """This tick's packets and the joints' setpoint [rad]: POSITION ``q + lead' qd`` (VELOCITY 0
+        when holding: the arm stops where it is), and the jaws (POSITION to the end they are driven
+        to while open/close is held; VELOCITY 0 once let go)."""
+        from ..bridge.protocol import position_packet, velocity_packet
+
+        tick = self.tick
+        q = np.asarray(q, dtype=float)
+        if tick.hold:
+            packets, cmd_pos = [velocity_packet(d, 0.0) for d in P.DEVICE_IDS], q.copy()
+        else:
+            cmd_pos = np.clip(q + self.lead * tick.qd, self.ctrl.robot.q_min, self.ctrl.robot.q_max)
+            packets = [position_packet(d, float(x)) for d, x in zip(P.DEVICE_IDS, cmd_pos)]
+        if math.isfinite(tick.jaws):
+            packets.append(position_packet(P.JAW_DEVICE_ID, tick.jaws / P.MM))
+        elif self._jaws_moving:
+            packets.append(velocity_packet(P.JAW_DEVICE_ID, 0.0))
+        self._jaws_moving = math.isfinite(tick.jaws)
+        return packets, cmd_pos
 
 
 def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path | None = None,
@@ -520,7 +592,6 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
 
     o = ctrl.options
     period = o.period
-    lead = setpoint_lead(o.lead, period)
     rec = tick_f = None
     if record is not None:
         from ..bridge.recording import CsvRecorder
@@ -535,7 +606,7 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
     message, interrupted = "stopped", False
     t0 = clock.now()
     last_start = None
-    jaws_moving = False
+    source = TeleopSource(ctrl, pilot)
     k = 0
     try:
         while True:
@@ -543,18 +614,11 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             start = clock.now()
             te = start - t0
             q = arm.read()
-            inp = pilot(te)
-            w0 = time.perf_counter()
-            if inp.jaws < 0 and not ctrl.carrying and not inp.end:
-                name = ctrl.fish_in_jaws(q)
-                if name:
-                    ctrl.grasp(name, q)
-            elif inp.jaws > 0 and ctrl.carrying:
-                ctrl.release()
-            tick = ctrl.step(te, q, inp)
-            packets, cmd_pos = _teleop_packets(ctrl, q, tick, lead, jaws_moving)
-            jaws_moving = math.isfinite(tick.jaws)
-            compute = time.perf_counter() - w0
+            source(te, q)
+            tick, inp, compute = source.tick, source.input, source.compute
+            packets, cmd_pos = source.packets(q)
+            if not tick.hold:
+                ctrl.check_setpoint(cmd_pos, q)  # raises: not sent, the arm stopped
             if getattr(arm, "fresh", True) is False and not tick.hold:
                 packets = []  # this tick's reading was missing or implausible: command nothing from it
             arm.send(packets)
@@ -657,5 +721,5 @@ def simulate_teleop(robot: Robot, scene: Scene, q_start, pilot, options: TeleopO
 
 
 __all__ = ["BINDINGS", "FILTER_BUFFER", "JOINT_WEIGHT", "NO_INPUT", "PilotInput", "TELEOP_COLUMNS", "TeleopController", "TeleopError",
-           "TeleopLog", "TeleopOptions", "TeleopResult", "TeleopTick", "check_start", "dls", "run_teleop",
+           "TeleopLog", "TeleopOptions", "TeleopResult", "TeleopSource", "TeleopTick", "check_start", "dls", "run_teleop",
            "setpoint_lead", "simulate_teleop"]
