@@ -1,9 +1,9 @@
-"""Per-tick cost of teleop's safety filter (the rows at the measured joints + the least-distance
-solve + the binding constraint), median and p99, next to the tick period.
+"""Per-tick cost of teleop's safety filter (the rows at the measured joints, the least-distance
+solve, the binding constraint and the setpoint check), median and p99, next to the tick period.
 
 Runs the four full-speed straight-at sessions of ``examples/tank.toml`` (reactive.pilot.TANK_RUNS)
 and a free-space one on the emulator's arm dynamics (simulated clock) and times every tick's
-:meth:`TeleopController.step` on this machine's wall clock.
+:meth:`TeleopController.step` and :meth:`TeleopController.check_setpoint` on this machine's wall clock.
 
     python scripts/bench_teleop.py [--seconds 10] [--rate 100]
 """

@@ -419,3 +419,18 @@ def test_a_setpoint_into_the_margin_is_never_sent(open_robot, tank, tmp_path):
     worst, pair = measured_clearance(open_robot, tank, [arm.read()])
     assert worst >= TeleopOptions().margin - 0.001, f"{pair.arm_name}-{pair.other_name} {worst * 1000:.2f} mm"
     assert "# message: ExecutionError" in rec.read_text()
+
+
+def test_a_fixed_pair_inside_the_margin_does_not_stop_the_arm(open_robot):
+    """An obstacle 5 mm from the mounting tube (which no joint moves): the pilot still drives."""
+    scene = Scene.from_toml(EXAMPLES / "tank.toml")
+    from alpha5_planner.scene import Obstacle
+
+    scene.add(Obstacle.sphere("buoy", (-0.075, 0.0, -0.045), 0.02))  # just below the tube's middle
+    cm = CollisionModel(open_robot, scene)
+    tube = [i for i, p in enumerate(cm.pairs) if p.arm_name == "mount_tube" and p.other_name == "buoy"]
+    q0 = np.radians((175.0, 120.0, 40.0, 165.0))
+    d = cm.distances(q0).distance[tube][0]
+    assert 0.0 < d < 0.01
+    res = simulate_teleop(open_robot, scene, q0, ScriptedPilot(constant_session([0.03, 0.0, 0.0], 0.6)))
+    assert not res.log.hold[:-1].any() and np.abs(res.log.qd[10:-1]).max() > 0.01

@@ -319,11 +319,12 @@ class TeleopController:
         # inside the filter's margin (the buffer: second-order creep along a surface; a grasp by
         # the floor, a start close to something): the rows push back out at most at
         # FILTER_BUFFER / horizon (7 mm/s), never with a jump
-        c = replace(c, h=np.minimum(c.h, FILTER_BUFFER))
-        d = c.distance
         pairs = core.collision.pairs
-        # the nearest pair the arm can change (the mounting tube's own pairs with the scene are fixed)
+        # the pairs the arm can change (the mounting tube's own pairs with the scene are fixed:
+        # their rows are zero, and one inside the margin must not make the filter infeasible)
         movable = np.array([not (p.kind == "obstacle" and p.arm_joint == 0) for p in pairs], dtype=bool)
+        c = replace(c, h=np.where(movable, np.minimum(c.h, FILTER_BUFFER), np.minimum(c.h, 0.0)))
+        d = c.distance
         k_near = int(np.argmin(np.where(movable, d, np.inf))) if movable.any() else -1
         nearest = f"{pairs[k_near].arm_name}|{pairs[k_near].other_name}" if k_near >= 0 else ""
         pts = self._witness(q, k_near)
@@ -618,7 +619,9 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             tick, inp, compute = source.tick, source.input, source.compute
             packets, cmd_pos = source.packets(q)
             if not tick.hold:
+                w0 = time.perf_counter()
                 ctrl.check_setpoint(cmd_pos, q)  # raises: not sent, the arm stopped
+                compute += time.perf_counter() - w0
             if getattr(arm, "fresh", True) is False and not tick.hold:
                 packets = []  # this tick's reading was missing or implausible: command nothing from it
             arm.send(packets)
