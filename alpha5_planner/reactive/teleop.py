@@ -32,6 +32,8 @@ from .safety_filter import safety_filter
 #: behind its setpoints (position loop, acceleration) and the rows' linearisation still leave the
 #: measured clearance at least the margin.
 FILTER_BUFFER = 0.002
+#: The setpoint check's threshold: this fraction of the margin (see :meth:`TeleopController.check_setpoint`).
+SETPOINT_FRACTION = 0.5
 #: The setpoint check lets a pair already inside its margin come this much closer [m] (rounding,
 #: the filter's push back out being gentle).
 SETPOINT_TOLERANCE = 0.0005
@@ -363,17 +365,23 @@ class TeleopController:
 
     def check_setpoint(self, setpoint, q) -> float:
         """The setpoint about to be sent, checked by exact distances at it (not the filter's
-        linearised rows): it must keep ``margin`` from the scene (``self_margin`` between links)
-        on every pair the arm can change, or, for a pair already inside that at ``q``, not get
-        closer than it is (within 0.5 mm). Raises ExecutionError (the arm is then stopped) naming
-        the pair; returns the setpoint's smallest margin excess [m]."""
+        linearised rows): it must keep :data:`SETPOINT_FRACTION` of ``margin`` from the scene (of
+        ``self_margin`` between links) on every pair the arm can change, or, for a pair already
+        inside that at ``q``, not get closer than it is (within 0.5 mm). The fraction: the
+        setpoint is ``lead' qd`` ahead of the arm (10 mm at full speed), where the filter's rows,
+        linear about one witness point per pair, can miss up to about 2 mm of a shape's corner
+        turning in (measured: 2.3 mm in the 60-s slide along the feed pipe, while the arm itself
+        kept 10 mm); the check is the backstop for a filter that fails, not a second filter.
+        Raises ExecutionError (the arm is then stopped) naming the pair; returns the setpoint's
+        smallest excess over that [m]."""
         from ..exceptions import ExecutionError
 
         cm = self.core.collision
         now = cm.distances(np.asarray(q, dtype=float)).distance.copy()
         D = cm.distances(np.asarray(setpoint, dtype=float))
         pairs = cm.pairs
-        margin = np.array([self.options.self_margin if p.kind == "self" else self.options.margin for p in pairs])
+        margin = SETPOINT_FRACTION * np.array([self.options.self_margin if p.kind == "self" else self.options.margin
+                                               for p in pairs])
         movable = np.array([not (p.kind == "obstacle" and p.arm_joint == 0) for p in pairs], dtype=bool)
         need = np.minimum(margin, now - SETPOINT_TOLERANCE)
         bad = movable & (D.distance < need)
@@ -382,8 +390,8 @@ class TeleopController:
             p = pairs[k]
             raise ExecutionError(
                 f"the setpoint {np.degrees(setpoint).round(2).tolist()} deg would bring {p.arm_name} to "
-                f"{D.distance[k] * 1000:.1f} mm of {p.other_name} (now {now[k] * 1000:.1f} mm, margin "
-                f"{margin[k] * 1000:.0f} mm); it was not sent")
+                f"{D.distance[k] * 1000:.1f} mm of {p.other_name} (now {now[k] * 1000:.1f} mm; setpoints keep "
+                f"{margin[k] * 1000:.1f} mm, half the margin); it was not sent")
         excess = np.where(movable, D.distance - margin, np.inf)
         return float(excess.min()) if len(excess) else math.inf
 
@@ -723,6 +731,6 @@ def simulate_teleop(robot: Robot, scene: Scene, q_start, pilot, options: TeleopO
     return run_teleop(ctrl, arm, clock, pilot, record=record, duration=duration, progress=progress)
 
 
-__all__ = ["BINDINGS", "FILTER_BUFFER", "JOINT_WEIGHT", "NO_INPUT", "PilotInput", "TELEOP_COLUMNS", "TeleopController", "TeleopError",
+__all__ = ["BINDINGS", "FILTER_BUFFER", "JOINT_WEIGHT", "NO_INPUT", "PilotInput", "SETPOINT_FRACTION", "TELEOP_COLUMNS", "TeleopController", "TeleopError",
            "TeleopLog", "TeleopOptions", "TeleopResult", "TeleopSource", "TeleopTick", "check_start", "dls", "run_teleop",
            "setpoint_lead", "simulate_teleop"]
