@@ -434,3 +434,27 @@ def test_a_fixed_pair_inside_the_margin_does_not_stop_the_arm(open_robot):
     assert 0.0 < d < 0.01
     res = simulate_teleop(open_robot, scene, q0, ScriptedPilot(constant_session([0.03, 0.0, 0.0], 0.6)))
     assert not res.log.hold[:-1].any() and np.abs(res.log.qd[10:-1]).max() > 0.01
+
+
+def test_the_viewer_draws_the_nearest_pair_coloured_by_distance(open_robot, tank):
+    """Each tick's nearest pair (its witness points) in meshcat, coloured: red at the wall."""
+    from alpha5_planner.viewer import Viewer
+    from alpha5_planner.viewer.tree import NEAREST
+
+    v = Viewer(open_robot, tank, server=False)
+    o = TeleopOptions()
+    influence = o.margin + o.horizon * o.max_tip_speed
+    colours = []
+
+    def show(t, tick):
+        colours.append(v.show_nearest(*tick.nearest_points, tick.nearest_distance, margin=o.margin, influence=influence,
+                                      label=tick.nearest))
+
+    q0, u, _ = TANK_RUNS["wall"]
+    res = simulate_teleop(open_robot, tank, np.radians(q0), ScriptedPilot(constant_session(0.1 * np.array(u), 2.0)), o,
+                          progress=show)
+    seg = v.objects[f"{NEAREST}/segment"]
+    assert len(seg.params["points"]) == 2
+    assert colours[0] != 0xD62728 and colours[-1] == 0xD62728  # clear at the start, at the margin at the end
+    assert seg.color == 0xD62728 and seg.params["pair"] == res.log.nearest[-1]
+    assert seg.params["distance"] == pytest.approx(res.log.nearest_distance[-1])
