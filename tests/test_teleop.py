@@ -458,3 +458,36 @@ def test_the_viewer_draws_the_nearest_pair_coloured_by_distance(open_robot, tank
     assert colours[0] != 0xD62728 and colours[-1] == 0xD62728  # clear at the start, at the margin at the end
     assert seg.color == 0xD62728 and seg.params["pair"] == res.log.nearest[-1]
     assert seg.params["distance"] == pytest.approx(res.log.nearest_distance[-1])
+
+
+def test_the_keyboard_pilot_on_a_pseudo_terminal():
+    """Keys typed into a real pty: a held key moves the tip, letting go is the deadman, x ends."""
+    import os
+    import pty
+
+    from alpha5_planner.reactive.pilot import KEY_HOLD, KeyboardPilot
+
+    master, slave = pty.openpty()
+    try:
+        with KeyboardPilot(speed=0.05, fd=slave) as kb:
+            assert not kb(0.0).deadman
+            os.write(master, b"w")
+            inp = kb(1.0)
+            assert inp.deadman and inp.mode == "tip" and np.allclose(inp.v, [0.05, 0.0, 0.0])
+            os.write(master, b"rc")
+            inp = kb(1.1)
+            assert np.allclose(inp.v, [0.05, 0.0, 0.05]) and inp.jaws == -1
+            inp = kb(1.1 + KEY_HOLD + 0.01)  # every key let go
+            assert not inp.deadman and np.allclose(inp.v, 0.0) and inp.jaws == 0
+            os.write(master, b"x")
+            assert kb(3.0).end
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_the_keyboard_pilot_needs_a_terminal(tmp_path):
+    from alpha5_planner.reactive.pilot import KeyboardPilot
+
+    with open(tmp_path / "f", "w") as f, pytest.raises(TeleopError, match="needs a terminal"):
+        KeyboardPilot(fd=f.fileno())
