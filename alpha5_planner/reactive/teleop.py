@@ -581,6 +581,56 @@ class TeleopSource:
         return packets, cmd_pos
 
 
+class TeleopRecording:
+    """What a teleop run keeps, tick by tick: the arrays of :class:`TeleopLog` and, with ``record``,
+    REC.csv (the bridge's ``t,cmd_*,meas_*``, ``# key: value`` trailer lines) and REC.ticks.csv
+    (:data:`TELEOP_COLUMNS`), flushed every tick (an interrupted run keeps every tick so far)."""
+
+    KEYS = ("t", "q", "qd_cmd", "qd", "tip_cmd", "tip_sent", "hold", "binding", "binding_distance", "nearest",
+            "nearest_distance", "clearance", "carrying", "compute", "period")
+
+    def __init__(self, record: str | Path | None = None) -> None:
+        from .loop import sidecar_paths
+
+        self.record = record
+        self.rec = self._tick_f = None
+        if record is not None:
+            from ..bridge.recording import CsvRecorder
+
+            self.rec = CsvRecorder(record)
+            self._tick_f = open(sidecar_paths(record)[1], "w", newline="")
+            self._tick_w = csv.writer(self._tick_f)
+            self._tick_w.writerow(TELEOP_COLUMNS)
+        self.L: dict[str, list] = {k: [] for k in self.KEYS}
+
+    def add(self, t: float, q, tick: TeleopTick, setpoint, compute: float, period: float) -> None:
+        row = dict(t=t, q=q, qd_cmd=tick.qd_cmd, qd=tick.qd, tip_cmd=tick.tip_cmd, tip_sent=tick.tip_sent,
+                   hold=tick.hold, binding=tick.binding, binding_distance=tick.binding_distance, nearest=tick.nearest,
+                   nearest_distance=tick.nearest_distance, clearance=tick.clearance, carrying=tick.carrying,
+                   compute=compute, period=period)
+        for key in self.KEYS:
+            self.L[key].append(row[key])
+        if self.rec is not None:
+            self.rec.append(t, setpoint, q)
+            self._tick_w.writerow([f"{t:.6f}", f"{period:.6f}", f"{compute:.6f}", int(tick.hold), tick.binding,
+                                   f"{tick.binding_distance:.6g}", tick.nearest, f"{tick.nearest_distance:.6g}",
+                                   f"{tick.clearance:.6g}", f"{tick.predicted_min:.6g}", f"{tick.damping:.6g}",
+                                   tick.carrying, f"{tick.jaws:.6g}",
+                                   *(f"{v:.6g}" for v in (*tick.tip_cmd, *tick.tip_sent, *tick.qd_cmd, *tick.qd)),
+                                   *(f"{v:.6g}" for v in tick.nearest_points.reshape(-1))])
+            self._tick_f.flush()
+
+    def result(self, message: str, period: float, interrupted: bool = False) -> TeleopResult:
+        """The run's :class:`TeleopResult` (and the recording closed with its summary)."""
+        result = _result(self.L, message, period, interrupted)
+        self.close(message, result)
+        return result
+
+    def close(self, message: str, result: TeleopResult | None = None) -> None:
+        """Close the files; REC.csv ends with the status, the message and (with ``result``) the summary."""
+        _finish(self.rec, self._tick_f, self.record, message, result)
+
+
 def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path | None = None,
                duration: float | None = None, progress=None) -> TeleopResult:
     """Stream the pilot's filtered command to ``arm`` at the options' rate on ``clock``.
@@ -588,30 +638,18 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
     ``pilot(t) -> PilotInput`` is polled once a tick (:mod:`.pilot`'s sources). The run ends when
     the pilot's input ends (``end``), after ``duration`` [s], or on Ctrl-C / SIGTERM
     (``KeyboardInterrupt``: the arm is stopped, the recording kept, the result returned with
-    ``interrupted``). Every tick: the measured joints, the pilot's input, the filter
-    (:meth:`TeleopController.step`), POSITION ``q + lead * qd`` (VELOCITY 0 when holding: the
-    deadman released, the input stale, or no safe motion) and the jaws' setpoint. A fish is taken
-    as payload when the jaws close within ``grasp_distance`` of it, let go when they open.
+    ``interrupted``). Every tick (:class:`TeleopSource`): the measured joints, the pilot's input,
+    the filter (:meth:`TeleopController.step`), the setpoint checked
+    (:meth:`TeleopController.check_setpoint`; a failing one raises ExecutionError, not sent, the
+    arm stopped), POSITION ``q + lead' qd`` (VELOCITY 0 when holding: the deadman released, the
+    input stale, or no safe motion) and the jaws' setpoint. A fish is taken as payload when the
+    jaws close within ``grasp_distance`` of it, let go when they open.
 
-    ``record``: REC.csv (the bridge's ``t,cmd_*,meas_*``, with ``# key: value`` trailer lines)
-    and REC.ticks.csv (:data:`TELEOP_COLUMNS`), flushed tick by tick. The arm is left holding still
-    in standby.
+    ``record``: see :class:`TeleopRecording`. The arm is left holding still in standby.
     """
-    from .loop import LoopTiming, sidecar_paths
-
     o = ctrl.options
     period = o.period
-    rec = tick_f = None
-    if record is not None:
-        from ..bridge.recording import CsvRecorder
-
-        rec = CsvRecorder(record)
-        tick_f = open(sidecar_paths(record)[1], "w", newline="")
-        tick_w = csv.writer(tick_f)
-        tick_w.writerow(TELEOP_COLUMNS)
-    keys = ("t", "q", "qd_cmd", "qd", "tip_cmd", "tip_sent", "hold", "binding", "binding_distance", "nearest",
-            "nearest_distance", "clearance", "carrying", "compute", "period")
-    L: dict[str, list] = {k: [] for k in keys}
+    recording = TeleopRecording(record)
     message, interrupted = "stopped", False
     t0 = clock.now()
     last_start = None
@@ -635,21 +673,7 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             arm.send(packets)
             per = (start - last_start) if last_start is not None else period
             last_start = start
-            row = dict(t=te, q=q, qd_cmd=tick.qd_cmd, qd=tick.qd, tip_cmd=tick.tip_cmd, tip_sent=tick.tip_sent,
-                       hold=tick.hold, binding=tick.binding, binding_distance=tick.binding_distance,
-                       nearest=tick.nearest, nearest_distance=tick.nearest_distance, clearance=tick.clearance,
-                       carrying=tick.carrying, compute=compute, period=per)
-            for key in keys:
-                L[key].append(row[key])
-            if rec is not None:
-                rec.append(te, cmd_pos, q)
-                tick_w.writerow([f"{te:.6f}", f"{per:.6f}", f"{compute:.6f}", int(tick.hold), tick.binding,
-                                 f"{tick.binding_distance:.6g}", tick.nearest, f"{tick.nearest_distance:.6g}",
-                                 f"{tick.clearance:.6g}", f"{tick.predicted_min:.6g}", f"{tick.damping:.6g}",
-                                 tick.carrying, f"{tick.jaws:.6g}",
-                                 *(f"{v:.6g}" for v in (*tick.tip_cmd, *tick.tip_sent, *tick.qd_cmd, *tick.qd)),
-                                 *(f"{v:.6g}" for v in tick.nearest_points.reshape(-1))])
-                tick_f.flush()
+            recording.add(te, q, tick, cmd_pos, compute, per)
             if progress is not None:
                 progress(te, tick)
             if inp.end:
@@ -666,14 +690,12 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
         message, interrupted = "interrupted", True
     except BaseException as e:
         arm.stop()
-        _finish(rec, tick_f, record, f"{type(e).__name__}: {e}", None)
+        recording.close(f"{type(e).__name__}: {e}")
         ctrl.close()
         raise
     arm.stop()
     ctrl.close()
-    result = _result(L, message, period, interrupted)
-    _finish(rec, tick_f, record, message, result)
-    return result
+    return recording.result(message, period, interrupted)
 
 
 def _result(L, message, period, interrupted) -> TeleopResult:
@@ -732,5 +754,5 @@ def simulate_teleop(robot: Robot, scene: Scene, q_start, pilot, options: TeleopO
 
 
 __all__ = ["BINDINGS", "FILTER_BUFFER", "JOINT_WEIGHT", "NO_INPUT", "PilotInput", "SETPOINT_FRACTION", "TELEOP_COLUMNS", "TeleopController", "TeleopError",
-           "TeleopLog", "TeleopOptions", "TeleopResult", "TeleopSource", "TeleopTick", "check_start", "dls", "run_teleop",
+           "TeleopLog", "TeleopOptions", "TeleopRecording", "TeleopResult", "TeleopSource", "TeleopTick", "check_start", "dls", "run_teleop",
            "setpoint_lead", "simulate_teleop"]
