@@ -491,3 +491,24 @@ def test_the_keyboard_pilot_needs_a_terminal(tmp_path):
 
     with open(tmp_path / "f", "w") as f, pytest.raises(TeleopError, match="needs a terminal"):
         KeyboardPilot(fd=f.fileno())
+
+
+def test_ctrl_c_stops_the_arm_and_keeps_the_recording(open_robot, tank, tmp_path):
+    from alpha5_planner.bridge.protocol import Mode
+
+    q0 = np.radians((175.0, 120.0, 40.0, 165.0))
+    session = ScriptedPilot(constant_session([0.03, 0.0, 0.0], 2.0))
+
+    def pilot(t):
+        if t >= 0.5:
+            raise KeyboardInterrupt  # what the command's SIGINT / SIGTERM handler raises
+        return session(t)
+
+    clock = SimClock()
+    arm = SimulatedArm(q0, clock)
+    rec = tmp_path / "rec.csv"
+    res = run_teleop(TeleopController(open_robot, tank), arm, clock, pilot, record=rec)
+    assert res.interrupted and res.ticks == 50
+    assert all(arm.model.devices[d].mode == Mode.STANDBY for d in P.DEVICE_IDS)
+    text = rec.read_text()
+    assert "# status: interrupted" in text and len([ln for ln in text.splitlines() if not ln.startswith("#")]) == 51

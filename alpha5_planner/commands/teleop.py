@@ -176,11 +176,10 @@ def _through_bridge(args, robot, scene, options, q_start, pilot, record, progres
     from ..bridge.arm import BridgeArm
     from ..bridge.safety import port_lock
     from ..bridge.transport import Transport
-    from ..exceptions import BridgeError
+    from ..exceptions import Alpha5Error, BridgeError
     from ..reactive import teleop as T
     from ..reactive.loop import RealClock
     from ..warmup import warm_up
-    from .react import _Refused, _within_arm
 
     emu = None
     if args.emulator:
@@ -197,8 +196,8 @@ def _through_bridge(args, robot, scene, options, q_start, pilot, record, progres
     try:
         with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:
             try:
-                narrowed = _within_arm(robot, transport, q_start, q_start, options.reactive(), args)
-            except _Refused as e:
+                narrowed = _within_arm(robot, transport, q_start, options, args)
+            except Alpha5Error as e:
                 print(f"alpha5 teleop: refused, nothing was sent: {e}", file=sys.stderr)
                 return 2
             ctrl = T.TeleopController(narrowed, scene, options)
@@ -214,6 +213,25 @@ def _through_bridge(args, robot, scene, options, q_start, pilot, record, progres
         if emu is not None:
             emu.stop()
     return result
+
+
+def _within_arm(robot, transport, q_start, options, args):
+    """Read the arm (REQUESTs only) and return the robot model narrowed to the arm's own position
+    limits and speeds, so the filter stays inside what the arm accepts; refuses (Alpha5Error) a
+    hardware fault, unknown limits, a line saturated by heartbeats, a start outside the arm's limits."""
+    import dataclasses
+
+    import numpy as np
+
+    from ..bridge.arm_info import check_at_connect
+
+    report = check_at_connect(transport, None, rate_hz=options.rate_hz, half_duplex=args.half_duplex,
+                              say=None if args.quiet else print)
+    lo, hi = report.position_limits()
+    narrowed = dataclasses.replace(robot, q_min=np.maximum(robot.q_min, lo), q_max=np.minimum(robot.q_max, hi),
+                                   v_max=np.minimum(robot.v_max, report.velocity_limits()))
+    narrowed.check_q(q_start, name="--start (against the arm's own POSITION_LIMITS)")
+    return narrowed
 
 
 def _viewer_progress(robot, scene, options, ctrl):
