@@ -11,17 +11,41 @@ and a free-space one on the emulator's arm dynamics (simulated clock) and times 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
 
 from alpha5_planner import params as P
 from alpha5_planner.reactive.pilot import TANK_RUNS, ScriptedPilot, constant_session
-from alpha5_planner.reactive.teleop import TeleopOptions, simulate_teleop
+from alpha5_planner.bridge.arm import SimulatedArm
+from alpha5_planner.reactive.loop import SimClock
+from alpha5_planner.reactive.teleop import TeleopController, TeleopOptions, run_teleop
 from alpha5_planner.robot import load_robot
 from alpha5_planner.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+class Timed(TeleopController):
+    """The controller with each tick's CPU time (this thread's: what the tick costs, whatever else
+    the machine runs) added up over step and the setpoint check."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.cpu: list[float] = []
+
+    def step(self, t, q, inp):
+        c0 = time.thread_time()
+        tick = super().step(t, q, inp)
+        self.cpu.append(time.thread_time() - c0)
+        return tick
+
+    def check_setpoint(self, setpoint, q):
+        c0 = time.thread_time()
+        out = super().check_setpoint(setpoint, q)
+        self.cpu[-1] += time.thread_time() - c0
+        return out
 
 
 def main() -> None:
@@ -37,17 +61,24 @@ def main() -> None:
     warm_up(robot)
     sessions = {name: (q0, o.max_tip_speed * np.asarray(u) / np.linalg.norm(u)) for name, (q0, u, _) in TANK_RUNS.items()}
     sessions["free space"] = ((175.0, 120.0, 40.0, 165.0), np.array([0.03, 0.0, 0.0]))
-    everything = []
-    print(f"{'session':<12} {'ticks':>6} {'median ms':>10} {'p99 ms':>8} {'max ms':>8}  period {1e3 / args.rate:.1f} ms")
+    wall, cpu = [], []
+    print(f"per tick [ms], period {1e3 / args.rate:.1f} ms; wall clock (what the loop waits) and this thread's CPU time "
+          "(what the tick costs, whatever else runs)")
+    print(f"{'session':<12} {'ticks':>6} {'wall p50':>9} {'wall p99':>9} {'cpu p50':>8} {'cpu p99':>8}")
     for name, (q0, v) in sessions.items():
         secs = args.seconds if name != "free space" else min(args.seconds, 1.5)
-        res = simulate_teleop(robot, scene, np.radians(q0), ScriptedPilot(constant_session(v, secs)), o)
-        c = res.log.compute * 1e3
-        everything.append(c)
-        print(f"{name:<12} {len(c):>6} {np.median(c):>10.2f} {np.percentile(c, 99):>8.2f} {c.max():>8.2f}")
-    c = np.concatenate(everything)
-    print(f"{'all':<12} {len(c):>6} {np.median(c):>10.2f} {np.percentile(c, 99):>8.2f} {c.max():>8.2f}  "
-          f"({np.mean(c > 1e3 / args.rate) * 100:.2f} % of ticks over the period)")
+        clock = SimClock()
+        ctrl = Timed(robot, scene, o)
+        res = run_teleop(ctrl, SimulatedArm(np.radians(q0), clock), clock, ScriptedPilot(constant_session(v, secs)))
+        w, c = res.log.compute * 1e3, np.array(ctrl.cpu) * 1e3
+        wall.append(w)
+        cpu.append(c)
+        print(f"{name:<12} {len(w):>6} {np.median(w):>9.2f} {np.percentile(w, 99):>9.2f} {np.median(c):>8.2f} "
+              f"{np.percentile(c, 99):>8.2f}")
+    w, c = np.concatenate(wall), np.concatenate(cpu)
+    print(f"{'all':<12} {len(w):>6} {np.median(w):>9.2f} {np.percentile(w, 99):>9.2f} {np.median(c):>8.2f} "
+          f"{np.percentile(c, 99):>8.2f}   ticks over the period: {np.mean(w > 1e3 / args.rate) * 100:.2f} % "
+          f"(wall), {np.mean(c > 1e3 / args.rate) * 100:.2f} % (cpu)")
 
 
 if __name__ == "__main__":
