@@ -512,3 +512,36 @@ def test_ctrl_c_stops_the_arm_and_keeps_the_recording(open_robot, tank, tmp_path
     assert all(arm.model.devices[d].mode == Mode.STANDBY for d in P.DEVICE_IDS)
     text = rec.read_text()
     assert "# status: interrupted" in text and len([ln for ln in text.splitlines() if not ln.startswith("#")]) == 51
+
+
+def test_a_per_tick_guard_sees_every_reading_and_setpoint_and_can_stop_the_run(open_robot, tank, tmp_path):
+    """The hook of the guarded execution path's per-tick guard: shown each reading and what was
+    sent (None: a hold); its exception stops the arm and keeps the recording."""
+    from alpha5_planner.bridge.protocol import Mode
+    from alpha5_planner.exceptions import TrackingLostError
+
+    class Guard:
+        def __init__(self):
+            self.readings, self.sent = [], []
+
+        def measured(self, q, *, fresh=True):
+            self.readings.append(np.array(q))
+            if len(self.readings) == 80:
+                raise TrackingLostError("tracking: the guard saw enough")
+
+        def commanded(self, setpoint, q):
+            self.sent.append(None if setpoint is None else np.array(setpoint))
+
+    g = Guard()
+    q0 = np.radians((175.0, 120.0, 40.0, 165.0))
+    clock = SimClock()
+    arm = SimulatedArm(q0, clock)
+    rows = constant_session([0.03, 0.0, 0.0], 0.5) + [PilotInput("tip", np.zeros(3), 0.0, 0, False, 0.5 + k / 10)
+                                                      for k in range(1, 11)]
+    rec = tmp_path / "rec.csv"
+    with pytest.raises(TrackingLostError):
+        run_teleop(TeleopController(open_robot, tank), arm, clock, ScriptedPilot(rows), record=rec, tick_guard=g)
+    assert len(g.readings) == 80 and len(g.sent) == 79
+    assert all(s is not None for s in g.sent[:60]) and all(s is None for s in g.sent[60:])  # deadman off from 0.6 s
+    assert all(arm.model.devices[d].mode == Mode.STANDBY for d in P.DEVICE_IDS)
+    assert "# message: TrackingLostError" in rec.read_text()

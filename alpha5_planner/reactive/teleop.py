@@ -472,7 +472,8 @@ class TeleopResult:
         ticks: control ticks; duration: run time [s] (simulated or real).
         log: :class:`TeleopLog`.
         timing: :class:`~.loop.LoopTiming` of the per-tick compute (filter included) and periods.
-        interrupted: it ended by Ctrl-C / SIGTERM (the arm was stopped, the recording kept).
+        interrupted: the KeyboardInterrupt (Ctrl-C, or a stop signal turned into one) that ended
+            it, or False (the arm was stopped, the recording kept).
     """
 
     message: str
@@ -480,7 +481,7 @@ class TeleopResult:
     duration: float
     log: TeleopLog
     timing: object
-    interrupted: bool = False
+    interrupted: BaseException | bool = False
 
     @property
     def bindings(self) -> Counter:
@@ -620,7 +621,7 @@ class TeleopRecording:
                                    *(f"{v:.6g}" for v in tick.nearest_points.reshape(-1))])
             self._tick_f.flush()
 
-    def result(self, message: str, period: float, interrupted: bool = False) -> TeleopResult:
+    def result(self, message: str, period: float, interrupted=False) -> TeleopResult:
         """The run's :class:`TeleopResult` (and the recording closed with its summary)."""
         result = _result(self.L, message, period, interrupted)
         self.close(message, result)
@@ -632,7 +633,7 @@ class TeleopRecording:
 
 
 def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path | None = None,
-               duration: float | None = None, progress=None) -> TeleopResult:
+               duration: float | None = None, progress=None, tick_guard=None) -> TeleopResult:
     """Stream the pilot's filtered command to ``arm`` at the options' rate on ``clock``.
 
     ``pilot(t) -> PilotInput`` is polled once a tick (:mod:`.pilot`'s sources). The run ends when
@@ -646,6 +647,9 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
     jaws close within ``grasp_distance`` of it, let go when they open.
 
     ``record``: see :class:`TeleopRecording`. The arm is left holding still in standby.
+    ``tick_guard``: anything with ``measured(q, fresh=...)`` and ``commanded(setpoint or None, q)``
+    that raises to stop the run (the guarded execution path's per-tick guard: tracking, frozen
+    and stale feedback), shown every reading and every setpoint sent (None: a hold).
     """
     o = ctrl.options
     period = o.period
@@ -661,6 +665,8 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             start = clock.now()
             te = start - t0
             q = arm.read()
+            if tick_guard is not None:
+                tick_guard.measured(q, fresh=getattr(arm, "fresh", True))
             source(te, q)
             tick, inp, compute = source.tick, source.input, source.compute
             packets, cmd_pos = source.packets(q)
@@ -671,6 +677,8 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             if getattr(arm, "fresh", True) is False and not tick.hold:
                 packets = []  # this tick's reading was missing or implausible: command nothing from it
             arm.send(packets)
+            if tick_guard is not None and (tick.hold or packets):  # no packet: the last command goes on
+                tick_guard.commanded(None if tick.hold else cmd_pos, q)
             per = (start - last_start) if last_start is not None else period
             last_start = start
             recording.add(te, q, tick, cmd_pos, compute, per)
@@ -686,8 +694,8 @@ def run_teleop(ctrl: TeleopController, arm, clock, pilot, *, record: str | Path 
             if not clock.simulated and clock.now() - (t0 + nxt * period) > period:  # fell behind: skip ticks
                 nxt = int((clock.now() - t0) / period) + 1
             k = nxt
-    except KeyboardInterrupt:
-        message, interrupted = "interrupted", True
+    except KeyboardInterrupt as e:  # Ctrl-C, or a stop signal the command turned into one
+        message, interrupted = "interrupted", e
     except BaseException as e:
         arm.stop()
         recording.close(f"{type(e).__name__}: {e}")
