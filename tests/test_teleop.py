@@ -545,3 +545,15 @@ def test_a_per_tick_guard_sees_every_reading_and_setpoint_and_can_stop_the_run(o
     assert all(s is not None for s in g.sent[:60]) and all(s is None for s in g.sent[60:])  # deadman off from 0.6 s
     assert all(arm.model.devices[d].mode == Mode.STANDBY for d in P.DEVICE_IDS)
     assert "# message: TrackingLostError" in rec.read_text()
+
+
+def test_joint_mode_stops_at_the_joint_limit(open_robot, tank):
+    """Joint velocities asked straight at the wrist's lower limit: the filter's limit damper brings
+    the emulated wrist to rest inside its travel, and says so."""
+    q0 = np.radians((175.0, 120.0, 40.0, 10.0))
+    rows = constant_session([0.0, 0.0, 0.0, -0.8], 1.5, mode="joint")
+    res = simulate_teleop(open_robot, tank, q0, ScriptedPilot(rows))
+    wrist = res.log.q[:, 3]
+    assert wrist.min() >= open_robot.q_min[3] and wrist[-1] < math.radians(1.0)
+    assert "joint limit" in res.bindings
+    assert np.allclose(res.log.q[:, :3], q0[:3], atol=1e-9)  # the other joints were not asked to move
