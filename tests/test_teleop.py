@@ -557,3 +557,38 @@ def test_joint_mode_stops_at_the_joint_limit(open_robot, tank):
     assert wrist.min() >= open_robot.q_min[3] and wrist[-1] < math.radians(1.0)
     assert "joint limit" in res.bindings
     assert np.allclose(res.log.q[:, :3], q0[:3], atol=1e-9)  # the other joints were not asked to move
+
+
+def test_the_filter_s_metric_gives_the_nearest_command_in_that_metric():
+    """safety_filter(..., metric=W) against a general solver on seeded random problems: the same
+    constrained minimum of (qd - qd_des)^T W (qd - qd_des), and the identity metric is the plain
+    filter (for a wish inside the speed box: the plain one is nearest the wish clipped into it)."""
+    from scipy.optimize import minimize
+
+    from alpha5_planner.reactive.safety_filter import Constraints, safety_filter
+
+    rng = np.random.default_rng(26)
+    active = 0
+    for _ in range(20):
+        G = rng.normal(size=(3, P.NQ))
+        h = rng.uniform(-0.5, 0.2, size=3)
+        lo, hi = -np.ones(P.NQ), np.ones(P.NQ)
+        c = Constraints(G, h, np.arange(3), np.full(3, 0.1), lo, hi, lo * 10, hi * 10)
+        A = rng.normal(size=(3, P.NQ))
+        W = A.T @ A + 1e-2 * np.eye(P.NQ)
+        want = rng.uniform(-1.5, 1.5, size=P.NQ)
+        fr = safety_filter(want, c, metric=W)
+        if fr.hold:
+            continue
+        ref = minimize(lambda x: (x - want) @ W @ (x - want), np.zeros(P.NQ), method="SLSQP",
+                       constraints=[{"type": "ineq", "fun": lambda x: G @ x - h}], bounds=list(zip(lo, hi)),
+                       options={"ftol": 1e-12, "maxiter": 500})
+        assert ref.success
+        cost = lambda x: float((x - want) @ W @ (x - want))  # noqa: E731
+        assert np.all(G @ fr.qd - h >= -1e-7) and np.all(np.abs(fr.qd) <= 1 + 1e-9)
+        assert cost(fr.qd) <= cost(ref.x) + 1e-6
+        active += bool(np.min(G @ fr.qd - h) < 1e-6)
+        inside = np.clip(want, lo, hi)  # the plain filter is nearest the wish clipped into the speed box
+        np.testing.assert_allclose(safety_filter(inside, c, metric=np.eye(P.NQ)).qd, safety_filter(inside, c).qd,
+                                   atol=1e-7)
+    assert active >= 15  # most problems have a clearance row binding
