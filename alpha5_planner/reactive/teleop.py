@@ -247,6 +247,7 @@ class TeleopController:
         self.carrying = ""
         self.payload = None
         self._tip_fid = robot.frame_id(TIP_FRAME)
+        self._at = None  # (q, the pairs' distances there) of the last step
 
     # -- payload ---------------------------------------------------------------------------------
     def grasp(self, name: str, q) -> None:
@@ -327,6 +328,7 @@ class TeleopController:
         movable = np.array([not (p.kind == "obstacle" and p.arm_joint == 0) for p in pairs], dtype=bool)
         c = replace(c, h=np.where(movable, np.minimum(c.h, FILTER_BUFFER), np.minimum(c.h, 0.0)))
         d = c.distance
+        self._at = (q.copy(), d.copy())
         k_near = int(np.argmin(np.where(movable, d, np.inf))) if movable.any() else -1
         nearest = f"{pairs[k_near].arm_name}|{pairs[k_near].other_name}" if k_near >= 0 else ""
         pts = self._witness(q, k_near)
@@ -377,7 +379,11 @@ class TeleopController:
         from ..exceptions import ExecutionError
 
         cm = self.core.collision
-        now = cm.distances(np.asarray(q, dtype=float)).distance.copy()
+        q = np.asarray(q, dtype=float)
+        if self._at is not None and np.array_equal(self._at[0], q) and len(self._at[1]) == len(cm.pairs):
+            now = self._at[1]  # this tick's step measured them at q
+        else:
+            now = cm.distances(q).distance.copy()
         D = cm.distances(np.asarray(setpoint, dtype=float))
         pairs = cm.pairs
         margin = SETPOINT_FRACTION * np.array([self.options.self_margin if p.kind == "self" else self.options.margin
