@@ -48,7 +48,8 @@ def add_arguments(parser) -> None:
                         "sent, binding constraint, nearest pair)")
     parser.add_argument("--camera", nargs=3, type=float, metavar=("ROLL", "PITCH", "YAW"),
                         help="tip velocities are given in a camera's frame of this orientation in the base frame "
-                        "(radians, or degrees with --deg; default: the base frame)")
+                        "(radians, or degrees with --deg; a velocity needs only the pose's orientation; default: the "
+                        "base frame)")
     parser.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="streaming rate [Hz] (default 100)")
     parser.add_argument("--margin", type=float, default=0.01, metavar="M",
                         help="clearance every link, the jaws and a carried fish keep from the scene [m] (default 0.01)")
