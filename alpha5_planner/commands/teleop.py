@@ -11,15 +11,22 @@ starts an emulator on a pseudo-terminal and goes through the serial bridge in re
 and ``REC.ticks.csv`` every tick's command, what was sent and the binding constraint (pair and
 distance); a summary is printed on stop.
 
+``--emulator`` and ``--port`` go through the one guarded execution path
+(:class:`alpha5_planner.bridge.session.ExecutionSession`): the port held exclusively, SIGINT,
+SIGTERM and SIGHUP stopping the arm, the arm read before any setpoint and the filter kept inside
+its own limits and speeds, every reading and setpoint shown to the session's
+:class:`~alpha5_planner.bridge.session.TickGuard` (tracking, frozen and stale feedback), hold and
+standby of every device, the jaws included, however the run ends.
+
 Exit status: 0 the session ended (input over, --duration, or x on the keyboard); 1 a fault
-(feedback lost, port error); 2 bad input, refused before anything moved; 130 interrupted. The arm
-is always left holding still in standby.
+(feedback lost, tracking lost, a setpoint refused, port in use); 2 bad input, refused before
+anything moved; 128 + the signal when stopped by one (130 SIGINT, 143 SIGTERM, 129 SIGHUP). The
+arm is always left holding still in standby.
 """
 
 from __future__ import annotations
 
 import math
-import signal
 import sys
 from pathlib import Path
 
@@ -70,16 +77,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--start-tolerance", type=float, default=None, metavar="ANGLE",
                         help="--port: refuse if the arm is further than this from --start (default 2 deg; radians, or degrees with --deg)")
     parser.add_argument("--feedback-timeout", type=float, default=0.3, metavar="S",
-                        help="--emulator/--port: stop the arm when no believed position feedback has come for S seconds (default 0.3)")
+                        help="--emulator/--port: stop the arm when no believed position feedback has come for S seconds "
+                        "(default 0.3; 0.05 to 1)")
+    parser.add_argument("--tracking-tolerance", type=float, default=None, metavar="ANGLE",
+                        help="--emulator/--port: stop the arm when a joint does not follow its commands by more than "
+                        "this (default 3 deg; radians, or degrees with --deg; at most 10 deg)")
     parser.add_argument("--half-duplex", action="store_true", help="RS-485 bus: one request at a time, own echo discarded")
     parser.add_argument("--view", action="store_true", help="show the arm and the nearest pair (coloured by distance) in meshcat")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
-
-
-def _sigterm(signum, frame):
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise KeyboardInterrupt
 
 
 def run(args) -> int:
@@ -105,8 +110,14 @@ def run(args) -> int:
                                   lead=args.lead)
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
             raise ConfigurationError(f"--duration must be a positive number of seconds, got {args.duration!r}")
-        if not (math.isfinite(args.feedback_timeout) and args.feedback_timeout > 0):
-            raise ConfigurationError(f"--feedback-timeout must be a positive number of seconds, got {args.feedback_timeout!r}")
+        from ..bridge.session import check_bound
+
+        if not args.simulate:  # the guarded path's bounds: no setting turns a guard off
+            check_bound("react_rate", args.rate, unit=" Hz", option="--rate")
+            check_bound("feedback_timeout", args.feedback_timeout, unit=" s", option="--feedback-timeout")
+        tracking = math.radians(3.0) if args.tracking_tolerance is None else (
+            math.radians(args.tracking_tolerance) if args.deg else args.tracking_tolerance)
+        check_bound("tracking_tolerance", tracking, unit=" deg", scale=180 / math.pi, option="--tracking-tolerance")
         frame = None
         if args.camera is not None:
             frame = PL.camera_rotation(np.radians(args.camera) if args.deg else np.asarray(args.camera))
@@ -129,10 +140,10 @@ def run(args) -> int:
               f"{options.rate_hz:g} Hz, margin {options.margin * 1000:.0f} mm")
         if args.keyboard:
             print(PL.KEY_HELP)
-    previous = {s: signal.signal(s, _sigterm) for s in (signal.SIGINT, signal.SIGTERM)}
-    emu = None
+    from ..bridge.session import PortInUseError, exit_code, stop_signals
+
     try:
-        with pilot_cm as pilot:
+        with stop_signals(), pilot_cm as pilot:
             if args.simulate:
                 from ..bridge.arm import SimulatedArm
                 from ..reactive.loop import RealClock, SimClock
@@ -141,22 +152,20 @@ def run(args) -> int:
                 result = T.run_teleop(ctrl, SimulatedArm(q_start, clock), clock, pilot, record=record,
                                       duration=args.duration, progress=progress)
             else:
-                result = _through_bridge(args, robot, scene, options, q_start, pilot, record, progress)
+                result = _through_session(args, robot, scene, options, q_start, pilot, record, progress, tracking)
                 if isinstance(result, int):
                     return result
-    except KeyboardInterrupt:
-        print(f"alpha5 teleop: interrupted; the arm was commanded to hold still and standby; recording kept in {record}",
-              file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        print(f"alpha5 teleop: {getattr(e, 'name', 'interrupted')}: stopped; the arm was commanded to hold still and "
+              f"standby (every device, the jaws included); recording kept in {record}", file=sys.stderr)
+        return exit_code(e)
+    except PortInUseError as e:
+        print(f"alpha5 teleop: error: {e}; nothing was sent", file=sys.stderr)
+        return 1
     except Alpha5Error as e:
         kept = f"; recording kept in {record}" if record.exists() else ""
         print(f"alpha5 teleop: error: {e}{kept}", file=sys.stderr)
         return 1 if record.exists() else 2
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
-        if emu is not None:
-            emu.stop()
     lines = result.summary()
     print(f"alpha5 teleop: {lines[0]}")
     for line in lines[1:]:
@@ -165,18 +174,24 @@ def run(args) -> int:
         from ..reactive.loop import sidecar_paths
 
         print(f"recording: {record} (+ {sidecar_paths(record)[1].name})")
-    return 130 if result.interrupted else 0
+    if result.interrupted:
+        print(f"alpha5 teleop: {getattr(result.interrupted, 'name', 'interrupted')}: the arm was commanded to hold still "
+              "and standby", file=sys.stderr)
+        return exit_code(result.interrupted)
+    return 0
 
 
-def _through_bridge(args, robot, scene, options, q_start, pilot, record, progress):
-    """The serial bridge's guards, as ``alpha5 react`` has them: the port lock, the arm's own limits
-    and speeds read at connect (the controller narrowed to them), the start tolerance, the
-    compiled kernels loaded first, stale or implausible feedback stopping the arm."""
+def _through_session(args, robot, scene, options, q_start, pilot, record, progress, tracking):
+    """The one guarded execution path (:class:`~alpha5_planner.bridge.session.ExecutionSession`):
+    the port held, the signals, the arm read first and the filter narrowed to its own limits and
+    speeds, the start tolerance, the kernels loaded first, then :func:`run_teleop` with the
+    session's guard (hold and standby of every device) and its :class:`TickGuard`."""
+    import contextlib
+
     import numpy as np
 
     from ..bridge.arm import BridgeArm
-    from ..bridge.safety import port_lock
-    from ..bridge.transport import Transport
+    from ..bridge.session import ExecutionSession, PortInUseError, TickGuard, TickLimits
     from ..exceptions import Alpha5Error, BridgeError
     from ..reactive import teleop as T
     from ..reactive.loop import RealClock
@@ -195,44 +210,35 @@ def _through_bridge(args, robot, scene, options, q_start, pilot, record, progres
     tol = args.start_tolerance
     tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
     try:
-        with port_lock(url), Transport(url, half_duplex=args.half_duplex) as transport:
-            try:
-                narrowed = _within_arm(robot, transport, q_start, options, args)
+        with contextlib.ExitStack() as stack:
+            try:  # the port held, signals handled, the arm read: nothing sent yet
+                session = stack.enter_context(ExecutionSession(url, command="teleop", rate_hz=options.rate_hz,
+                                                               half_duplex=args.half_duplex,
+                                                               say=None if args.quiet else print))
+                narrowed = session.narrowed(robot)
+                narrowed.check_q(q_start, name="--start (against the arm's own POSITION_LIMITS)")
+            except PortInUseError:
+                raise
             except Alpha5Error as e:
                 print(f"alpha5 teleop: refused, nothing was sent: {e}", file=sys.stderr)
                 return 2
             ctrl = T.TeleopController(narrowed, scene, options)
             warm_up(narrowed)
-            arm = BridgeArm(transport, feedback_timeout=args.feedback_timeout, period=options.period)
+            arm = BridgeArm(session.transport, feedback_timeout=args.feedback_timeout, guard=session.guard,
+                            period=options.period)
             off = np.abs(arm.last - q_start)
             if np.any(off > tol):
                 raise BridgeError(f"the arm is at {np.degrees(arm.last).round(2).tolist()} deg, {np.degrees(off.max()):.2f} "
                                   f"deg from --start (allowed {np.degrees(tol):.2f} deg); nothing was sent")
             T.check_start(ctrl, arm.last)
-            result = T.run_teleop(ctrl, arm, RealClock(), pilot, record=record, duration=args.duration, progress=progress)
+            limits = TickLimits(rate_hz=options.rate_hz, feedback_timeout=args.feedback_timeout,
+                                tracking_tolerance=tracking, lead=T.setpoint_lead(options.lead, options.period))
+            session.mark_moving()
+            return T.run_teleop(ctrl, arm, RealClock(), pilot, record=record, duration=args.duration,
+                                progress=progress, tick_guard=TickGuard(limits, arm.last))
     finally:
         if emu is not None:
             emu.stop()
-    return result
-
-
-def _within_arm(robot, transport, q_start, options, args):
-    """Read the arm (REQUESTs only) and return the robot model narrowed to the arm's own position
-    limits and speeds, so the filter stays inside what the arm accepts; refuses (Alpha5Error) a
-    hardware fault, unknown limits, a line saturated by heartbeats, a start outside the arm's limits."""
-    import dataclasses
-
-    import numpy as np
-
-    from ..bridge.arm_info import check_at_connect
-
-    report = check_at_connect(transport, None, rate_hz=options.rate_hz, half_duplex=args.half_duplex,
-                              say=None if args.quiet else print)
-    lo, hi = report.position_limits()
-    narrowed = dataclasses.replace(robot, q_min=np.maximum(robot.q_min, lo), q_max=np.minimum(robot.q_max, hi),
-                                   v_max=np.minimum(robot.v_max, report.velocity_limits()))
-    narrowed.check_q(q_start, name="--start (against the arm's own POSITION_LIMITS)")
-    return narrowed
 
 
 def _viewer_progress(robot, scene, options, ctrl):
