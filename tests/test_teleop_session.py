@@ -3,6 +3,7 @@ over a real pty: a stop signal to a process without a terminal, and lying, froze
 feedback. Each case asserts the exit status, what the command said, and that the arm was held
 (every device's last commands, the jaws included, hold then STANDBY; the joints still): the
 helpers of tests/test_execution_matrix.py, which runs the same cases for replay, pick and react.
+The default run keeps the SIGTERM case (about 7 s); the rest run with ``-m slow``.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def test_a_signal_to_teleop_without_a_terminal_holds_every_device(sig, long_scri
     assert "# status: interrupted" in text and len(text.splitlines()) > 30  # every measured tick kept
 
 
-@pytest.mark.parametrize("fault", ["bias", pytest.param("frozen", marks=pytest.mark.slow),
+@pytest.mark.parametrize("fault", [pytest.param("bias", marks=pytest.mark.slow), pytest.param("frozen", marks=pytest.mark.slow),
                                    pytest.param("late", marks=pytest.mark.slow),
                                    pytest.param("killed", marks=pytest.mark.slow)])
 def test_teleop_under_feedback_faults(fault, long_script, tmp_path, capsys):
