@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "react": ("alpha5_planner.commands.react", "run the reactive potential-field controller around moving obstacles"),
     "reach": ("alpha5_planner.commands.reach", "map where the jaw tip can reach (collision-free, within limits) for the operator"),
     "pick": ("alpha5_planner.commands.pick", "pick a dead fish and drop it off: plan (and replay) the whole task"),
+    "park": ("alpha5_planner.commands.park", "where the vehicle should park for each fish (robust to drift) and the order to visit them"),
 }
 
 

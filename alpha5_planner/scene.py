@@ -19,6 +19,20 @@ TOML::
     # velocity = [vx, vy, vz]  # optional: moves in a straight line from position at t = 0 [m/s]
     # until = 4.0              # optional: stops moving after this time [s]
 
+A scene may be written in the tank's frame instead (z up), with the arm on a vehicle: an optional
+``[vehicle]`` table gives the vehicle's pose there and the mount's fixed transform from the
+vehicle to the arm's base (see :func:`vehicle_base_pose`)::
+
+    [vehicle]
+    pose = [1.2, 0.8, 0.13, 0.5]   # x, y, z [m], yaw [rad]; or x, y, z, roll, pitch, yaw
+    # mount = [0.41, 0.0, -0.09, 0.0, 0.0, 0.0]   # vehicle -> arm base (default DEFAULT_MOUNT)
+    # body = [0.46, 0.34, 0.26]   # the vehicle's box [m], centred on its frame (default DEFAULT_BODY)
+
+:meth:`Scene.from_toml` then returns the scene re-expressed in the arm's base frame (every
+obstacle, half-spaces and moving ones included, the fish and the drop; the vehicle's body added as
+the box ``vehicle_body``), so every command plans as before; ``frame="tank"`` keeps it as written.
+:meth:`Scene.in_base_frame` does the same for any base pose.
+
 A :class:`Scene` can move an obstacle without rebuilding anything: collision models that use the
 scene see the new pose at their next query (they compare the scene's ``version``).
 """
@@ -304,8 +318,12 @@ def register_table(key: str, reader: Callable[[dict], Any]) -> None:
 class Scene:
     """The obstacles around the arm. Obstacles move with :meth:`move`; nothing is rebuilt."""
 
-    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None):
+    def __init__(self, obstacles: Iterable[Obstacle] = (), *, name: str = "scene", fish=(), drop=None, vehicle=None):
         self.name = name
+        #: the ``[vehicle]`` table of a scene in the tank's frame (pose, mount, body as arrays), else None
+        self.vehicle = vehicle
+        #: for a scene loaded from a tank-frame file and re-expressed in the base frame: the scene as written
+        self.tank = None
         #: the task (``alpha5 pick``): fish to pick (:attr:`fish`) and where to drop them [m]
         self._fish = tuple(fish)
         self.drop = None if drop is None else np.asarray(drop, dtype=float)
@@ -397,7 +415,7 @@ class Scene:
         return any(o.moving for o in self._obstacles.values())
 
     def copy(self) -> "Scene":
-        s = Scene(self._obstacles.values(), name=self.name, fish=self.fish, drop=self.drop)
+        s = Scene(self._obstacles.values(), name=self.name, fish=self.fish, drop=self.drop, vehicle=self.vehicle)
         s._poses = {k: (p.copy(), R.copy()) for k, (p, R) in self._poses.items()}
         s.time = self.time
         return s
@@ -407,18 +425,48 @@ class Scene:
     def from_dict(cls, data: dict, base_dir: Path | None = None, name: str = "scene") -> "Scene":
         if not isinstance(data, dict):
             raise SceneError("a scene must be a table with an [[obstacles]] array")
-        unknown = sorted(set(data) - {"obstacles", "name", "fish", "drop"})
+        unknown = sorted(set(data) - {"obstacles", "name", "fish", "drop", "vehicle"})
         if unknown:
-            raise SceneError(f"scene {name!r}: unknown top-level key {unknown[0]!r}; allowed: 'name', 'obstacles', 'fish', 'drop'")
+            raise SceneError(f"scene {name!r}: unknown top-level key {unknown[0]!r}; "
+                             "allowed: 'name', 'obstacles', 'fish', 'drop', 'vehicle'")
         obstacles = data.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise SceneError(f"scene {name!r}: 'obstacles' must be an array of tables ([[obstacles]])")
         fish, drop = _task_from_dict(data, name)
-        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)), fish=fish, drop=drop)
+        vehicle = _vehicle_from_dict(data["vehicle"], name) if "vehicle" in data else None
+        return cls((Obstacle.from_dict(d, base_dir) for d in obstacles), name=str(data.get("name", name)), fish=fish, drop=drop,
+                   vehicle=vehicle)
 
     @classmethod
-    def from_toml(cls, path) -> "Scene":
-        """Load a scene file (format in the module docstring). Mesh files are relative to it."""
+    def from_toml(cls, path, frame: str = "base") -> "Scene":
+        """Load a scene file (format in the module docstring). Mesh files are relative to it.
+
+        A scene in the tank's frame with a ``[vehicle]`` pose is returned in the arm's base frame
+        (its attribute ``tank``: the scene as written) unless ``frame="tank"``."""
+        if frame not in ("base", "tank"):
+            raise SceneError(f"frame must be 'base' or 'tank', got {frame!r}")
+        tank = cls._read_toml(path)
+        if frame == "tank" or tank.vehicle is None or tank.vehicle["pose"] is None:
+            return tank
+        v = tank.vehicle
+        base = tank.in_base_frame(vehicle_base_pose(v["pose"], v["mount"]), body=(v["pose"], v["body"]))
+        base.tank = tank
+        return base
+
+    def in_base_frame(self, base_pose, body=None) -> "Scene":
+        """This scene (in the tank's frame) re-expressed in the frame of an arm base at
+        ``base_pose`` (see :func:`pose_transform`: [x, y, z, yaw], [x, y, z, roll, pitch, yaw], a
+        ``pinocchio.SE3`` or (R, t)); every obstacle at its current pose, moving ones with their
+        velocities, the fish and the drop. ``body``: (vehicle pose, size) adds the vehicle's box."""
+        return _in_base_frame(self, base_pose, body)
+
+    def transformed(self, rotation, translation, name: str | None = None) -> "Scene":
+        """Every obstacle, fish and the drop mapped by ``x' = rotation @ x + translation``."""
+        R, t = pose_transform((np.asarray(rotation, float), np.asarray(translation, float)), "the transform")
+        return _transformed(self, R, t, name)
+
+    @classmethod
+    def _read_toml(cls, path) -> "Scene":
         path = Path(path)
         if path.is_dir():
             raise SceneError(f"scene file {str(path)!r} is a folder; give a .toml file (e.g. examples/tank.toml)")
@@ -441,6 +489,8 @@ class Scene:
                          for f in self.fish]
         if self.drop is not None:
             d["drop"] = {"position": self.drop.tolist()}
+        if self.vehicle is not None:
+            d["vehicle"] = {k: np.asarray(v, float).tolist() for k, v in self.vehicle.items() if v is not None}
         return d
 
     def to_toml(self, path) -> None:
@@ -464,6 +514,8 @@ class Scene:
             lines.append("")
         if self.drop is not None:
             lines += ["[drop]", f"position = {val(self.drop.tolist())}", ""]
+        if self.vehicle is not None:
+            lines += ["[vehicle]", *(f"{k} = {val(v)}" for k, v in self.to_dict()["vehicle"].items()), ""]
         Path(path).write_text("\n".join(lines))
 
     def obstacles_sha256(self) -> str:
@@ -518,6 +570,154 @@ def _task_from_dict(data: dict, name: str):
         if drop.shape != (3,) or not np.all(np.isfinite(drop)):
             raise SceneError(f"scene {name!r}: [drop] position must be 3 finite numbers [x, y, z] in metres")
     return fish, drop
+
+
+# ---------------------------------------------------------------------------------------------
+# the tank's frame: a scene re-expressed in the frame of an arm on a vehicle
+
+#: The arm's base in the vehicle's frame (x forward, y left, z up): x, y, z [m], roll, pitch, yaw
+#: [rad]. Low under the front of a BlueROV2-class vehicle, the mounting tube (0.17 m with its cap)
+#: 1 cm clear of the body's box, the base 0.04 m above the floor when the vehicle rests on it (from
+#: there a fish on the floor is graspable 0.10-0.18 m out; with the base 0.12 m up only in a 1-2 cm ring).
+DEFAULT_MOUNT = (0.41, 0.0, -0.09, 0.0, 0.0, 0.0)
+#: The vehicle's body as a box centred on its frame: length, width, height [m] (a BlueROV2, 0.46 x 0.34 x 0.25).
+DEFAULT_BODY = (0.46, 0.34, 0.26)
+#: Name of the vehicle's body in a scene re-expressed in the arm's base frame.
+VEHICLE_BODY = "vehicle_body"
+
+
+def pose_transform(pose, what: str = "pose") -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of a pose: [x, y, z, yaw] or [x, y, z, roll, pitch, yaw] (metres, radians; R =
+    ``Rz(yaw) Ry(pitch) Rx(roll)``), anything with ``rotation`` and ``translation`` (a
+    ``pinocchio.SE3``), or a pair (R, t)."""
+    if hasattr(pose, "rotation") and hasattr(pose, "translation"):
+        R, t = np.asarray(pose.rotation, float), np.asarray(pose.translation, float)
+    elif isinstance(pose, tuple) and len(pose) == 2 and np.shape(pose[0]) == (3, 3):
+        R, t = np.asarray(pose[0], float), np.asarray(pose[1], float)
+    else:
+        try:
+            v = np.asarray(pose, dtype=float).ravel()
+        except (TypeError, ValueError):
+            v = np.full(1, np.nan)
+        if v.shape not in ((4,), (6,)) or not np.all(np.isfinite(v)):
+            raise SceneError(f"{what} must be 4 finite numbers [x, y, z, yaw] or 6 [x, y, z, roll, pitch, yaw] "
+                             f"(metres, radians), got {pose!r}")
+        rpy = (0.0, 0.0, v[3]) if len(v) == 4 else v[3:]
+        return rpy_matrix(rpy), v[:3].copy()
+    if R.shape != (3, 3) or t.shape != (3,) or not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
+        raise SceneError(f"{what}: a rotation must be 3 x 3 and a translation 3 finite numbers")
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise SceneError(f"{what}: the rotation is not a proper rotation matrix")
+    return R, t
+
+
+def vehicle_base_pose(vehicle_pose, mount=DEFAULT_MOUNT) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of the arm's base in the tank's frame: the vehicle's pose composed with the mount."""
+    Rv, tv = pose_transform(vehicle_pose, "the vehicle's pose")
+    Rm, tm = pose_transform(mount, "the mount")
+    return Rv @ Rm, Rv @ tm + tv
+
+
+def rpy_from_matrix(R) -> np.ndarray:
+    """(roll, pitch, yaw) with ``rpy_matrix(rpy) == R`` [rad] (roll 0 at pitch +-90 deg)."""
+    R = np.asarray(R, dtype=float)
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    if abs(R[2, 0]) < 1.0 - 1e-12:
+        return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
+    return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
+
+
+def transform_obstacle(o: Obstacle, R, t) -> Obstacle:
+    """``o`` re-expressed by ``x' = R x + t``: its pose at t = 0 and its velocity (a half-space:
+    its normal and offset), its fields updated so it writes back to TOML as it now is."""
+    import dataclasses
+
+    R, t = np.asarray(R, float), np.asarray(t, float)
+    if o.kind == "halfspace":
+        n = R @ np.asarray(o.spec["normal"], float)
+        return Obstacle.halfspace(o.name, n, float(o.spec["offset"]) + float(n @ t))
+    spec = dict(o.spec)
+    rot = R @ o.rotation
+    if "rpy" in spec or not np.allclose(rot, np.eye(3)):
+        spec["rpy"] = rpy_from_matrix(rot).tolist()
+    if o.moving:
+        spec["velocity"] = (R @ o.velocity).tolist()
+    return dataclasses.replace(o, position=R @ o.position + t, rotation=rot, velocity=R @ o.velocity, spec=spec)
+
+
+def transform_fish(f, R, t):
+    """A fish (a ``Fish`` of the task layer, or its raw ``[[fish]]`` table) re-expressed by
+    ``x' = R x + t``: its position and grasp point exactly, its yaw from its long axis seen from
+    above. A fish is planned lying level, so under a roll or pitch of the base its tilt in the
+    base frame is not represented (its ends are off by at most half its length times the tilt's sine)."""
+    import dataclasses
+
+    R, t = np.asarray(R, float), np.asarray(t, float)
+    raw = isinstance(f, dict)
+
+    def get(k, default=None):
+        return f.get(k, default) if raw else getattr(f, k, default)
+
+    yaw = float(get("yaw", 0.0) or 0.0)
+    axis = R @ np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    new = {"position": R @ np.asarray(get("position"), float) + t, "yaw": math.atan2(axis[1], axis[0])}
+    if get("grasp") is not None:
+        new["grasp"] = R @ np.asarray(get("grasp"), float) + t
+    if raw:
+        return {**f, **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in new.items()}}
+    return dataclasses.replace(f, **new)
+
+
+def _transformed(scene: Scene, R, t, name: str | None = None) -> Scene:
+    drop = scene.drop
+    if isinstance(drop, dict):
+        drop = {**drop, "position": (R @ np.asarray(drop["position"], float) + t).tolist()}
+    elif drop is not None:
+        drop = R @ np.asarray(drop, float) + t
+    out = Scene(name=scene.name if name is None else name, fish=[transform_fish(f, R, t) for f in scene.fish], drop=drop)
+    out.time = scene.time
+    for o in scene:
+        out.add(transform_obstacle(o, R, t))
+        if o.kind != "halfspace":  # where it is now (moved by hand, or by its velocity)
+            p, Ro = scene.pose(o.name)
+            out._poses[o.name] = (R @ p + t, R @ Ro)
+    return out
+
+
+def _in_base_frame(scene: Scene, base_pose, body=None) -> Scene:
+    R, t = pose_transform(base_pose, "the base pose")
+    out = _transformed(scene, R.T, -R.T @ t)
+    if body is not None:
+        vehicle_pose, size = body
+        Rb, tb = pose_transform(vehicle_pose, "the vehicle's pose")
+        if VEHICLE_BODY in out:
+            raise SceneError(f"scene {scene.name!r}: an obstacle is named {VEHICLE_BODY!r}, the name of the vehicle's own body")
+        out.add(Obstacle.box(VEHICLE_BODY, R.T @ (tb - t), [float(v) for v in size], rpy=rpy_from_matrix(R.T @ Rb).tolist()))
+    return out
+
+
+def _vehicle_from_dict(d, name: str) -> dict:
+    """The ``[vehicle]`` table: pose (optional), mount and body (defaults :data:`DEFAULT_MOUNT`, :data:`DEFAULT_BODY`)."""
+    if not isinstance(d, dict):
+        raise SceneError(f"scene {name!r}: [vehicle] must be a table with pose, mount and body")
+    unknown = sorted(set(d) - {"pose", "mount", "body"})
+    if unknown:
+        raise SceneError(f"scene {name!r}: [vehicle] has an unknown field {unknown[0]!r}; allowed: body, mount, pose")
+    out = {"pose": None, "mount": np.asarray(DEFAULT_MOUNT, float), "body": np.asarray(DEFAULT_BODY, float)}
+    for k in ("pose", "mount"):
+        if k in d:
+            pose_transform(d[k], f"scene {name!r}: [vehicle] {k}")
+            out[k] = np.asarray(d[k], dtype=float)
+    if "body" in d:
+        try:
+            b = np.asarray(d["body"], dtype=float)
+        except (TypeError, ValueError):
+            b = np.full(1, np.nan)
+        if b.shape != (3,) or not np.all(np.isfinite(b)) or np.any(b <= 0):
+            raise SceneError(f"scene {name!r}: [vehicle] body must be 3 positive sizes [length, width, height] in metres, "
+                             f"got {d['body']!r}")
+        out["body"] = b
+    return out
 
 
 def thesis_scene(position=(0.0, -0.02, 0.293), name: str = "obstacle") -> Scene:

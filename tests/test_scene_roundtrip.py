@@ -283,7 +283,7 @@ def test_scene_tables_that_are_not_scenes_are_refused_with_what_is_allowed(tmp_p
     assert str(e.value) == "a scene must be a table with an [[obstacles]] array"
     with pytest.raises(SceneError) as e:
         Scene.from_dict({"name": "s", "obstacle": [], "zeta": 1}, name="s")
-    assert str(e.value) == "scene 's': unknown top-level key 'obstacle'; allowed: 'name', 'obstacles', 'fish', 'drop'"
+    assert str(e.value) == "scene 's': unknown top-level key 'obstacle'; allowed: 'name', 'obstacles', 'fish', 'drop', 'vehicle'"
     with pytest.raises(SceneError) as e:
         Scene.from_dict({"obstacles": {"name": "x"}}, name="s")
     assert "scene 's': 'obstacles' must be an array of tables" in str(e.value)

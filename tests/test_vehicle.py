@@ -1,0 +1,196 @@
+"""The tank's frame and where to park (alpha5_planner.vehicle, Scene.in_base_frame, alpha5 park)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from alpha5_planner.exceptions import SceneError
+from alpha5_planner.scene import DEFAULT_MOUNT, VEHICLE_BODY, Obstacle, Scene, vehicle_base_pose
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _tank_scene() -> Scene:
+    """Every obstacle type that has a pose, a half-space, a moving one, a fish and a drop."""
+    from alpha5_planner.pick import Fish
+
+    s = Scene([
+        Obstacle.floor(-0.3),
+        Obstacle.halfspace("wall", (-0.6, 0.8, 0.0), -1.5),
+        Obstacle.point("p", (0.3, -0.2, 0.1)),
+        Obstacle.sphere("ball", (1.0, 0.4, -0.1), 0.05),
+        Obstacle.box("crate", (0.7, -0.5, -0.2), (0.2, 0.1, 0.3), rpy=(0.1, -0.2, 0.7)),
+        Obstacle.cylinder("pipe", (-0.4, 0.9, 0.2), 0.03, 0.6, rpy=(1.5708, 0.0, 0.3)),
+        Obstacle.capsule("drifter", (0.2, 0.6, 0.0), 0.02, 0.1, velocity=(0.05, -0.02, 0.01), until=3.0),
+    ], name="t", fish=[Fish(position=(0.9, -0.1, -0.28), yaw=0.4, name="f1", grasp=(0.91, -0.1, -0.28))], drop=(0.1, 0.2, 0.3))
+    s.set_time(1.0)
+    s.move("ball", (1.1, 0.4, -0.1))  # moved by hand: its current pose, not its t = 0 one, is carried over
+    return s
+
+
+def _pose(s: Scene, name: str):
+    p, R = s.pose(name)
+    return pin.SE3(R, p)
+
+
+BASE = pin.SE3(pin.rpy.rpyToMatrix(0.05, -0.08, 1.1), np.array([0.6, -0.3, -0.1]))
+
+
+def test_every_obstacle_the_fish_and_the_drop_are_where_pinocchio_puts_them_in_the_base_frame():
+    tank = _tank_scene()
+    base = tank.in_base_frame(BASE)
+    for o in tank:
+        if o.kind == "halfspace":
+            continue
+        got, want = _pose(base, o.name), BASE.actInv(_pose(tank, o.name))
+        assert np.allclose(got.translation, want.translation, atol=1e-12) and np.allclose(got.rotation, want.rotation, atol=1e-12)
+    # a half-space: a point on its boundary stays on it, a point inside stays inside by as much
+    for name in ("floor", "wall"):
+        n, d = np.asarray(tank.obstacle(name).spec["normal"]), tank.obstacle(name).spec["offset"]
+        nb, db = np.asarray(base.obstacle(name).spec["normal"]), base.obstacle(name).spec["offset"]
+        for x in (np.array([0.3, 0.2, -0.5]), np.array([-2.0, 1.0, 0.4])):
+            assert nb @ BASE.actInv(x) - db == pytest.approx(n @ x - d, abs=1e-12)
+    v = base.obstacle("drifter").velocity
+    assert np.allclose(v, BASE.rotation.T @ tank.obstacle("drifter").velocity)
+    base.set_time(2.0), tank.set_time(2.0)  # it keeps moving the same way in both frames
+    assert np.allclose(_pose(base, "drifter").translation, BASE.actInv(_pose(tank, "drifter").translation), atol=1e-12)
+    f, fb = tank.fish[0], base.fish[0]
+    assert np.allclose(fb.position, BASE.actInv(f.position)) and np.allclose(fb.grasp, BASE.actInv(f.grasp))
+    axis = BASE.rotation.T @ f.axis
+    assert math.atan2(axis[1], axis[0]) == pytest.approx(fb.yaw)
+    assert np.allclose(base.drop, BASE.actInv(tank.drop))
+
+
+def test_distances_between_obstacles_do_not_change():
+    tank = _tank_scene()
+    base = tank.in_base_frame(BASE)
+
+    def dist(s, a, b):
+        pa, Ra = s.pose(a)
+        pb, Rb = s.pose(b)
+        return coal.distance(s.obstacle(a).geometry, coal.Transform3s(Ra, pa), s.obstacle(b).geometry, coal.Transform3s(Rb, pb),
+                             coal.DistanceRequest(), coal.DistanceResult())
+
+    names = [o.name for o in tank]
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:] if not ("floor" in (a, b) and "wall" in (a, b))]
+    for a, b in pairs:
+        assert dist(base, a, b) == pytest.approx(dist(tank, a, b), abs=1e-9), (a, b)
+
+
+def test_round_trip_through_the_base_frame_and_through_toml(tmp_path):
+    tank = _tank_scene()
+    back = tank.in_base_frame(BASE).transformed(BASE.rotation, BASE.translation)
+    for o in tank:
+        if o.kind == "halfspace":
+            assert np.allclose(back.obstacle(o.name).spec["normal"], o.spec["normal"])
+            assert back.obstacle(o.name).spec["offset"] == pytest.approx(o.spec["offset"])
+        else:
+            assert np.allclose(back.pose(o.name)[0], tank.pose(o.name)[0]) and np.allclose(back.pose(o.name)[1], tank.pose(o.name)[1])
+    # written in the base frame and read back: the same poses at t = 0
+    base = tank.in_base_frame(BASE)
+    base.to_toml(tmp_path / "b.toml")
+    again = Scene.from_toml(tmp_path / "b.toml")
+    base0 = tank.copy()
+    base0.set_time(0.0)
+    for o in again:
+        if o.kind != "halfspace" and o.name != "ball":
+            assert np.allclose(again.pose(o.name)[0], base.obstacle(o.name).position, atol=1e-12)
+            assert np.allclose(again.pose(o.name)[1], base.obstacle(o.name).rotation, atol=1e-9)
+
+
+def test_a_scene_file_with_a_vehicle_pose_loads_in_the_arm_base_frame(tmp_path):
+    text = (EXAMPLES / "tank.toml").read_text() + "\n[vehicle]\npose = [0.1, -0.05, 0.13, 0.3]\n"
+    (tmp_path / "v.toml").write_text(text)
+    tank = Scene.from_toml(tmp_path / "v.toml", frame="tank")
+    base = Scene.from_toml(tmp_path / "v.toml")
+    assert tank.vehicle is not None and np.allclose(tank.vehicle["mount"], DEFAULT_MOUNT)
+    assert base.tank is not None and VEHICLE_BODY in base and VEHICLE_BODY not in tank
+    R, t = vehicle_base_pose([0.1, -0.05, 0.13, 0.3])
+    T = pin.SE3(R, t)
+    assert np.allclose(base.pose("feed_pipe")[0], T.actInv(tank.pose("feed_pipe")[0]))
+    # the tank-frame scene writes its [vehicle] table back
+    tank.to_toml(tmp_path / "w.toml")
+    again = Scene.from_toml(tmp_path / "w.toml", frame="tank")
+    assert np.allclose(again.vehicle["pose"], [0.1, -0.05, 0.13, 0.3])
+    # a scene without a [vehicle] table is read exactly as before
+    plain = Scene.from_toml(EXAMPLES / "tank.toml")
+    assert plain.vehicle is None and plain.tank is None and VEHICLE_BODY not in plain
+
+
+@pytest.mark.parametrize("table, what", [
+    ("pose = [1, 2]", "pose must be 4 finite numbers"),
+    ("pose = [1, 2, 3, 'a']", "pose must be 4 finite numbers"),
+    ("body = [0.4, -0.3, 0.2]", "body must be 3 positive sizes"),
+    ("speed = 3", "unknown field 'speed'"),
+])
+def test_a_bad_vehicle_table_is_refused_saying_what_is_allowed(tmp_path, table, what):
+    (tmp_path / "v.toml").write_text(f"[vehicle]\n{table}\n")
+    with pytest.raises(SceneError, match=what):
+        Scene.from_toml(tmp_path / "v.toml")
+
+
+def test_the_visit_order_is_the_shortest_path_on_a_line():
+    from alpha5_planner.vehicle.park import route_length, visit_order
+    from alpha5_planner.vehicle.tank import VehiclePose
+
+    xs = [0.9, 0.1, 0.5, 1.3, 0.3, 1.1, 0.7]
+    poses = [VehiclePose(x, 0.0, 0.0) for x in xs]
+    order = visit_order(poses, VehiclePose(0.0, 0.0, 0.0))
+    assert [xs[k] for k in order] == sorted(xs)
+    assert route_length(poses, order, VehiclePose(0.0, 0.0, 0.0)) == pytest.approx(1.3)
+
+
+def test_the_drift_box_corners():
+    from alpha5_planner.vehicle.tank import Drift
+
+    d = Drift(0.03, 0.02, math.radians(5))
+    assert len(d.corners()) == 16 and len(d.corners(resting=True)) == 8
+    assert {c[2] for c in d.corners(resting=True)} == {0.0}
+    assert {round(c[3], 6) for c in d.corners()} == {round(math.radians(5), 6), round(-math.radians(5), 6)}
+
+
+def test_park_refuses_bad_input(capsys):
+    from alpha5_planner.cli import main
+
+    assert main(["park", "--scene", str(EXAMPLES / "tank.toml"), "--drift", "-0.01", "5"]) == 2
+    assert "--drift" in capsys.readouterr().err
+    assert main(["park", "--scene", str(EXAMPLES / "tank.toml"), "--fish-name", "nemo"]) == 2
+    assert "no [[fish]] named 'nemo'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_park_finds_a_pose_for_every_fish_of_the_tank_example_from_which_the_pick_succeeds_and_stays_clear(tmp_path):
+    """alpha5 park on examples/tank.toml; then, independently: the scene written with the vehicle at
+    the pose, read back (in the base frame) and picked; and the pick replanned from every corner of
+    the pose's drift box (each must succeed)."""
+    from alpha5_planner.pick import pick
+    from alpha5_planner.robot import load_robot
+    from alpha5_planner.vehicle.park import VEHICLE_DROP, VEHICLE_REST_Q, drift_check, park_poses
+    from alpha5_planner.vehicle.tank import Tank
+
+    robot = load_robot()
+    tank = Tank.from_toml(EXAMPLES / "tank.toml")
+    start = tank.pose_of_base(np.eye(3), np.zeros(3))
+    for fish in tank.scene.fish:
+        plan = park_poses(robot, tank, fish, None, start=start)
+        best = plan.best
+        assert best is not None, plan.rejected
+        ok, clearance, why = drift_check(tank, best.pose, best.pick, best.drift, best.resting)
+        assert ok and clearance > 0, why
+        text = (EXAMPLES / "tank.toml").read_text() + f"\n[vehicle]\npose = {best.pose.vector().tolist()}\n"
+        (tmp_path / "at.toml").write_text(text)
+        scene = Scene.from_toml(tmp_path / "at.toml")
+        fb = next(f for f in scene.fish if f.name == fish.name)
+        assert pick(robot, scene, fb, VEHICLE_DROP, q_start=VEHICLE_REST_Q).success
+        for c in best.drift.corners(best.resting):
+            moved = best.pose.moved(*c)
+            s = tank.base_scene(moved)
+            fm = next(f for f in s.fish if f.name == fish.name)
+            r = pick(robot, s, fm, VEHICLE_DROP, q_start=VEHICLE_REST_Q)
+            assert r.success, (c, r.reason)
