@@ -43,7 +43,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("execution", ("execution",)),
     ("task", ("task",)),
     ("the task on the arm", ("task.pick_replay",)),
-    ("on top", ("reactive", "thesis", "queries", "batch", "warmup", "viewer", "benchmark")),
+    ("on top", ("reactive", "thesis", "queries", "batch", "warmup", "viewer", "benchmark", "vehicle")),
     ("the command line", ("commands", "cli", "__main__")),
 ]
 

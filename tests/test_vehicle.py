@@ -18,7 +18,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 def _tank_scene() -> Scene:
     """Every obstacle type that has a pose, a half-space, a moving one, a fish and a drop."""
-    from alpha5_planner.pick import Fish
+    from alpha5_planner.task.pick import Fish
 
     s = Scene([
         Obstacle.floor(-0.3),
@@ -169,7 +169,7 @@ def test_park_finds_a_pose_for_every_fish_of_the_tank_example_from_which_the_pic
     """alpha5 park on examples/tank.toml; then, independently: the scene written with the vehicle at
     the pose, read back (in the base frame) and picked; and the pick replanned from every corner of
     the pose's drift box (each must succeed)."""
-    from alpha5_planner.pick import pick
+    from alpha5_planner.task.pick import pick
     from alpha5_planner.robot import load_robot
     from alpha5_planner.vehicle.park import VEHICLE_DROP, VEHICLE_REST_Q, drift_check, park_poses
     from alpha5_planner.vehicle.tank import Tank
@@ -194,3 +194,31 @@ def test_park_finds_a_pose_for_every_fish_of_the_tank_example_from_which_the_pic
             fm = next(f for f in s.fish if f.name == fish.name)
             r = pick(robot, s, fm, VEHICLE_DROP, q_start=VEHICLE_REST_Q)
             assert r.success, (c, r.reason)
+
+
+def test_the_drift_monitor_holds_on_no_pose_an_old_pose_and_a_base_out_of_its_box():
+    from alpha5_planner.vehicle.monitor import DriftMonitor
+    from alpha5_planner.vehicle.tank import Drift, VehiclePose
+
+    planned = VehiclePose(1.0, 0.5, 0.13, 0.2)
+    m = DriftMonitor(planned, Drift(0.03, 0.03, math.radians(5)), max_age=0.2)
+    assert not m.check(0.0).go and "no vehicle pose" in m.check(0.0).reason
+    dt = 0.02  # a drifting base, 1 cm/s, and a stream that stops at 1.0 s
+    t, last_go = 0.0, None
+    while t < 5.0:
+        if t <= 1.0:
+            m.update(planned.moved(dx=0.01 * t), t)
+        v = m.check(t)
+        if v.go:
+            last_go = t
+        t = round(t + dt, 9)
+    assert last_go == pytest.approx(1.2)  # held at the first tick past the age limit
+    m.update(planned.moved(dx=0.025), 5.0)
+    assert m.check(5.0).go
+    m.update(planned.moved(dx=0.031), 5.02)  # a jump out of the box: held at once
+    v = m.check(5.02)
+    assert not v.go and "beyond" in v.reason and v.offset[0] == pytest.approx(0.031)
+    m.update(planned.moved(dyaw=math.radians(6)), 5.04)
+    assert not m.check(5.04).go
+    m.update(planned.moved(dx=0.0), 4.0)  # older than the newest: ignored
+    assert not m.check(5.05).go

@@ -35,9 +35,9 @@ import numpy as np
 from .. import params as P
 from ..collision import CollisionModel
 from ..exceptions import ConfigurationError
-from ..payload import PayloadCollisionModel
-from ..pick import REST_Q, Fish, PickResult, pick, robot_with_jaws
-from ..reach import grasp_reachable
+from ..collision.payload import PayloadCollisionModel
+from ..task.pick import REST_Q, Fish, PickResult, pick, robot_with_jaws
+from ..task.reach import grasp_reachable
 from ..scene import Obstacle, Scene, transform_fish
 from .tank import Drift, Tank, VehiclePose
 
