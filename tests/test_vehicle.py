@@ -222,3 +222,100 @@ def test_the_drift_monitor_holds_on_no_pose_an_old_pose_and_a_base_out_of_its_bo
     assert not m.check(5.04).go
     m.update(planned.moved(dx=0.0), 4.0)  # older than the newest: ignored
     assert not m.check(5.05).go
+
+
+# -- a base that moves: the MAVLink pose, the simulated vehicle, the hold ----------------------
+
+
+def test_ned_and_the_tank_frame_round_trip():
+    from alpha5_planner.vehicle.mavlink import ned_to_tank, tank_to_ned
+    from alpha5_planner.vehicle.tank import VehiclePose
+
+    origin = VehiclePose(1.0, -2.0, 0.5, 0.4)
+    p = VehiclePose(0.3, 0.2, 0.1, 1.2, roll=0.05, pitch=-0.04)
+    for o in (None, origin):
+        back = ned_to_tank(*tank_to_ned(p, o), origin=o)
+        assert np.allclose(back.vector(), p.vector(), atol=1e-12)
+    # north-east-down: a vehicle 1 m north, 2 m east, 0.5 m deep, heading east is at (1, -2, -0.5) facing -y
+    q = ned_to_tank(1.0, 2.0, 0.5, 0.0, 0.0, math.pi / 2)
+    assert np.allclose(q.vector(), [1.0, -2.0, -0.5, 0.0, 0.0, -math.pi / 2])
+
+
+@pytest.mark.parametrize("odometry", [False, True])
+def test_the_reader_gets_the_simulated_vehicles_pose_over_udp(odometry):
+    from alpha5_planner.reactive.loop import SimClock
+    from alpha5_planner.vehicle.mavlink import MavlinkPose, SimulatedVehicle
+    from alpha5_planner.vehicle.tank import VehiclePose
+
+    clock = SimClock()
+    with MavlinkPose("udpin:127.0.0.1:0", clock=clock) as reader:
+        start = VehiclePose(0.5, -0.3, 0.13, 0.7, roll=0.02, pitch=-0.03)
+        with SimulatedVehicle(reader.port, start, current=(0.01, -0.005, 0.0), wander=0.004, rate_hz=10,
+                              odometry=odometry, seed=3) as sim:
+            assert reader.latest() is None
+            for k in range(26):
+                clock.sleep_until(k * 0.02)
+                reader.poll(0.2 if sim.tick(clock.now()) else 0.0)
+            pose, stamp = reader.latest()
+            assert stamp == pytest.approx(0.5)  # the last message's (10 Hz) arrival
+            assert np.allclose(pose.vector(), sim.true_pose(0.5).vector(), atol=2e-6)  # float32 on the wire
+            assert abs(pose.x - start.x - 0.005) < 0.01  # it drifted with the current
+    with pytest.raises(Exception, match="127.0.0.1"):
+        SimulatedVehicle(5760, start, host="192.168.2.2")
+
+
+def _free_move():
+    """A 3 s joint move in free water (no planning): the trajectory the hold tests replay."""
+    from alpha5_planner.trajectory import time_parameterize
+    from alpha5_planner.vehicle.park import VEHICLE_REST_Q
+
+    q1 = VEHICLE_REST_Q + np.radians([60.0, -30.0, 40.0, 20.0])
+    tr = time_parameterize(np.vstack([VEHICLE_REST_Q, q1]), np.full(4, 0.5), np.full(4, 2.0), method="trapezoid").sample(50.0)
+    return tr.t, tr.q
+
+
+@pytest.mark.parametrize("fault", ["stop", "freeze", "jump"])
+def test_a_stream_that_stops_freezes_or_jumps_holds_the_emulated_arm_within_one_tick(fault):
+    """The replay at 50 Hz, the vehicle at 20 Hz, the age limit 0.2 s: a stopped or frozen stream
+    is held at the first tick past the limit after its last fresh message, a jump out of the box at
+    the first tick after the message that shows it; the emulated arm is then still."""
+    from alpha5_planner.bridge.arm import SimulatedArm
+    from alpha5_planner.reactive.loop import SimClock
+    from alpha5_planner.vehicle.mavlink import MavlinkPose, SimulatedVehicle
+    from alpha5_planner.vehicle.monitor import DriftMonitor
+    from alpha5_planner.vehicle.replay import replay_on_vehicle
+    from alpha5_planner.vehicle.tank import Drift, VehiclePose
+
+    t, q = _free_move()
+    clock = SimClock()
+    arm = SimulatedArm(q[0], clock)
+    planned = VehiclePose(0.0, 0.0, 0.13, 0.0)
+    max_age, tick = 0.2, 0.02
+    with MavlinkPose("udpin:127.0.0.1:0", clock=clock) as reader, \
+            SimulatedVehicle(reader.port, planned, current=(0.002, 0.0, 0.0), noise=0.001, rate_hz=20, seed=1) as sim:
+        t_fault = 1.0
+
+        def on_tick(now):
+            if now >= t_fault - 1e-9 and not getattr(on_tick, "done", False):
+                on_tick.done = True
+                {"stop": sim.stop, "freeze": sim.freeze, "jump": lambda: sim.jump(dx=0.05)}[fault]()
+            return sim.tick(now)
+
+        monitor = DriftMonitor(planned, Drift(), max_age)
+        out = replay_on_vehicle(arm, clock, t, q, source=reader, monitor=monitor, rate_hz=50, on_tick=on_tick, hold_s=1.0)
+    assert out.held, out.reason
+    if fault == "jump":
+        assert "beyond" in out.reason
+        assert t_fault - 1e-9 <= out.t_hold <= t_fault + tick + 1e-9  # the jump's message goes out at 1.0 s
+    else:
+        # the last message that brought a new autopilot time: sent at the tick it was due (20 Hz on 50 Hz ticks)
+        last_fresh = monitor.stamp
+        assert last_fresh == pytest.approx(0.96 if fault == "stop" else 1.0)
+        assert "old" in out.reason
+        assert last_fresh + max_age < out.t_hold <= last_fresh + max_age + tick + 1e-9
+    # the emulated arm: moving before the hold, still at the end of it
+    Q, T = np.array(out.q), np.array(out.t)
+    before = Q[T <= out.t_hold]
+    assert np.linalg.norm(before[-1] - before[-5]) > 1e-3
+    tail = Q[T >= out.t_hold + 0.5]
+    assert len(tail) > 10 and np.ptp(tail, axis=0).max() < 1e-9

@@ -7,10 +7,11 @@ at this height has a collision-free grasp, measured on a flat floor at the base'
 resting on the floor and hovering at ``hover`` heights above it. Cheap checks first:
 
 1. the vehicle's box inside the tank, clear of its walls and fittings by :data:`BODY_MARGIN`;
-2. the fish graspable from the base (:func:`alpha5_planner.reach.grasp_reachable`: inside the
+2. the fish inside the good reach and the base joint's range (its distance and bearing from the
+   base: arithmetic), then graspable from the base (:func:`alpha5_planner.reach.grasp_reachable`: inside the
    limits, the open jaws round it and the closed jaws clear, against the tank and the vehicle);
-3. the fish still graspable with the base at every corner of the drift box (a re-targeted grasp
-   exists from wherever in the box the base is);
+3. the fish still inside the good reach, then still graspable, with the base at every corner of
+   the drift box (a re-targeted grasp exists from wherever in the box the base is);
 4. the whole pick (:func:`alpha5_planner.pick.pick`) planned from the pose;
 5. the planned pick re-checked with the base at every corner of the drift box
    (:func:`drift_check`): every arm motion of the trajectory, as planned, densely checked against
@@ -29,16 +30,17 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
 from .. import params as P
-from ..collision import CollisionModel
+from ..collision import CollisionModel, densify
 from ..exceptions import ConfigurationError
 from ..collision.payload import PayloadCollisionModel
 from ..task.pick import REST_Q, Fish, PickResult, pick, robot_with_jaws
 from ..task.reach import grasp_reachable
-from ..scene import Obstacle, Scene, transform_fish
+from ..scene import VEHICLE_BODY, Obstacle, Scene, transform_fish
 from .tank import Drift, Tank, VehiclePose
 
 #: The vehicle's box keeps this from the tank's walls and fittings at the parking pose [m] (under
@@ -119,16 +121,22 @@ def drop_in_base(drop, tank: Tank, pose: VehiclePose, drop_frame: str) -> np.nda
 
 def _band(robot, tank: Tank, fish: Fish, base_z: float):
     """The good reach for a fish from a base at height ``base_z`` (tank frame), on the tank's floor."""
-    rel = fish.position[2] - base_z
-    floor = Obstacle.floor(tank.floor - base_z) if tank.floor is not None else None
+    floor = None if tank.floor is None else round(tank.floor - base_z, 4)
+    return _band_cached(robot, round(float(fish.position[2] - base_z), 4), float(fish.length), float(fish.radius), floor)
+
+
+@lru_cache(maxsize=64)
+def _band_cached(robot, rel: float, length: float, radius: float, floor: float | None):
+    """(smallest, largest) distance from the base axis [m] at which a fish ``rel`` above the base
+    (over a floor at ``floor``) has a collision-free grasp lying both along and across the radius."""
+    scene = Scene([Obstacle.floor(floor)] if floor is not None else [])
     radii = np.arange(0.06, 0.46, 0.01)
     ok = []
     for r in radii:
         good = True
         for yaw in (0.0, math.pi / 2):  # at 30 deg off the base's x axis (the base joint's range starts at 0)
-            f = Fish(position=(r * math.cos(0.5), r * math.sin(0.5), rel), yaw=0.5 + yaw, length=fish.length,
-                     radius=fish.radius, name=fish.name)
-            if not grasp_reachable(robot, Scene([floor] if floor is not None else []), f):
+            f = Fish(position=(r * math.cos(0.5), r * math.sin(0.5), rel), yaw=0.5 + yaw, length=length, radius=radius)
+            if not grasp_reachable(robot, scene, f):
                 good = False
                 break
         ok.append(good)
@@ -203,14 +211,19 @@ def drift_check(tank: Tank, pose: VehiclePose, result: PickResult, drift: Drift,
                 cm = PayloadCollisionModel(robot, scene, payload)
             else:
                 cm = CollisionModel(robot, scene)
-            chk = cm.check_path(traj.q[idx, :4], resolution=resolution, distances=True)
-            worst = min(worst, chk.min_distance)
-            if not chk.ok:
+            moving = np.array([not (pr.arm_joint == 0 and pr.other_name == VEHICLE_BODY) for pr in cm.pairs], dtype=bool)
+            dmin, bad = _path_clearance(cm, traj.q[idx, :4], resolution, moving)
+            worst = min(worst, dmin)
+            if bad:
                 where = f"dx {corner[0] * 100:+.0f} cm, dy {corner[1] * 100:+.0f} cm, dz {corner[2] * 100:+.0f} cm, " \
                         f"dyaw {math.degrees(corner[3]):+.0f} deg"
                 return False, worst, f"{phase.name} touches the scene with the base off by {where}"
     return True, worst, ""
 
+
+#: The cheap reach test keeps the fish's bearing this far inside the base joint's range [rad] (the
+#: grasp's own limit margin, and the base joint's offset of the shoulder from its axis).
+BEARING_MARGIN = math.radians(4.0)
 
 #: The arm's start and end of a pick from a vehicle (upper arm back, forearm up): :data:`~alpha5_planner.pick.REST_Q`
 #: folds the forearm into the vehicle's box when the base is mounted low under its front.
@@ -223,6 +236,22 @@ VEHICLE_DROP = np.array([-0.20, 0.0, 0.30])
 #: When no pose is robust to the drift asked for, the search is repeated at these fractions of it
 #: and each pose states the drift it is robust to (:attr:`ParkPose.drift`).
 DRIFT_LADDER = (1.0, 0.5, 0.25)
+
+
+def _path_clearance(cm, path, resolution: float, pairs: np.ndarray) -> tuple[float, bool]:
+    """(smallest distance over ``pairs`` [m], whether any pair touched) along ``path`` densified so
+    that no arm point moves more than ``resolution`` between samples. The pairs left out are the
+    mounting tube against the vehicle's box: both fixed to the base, a constant gap, not a clearance."""
+    worst, touched = float("inf"), False
+    for q in densify(np.atleast_2d(path), resolution):
+        d = cm.distance_values(q)
+        if len(d) and d.min() <= 0:
+            touched = True
+        if len(d) and pairs.any():
+            worst = min(worst, float(d[pairs].min()))
+        if touched:
+            break
+    return worst, touched
 
 
 def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | None = None, start: VehiclePose | None = None,
@@ -241,43 +270,80 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
     found: list[ParkPose] = []
     cands = candidates(robot, tank, fish, o, start)
     tried = 0
-    plain = []  # candidates whose box is clear and the fish graspable from the pose itself
+
+    def in_band(pose) -> bool:  # the cheap test first: the fish inside the good reach and the base joint's range
+        fb = fish_in_base(fish, tank, pose)
+        band = _band(robot, tank, fish, float(tank.base_pose(pose)[1][2]))
+        r = math.hypot(fb.position[0], fb.position[1])
+        bearing = math.atan2(fb.position[1], fb.position[0]) % (2 * math.pi)
+        return (band is not None and band[0] <= r <= band[1]
+                and robot.q_min[0] + BEARING_MARGIN <= bearing <= robot.q_max[0] - BEARING_MARGIN)
+
+    nominal: dict[int, object] = {}  # the pick planned from a pose (it does not depend on the drift)
+
+    def full(pose, resting, d_body, drift) -> str:
+        if not all(in_band(pose.moved(*c)) for c in drift.corners(resting)):
+            rejected["grasp under drift"] += 1
+            return "drift"
+        if id(pose) not in nominal and not grasp_reachable(robot, tank.base_scene(pose), fish_in_base(fish, tank, pose)):
+            rejected["grasp"] += 1
+            return "no grasp"
+        if not all(grasp_reachable(robot, tank.base_scene(pose.moved(*c)), fish_in_base(fish, tank, pose.moved(*c)))
+                   for c in drift.corners(resting)):
+            rejected["grasp under drift"] += 1
+            return "drift"
+        if id(pose) not in nominal:
+            nominal[id(pose)] = pick(robot, tank.base_scene(pose), fish_in_base(fish, tank, pose),
+                                     drop_in_base(drop, tank, pose, o.drop_frame), q_start=q_start, seed=o.seed)
+        res = nominal[id(pose)]
+        if not res.success:
+            rejected["pick"] += 1
+            return "no pick"
+        ok, clearance, _why = drift_check(tank, pose, res, drift, resting)
+        if not ok:
+            rejected["pick under drift"] += 1
+            return "drift"
+        body_drift = min(tank.body_clearance(pose.moved(*c), resting=resting)[0] for c in drift.corners(resting))
+        found.append(ParkPose(fish.name, pose, resting, True, "", res, clearance, d_body,
+                              _travel(start, pose) if start is not None else 0.0, body_drift, drift))
+        return "found"
+
+    # the cheap tests for every candidate: the box clear of the tank, and the largest step of the
+    # drift ladder at which the fish stays inside the good reach from every corner
+    levels: dict[float, list] = {f: [] for f in DRIFT_LADDER}
     for pose, resting in cands:
         tried += 1
         d_body, _ = tank.body_clearance(pose, resting=resting)
         if d_body <= BODY_MARGIN:
             rejected["body"] += 1
             continue
-        if not grasp_reachable(robot, tank.base_scene(pose), fish_in_base(fish, tank, pose)):
+        if not in_band(pose):
             rejected["grasp"] += 1
             continue
-        plain.append((pose, resting, d_body))
-    for factor in DRIFT_LADDER:
-        drift = o.drift.scaled(factor)
-        for pose, resting, d_body in plain:
+        best = next((f for f in DRIFT_LADDER if all(in_band(pose.moved(*c)) for c in o.drift.scaled(f).corners(resting))), None)
+        if best is None:
+            rejected["grasp under drift"] += 1
+            continue
+        levels[best].append((pose, resting, d_body))
+    # then the whole chain, the most robust candidates first (nearest first within a step); a
+    # candidate failing only its drift is tried again at the next step down
+    dead: set[int] = set()
+    carried: list = []
+    for f in DRIFT_LADDER:
+        if found:
+            break
+        for pose, resting, d_body in levels[f] + carried:
             if len(found) >= o.wanted:
                 break
             if time.perf_counter() - t0 > o.time_budget_s:
                 rejected["time budget"] += 1
                 break
-            if not all(grasp_reachable(robot, tank.base_scene(pose.moved(*c)), fish_in_base(fish, tank, pose.moved(*c)))
-                       for c in drift.corners(resting)):
-                rejected["grasp under drift"] += 1
+            if id(pose) in dead:
                 continue
-            res = pick(robot, tank.base_scene(pose), fish_in_base(fish, tank, pose), drop_in_base(drop, tank, pose, o.drop_frame),
-                       q_start=q_start, seed=o.seed)
-            if not res.success:
-                rejected["pick"] += 1
-                continue
-            ok, clearance, why = drift_check(tank, pose, res, drift, resting)
-            if not ok:
-                rejected["pick under drift"] += 1
-                continue
-            body_drift = min(tank.body_clearance(pose.moved(*c), resting=resting)[0] for c in drift.corners(resting))
-            found.append(ParkPose(fish.name, pose, resting, True, "", res, clearance, d_body,
-                                  _travel(start, pose) if start is not None else 0.0, body_drift, drift))
-        if found:
-            break
+            verdict = full(pose, resting, d_body, o.drift.scaled(f))
+            if verdict == "no grasp" or verdict == "no pick":
+                dead.add(id(pose))
+        carried = [c for c in levels[f] + carried if id(c[0]) not in dead]
     found.sort(key=lambda p: (p.body_drift_clearance <= 0, -round(p.clearance, 3), p.travel))
     return ParkPlan(fish, found, rejected, tried, time.perf_counter() - t0)
 
