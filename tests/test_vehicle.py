@@ -319,3 +319,57 @@ def test_a_stream_that_stops_freezes_or_jumps_holds_the_emulated_arm_within_one_
     assert np.linalg.norm(before[-1] - before[-5]) > 1e-3
     tail = Q[T >= out.t_hold + 0.5]
     assert len(tail) > 10 and np.ptp(tail, axis=0).max() < 1e-9
+
+
+@pytest.mark.slow
+def test_a_pick_replayed_from_a_drifting_vehicle_never_touches_the_moved_tank_and_holds_past_its_robustness():
+    """The pick of smolt_c planned from the pose alpha5 park recommends for it (robust to 1.5 cm and
+    2.5 deg), replayed on the emulated arm while the simulated vehicle drifts 5 cm over the pick's
+    duration (a steady current, a seeded wander, noisy MAVLink at 10 Hz): every tick, the emulated
+    arm's measured joints are clear of the tank placed where the vehicle truly is (the fish being
+    picked aside); the replay holds once the reported drift leaves the box, and the arm is then still."""
+    from alpha5_planner.bridge.arm import SimulatedArm
+    from alpha5_planner.reactive.loop import SimClock
+    from alpha5_planner.robot import load_robot
+    from alpha5_planner.task.pick import pick, robot_with_jaws
+    from alpha5_planner.collision import CollisionModel
+    from alpha5_planner.vehicle.mavlink import MavlinkPose, SimulatedVehicle
+    from alpha5_planner.vehicle.monitor import DriftMonitor
+    from alpha5_planner.vehicle.park import VEHICLE_DROP, VEHICLE_REST_Q, drift_check, fish_in_base
+    from alpha5_planner.vehicle.replay import replay_on_vehicle
+    from alpha5_planner.vehicle.tank import Drift, Tank, VehiclePose
+
+    robot = load_robot()
+    tank = Tank.from_toml(EXAMPLES / "smolt_tank.toml")
+    fish = next(f for f in tank.scene.fish if f.name == "smolt_c")
+    parked = VehiclePose(-0.002, -0.608, 0.13, 0.0)  # alpha5 park's first pose for smolt_c
+    drift = Drift(0.015, 0.015, math.radians(2.5))
+    res = pick(robot, tank.base_scene(parked), fish_in_base(fish, tank, parked), VEHICLE_DROP, q_start=VEHICLE_REST_Q)
+    assert res.success, res.reason
+    assert drift_check(tank, parked, res, drift, resting=True)[0]
+    traj = res.trajectory
+    duration = traj.duration
+    direction = np.array([0.8, 0.6, 0.0])
+    clock = SimClock()
+    arm = SimulatedArm(traj.q[0, :4], clock)
+    with MavlinkPose("udpin:127.0.0.1:0", clock=clock) as reader, \
+            SimulatedVehicle(reader.port, parked, current=0.05 / duration * direction, wander=0.002, noise=0.001,
+                             rate_hz=10, seed=7) as sim:
+        monitor = DriftMonitor(parked, drift, max_age=0.3)
+        out = replay_on_vehicle(arm, clock, traj.t, traj.q, source=reader, monitor=monitor, rate_hz=50, on_tick=sim.tick,
+                                hold_s=1.0)
+        truth = [sim.true_pose(t) for t in out.t]
+    assert out.held and "beyond" in out.reason, out.reason
+    off = truth[out.t.index(out.t_hold)].offset_from(parked)[0]
+    assert 0.010 < off < 0.020  # held when the base had drifted about the box's 1.5 cm
+    assert out.plan_time < duration
+    worst = float("inf")
+    for t, q, pose in zip(out.t, out.q, truth):
+        s = tank.base_scene(pose)
+        s.remove(fish.name) if fish.name in s else None
+        jaws = float(np.interp(min(t, out.plan_time), traj.t, traj.q[:, 4]))
+        d = CollisionModel(robot_with_jaws(jaws), s).min_distance(q)
+        worst = min(worst, d)
+    assert worst > 0
+    Q, T = np.array(out.q), np.array(out.t)
+    assert np.ptp(Q[T >= out.t_hold + 0.5], axis=0).max() < 1e-9
