@@ -373,3 +373,21 @@ def test_a_pick_replayed_from_a_drifting_vehicle_never_touches_the_moved_tank_an
     assert worst > 0
     Q, T = np.array(out.q), np.array(out.t)
     assert np.ptp(Q[T >= out.t_hold + 0.5], axis=0).max() < 1e-9
+
+
+def test_the_vehicle_obstacle_source_puts_the_fittings_where_the_base_sees_them():
+    from alpha5_planner.vehicle.monitor import VehicleObstacleSource
+    from alpha5_planner.vehicle.tank import Tank, VehiclePose
+
+    tank = Tank.from_toml(EXAMPLES / "smolt_tank.toml")
+    pose = VehiclePose(0.3, -0.4, 0.15, 0.6, roll=0.02)
+
+    class Fixed:
+        def latest(self):
+            return pose, 0.0
+
+    got = VehicleObstacleSource(tank, Fixed())(0.0)
+    want = tank.base_scene(pose)
+    assert set(got) == {"drain", "oxygen_diffuser"}
+    for name, p in got.items():
+        assert np.allclose(p, want.pose(name)[0], atol=1e-12)

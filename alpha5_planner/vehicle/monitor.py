@@ -57,4 +57,32 @@ class DriftMonitor:
         return Verdict(True, "", off, age)
 
 
-__all__ = ["DriftMonitor", "Verdict"]
+class VehicleObstacleSource:
+    """An obstacle source for the reactive mode (``(t) -> {name: position}``, see
+    :mod:`alpha5_planner.reactive.sources`): the tank's obstacles where the arm's base sees them
+    at the vehicle's latest pose (``source.latest()``), every tick.
+
+    The reactive sources carry positions only: an obstacle's turn with the vehicle's yaw and the
+    half-spaces (floor, walls), which :meth:`Scene.move <alpha5_planner.scene.Scene.move>` cannot
+    move, are not passed on; for those the scene must be rebuilt with
+    :meth:`Tank.base_scene <alpha5_planner.vehicle.tank.Tank.base_scene>` (the monitor holds the arm
+    when the base has moved beyond the drift the scene was built for).
+    """
+
+    def __init__(self, tank, source, names=None):
+        self.tank, self.source = tank, source
+        self.names = tuple(o.name for o in tank.scene if o.kind != "halfspace") if names is None else tuple(names)
+
+    def __call__(self, t: float) -> dict:
+        latest = self.source.latest()
+        if latest is None:
+            return {}
+        R, p = self.tank.base_pose(latest[0])
+        out = {}
+        for name in self.names:
+            x, _ = self.tank.scene.pose(name)
+            out[name] = R.T @ (x - p)
+        return out
+
+
+__all__ = ["DriftMonitor", "Verdict", "VehicleObstacleSource"]
