@@ -62,7 +62,7 @@ class ParkOptions:
     rings: int = 3  # radii tried per height, round the middle of the good reach
     wanted: int = 3  # robust poses wanted per fish (the search stops there)
     drop_frame: str = "vehicle"  # "vehicle": the drop point is in the arm's base frame (a basket on the vehicle); "tank": fixed in the tank
-    time_budget_s: float = 60.0
+    time_budget_s: float = 60.0  # for the grasp and pick planning of one fish's candidates (after the cheap tests)
     seed: int = 0
 
 
@@ -130,18 +130,24 @@ def _band_cached(robot, rel: float, length: float, radius: float, floor: float |
     """(smallest, largest) distance from the base axis [m] at which a fish ``rel`` above the base
     (over a floor at ``floor``) has a collision-free grasp lying both along and across the radius."""
     scene = Scene([Obstacle.floor(floor)] if floor is not None else [])
-    radii = np.arange(0.06, 0.46, 0.01)
-    ok = []
-    for r in radii:
-        good = True
+
+    def good(r: float) -> bool:
         for yaw in (0.0, math.pi / 2):  # at 30 deg off the base's x axis (the base joint's range starts at 0)
             f = Fish(position=(r * math.cos(0.5), r * math.sin(0.5), rel), yaw=0.5 + yaw, length=length, radius=radius)
             if not grasp_reachable(robot, scene, f):
-                good = False
-                break
-        ok.append(good)
-    ok = np.array(ok)
-    return (float(radii[ok].min()), float(radii[ok].max())) if ok.any() else None
+                return False
+        return True
+
+    coarse = np.arange(0.04, 0.46, 0.02)  # every 2 cm, then the edges to 1 cm
+    ok = np.array([good(r) for r in coarse])
+    if not ok.any():
+        return None
+    lo, hi = float(coarse[ok].min()), float(coarse[ok].max())
+    if lo - 0.01 > 0 and good(lo - 0.01):
+        lo -= 0.01
+    if good(hi + 0.01):
+        hi += 0.01
+    return lo, hi
 
 
 def candidates(robot, tank: Tank, fish: Fish, options: ParkOptions, start: VehiclePose | None = None):
@@ -271,9 +277,11 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
     cands = candidates(robot, tank, fish, o, start)
     tried = 0
 
-    def in_band(pose) -> bool:  # the cheap test first: the fish inside the good reach and the base joint's range
+    def in_band(pose, at=None) -> bool:
+        """The cheap test: the fish inside the good reach (measured at the height of the pose ``at``,
+        default ``pose``: a corner's height drift is left to the grasp test) and the base joint's range."""
         fb = fish_in_base(fish, tank, pose)
-        band = _band(robot, tank, fish, float(tank.base_pose(pose)[1][2]))
+        band = _band(robot, tank, fish, float(tank.base_pose(pose if at is None else at)[1][2]))
         r = math.hypot(fb.position[0], fb.position[1])
         bearing = math.atan2(fb.position[1], fb.position[0]) % (2 * math.pi)
         return (band is not None and band[0] <= r <= band[1]
@@ -282,7 +290,7 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
     nominal: dict[int, object] = {}  # the pick planned from a pose (it does not depend on the drift)
 
     def full(pose, resting, d_body, drift) -> str:
-        if not all(in_band(pose.moved(*c)) for c in drift.corners(resting)):
+        if not all(in_band(pose.moved(*c), pose) for c in drift.corners(resting)):
             rejected["grasp under drift"] += 1
             return "drift"
         if id(pose) not in nominal and not grasp_reachable(robot, tank.base_scene(pose), fish_in_base(fish, tank, pose)):
@@ -310,6 +318,7 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
 
     # the cheap tests for every candidate: the box clear of the tank, and the largest step of the
     # drift ladder at which the fish stays inside the good reach from every corner
+    t0 = time.perf_counter()  # the time budget is the chain's below
     levels: dict[float, list] = {f: [] for f in DRIFT_LADDER}
     for pose, resting in cands:
         tried += 1
@@ -320,7 +329,8 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
         if not in_band(pose):
             rejected["grasp"] += 1
             continue
-        best = next((f for f in DRIFT_LADDER if all(in_band(pose.moved(*c)) for c in o.drift.scaled(f).corners(resting))), None)
+        best = next((f for f in DRIFT_LADDER if all(in_band(pose.moved(*c), pose) for c in o.drift.scaled(f).corners(resting))),
+                    None)
         if best is None:
             rejected["grasp under drift"] += 1
             continue
