@@ -165,25 +165,26 @@ def test_park_refuses_bad_input(capsys):
 
 
 @pytest.mark.slow
-def test_park_finds_a_pose_for_every_fish_of_the_tank_example_from_which_the_pick_succeeds_and_stays_clear(tmp_path):
-    """alpha5 park on examples/tank.toml; then, independently: the scene written with the vehicle at
-    the pose, read back (in the base frame) and picked; and the pick replanned from every corner of
-    the pose's drift box (each must succeed)."""
+@pytest.mark.parametrize("example", ["tank.toml", "smolt_tank.toml"])
+def test_park_finds_a_pose_for_every_fish_of_the_tank_example_from_which_the_pick_succeeds_and_stays_clear(tmp_path, example):
+    """alpha5 park's search on every fish of the example; then, independently: the scene written
+    with the vehicle at the pose, read back (in the base frame) and picked; and the pick replanned
+    from every corner of the pose's drift box (each must succeed)."""
     from alpha5_planner.task.pick import pick
     from alpha5_planner.robot import load_robot
-    from alpha5_planner.vehicle.park import VEHICLE_DROP, VEHICLE_REST_Q, drift_check, park_poses
+    from alpha5_planner.vehicle.park import VEHICLE_DROP, VEHICLE_REST_Q, ParkOptions, drift_check, park_poses
     from alpha5_planner.vehicle.tank import Tank
 
     robot = load_robot()
-    tank = Tank.from_toml(EXAMPLES / "tank.toml")
-    start = tank.pose_of_base(np.eye(3), np.zeros(3))
+    tank = Tank.from_toml(EXAMPLES / example)
+    start = tank.current or tank.pose_of_base(np.eye(3), np.zeros(3))
     for fish in tank.scene.fish:
-        plan = park_poses(robot, tank, fish, None, start=start)
+        plan = park_poses(robot, tank, fish, None, start=start, options=ParkOptions(wanted=1))
         best = plan.best
         assert best is not None, plan.rejected
         ok, clearance, why = drift_check(tank, best.pose, best.pick, best.drift, best.resting)
         assert ok and clearance > 0, why
-        text = (EXAMPLES / "tank.toml").read_text() + f"\n[vehicle]\npose = {best.pose.vector().tolist()}\n"
+        text = (EXAMPLES / example).read_text().split("[vehicle]")[0] + f"\n[vehicle]\npose = {best.pose.vector().tolist()}\n"
         (tmp_path / "at.toml").write_text(text)
         scene = Scene.from_toml(tmp_path / "at.toml")
         fb = next(f for f in scene.fish if f.name == fish.name)
@@ -222,6 +223,14 @@ def test_the_drift_monitor_holds_on_no_pose_an_old_pose_and_a_base_out_of_its_bo
     assert not m.check(5.04).go
     m.update(planned.moved(dx=0.0), 4.0)  # older than the newest: ignored
     assert not m.check(5.05).go
+    from alpha5_planner.exceptions import FeedbackLostError
+    from alpha5_planner.vehicle.monitor import BaseMovedError
+
+    with pytest.raises(BaseMovedError, match="beyond") as e:
+        m.guard(5.05)
+    assert isinstance(e.value, FeedbackLostError)
+    m.update(planned, 5.06)
+    assert m.guard(5.06).go
 
 
 # -- a base that moves: the MAVLink pose, the simulated vehicle, the hold ----------------------

@@ -16,8 +16,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..exceptions import ConfigurationError
+from ..exceptions import ConfigurationError, FeedbackLostError
 from .tank import Drift, VehiclePose
+
+
+class BaseMovedError(FeedbackLostError):
+    """The vehicle's pose is missing, too old, or the base is outside the plan's drift box: the arm
+    must hold. A :class:`~alpha5_planner.exceptions.FeedbackLostError`, so an execution loop that
+    holds and stands the arm by on lost feedback does the same here."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,13 @@ class DriftMonitor:
                                   f"{math.degrees(off[2]):+.1f} deg from the planned pose: beyond {self.drift}", off, age)
         return Verdict(True, "", off, age)
 
+    def guard(self, now: float) -> Verdict:
+        """:meth:`check`, raising :class:`BaseMovedError` on hold (for a loop whose guards raise)."""
+        v = self.check(now)
+        if not v.go:
+            raise BaseMovedError(f"vehicle: {v.reason}: the arm holds")
+        return v
+
 
 class VehicleObstacleSource:
     """An obstacle source for the reactive mode (``(t) -> {name: position}``, see
@@ -85,4 +98,4 @@ class VehicleObstacleSource:
         return out
 
 
-__all__ = ["DriftMonitor", "Verdict", "VehicleObstacleSource"]
+__all__ = ["DriftMonitor", "Verdict", "BaseMovedError", "VehicleObstacleSource"]
