@@ -400,3 +400,22 @@ def test_the_vehicle_obstacle_source_puts_the_fittings_where_the_base_sees_them(
     assert set(got) == {"drain", "oxygen_diffuser"}
     for name, p in got.items():
         assert np.allclose(p, want.pose(name)[0], atol=1e-12)
+
+
+@pytest.mark.slow
+def test_alpha5_pick_succeeds_from_the_scene_alpha5_park_writes_for_the_tank_example(tmp_path, capsys):
+    from alpha5_planner.cli import main
+
+    scenes = tmp_path / "scenes"
+    assert main(["park", "--scene", str(EXAMPLES / "tank.toml"), "--poses", "1", "--out", str(tmp_path / "park.png"),
+                 "--json", str(tmp_path / "park.json"), "--scenes-out", str(scenes)]) == 0
+    assert (tmp_path / "park.png").stat().st_size > 10_000
+    import json
+
+    report = json.loads((tmp_path / "park.json").read_text())
+    assert report["order"] == ["dead_fish"] and report["fish"]["dead_fish"][0]["robust"]
+    out = capsys.readouterr().out
+    assert "robust to" in out
+    assert main(["pick", "--scene", str(scenes / "tank_dead_fish.toml"), "--fish-name", "dead_fish",
+                 "--start", "5", "120", "60", "0", "--deg"]) == 0
+    assert "picked and dropped" in capsys.readouterr().out

@@ -36,6 +36,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed of the pick planner (default 0)")
     parser.add_argument("--out", metavar="PARK.png", default="park.png", help="the tank from above (default park.png)")
     parser.add_argument("--json", metavar="PARK.json", help="write the poses and the order as JSON (metres, radians)")
+    parser.add_argument("--scenes-out", metavar="DIR",
+                        help="write, for each fish, the scene with the vehicle at its best pose ([vehicle] pose; the drop "
+                             "in the tank's frame) as DIR/<scene>_<fish>.toml, for alpha5 pick --scene")
 
 
 def _fail(msg: str) -> int:
@@ -94,6 +97,24 @@ def run(args) -> int:
         print(f"order for the least travel: {' -> '.join(plans[k].fish.name for k in order)} ({L:.2f} m)")
     plot_park(tank, plans, args.out, order=order, start=start)
     print(f"wrote {args.out}")
+    if args.scenes_out:
+        from ..scene import Scene
+        from ..vehicle.park import VEHICLE_REST_Q
+
+        out = Path(args.scenes_out)
+        out.mkdir(parents=True, exist_ok=True)
+        start_deg = " ".join(f"{v:g}" for v in np.round(np.degrees(VEHICLE_REST_Q), 3))
+        for p in plans:
+            if p.best is None:
+                continue
+            R, t = tank.base_pose(p.best.pose)
+            d_base = np.asarray(p.best.pick.drop, float)  # the drop as planned, in the base frame
+            scene = Scene(tank.scene.obstacles, name=tank.scene.name, fish=tank.scene.fish, drop=R @ d_base + t,
+                          vehicle={**tank.scene.vehicle, "pose": p.best.pose.vector()} if tank.scene.vehicle else
+                          {"pose": p.best.pose.vector(), "mount": tank.mount, "body": tank.body})
+            path = out / f"{Path(args.scene).stem}_{p.fish.name}.toml"
+            scene.to_toml(path)
+            print(f"wrote {path}: alpha5 pick --scene {path} --fish-name {p.fish.name} --start {start_deg} --deg")
     if args.json:
         Path(args.json).write_text(json.dumps({"order": [plans[k].fish.name for k in order],
                                                "fish": {p.fish.name: [pp.to_json() for pp in p.poses] for p in plans}}, indent=1))

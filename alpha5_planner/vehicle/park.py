@@ -227,6 +227,11 @@ def drift_check(tank: Tank, pose: VehiclePose, result: PickResult, drift: Drift,
     return True, worst, ""
 
 
+#: The cheap reach test lets the fish this far outside the good reach [m]: the band is measured on a
+#: bare floor for a fish along and across the radius at one bearing; at other headings the grasp
+#: reaches further (a fish 0.069 m out is graspable in examples/tank.toml, whose band starts at 0.08).
+#: It only orders and prunes: the grasp test decides.
+BAND_SLACK = 0.015
 #: The cheap reach test keeps the fish's bearing this far inside the base joint's range [rad] (the
 #: grasp's own limit margin, and the base joint's offset of the shoulder from its axis).
 BEARING_MARGIN = math.radians(4.0)
@@ -284,7 +289,7 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
         band = _band(robot, tank, fish, float(tank.base_pose(pose if at is None else at)[1][2]))
         r = math.hypot(fb.position[0], fb.position[1])
         bearing = math.atan2(fb.position[1], fb.position[0]) % (2 * math.pi)
-        return (band is not None and band[0] <= r <= band[1]
+        return (band is not None and band[0] - BAND_SLACK <= r <= band[1] + BAND_SLACK
                 and robot.q_min[0] + BEARING_MARGIN <= bearing <= robot.q_max[0] - BEARING_MARGIN)
 
     nominal: dict[int, object] = {}  # the pick planned from a pose (it does not depend on the drift)
