@@ -34,13 +34,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from .. import params as P
 from ..collision import CollisionModel, densify
-from ..exceptions import ConfigurationError
 from ..collision.payload import PayloadCollisionModel
-from ..task.pick import REST_Q, Fish, PickResult, pick, robot_with_jaws
-from ..task.reach import grasp_reachable
+from ..exceptions import ConfigurationError
 from ..scene import VEHICLE_BODY, Obstacle, Scene, transform_fish
+from ..task.pick import Fish, PickResult, pick, robot_with_jaws
+from ..task.reach import grasp_reachable
 from .tank import Drift, Tank, VehiclePose
 
 #: The vehicle's box keeps this from the tank's walls and fittings at the parking pose [m] (under
