@@ -32,6 +32,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--poses", type=int, default=3, metavar="N", help="robust poses wanted per fish (default 3)")
     parser.add_argument("--hover", type=float, nargs="*", default=[0.02], metavar="M",
                         help="hovering heights above resting tried [m] (default 0.02; none: resting only)")
+    parser.add_argument("--no-replan", action="store_true",
+                        help="do not plan the whole pick again from every corner of the drift box (faster; the planned "
+                             "pick is still re-checked at every corner)")
     parser.add_argument("--budget", type=float, default=60.0, metavar="S", help="search time per fish [s] (default 60)")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the pick planner (default 0)")
     parser.add_argument("--out", metavar="PARK.png", default="park.png", help="the tank from above (default park.png)")
@@ -76,7 +79,8 @@ def run(args) -> int:
         return _fail(f"{args.scene} has no [[fish]] to park for")
     start = tank.current or tank.pose_of_base(np.eye(3), np.zeros(3))
     options = ParkOptions(drift=Drift(m, m, math.radians(deg)), wanted=args.poses, hover=tuple(args.hover),
-                          drop_frame=args.drop_frame, time_budget_s=args.budget, seed=args.seed)
+                          drop_frame=args.drop_frame, time_budget_s=args.budget, seed=args.seed,
+                          replan_corners=not args.no_replan)
     drop = None if args.drop is None else np.asarray(args.drop, float)
     robot = load_robot()
     print(f"tank {tank.scene.name!r}: floor at z = {tank.floor:.3f} m; vehicle {tank.body.tolist()} m, now at {start}")

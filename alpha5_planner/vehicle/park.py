@@ -15,7 +15,9 @@ resting on the floor and hovering at ``hover`` heights above it. Cheap checks fi
 4. the whole pick (:func:`alpha5_planner.pick.pick`) planned from the pose;
 5. the planned pick re-checked with the base at every corner of the drift box
    (:func:`drift_check`): every arm motion of the trajectory, as planned, densely checked against
-   the tank moved by the drift (the fish being picked left out: the jaws close on it where it is).
+   the tank moved by the drift (the fish being picked left out: the jaws close on it where it is);
+6. (``replan_corners``, default on) the whole pick planned again from every corner: a grasp that
+   exists from a corner may still have no path to it from the start (seen in the smolt tank).
 
 A pose that passes 1-5 is *robust* to the drift; ranked by the smallest clearance under drift, then
 the vehicle's travel. :func:`visit_order` orders several fish for the least travel (nearest
@@ -61,6 +63,7 @@ class ParkOptions:
     rings: int = 3  # radii tried per height, round the middle of the good reach
     wanted: int = 3  # robust poses wanted per fish (the search stops there)
     drop_frame: str = "vehicle"  # "vehicle": the drop point is in the arm's base frame (a basket on the vehicle); "tank": fixed in the tank
+    replan_corners: bool = True  # also plan the whole pick again from every corner of the drift box
     time_budget_s: float = 60.0  # for the grasp and pick planning of one fish's candidates (after the cheap tests)
     seed: int = 0
 
@@ -276,7 +279,8 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
                                  f"or 'tank', got {o.drop_frame!r}")
     drop = VEHICLE_DROP if drop is None else drop
     t0 = time.perf_counter()
-    rejected = {"body": 0, "grasp": 0, "grasp under drift": 0, "pick": 0, "pick under drift": 0, "time budget": 0}
+    rejected = {"body": 0, "grasp": 0, "grasp under drift": 0, "pick": 0, "pick under drift": 0, "replan under drift": 0,
+                "time budget": 0}
     found: list[ParkPose] = []
     cands = candidates(robot, tank, fish, o, start)
     tried = 0
@@ -315,6 +319,14 @@ def park_poses(robot, tank: Tank, fish: Fish, drop, *, options: ParkOptions | No
         if not ok:
             rejected["pick under drift"] += 1
             return "drift"
+        if o.replan_corners:  # the whole pick planned again from every corner (where the base may really be)
+            for c in drift.corners(resting):
+                m = pose.moved(*c)
+                r = pick(robot, tank.base_scene(m), fish_in_base(fish, tank, m), drop_in_base(drop, tank, m, o.drop_frame),
+                         q_start=q_start, seed=o.seed)
+                if not r.success:
+                    rejected["replan under drift"] += 1
+                    return "drift"
         body_drift = min(tank.body_clearance(pose.moved(*c), resting=resting)[0] for c in drift.corners(resting))
         found.append(ParkPose(fish.name, pose, resting, True, "", res, clearance, d_body,
                               _travel(start, pose) if start is not None else 0.0, body_drift, drift))
