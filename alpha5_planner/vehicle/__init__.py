@@ -6,7 +6,8 @@
   drifts (``alpha5 park``), and the order to visit several fish.
 - :mod:`.mavlink`: the vehicle's pose from a MAVLink stream, and a simulated vehicle speaking it.
 - :mod:`.monitor`: the base's drift against a plan's robustness: hold the arm when it is exceeded
-  or when the pose is too old.
+  or when the pose is too old; the reactive mode's obstacle source at the vehicle's pose.
+- :mod:`.replay`: a timed trajectory streamed to the arm with the monitor consulted every tick.
 """
 
 from .tank import Drift, Tank, VehiclePose
