@@ -8,7 +8,8 @@ the arm (``arm.stop()``: hold still, standby) and returns, having kept reading t
 ``hold_s`` so the record shows it still. Nothing is lost: every tick's measured joints, the plan's
 time, the vehicle's reported pose and the verdict are in the result.
 
-This is the standalone form of the vehicle guard: the replay and reactive commands call
+The four arm joints are streamed (a task trajectory's jaw column is not: its jaw phases hold the
+arm still here). This is the standalone form of the vehicle guard: the replay and reactive commands call
 ``monitor.update`` / ``monitor.check`` the same way before each setpoint.
 """
 
