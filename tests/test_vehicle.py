@@ -169,7 +169,7 @@ def test_park_refuses_bad_input(capsys):
 def test_park_finds_a_pose_for_every_fish_of_the_tank_example_from_which_the_pick_succeeds_and_stays_clear(tmp_path, example):
     """alpha5 park's search on every fish of the example; then, independently: the scene written
     with the vehicle at the pose, read back (in the base frame) and picked; and the pick replanned
-    from every corner of the pose's drift box (each must succeed)."""
+    from every corner of the pose's drift box with another seed than the search's (each must succeed)."""
     from alpha5_planner.task.pick import pick
     from alpha5_planner.robot import load_robot
     from alpha5_planner.vehicle.park import VEHICLE_DROP, VEHICLE_REST_Q, ParkOptions, drift_check, park_poses
@@ -193,7 +193,7 @@ def test_park_finds_a_pose_for_every_fish_of_the_tank_example_from_which_the_pic
             moved = best.pose.moved(*c)
             s = tank.base_scene(moved)
             fm = next(f for f in s.fish if f.name == fish.name)
-            r = pick(robot, s, fm, VEHICLE_DROP, q_start=VEHICLE_REST_Q)
+            r = pick(robot, s, fm, VEHICLE_DROP, q_start=VEHICLE_REST_Q, seed=1)  # not the search's seed
             assert r.success, (c, r.reason)
 
 
