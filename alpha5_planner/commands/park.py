@@ -35,7 +35,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-replan", action="store_true",
                         help="do not plan the whole pick again from every corner of the drift box (faster; the planned "
                              "pick is still re-checked at every corner)")
-    parser.add_argument("--budget", type=float, default=60.0, metavar="S", help="search time per fish [s] (default 60)")
+    parser.add_argument("--budget", type=float, default=180.0, metavar="S",
+                        help="time per fish for the grasp and pick planning of the candidates that pass the cheap tests [s] (default 180)")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the pick planner (default 0)")
     parser.add_argument("--out", metavar="PARK.png", default="park.png", help="the tank from above (default park.png)")
     parser.add_argument("--json", metavar="PARK.json", help="write the poses and the order as JSON (metres, radians)")

@@ -64,7 +64,7 @@ class ParkOptions:
     wanted: int = 3  # robust poses wanted per fish (the search stops there)
     drop_frame: str = "vehicle"  # "vehicle": the drop point is in the arm's base frame (a basket on the vehicle); "tank": fixed in the tank
     replan_corners: bool = True  # also plan the whole pick again from every corner of the drift box
-    time_budget_s: float = 60.0  # for the grasp and pick planning of one fish's candidates (after the cheap tests)
+    time_budget_s: float = 180.0  # for the grasp and pick planning of one fish's candidates (after the cheap tests)
     seed: int = 0
 
 
