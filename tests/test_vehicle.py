@@ -419,3 +419,48 @@ def test_alpha5_pick_succeeds_from_the_scene_alpha5_park_writes_for_the_tank_exa
     assert main(["pick", "--scene", str(scenes / "tank_dead_fish.toml"), "--fish-name", "dead_fish",
                  "--start", "5", "120", "60", "0", "--deg"]) == 0
     assert "picked and dropped" in capsys.readouterr().out
+
+
+@pytest.mark.slow  # 9 s: the streamer's setpoint check and the emulator in real time
+def test_the_bridge_streamer_holds_the_emulated_arm_when_the_vehicle_stream_stops(tmp_path):
+    """The one streaming path of the bridge (stream() on the emulator over a pty), with the vehicle
+    checked every tick (VehicleGuard as its recorder): the simulated vehicle sends in real time and
+    stops 0.6 s in; the streamer stops on BaseMovedError, the emulated arm in standby, the
+    recording kept."""
+    import threading
+    import time
+
+    from alpha5_planner import params as P
+    from alpha5_planner.bridge.emulator import Emulator
+    from alpha5_planner.bridge.protocol import Mode
+    from alpha5_planner.bridge.recording import CsvRecorder, load_recording
+    from alpha5_planner.bridge.safety import SafetyGuard
+    from alpha5_planner.bridge.streamer import StreamConfig, stream
+    from alpha5_planner.bridge.transport import Transport
+    from alpha5_planner.execution import checker
+    from alpha5_planner.robot import load_robot
+    from alpha5_planner.trajectory import time_parameterize
+    from alpha5_planner.vehicle.mavlink import MavlinkPose, SimulatedVehicle
+    from alpha5_planner.vehicle.monitor import BaseMovedError, DriftMonitor
+    from alpha5_planner.vehicle.park import VEHICLE_REST_Q
+    from alpha5_planner.vehicle.replay import VehicleGuard
+    from alpha5_planner.vehicle.tank import Drift, VehiclePose
+
+    q0 = VEHICLE_REST_Q
+    traj = time_parameterize([q0, q0 + np.radians([60.0, 0.0, 0.0, 0.0])], v_max=P.V_MAX * 0.5)
+    planned = VehiclePose(0.0, 0.0, 0.13, 0.0)
+    with Emulator(initial_q=q0) as emu, MavlinkPose("udpin:127.0.0.1:0") as reader, \
+            SimulatedVehicle(reader.port, planned, rate_hz=20) as sim:
+        reader.start()
+        sim.start()
+        threading.Timer(0.6, sim.stop).start()
+        port = emu.start_pty()
+        with Transport(port) as tr, CsvRecorder(tmp_path / "r.csv") as rec:
+            guard = SafetyGuard(tr)
+            vg = VehicleGuard(reader, DriftMonitor(planned, Drift(), max_age=0.25), recorder=rec)
+            with pytest.raises(BaseMovedError, match="old"):
+                stream(tr, traj, config=StreamConfig(), recorder=vg, guard=guard, check=checker(load_robot(), None))
+        time.sleep(0.05)
+        modes = {d: emu.state(d).mode for d in P.DEVICE_IDS}
+    assert guard.stopped and set(modes.values()) == {Mode.STANDBY}
+    assert vg.ticks > 10 and len(load_recording(tmp_path / "r.csv")) > 10

@@ -105,4 +105,33 @@ def replay_on_vehicle(arm, clock, t, q, *, source, monitor: DriftMonitor, rate_h
         clock.sleep_until(t_start + k * period)
 
 
-__all__ = ["replay_on_vehicle", "VehicleReplay"]
+class VehicleGuard:
+    """The vehicle checked every tick of the bridge's streamer: pass it as
+    :func:`~alpha5_planner.bridge.streamer.stream`'s ``recorder`` (it forwards to ``recorder``).
+
+    The streamer calls ``append`` every tick with fresh feedback; this reads the vehicle's latest
+    pose (a :class:`~.mavlink.MavlinkPose` reading in its own thread: ``start()``), updates the
+    monitor and raises :class:`~.monitor.BaseMovedError` (a FeedbackLostError) on hold, inside the
+    streamer's safety guard, which then holds the arm and stands it by. Ticks without fresh
+    feedback are the streamer's own feedback guard's.
+    """
+
+    def __init__(self, source, monitor: DriftMonitor, *, recorder=None, clock=None):
+        import time
+
+        self.source, self.monitor, self.recorder = source, monitor, recorder
+        self.clock = clock.now if clock is not None else time.monotonic
+        self.ticks = 0
+        self.last = None
+
+    def append(self, t, cmd, meas) -> None:
+        if self.recorder is not None:
+            self.recorder.append(t, cmd, meas)
+        latest = self.source.latest()
+        if latest is not None:
+            self.monitor.update(*latest)
+        self.ticks += 1
+        self.last = self.monitor.guard(self.clock())
+
+
+__all__ = ["replay_on_vehicle", "VehicleReplay", "VehicleGuard"]
