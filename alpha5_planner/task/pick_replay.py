@@ -241,16 +241,14 @@ def _stop(session) -> None:
 
 
 def summarize(rec: "TaskRecording") -> str:
-    """What the recording says: the jaws at the grasp and the drop, and the arm's tracking."""
+    """What the recording says of the jaws: their opening measured at the grasp and the drop. The
+    arm's tracking is the one table the commands print after it (``commands.pick.tracking_outputs``:
+    max |meas - cmd|, rms, final), not a second figure here."""
     lines = []
     for name, what in (("close", "at the grasp"), ("release", "at the drop")):
         m = rec.phase == name
         if m.any():
             lines.append(f"  jaws measured {what}: {rec.meas[m, 4][-1] * 1000:.2f} mm")
-    arm = np.isfinite(rec.cmd[:, 0]) & np.isfinite(rec.meas[:, 0]) & ~np.isin(rec.phase, ["close", "release", "open", "jaws to start"])
-    if arm.any():
-        e = np.degrees(np.abs(rec.meas[arm, :4] - rec.cmd[arm, :4]).max(axis=0))
-        lines.append("  max |measured - commanded| [deg]: " + ", ".join(f"{n} {v:.2f}" for n, v in zip(P.JOINT_NAMES, e)))
     return "\n".join(lines)
 
 
