@@ -192,6 +192,25 @@ def test_an_approach_move_needs_a_terminal_or_yes(tmp_path, capsys):
         assert not [p for _, p in list(emu.received) if p.packet_id != PacketID.REQUEST]  # nothing but requests
 
 
+def test_the_checklists_approach_line_is_the_one_replay_prints(tmp_path, capsys):
+    """docs/hardware-day.md step 4 quotes what ``--approach`` shows (an emulator 10 deg away on every
+    joint but the shoulder's 10 and the elbow's -5): the quote is the line replay prints, to the letter."""
+    import json
+
+    doc = (ROOT / "docs" / "hardware-day.md").read_text()
+    quoted = [ln for ln in doc.splitlines() if ln.startswith("approach move: from")]
+    assert len(quoted) == 1, quoted
+    plan = tmp_path / "free.json"  # the checklist's plan starts at the thesis's start (5, 90, 125, 0) deg
+    plan.write_text(json.dumps({"path": np.vstack([Q0, Q0 + D([0.0, 2.0, 0.0, 0.0])]).tolist(), "success": True}))
+    with Emulator(initial_q=D([15.0, 100.0, 120.0, 10.0])) as emu:
+        url = emu.start_pty()
+        rc = main(["replay", str(plan), "--port", url, "--record", str(tmp_path / "a.csv"), "--no-plot",
+                   "--approach", "--deg"])
+        cap = capsys.readouterr()
+    assert rc == 2 and "no terminal to ask on: add --yes" in cap.err, cap.err
+    assert quoted[0] in cap.out.splitlines(), (quoted[0], cap.out)
+
+
 def test_a_plan_closer_than_the_margin_is_refused_saying_both(tmp_path, capsys):
     csv = short_csv(tmp_path / "t.csv")
     rc = main(["replay", str(csv), "--no-scene-check", "--emulator", "--record", str(tmp_path / "r.csv"), "--no-plot",
