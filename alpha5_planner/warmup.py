@@ -66,6 +66,9 @@ def warm_up(robot=None) -> float:
         finally:
             _busy = False
         _warm = True
+        from .planning.core import mark_kernels_loaded
+
+        mark_kernels_loaded()  # plan() need not call up here again in this process
         return time.perf_counter() - t0
 
 

@@ -137,3 +137,24 @@ def test_plan_loads_the_kernels_before_its_clock_and_says_so_once():
     warmup.warm_up()
     r = a5.plan(a5.load_robot(), Scene(), np.radians([5, 90, 125, 0]), np.radians([35, 110, 100, 40]), seed=0)
     assert r.success and "warm_up_s" not in r.extras and warmup.is_warm()
+
+
+def test_once_warmed_up_plan_does_not_call_up_to_the_warm_up(monkeypatch):
+    """The walk of one pick (docs/architecture.md): the command warms up first, which marks the
+    kernels loaded in planning.core; plan() then makes no call up to the warm-up room at all (the
+    name it would call is made one that cannot be imported: the plan still runs)."""
+    import numpy as np
+
+    import alpha5_planner as a5
+    from alpha5_planner import warmup
+    from alpha5_planner.planning import core
+    from alpha5_planner.scene import Scene
+
+    warmup.warm_up()
+    assert core._kernels_loaded
+    monkeypatch.setattr(core, "WARM_UP", "alpha5_planner.no_such_room:warm_up")
+    r = a5.plan(a5.load_robot(), Scene(), np.radians([5, 90, 125, 0]), np.radians([35, 110, 100, 40]), seed=0)
+    assert r.success
+    monkeypatch.setattr(core, "_kernels_loaded", False)  # where nothing loaded them, plan() does call it
+    with pytest.raises(ModuleNotFoundError, match="no_such_room"):
+        a5.plan(a5.load_robot(), Scene(), np.radians([5, 90, 125, 0]), np.radians([35, 110, 100, 40]), seed=0)

@@ -71,8 +71,23 @@ DEFAULT_TIME_LIMIT = 30.0
 WARM_UP = "alpha5_planner.warmup:warm_up"
 
 
+#: Whether the compiled kernels are loaded in this process: set by :func:`mark_kernels_loaded`
+#: (:func:`alpha5_planner.warmup.warm_up` calls it at its end). Once set, :func:`plan` does not
+#: call up to the warm-up at all (a command that warmed up first plans without that climb).
+_kernels_loaded = False
+
+
+def mark_kernels_loaded() -> None:
+    """Record that every compiled kernel is loaded in this process (called by the warm-up)."""
+    global _kernels_loaded
+    _kernels_loaded = True
+
+
 def warm_up_kernels() -> float:
-    """Load the compiled kernels (:data:`WARM_UP`) and return the seconds it took (0 once loaded)."""
+    """Load the compiled kernels (:data:`WARM_UP`) and return the seconds it took: 0 without a
+    call once :func:`mark_kernels_loaded` has been called in this process."""
+    if _kernels_loaded:
+        return 0.0
     module, func = WARM_UP.split(":")
     return float(getattr(importlib.import_module(module), func)())
 
@@ -247,4 +262,4 @@ def _verification(result: PlanResult, method: str) -> Verification:
 
 __all__ = ["plan", "PlanResult", "Problem", "Status", "Verification", "Verify", "PLANNERS", "GOAL_TOLERANCE",
            "available_methods", "timed_trajectory", "check_joint_path", "check_plan_file", "check_q_hint", "invalid_result",
-           "resolve_options", "PLAN_CULL_BEYOND", "DEFAULT_TIME_LIMIT", "warm_up_kernels"]
+           "resolve_options", "PLAN_CULL_BEYOND", "DEFAULT_TIME_LIMIT", "warm_up_kernels", "mark_kernels_loaded"]
