@@ -203,6 +203,7 @@ PLANNERS: dict[str, str] = {
     "thesis-wolfe-as-published": "alpha5_planner.planners.thesis:plan_thesis_wolfe_as_published",
     "pf": "alpha5_planner.planners.pf:plan_pf",
     "auto": "alpha5_planner.planners.auto:plan_auto",
+    "sphere-rrt": "alpha5_planner.planners.sphere_rrt:plan_sphere_rrt",
     "ompl-rrtconnect": "alpha5_planner.planners.ompl_rrt:plan_ompl_rrtconnect",
     "roboplan": "alpha5_planner.planners.roboplan_rrt:plan_roboplan",
     "roboplan-as-is": "alpha5_planner.planners.roboplan_rrt:plan_roboplan_as_is",
