@@ -58,6 +58,12 @@ def _place(T, jnt, local, out):
 
 
 @njit(cache=True)
+def _place_one(T, j, local, i, out, k):
+    for r in range(3):
+        out[k, r] = T[j, r, 0] * local[i, 0] + T[j, r, 1] * local[i, 1] + T[j, r, 2] * local[i, 2] + T[j, r, 3]
+
+
+@njit(cache=True)
 def fk_balls(q, M, bj, bc, out):
     """World centres (B, 3) of the balls at ``q`` into ``out``."""
     _place(fk_frames(q, M), bj, bc, out)
@@ -102,8 +108,12 @@ def segment_distance(w0, w1, a, b):
 
 
 @njit(cache=True)
-def point_distance(x, y, z, kind, R, p, a):
-    """Signed distance [m] from the point (x, y, z) to one obstacle's solid (exact for each kind)."""
+def point_distance(x, y, z, o, ok, oR, op, oa):
+    """Signed distance [m] from the point (x, y, z) to obstacle ``o``'s solid (exact for each kind)."""
+    kind = ok[o]
+    R = oR[o]
+    p = op[o]
+    a = oa[o]
     if kind == KIND_HALFSPACE:
         return a[0] * x + a[1] * y + a[2] * z - p[0]
     dx, dy, dz = x - p[0], y - p[1], z - p[2]
@@ -137,7 +147,7 @@ def points_distances(pts, ok, oR, op, oa):
     out = np.empty((pts.shape[0], ok.shape[0]))
     for i in range(pts.shape[0]):
         for k in range(ok.shape[0]):
-            out[i, k] = point_distance(pts[i, 0], pts[i, 1], pts[i, 2], ok[k], oR[k], op[k], oa[k])
+            out[i, k] = point_distance(pts[i, 0], pts[i, 1], pts[i, 2], k, ok, oR, op, oa)
     return out
 
 
@@ -153,14 +163,14 @@ def pair_bounds(q, M, bj, bc, br, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb
     _place(T, ej, e1, w1)
     for k in range(pb.shape[0]):
         b, o = pb[k], po[k]
-        out_obs[k] = point_distance(c[b, 0], c[b, 1], c[b, 2], ok[o], oR[o], op[o], oa[o]) - br[b]
+        out_obs[k] = point_distance(c[b, 0], c[b, 1], c[b, 2], o, ok, oR, op, oa) - br[b]
     for k in range(sa.shape[0]):
         a, b = sa[k], sb[k]
         out_self[k] = segment_distance(w0, w1, a, b) - er[a] - er[b]
 
 
 @njit(cache=True)
-def _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate, c, w0, w1):
+def _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate, c, w0, w1):
     """(least slack [m], certified advance in joint-rate units) at ``q`` for a motion ``adq = |dq|``:
     every pair keeps its margin for ``min_k slack_k / rate_k`` more of the segment parameter."""
     T = fk_frames(q, M)
@@ -169,7 +179,7 @@ def _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej
     step = np.inf
     for k in range(pb.shape[0]):
         b, o = pb[k], po[k]
-        d = point_distance(c[b, 0], c[b, 1], c[b, 2], ok[o], oR[o], op[o], oa[o]) - br[b] - margin
+        d = point_distance(c[b, 0], c[b, 1], c[b, 2], o, ok, oR, op, oa) - br[b] - margin
         if d < least:
             least = d
         rate = brate[b, 0] * adq[0] + brate[b, 1] * adq[1] + brate[b, 2] * adq[2] + brate[b, 3] * adq[3]
@@ -193,44 +203,123 @@ def _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej
     return least, step
 
 
+@njit(cache=True)
+def _edge_levers(T, jnt, x0, x1, lever, lever_same, adq):
+    """(N, 4): for the segments ``x0[i]-x1[i]`` (world, at the edge's start) carried by joint
+    ``jnt[i]``, a bound of any of their points' distance from joint j's axis all along an edge of
+    motion ``adq``: the larger end's distance now plus ``sum_{k > j} lever[i, k] adq[k]``, and at
+    most ``lever[i, j]`` (the constant bound)."""
+    n = jnt.shape[0]
+    out = np.zeros((n, 4))
+    for i in range(n):
+        J = jnt[i]
+        for j in range(J):  # joint j + 1 (index j)
+            ox, oy, oz = T[j + 1, 0, 3], T[j + 1, 1, 3], T[j + 1, 2, 3]
+            zx, zy, zz = T[j + 1, 0, 2], T[j + 1, 1, 2], T[j + 1, 2, 2]
+            d = 0.0
+            for x in (x0, x1):
+                vx, vy, vz = x[i, 0] - ox, x[i, 1] - oy, x[i, 2] - oz
+                cx, cy, cz = vy * zz - vz * zy, vz * zx - vx * zz, vx * zy - vy * zx
+                d = max(d, np.sqrt(cx * cx + cy * cy + cz * cz))
+            for k in range(j + 1, J):
+                d += lever[i, k] * adq[k]
+            out[i, j] = min(d, lever_same[i, j])
+    return out
+
+
 #: A pair closer to its margin than this [m] fails the edge (the advancement's steps would vanish).
-MIN_SLACK = 1e-5
+MIN_SLACK = 1e-4
+#: The coarse samples of an edge before its certified pass go down to this spacing [rad, summed over the joints].
+COARSE_SPACING = 0.2
+#: ... and at most this many halvings (1: the midpoint, 2: and the quarters).
+COARSE_LEVELS = 2
 
 
 @njit(cache=True)
-def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
-    """Whether every pair keeps ``margin`` all along ``qa -> qb``, by conservative advancement:
-    at ``s`` with least slack/rate ``t``, the whole of ``[s, s + t]`` is proven clear. The midpoint
-    first (a colliding edge usually fails there for one evaluation)."""
+def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+    """Whether every pair keeps ``margin`` all along ``qa -> qb``, by conservative advancement per
+    pair: a pair evaluated at ``s`` with slack ``d`` and rate bound ``r`` is proven clear on
+    ``[s, s + d / r]`` and not evaluated again before that; the edge advances to the first place
+    where some pair's certificate ends and evaluates only the pairs due there. The midpoint first
+    (a colliding edge usually fails there for one evaluation)."""
     dq = qb - qa
     adq = np.abs(dq)
     c = np.empty((bj.shape[0], 3))
     w0 = np.empty((ej.shape[0], 3))
     w1 = np.empty((ej.shape[0], 3))
     q = np.empty(4)
-    if adq.sum() > 0.05:
-        for j in range(4):
-            q[j] = qa[j] + 0.5 * dq[j]
-        least, _ = _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate, c, w0, w1)
-        if least <= MIN_SLACK:
-            return False
+    # coarse first: the midpoint, then the quarters (COARSE_LEVELS), down to COARSE_SPACING
+    # [rad] (sum over the joints) between samples; a colliding edge usually fails at one of them,
+    # for far fewer evaluations than the advancement takes to run into the obstacle
+    levels = 0
+    travel = adq.sum()
+    while levels < COARSE_LEVELS and travel / 2 ** levels > COARSE_SPACING:
+        levels += 1
+    for lev in range(1, levels + 1):
+        n = 2 ** lev
+        for i in range(1, n, 2):
+            f = i / n
+            for j in range(4):
+                q[j] = qa[j] + f * dq[j]
+            least, _ = _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate, c, w0, w1)
+            if least <= MIN_SLACK:
+                return False
+    P, S = pb.shape[0], sa.shape[0]
+    # lever bounds along this edge: a point's distance from joint j's axis is at most its distance
+    # at qa plus how far the joints after j can move it (their constant levers), and at most the
+    # constant lever of j itself
+    T = fk_frames(qa, M)
+    _place(T, bj, bc, c)
+    bl = _edge_levers(T, bj, c, c, brate, brate, adq)
+    rate = np.empty(P + S)
+    for k in range(P):
+        b = pb[k]
+        rate[k] = bl[b, 0] * adq[0] + bl[b, 1] * adq[1] + bl[b, 2] * adq[2] + bl[b, 3] * adq[3]
+    if S:
+        _place(T, ej, e0, w0)
+        _place(T, ej, e1, w1)
+        el = _edge_levers(T, ej, w0, w1, erate, erate, adq)
+        for k in range(S):
+            a, b = sa[k], sb[k]
+            r = 0.0
+            for j in range(ej[a], ej[b]):  # only the joints between them move one against the other
+                r += min(el[b, j], srate[k, j]) * adq[j]
+            rate[P + k] = r
+    due = np.zeros(P + S)
     s = 0.0
     for _ in range(1000000):
         for j in range(4):
             q[j] = qa[j] + s * dq[j]
-        least, step = _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate, c, w0, w1)
-        if least <= MIN_SLACK:
-            return False
-        s += step
-        if s >= 1.0:
+        T = fk_frames(q, M)
+        nxt = np.inf
+        for k in range(P + S):
+            if due[k] <= s:  # only the pairs due here are placed and computed
+                if k < P:
+                    b, o = pb[k], po[k]
+                    _place_one(T, bj[b], bc, b, c, b)
+                    d = point_distance(c[b, 0], c[b, 1], c[b, 2], o, ok, oR, op, oa) - br[b] - margin
+                else:
+                    a, b = sa[k - P], sb[k - P]
+                    _place_one(T, ej[a], e0, a, w0, a)
+                    _place_one(T, ej[a], e1, a, w1, a)
+                    _place_one(T, ej[b], e0, b, w0, b)
+                    _place_one(T, ej[b], e1, b, w1, b)
+                    d = segment_distance(w0, w1, a, b) - er[a] - er[b] - margin
+                if d <= MIN_SLACK:
+                    return False
+                due[k] = s + d / rate[k] if rate[k] > 0 else np.inf
+            if due[k] < nxt:
+                nxt = due[k]
+        if nxt >= 1.0:
             return True
+        s = nxt
     return False
 
 
 @njit(cache=True)
-def _path_ok(path, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+def _path_ok(path, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     for i in range(n - 1):
-        if not edge_clear(path[i], path[i + 1], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+        if not edge_clear(path[i], path[i + 1], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
             return False
     return True
 
@@ -249,7 +338,7 @@ def _nearest(tree, n, q):
 
 
 @njit(cache=True)
-def _extend(tree, parent, n, q_to, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+def _extend(tree, parent, n, q_to, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     """One RRT step of ``tree`` (``n`` nodes) toward ``q_to``: (status 0 trapped / 1 advanced /
     2 reached, new node count)."""
     if n >= tree.shape[0]:
@@ -259,7 +348,7 @@ def _extend(tree, parent, n, q_to, step, margin, M, bj, bc, br, brate, ok, oR, o
     dist = np.sqrt((d * d).sum())
     reached = dist <= step
     q_new = q_to.copy() if reached else tree[i] + d * (step / dist)
-    if not edge_clear(tree[i], q_new, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+    if not edge_clear(tree[i], q_new, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
         return 0, n
     tree[n] = q_new
     parent[n] = i
@@ -282,7 +371,7 @@ def _trace(tree, parent, i):
 
 @njit(cache=True)
 def rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, margin,
-                M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+                M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     """Kuffner and LaValle's RRT-Connect from both ends, every edge certified; seeded (numba's own
     generator), so the same seed gives the same path. (path (N, 4), iterations); (0, 4) if none."""
     np.random.seed(seed)
@@ -298,11 +387,11 @@ def rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, 
     for it in range(max_iter):
         for j in range(4):
             q_rand[j] = q_min[j] + np.random.random() * (q_max[j] - q_min[j])
-        st, na = _extend(ta, pa, na, q_rand, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
+        st, na = _extend(ta, pa, na, q_rand, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
         if st != 0:
             q_new = ta[na - 1].copy()
             while True:  # connect: tb toward q_new until it gets there or is stopped
-                st2, nb = _extend(tb, pbp, nb, q_new, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
+                st2, nb = _extend(tb, pbp, nb, q_new, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
                 if st2 != 1:
                     break
             if st2 == 2:
@@ -335,7 +424,7 @@ def _length(path):
 
 
 @njit(cache=True)
-def shortcut_vertices(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+def shortcut_vertices(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     """Greedy vertex reduction: from each kept vertex, straight to the farthest later one whose
     edge is certified."""
     n = path.shape[0]
@@ -344,7 +433,7 @@ def shortcut_vertices(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po
     m, i = 1, 0
     while i < n - 1:
         j = n - 1
-        while j > i + 1 and not edge_clear(path[i], path[j], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+        while j > i + 1 and not edge_clear(path[i], path[j], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
             j -= 1
         out[m] = path[j]
         m += 1
@@ -366,7 +455,7 @@ def _point_at(path, cum, t):
 
 
 @njit(cache=True)
-def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     """Random shortcuts between two points of the path (any two, not only vertices), each kept
     only if its edge is certified (numba's generator, seeded by :func:`rrt_connect`'s caller)."""
     p = path.copy()
@@ -387,7 +476,7 @@ def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op,
         b, k = _point_at(p, cum, t2)
         if k <= i:  # on one segment: nothing to gain
             continue
-        if not edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+        if not edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
             continue
         out = np.empty((i + 1 + 2 + (n - k - 1), 4))
         out[: i + 1] = p[: i + 1]
@@ -399,7 +488,7 @@ def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op,
 
 
 @njit(cache=True)
-def partial_shortcuts(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+def partial_shortcuts(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     """One joint at a time over the whole path: its values replaced by a straight interpolation
     in arc length (the others unchanged), kept if every edge is certified and the path shorter."""
     p = path.copy()
@@ -415,13 +504,13 @@ def partial_shortcuts(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po
         cand = p.copy()
         for i in range(n):
             cand[i, j] = p[0, j] + cum[i] / cum[n - 1] * (p[n - 1, j] - p[0, j])
-        if _length(cand) < _length(p) - 1e-6 and _path_ok(cand, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+        if _length(cand) < _length(p) - 1e-6 and _path_ok(cand, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
             p = cand
     return p
 
 
 @njit(cache=True)
-def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     """Chaikin corner cutting: each corner replaced by the points a quarter (else an eighth) of the
     way along its two edges, kept only if the new cut edge is certified (the rest of the path is
     on edges already certified)."""
@@ -438,7 +527,7 @@ def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb
             for f in (0.25, 0.125):
                 a = p[i] + f * (p[i - 1] - p[i])
                 b = p[i] + f * (p[i + 1] - p[i])
-                if edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+                if edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
                     out[m] = a
                     out[m + 1] = b
                     m += 2
@@ -454,25 +543,43 @@ def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb
 
 
 @njit(cache=True)
+def _smoothed(raw, margin, shortcut_iterations, corner_rounds, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+    p = shortcut_vertices(raw, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+    p = partial_shortcuts(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+    p = random_shortcuts(p, shortcut_iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+    p = shortcut_vertices(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+    return round_corners(p, corner_rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+
+
+@njit(cache=True)
 def plan_kernel(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, margin, shortcut_iterations, corner_rounds,
-                M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+                detour_factor, rival_tries, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
     """The whole plan: the straight segment if certified, else RRT-Connect, vertex reduction,
-    partial and random shortcuts, corner rounding. (path, iterations, raw length); (0, 4) if none."""
+    one-joint and random shortcuts, corner rounding; a smoothed path longer than ``detour_factor``
+    times the straight distance (+ 0.5 rad) gets up to ``rival_tries`` rivals (RRT-Connect with the
+    next seeds, smoothed the same way), the shortest kept (smoothing cannot change which way round
+    an obstacle a path goes). (path, iterations, raw length); (0, 4) if none."""
     line = np.empty((2, 4))
     line[0] = q_start
     line[1] = q_goal
-    if edge_clear(q_start, q_goal, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate):
+    if edge_clear(q_start, q_goal, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
         return line, 0, _length(line)
-    raw, iters = rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, margin,
-                             M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
-    if raw.shape[0] == 0:
-        return raw, iters, 0.0
-    raw_len = _length(raw)
-    p = shortcut_vertices(raw, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
-    p = partial_shortcuts(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
-    p = random_shortcuts(p, shortcut_iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
-    p = shortcut_vertices(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
-    p = round_corners(p, corner_rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, srate)
-    p[0] = q_start
-    p[p.shape[0] - 1] = q_goal
-    return p, iters, raw_len
+    straight = _length(line)
+    best = np.empty((0, 4))
+    best_len, raw_len, total = np.inf, 0.0, 0
+    for t in range(1 + rival_tries):
+        raw, iters = rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed + t, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+        total += iters
+        if raw.shape[0] == 0:
+            if t == 0:
+                return raw, iters, 0.0
+            continue
+        p = _smoothed(raw, margin, shortcut_iterations, corner_rounds, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+        L = _length(p)
+        if L < best_len:
+            best, best_len, raw_len = p, L, _length(raw)
+        if best_len <= detour_factor * straight + 0.5:
+            break
+    best[0] = q_start
+    best[best.shape[0] - 1] = q_goal
+    return best, total, raw_len

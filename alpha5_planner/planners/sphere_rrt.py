@@ -12,11 +12,18 @@
   comes within :data:`CULL` of the ball's reach (its distance from the first joint's origin over the
   whole range plus its radius), so far clutter costs nothing per query.
 - **Self pairs** are the robot's (:meth:`Robot.self_collision_pairs`, the never-checked pairs left
-  out the same way), every ball of one shape against every ball of the other.
-- **Edges are proven clear**, not sampled: conservative advancement with lever bounds (a ball's
-  centre moves at most ``sum_j r_j |dq_j|``, ``r_j`` a bound of its distance from joint ``j``'s
-  axis over the whole range; a self pair only through the joints between its two shapes), step =
-  least slack / rate (:func:`~alpha5_planner.collision.sphere_kernels.edge_clear`).
+  out the same way), between elements: a capsule exactly (segment-segment distance minus the
+  radii), a box as its balls.
+- **Edges are proven clear**, not sampled: per-pair conservative advancement with lever bounds (a
+  point moves at most ``sum_j r_j |dq_j|``, ``r_j`` a bound of its distance from joint ``j``'s axis:
+  the smaller of a bound over the whole range (the chain of joint offsets) and its distance at the
+  edge's start plus what the later joints can add along the edge; a self pair only through the
+  joints between its two shapes); a pair evaluated with slack ``d`` at ``s`` is proven clear up
+  to ``s + d / rate`` and not evaluated before that
+  (:func:`~alpha5_planner.collision.sphere_kernels.edge_clear`; the midpoint and quarters first).
+- **Margins**: ``margin`` between balls / elements; where the start or goal is nearer than that
+  on the balls (which reach up to ``max_excess`` beyond the shapes), the query's margin is cut to
+  half of their least slack, and a start or goal whose balls touch is declined.
 - **The planner**: the straight segment if certified, else RRT-Connect (seeded, deterministic),
   greedy vertex reduction, one-joint shortcuts, random shortcuts, corner rounding: all compiled
   (:func:`~alpha5_planner.collision.sphere_kernels.plan_kernel`), one call from Python.
@@ -53,7 +60,10 @@ class SphereRRTOptions:
         step: RRT-Connect's extension [rad] (Euclidean in joint space).
         max_nodes: nodes per tree at most; max_iterations: RRT-Connect iterations at most.
         shortcut_iterations: random shortcuts after the vertex reduction.
-        corner_rounds: rounds of corner cutting.
+        corner_rounds: rounds of corner cutting (5: on the benchmark as smooth as ``auto`` at the median; 3: less).
+        detour_factor, rival_tries: a smoothed path longer than ``detour_factor`` times the straight
+            distance (+ 0.5 rad) gets up to ``rival_tries`` rivals planned with the next seeds; the
+            shortest is kept (as ``auto``'s rivals).
         fallback: a method that answers when this one declines the scene or finds nothing (None:
             the result says so).
     """
@@ -64,13 +74,15 @@ class SphereRRTOptions:
     max_nodes: int = 20000
     max_iterations: int = 20000
     shortcut_iterations: int = 40
-    corner_rounds: int = 3
+    corner_rounds: int = 5
+    detour_factor: float = 2.0
+    rival_tries: int = 2
     fallback: str | None = None
 
     def __post_init__(self):
         if not (0 <= self.margin <= CULL and self.max_excess > 0 and self.step > 0):
             raise ValueError(f"SphereRRTOptions: need 0 <= margin <= {CULL} m, max_excess > 0, step > 0")
-        for name in ("max_nodes", "max_iterations", "shortcut_iterations", "corner_rounds"):
+        for name in ("max_nodes", "max_iterations", "shortcut_iterations", "corner_rounds", "rival_tries"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
                 raise ValueError(f"SphereRRTOptions: {name} must be a whole number >= 0, got {v!r}")
@@ -91,13 +103,14 @@ class ArmBalls:
     e0: np.ndarray  # (E, 3)
     e1: np.ndarray  # (E, 3)
     er: np.ndarray  # (E,)
+    erate: np.ndarray  # (E, 4) lever bounds of the elements' points
     sa: np.ndarray
     sb: np.ndarray
     srate: np.ndarray  # (S, 4)
 
     def geometry(self, obstacles) -> tuple:
         """The kernels' geometry arguments with a scene's ``(ok, oR, op, oa, pb, po)``."""
-        return (self.M, self.bj, self.bc, self.br, self.brate, *obstacles, self.ej, self.e0, self.e1, self.er,
+        return (self.M, self.bj, self.bc, self.br, self.brate, *obstacles, self.ej, self.e0, self.e1, self.er, self.erate,
                 self.sa, self.sb, self.srate)
 
 
@@ -153,7 +166,7 @@ def arm_balls(robot, max_excess: float) -> ArmBalls:
                 sa.append(lo)
                 sb.append(hi)
                 srate.append(r)
-    return ArmBalls(M, bj, bc, br, brate, reach, ej, e0, e1, er, np.array(sa, dtype=np.int64), np.array(sb, dtype=np.int64),
+    return ArmBalls(M, bj, bc, br, brate, reach, ej, e0, e1, er, erate, np.array(sa, dtype=np.int64), np.array(sb, dtype=np.int64),
                     np.array(srate).reshape(-1, 4))
 
 
@@ -238,14 +251,20 @@ def plan_sphere_rrt(problem: Problem, options, rng) -> PlanResult:
     pb = arrays[4]
     geo = arm.geometry(arrays)
     qs, qg = problem.q_start.astype(float), problem.q_goal.astype(float)
-    for q, what in ((qs, "start"), (qg, "goal")):
-        if not K.edge_clear(q, q, o.margin, *geo):
-            return _fallback(problem, options, rng, o, t0, f"the {what} is within the margin of an obstacle or the arm on the balls "
-                             f"(which reach up to {o.max_excess * 1000:.0f} mm beyond the shapes)", timings)
+    # the balls reach beyond the shapes: where the start or the goal is nearer than the margin on
+    # them, the margin is cut to half their least slack (every edge is still proven clear of the
+    # balls); where they touch, the method declines
+    c, w = np.empty((len(arm.bj), 3)), np.empty((len(arm.ej), 3))
+    least = min(K._slack_step(q, np.zeros(4), 0.0, *geo, c, w, w.copy())[0] for q in (qs, qg))
+    margin = min(o.margin, 0.5 * least)
+    if margin <= 2 * K.MIN_SLACK:
+        return _fallback(problem, options, rng, o, t0, f"the start or the goal touches an obstacle or the arm on the balls "
+                         f"(which reach up to {o.max_excess * 1000:.0f} mm beyond the shapes)", timings)
     seed = int(rng.integers(0, 2**31 - 1))
     t1 = time.perf_counter()
     path, iters, raw_len = K.plan_kernel(qs, qg, robot.q_min.astype(float), robot.q_max.astype(float), o.step, o.max_nodes,
-                                         o.max_iterations, seed, o.margin, o.shortcut_iterations, o.corner_rounds, *geo)
+                                         o.max_iterations, seed, margin, o.shortcut_iterations, o.corner_rounds,
+                                         float(o.detour_factor), o.rival_tries, *geo)
     timings["compiled"] = time.perf_counter() - t1
     if len(path) == 0:
         return _fallback(problem, options, rng, o, t0, f"RRT-Connect found no path in {iters} iterations", timings, declined=False)
@@ -255,7 +274,7 @@ def plan_sphere_rrt(problem: Problem, options, rng) -> PlanResult:
         message=("the straight segment is certified clear" if iters == 0 else
                  f"RRT-Connect in {iters} iterations, every edge certified on the balls; smoothed {raw_len:.2f} -> {length:.2f} rad"),
         timings=timings,
-        extras={"raw_length": float(raw_len), "obstacle_pairs": int(len(pb)), "self_pairs": int(len(arm.sa)), "balls": int(len(arm.bj))},
+        extras={"raw_length": float(raw_len), "obstacle_pairs": int(len(pb)), "self_pairs": int(len(arm.sa)), "balls": int(len(arm.bj)), "margin": margin},
     )
 
 
