@@ -57,7 +57,7 @@ def _place(T, jnt, local, out):
             out[b, r] = Tj[r, 0] * local[b, 0] + Tj[r, 1] * local[b, 1] + Tj[r, 2] * local[b, 2] + Tj[r, 3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _place_one(T, j, local, i, out, k):
     for r in range(3):
         out[k, r] = T[j, r, 0] * local[i, 0] + T[j, r, 1] * local[i, 1] + T[j, r, 2] * local[i, 2] + T[j, r, 3]
@@ -69,7 +69,7 @@ def fk_balls(q, M, bj, bc, out):
     _place(fk_frames(q, M), bj, bc, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def segment_distance(w0, w1, a, b):
     """Distance between the segments ``w0[a]-w1[a]`` and ``w0[b]-w1[b]`` (either may be a point;
     Ericson, Real-Time Collision Detection, 5.1.9), in scalars (no temporaries)."""
@@ -107,7 +107,7 @@ def segment_distance(w0, w1, a, b):
     return np.sqrt(wx * wx + wy * wy + wz * wz)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def point_distance(x, y, z, o, ok, oR, op, oa):
     """Signed distance [m] from the point (x, y, z) to obstacle ``o``'s solid (exact for each kind)."""
     kind = ok[o]
@@ -170,7 +170,7 @@ def pair_bounds(q, M, bj, bc, br, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb
 
 
 @njit(cache=True)
-def _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate, c, w0, w1):
+def _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate, c, w0, w1):
     """(least slack [m], certified advance in joint-rate units) at ``q`` for a motion ``adq = |dq|``:
     every pair keeps its margin for ``min_k slack_k / rate_k`` more of the segment parameter."""
     T = fk_frames(q, M)
@@ -227,6 +227,21 @@ def _edge_levers(T, jnt, x0, x1, lever, lever_same, adq):
     return out
 
 
+@njit(cache=True)
+def _pair_slack(T, k, P, margin, bj, bc, br, ok, oR, op, oa, pb, po, ej, e0, e1, er, sa, sb, c, w0, w1):
+    """Pair ``k``'s bound minus the margin at the frames ``T`` (obstacle pairs first, then self)."""
+    if k < P:
+        b, o = pb[k], po[k]
+        _place_one(T, bj[b], bc, b, c, b)
+        return point_distance(c[b, 0], c[b, 1], c[b, 2], o, ok, oR, op, oa) - br[b] - margin
+    a, b = sa[k - P], sb[k - P]
+    _place_one(T, ej[a], e0, a, w0, a)
+    _place_one(T, ej[a], e1, a, w1, a)
+    _place_one(T, ej[b], e0, b, w0, b)
+    _place_one(T, ej[b], e1, b, w1, b)
+    return segment_distance(w0, w1, a, b) - er[a] - er[b] - margin
+
+
 #: A pair closer to its margin than this [m] fails the edge (the advancement's steps would vanish).
 MIN_SLACK = 1e-4
 #: The coarse samples of an edge before its certified pass go down to this spacing [rad, summed over the joints].
@@ -236,12 +251,13 @@ COARSE_LEVELS = 2
 
 
 @njit(cache=True)
-def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """Whether every pair keeps ``margin`` all along ``qa -> qb``, by conservative advancement per
     pair: a pair evaluated at ``s`` with slack ``d`` and rate bound ``r`` is proven clear on
     ``[s, s + d / r]`` and not evaluated again before that; the edge advances to the first place
-    where some pair's certificate ends and evaluates only the pairs due there. The midpoint first
-    (a colliding edge usually fails there for one evaluation)."""
+    where some pair's certificate ends and evaluates only the pairs due there. Obstacle pairs whose
+    obstacle stays out of the ball's reach over the whole edge are left out; the midpoint and
+    quarters first (a colliding edge usually fails there)."""
     dq = qb - qa
     adq = np.abs(dq)
     c = np.empty((bj.shape[0], 3))
@@ -251,19 +267,6 @@ def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej,
     # coarse first: the midpoint, then the quarters (COARSE_LEVELS), down to COARSE_SPACING
     # [rad] (sum over the joints) between samples; a colliding edge usually fails at one of them,
     # for far fewer evaluations than the advancement takes to run into the obstacle
-    levels = 0
-    travel = adq.sum()
-    while levels < COARSE_LEVELS and travel / 2 ** levels > COARSE_SPACING:
-        levels += 1
-    for lev in range(1, levels + 1):
-        n = 2 ** lev
-        for i in range(1, n, 2):
-            f = i / n
-            for j in range(4):
-                q[j] = qa[j] + f * dq[j]
-            least, _ = _slack_step(q, adq, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate, c, w0, w1)
-            if least <= MIN_SLACK:
-                return False
     P, S = pb.shape[0], sa.shape[0]
     # lever bounds along this edge: a point's distance from joint j's axis is at most its distance
     # at qa plus how far the joints after j can move it (their constant levers), and at most the
@@ -271,10 +274,25 @@ def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej,
     T = fk_frames(qa, M)
     _place(T, bj, bc, c)
     bl = _edge_levers(T, bj, c, c, brate, brate, adq)
+    # broad phase of this edge: ball b stays within |c_b(qa) - bref_b| + its rate of its reference
+    # point (the first joint's origin; its own centre on the base), and the pair's obstacle is
+    # pd (sorted within each ball's range of pairs) from that point: the pairs beyond that plus the
+    # radius and the margin are clear all along the edge and are left out
+    act = np.empty(P + S, np.int64)
     rate = np.empty(P + S)
-    for k in range(P):
-        b = pb[k]
-        rate[k] = bl[b, 0] * adq[0] + bl[b, 1] * adq[1] + bl[b, 2] * adq[2] + bl[b, 3] * adq[3]
+    n = 0
+    for b in range(bj.shape[0]):
+        if pstart[b + 1] == pstart[b]:
+            continue
+        rb = bl[b, 0] * adq[0] + bl[b, 1] * adq[1] + bl[b, 2] * adq[2] + bl[b, 3] * adq[3]
+        dx, dy, dz = c[b, 0] - bref[b, 0], c[b, 1] - bref[b, 1], c[b, 2] - bref[b, 2]
+        reach = np.sqrt(dx * dx + dy * dy + dz * dz) + rb + br[b] + margin + MIN_SLACK
+        for k in range(pstart[b], pstart[b + 1]):
+            if pd[k] > reach:
+                break
+            act[n] = k
+            rate[n] = rb
+            n += 1
     if S:
         _place(T, ej, e0, w0)
         _place(T, ej, e1, w1)
@@ -284,20 +302,32 @@ def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej,
             r = 0.0
             for j in range(ej[a], ej[b]):  # only the joints between them move one against the other
                 r += min(el[b, j], srate[k, j]) * adq[j]
-            rate[P + k] = r
-    due = np.zeros(P + S)
-    s = 0.0
-    for _ in range(1000000):
-        for j in range(4):
-            q[j] = qa[j] + s * dq[j]
-        T = fk_frames(q, M)
-        nxt = np.inf
-        for k in range(P + S):
-            if due[k] <= s:  # only the pairs due here are placed and computed
+            act[n] = P + k
+            rate[n] = r
+            n += 1
+    # coarse first: the midpoint, then the quarters (COARSE_LEVELS), down to COARSE_SPACING
+    # [rad] (sum over the joints) between samples; a colliding edge usually fails at one of them,
+    # for far fewer evaluations than the advancement takes to run into the obstacle
+    levels = 0
+    travel = adq.sum()
+    while levels < COARSE_LEVELS and travel / 2 ** levels > COARSE_SPACING:
+        levels += 1
+    for lev in range(1, levels + 1):
+        m2 = 2 ** lev
+        for i in range(1, m2, 2):
+            f = i / m2
+            for j in range(4):
+                q[j] = qa[j] + f * dq[j]
+            T = fk_frames(q, M)
+            for ii in range(n):
+                k = act[ii]
                 if k < P:
                     b, o = pb[k], po[k]
-                    _place_one(T, bj[b], bc, b, c, b)
-                    d = point_distance(c[b, 0], c[b, 1], c[b, 2], o, ok, oR, op, oa) - br[b] - margin
+                    jb = bj[b]
+                    x = T[jb, 0, 0] * bc[b, 0] + T[jb, 0, 1] * bc[b, 1] + T[jb, 0, 2] * bc[b, 2] + T[jb, 0, 3]
+                    y = T[jb, 1, 0] * bc[b, 0] + T[jb, 1, 1] * bc[b, 1] + T[jb, 1, 2] * bc[b, 2] + T[jb, 1, 3]
+                    z = T[jb, 2, 0] * bc[b, 0] + T[jb, 2, 1] * bc[b, 1] + T[jb, 2, 2] * bc[b, 2] + T[jb, 2, 3]
+                    d = point_distance(x, y, z, o, ok, oR, op, oa) - br[b] - margin
                 else:
                     a, b = sa[k - P], sb[k - P]
                     _place_one(T, ej[a], e0, a, w0, a)
@@ -307,9 +337,35 @@ def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej,
                     d = segment_distance(w0, w1, a, b) - er[a] - er[b] - margin
                 if d <= MIN_SLACK:
                     return False
-                due[k] = s + d / rate[k] if rate[k] > 0 else np.inf
-            if due[k] < nxt:
-                nxt = due[k]
+    due = np.zeros(n)
+    s = 0.0
+    for _ in range(1000000):
+        for j in range(4):
+            q[j] = qa[j] + s * dq[j]
+        T = fk_frames(q, M)
+        nxt = np.inf
+        for ii in range(n):
+            if due[ii] <= s:  # only the pairs due here are placed and computed
+                k = act[ii]
+                if k < P:
+                    b, o = pb[k], po[k]
+                    jb = bj[b]
+                    x = T[jb, 0, 0] * bc[b, 0] + T[jb, 0, 1] * bc[b, 1] + T[jb, 0, 2] * bc[b, 2] + T[jb, 0, 3]
+                    y = T[jb, 1, 0] * bc[b, 0] + T[jb, 1, 1] * bc[b, 1] + T[jb, 1, 2] * bc[b, 2] + T[jb, 1, 3]
+                    z = T[jb, 2, 0] * bc[b, 0] + T[jb, 2, 1] * bc[b, 1] + T[jb, 2, 2] * bc[b, 2] + T[jb, 2, 3]
+                    d = point_distance(x, y, z, o, ok, oR, op, oa) - br[b] - margin
+                else:
+                    a, b = sa[k - P], sb[k - P]
+                    _place_one(T, ej[a], e0, a, w0, a)
+                    _place_one(T, ej[a], e1, a, w1, a)
+                    _place_one(T, ej[b], e0, b, w0, b)
+                    _place_one(T, ej[b], e1, b, w1, b)
+                    d = segment_distance(w0, w1, a, b) - er[a] - er[b] - margin
+                if d <= MIN_SLACK:
+                    return False
+                due[ii] = s + d / rate[ii] if rate[ii] > 0 else np.inf
+            if due[ii] < nxt:
+                nxt = due[ii]
         if nxt >= 1.0:
             return True
         s = nxt
@@ -317,9 +373,9 @@ def edge_clear(qa, qb, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej,
 
 
 @njit(cache=True)
-def _path_ok(path, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+def _path_ok(path, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     for i in range(n - 1):
-        if not edge_clear(path[i], path[i + 1], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+        if not edge_clear(path[i], path[i + 1], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
             return False
     return True
 
@@ -338,7 +394,7 @@ def _nearest(tree, n, q):
 
 
 @njit(cache=True)
-def _extend(tree, parent, n, q_to, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+def _extend(tree, parent, n, q_to, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """One RRT step of ``tree`` (``n`` nodes) toward ``q_to``: (status 0 trapped / 1 advanced /
     2 reached, new node count)."""
     if n >= tree.shape[0]:
@@ -348,7 +404,7 @@ def _extend(tree, parent, n, q_to, step, margin, M, bj, bc, br, brate, ok, oR, o
     dist = np.sqrt((d * d).sum())
     reached = dist <= step
     q_new = q_to.copy() if reached else tree[i] + d * (step / dist)
-    if not edge_clear(tree[i], q_new, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+    if not edge_clear(tree[i], q_new, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
         return 0, n
     tree[n] = q_new
     parent[n] = i
@@ -371,7 +427,7 @@ def _trace(tree, parent, i):
 
 @njit(cache=True)
 def rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, margin,
-                M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+                M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """Kuffner and LaValle's RRT-Connect from both ends, every edge certified; seeded (numba's own
     generator), so the same seed gives the same path. (path (N, 4), iterations); (0, 4) if none."""
     np.random.seed(seed)
@@ -387,11 +443,11 @@ def rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, 
     for it in range(max_iter):
         for j in range(4):
             q_rand[j] = q_min[j] + np.random.random() * (q_max[j] - q_min[j])
-        st, na = _extend(ta, pa, na, q_rand, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+        st, na = _extend(ta, pa, na, q_rand, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
         if st != 0:
             q_new = ta[na - 1].copy()
             while True:  # connect: tb toward q_new until it gets there or is stopped
-                st2, nb = _extend(tb, pbp, nb, q_new, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+                st2, nb = _extend(tb, pbp, nb, q_new, step, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
                 if st2 != 1:
                     break
             if st2 == 2:
@@ -424,7 +480,7 @@ def _length(path):
 
 
 @njit(cache=True)
-def shortcut_vertices(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+def shortcut_vertices(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """Greedy vertex reduction: from each kept vertex, straight to the farthest later one whose
     edge is certified."""
     n = path.shape[0]
@@ -433,7 +489,7 @@ def shortcut_vertices(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po
     m, i = 1, 0
     while i < n - 1:
         j = n - 1
-        while j > i + 1 and not edge_clear(path[i], path[j], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+        while j > i + 1 and not edge_clear(path[i], path[j], margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
             j -= 1
         out[m] = path[j]
         m += 1
@@ -455,7 +511,7 @@ def _point_at(path, cum, t):
 
 
 @njit(cache=True)
-def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """Random shortcuts between two points of the path (any two, not only vertices), each kept
     only if its edge is certified (numba's generator, seeded by :func:`rrt_connect`'s caller)."""
     p = path.copy()
@@ -476,7 +532,7 @@ def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op,
         b, k = _point_at(p, cum, t2)
         if k <= i:  # on one segment: nothing to gain
             continue
-        if not edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+        if not edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
             continue
         out = np.empty((i + 1 + 2 + (n - k - 1), 4))
         out[: i + 1] = p[: i + 1]
@@ -488,7 +544,7 @@ def random_shortcuts(path, iterations, margin, M, bj, bc, br, brate, ok, oR, op,
 
 
 @njit(cache=True)
-def partial_shortcuts(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+def partial_shortcuts(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """One joint at a time over the whole path: its values replaced by a straight interpolation
     in arc length (the others unchanged), kept if every edge is certified and the path shorter."""
     p = path.copy()
@@ -504,13 +560,13 @@ def partial_shortcuts(path, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po
         cand = p.copy()
         for i in range(n):
             cand[i, j] = p[0, j] + cum[i] / cum[n - 1] * (p[n - 1, j] - p[0, j])
-        if _length(cand) < _length(p) - 1e-6 and _path_ok(cand, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+        if _length(cand) < _length(p) - 1e-6 and _path_ok(cand, n, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
             p = cand
     return p
 
 
 @njit(cache=True)
-def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """Chaikin corner cutting: each corner replaced by the points a quarter (else an eighth) of the
     way along its two edges, kept only if the new cut edge is certified (the rest of the path is
     on edges already certified)."""
@@ -527,7 +583,7 @@ def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb
             for f in (0.25, 0.125):
                 a = p[i] + f * (p[i - 1] - p[i])
                 b = p[i] + f * (p[i + 1] - p[i])
-                if edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+                if edge_clear(a, b, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
                     out[m] = a
                     out[m + 1] = b
                     m += 2
@@ -543,17 +599,17 @@ def round_corners(path, rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb
 
 
 @njit(cache=True)
-def _smoothed(raw, margin, shortcut_iterations, corner_rounds, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
-    p = shortcut_vertices(raw, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
-    p = partial_shortcuts(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
-    p = random_shortcuts(p, shortcut_iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
-    p = shortcut_vertices(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
-    return round_corners(p, corner_rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+def _smoothed(raw, margin, shortcut_iterations, corner_rounds, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
+    p = shortcut_vertices(raw, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
+    p = partial_shortcuts(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
+    p = random_shortcuts(p, shortcut_iterations, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
+    p = shortcut_vertices(p, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
+    return round_corners(p, corner_rounds, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
 
 
 @njit(cache=True)
 def plan_kernel(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, margin, shortcut_iterations, corner_rounds,
-                detour_factor, rival_tries, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+                detour_factor, rival_tries, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
     """The whole plan: the straight segment if certified, else RRT-Connect, vertex reduction,
     one-joint and random shortcuts, corner rounding; a smoothed path longer than ``detour_factor``
     times the straight distance (+ 0.5 rad) gets up to ``rival_tries`` rivals (RRT-Connect with the
@@ -562,19 +618,19 @@ def plan_kernel(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed, 
     line = np.empty((2, 4))
     line[0] = q_start
     line[1] = q_goal
-    if edge_clear(q_start, q_goal, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate):
+    if edge_clear(q_start, q_goal, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate):
         return line, 0, _length(line)
     straight = _length(line)
     best = np.empty((0, 4))
     best_len, raw_len, total = np.inf, 0.0, 0
     for t in range(1 + rival_tries):
-        raw, iters = rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed + t, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+        raw, iters = rrt_connect(q_start, q_goal, q_min, q_max, step, max_nodes, max_iter, seed + t, margin, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
         total += iters
         if raw.shape[0] == 0:
             if t == 0:
                 return raw, iters, 0.0
             continue
-        p = _smoothed(raw, margin, shortcut_iterations, corner_rounds, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, ej, e0, e1, er, erate, sa, sb, srate)
+        p = _smoothed(raw, margin, shortcut_iterations, corner_rounds, M, bj, bc, br, brate, ok, oR, op, oa, pb, po, pd, pstart, bref, ej, e0, e1, er, erate, sa, sb, srate)
         L = _length(p)
         if L < best_len:
             best, best_len, raw_len = p, L, _length(raw)

@@ -45,7 +45,7 @@ from ..collision.spheres import arm_spheres
 from ..planning.core import PlanResult, Problem, Status, get_planner, resolve_options
 
 #: The broad phase keeps a (ball, obstacle) pair that can come within this [m]; a margin above it is refused.
-CULL = 0.05
+CULL = 0.01
 
 
 @dataclass(frozen=True)
@@ -109,7 +109,7 @@ class ArmBalls:
     srate: np.ndarray  # (S, 4)
 
     def geometry(self, obstacles) -> tuple:
-        """The kernels' geometry arguments with a scene's ``(ok, oR, op, oa, pb, po)``."""
+        """The kernels' geometry arguments with a scene's :func:`compiled_scene`."""
         return (self.M, self.bj, self.bc, self.br, self.brate, *obstacles, self.ej, self.e0, self.e1, self.er, self.erate,
                 self.sa, self.sb, self.srate)
 
@@ -207,19 +207,26 @@ def scene_arrays(scene, collision=None):
 
 
 def compiled_scene(robot, scene, arm: ArmBalls):
-    """The broad phase, once per scene version: ``(ok, oR, op, oa, pb, po)`` (pairs kept)."""
+    """The broad phase, once per scene version: ``(ok, oR, op, oa, pb, po, pd, pstart, bref)``:
+    the obstacles' arrays, the pairs kept (ball ``pb``, obstacle ``po``, sorted by ball and then by
+    ``pd``, the obstacle's distance from the ball's reference point ``bref``: the first joint's
+    origin, or its own centre for a ball on the base), each ball's range of pairs ``pstart``."""
     ok, oR, op, oa, _ = scene_arrays(scene)
+    origin = arm.M[0, :3, 3]
+    bref = np.where((arm.bj >= 1)[:, None], origin[None, :], arm.bc)  # the base's frame is the world's
+    B = len(arm.bj)
     if not len(ok):
         e = np.zeros(0, dtype=np.int64)
-        return ok, oR, op, oa, e, e.copy()
-    origin = arm.M[0, :3, 3]
-    joint1 = arm.bj >= 1
-    pts = np.where(joint1[:, None], origin[None, :], arm.bc)  # joint-0 balls (the base's frame is the world's): where they are
-    pts = np.unique(pts, axis=0, return_inverse=True)
-    d = K.points_distances(pts[0], ok, oR, op, oa)[np.asarray(pts[1]).reshape(-1)]  # (B, O)
+        return ok, oR, op, oa, e, e.copy(), np.zeros(0), np.zeros(B + 1, dtype=np.int64), bref
+    pts, inv = np.unique(bref, axis=0, return_inverse=True)
+    d = K.points_distances(pts, ok, oR, op, oa)[np.asarray(inv).reshape(-1)]  # (B, O)
     lb = d - arm.reach[:, None] - arm.br[:, None]
     pb, po = np.nonzero(lb <= CULL)
-    return ok, oR, op, oa, pb.astype(np.int64), po.astype(np.int64)
+    pd = d[pb, po]
+    order = np.lexsort((pd, pb))
+    pb, po, pd = pb[order].astype(np.int64), po[order].astype(np.int64), pd[order].astype(float)
+    pstart = np.searchsorted(pb, np.arange(B + 1)).astype(np.int64)
+    return ok, oR, op, oa, pb, po, pd, pstart, bref
 
 
 def _decline_reason(problem: Problem) -> str | None:
