@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from alpha5_planner import params as P
+from alpha5_planner.task import scene_fish
 from alpha5_planner.task.pick import pick
 from alpha5_planner.task.pick_replay import TaskRecording, replay_task
 from alpha5_planner.scene import Scene
@@ -17,13 +20,13 @@ TRACKING_BOUND = np.radians(1.0)
 @pytest.mark.slow
 def test_the_task_on_the_emulator(robot, tmp_path):
     scene = Scene.from_toml("examples/pick_pipes.toml")
-    res = pick(robot, scene, scene.fish[0], scene.drop)
+    res = pick(robot, scene, scene_fish(scene)[0], scene.drop)
     assert res.success, res.reason
     rec_path = tmp_path / "rec.csv"
     assert replay_task(res, emulator=True, record=str(rec_path), jaws_at_start=0.0, scene=scene) == 0
     rec = TaskRecording.read(rec_path)
     phase = lambda name: rec.phase == name  # noqa: E731
-    thick = scene.fish[0].thickness
+    thick = scene_fish(scene)[0].thickness
     # the jaws, as measured: opened before the approach, closed on the fish at the grasp, open at the drop
     assert np.allclose(rec.meas[phase("approach"), 4], P.JAW_MAX, atol=1e-4)
     assert rec.meas[phase("close"), 4][-1] == pytest.approx(thick, abs=1e-4)
@@ -50,15 +53,14 @@ def test_the_task_on_the_emulator(robot, tmp_path):
 
 
 def test_an_arm_away_from_the_start_is_refused_before_anything_moves(robot, tmp_path):
-    from alpha5_planner.task.pick_replay import TaskRecording
-
     scene = Scene.from_toml("examples/pick_pipes.toml")
-    res = pick(robot, scene, scene.fish[0], scene.drop)
+    res = pick(robot, scene, scene_fish(scene)[0], scene.drop)
     assert res.success
     away = res.trajectory.q[0, :4] + np.radians([10.0, 0.0, 0.0, 0.0])
     rec_path = tmp_path / "rec.csv"
-    assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0, scene=scene) == 1
-    assert len(TaskRecording.read(rec_path).t) == 0  # nothing was commanded, nothing recorded
+    # refused before anything was sent: exit 2 (issue 29: the one execution path's codes)
+    assert replay_task(res, emulator=True, record=str(rec_path), emulator_q=away, jaws_at_start=0.0, scene=scene) == 2
+    assert not rec_path.exists()  # nothing was commanded, nothing recorded
 
 
 @pytest.mark.slow
@@ -74,3 +76,8 @@ def test_pick_command_on_the_emulator(tmp_path):
     got = TaskRecording.read(rec)
     assert got.meas[got.phase == "close", 4][-1] == pytest.approx(0.020, abs=1e-4)
     assert got.meas[got.phase == "release", 4][-1] == pytest.approx(P.JAW_MAX, abs=1e-4)
+    # what alpha5 replay gives after a plan: the tracking table and the commanded-vs-measured plot
+    assert "tracking error [rad]" in r.stdout and (tmp_path / "rec.png").stat().st_size > 10_000
+    measured = float(r.stdout.split("the arm took ")[1].split(" s")[0])
+    planned = json.loads((tmp_path / "pick.json").read_text())["execution_time_s"]
+    assert abs(measured - planned) <= 0.10 * planned  # the printed time is what the emulated arm took

@@ -8,10 +8,10 @@ import pytest
 
 from alpha5_planner.collision import sphere_kernels as K
 from alpha5_planner.collision.model import CollisionModel
-from alpha5_planner.collision.pointcloud import pointcloud_obstacle
+from alpha5_planner.scene.pointcloud import pointcloud_obstacle
 from alpha5_planner.planners import sphere_rrt as S
 from alpha5_planner.planning import plan
-from alpha5_planner.planning.core import Status
+from alpha5_planner.planning import Status
 from alpha5_planner.scene import Obstacle, Scene
 
 

@@ -42,7 +42,8 @@ import numpy as np
 from ..collision import dense
 from ..collision import sphere_kernels as K
 from ..collision.spheres import arm_spheres
-from ..planning.core import PlanResult, Problem, Status, get_planner, resolve_options
+from ..planning.registry import get_planner, resolve_options
+from ..planning.result import PlanResult, Problem, Status
 
 #: The broad phase keeps a (ball, obstacle) pair that can come within this [m]; a margin above it is refused.
 CULL = 0.01
@@ -233,6 +234,8 @@ def _decline_reason(problem: Problem) -> str | None:
     c = problem.collision
     if getattr(c, "geom_model_arm", None) is not problem.robot.collision_model or not getattr(c, "self_collision", False):
         return "the collision model is not the arm's own (a payload or custom geometry): sphere-rrt has no balls for it"
+    if getattr(c, "payload", None) is not None or getattr(c, "n_arm", None) != problem.robot.collision_model.ngeoms:
+        return "the collision model carries a payload: sphere-rrt has no balls for it"
     if getattr(c, "self_margin_cap", None) is not None:
         return "a self-margin cap: sphere-rrt keeps one margin for every pair"
     if c.scene is not problem.scene:

@@ -52,7 +52,7 @@ def random_floor_fish(robot: Robot, scene: Scene, n: int, rng: np.random.Generat
     cells = m.points()[m.cls == REACHABLE]
     if not len(cells):  # nothing reachable on this floor: fish anywhere the arm's triangle closes
         cells = m.points()[m.cls != OUT_OF_REACH]
-    from .pick import fish_overlaps
+    from .jaws import fish_overlaps
 
     out = []
     while len(out) < n:  # fish lie on the floor, not through the pipes
@@ -154,6 +154,8 @@ def verify(result: PickResult, scene: Scene, graspable: bool) -> tuple[list[str]
 
 
 def run_batch(robot: Robot, scene: Scene, fish: list[Fish], drop, *, seed: int = 0, progress: bool = False) -> BatchResult:
+    # each random fish stands in for the scene's own [[fish]], one at a time: those are not its obstacles
+    scene = Scene(list(scene), name=scene.name, drop=scene.drop)
     it = fish
     if progress:
         from tqdm import tqdm

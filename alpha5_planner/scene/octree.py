@@ -1,4 +1,5 @@
-"""Obstacles from sensors: a point cloud held as a Coal octree.
+"""Obstacles from sensors: a point cloud held as a Coal octree (the files, the octree, the arm's own
+points removed; :func:`~alpha5_planner.scene.pointcloud.pointcloud_obstacle` builds an obstacle of one).
 
 A scene obstacle ``type = "pointcloud"`` reads its points from a file (``.npy`` N x 3, or ASCII
 ``.ply`` / ``.pcd``), in the obstacle's frame (``position`` / ``rpy``: the sensor's pose in the
@@ -109,15 +110,39 @@ def _read_pcd(path: Path) -> np.ndarray:
         raise SceneError(f"{path}: PCD header needs FIELDS with x y z, POINTS N and DATA ascii")
     ix = [fields.index(c) for c in "xyz"]
     rows = [r.split() for r in lines[start:start + n] if r.strip()]
+    if len(rows) < n or any(len(r) != len(fields) for r in rows):
+        short = next((k for k, r in enumerate(rows) if len(r) != len(fields)), len(rows))
+        raise SceneError(
+            f"{path}: truncated PCD: the header says POINTS {n} of {len(fields)} fields, but point {short} "
+            f"{'is missing' if short == len(rows) else f'has {len(rows[short])} values'}"
+        )
     pts = np.array([[float(r[j]) for j in ix] for r in rows])
     return pts[np.all(np.isfinite(pts), axis=1)]  # PCD marks missing points with nan
 
 
+#: Farthest a point may be from its cloud's origin, in voxels: Coal's octree (octomap) addresses a
+#: voxel by a 16-bit key per axis, 2^15 voxels either side of the origin; a point beyond that is
+#: stored under a wrapped key and the first distance query dies with SIGSEGV. A margin below 2^15.
+MAX_OCTREE_VOXELS = 32000
+
+
 def make_octree(points, resolution: float) -> coal.OcTree:
-    """A Coal octree with a voxel of ``resolution`` [m] occupied at every point."""
+    """A Coal octree with a voxel of ``resolution`` [m] occupied at every point.
+
+    Refuses (SceneError) a point more than :data:`MAX_OCTREE_VOXELS` voxels from the origin along
+    any axis (``resolution * 32000``: 320 m at 1 cm), which the octree cannot hold."""
     if not (np.isfinite(resolution) and resolution > 0):
         raise SceneError(f"a point cloud's resolution must be a positive number of metres, got {resolution!r}")
-    return coal.makeOctree(np.ascontiguousarray(np.asarray(points, dtype=float)), float(resolution))
+    pts = np.ascontiguousarray(np.asarray(points, dtype=float))
+    far = float(np.max(np.abs(pts))) if pts.size else 0.0
+    if not far <= MAX_OCTREE_VOXELS * resolution:
+        raise SceneError(
+            f"a point cloud's point is {far:.6g} m from its origin along an axis, {far / resolution:.0f} voxels of "
+            f"{resolution:g} m; the octree holds points within {MAX_OCTREE_VOXELS} voxels "
+            f"({MAX_OCTREE_VOXELS * resolution:g} m at this resolution): check the file's units ('scale') and the "
+            "sensor pose ('position'), or use a coarser 'resolution'"
+        )
+    return coal.makeOctree(pts, float(resolution))
 
 
 def arm_distance(robot, q, points, shapes=None) -> np.ndarray:
@@ -158,8 +183,9 @@ def remove_arm_points(robot, q, points, margin: float = DEFAULT_SELF_MARGIN) -> 
     return points[keep], int((~keep).sum())
 
 
-def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
-    """The octree of a ``pointcloud`` obstacle table (see the module docstring); updates ``spec``."""
+def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation, scale=1.0):
+    """The octree of a ``pointcloud`` obstacle table (see the module docstring); updates ``spec``.
+    ``scale``: metres per file unit, as the scene parsed it (> 0: one number, or [sx, sy, sz])."""
     path = Path(spec["file"])
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
@@ -169,7 +195,7 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be a number of metres, got {spec['resolution']!r}") from e
     if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.5):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be between 0.001 and 0.5 m, got {resolution!r}")
-    pts = read_points(path) * float(spec.get("scale", 1.0))
+    pts = read_points(path) * np.asarray(scale, dtype=float)
     removed = 0
     if "q" in spec:
         from ..robot import load_robot
@@ -190,27 +216,10 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
     spec["file"] = str(path)
     spec["_points_removed"] = removed
     spec["_points"] = int(len(pts))
-    return make_octree(pts, resolution)
+    try:
+        return make_octree(pts, resolution)
+    except SceneError as e:
+        raise SceneError(f"obstacle {name!r} ({str(path)!r}): {e}") from None
 
 
-def pointcloud_obstacle(name: str, points, resolution: float, *, robot=None, q=None, margin: float = DEFAULT_SELF_MARGIN):
-    """An :class:`~alpha5_planner.scene.Obstacle` from world points [m]; with ``robot`` and ``q``
-    the points on the arm (within its shapes plus ``margin``) are removed first."""
-    from ..scene import Obstacle
-
-    pts = np.atleast_2d(np.asarray(points, dtype=float))
-    removed = 0
-    if q is not None:
-        if robot is None:
-            from ..robot import load_robot
-
-            robot = load_robot()
-        pts, removed = remove_arm_points(robot, q, pts, margin)
-    if len(pts) == 0:
-        raise SceneError(f"obstacle {name!r}: no points left after removing the arm's own")
-    spec = {"name": name, "type": "pointcloud", "resolution": float(resolution), "_points": int(len(pts)),
-            "_points_removed": removed}
-    return Obstacle(name, "pointcloud", make_octree(pts, resolution), np.zeros(3), spec=spec)
-
-
-__all__ = ["read_points", "make_octree", "arm_distance", "remove_arm_points", "pointcloud_obstacle", "pointcloud_geometry"]
+__all__ = ["read_points", "make_octree", "arm_distance", "remove_arm_points", "pointcloud_geometry"]
