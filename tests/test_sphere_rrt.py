@@ -139,3 +139,19 @@ def test_far_clutter_dropped_by_the_broad_phase(robot, arm):
     assert len(S.compiled_scene(robot, scene, arm)[4]) == 0
     scene.add(Obstacle.sphere("near", [0.1, 0.1, 0.25], 0.02))
     assert len(S.compiled_scene(robot, scene, arm)[4]) > 0
+
+
+def test_declines_a_payload_model(robot):
+    import coal
+
+    from alpha5_planner.collision.payload import Payload
+
+    fish = Payload("ball", coal.Sphere(0.005), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.12])))
+    scene = Scene()
+    carrying = CollisionModel(robot, scene, payload=fish)
+    rng = np.random.default_rng(0)
+    free = [q for q in robot.random_q(rng, 400) if carrying.is_valid(q)]
+    assert len(free) >= 2
+    start, goal = free[0], free[1]
+    r = plan(robot, scene, start, goal, method="sphere-rrt", seed=0, collision=carrying)
+    assert r.status is Status.NO_PATH and "payload" in r.extras["declined"]
