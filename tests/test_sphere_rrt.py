@@ -90,6 +90,7 @@ def _element_shapes(robot, arm):
     return np.array(out)
 
 
+@pytest.mark.slow  # compiles the whole planner kernel: a minute or two on a fresh cache
 def test_certified_edges_pass_a_dense_coal_check(robot, arm):
     scene = every_kind()
     geo = arm.geometry(S.compiled_scene(robot, scene, arm))
@@ -109,6 +110,7 @@ def test_certified_edges_pass_a_dense_coal_check(robot, arm):
     assert rejected > 0
 
 
+@pytest.mark.slow  # compiles the whole planner kernel: a minute or two on a fresh cache
 def test_same_seed_same_path_and_checked(robot):
     from alpha5_planner.queries import load_queries, load_scene
 

@@ -75,3 +75,23 @@ def test_a_plan_among_three_hundred_small_spheres_returns_near_its_limit(robot):
     took = time.perf_counter() - t
     assert res.status in (Status.TIME_LIMIT, Status.SUCCESS, Status.NO_PATH)
     assert took < 10.0 + 30.0, took  # the limit plus set-up (imports, models) with wide slack
+
+
+def test_time_spent_paused_is_not_counted():
+    """deadline.paused: what runs inside (a kernel compiled on its first call) is off the clock of
+    every enclosing limit; outside it the limit runs as before."""
+    import time as _time
+
+    from alpha5_planner.collision import deadline
+
+    with deadline.limit(1.0):
+        with deadline.limit(5.0):
+            with deadline.paused():
+                _time.sleep(1.2)  # longer than the outer limit
+            assert deadline.remaining() > 0.5  # the inner (sooner of the two) limit moved by the pause
+            deadline.check()
+        assert deadline.remaining() > 0.5
+    with deadline.limit(0.2):
+        _time.sleep(0.3)
+        with pytest.raises(deadline.TimeUp):
+            deadline.check()

@@ -52,6 +52,20 @@ def limit(seconds: float):
         stack.pop()
 
 
+@contextmanager
+def paused():
+    """Run the block off the clock: the time it takes is added to every enclosing limit of this
+    thread. For compiling a kernel on its first call (a fresh install compiles for a minute): no
+    time limit counts compiling."""
+    stack = _stack()
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        dt = time.perf_counter() - t0
+        stack[:] = [end + dt for end in stack]
+
+
 def remaining() -> float:
     """Seconds left under the current limit (inf without one; <= 0 once passed)."""
     stack = _stack()

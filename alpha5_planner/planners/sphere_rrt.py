@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import coal
 import numpy as np
 
+from ..collision import deadline as overall
 from ..collision import dense
 from ..collision import sphere_kernels as K
 from ..collision.spheres import arm_spheres
@@ -243,7 +244,22 @@ def _decline_reason(problem: Problem) -> str | None:
     return None
 
 
+#: Whether this process has run the compiled kernels once (compiled them, or loaded them from
+#: numba's cache): the first run is off the clock of plan()'s time limit (``deadline.paused``).
+_kernels_ran = False
+
+
 def plan_sphere_rrt(problem: Problem, options, rng) -> PlanResult:
+    global _kernels_ran
+    if _kernels_ran:
+        return _plan_sphere_rrt(problem, options, rng)
+    with overall.paused():  # the first call compiles (a minute on a fresh install): not planning time
+        res = _plan_sphere_rrt(problem, options, rng)
+    _kernels_ran = _kernels_ran or res.status is Status.SUCCESS or "compiled" in res.timings
+    return res
+
+
+def _plan_sphere_rrt(problem: Problem, options, rng) -> PlanResult:
     o = resolve_options(SphereRRTOptions, options)
     t0 = time.perf_counter()
     robot, scene = problem.robot, problem.scene
