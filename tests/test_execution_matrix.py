@@ -185,7 +185,9 @@ def task(robot):
     from alpha5_planner.scene import Scene
 
     scene = Scene.from_toml(EXAMPLES / "pick_pipes.toml")
-    res = pick(robot, scene, scene.fish[0], scene.drop, options=PickOptions(start_jaws=JAWS_OPEN))  # no 7 s opening
+    from alpha5_planner.task import scene_fish
+
+    res = pick(robot, scene, scene_fish(scene)[0], scene.drop, options=PickOptions(start_jaws=JAWS_OPEN))  # no 7 s opening
     assert res.success, res.reason
     return res, scene
 

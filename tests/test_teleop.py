@@ -60,9 +60,9 @@ def measured_clearance(robot, scene, qs, resolution=0.001):
     """Smallest distance of every pair that can move (not the mounting tube's fixed pairs with the
     scene) along the recorded joints, densified; a fresh model of the scene without its fish."""
     s = scene.copy()
-    for f in scene.fish:
-        if f.name in s:
-            s.remove(f.name)
+    for f in scene.fish:  # the [[fish]] tables, plain dicts
+        if f["name"] in s:
+            s.remove(f["name"])
     cm = CollisionModel(robot, s, self_collision=True)
     movable = np.array([not (p.arm_joint == 0 and p.kind == "obstacle") for p in cm.pairs])
     worst, pair = math.inf, None

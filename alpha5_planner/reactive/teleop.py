@@ -222,19 +222,19 @@ class TeleopController:
     Args:
         robot: the arm (load it with the jaws open, ``load_robot(jaw_opening=P.JAW_MAX)``: the
             fingers' widest envelope).
-        scene: the obstacles. The scene's fish (``scene.fish``) are the pilot's targets, not
+        scene: the obstacles. The scene's fish (``task.scene_fish(scene)``) are the pilot's targets, not
             hazards: they are left out of the filter (the jaws must get round them); a fish the
             jaws close on becomes the payload, kept clear of everything like a link.
         options: :class:`TeleopOptions`.
     """
 
     def __init__(self, robot: Robot, scene: Scene, options: TeleopOptions | None = None) -> None:
-        from .. import task  # noqa: F401  (registers the reader of the scene's [[fish]] tables)
+        from ..task import scene_fish  # the scene keeps its [[fish]] tables as plain data: the task reads them
         from .controller import ReactiveController
 
         self.robot = robot
         self.options = o = options or TeleopOptions()
-        self.fish = {f.name: f for f in scene.fish}
+        self.fish = {f.name: f for f in scene_fish(scene)}
         hazards = scene.copy()
         for name in self.fish:
             if name in hazards:
