@@ -56,6 +56,9 @@ def add_arguments(parser) -> None:
     add_q_argument(parser, "--start", "start configuration (base shoulder elbow wrist), radians or --deg "
                    "(default the rest pose 5 90 125 0 deg)", required=False)
     add_deg_flag(parser)
+    from ._vehicle import add_vehicle_arguments
+
+    add_vehicle_arguments(parser)  # the replay (--emulator / --port) reads the vehicle's pose
     parser.add_argument("--method", default="auto", help="planner of the free moves (default auto)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--approach-distance", type=float, default=0.04, metavar="M",
@@ -232,6 +235,9 @@ def _run(args, stack) -> int:
         print(f"the base moved by {np.round(args.base_offset, 3).tolist()} m (base frame): the scene, its fish and "
               "its drop seen from there")
     try:
+        from ._vehicle import vehicle_plan
+
+        vehicle = vehicle_plan(args)  # --vehicle: a tank-frame scene with a [vehicle] pose, or refused
         fishes = _fish_list(args, scene)
         options = PickOptions(method=args.method, rate_hz=args.rate, approach_distance=args.approach_distance,
                               retreat_distance=args.approach_distance, start_jaws=args.start_jaws,
@@ -341,7 +347,7 @@ def _run(args, stack) -> int:
         for f, result, here in results:
             rec = _numbered(args.record, f.name, several)
             status = replay_task(result, emulator=args.emulator, port=args.port, record=str(rec), rate_hz=args.rate,
-                                 deg=args.deg, scene=here, session=session)
+                                 deg=args.deg, scene=here, session=session, vehicle=vehicle)
             status = max(status, tracking_outputs(rec, deg=args.deg, title=f"Pick of {f.name!r}",
                                                   planned_s=result.execution_time_s))
             if status:
@@ -401,6 +407,9 @@ def replay_pick_file(args) -> int:
     from ..scene import Scene
 
     try:
+        from ._vehicle import vehicle_plan
+
+        vehicle = vehicle_plan(args)  # --vehicle: a tank-frame scene with a [vehicle] pose, or refused
         doc = json.loads(Path(args.input).read_text())
         print(check_plan_scene(doc, args.scene, no_scene_check=args.no_scene_check, plan_name=str(args.input)))
         scene = pick_scene(Scene.from_toml(args.scene) if args.scene else Scene(), doc)
@@ -411,6 +420,6 @@ def replay_pick_file(args) -> int:
     print(f"pick {result.fish.name!r}: {len(result.phases)} phases, {result.execution_time_s:.2f} s planned "
           f"({result.trajectory.duration:.2f} s of motion), not planned again")
     status = replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
-                         deg=args.deg, lead=args.lead, scene=scene)
+                         deg=args.deg, lead=args.lead, scene=scene, vehicle=vehicle)
     return max(status, tracking_outputs(args.record, deg=args.deg, title=f"Replay of {Path(args.input).name}",
                                         plot=not args.no_plot, planned_s=result.execution_time_s))

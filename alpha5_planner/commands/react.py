@@ -88,6 +88,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--half-duplex", action="store_true", help="RS-485 bus: one request at a time, own echo discarded")
     parser.add_argument("--seed", type=int, default=0, help="seed of the replanner (default 0)")
     parser.add_argument("--quiet", action="store_true", help="print only the outcome")
+    from ._vehicle import add_vehicle_arguments
+
+    add_vehicle_arguments(parser)  # with --emulator / --port: the scene re-expressed each tick from the vehicle's pose
 
 
 class _Refused(Exception):
@@ -121,6 +124,9 @@ def run(args) -> int:
         q_start = robot.check_q(q_from_args(args.start, args.deg), name="--start")
         q_goal = robot.check_q(q_from_args(args.goal, args.deg), name="--goal")
         scene = Scene.from_toml(args.scene)
+        from ._vehicle import vehicle_plan
+
+        vehicle = vehicle_plan(args, simulate=args.simulate)  # a tank-frame scene with a [vehicle] pose, or refused
         from ._common import check_output, refuse_overwriting_inputs
         check_output(args.record, "--record")
         refuse_overwriting_inputs({"--record": args.record}, {}, args.scene)
@@ -172,10 +178,13 @@ def run(args) -> int:
                 except Alpha5Error as e:
                     raise _Refused(str(e)) from e
                 robot = _within_arm(session, robot, q_start, q_goal)  # before a setpoint
+                from ._vehicle import vehicle_link, vehicle_source
+
+                link = stack.enter_context(vehicle_link(vehicle, say=None if args.quiet else print))
                 session.mark_moving()
                 result = R.run_bridge(robot, scene, session.transport, q_goal, options, q_start=q_start,
                                       start_tolerance=tol, record=record, feedback_timeout=args.feedback_timeout,
-                                      tracking_tolerance=tracking, guard=session.guard)
+                                      tracking_tolerance=tracking, guard=session.guard, **vehicle_source(link))
     except _Refused as e:
         print(f"alpha5 react: refused, nothing was sent: {e}", file=sys.stderr)
         return 2

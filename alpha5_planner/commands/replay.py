@@ -52,6 +52,7 @@ import numpy as np
 
 from ._backstop import add_backstop_arguments
 from ._common import add_deg_flag, fmt_q
+from ._vehicle import add_vehicle_arguments, vehicle_link, vehicle_plan
 
 
 def add_arguments(parser) -> None:
@@ -119,6 +120,7 @@ def add_arguments(parser) -> None:
                         help="what each tick sends: POSITION (default), or POSITION_VELOCITY (0x0C: the setpoint with "
                         "its velocity; its payload layout is unconfirmed, see docs/bridge.md)")
     add_backstop_arguments(parser)
+    add_vehicle_arguments(parser)
     add_deg_flag(parser)
 
 
@@ -226,6 +228,7 @@ def run(args) -> int:
     if Path(args.input).suffix.lower() == ".json" and _is_pick_file(args.input, is_pick_document):
         return replay_pick_file(args)  # a planned pick (alpha5 pick --out): streamed as planned, jaws included
     try:
+        args.vehicle_plan = vehicle_plan(args)  # --vehicle: a tank-frame scene with a [vehicle] pose, or refused
         _refuse_overwriting_inputs(args, record)
         refuse_overwriting_inputs([("an output", o) for o in _outputs(args, record)], {"the input": args.input}, args.scene)
         from ..bridge.session import REPLAY_MARGIN, check_bound
@@ -293,8 +296,10 @@ def _stream(args, url, traj, config, record: Path, check, backstop=None) -> int:
             if args.approach and away and not _confirm_approach(args, session, traj, config, check):
                 return 2
             backstop = _with_approach(args, backstop, traj, session.q, config)
-            with installed(session.transport, backstop, record) as watch, CsvRecorder(record) as recorder:
-                result = session.stream(traj, config=config, recorder=recorder, approach=args.approach, check=check,
+            with installed(session.transport, backstop, record) as watch, CsvRecorder(record) as recorder, \
+                    vehicle_link(args.vehicle_plan) as vehicle:
+                result = session.stream(traj, config=config, recorder=vehicle.guard(recorder) if vehicle else recorder,
+                                        approach=args.approach, check=check,
                                         watch=watch)
                 if args.standby_at_end:
                     session.guard.stop()

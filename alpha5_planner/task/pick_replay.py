@@ -118,7 +118,7 @@ def _arm_trajectory(task, k):
 
 def replay_task(result, *, emulator: bool = False, port: str | None = None, record: str, rate_hz: float = 50.0,
                 deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None, emulator_q=None,
-                scene=None, session=None) -> int:
+                scene=None, session=None, vehicle=None) -> int:
     """Stream a successful :class:`~alpha5_planner.pick.PickResult` through the bridge's one
     execution path (:class:`~alpha5_planner.bridge.session.ExecutionSession`); returns an exit
     status (0 done and settled, 1 a fault, 2 refused before anything was sent, 128 + the signal
@@ -129,6 +129,9 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
     The arm is read first and every phase's setpoints are checked against its own limits too
     before the first byte moves anything; on any stop every device, the jaws included, holds and
     goes to standby, and the recording keeps every sample.
+
+    ``vehicle``: a :class:`~alpha5_planner.commands._vehicle.VehiclePlan` (``--vehicle``): every arm
+    phase's every tick checks the vehicle's pose (its age, the base inside the drift box).
     """
     import contextlib
 
@@ -195,6 +198,9 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                 return 2
             rec = TaskRecorder(record)
             stack.callback(rec.close)
+            from ..commands._vehicle import vehicle_link
+
+            link = stack.enter_context(vehicle_link(vehicle))
             offset = 0.0
             rec.phase = "jaws to start"
             rec.jaw_meas = s.move_jaws(float(task.q[0, 4]), on_sample=rec.jaws(offset))
@@ -205,7 +211,8 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                     rec.jaw_meas = s.move_jaws(float(p.path[-1, 4]), on_sample=rec.jaws(offset))
                 else:
                     rec.jaw_cmd = float(p.path[0, 4])
-                    res = s.stream(arm_trajs[k], config=config, recorder=rec.arm(offset),
+                    res = s.stream(arm_trajs[k], config=config,
+                                   recorder=link.guard(rec.arm(offset)) if link else rec.arm(offset),
                                    check=phase_checker(p, result, scene))
                     if not res.settled:
                         raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
