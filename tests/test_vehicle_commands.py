@@ -48,14 +48,32 @@ class _Vehicle(SimulatedVehicle):
     """The simulated vehicle, remembering when (time.monotonic) it sent each message; its steady
     ``drift`` [m/s] starts ``drift_from`` seconds in (once the command is moving the arm)."""
 
-    def __init__(self, *a, drift=(0.0, 0.0, 0.0), drift_from: float = 0.0, **kw):
+    def __init__(self, *a, drift=(0.0, 0.0, 0.0), drift_from: float = 0.0, drift_for: float = float("inf"), **kw):
         super().__init__(*a, **kw)
-        self.drift, self.drift_from = np.asarray(drift, dtype=float), drift_from
+        self.drift, self.drift_from, self.drift_for = np.asarray(drift, dtype=float), drift_from, drift_for
         self.sent_at: list[float] = []
         self.knocked_at: list[float] = []  # the messages that surely carry a jump
 
+    def start(self, clock=None):
+        self.t0 = time.monotonic()
+        return super().start(clock)
+
+    def drift_once_moving(self, emu) -> None:
+        """Start the drift when the emulated arm receives its first setpoint (from a thread)."""
+        import threading
+
+        self.drift_from = float("inf")
+
+        def watch():
+            end = time.monotonic() + 60
+            while time.monotonic() < end and not any(p.packet_id == PacketID.POSITION for _, p in list(emu.received)):
+                time.sleep(0.005)
+            self.drift_from = time.monotonic() - self.t0
+
+        threading.Thread(target=watch, daemon=True).start()
+
     def true_pose(self, t: float) -> VehiclePose:
-        return super().true_pose(t).moved(*(self.drift * max(0.0, t - self.drift_from)))
+        return super().true_pose(t).moved(*(self.drift * min(max(0.0, t - self.drift_from), self.drift_for)))
 
     def tick(self, now: float) -> bool:
         knocked = bool(np.any(self._offset))
@@ -134,8 +152,8 @@ def test_replay_stops_when_the_vehicle_drifts_past_the_robustness(tmp_path, tank
     arm holds still in standby, exit 1 saying how far the base moved."""
     port = _free_udp_port()
     with Emulator(initial_q=VEHICLE_REST_Q) as emu, \
-            _Vehicle(port, PLANNED, drift=(0.04, 0.0, 0.0), drift_from=1.5, rate_hz=20) as sim:
-        sim.start()
+            _Vehicle(port, PLANNED, drift=(0.04, 0.0, 0.0), rate_hz=20) as sim:
+        sim.start().drift_once_moving(emu)
         code = main(_replay(tmp_path, tank, sweep_csv, emu.start_pty(), "--vehicle", f"udpin:127.0.0.1:{port}",
                             "--drift", "0.02", "5"))
         t_hold, modes = _hold_times(emu)
@@ -152,7 +170,7 @@ def test_replay_stops_when_the_vehicle_drifts_past_the_robustness(tmp_path, tank
     assert max(base) < VEHICLE_REST_Q[0] + np.radians(45)  # stopped well before the plan's end
 
 
-@pytest.mark.parametrize("fault", ["stop", "jump"])
+@pytest.mark.parametrize("fault", ["stop", pytest.param("jump", marks=pytest.mark.slow)])  # 2.5 s each
 def test_a_vehicle_stream_that_stops_or_jumps_holds_the_arm_within_a_tick_of_the_age_limit(tmp_path, tank, sweep_csv,
                                                                                           capsys, fault):
     """The age limit comes from the stream's rate (3 periods at 20 Hz: 150 ms): a stream that stops
@@ -192,3 +210,48 @@ def test_a_vehicle_stream_that_stops_or_jumps_holds_the_arm_within_a_tick_of_the
         assert "beyond" in err, err
         first = knocked_at[0]
         assert 0 <= t_hold - first <= tick + 0.015, t_hold - first
+
+
+def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp_path):
+    """The goal's forearm passes 15 mm from a post at the planned pose; the vehicle drifts 2.5 cm
+    toward it once the arm moves, so the goal is in the post where the vehicle truly is. The
+    reactive run re-expresses the post from each reported pose: every measured configuration is
+    clear of the post (and the rest of the tank) where the vehicle truly was at that tick (an
+    independent Coal check); a run that ignored the vehicle would have ended inside it."""
+    from alpha5_planner.bridge.recording import load_recording
+    from alpha5_planner.collision.model import CollisionModel
+    from alpha5_planner.robot import load_robot
+    from alpha5_planner.vehicle.tank import Tank
+    from alpha5_planner.warmup import warm_up
+
+    robot = load_robot()
+    warm_up(robot)  # the kernels' first compilation is not the vehicle's business
+    scene = tmp_path / "post.toml"
+    scene.write_text(TANK.replace("position = [0.62, 0.25, 0.25]", "position = [0.678, 0.085, 0.25]"))
+    tank = Tank.from_toml(scene)
+    start, goal = np.radians([150.0, 90.0, 100.0, 0.0]), np.radians([185.0, 70.0, 100.0, 0.0])
+    truly_at_end = tank.base_scene(PLANNED.moved(dy=0.025))
+    assert CollisionModel(robot, truly_at_end).min_distance(goal) < -0.005  # the goal is in the moved post
+    assert CollisionModel(robot, tank.base_scene(PLANNED)).min_distance(goal) > 0.005
+    port = _free_udp_port()
+    record = tmp_path / "react.csv"
+    with Emulator(initial_q=start) as emu, \
+            _Vehicle(port, PLANNED, drift=(0.0, 0.0125, 0.0), drift_for=2.0, rate_hz=20) as sim:
+        sim.start().drift_once_moving(emu)
+        code = main(["react", "--start", *map(str, np.degrees(start)), "--goal", *map(str, np.degrees(goal)),
+                     "--deg", "--scene", str(scene), "--port", emu.start_pty(), "--record", str(record),
+                     "--vehicle", f"udpin:127.0.0.1:{port}", "--timeout", "3", "--quiet"])
+        first = min(t for t, p in list(emu.received) if p.packet_id == PacketID.POSITION) + emu._t0
+        t0_sim = sim.t0
+        truth = sim.true_pose
+    assert code in (3, 4)  # held or timed out short of the goal in the moved post, never a fault
+    rec = load_recording(record)
+    assert len(rec) > 100
+    worst, post = float("inf"), float("inf")
+    for t, q in zip(rec.t, rec.meas):
+        d = CollisionModel(robot, tank.base_scene(truth(first + t - t0_sim))).distances(q)
+        worst = min(worst, float(d.distance.min()))
+        post = min(post, min(float(x) for x, p in zip(d.distance, d.pairs) if p.other_name == "post"))
+    moved = truth(first + rec.t[-1] - t0_sim).offset_from(PLANNED)[0]
+    assert moved > 0.024  # the vehicle did drift the 2.5 cm during the run
+    assert worst > 0.0 and 0.0 < post < 0.04, (worst, post)  # clear of the true post, and near it (26 mm measured)
