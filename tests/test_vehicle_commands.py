@@ -255,3 +255,32 @@ def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp
     moved = truth(first + rec.t[-1] - t0_sim).offset_from(PLANNED)[0]
     assert moved > 0.024  # the vehicle did drift the 2.5 cm during the run
     assert worst > 0.0 and 0.0 < post < 0.04, (worst, post)  # clear of the true post, and near it (26 mm measured)
+
+
+@pytest.mark.slow  # the pick is planned first (~10-30 s)
+def test_the_pick_replay_holds_every_device_when_the_vehicle_drifts_out(tmp_path, robot, capsys):
+    """The pick's replay (task.pick_replay.replay_task, as alpha5 pick --emulator and alpha5 replay
+    PICK.json call it) with a VehiclePlan: the vehicle drifts out of a 1 cm box once the arm moves;
+    the replay stops (exit 1), every device in standby, the recording kept."""
+    from alpha5_planner.commands._vehicle import VehiclePlan
+    from alpha5_planner.scene import Scene
+    from alpha5_planner.task import scene_fish
+    from alpha5_planner.task.pick import pick
+    from alpha5_planner.task.pick_replay import TaskRecording, replay_task
+    from alpha5_planner.vehicle.tank import Drift, Tank
+
+    scene = Scene.from_toml("examples/pick_pipes.toml")
+    res = pick(robot, scene, scene_fish(scene)[0], scene.drop)
+    assert res.success, res.reason
+    port = _free_udp_port()
+    plan = VehiclePlan(f"udpin:127.0.0.1:{port}", Tank(scene), PLANNED, Drift(0.01, 0.01, np.radians(2.0)), None)
+    rec = tmp_path / "pick.csv"
+    with _Vehicle(port, PLANNED, drift=(0.03, 0.0, 0.0), rate_hz=20) as sim:
+        sim.start()
+        sim.drift_from = 1.5
+        status = replay_task(res, emulator=True, record=str(rec), jaws_at_start=0.0, scene=scene, vehicle=plan)
+    assert status == 1
+    err = capsys.readouterr().err
+    assert "replay stopped: vehicle: the base is" in err and "beyond +-1 cm" in err and "standby" in err, err
+    got = TaskRecording.read(rec)
+    assert len(got.t) > 10 and got.t[-1] < res.trajectory.duration

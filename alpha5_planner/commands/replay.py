@@ -297,7 +297,7 @@ def _stream(args, url, traj, config, record: Path, check, backstop=None) -> int:
                 return 2
             backstop = _with_approach(args, backstop, traj, session.q, config)
             with installed(session.transport, backstop, record) as watch, CsvRecorder(record) as recorder, \
-                    vehicle_link(args.vehicle_plan) as vehicle:
+                    vehicle_link(getattr(args, "vehicle_plan", None)) as vehicle:
                 result = session.stream(traj, config=config, recorder=vehicle.guard(recorder) if vehicle else recorder,
                                         approach=args.approach, check=check,
                                         watch=watch)
