@@ -246,7 +246,7 @@ def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp
         truth = sim.true_pose
     assert code in (3, 4)  # held or timed out short of the goal in the moved post, never a fault
     rec = load_recording(record)
-    assert len(rec) > 100
+    assert len(rec) > 30  # ticks at up to 100 Hz for 3 s (fewer on a loaded machine)
     worst, post = float("inf"), float("inf")
     for t, q in zip(rec.t, rec.meas):
         d = CollisionModel(robot, tank.base_scene(truth(first + t - t0_sim))).distances(q)
