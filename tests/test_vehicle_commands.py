@@ -262,7 +262,9 @@ def test_the_pick_replay_holds_every_device_when_the_vehicle_drifts_out(tmp_path
     """The pick's replay (task.pick_replay.replay_task, as alpha5 pick --emulator and alpha5 replay
     PICK.json call it) with a VehiclePlan: the vehicle drifts out of a 1 cm box once the arm moves;
     the replay stops (exit 1), every device in standby, the recording kept."""
-    from alpha5_planner.commands._vehicle import VehiclePlan
+    import functools
+
+    from alpha5_planner.commands._vehicle import VehiclePlan, vehicle_link
     from alpha5_planner.scene import Scene
     from alpha5_planner.task import scene_fish
     from alpha5_planner.task.pick import pick
@@ -278,7 +280,8 @@ def test_the_pick_replay_holds_every_device_when_the_vehicle_drifts_out(tmp_path
     with _Vehicle(port, PLANNED, drift=(0.03, 0.0, 0.0), rate_hz=20) as sim:
         sim.start()
         sim.drift_from = 1.5
-        status = replay_task(res, emulator=True, record=str(rec), jaws_at_start=0.0, scene=scene, vehicle=plan)
+        status = replay_task(res, emulator=True, record=str(rec), jaws_at_start=0.0, scene=scene,
+                             vehicle=functools.partial(vehicle_link, plan))
     assert status == 1
     err = capsys.readouterr().err
     assert "replay stopped: vehicle: the base is" in err and "beyond +-1 cm" in err and "standby" in err, err

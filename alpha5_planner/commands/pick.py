@@ -347,13 +347,24 @@ def _run(args, stack) -> int:
         for f, result, here in results:
             rec = _numbered(args.record, f.name, several)
             status = replay_task(result, emulator=args.emulator, port=args.port, record=str(rec), rate_hz=args.rate,
-                                 deg=args.deg, scene=here, session=session, vehicle=vehicle)
+                                 deg=args.deg, scene=here, session=session, vehicle=_vehicle_starter(vehicle))
             status = max(status, tracking_outputs(rec, deg=args.deg, title=f"Pick of {f.name!r}",
                                                   planned_s=result.execution_time_s))
             if status:
                 return status
         return status
     return 0
+
+
+def _vehicle_starter(plan):
+    """What the task's replay starts the vehicle's pose stream with (None without ``--vehicle``)."""
+    if plan is None:
+        return None
+    import functools
+
+    from ._vehicle import vehicle_link
+
+    return functools.partial(vehicle_link, plan)
 
 
 def tracking_outputs(record, *, deg: bool = False, title: str = "Pick", plot=True, planned_s: float | None = None) -> int:
@@ -420,6 +431,6 @@ def replay_pick_file(args) -> int:
     print(f"pick {result.fish.name!r}: {len(result.phases)} phases, {result.execution_time_s:.2f} s planned "
           f"({result.trajectory.duration:.2f} s of motion), not planned again")
     status = replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
-                         deg=args.deg, lead=args.lead, scene=scene, vehicle=vehicle)
+                         deg=args.deg, lead=args.lead, scene=scene, vehicle=_vehicle_starter(vehicle))
     return max(status, tracking_outputs(args.record, deg=args.deg, title=f"Replay of {Path(args.input).name}",
                                         plot=not args.no_plot, planned_s=result.execution_time_s))

@@ -130,8 +130,10 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
     before the first byte moves anything; on any stop every device, the jaws included, holds and
     goes to standby, and the recording keeps every sample.
 
-    ``vehicle``: a :class:`~alpha5_planner.commands._vehicle.VehiclePlan` (``--vehicle``): every arm
-    phase's every tick checks the vehicle's pose (its age, the base inside the drift box).
+    ``vehicle``: None, or a function returning a context manager that starts the vehicle's pose
+    stream and yields its link (``--vehicle``: ``functools.partial(commands._vehicle.vehicle_link,
+    plan)``; anything with ``guard(recorder)``): every arm phase's every tick checks the vehicle's pose
+    (its age, the base inside the drift box). A callable, so this room imports nothing above it.
     """
     import contextlib
 
@@ -198,9 +200,7 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                 return 2
             rec = TaskRecorder(record)
             stack.callback(rec.close)
-            from ..commands._vehicle import vehicle_link
-
-            link = stack.enter_context(vehicle_link(vehicle))
+            link = stack.enter_context(vehicle()) if vehicle is not None else None  # the pose stream, started
             offset = 0.0
             rec.phase = "jaws to start"
             rec.jaw_meas = s.move_jaws(float(task.q[0, 4]), on_sample=rec.jaws(offset))
