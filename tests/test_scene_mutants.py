@@ -88,8 +88,8 @@ def test_finite_and_positive_messages_and_values():
     assert _finite("o", "f", -3) == -3.0  # no minimum: any finite number
     assert _finite("o", "f", 0.0, "a time", 0.0) == 0.0 and _finite("o", "f", 2.0, "a time", 2.0) == 2.0  # the minimum is allowed
     assert _finite("o", "f", 0.5, "a time", 0.0) == 0.5
-    assert _refused(_positive, "o", "radius", 0.0) == "obstacle 'o': field 'radius' must be a positive number of metres, got 0.0"
-    assert _refused(_positive, "o", "radius", -1) == "obstacle 'o': field 'radius' must be a positive number of metres, got -1"
+    assert _refused(_positive, "o", "radius", 0.0) == "obstacle 'o': field 'radius' must be a positive number of metres up to 100, got 0.0"
+    assert _refused(_positive, "o", "radius", -1) == "obstacle 'o': field 'radius' must be a positive number of metres up to 100, got -1"
     assert _refused(_positive, "o", "radius", "big") == "obstacle 'o': field 'radius' must be a positive number of metres, got 'big'"
     assert _positive("o", "radius", 0.5) == 0.5 and _positive("o", "radius", 1e-9) == 1e-9 and _positive("o", "radius", 3) == 3.0
 
@@ -169,10 +169,10 @@ def test_an_unknown_field_is_named_with_the_allowed_ones(table, message):
     ({"rpy": "up"}, "obstacle 'o': field 'rpy' must be 3 numbers, got 'up'"),
     ({"velocity": "fast"}, "obstacle 'o': field 'velocity' must be 3 numbers, got 'fast'"),
     ({"velocity": [0, 0, math.nan]}, "obstacle 'o': field 'velocity' must be 3 finite numbers, got [0, 0, nan]"),
-    ({"until": -1.0}, "obstacle 'o': field 'until' must be a time >= 0 s (a number), got -1.0"),
-    ({"until": math.inf}, "obstacle 'o': field 'until' must be a time >= 0 s (a number), got inf"),
-    ({"until": "soon"}, "obstacle 'o': field 'until' must be a time >= 0 s (a number), got 'soon'"),
-    ({"radius": 0.0}, "obstacle 'o': field 'radius' must be a positive number of metres, got 0.0"),
+    ({"until": -1.0, "velocity": [0.1, 0, 0]}, "obstacle 'o': field 'until' must be a time >= 0 s (a number), got -1.0"),
+    ({"until": math.inf, "velocity": [0.1, 0, 0]}, "obstacle 'o': field 'until' must be a time >= 0 s (a number), got inf"),
+    ({"until": "soon", "velocity": [0.1, 0, 0]}, "obstacle 'o': field 'until' must be a time >= 0 s (a number), got 'soon'"),
+    ({"radius": 0.0}, "obstacle 'o': field 'radius' must be a positive number of metres up to 100, got 0.0"),
     ({"radius": "big"}, "obstacle 'o': field 'radius' must be a positive number of metres, got 'big'"),
 ])
 def test_a_bad_value_of_a_sphere_is_refused_with_what_is_allowed(extra, message):
@@ -182,24 +182,25 @@ def test_a_bad_value_of_a_sphere_is_refused_with_what_is_allowed(extra, message)
 
 @pytest.mark.parametrize("table, message", [
     ({"type": "box", "position": [0, 0, 0], "size": [0.1, 0.0, 0.1]},
-     "obstacle 'o': field 'size' must be 3 positive extents in metres, got [0.1, 0.0, 0.1]"),
+     "obstacle 'o': field 'size' must be 3 positive extents in metres, each up to 100, got [0.1, 0.0, 0.1]"),
     ({"type": "box", "position": [0, 0, 0], "size": [0.1, 0.1, -0.1]},
-     "obstacle 'o': field 'size' must be 3 positive extents in metres, got [0.1, 0.1, -0.1]"),
+     "obstacle 'o': field 'size' must be 3 positive extents in metres, each up to 100, got [0.1, 0.1, -0.1]"),
     ({"type": "box", "position": [0, 0, 0], "size": [0.1, 0.1]}, "obstacle 'o': field 'size' must be 3 finite numbers, got [0.1, 0.1]"),
     ({"type": "cylinder", "position": [0, 0, 0], "radius": 0.0, "length": 0.2},
-     "obstacle 'o': field 'radius' must be a positive number of metres, got 0.0"),
+     "obstacle 'o': field 'radius' must be a positive number of metres up to 100, got 0.0"),
     ({"type": "cylinder", "position": [0, 0, 0], "radius": 0.1, "length": 0.0},
-     "obstacle 'o': field 'length' must be a positive number of metres, got 0.0"),
+     "obstacle 'o': field 'length' must be a positive number of metres up to 100, got 0.0"),
     ({"type": "capsule", "position": [0, 0, 0], "radius": -0.1, "length": 0.2},
-     "obstacle 'o': field 'radius' must be a positive number of metres, got -0.1"),
+     "obstacle 'o': field 'radius' must be a positive number of metres up to 100, got -0.1"),
     ({"type": "capsule", "position": [0, 0, 0], "radius": 0.1, "length": -0.2},
-     "obstacle 'o': field 'length' must be a positive number of metres, got -0.2"),
+     "obstacle 'o': field 'length' must be a positive number of metres up to 100, got -0.2"),
     ({"type": "halfspace", "normal": [0, 0, 0], "offset": 0.0}, "obstacle 'o': field 'normal' must be a non-zero vector"),
     ({"type": "halfspace", "normal": [0, 0], "offset": 0.0}, "obstacle 'o': field 'normal' must be 3 finite numbers, got [0, 0]"),
     ({"type": "halfspace", "normal": [0, 0, 1], "offset": "low"}, "obstacle 'o': field 'offset' must be a finite number of metres, got 'low'"),
     ({"type": "halfspace", "normal": [0, 0, 1], "offset": math.nan}, "obstacle 'o': field 'offset' must be a finite number of metres, got nan"),
     ({"type": "halfspace", "normal": [0, 0, 1], "offset": 0.0, "position": [1, 2]},
-     "obstacle 'o': field 'position' must be 3 finite numbers, got [1, 2]"),
+     "obstacle 'o' (halfspace): field 'position' is not allowed; a half-space is fixed by its normal and offset "
+     "(the solid is normal . x <= offset) and does not move"),
 ])
 def test_a_bad_shape_value_is_refused_with_what_is_allowed(table, message):
     assert _obstacle_refused({"name": "o", **table}) == message
@@ -256,8 +257,8 @@ def test_defaults_of_a_table_that_leaves_the_options_out():
     assert np.asarray(h.geometry.n).tolist() == pytest.approx([0.0, 0.6, 0.8], abs=1e-15) and h.geometry.d == 2.0
     assert h.spec == {"name": "h", "type": "halfspace", "normal": [0.0, 0.6, 0.8], "offset": 2.0}
     assert type(h.spec["offset"]) is float
-    placed = Obstacle.from_dict({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": 0, "position": [1, 2, 3]})
-    assert placed.position.tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(SceneError, match="field 'position' is not allowed"):  # issue 29: once kept, and silently unused
+        Obstacle.from_dict({"name": "h", "type": "halfspace", "normal": [0, 0, 1], "offset": 0, "position": [1, 2, 3]})
 
 
 def test_the_table_is_copied_and_the_options_are_read():
@@ -341,10 +342,12 @@ def test_position_and_velocity_at_are_copies_and_clamped():
 
 def test_the_shape_shortcuts_build_the_tables_they_name():
     assert Obstacle.point("p", (1, 2, 3)).spec == {"name": "p", "type": "point", "position": [1, 2, 3]}
-    assert Obstacle.sphere("s", (1, 2, 3), 0.5, until=1.0).spec == {"name": "s", "type": "sphere", "position": [1, 2, 3], "radius": 0.5, "until": 1.0}
+    assert Obstacle.sphere("s", (1, 2, 3), 0.5, velocity=[0.1, 0, 0], until=1.0).spec == {
+        "name": "s", "type": "sphere", "position": [1, 2, 3], "radius": 0.5, "velocity": [0.1, 0, 0], "until": 1.0}
     assert Obstacle.box("b", (1, 2, 3), (0.1, 0.2, 0.3)).spec == {"name": "b", "type": "box", "position": [1, 2, 3], "size": [0.1, 0.2, 0.3]}
-    assert Obstacle.box("b", (1, 2, 3), (0.1, 0.2, 0.3), rpy=(0, 0, 1), until=2.0).spec == {
-        "name": "b", "type": "box", "position": [1, 2, 3], "size": [0.1, 0.2, 0.3], "until": 2.0, "rpy": [0, 0, 1]}
+    assert Obstacle.box("b", (1, 2, 3), (0.1, 0.2, 0.3), rpy=(0, 0, 1), velocity=[0, 0.1, 0], until=2.0).spec == {
+        "name": "b", "type": "box", "position": [1, 2, 3], "size": [0.1, 0.2, 0.3], "velocity": [0, 0.1, 0], "until": 2.0,
+        "rpy": [0, 0, 1]}
     for kind in ("cylinder", "capsule"):
         make = getattr(Obstacle, kind)
         assert make("c", (1, 2, 3), 0.1, 0.4).spec == {"name": "c", "type": kind, "position": [1, 2, 3], "radius": 0.1, "length": 0.4}
@@ -452,7 +455,7 @@ def test_set_time_moves_only_moving_obstacles_and_copy_is_independent():
     ({"drop": {"position": {"x": 1}}}, "scene 's': [drop] position must be 3 finite numbers [x, y, z] in metres"),
     ({"drop": {"position": [[0, 0], [0]]}}, "scene 's': [drop] position must be 3 finite numbers [x, y, z] in metres"),
     ({"drop": {"position": ["a", "b", "c"]}}, "scene 's': [drop] position must be 3 finite numbers [x, y, z] in metres"),
-    ({"fush": []}, "scene 's': unknown top-level key 'fush'; allowed: 'name', 'obstacles', 'fish', 'drop'"),
+    ({"fush": []}, "scene 's': unknown top-level key 'fush'; allowed: 'name', 'obstacles', 'fish', 'drop', 'vehicle'"),
 ])
 def test_bad_scene_tables_are_refused_with_what_is_allowed(data, message):
     assert _refused(Scene.from_dict, data, None, "s") == message
