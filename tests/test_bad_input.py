@@ -508,7 +508,8 @@ def _issue29_files(tmp_path):
 
 
 ISSUE29_CLI = [
-    (["replay", "p.json", "--emulator", "--record", "r.csv", "--speed-fraction", "1e-5"], "MAX_DURATION"),
+    (["replay", "p.json", "--emulator", "--record", "r.csv", "--speed-fraction", "1e-5"],
+     "--speed-fraction 1e-05 is outside the allowed range [0.05, 1]"),
     (["replay", "long.csv", "--emulator", "--record", "r.csv"], "MAX_DURATION"),
     (["replay", "str.json", "--emulator", "--record", "r.csv"], "'scene' must be null"),
     (["replay", "lie.json", "--emulator", "--record", "r.csv"], "'status' is \"local minimum\""),
@@ -545,3 +546,101 @@ def test_issue29_inputs_in_a_subprocess_end_neither_in_a_crash_nor_a_hang(argv, 
                        timeout=120)
     assert r.returncode == 2, (r.returncode, r.stderr[-800:])
     assert message in r.stderr and "Traceback" not in r.stderr
+
+
+# -- issue 29's last gaps: sizes checked before anything is allocated -------------------------------
+
+
+def _huge_clouds(tmp_path):
+    """Point cloud files whose headers declare more points than collision.pointcloud.MAX_POINTS
+    (a few bytes each: the count is refused before a point is read or allocated)."""
+    (tmp_path / "huge.pcd").write_text("VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                                       "WIDTH 1000000000\nHEIGHT 1\nPOINTS 1000000000\nDATA ascii\n0.3 0 0.1\n")
+    (tmp_path / "huge.ply").write_text("ply\nformat ascii 1.0\nelement vertex 1000000000\nproperty float x\n"
+                                       "property float y\nproperty float z\nend_header\n0.3 0 0.1\n")
+    with open(tmp_path / "huge.npy", "wb") as f:  # a header of 10^9 x 3 doubles (24 GB), no data
+        np.lib.format.write_array_header_1_0(f, {"descr": "<f8", "fortran_order": False, "shape": (10**9, 3)})
+    for ext in ("pcd", "ply", "npy"):
+        (tmp_path / f"huge_{ext}.toml").write_text(
+            f'[[obstacles]]\nname = "sonar"\ntype = "pointcloud"\nfile = "huge.{ext}"\nresolution = 0.01\n')
+
+
+@pytest.mark.parametrize("ext", ["pcd", "ply", "npy"])
+def test_a_cloud_declaring_more_points_than_the_maximum_is_refused_before_reading(tmp_path, ext):
+    from alpha5_planner.collision.pointcloud import MAX_POINTS
+
+    _huge_clouds(tmp_path)
+    with pytest.raises(SceneError, match=f"declares 1000000000 points; at most {MAX_POINTS:,} are read"):
+        Obstacle.from_dict({"name": "s", "type": "pointcloud", "file": f"huge.{ext}", "resolution": 0.01},
+                           base_dir=tmp_path)
+
+
+def test_a_cloud_file_larger_than_the_maximum_is_refused(tmp_path, monkeypatch):
+    from alpha5_planner.collision import pointcloud
+
+    monkeypatch.setattr(pointcloud, "MAX_FILE_BYTES", 64)
+    np.save(tmp_path / "c.npy", np.zeros((10, 3)) + [0.3, 0.0, 0.1])  # 128 header bytes + 240
+    with pytest.raises(SceneError, match="is 368 bytes; at most 64 are read"):
+        pointcloud.read_points(tmp_path / "c.npy")
+
+
+def test_densify_refuses_more_samples_than_its_maximum():
+    from alpha5_planner.collision.model import MAX_DENSE_SAMPLES, densify
+
+    path = np.array([[0.0, 0.0, 0.0, 0.0], [1e6, 0.0, 0.0, 0.0]])  # 1e6 rad: ~2e11 samples at 2 mm (1.6 TB)
+    with pytest.raises(ConfigurationError, match=f"at most {MAX_DENSE_SAMPLES:,} are made"):
+        densify(path)
+    for res in (0.0, -1.0, float("nan")):
+        with pytest.raises(ConfigurationError, match="resolution positive"):
+            densify(path[:, :] * 0, res)
+    assert len(densify(np.array([[0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]]))) > 2  # a real path as before
+
+
+TAIL_CLI = [
+    *[(["info", "--scene", f"huge_{ext}.toml"], "declares 1000000000 points") for ext in ("pcd", "ply", "npy")],
+    (["replay", "p.json", "--emulator", "--record", "r.csv", "--start-tolerance", "90", "--deg"], "--start-tolerance"),
+    (["replay", "p.json", "--emulator", "--record", "r.csv", "--settle-timeout", "1e9"], "--settle-timeout"),
+    *[(["react", "--start", "60", "110", "100", "0", "--goal", "130", "110", "100", "0", "--deg", "--scene", "s2.toml",
+        "--simulate", "--record", "r.csv", flag, value], flag)
+      for flag, value in (("--hold-timeout", "inf"), ("--timeout", "1e9"), ("--lead", "5"), ("--horizon", "0"),
+                          ("--lookahead", "1e9"), ("--stuck-window", "0"), ("--margin", "1"), ("--speed-fraction", "2"),
+                          ("--start-tolerance", "90"))],
+]
+
+
+def _tail_files(tmp_path):
+    _issue29_files(tmp_path)
+    _huge_clouds(tmp_path)
+    (tmp_path / "s2.toml").write_text("obstacles = []\n")
+
+
+def _one_line_exit_2(code, err):
+    assert code == 2, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("argv,message", TAIL_CLI, ids=lambda a: " ".join(a)[:60] if isinstance(a, list) else None)
+def test_issue29_tail_inputs_are_one_line_errors_with_exit_2(argv, message, tmp_path, monkeypatch, capsys):
+    _tail_files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
+    err = capsys.readouterr().err
+    _one_line_exit_2(code, err)
+    assert message in err, err
+    assert not (tmp_path / "r.csv").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv,message", TAIL_CLI, ids=lambda a: " ".join(a)[:60] if isinstance(a, list) else None)
+def test_issue29_tail_inputs_in_a_subprocess_are_one_line_and_exit_2(argv, message, tmp_path):
+    import subprocess
+    import sys
+
+    _tail_files(tmp_path)
+    r = subprocess.run([sys.executable, "-m", "alpha5_planner", *argv], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=120)
+    _one_line_exit_2(r.returncode, r.stderr)
+    assert message in r.stderr, r.stderr

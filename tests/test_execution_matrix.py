@@ -458,6 +458,21 @@ def test_react_stops_on_obstacle_poses_that_stopped_updating(robot):
     ("react", ["--rate", "1000"], "--rate 1000 Hz is outside the allowed range [10, 100] Hz"),
     ("react", ["--feedback-timeout", "inf"], "--feedback-timeout inf s is outside the allowed range [0.05, 1] s"),
     ("react", ["--tracking-tolerance", "1e9"], "--tracking-tolerance"),
+    # issue 29's last gaps: every arm-moving option bounded (bridge.session.BOUNDS)
+    ("replay", ["--start-tolerance", "1e9"], "--start-tolerance 5.72958e+10 deg is outside the allowed range [0.1, 5] deg"),
+    ("replay", ["--start-tolerance", "10", "--deg"], "--start-tolerance 10 deg is outside the allowed range [0.1, 5] deg"),
+    ("replay", ["--settle-timeout", "inf"], "--settle-timeout inf s is outside the allowed range [0.5, 30] s"),
+    ("replay", ["--speed-fraction", "1e-5"], "--speed-fraction 1e-05 is outside the allowed range [0.05, 1]"),
+    ("replay", ["--lead", "5"], "lead 5.0 s is outside the allowed range [0, 0.3] s"),
+    ("react", ["--start-tolerance", "90"], "--start-tolerance 90 deg is outside the allowed range [0.1, 5] deg"),
+    ("react", ["--hold-timeout", "1e9"], "--hold-timeout 1e+09 s is outside the allowed range [0, 30] s"),
+    ("react", ["--timeout", "1e9"], "--timeout 1e+09 s is outside the allowed range [1, 600] s"),
+    ("react", ["--lead", "1"], "--lead 1 s is outside the allowed range [0.01, 0.3] s"),
+    ("react", ["--horizon", "100"], "--horizon 100 s is outside the allowed range [0.05, 2] s"),
+    ("react", ["--lookahead", "1e9"], "--lookahead 1e+09 s is outside the allowed range [0, 10] s"),
+    ("react", ["--stuck-window", "1e-9"], "--stuck-window 1e-09 s is outside the allowed range [0.1, 10] s"),
+    ("react", ["--margin", "1"], "--margin 1 m is outside the allowed range [0.0005, 0.1] m"),
+    ("react", ["--speed-fraction", "1e-5"], "--speed-fraction 1e-05 is outside the allowed range [0.05, 1]"),
 ])
 def test_no_option_turns_a_guard_off(command, extra, says, short_csv, tmp_path, capsys):
     rec = tmp_path / "r.csv"

@@ -131,6 +131,33 @@ def test_the_tick_guard_stops_on_old_obstacle_poses():
         g.obstacles({"fish": 0.25, "ball": 0.0})
 
 
+def test_the_obstacle_timeout_is_derived_from_the_rates_and_bounded():
+    from alpha5_planner.bridge.session import obstacle_timeout
+    from alpha5_planner.reactive.sources import PoseStream
+
+    # three of the source's periods plus two ticks: unknown source (10 Hz assumed) at 100 Hz
+    assert obstacle_timeout(100.0) == pytest.approx(0.32)
+    assert obstacle_timeout(100.0, 50.0) == pytest.approx(0.08)
+    assert obstacle_timeout(10.0, 30.0) == pytest.approx(0.3)
+    assert obstacle_timeout(100.0, 1000.0) == pytest.approx(0.05)  # never below the bound's 0.05 s
+    # the default limits follow the rate (it was a fixed 0.3 s at any rate and any source)
+    assert TickLimits(rate_hz=100.0).obstacle_timeout == pytest.approx(0.32)
+    assert TickLimits(rate_hz=20.0, pose_rate_hz=50.0).obstacle_timeout == pytest.approx(0.16)
+    assert TickLimits(rate_hz=100.0, pose_rate_hz=PoseStream(rate_hz=50).rate_hz).obstacle_timeout == pytest.approx(0.08)
+    # a source too slow for the bound is refused, never waited for longer
+    with pytest.raises(ConfigurationError, match="a pose source at 2 Hz is too slow .* 1.52 s, .*the source needs 3.1 Hz or more"):
+        TickLimits(rate_hz=100.0, pose_rate_hz=2.0)
+    for bad in (0.0, -5.0, float("nan"), "fast"):
+        with pytest.raises(ConfigurationError, match="pose source rate"):
+            obstacle_timeout(100.0, bad)
+    with pytest.raises(ConfigurationError, match="obstacle timeout 5 s is outside the allowed range \\[0.05, 1\\] s"):
+        TickLimits(obstacle_timeout=5.0)
+    g = TickGuard(TickLimits(rate_hz=100.0, pose_rate_hz=50.0), Q0)
+    g.obstacles({"fish": 0.07})
+    with pytest.raises(FeedbackLostError, match="its pose is 0.09 s old .*allowed 0.08 s"):
+        g.obstacles({"fish": 0.09})
+
+
 def _assert_held(emu):
     last = {}
     for _, p in list(emu.received):

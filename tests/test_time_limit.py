@@ -75,3 +75,51 @@ def test_a_plan_among_three_hundred_small_spheres_returns_near_its_limit(robot):
     took = time.perf_counter() - t
     assert res.status in (Status.TIME_LIMIT, Status.SUCCESS, Status.NO_PATH)
     assert took < 10.0 + 30.0, took  # the limit plus set-up (imports, models) with wide slack
+
+
+def _spheres(n: int) -> Scene:
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([-0.45, -0.45, -0.15], [0.45, 0.45, 0.45], (n, 3))
+    return Scene([Obstacle.sphere(f"s{i}", p, 0.008) for i, p in enumerate(pts)])
+
+
+def test_the_collision_models_set_up_checks_the_time_limit(robot):
+    # the set-up before the planners' first check (models of 300 spheres: 0.5 s here) was not covered:
+    # a 10 s plan among 300 small spheres returned after 16 s
+    from alpha5_planner.collision import CollisionModel
+
+    scene = _spheres(300)
+    with deadline.limit(1e-9):
+        time.sleep(1e-3)
+        with pytest.raises(deadline.TimeUp):
+            CollisionModel(robot, scene)
+    assert len(CollisionModel(robot, scene, self_collision=False).pairs) > 0  # no limit: built as before
+
+
+def test_plan_imports_roboplan_before_its_clock(robot, monkeypatch):
+    # roboplan's first import in a process (pinocchio.visualize, trimesh, networkx) took 4.5 s inside
+    # the limit: a 3 s plan among 300 spheres returned after 5 s (3.06 s now, scripts below)
+    import sys
+
+    from alpha5_planner.planners import auto
+
+    if not auto._have_roboplan():
+        pytest.skip("roboplan is not installed")
+    monkeypatch.setattr(auto, "_roboplan_imported", False)
+    res = plan(robot, Scene([Obstacle.sphere("s", (-0.2, -0.12, 0.2), 0.03)]), Q0, Q1, seed=0, time_limit=0.01)
+    assert res.status is Status.TIME_LIMIT
+    assert auto._roboplan_imported and "roboplan.rrt" in sys.modules
+    assert auto.import_roboplan() == 0.0  # once per process
+
+
+def test_the_base_offset_search_checks_the_time_limit(robot):
+    from alpha5_planner.task.pick import Fish, PickOptions, PickStatus, pick
+    from alpha5_planner.task.reach import nearest_base_offset
+
+    far = Fish(position=[0.62, 0.0, -0.05])  # out of reach: the search would try its whole grid
+    with deadline.limit(1e-9):
+        time.sleep(1e-3)
+        with pytest.raises(deadline.TimeUp):
+            nearest_base_offset(robot, Scene(), far)
+    res = pick(robot, None, far, [0.0, -0.25, 0.0], options=PickOptions(time_limit=0.05), find_base_offset=True)
+    assert res.status is PickStatus.TIME_LIMIT, res.reason

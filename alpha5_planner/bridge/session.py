@@ -66,7 +66,18 @@ EXIT_DONE, EXIT_FAULT, EXIT_REFUSED = 0, 1, 2
 #:   1 s (in 1 s a joint at its rated speed travels about 30 deg with nobody watching).
 #: - tracking tolerance: above 0 and at most 10 deg (beyond that a joint can be a link-length's
 #:   centimetres off its checked path: the scene margins are millimetres).
-#: - obstacle timeout: 0.05 to 1 s (a pose 1 s old of an obstacle moving at 0.1 m/s is 10 cm off).
+#: - obstacle timeout: 0.05 to 1 s (a pose 1 s old of an obstacle moving at 0.1 m/s is 10 cm off);
+#:   by default derived from the rates (:func:`obstacle_timeout`).
+#: - start tolerance: 0.1 to 5 deg (the step from where the arm is to the first setpoint is not
+#:   checked against the scene; further away, use --approach, whose move is checked).
+#: - settle timeout: 0.5 to 30 s (a few of the position loop's time constants, at most half a minute
+#:   of waiting on a goal that is not reached).
+#: - speed fraction: 0.05 to 1 (below 5 % of the rated speeds the joints' friction, not the
+#:   schedule, sets the motion; above 1 the limits are exceeded).
+#: - react's hold timeout 0 to 30 s, run timeout 1 to 600 s, stuck window 0.1 to 10 s, horizon
+#:   0.05 to 2 s, lookahead 0 (no anticipation; the safety filter still runs) to 10 s, margin
+#:   0.5 to 100 mm, lead 0.01 to 0.3 s (the streamer's lead range; 0.3 s ~ 3 of the arm's position
+#:   loop time constants).
 #: - replay margin: at least 0.5 mm (the checker's resolution is 2 mm of motion; 0 would let a
 #:   plan graze), 2 mm by default; the planner's own plans keep 3 mm.
 BOUNDS = {
@@ -76,7 +87,24 @@ BOUNDS = {
     "tracking_tolerance": (math.radians(0.2), math.radians(10.0)),
     "obstacle_timeout": (0.05, 1.0),
     "margin": (0.0005, 0.05),
+    "start_tolerance": (math.radians(0.1), math.radians(5.0)),
+    "settle_timeout": (0.5, 30.0),
+    "speed_fraction": (0.05, 1.0),
+    "hold_timeout": (0.0, 30.0),
+    "run_timeout": (1.0, 600.0),
+    "stuck_window": (0.1, 10.0),
+    "horizon": (0.05, 2.0),
+    "lookahead": (0.0, 10.0),
+    "react_margin": (0.0005, 0.1),
+    "react_lead": (0.01, 0.3),
 }
+#: The obstacle timeout's rule (:func:`obstacle_timeout`): a pose may miss this many of its source's
+#: updates in a row (the third one missed stops the run) ...
+POSE_UPDATES = 3
+#: ... plus this many control ticks (the age is checked once a tick) ...
+POSE_TICKS = 2
+#: ... with this source rate [Hz] when the source does not say its own (``rate_hz``).
+ASSUMED_POSE_RATE = 10.0
 #: The default clearance a replayed plan's setpoints keep from the scene and the arm itself [m].
 REPLAY_MARGIN = 0.002
 
@@ -95,6 +123,30 @@ def check_bound(name: str, value: float, *, unit: str = "", scale: float = 1.0, 
         raise ConfigurationError(f"{option or name} {shown}{unit} is outside the allowed range "
                                  f"[{lo * scale:g}, {hi * scale:g}]{unit}: no setting turns this guard off")
     return v
+
+
+def obstacle_timeout(rate_hz: float, source_rate_hz: float | None = None) -> float:
+    """The age an obstacle pose may reach before the run stops [s]: :data:`POSE_UPDATES` periods of
+    the pose source (its ``rate_hz``, else :data:`ASSUMED_POSE_RATE`) plus :data:`POSE_TICKS`
+    control periods, at least the bound's 0.05 s. ConfigurationError when that exceeds the bound's
+    1 s: a source that slow is refused, never waited for longer (100 Hz control, unknown source:
+    0.32 s; a 50 Hz source: 0.08 s; a 30 Hz camera: 0.12 s; a source below 3 Hz is refused)."""
+    rate = check_bound("react_rate", rate_hz, unit=" Hz", option="rate")
+    src = ASSUMED_POSE_RATE if source_rate_hz is None else source_rate_hz
+    try:
+        src = float(src)
+    except (TypeError, ValueError):
+        src = math.nan
+    if not (math.isfinite(src) and src > 0):
+        raise ConfigurationError(f"pose source rate {source_rate_hz!r} Hz must be a positive number of Hz")
+    lo, hi = BOUNDS["obstacle_timeout"]
+    age = max(lo, POSE_UPDATES / src + POSE_TICKS / rate)
+    if age > hi:
+        raise ConfigurationError(f"a pose source at {src:g} Hz is too slow for the obstacle timeout: {POSE_UPDATES} "
+                                 f"of its periods plus {POSE_TICKS} ticks are {age:.2f} s, the allowed range is "
+                                 f"[{lo:g}, {hi:g}] s (the source needs {POSE_UPDATES / (hi - POSE_TICKS / rate):.1f} Hz "
+                                 f"or more)")
+    return age
 
 
 def exit_code(exc: BaseException | None) -> int:
@@ -157,7 +209,9 @@ class TickLimits:
         tracking_tolerance: the measured joints may drift this far from where the commands put
             them (:class:`TickGuard`) [rad] ...
         tracking_ticks: ... for this many ticks in a row.
-        obstacle_timeout: an obstacle pose older than this stops the run [s].
+        obstacle_timeout: an obstacle pose older than this stops the run [s]; ``None`` (default):
+            :func:`obstacle_timeout` of the rate and ``pose_rate_hz``.
+        pose_rate_hz: the obstacle pose source's update rate, if known [Hz].
         lead: the position setpoints' lead [s] (a setpoint ``q + lead * v`` commands speed ``v``).
     """
 
@@ -165,15 +219,19 @@ class TickLimits:
     feedback_timeout: float = 0.3
     tracking_tolerance: float = math.radians(3.0)
     tracking_ticks: int = 3
-    obstacle_timeout: float = 0.3
+    obstacle_timeout: float | None = None
     lead: float = 0.1
     rate_bound: str = "react_rate"
+    pose_rate_hz: float | None = None
 
     def __post_init__(self) -> None:
         check_bound(self.rate_bound, self.rate_hz, unit=" Hz", option="rate")
         check_bound("feedback_timeout", self.feedback_timeout, unit=" s", option="feedback timeout")
         check_bound("tracking_tolerance", self.tracking_tolerance, unit=" deg", scale=180 / math.pi,
                     option="tracking tolerance")
+        if self.obstacle_timeout is None:
+            object.__setattr__(self, "obstacle_timeout", obstacle_timeout(min(self.rate_hz, BOUNDS["react_rate"][1]),
+                                                                          self.pose_rate_hz))
         check_bound("obstacle_timeout", self.obstacle_timeout, unit=" s", option="obstacle timeout")
         if not (isinstance(self.tracking_ticks, int) and 1 <= self.tracking_ticks <= 10):
             raise ConfigurationError(f"tracking ticks {self.tracking_ticks!r} must be a whole number 1..10")

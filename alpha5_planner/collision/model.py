@@ -343,7 +343,9 @@ class CollisionModel:
             keep = {names[k]: np.flatnonzero(near[k]).tolist() for k in np.flatnonzero(any_near).tolist()}
             self._culled = tuple(names[k] for k in np.flatnonzero(~any_near).tolist())
             self._partial = {names[k]: np.flatnonzero(~near[k]) for k in np.flatnonzero(any_near & ~all_near).tolist()}
-        for name in keep:
+        for k, name in enumerate(keep):  # the set-up of a dense scene (300 spheres: 0.5 s) checks the time limit
+            if k % 32 == 0:
+                overall.check()
             p, R = self.scene.pose(name)
             go = pin.GeometryObject(f"obstacle:{name}", 0, 0, pin.SE3(R, p), self.scene.obstacle(name).geometry)
             self._obstacle_geom[name] = gm.addGeometryObject(go)
@@ -358,10 +360,12 @@ class CollisionModel:
                 pairs.append(Pair(i, j, "self", objs[i].name, objs[j].name, objs[i].parentJoint, objs[j].parentJoint))
         for p in pairs:
             gm.addCollisionPair(pin.CollisionPair(p.arm, p.other))
+        overall.check()
         self.geom_model = gm
         self.pairs: tuple[Pair, ...] = tuple(pairs)
         self.data = self.model.createData()
         self.geom_data = pin.GeometryData(gm)
+        overall.check()
         for req in self.geom_data.distanceRequests:
             req.enable_signed_distance = True
         self._results = list(self.geom_data.distanceResults)
@@ -863,12 +867,26 @@ def _subdivide(path: np.ndarray, longest: float) -> np.ndarray:
 REACH_BOUND = 0.46
 
 
+#: Most configurations :func:`densify` makes (about 130 MB): a path swinging each joint over its
+#: whole range a hundred times at 2 mm needs a few hundred thousand.
+MAX_DENSE_SAMPLES = 4_000_000
+
+
 def densify(path: np.ndarray, resolution: float = 0.002) -> np.ndarray:
     """Configurations along a piecewise-linear path, spaced so no arm point moves > resolution."""
     path = np.atleast_2d(np.asarray(path, dtype=float))
     if len(path) < 2:
         return path.copy()
+    from ..exceptions import ConfigurationError
+
     d = np.diff(path, axis=0)
+    if not (np.all(np.isfinite(d)) and np.isfinite(resolution) and resolution > 0):
+        raise ConfigurationError(f"densify: the path must be finite and the resolution positive, got {resolution!r} m")
+    need = float(np.sum(np.maximum(1.0, np.ceil(np.abs(d).sum(axis=1) * REACH_BOUND / resolution))))
+    if need > MAX_DENSE_SAMPLES:
+        raise ConfigurationError(f"densify: the path needs {need:.3g} samples at {resolution:g} m; at most "
+                                 f"{MAX_DENSE_SAMPLES:,} are made (collision.model.MAX_DENSE_SAMPLES): a path "
+                                 f"that long is not a path of the arm (check its units and its joints)")
     n = np.maximum(1, np.ceil(np.abs(d).sum(axis=1) * REACH_BOUND / resolution)).astype(np.int64)
     # all segments at once, the same numbers as a + linspace(0, 1, n + 1)[1:] * (b - a) per segment
     ends = np.cumsum(n)

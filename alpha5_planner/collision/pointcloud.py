@@ -30,6 +30,26 @@ import numpy as np
 from ..exceptions import SceneError
 
 DEFAULT_SELF_MARGIN = 0.01  # [m]
+#: Most points a cloud file may hold (its header's count, or a .npy's shape, is checked before
+#: anything is allocated): 2 million points are 48 MB as floats and an octree of seconds to build.
+MAX_POINTS = 2_000_000
+#: Largest point cloud file read [bytes] (an ASCII point is 20-40 bytes: 2 million fit).
+MAX_FILE_BYTES = 200_000_000
+
+
+def _check_count(path, n) -> int:
+    if not (isinstance(n, int) and 0 <= n <= MAX_POINTS):
+        raise SceneError(f"point cloud file {str(path)!r} declares {n} points; at most {MAX_POINTS:,} are read "
+                         f"(collision.pointcloud.MAX_POINTS): downsample it (e.g. a voxel grid at the octree's resolution)")
+    return n
+
+
+def _npy_count(path: Path) -> int:
+    with open(path, "rb") as f:
+        version = np.lib.format.read_magic(f)
+        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, _, _ = read(f, max_header_size=100_000)
+    return _check_count(path, int(shape[0]) if len(shape) else 1)
 
 
 def read_points(path) -> np.ndarray:
@@ -38,8 +58,13 @@ def read_points(path) -> np.ndarray:
     if not path.is_file():
         raise SceneError(f"point cloud file {str(path)!r} does not exist")
     suffix = path.suffix.lower()
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise SceneError(f"point cloud file {str(path)!r} is {size:,} bytes; at most {MAX_FILE_BYTES:,} are read "
+                         f"(collision.pointcloud.MAX_FILE_BYTES): downsample it")
     try:
         if suffix == ".npy":
+            _npy_count(path)
             pts = np.load(path, allow_pickle=False)
         elif suffix == ".ply":
             pts = _read_ply(path)
@@ -73,7 +98,7 @@ def _read_ply(path: Path) -> np.ndarray:
         elif w[0] == "element":
             in_vertex = w[1] == "vertex"
             if in_vertex:
-                n = int(w[2])
+                n = _check_count(path, int(w[2]))
         elif w[0] == "property" and in_vertex:
             props.append(w[-1])
         elif w[0] == "end_header":
@@ -99,7 +124,7 @@ def _read_pcd(path: Path) -> np.ndarray:
         if key == "FIELDS":
             fields = w[1:]
         elif key == "POINTS":
-            n = int(w[1])
+            n = _check_count(path, int(w[1]))
         elif key == "DATA":
             if w[1].lower() != "ascii":
                 raise SceneError(f"{path}: only ASCII PCD is read (DATA {w[1]}); convert with e.g. pcl_convert_pcd_ascii_binary")

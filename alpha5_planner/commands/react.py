@@ -52,30 +52,31 @@ def add_arguments(parser) -> None:
                         help="control rate [Hz], 10 to 100 (default 100); readings older than a period plus the "
                         "tick's line time are stale")
     parser.add_argument("--margin", type=float, default=0.01, metavar="M",
-                        help="clearance to obstacles the safety filter keeps in its predictions [m] (default 0.01)")
+                        help="clearance to obstacles the safety filter keeps in its predictions [m]; 0.0005 to 0.1 "
+                        "(default 0.01)")
     parser.add_argument("--horizon", type=float, default=0.3, metavar="S",
-                        help="prediction horizon of the safety filter [s] (default 0.3)")
+                        help="prediction horizon of the safety filter [s]; 0.05 to 2 (default 0.3)")
     parser.add_argument("--lookahead", type=float, default=3.0, metavar="S",
                         help="anticipation: the filter keeps the arm out of every moving obstacle's path over the "
-                        "next S seconds where it can (soft rows; 0 = off; default 3)")
+                        "next S seconds where it can (soft rows; 0 = off, the safety filter still runs; at most 10; default 3)")
     parser.add_argument("--hold-timeout", type=float, default=2.0, metavar="S",
                         help="a hold (no safe motion) that lasts S seconds ends the run held; a shorter one resumes "
-                        "(default 2)")
+                        "(0 to 30; default 2)")
     parser.add_argument("--speed-fraction", type=float, default=0.9, metavar="F",
-                        help="fraction of the rated joint speeds the controller may use (default 0.9)")
+                        help="fraction of the rated joint speeds the controller may use; 0.05 to 1 (default 0.9)")
     parser.add_argument("--timeout", type=float, default=30.0, metavar="S",
-                        help="stop (arm held, exit 4) if the goal is not reached within S seconds (default 30)")
+                        help="stop (arm held, exit 4) if the goal is not reached within S seconds; 1 to 600 (default 30)")
     parser.add_argument("--stuck-window", type=float, default=1.0, metavar="S",
-                        help="replan when the field makes no progress for S seconds (default 1)")
+                        help="replan when the field makes no progress for S seconds; 0.1 to 10 (default 1)")
     parser.add_argument("--no-replan", action="store_true", help="never ask the complete planner for a path")
     parser.add_argument("--command", choices=("position", "velocity"), default="position",
                         help="setpoints sent: POSITION q + lead * qd (default; the arm stops near its last setpoint "
                         "if the link dies) or VELOCITY qd")
     parser.add_argument("--lead", type=float, default=0.1, metavar="S",
                         help="position setpoints lead the measured joints by S seconds of the commanded velocity "
-                        "(1 / the arm's position-loop gain; default 0.1)")
+                        "(1 / the arm's position-loop gain; 0.01 to 0.3; default 0.1)")
     parser.add_argument("--start-tolerance", type=float, default=None, metavar="ANGLE",
-                        help="--port: refuse to start if the arm is further than this from --start "
+                        help="--port: refuse to start if the arm is further than this from --start; 0.1 to 5 deg "
                         "(default 2 deg; radians, or degrees with --deg)")
     parser.add_argument("--feedback-timeout", type=float, default=0.3, metavar="S",
                         help="with --emulator or --port: stop the arm (hold, standby, exit 1) when no believed position "
@@ -131,6 +132,14 @@ def run(args) -> int:
         tracking = math.radians(3.0) if args.tracking_tolerance is None else (
             math.radians(args.tracking_tolerance) if args.deg else args.tracking_tolerance)
         check_bound("tracking_tolerance", tracking, unit=" deg", scale=180 / math.pi, option="--tracking-tolerance")
+        tol = args.start_tolerance
+        tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
+        check_bound("start_tolerance", tol, unit=" deg", scale=180 / math.pi, option="--start-tolerance")
+        for name, flag, unit in (("react_margin", "--margin", " m"), ("horizon", "--horizon", " s"),
+                                 ("lookahead", "--lookahead", " s"), ("hold_timeout", "--hold-timeout", " s"),
+                                 ("speed_fraction", "--speed-fraction", ""), ("run_timeout", "--timeout", " s"),
+                                 ("stuck_window", "--stuck-window", " s"), ("react_lead", "--lead", " s")):
+            check_bound(name, getattr(args, flag[2:].replace("-", "_")), unit=unit, option=flag)
         options = R.ReactiveOptions(rate_hz=args.rate, margin=args.margin, horizon=args.horizon,
                                     lookahead=args.lookahead, hold_timeout=args.hold_timeout,
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,
@@ -160,8 +169,6 @@ def run(args) -> int:
                     print(f"emulator on {url}")
             else:
                 url = args.port
-            tol = args.start_tolerance
-            tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
             with contextlib.ExitStack() as stack:
                 try:  # the port held, signals handled, the arm read: nothing sent yet
                     session = stack.enter_context(ExecutionSession(url, command="react", rate_hz=options.rate_hz,

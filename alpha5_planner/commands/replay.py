@@ -76,7 +76,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--speed-fraction", type=float, default=0.9, metavar="F",
                         help="plan input only: time-parameterise at this fraction of the rated speeds and "
                         "accelerations, leaving "
-                        "the arm's position loop headroom to catch up (default 0.9)")
+                        "the arm's position loop headroom to catch up; 0.05 to 1 (default 0.9)")
     parser.add_argument("--method", choices=("toppra", "trapezoid"), default="toppra",
                         help="plan input only: time parameterisation (default toppra: smooth and time-optimal)")
     parser.add_argument("--lead", type=float, default=0.1, metavar="S",
@@ -90,9 +90,11 @@ def add_arguments(parser) -> None:
                         help="stop the arm (hold, standby, exit 1) when position feedback stops for S seconds; 0.05 "
                         "to 1 (default 0.5)")
     parser.add_argument("--settle-timeout", type=float, default=3.0, metavar="S",
-                        help="after the trajectory, wait up to S seconds for the arm to reach the goal (default 3)")
+                        help="after the trajectory, wait up to S seconds for the arm to reach the goal; 0.5 to 30 "
+                        "(default 3)")
     parser.add_argument("--start-tolerance", type=float, default=None, metavar="ANGLE",
                         help="refuse to start if the arm is further than this from the trajectory's start "
+                        "(the step to the first setpoint is not checked: use --approach beyond it); 0.1 to 5 deg "
                         "(default 2 deg; radians, or degrees with --deg)")
     parser.add_argument("--approach", action="store_true",
                         help="if the arm is away from the start, first move there in a straight joint-space line at "
@@ -106,6 +108,16 @@ def add_arguments(parser) -> None:
     parser.add_argument("--standby-at-end", action="store_true",
                         help="put the joints in standby after a completed run (default: leave them holding the goal)")
     add_deg_flag(parser)
+
+
+def _check_bounds(args) -> None:
+    """ConfigurationError unless every arm-moving option is inside its bound (``BOUNDS``)."""
+    from ..bridge.session import check_bound
+
+    check_bound("start_tolerance", _angle(args.start_tolerance, args.deg, 2.0), unit=" deg", scale=180 / math.pi,
+                option="--start-tolerance")
+    check_bound("settle_timeout", args.settle_timeout, unit=" s", option="--settle-timeout")
+    check_bound("speed_fraction", args.speed_fraction, option="--speed-fraction")
 
 
 def load_trajectory(path: str | Path, *, speed_fraction: float = 0.9, method: str = "toppra", scene_path=None,
@@ -209,6 +221,11 @@ def run(args) -> int:
     from .pick import replay_pick_file
     from ..task.pick import is_pick_document
 
+    try:  # the bounded guards (bridge.session.BOUNDS), also for a planned pick's replay
+        _check_bounds(args)
+    except Alpha5Error as e:
+        print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
+        return 2
     if Path(args.input).suffix.lower() == ".json" and _is_pick_file(args.input, is_pick_document):
         return replay_pick_file(args)  # a planned pick (alpha5 pick --out): streamed as planned, jaws included
     try:

@@ -197,6 +197,30 @@ def _have_roboplan() -> bool:
     return importlib.util.find_spec("roboplan") is not None
 
 
+_roboplan_imported = False
+
+
+def import_roboplan() -> float:
+    """Import roboplan (``auto``'s bridge), if installed, once per process; the seconds it took.
+
+    Its first import (pinocchio.visualize, trimesh, networkx) took 4.5 s here, inside a plan's
+    time limit: a 3 s plan among 300 spheres returned after 5.0 s (3.06 s once imported before).
+    :func:`~alpha5_planner.planning.plan` (method ``auto``) and
+    :func:`~alpha5_planner.task.pick.pick` call this before their clocks start."""
+    global _roboplan_imported
+    if _roboplan_imported:
+        return 0.0
+    t0 = time.perf_counter()
+    if _have_roboplan():
+        try:
+            import roboplan.core  # noqa: F401
+            import roboplan.rrt  # noqa: F401
+        except ImportError:  # pragma: no cover - a broken install: auto says so when it bridges
+            pass
+    _roboplan_imported = True
+    return time.perf_counter() - t0
+
+
 def plan_auto(problem: Problem, options, rng) -> PlanResult:
     from .ompl_rrt import connect_result
     from .smoothing import shortcut_vertices, smooth

@@ -326,6 +326,8 @@ def plan(
     # the compiled kernels loaded (compiled on an empty cache) before any clock starts: no time
     # limit, time_s or wait_s counts compiling (0 s once done in this process)
     warm_s = warm_up_kernels()
+    if method == "auto":  # roboplan's first import (4.5 s) before the clock too
+        warm_s += importlib.import_module("alpha5_planner.planners.auto").import_roboplan()
     t_call = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise PlanningError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")

@@ -369,15 +369,16 @@ def simulate(robot: Robot, scene: Scene, q_start, q_goal, options: ReactiveOptio
 def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveOptions | None = None, *,
                q_start=None, start_tolerance: float = math.radians(2.0), source=None, record=None,
                progress=None, feedback_timeout: float = 0.3, tracking_tolerance: float = math.radians(3.0),
-               obstacle_timeout: float = 0.3, guard=None) -> ReactiveResult:
+               obstacle_timeout: float | None = None, guard=None) -> ReactiveResult:
     """A reactive run through the serial bridge (emulator or arm) in real time.
 
     Run it inside an :class:`~alpha5_planner.bridge.session.ExecutionSession` (as ``alpha5 react``
     does: the port held, the arm read, signals, hold and standby of every device on any exit);
     ``guard`` is the session's. Every tick goes through the session's
     :class:`~alpha5_planner.bridge.session.TickGuard` (``feedback_timeout``, ``tracking_tolerance``
-    [rad], ``obstacle_timeout`` [s] for a source with ``ages()``, a :class:`~.sources.PoseStream`;
-    bounded: :data:`~alpha5_planner.bridge.session.BOUNDS`), and every reading is judged for its
+    [rad], ``obstacle_timeout`` [s] for a source with ``ages()``, a :class:`~.sources.PoseStream`
+    (default: derived from the rate and the source's ``rate_hz``,
+    :func:`~alpha5_planner.bridge.session.obstacle_timeout`); bounded: :data:`~alpha5_planner.bridge.session.BOUNDS`), and every reading is judged for its
     age against the rate (a reply later than a period plus the tick's line time is stale).
 
     Refuses (BridgeError, nothing sent) if the arm is further than ``start_tolerance`` [rad] from
@@ -393,7 +394,8 @@ def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveO
 
     o = options or ReactiveOptions()
     limits = TickLimits(rate_hz=o.rate_hz, feedback_timeout=feedback_timeout, tracking_tolerance=tracking_tolerance,
-                        obstacle_timeout=obstacle_timeout, lead=min(max(o.lead, 0.01), 0.3))
+                        obstacle_timeout=obstacle_timeout, lead=min(max(o.lead, 0.01), 0.3),
+                        pose_rate_hz=getattr(source, "rate_hz", None))
     warm_up(robot)
     arm = BridgeArm(transport, feedback_timeout=feedback_timeout, guard=guard, period=o.period)
     q_now = arm.last

@@ -7,6 +7,7 @@ positions.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Mapping
@@ -66,10 +67,15 @@ class PoseStream:
 
     ``push(name, position, stamp)`` stores a measurement; the controller calls the stream each tick
     and gets the latest position of every obstacle pushed so far. Velocities are estimated from
-    each obstacle's last two stamped measurements [m/s].
+    each obstacle's last two stamped measurements [m/s]. ``rate_hz``: how often the source pushes
+    [Hz], if known; the run's obstacle timeout is derived from it
+    (:func:`~alpha5_planner.bridge.session.obstacle_timeout`).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, rate_hz: float | None = None) -> None:
+        if rate_hz is not None and not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise SceneError(f"pose stream: rate_hz {rate_hz!r} must be a positive number of Hz (or None: unknown)")
+        self.rate_hz = None if rate_hz is None else float(rate_hz)
         self._lock = threading.Lock()
         self._last: dict[str, tuple[float, np.ndarray]] = {}
         self._velocity: dict[str, np.ndarray] = {}

@@ -441,6 +441,10 @@ def pick(robot: Robot, scene: Scene | None, fish: Fish, drop, *, q_start=None, o
 
     o = resolve_options(PickOptions, options)
     warm_up_kernels()  # compiled before the clock starts: the time limit never counts compiling
+    if o.method == "auto":
+        from ..planners.auto import import_roboplan
+
+        import_roboplan()  # and roboplan imported (4.5 s the first time in a process)
     t_begin = time.perf_counter()
     limit = overall.check_time_limit(o.time_limit, "time_limit")
     with overall.limit(limit):

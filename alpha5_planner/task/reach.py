@@ -273,9 +273,13 @@ def nearest_base_offset(robot: Robot, scene: Scene, fish, *, q_start=None, step:
 
     Candidates on a grid (``step``), within ``horizontal`` in x and y and ``down`` / ``up`` in z,
     are tried nearest first (those whose jaw-tip triangle cannot close are skipped cheaply).
-    Returns None if none within the grid works.
+    Returns None if none within the grid works. Under a time limit (:mod:`~alpha5_planner.collision.deadline`,
+    e.g. :func:`~alpha5_planner.task.pick.pick`'s) each candidate checks it first: the search stops
+    with :class:`~alpha5_planner.collision.deadline.TimeUp` once it has passed.
     """
     import dataclasses
+
+    from ..collision import deadline
 
     h = np.arange(-horizontal, horizontal + 1e-9, step)
     zz = np.arange(-down, up + 1e-9, step)
@@ -290,6 +294,10 @@ def nearest_base_offset(robot: Robot, scene: Scene, fish, *, q_start=None, step:
     for off in grid[1:]:
         if bar is not None:
             bar.update(1)
+        if deadline.expired():
+            if bar is not None:
+                bar.close()
+            deadline.check()
         f = dataclasses.replace(fish, position=fish.position - off,
                                 grasp=None if fish.grasp is None else fish.grasp - off)
         if not any(ins for _b, _q, ins in axis_ik(f.grasp_point, P.FOREARM_JAW_TIP, robot)):
