@@ -84,7 +84,7 @@ def test_nan_offset_is_refused_and_no_longer_hides_a_collision(robot, tmp_path):
 
 
 def test_mesh_size_limit_and_scale(tmp_path, monkeypatch):
-    from alpha5_planner import scene as S
+    from alpha5_planner.scene import core as S
 
     stl = tmp_path / "big.stl"
     stl.write_bytes(b"solid x\n" + b" " * 2048 + b"endsolid x\n")
@@ -552,7 +552,7 @@ def test_issue29_inputs_in_a_subprocess_end_neither_in_a_crash_nor_a_hang(argv, 
 
 
 def _huge_clouds(tmp_path):
-    """Point cloud files whose headers declare more points than collision.pointcloud.MAX_POINTS
+    """Point cloud files whose headers declare more points than scene.octree.MAX_POINTS
     (a few bytes each: the count is refused before a point is read or allocated)."""
     (tmp_path / "huge.pcd").write_text("VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
                                        "WIDTH 1000000000\nHEIGHT 1\nPOINTS 1000000000\nDATA ascii\n0.3 0 0.1\n")
@@ -567,7 +567,7 @@ def _huge_clouds(tmp_path):
 
 @pytest.mark.parametrize("ext", ["pcd", "ply", "npy"])
 def test_a_cloud_declaring_more_points_than_the_maximum_is_refused_before_reading(tmp_path, ext):
-    from alpha5_planner.collision.pointcloud import MAX_POINTS
+    from alpha5_planner.scene.octree import MAX_POINTS
 
     _huge_clouds(tmp_path)
     with pytest.raises(SceneError, match=f"declares 1000000000 points; at most {MAX_POINTS:,} are read"):
@@ -576,7 +576,7 @@ def test_a_cloud_declaring_more_points_than_the_maximum_is_refused_before_readin
 
 
 def test_a_cloud_file_larger_than_the_maximum_is_refused(tmp_path, monkeypatch):
-    from alpha5_planner.collision import pointcloud
+    from alpha5_planner.scene import octree as pointcloud
 
     monkeypatch.setattr(pointcloud, "MAX_FILE_BYTES", 64)
     np.save(tmp_path / "c.npy", np.zeros((10, 3)) + [0.3, 0.0, 0.1])  # 128 header bytes + 240

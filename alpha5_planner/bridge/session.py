@@ -464,8 +464,11 @@ class ExecutionSession:
                                    v_max=np.minimum(robot.v_max, self.report.velocity_limits()))
 
     # -- where setpoints come from --------------------------------------------------------------
-    def stream(self, traj, *, check, config=None, recorder=None, approach: bool = False, on_check=None):
-        """Stream ``traj`` (:func:`~.streamer.stream`) with this session's guard and the arm's limits."""
+    def stream(self, traj, *, check, config=None, recorder=None, approach: bool = False, on_check=None, watch=None):
+        """Stream ``traj`` (:func:`~.streamer.stream`) with this session's guard and the arm's limits.
+
+        ``watch()``: called after every tick, may raise to stop the run (the arm's own collision flag:
+        :meth:`~.keepout.Backstop.watch`)."""
         from .streamer import stream
 
         def checked(result):  # the setpoints passed: from here on a stop goes out on any exception
@@ -474,7 +477,7 @@ class ExecutionSession:
                 on_check(result)
 
         return stream(self.transport, traj, config=config, recorder=recorder, approach=approach, guard=self.guard,
-                      check=check, on_check=checked, **self.arm_limits)
+                      check=check, on_check=checked, watch=watch, **self.arm_limits)
 
     def prepare(self, traj, *, check, config=None, approach: bool = False):
         """The checked schedule from where the session's read found the arm (:attr:`q`;

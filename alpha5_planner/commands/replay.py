@@ -18,6 +18,15 @@ arm's measured position before the first setpoint. Then the setpoints are stream
 skipping one: a stalled host pauses the trajectory), recorded to ``--record`` as they go, and the
 tracking error and a plot of commanded against measured joints are written.
 
+The arm's own backstop: before the first setpoint, up to 4 boxes and 4 cylinders covering every
+obstacle of the scene (``--scene``, or ``--backstop-scene``) the motion comes within
+``--backstop-near`` of are sent to the arm's kinematics controller and read back
+(:mod:`alpha5_planner.bridge.keepout`, :func:`alpha5_planner.collision.backstop.choose_backstop`);
+an arm that does not hold them is refused (exit 2). The arm's collision flag, polled every 5
+ticks, stops the run like the tracking guard (exit 1); the volumes and the arm's last report go to
+``REC.backstop.json``; the old volumes are written back at the end. ``--no-backstop`` turns it
+off, and the run says so.
+
 The run goes through the bridge's one execution path,
 :class:`alpha5_planner.bridge.session.ExecutionSession` (the port held exclusively, any kind of
 port; SIGINT, SIGTERM and SIGHUP handled with or without a terminal; hold and standby of every
@@ -26,7 +35,7 @@ device, the jaws included, on any stop). The guards are bounded: ``--rate`` 10 t
 0.5 mm (default 2 mm).
 
 Exit status: 0 done and settled at the goal; 1 stopped by a fault (feedback lost, stale or
-implausible, tracking lost, port error or in use) or not settled; 2 refused before anything was
+implausible, tracking lost, the arm's collision flag, port error or in use) or not settled; 2 refused before anything was
 sent; 128 + the signal when interrupted (130 SIGINT, 143 SIGTERM, 129 SIGHUP; further signals are
 ignored until the arm is stopped). On a fault or an interruption the arm is commanded to hold still
 and standby, and the port is closed.
@@ -41,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._backstop import add_backstop_arguments
 from ._common import add_deg_flag, fmt_q
 
 
@@ -50,7 +60,7 @@ def add_arguments(parser) -> None:
                         "(alpha5 pick --out PICK.json: streamed as planned, jaws included, not planned again)")
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--port", metavar="URL",
-                        help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT, loop://")
+                        help="the arm's serial port: /dev/ttyUSB0, a pty path, socket://HOST:PORT, udp://HOST:PORT (Ethernet), loop://")
     target.add_argument("--emulator", action="store_true",
                         help="replay on an in-process emulator started at the trajectory's start")
     parser.add_argument("--record", metavar="FILE.csv", required=True,
@@ -107,6 +117,10 @@ def add_arguments(parser) -> None:
                         help="RS-485 bus: one request at a time, no broadcasts, own echo discarded")
     parser.add_argument("--standby-at-end", action="store_true",
                         help="put the joints in standby after a completed run (default: leave them holding the goal)")
+    parser.add_argument("--setpoint", choices=("position", "position_velocity"), default="position",
+                        help="what each tick sends: POSITION (default), or POSITION_VELOCITY (0x0C: the setpoint with "
+                        "its velocity; its payload layout is unconfirmed, see docs/bridge.md)")
+    add_backstop_arguments(parser)
     add_deg_flag(parser)
 
 
@@ -239,7 +253,8 @@ def run(args) -> int:
         margin = check_bound("margin", REPLAY_MARGIN if args.margin is None else args.margin, unit=" m", option="--margin")
         config = StreamConfig(rate_hz=args.rate, lead=args.lead, feedback_timeout=args.feedback_timeout,
                               settle_timeout=args.settle_timeout, start_tolerance=_angle(args.start_tolerance, args.deg, 2.0),
-                              tracking_tolerance=tracking, margin=margin)
+                              tracking_tolerance=tracking, margin=margin,
+                              setpoint=args.setpoint)
         robot = load_robot()
         scene = Scene.from_toml(args.scene) if args.scene else None
         traj = load_trajectory(args.input, speed_fraction=args.speed_fraction, method=args.method,
@@ -248,6 +263,9 @@ def run(args) -> int:
         # arm's measured position once it is read)
         check = checker(robot, scene, margin=config.margin)
         _, checked = prepare(traj, traj.start, check, config=config)
+        from ._backstop import choose
+
+        backstop = choose(args, robot, scene, traj.q)
     except Alpha5Error as e:
         print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
         return 2
@@ -266,16 +284,18 @@ def run(args) -> int:
             print(f"emulator on {url}")
         else:
             url = args.port
-        return _stream(args, url, traj, config, record, check)
+        return _stream(args, url, traj, config, record, check, backstop)
     finally:
         if emu is not None:
             emu.stop()
 
 
-def _stream(args, url, traj, config, record: Path, check) -> int:
+def _stream(args, url, traj, config, record: Path, check, backstop=None) -> int:
     from ..bridge.recording import CsvRecorder, format_tracking, load_recording, plot_tracking, save_mat, save_npz, tracking_error
     from ..bridge.session import ExecutionSession, PortInUseError, exit_code
-    from ..exceptions import Alpha5Error, TrajectoryError
+    from ..exceptions import Alpha5Error, BackstopError, TrajectoryError
+
+    from ._backstop import installed
 
     session = None
     recorder = None
@@ -289,8 +309,10 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
             away = bool(np.any(np.abs(session.q - traj.start) > config.start_tolerance))
             if args.approach and away and not _confirm_approach(args, session, traj, config, check):
                 return 2
-            with CsvRecorder(record) as recorder:
-                result = session.stream(traj, config=config, recorder=recorder, approach=args.approach, check=check)
+            backstop = _with_approach(args, backstop, traj, session.q, config)
+            with installed(session.transport, backstop, record) as watch, CsvRecorder(record) as recorder:
+                result = session.stream(traj, config=config, recorder=recorder, approach=args.approach, check=check,
+                                        watch=watch)
                 if args.standby_at_end:
                     session.guard.stop()
     except KeyboardInterrupt as e:
@@ -299,6 +321,9 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
     except PortInUseError as e:
         print(f"alpha5 replay: error: {e}; {_aftermath(session, recorder, record)}", file=sys.stderr)
         return 1
+    except BackstopError as e:  # the arm does not hold its keep-out volumes: refused before any setpoint
+        print(f"alpha5 replay: refused, no setpoint was sent: {e}", file=sys.stderr)
+        return 2
     except TrajectoryError as e:  # the check from the measured start: refused before any setpoint
         print(f"alpha5 replay: refused, no setpoint was sent: {e}", file=sys.stderr)
         return 2
@@ -340,6 +365,18 @@ def _stream(args, url, traj, config, record: Path, check) -> int:
                 print(f"alpha5 replay: the run is recorded in {record}, but the export {out} failed: {e}", file=sys.stderr)
                 status = 1
     return status
+
+
+def _with_approach(args, backstop, traj, q_now, config):
+    """The backstop chosen again with the approach move in it, when the arm is away from the start."""
+    scene_path = args.backstop_scene or args.scene
+    if args.no_backstop or scene_path is None or not args.approach or not np.any(np.abs(q_now - traj.start) > config.start_tolerance):
+        return backstop
+    from ..robot import load_robot
+    from ._backstop import choose
+
+    print("backstop: chosen again for the approach move from where the arm is")
+    return choose(args, load_robot(), None, np.vstack([q_now, traj.q]), scene_path=scene_path)
 
 
 def _signal_name(e) -> str:

@@ -52,7 +52,8 @@ class ReactiveController(EscapeCheck):
     Args:
         robot: the arm.
         scene: the obstacles; moved in place each tick (give the controller its own scene).
-        q_goal: (4,) [rad].
+        q_goal: (4,) [rad]; None: no field (the constraints and the safety filter only, as
+            teleoperation uses them: :mod:`.teleop`); :meth:`step` then refuses.
         options: :class:`ReactiveOptions` (None: defaults).
         source: an :class:`ObstacleSource` for obstacles moved by a callback or a pose stream.
         blocking_replan: run the planner inline (simulated clock) instead of in a worker thread.
@@ -67,7 +68,7 @@ class ReactiveController(EscapeCheck):
         self.robot = robot
         self.scene = scene
         self.options = o = options or ReactiveOptions()
-        self.q_goal = robot.check_q(q_goal, name="q_goal")
+        self.q_goal = robot.check_q(q_goal, name="q_goal") if q_goal is not None else None
         if source is not None and not callable(source):
             raise ReactiveError(f"an obstacle source must be callable as source(t) -> {{name: position}}, got {source!r}")
         if source is not None:
@@ -75,17 +76,12 @@ class ReactiveController(EscapeCheck):
                 scene.obstacle(name)  # raises ObstacleNotFoundError naming the obstacles there are
         self.source = source
         self.blocking_replan = blocking_replan
-        self.field = pf_field(robot, scene, self.q_goal, o.pf)
+        self.field = pf_field(robot, scene, self.q_goal, o.pf) if q_goal is not None else None
         self.collision = CollisionModel(robot, scene, self_collision=True)
         self.kin = Kinematics(robot)
         self.v_lim = robot.v_max * o.speed_fraction
         self.a_lim = np.asarray(o.a_max, dtype=float) if o.a_max is not None else robot.a_max.copy()
-        pairs = self.collision.pairs
-        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
-        self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
-        self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
-        self._other_name = [p.other_name for p in pairs]
-        self._margins = np.where(self._is_self, o.self_margin, o.margin)
+        self.use_collision_model(self.collision)
         self.monitor = ProgressMonitor(window=max(2, int(round(o.stuck_window * o.rate_hz))), tolerance=1e-3,
                                        min_travel=o.stuck_travel)
         self.monitor_long = ProgressMonitor(window=max(2, int(round(3 * o.stuck_window * o.rate_hz))), tolerance=1e-3,
@@ -119,6 +115,19 @@ class ReactiveController(EscapeCheck):
         if self.sweep_collision is not None:
             self._sweep_pair_joint = np.array([p.arm_joint for p in self.sweep_collision.pairs], dtype=int)
             self._sweep_pair_of = [p.other_name.rsplit("@", 1)[0] for p in self.sweep_collision.pairs]
+
+    def use_collision_model(self, collision: CollisionModel) -> None:
+        """Build the hard rows from ``collision`` from now on (e.g. a
+        :class:`~alpha5_planner.collision.payload.PayloadCollisionModel` once the jaws hold a fish: the fish
+        gets rows like every link). Its scene is the one the controller moves."""
+        o = self.options
+        self.collision = collision
+        pairs = collision.pairs
+        self._is_self = np.array([p.kind == "self" for p in pairs], dtype=bool)
+        self._arm_joint = np.array([p.arm_joint for p in pairs], dtype=int)
+        self._other_joint = np.array([p.other_joint for p in pairs], dtype=int)
+        self._other_name = [p.other_name for p in pairs]
+        self._margins = np.where(self._is_self, o.self_margin, o.margin)
 
     # -- obstacles -------------------------------------------------------------------------------
     def update_obstacles(self, t: float) -> None:
@@ -168,6 +177,7 @@ class ReactiveController(EscapeCheck):
         """The filter's constraints at the measured ``q`` (obstacles as updated), and the clearance."""
         o = self.options
         D = self.collision.distances(q)
+        self.last_distances = D  # the pairs' distances and witness points at q (for a caller's display)
         kin = self.kin.update(q, check=False)
         d = D.distance
         diff = D.point_arm - D.point_other
@@ -341,6 +351,9 @@ class ReactiveController(EscapeCheck):
     def step(self, t: float, q_meas) -> Command:
         """The command for the measured joints ``q_meas`` [rad] at time ``t`` [s]."""
         o = self.options
+        if self.field is None:
+            raise ReactiveError("this controller has no goal (q_goal=None: the safety filter's constraints only); "
+                                "give it a q_goal to step the field")
         q = np.asarray(q_meas, dtype=float)
         self.update_obstacles(t)
         replanned = self._collect_replan()

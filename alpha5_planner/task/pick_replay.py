@@ -241,16 +241,14 @@ def _stop(session) -> None:
 
 
 def summarize(rec: "TaskRecording") -> str:
-    """What the recording says: the jaws at the grasp and the drop, and the arm's tracking."""
+    """What the recording says of the jaws: their opening measured at the grasp and the drop. The
+    arm's tracking is the one table the commands print after it (``commands.pick.tracking_outputs``:
+    max |meas - cmd|, rms, final), not a second figure here."""
     lines = []
     for name, what in (("close", "at the grasp"), ("release", "at the drop")):
         m = rec.phase == name
         if m.any():
             lines.append(f"  jaws measured {what}: {rec.meas[m, 4][-1] * 1000:.2f} mm")
-    arm = np.isfinite(rec.cmd[:, 0]) & np.isfinite(rec.meas[:, 0]) & ~np.isin(rec.phase, ["close", "release", "open", "jaws to start"])
-    if arm.any():
-        e = np.degrees(np.abs(rec.meas[arm, :4] - rec.cmd[arm, :4]).max(axis=0))
-        lines.append("  max |measured - commanded| [deg]: " + ", ".join(f"{n} {v:.2f}" for n, v in zip(P.JOINT_NAMES, e)))
     return "\n".join(lines)
 
 
@@ -260,10 +258,11 @@ def phase_checker(phase, result, scene):
     fish as the task has it then: an obstacle before the grasp, carried (a
     :class:`~alpha5_planner.payload.Payload` in the jaws, against the scene and the arm) from the
     close to the release, allowed to start on what it rests on only while the retreat lifts it
-    off (at most :data:`~alpha5_planner.pick.RESTING_CONTACT` deep), gone after the drop."""
+    off (at most :data:`~alpha5_planner.task.jaws.RESTING_CONTACT` deep), gone after the drop."""
     from ..execution import checker
     from ..scene import Scene
-    from .pick import RESTING_CONTACT, FishRole, robot_with_jaws, scene_with, scene_without, task_scene
+    from .jaws import RESTING_CONTACT, robot_with_jaws, scene_with, scene_without
+    from .pick import FishRole, task_scene
 
     base = scene_without(task_scene(scene if scene is not None else Scene(), result.fish), result.fish.name)
     robot = robot_with_jaws(float(phase.path[0, 4]))

@@ -148,7 +148,9 @@ def plot_reach_map(m: ReachMap, path, *, scene: Scene | None = None, title: str 
     if m.plane == "xy":
         ax.plot([0, -P.MOUNT_TUBE_LENGTH], [0, 0], color="k", lw=6, solid_capstyle="round", label="base and mounting tube")
         _draw_obstacles(ax, scene, m)
-        for f in (scene.fish if scene is not None else ()):
+        from .pick import scene_fish
+
+        for f in scene_fish(scene):
             ok = (graspable or {}).get(f.name)
             c = "#555555" if ok is None else ("#2ca02c" if ok else "crimson")
             a = np.asarray(f.axis[:2]) * (f.length / 2)
@@ -244,12 +246,11 @@ def grasp_reachable(robot: Robot, scene: Scene, fish, options=None) -> bool:
     """Whether ``fish`` has a collision-free grasp: open jaws around it keeping the pick's grasp and
     floor margins (``options``: a :class:`~alpha5_planner.task.pick.PickOptions`, default its
     defaults), closed jaws clear, inside the joint limits by
-    :data:`~alpha5_planner.task.pick.GRASP_LIMIT_MARGIN`, the scene's other fish obstacles (the same
+    :data:`~alpha5_planner.task.jaws.GRASP_LIMIT_MARGIN`, the scene's other fish obstacles (the same
     test as :func:`~alpha5_planner.task.pick.pick`)."""
     from .goals import PositionGoal, grip_point, resolve_goal
-    from .pick import GRASP_LIMIT_MARGIN, PickOptions, margin_scene, robot_with_jaws, scene_without, task_scene
-
-    from .pick import fish_overlaps
+    from .jaws import GRASP_LIMIT_MARGIN, fish_overlaps, robot_with_jaws, scene_without
+    from .pick import PickOptions, margin_scene, task_scene
 
     o = options if options is not None else PickOptions()
     scene = task_scene(scene, fish)

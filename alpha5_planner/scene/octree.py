@@ -1,4 +1,5 @@
-"""Obstacles from sensors: a point cloud held as a Coal octree.
+"""Obstacles from sensors: a point cloud held as a Coal octree (the files, the octree, the arm's own
+points removed; :func:`~alpha5_planner.scene.pointcloud.pointcloud_obstacle` builds an obstacle of one).
 
 A scene obstacle ``type = "pointcloud"`` reads its points from a file (``.npy`` N x 3, or ASCII
 ``.ply`` / ``.pcd``), in the obstacle's frame (``position`` / ``rpy``: the sensor's pose in the
@@ -40,7 +41,7 @@ MAX_FILE_BYTES = 200_000_000
 def _check_count(path, n) -> int:
     if not (isinstance(n, int) and 0 <= n <= MAX_POINTS):
         raise SceneError(f"point cloud file {str(path)!r} declares {n} points; at most {MAX_POINTS:,} are read "
-                         f"(collision.pointcloud.MAX_POINTS): downsample it (e.g. a voxel grid at the octree's resolution)")
+                         f"(scene.octree.MAX_POINTS): downsample it (e.g. a voxel grid at the octree's resolution)")
     return n
 
 
@@ -61,7 +62,7 @@ def read_points(path) -> np.ndarray:
     size = path.stat().st_size
     if size > MAX_FILE_BYTES:
         raise SceneError(f"point cloud file {str(path)!r} is {size:,} bytes; at most {MAX_FILE_BYTES:,} are read "
-                         f"(collision.pointcloud.MAX_FILE_BYTES): downsample it")
+                         f"(scene.octree.MAX_FILE_BYTES): downsample it")
     try:
         if suffix == ".npy":
             _npy_count(path)
@@ -207,8 +208,9 @@ def remove_arm_points(robot, q, points, margin: float = DEFAULT_SELF_MARGIN) -> 
     return points[keep], int((~keep).sum())
 
 
-def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
-    """The octree of a ``pointcloud`` obstacle table (see the module docstring); updates ``spec``."""
+def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation, scale=1.0):
+    """The octree of a ``pointcloud`` obstacle table (see the module docstring); updates ``spec``.
+    ``scale``: metres per file unit, as the scene parsed it (> 0: one number, or [sx, sy, sz])."""
     path = Path(spec["file"])
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
@@ -218,9 +220,7 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be a number of metres, got {spec['resolution']!r}") from e
     if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.5):
         raise SceneError(f"obstacle {name!r}: field 'resolution' must be between 0.001 and 0.5 m, got {resolution!r}")
-    from ..scene import parse_scale
-
-    pts = read_points(path) * parse_scale(name, spec.get("scale", 1.0))  # > 0: one number, or [sx, sy, sz]
+    pts = read_points(path) * np.asarray(scale, dtype=float)
     removed = 0
     if "q" in spec:
         from ..robot import load_robot
@@ -247,24 +247,4 @@ def pointcloud_geometry(spec: dict, name: str, base_dir, position, rotation):
         raise SceneError(f"obstacle {name!r} ({str(path)!r}): {e}") from None
 
 
-def pointcloud_obstacle(name: str, points, resolution: float, *, robot=None, q=None, margin: float = DEFAULT_SELF_MARGIN):
-    """An :class:`~alpha5_planner.scene.Obstacle` from world points [m]; with ``robot`` and ``q``
-    the points on the arm (within its shapes plus ``margin``) are removed first."""
-    from ..scene import Obstacle
-
-    pts = np.atleast_2d(np.asarray(points, dtype=float))
-    removed = 0
-    if q is not None:
-        if robot is None:
-            from ..robot import load_robot
-
-            robot = load_robot()
-        pts, removed = remove_arm_points(robot, q, pts, margin)
-    if len(pts) == 0:
-        raise SceneError(f"obstacle {name!r}: no points left after removing the arm's own")
-    spec = {"name": name, "type": "pointcloud", "resolution": float(resolution), "_points": int(len(pts)),
-            "_points_removed": removed}
-    return Obstacle(name, "pointcloud", make_octree(pts, resolution), np.zeros(3), spec=spec)
-
-
-__all__ = ["read_points", "make_octree", "arm_distance", "remove_arm_points", "pointcloud_obstacle", "pointcloud_geometry"]
+__all__ = ["read_points", "make_octree", "arm_distance", "remove_arm_points", "pointcloud_geometry"]
