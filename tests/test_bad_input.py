@@ -605,6 +605,10 @@ TAIL_CLI = [
       for flag, value in (("--hold-timeout", "inf"), ("--timeout", "1e9"), ("--lead", "5"), ("--horizon", "0"),
                           ("--lookahead", "1e9"), ("--stuck-window", "0"), ("--margin", "1"), ("--speed-fraction", "2"),
                           ("--start-tolerance", "90"))],
+    *[(["teleop", "--scene", "s2.toml", "--script", "cmd.csv", "--simulate", "--start", "60", "110", "100", "0", "--deg",
+        "--record", "r.csv", flag, value], flag)
+      for flag, value in (("--horizon", "100"), ("--margin", "1"), ("--self-margin", "0"), ("--lead", "0.5"),
+                          ("--input-timeout", "1e9"), ("--max-speed", "0.5"), ("--start-tolerance", "90"))],
 ]
 
 
@@ -612,6 +616,7 @@ def _tail_files(tmp_path):
     _issue29_files(tmp_path)
     _huge_clouds(tmp_path)
     (tmp_path / "s2.toml").write_text("obstacles = []\n")
+    (tmp_path / "cmd.csv").write_text("t,mode,v1,v2,v3,v4,jaws,deadman\n0,joint,0,0,0,0,0,1\n")
 
 
 def _one_line_exit_2(code, err):

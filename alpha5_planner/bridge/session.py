@@ -78,6 +78,9 @@ EXIT_DONE, EXIT_FAULT, EXIT_REFUSED = 0, 1, 2
 #:   0.05 to 2 s, lookahead 0 (no anticipation; the safety filter still runs) to 10 s, margin
 #:   0.5 to 100 mm, lead 0.01 to 0.3 s (the streamer's lead range; 0.3 s ~ 3 of the arm's position
 #:   loop time constants).
+#: - teleop: the same horizon, margin, lead and start tolerance; self margin 2 to 50 mm, input
+#:   timeout 0.05 to 2 s (no new input for longer holds the arm), jaw-tip speed 1 mm/s to
+#:   0.25 m/s (about the joints' rated speeds at the arm's reach).
 #: - replay margin: at least 0.5 mm (the checker's resolution is 2 mm of motion; 0 would let a
 #:   plan graze), 2 mm by default; the planner's own plans keep 3 mm.
 BOUNDS = {
@@ -97,6 +100,9 @@ BOUNDS = {
     "lookahead": (0.0, 10.0),
     "react_margin": (0.0005, 0.1),
     "react_lead": (0.01, 0.3),
+    "self_margin": (0.002, 0.05),
+    "input_timeout": (0.05, 2.0),
+    "max_tip_speed": (0.001, 0.25),
 }
 #: The obstacle timeout's rule (:func:`obstacle_timeout`): a pose may miss this many of its source's
 #: updates in a row (the third one missed stops the run) ...

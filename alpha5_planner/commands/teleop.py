@@ -59,23 +59,23 @@ def add_arguments(parser) -> None:
                         "base frame)")
     parser.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="streaming rate [Hz] (default 100)")
     parser.add_argument("--margin", type=float, default=0.01, metavar="M",
-                        help="clearance every link, the jaws and a carried fish keep from the scene [m] (default 0.01)")
+                        help="clearance every link, the jaws and a carried fish keep from the scene [m]; 0.0005 to 0.1 (default 0.01)")
     parser.add_argument("--self-margin", type=float, default=0.01, metavar="M",
-                        help="clearance between the arm's own links, the base and mounting tube included [m] (default 0.01)")
+                        help="clearance between the arm's own links, the base and mounting tube included [m]; 0.002 to 0.05 (default 0.01)")
     parser.add_argument("--horizon", type=float, default=0.3, metavar="S",
                         help="the filter's prediction horizon [s]: it starts slowing the arm at about margin + "
-                        "horizon * speed (default 0.3)")
+                        "horizon * speed; 0.05 to 2 (default 0.3)")
     parser.add_argument("--max-speed", type=float, default=0.1, metavar="M/S",
-                        help="jaw-tip speed of a full-stick command [m/s] (default 0.1)")
+                        help="jaw-tip speed of a full-stick command [m/s]; 0.001 to 0.25 (default 0.1)")
     parser.add_argument("--input-timeout", type=float, default=0.5, metavar="S",
-                        help="no new input for S seconds holds the arm (default 0.5)")
+                        help="no new input for S seconds holds the arm; 0.05 to 2 (default 0.5)")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (default: when "
                         "the input ends; keyboard: x)")
     parser.add_argument("--lead", type=float, default=0.1, metavar="S",
                         help="POSITION setpoints lead the measured joints along the command (1 / the arm's "
-                        "position-loop gain; a host stall stops the arm at its last setpoint; default 0.1)")
+                        "position-loop gain; a host stall stops the arm at its last setpoint; 0.01 to 0.3; default 0.1)")
     parser.add_argument("--start-tolerance", type=float, default=None, metavar="ANGLE",
-                        help="--port: refuse if the arm is further than this from --start (default 2 deg; radians, or degrees with --deg)")
+                        help="--port: refuse if the arm is further than this from --start; 0.1 to 5 deg (default 2 deg; radians, or degrees with --deg)")
     parser.add_argument("--feedback-timeout", type=float, default=0.3, metavar="S",
                         help="--emulator/--port: stop the arm when no believed position feedback has come for S seconds "
                         "(default 0.3; 0.05 to 1)")
@@ -105,6 +105,15 @@ def run(args) -> int:
         q_start = robot.check_q(q_from_args(args.start, args.deg, "--start"), name="--start")
         scene = Scene.from_toml(args.scene)
         check_output(args.record, "--record")
+        from ..bridge.session import check_bound
+
+        tol = args.start_tolerance
+        tol = math.radians(2.0) if tol is None else (math.radians(tol) if args.deg else tol)
+        check_bound("start_tolerance", tol, unit=" deg", scale=180 / math.pi, option="--start-tolerance")
+        for name, flag, unit in (("react_margin", "--margin", " m"), ("self_margin", "--self-margin", " m"),
+                                 ("horizon", "--horizon", " s"), ("react_lead", "--lead", " s"),
+                                 ("input_timeout", "--input-timeout", " s"), ("max_tip_speed", "--max-speed", " m/s")):
+            check_bound(name, getattr(args, flag[2:].replace("-", "_")), unit=unit, option=flag)
         options = T.TeleopOptions(rate_hz=args.rate, margin=args.margin, self_margin=args.self_margin,
                                   horizon=args.horizon, max_tip_speed=args.max_speed, input_timeout=args.input_timeout,
                                   lead=args.lead)
