@@ -4,7 +4,7 @@ Everything the toolkit knows about the arm's geometry, limits and inertia comes 
 generated URDF (``urdf/alpha5.urdf``, written by ``scripts/generate_urdf.py``), the kinematics
 tests and the trajectory limits. Sources: the manufacturer's datasheet ("Reach System 1 Kinematic
 and Dynamic Properties", 2019, reproduced in the thesis appendix), the integration manual's travel
-and speed figures, and the manufacturer's joint layout (see ``shared/alpha5-facts.md``).
+and speed figures, and the manufacturer's joint layout and collision shapes (the chain of joint offsets and the 20 mm link cylinders).
 
 Units are SI: metres, radians, kilograms, seconds. The datasheet gives millimetres and kg.mm^2;
 the conversion happens once, here.

@@ -13,7 +13,7 @@ from alpha5_planner.bridge import protocol as pr
 from alpha5_planner.bridge.protocol import Packet, PacketID, PacketReader, decode_packet, encode_packet
 from alpha5_planner.exceptions import CobsError, CrcError, LengthError, PacketError, ProtocolError
 
-# The two frames published in the protocol document (shared/alpha5-facts.md section 2).
+# The two frames published in the protocol document (its worked examples of POSITION and REQUEST).
 POSITION_4_123_TO_JAWS = bytes.fromhex("09 9E EF 83 40 03 01 08 B8 00")
 REQUEST_POSITION_FROM_JAWS = bytes.fromhex("06 03 60 01 05 52 00")
 

@@ -6,7 +6,7 @@ A packet before byte stuffing is ``DATA... | PACKET_ID | DEVICE_ID | LENGTH | CR
 COBS-encoded (the ``cobs`` library) and followed by one 0x00 terminator. At most 64 bytes
 before stuffing, so at most 60 bytes of DATA. Floats are IEEE-754 float32, little-endian.
 
-Published example (``shared/alpha5-facts.md``): POSITION 4.123 to device 0x01 is
+Published example (the Reach serial protocol document's worked example): POSITION 4.123 to device 0x01 is
 ``09 9E EF 83 40 03 01 08 B8 00``; the tests check it and the REQUEST example byte for byte.
 
 :func:`encode_packet` and :func:`decode_packet` work on one frame and raise the project's
