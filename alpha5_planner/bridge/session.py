@@ -277,12 +277,15 @@ class TickGuard:
       for ``feedback_timeout`` is the :class:`~.arm.BridgeArm`'s to stop (it counts the arm's
       silence, not the host's own pauses);
     - FeedbackLostError when an obstacle pose is older than ``obstacle_timeout``
-      (:meth:`obstacles`).
+      (:meth:`obstacles`);
+    - whatever ``watch()`` raises, called at every reading: the arm's own collision flag
+      (:meth:`~.keepout.Backstop.watch`, ArmCollisionError).
     """
 
-    def __init__(self, limits: TickLimits, q0, *, clock=time.monotonic) -> None:
+    def __init__(self, limits: TickLimits, q0, *, clock=time.monotonic, watch=None) -> None:
         import collections
 
+        self.watch = watch
         self.limits = limits
         self.clock = clock
         self.last_q = np.array(q0, dtype=float)
@@ -299,6 +302,8 @@ class TickGuard:
         lim = self.limits
         now = self.clock()
         q = np.asarray(q, dtype=float)
+        if self.watch is not None:
+            self.watch()
         if not fresh:  # no believed reading: the bridge arm's own feedback timeout counts that silence
             return
         if self.t_prev is not None:

@@ -14,12 +14,15 @@ setpoints checked as streamed, the tracking and feedback guards, SIGINT / SIGTER
 with or without a terminal, hold and standby of every device (the jaws included) on any stop, every
 measured sample recorded. With ``--port`` the arm is read BEFORE planning and the task is planned
 from where it is (``--start``, if given, must be where the arm is, within 2 deg), inside the arm's
-own limits.
+own limits. The arm's own backstop (``--no-backstop`` turns it off): one choice of up to 4 boxes
+and 4 cylinders over the whole task, the fish being picked left out (the open jaws straddle it,
+then carry it), every other fish covered, installed and read back once before the first phase,
+the collision flag stopping the task, the old volumes restored after.
 
 Exit status: 0 the fish was picked and dropped (and, with ``--emulator`` / ``--port``, replayed);
 3 it cannot be (the reason says why; for an unreachable fish also a base offset from which it
 would be reachable); 2 bad input, or the replay refused before anything was sent; 1 the replay
-stopped on a fault (or the port is in use); 128 + the signal when interrupted (130 SIGINT,
+stopped on a fault, the arm's collision flag included (or the port is in use); 128 + the signal when interrupted (130 SIGINT,
 143 SIGTERM, 129 SIGHUP).
 """
 
@@ -92,6 +95,9 @@ def add_arguments(parser) -> None:
                         help="replay the task on the arm at this serial port (or pty, socket://); the arm is read "
                         "first and the task planned from where it is")
     parser.add_argument("--record", metavar="REC.csv", help="recording of the replay (required with --emulator / --port)")
+    from ._backstop import add_backstop_arguments
+
+    add_backstop_arguments(parser)  # with --emulator / --port: over the whole task, the picked fish left out
 
 
 #: Highest ``--rate`` [Hz]: the trajectory is sampled at it (the replay's own range is narrower).
@@ -342,12 +348,19 @@ def _run(args, stack) -> int:
         return 3
     if args.emulator or args.port:
         from ..task.pick_replay import replay_task
+        from ._backstop import backstop_starter, choose_pick
 
         status = 0
         for f, result, here in results:
             rec = _numbered(args.record, f.name, several)
+            try:
+                backstop = choose_pick(args, robot, here, result)
+            except Alpha5Error as e:
+                print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
+                return 2
             status = replay_task(result, emulator=args.emulator, port=args.port, record=str(rec), rate_hz=args.rate,
-                                 deg=args.deg, scene=here, session=session, vehicle=_vehicle_starter(vehicle))
+                                 deg=args.deg, scene=here, session=session, vehicle=_vehicle_starter(vehicle),
+                                 backstop=backstop_starter(backstop, rec))
             status = max(status, tracking_outputs(rec, deg=args.deg, title=f"Pick of {f.name!r}",
                                                   planned_s=result.execution_time_s))
             if status:

@@ -12,6 +12,10 @@ With ``--emulator`` or ``--port`` the run goes through the bridge's one executio
 port), the arm read first and its own limits enforced, every reading's age checked against the
 rate, the tracking guard (biased, frozen or late feedback stops the run), SIGINT / SIGTERM / SIGHUP
 handled with or without a terminal, hold and standby of every device (jaws included) on any stop.
+The arm's own backstop (``--no-backstop`` turns it off): before the first tick up to 4 boxes and 4
+cylinders covering every STATIC obstacle within the arm's reach are sent and read back
+(``commands/_backstop.py``, ``choose_reach``; moving obstacles are never covered), the collision
+flag is polled every tick and stops the run (exit 1), the old volumes are restored after.
 The guards are bounded: ``--rate`` 10 to 100 Hz, ``--feedback-timeout`` 0.05 to 1 s,
 ``--tracking-tolerance`` up to 10 deg.
 
@@ -92,6 +96,9 @@ def add_arguments(parser) -> None:
     from ._vehicle import add_vehicle_arguments
 
     add_vehicle_arguments(parser)  # with --emulator / --port: the scene re-expressed each tick from the vehicle's pose
+    from ._backstop import add_backstop_arguments
+
+    add_backstop_arguments(parser, reach=True)  # with --emulator / --port
 
 
 class _Refused(Exception):
@@ -151,6 +158,10 @@ def run(args) -> int:
                                     speed_fraction=args.speed_fraction, timeout=args.timeout,
                                     stuck_window=args.stuck_window, replan=not args.no_replan,
                                     command=args.command, lead=args.lead, seed=args.seed)
+        from ._backstop import choose_reach
+
+        backstop = None if args.simulate else choose_reach(args, robot, scene, [q_start, q_goal],
+                                                           say=(lambda *a: None) if args.quiet else print)
     except Alpha5Error as e:
         print(f"alpha5 react: refused, nothing was sent: {e}", file=sys.stderr)
         return 2
@@ -185,13 +196,21 @@ def run(args) -> int:
                 except Alpha5Error as e:
                     raise _Refused(str(e)) from e
                 robot = _within_arm(session, robot, q_start, q_goal)  # before a setpoint
+                from ..exceptions import BackstopError
+                from ._backstop import hold, installed
                 from ._vehicle import vehicle_link, vehicle_source
 
                 link = stack.enter_context(vehicle_link(vehicle, say=None if args.quiet else print))
+                try:  # the arm's own volumes, read back, before the first tick; restored after
+                    watch = stack.enter_context(installed(session.transport, backstop, record, stop=hold(session),
+                                                          say=(lambda *a: None) if args.quiet else print))
+                except BackstopError as e:
+                    raise _Refused(str(e)) from e
                 session.mark_moving()
                 result = R.run_bridge(robot, scene, session.transport, q_goal, options, q_start=q_start,
                                       start_tolerance=tol, record=record, feedback_timeout=args.feedback_timeout,
-                                      tracking_tolerance=tracking, guard=session.guard, **vehicle_source(link))
+                                      tracking_tolerance=tracking, guard=session.guard, watch=watch,
+                                      **vehicle_source(link))
     except _Refused as e:
         print(f"alpha5 react: refused, nothing was sent: {e}", file=sys.stderr)
         return 2

@@ -16,7 +16,11 @@ distance); a summary is printed on stop.
 SIGTERM and SIGHUP stopping the arm, the arm read before any setpoint and the filter kept inside
 its own limits and speeds, every reading and setpoint shown to the session's
 :class:`~alpha5_planner.bridge.session.TickGuard` (tracking, frozen and stale feedback), hold and
-standby of every device, the jaws included, however the run ends.
+standby of every device, the jaws included, however the run ends. The arm's own backstop
+(``--no-backstop`` turns it off): up to 4 boxes and 4 cylinders covering every STATIC obstacle
+within the arm's reach (moving obstacles and the [[fish]], which the jaws may close on, are never
+covered) are sent and read back before the first tick, the collision flag polled every tick stops
+the run (exit 1), the old volumes are restored after.
 
 Exit status: 0 the session ended (input over, --duration, or x on the keyboard); 1 a fault
 (feedback lost, tracking lost, a setpoint refused, port in use); 2 bad input, refused before
@@ -85,6 +89,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--half-duplex", action="store_true", help="RS-485 bus: one request at a time, own echo discarded")
     parser.add_argument("--view", action="store_true", help="show the arm and the nearest pair (coloured by distance) in meshcat")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
+    from ._backstop import add_backstop_arguments
+
+    add_backstop_arguments(parser, reach=True)  # with --emulator / --port
 
 
 def run(args) -> int:
@@ -138,6 +145,10 @@ def run(args) -> int:
             pilot_cm = PL.KeyboardPilot(speed=args.max_speed / 2, frame=frame)
         ctrl = T.TeleopController(robot, scene, options)
         T.check_start(ctrl, q_start)
+        from ._backstop import choose_reach
+
+        backstop = None if args.simulate else choose_reach(args, robot, scene, [q_start], targets=True,
+                                                           say=(lambda *a: None) if args.quiet else print)
     except Alpha5Error as e:
         print(f"alpha5 teleop: refused, nothing was sent: {e}", file=sys.stderr)
         return 2
@@ -161,7 +172,8 @@ def run(args) -> int:
                 result = T.run_teleop(ctrl, SimulatedArm(q_start, clock), clock, pilot, record=record,
                                       duration=args.duration, progress=progress)
             else:
-                result = _through_session(args, robot, scene, options, q_start, pilot, record, progress, tracking)
+                result = _through_session(args, robot, scene, options, q_start, pilot, record, progress, tracking,
+                                          backstop)
                 if isinstance(result, int):
                     return result
     except KeyboardInterrupt as e:
@@ -190,7 +202,7 @@ def run(args) -> int:
     return 0
 
 
-def _through_session(args, robot, scene, options, q_start, pilot, record, progress, tracking):
+def _through_session(args, robot, scene, options, q_start, pilot, record, progress, tracking, backstop=None):
     """The one guarded execution path (:class:`~alpha5_planner.bridge.session.ExecutionSession`):
     the port held, the signals, the arm read first and the filter narrowed to its own limits and
     speeds, the start tolerance, the kernels loaded first, then :func:`run_teleop` with the
@@ -242,9 +254,18 @@ def _through_session(args, robot, scene, options, q_start, pilot, record, progre
             T.check_start(ctrl, arm.last)
             limits = TickLimits(rate_hz=options.rate_hz, feedback_timeout=args.feedback_timeout,
                                 tracking_tolerance=tracking, lead=T.setpoint_lead(options.lead, options.period))
+            from ..exceptions import BackstopError
+            from ._backstop import hold, installed
+
+            try:  # the arm's own volumes, read back, before the first tick; restored after
+                watch = stack.enter_context(installed(session.transport, backstop, record, stop=hold(session),
+                                                      say=(lambda *a: None) if args.quiet else print))
+            except BackstopError as e:
+                print(f"alpha5 teleop: refused, nothing was sent: {e}", file=sys.stderr)
+                return 2
             session.mark_moving()
             return T.run_teleop(ctrl, arm, RealClock(), pilot, record=record, duration=args.duration,
-                                progress=progress, tick_guard=TickGuard(limits, arm.last))
+                                progress=progress, tick_guard=TickGuard(limits, arm.last, watch=watch))
     finally:
         if emu is not None:
             emu.stop()

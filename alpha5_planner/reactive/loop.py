@@ -369,7 +369,7 @@ def simulate(robot: Robot, scene: Scene, q_start, q_goal, options: ReactiveOptio
 def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveOptions | None = None, *,
                q_start=None, start_tolerance: float = math.radians(2.0), source=None, record=None,
                progress=None, feedback_timeout: float = 0.3, tracking_tolerance: float = math.radians(3.0),
-               obstacle_timeout: float | None = None, guard=None) -> ReactiveResult:
+               obstacle_timeout: float | None = None, guard=None, watch=None) -> ReactiveResult:
     """A reactive run through the serial bridge (emulator or arm) in real time.
 
     Run it inside an :class:`~alpha5_planner.bridge.session.ExecutionSession` (as ``alpha5 react``
@@ -386,7 +386,8 @@ def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveO
     (hold, standby; :class:`~alpha5_planner.exceptions.FeedbackLostError`) once no believed
     position answer has come for ``feedback_timeout`` [s]. The compiled kernels are loaded first
     (:func:`~alpha5_planner.warmup.warm_up`, before the arm is read): their first call mid-run
-    would be a tick of up to seconds without a setpoint.
+    would be a tick of up to seconds without a setpoint. ``watch()``: called every tick by the
+    TickGuard, raises to stop the run (the arm's collision flag: :meth:`~.bridge.keepout.Backstop.watch`).
     """
     from ..warmup import warm_up
 
@@ -407,7 +408,7 @@ def run_bridge(robot: Robot, scene: Scene, transport, q_goal, options: ReactiveO
                               f"from --start (allowed {np.degrees(start_tolerance):.2f} deg); nothing was sent")
     ctrl = ReactiveController(robot, scene, q_goal, options, source=source, blocking_replan=False)
     _check_start(ctrl, q_now)
-    return run(ctrl, arm, RealClock(), record=record, progress=progress, tick_guard=TickGuard(limits, q_now))
+    return run(ctrl, arm, RealClock(), record=record, progress=progress, tick_guard=TickGuard(limits, q_now, watch=watch))
 
 
 def _check_start(ctrl: ReactiveController, q) -> None:

@@ -118,7 +118,7 @@ def _arm_trajectory(task, k):
 
 def replay_task(result, *, emulator: bool = False, port: str | None = None, record: str, rate_hz: float = 50.0,
                 deg: bool = False, lead: float = 0.1, jaws_at_start: float | None = None, emulator_q=None,
-                scene=None, session=None, vehicle=None) -> int:
+                scene=None, session=None, vehicle=None, backstop=None) -> int:
     """Stream a successful :class:`~alpha5_planner.pick.PickResult` through the bridge's one
     execution path (:class:`~alpha5_planner.bridge.session.ExecutionSession`); returns an exit
     status (0 done and settled, 1 a fault, 2 refused before anything was sent, 128 + the signal
@@ -134,6 +134,12 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
     stream and yields its link (``--vehicle``: ``functools.partial(commands._vehicle.vehicle_link,
     plan)``; anything with ``guard(recorder)``): every arm phase's every tick checks the vehicle's pose
     (its age, the base inside the drift box). A callable, so this room imports nothing above it.
+
+    ``backstop``: None, or a function ``backstop(transport, stop)`` returning a context manager that
+    installs the arm's own keep-out volumes for the whole task and yields the watch on its collision
+    flag (``commands._backstop.backstop_starter``): installed once before the first phase (read
+    back; an arm that does not hold them is refused, exit 2), the flag stopping any arm phase as the
+    tracking guard does (exit 1), ``stop()`` called before the old volumes are restored.
     """
     import contextlib
 
@@ -198,6 +204,11 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
             except Alpha5Error as e:
                 print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
                 return 2
+            try:  # once for the whole task, before the jaws or the arm move; restored on leaving
+                watch = stack.enter_context(backstop(s.transport, lambda: _stop(s))) if backstop is not None else None
+            except BridgeError as e:  # BackstopError: the arm does not hold what was sent
+                print(f"alpha5 pick: replay refused, nothing was sent: {e}", file=sys.stderr)
+                return 2
             rec = TaskRecorder(record)
             stack.callback(rec.close)
             link = stack.enter_context(vehicle()) if vehicle is not None else None  # the pose stream, started
@@ -213,7 +224,7 @@ def replay_task(result, *, emulator: bool = False, port: str | None = None, reco
                     rec.jaw_cmd = float(p.path[0, 4])
                     res = s.stream(arm_trajs[k], config=config,
                                    recorder=link.guard(rec.arm(offset)) if link else rec.arm(offset),
-                                   check=phase_checker(p, result, scene))
+                                   check=phase_checker(p, result, scene), watch=watch)
                     if not res.settled:
                         raise BridgeError(f"phase {p.name!r}: the arm did not settle at its end "
                                           f"(error {np.degrees(res.final_error).round(3).tolist()} deg)")
