@@ -438,12 +438,17 @@ def replay_pick_file(args) -> int:
         print(check_plan_scene(doc, args.scene, no_scene_check=args.no_scene_check, plan_name=str(args.input)))
         scene = pick_scene(Scene.from_toml(args.scene) if args.scene else Scene(), doc)
         result = load_pick(args.input, scene=scene)
+        from ..robot import load_robot
+        from ._backstop import backstop_starter, choose_pick
+
+        backstop = choose_pick(args, load_robot(), scene, result)  # the whole task, the picked fish left out
     except Alpha5Error as e:
         print(f"alpha5 replay: refused, nothing was sent: {e}", file=sys.stderr)
         return 2
     print(f"pick {result.fish.name!r}: {len(result.phases)} phases, {result.execution_time_s:.2f} s planned "
           f"({result.trajectory.duration:.2f} s of motion), not planned again")
     status = replay_task(result, emulator=args.emulator, port=args.port, record=args.record, rate_hz=args.rate,
-                         deg=args.deg, lead=args.lead, scene=scene, vehicle=_vehicle_starter(vehicle))
+                         deg=args.deg, lead=args.lead, scene=scene, vehicle=_vehicle_starter(vehicle),
+                         backstop=backstop_starter(backstop, args.record))
     return max(status, tracking_outputs(args.record, deg=args.deg, title=f"Replay of {Path(args.input).name}",
                                         plot=not args.no_plot, planned_s=result.execution_time_s))
