@@ -152,6 +152,23 @@ def hold(session):
     return stop
 
 
+def _flag_behind(backstop, e):
+    """Another guard stopped the run (tracking, feedback) while the arm held at a volume: the
+    ArmCollisionError naming the flag, or None. The flag is asked for every few ticks, so a joint
+    held at a volume may trip the tracking guard first."""
+    from ..exceptions import Alpha5Error, ArmCollisionError
+
+    if isinstance(e, ArmCollisionError) or not isinstance(e, Alpha5Error):
+        return None
+    try:
+        rep = backstop.check_now(timeout=0.1)
+    except Exception:  # noqa: BLE001 - the port is gone: the original error stands
+        return None
+    if not rep.raised:
+        return None
+    return ArmCollisionError(f"{e}; the arm had raised its collision flag: {rep.describe()}")
+
+
 def keepout_volumes(choice):
     """The bridge's boxes and cylinders of a choice."""
     from ..bridge.keepout import KeepOutBox, KeepOutCylinder
@@ -184,12 +201,15 @@ def installed(transport, choice, record=None, *, say=print, stop=None):
             say(f"backstop: {len(boxes)} box(es) and {len(cylinders)} cylinder(s) sent and read back from the arm")
             try:
                 yield backstop.watch
-            except BaseException:
+            except BaseException as e:
                 if stop is not None:
                     try:
                         stop()
                     except Exception:  # noqa: BLE001 - the restore and the caller's own stop still follow
                         pass
+                flagged = _flag_behind(backstop, e)
+                if flagged is not None:
+                    raise flagged from e
                 raise
     finally:
         if record is not None and backstop is not None:
