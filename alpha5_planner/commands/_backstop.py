@@ -89,6 +89,16 @@ def _chosen(args, robot, scene, path, *, say, near):
     return choice
 
 
+def _with_vehicle(args, say) -> bool:
+    """``--vehicle``: the volumes are fixed in the arm's base frame where they are sent, and the
+    vehicle moves that frame through the tank: none are sent (the run says so)."""
+    if getattr(args, "vehicle", None) is None or args.no_backstop:
+        return False
+    say("backstop: not sent with --vehicle: the arm's keep-out volumes stay fixed in its base frame while the vehicle "
+        "moves it through the tank; the host's guards (the vehicle's pose, the drift box) keep it clear")
+    return True
+
+
 def choose_pick(args, robot, scene, result, *, say=print):
     """The volumes for a whole pick task (``result``: a successful PickResult): one choice over every
     arm phase, the fish being picked left out (the open jaws straddle it, then carry it: a volume
@@ -99,6 +109,8 @@ def choose_pick(args, robot, scene, result, *, say=print):
 
     if args.no_backstop:
         return choose(args, robot, None, None, say=say)
+    if _with_vehicle(args, say):
+        return None
     base = Scene.from_toml(args.backstop_scene) if args.backstop_scene else (scene if scene is not None else Scene())
     say(f"backstop: over the whole task ({len(result.phases)} phases), the fish {result.fish.name!r} being picked "
         "left out, every other fish covered")
@@ -116,6 +128,8 @@ def choose_reach(args, robot, scene, qs, *, say=print, targets: bool = False):
 
     if args.no_backstop:
         return choose(args, robot, None, None, say=say)
+    if _with_vehicle(args, say):
+        return None
     if args.backstop_scene:
         scene = Scene.from_toml(args.backstop_scene)
     moving = [o.name for o in scene if o.moving]
