@@ -291,6 +291,6 @@ def test_pick_command_installs_its_choice_before_the_first_setpoint_and_restores
         assert rc == 0, out + err
         rx = [p for _, p in list(emu.received)]
         first = next(i for i, p in enumerate(rx) if p.packet_id in SETPOINTS)
-        boxes, cyls = _boxes_and_cylinders([p for p in rx[:first] if p.packet_id in K.VOLUME_IDS])
+        boxes, cyls = _boxes_and_cylinders([p for p in rx[:first] if p.packet_id in K.VOLUME_IDS][8:])  # after the preload
         assert len(boxes) + len(cyls) == 3  # floor, feed pipe, overflow pipe: the smolt left out
     assert "the fish 'smolt' being picked left out" in out and "sent and read back from the arm" in out
