@@ -65,6 +65,8 @@ def choose(args, robot, scene, path, *, say=print, scene_path=None):
     if args.no_backstop:
         say("backstop: OFF (--no-backstop): the arm's own keep-out volumes are not sent; only the host keeps it clear")
         return None
+    if _with_vehicle(args, say):  # replay --vehicle too, as pick and react
+        return None
     if args.backstop_scene or scene_path:
         scene = Scene.from_toml(args.backstop_scene or scene_path)
     if scene is None:
