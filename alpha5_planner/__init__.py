@@ -45,7 +45,7 @@ _EXPORTS = {
 SUBMODULES = (
     "batch", "benchmark", "bridge", "cli", "collision", "exceptions", "fields", "kinematics", "params",
     "planners", "planning", "plots", "queries", "reactive", "robot", "scene", "search", "task", "thesis", "trajectory",
-    "urdf", "viewer",
+    "urdf", "vehicle", "viewer",
 )
 
 #: Old module paths (before the task, collision, planning and thesis rooms) -> their homes. ``import
