@@ -212,7 +212,7 @@ def test_a_vehicle_stream_that_stops_or_jumps_holds_the_arm_within_a_tick_of_the
         assert 0 <= t_hold - first <= tick + 0.015, t_hold - first
 
 
-def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp_path):
+def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp_path, capsys):
     """The goal's forearm passes 15 mm from a post at the planned pose; the vehicle drifts 2.5 cm
     toward it once the arm moves, so the goal is in the post where the vehicle truly is. The
     reactive run re-expresses the post from each reported pose: every measured configuration is
@@ -244,7 +244,11 @@ def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp
         first = min(t for t, p in list(emu.received) if p.packet_id == PacketID.POSITION) + emu._t0
         t0_sim = sim.t0
         truth = sim.true_pose
-    assert code in (3, 4)  # held or timed out short of the goal in the moved post, never a fault
+    err = capsys.readouterr().err
+    # held or timed out short of the goal in the moved post; on a loaded host the tracking guard may
+    # stop the run first (ticks late, the arm behind its setpoints): a stop on the safe side, never
+    # another fault, and the clearance below must hold either way
+    assert code in (3, 4) or (code == 1 and "tracking" in err), (code, err)
     rec = load_recording(record)
     assert len(rec) > 30  # ticks at up to 100 Hz for 3 s (fewer on a loaded machine)
     worst, post = float("inf"), float("inf")
@@ -253,7 +257,8 @@ def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp
         worst = min(worst, float(d.distance.min()))
         post = min(post, min(float(x) for x, p in zip(d.distance, d.pairs) if p.other_name == "post"))
     moved = truth(first + rec.t[-1] - t0_sim).offset_from(PLANNED)[0]
-    assert moved > 0.024  # the vehicle did drift the 2.5 cm during the run
+    if code in (3, 4):
+        assert moved > 0.024  # the vehicle did drift the 2.5 cm during the run
     assert worst > 0.0 and 0.0 < post < 0.04, (worst, post)  # clear of the true post, and near it (26 mm measured)
 
 

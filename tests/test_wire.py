@@ -122,7 +122,8 @@ def test_standby_at_end_holds_and_stands_every_joint_by_after_the_goal(tmp_path,
 
 
 def test_an_arm_that_cannot_follow_does_not_settle_exit_1_and_is_left_holding_the_goal(tmp_path, capsys):
-    """A sluggish arm (position loop 0.3 /s instead of 10 /s) and a 0.3 s settle timeout: it is
+    """A sluggish arm (position loop 0.3 /s instead of 10 /s) and a 0.5 s settle timeout (the least
+    allowed): it is
     still far from the goal when the wait ends; exit 1 and a message; no stop commands (it keeps
     driving to the goal setpoint, in position mode)."""
     log = tmp_path / "emu.jsonl"
@@ -130,12 +131,12 @@ def test_an_arm_that_cannot_follow_does_not_settle_exit_1_and_is_left_holding_th
     csv = _trajectory_csv(tmp_path / "t.csv", delta_deg=(10.0, 5.0, -5.0, 10.0))
     with EmulatorProcess(_emulator("--log", str(log), "--position-gain", "0.3")) as emu:
         rc = main(["replay", str(csv), "--no-scene-check", "--port", emu.path, "--record", str(tmp_path / "r.csv"), "--no-plot",
-                   "--settle-timeout", "0.3", "--tracking-tolerance", "0.1745"])  # 10 deg, the most allowed: out of this 10 deg move's way
+                   "--settle-timeout", "0.5", "--tracking-tolerance", "0.1745"])  # 10 deg, the most allowed: out of this 10 deg move's way
     cap = capsys.readouterr()
     assert rc == 1, cap.err
     assert "did not settle" in cap.err
     m = re.search(r"did not settle within ([\d.]+) deg of the goal in ([\d.]+) s", cap.err)
-    assert m and float(m.group(2)) == pytest.approx(0.3)
+    assert m and float(m.group(2)) == pytest.approx(0.5)
     rec = load_recording(tmp_path / "r.csv")
     far = np.abs(np.degrees(rec.meas[-1] - goal))
     assert far.max() > float(m.group(1))  # what the arm reported: really not at the goal
