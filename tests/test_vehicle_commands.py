@@ -212,6 +212,7 @@ def test_a_vehicle_stream_that_stops_or_jumps_holds_the_arm_within_a_tick_of_the
         assert 0 <= t_hold - first <= tick + 0.015, t_hold - first
 
 
+@pytest.mark.slow  # a real-time run against a drifting vehicle: how near it gets depends on the host's load
 def test_react_keeps_the_emulated_arm_clear_of_the_post_moved_by_the_vehicle(tmp_path, capsys):
     """The goal's forearm passes 15 mm from a post at the planned pose; the vehicle drifts 2.5 cm
     toward it once the arm moves, so the goal is in the post where the vehicle truly is. The
