@@ -25,6 +25,10 @@ NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 KERNEL = "alpha5-tests"
 TIMEOUT = 300  # [s] per cell: a hang fails, slowness does not
+#: Notebooks whose run is behind ``-m slow`` (07 parks a vehicle and replays a pick under drift:
+#: about 30 s, the default suite's longest single test); every notebook is still checked clean and thin.
+SLOW_RUNS = {"07_vehicle"}
+RUNS = [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_RUNS else p for p in NOTEBOOKS]
 
 
 def test_there_are_notebooks():
@@ -66,7 +70,7 @@ def test_notebook_is_committed_clean_and_thin(path):
     assert sum(c.cell_type == "markdown" for c in nb.cells) >= 3, f"{path.name}: tell the story in markdown"
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize("path", RUNS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_from_a_clean_kernel(path, kernel, tmp_path):
     from jupyter_client.manager import KernelManager
 
